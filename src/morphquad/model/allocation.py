@@ -1,0 +1,208 @@
+"""Control allocation of paper eq. (2) with the arm length: wrench <-> rotor speeds.
+
+Per-rotor thrust ``f_j = k_T w_j^2``.  With ``kappa = k_M / k_T``::
+
+    T    = f1 + f2 + f3 + f4
+    tau1 = l (f2 - f4)
+    tau2 = l (f3 - f1)
+    tau3 = kappa (f1 - f2 + f3 - f4)
+
+Inverse (exact)::
+
+    f1 = T/4 - tau2/(2l) + tau3/(4 kappa)     f2 = T/4 + tau1/(2l) - tau3/(4 kappa)
+    f3 = T/4 + tau2/(2l) + tau3/(4 kappa)     f4 = T/4 - tau1/(2l) - tau3/(4 kappa)
+
+Saturating inverse, priority (documented): (1) total thrust is clipped to the range the rotors
+can give together; (2) the roll/pitch torque pair is scaled by one common factor in [0, 1]
+(direction kept) until every rotor is within range with zero yaw torque; (3) the yaw torque is
+scaled by the largest factor in [0, 1] that keeps every rotor within range.  So thrust is
+honoured first, then roll/pitch, then yaw.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from morphquad.model.params import VehicleParams
+
+
+def allocation_matrix(params: VehicleParams, arm_length_m: float) -> np.ndarray:
+    """Matrix ``A(l)`` with ``[T, tau1, tau2, tau3] = A(l) @ f`` (f per-rotor thrusts, N).
+
+    Returns
+    -------
+    ndarray, shape (4, 4)
+    """
+    ell = float(arm_length_m)
+    k = params.moment_to_thrust_m
+    return np.array(
+        [[1.0, 1.0, 1.0, 1.0], [0.0, ell, 0.0, -ell], [-ell, 0.0, ell, 0.0], [k, -k, k, -k]]
+    )
+
+
+def wrench_from_rotor_thrusts(params: VehicleParams, rotor_thrust_n, arm_length_m):
+    """Eq. (2): per-rotor thrusts (N, shape (..., 4)) -> (thrust N (...), torque N m (..., 3))."""
+    f = np.asarray(rotor_thrust_n, dtype=float)
+    ell = np.asarray(arm_length_m, dtype=float)
+    k = params.moment_to_thrust_m
+    thrust = f.sum(axis=-1)
+    torque = np.stack(
+        [ell * (f[..., 1] - f[..., 3]), ell * (f[..., 2] - f[..., 0]),
+         k * (f[..., 0] - f[..., 1] + f[..., 2] - f[..., 3])], axis=-1)
+    return thrust, torque
+
+
+def wrench_from_rotor_speeds(params: VehicleParams, rotor_speed_radps, arm_length_m):
+    """Eq. (2) from rotor speeds (rad/s, shape (..., 4))."""
+    w = np.asarray(rotor_speed_radps, dtype=float)
+    return wrench_from_rotor_thrusts(params, params.thrust_coeff_n_per_radps2 * w * w, arm_length_m)
+
+
+def rotor_thrusts_from_wrench(params: VehicleParams, thrust_n, torque_nm, arm_length_m):
+    """Exact inverse of eq. (2): (T (...), tau (..., 3), l (...)) -> per-rotor thrusts (..., 4).
+
+    Linear in ``(T, tau)``; its transpose is :func:`rotor_thrusts_vjp`.
+    """
+    t = np.asarray(thrust_n, dtype=float)
+    tau = np.asarray(torque_nm, dtype=float)
+    inv2l = 0.5 / np.asarray(arm_length_m, dtype=float)
+    k4 = 0.25 / params.moment_to_thrust_m
+    q = 0.25 * t
+    r = tau[..., 0] * inv2l
+    p = tau[..., 1] * inv2l
+    y = tau[..., 2] * k4
+    return np.stack([q - p + y, q + r - y, q + p + y, q - r - y], axis=-1)
+
+
+def rotor_thrusts_vjp(params: VehicleParams, grad_f, torque_nm, arm_length_m):
+    """Vector-Jacobian product of :func:`rotor_thrusts_from_wrench`.
+
+    Parameters
+    ----------
+    grad_f : ndarray, shape (..., 4)
+        Gradient of a scalar w.r.t. the per-rotor thrusts.
+    torque_nm : ndarray, shape (..., 3)
+    arm_length_m : ndarray, shape (...)
+
+    Returns
+    -------
+    grad_thrust (...), grad_torque (..., 3), grad_arm_length (...)
+    """
+    g = np.asarray(grad_f, dtype=float)
+    ell = np.asarray(arm_length_m, dtype=float)
+    inv2l = 0.5 / ell
+    k4 = 0.25 / params.moment_to_thrust_m
+    g_t = 0.25 * g.sum(axis=-1)
+    g_r = g[..., 1] - g[..., 3]
+    g_p = g[..., 2] - g[..., 0]
+    g_y = g[..., 0] - g[..., 1] + g[..., 2] - g[..., 3]
+    grad_tau = np.stack([g_r * inv2l, g_p * inv2l, g_y * k4], axis=-1)
+    tau = np.asarray(torque_nm, dtype=float)
+    grad_ell = -(g_r * tau[..., 0] + g_p * tau[..., 1]) * inv2l / ell
+    return g_t, grad_tau, grad_ell
+
+
+@dataclass(frozen=True)
+class AllocationResult:
+    """Outcome of :func:`allocate`.
+
+    Attributes
+    ----------
+    rotor_speed_radps : ndarray, shape (..., 4)
+        Rotor speeds within the vehicle's range.
+    thrust_n : ndarray, shape (...)
+        Total thrust actually produced.
+    torque_nm : ndarray, shape (..., 3)
+        Torque actually produced.
+    saturated : ndarray of bool, shape (...)
+        True where the requested wrench could not be produced exactly.
+    roll_pitch_scale, yaw_scale : ndarray, shape (...)
+        Factors in [0, 1] applied to the roll/pitch pair and to the yaw torque.
+    """
+
+    rotor_speed_radps: np.ndarray
+    thrust_n: np.ndarray
+    torque_nm: np.ndarray
+    saturated: np.ndarray
+    roll_pitch_scale: np.ndarray
+    yaw_scale: np.ndarray
+
+
+def _max_scale(base: np.ndarray, delta: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """Largest s in [0, 1] with lo <= base + s*delta <= hi for all 4 rotors (last axis)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_hi = np.where(delta > 0, (hi - base) / delta, np.inf)
+        s_lo = np.where(delta < 0, (lo - base) / delta, np.inf)
+    s = np.minimum(s_hi, s_lo).min(axis=-1)
+    return np.clip(s, 0.0, 1.0)
+
+
+def allocate(params: VehicleParams, thrust_n, torque_nm, arm_length_m) -> AllocationResult:
+    """Saturating inverse of eq. (2) onto the rotor speed range (priority in module doc).
+
+    Parameters
+    ----------
+    thrust_n : float or ndarray, shape (...)
+    torque_nm : ndarray, shape (..., 3)
+    arm_length_m : float or ndarray, shape (...)
+    """
+    lo, hi = params.rotor_thrust_min_n, params.rotor_thrust_max_n
+    t_req = np.asarray(thrust_n, dtype=float)
+    tau_req = np.asarray(torque_nm, dtype=float)
+    t = np.clip(t_req, 4.0 * lo, 4.0 * hi)
+    zero = np.zeros_like(tau_req)
+    base = rotor_thrusts_from_wrench(params, t, zero, arm_length_m)
+    rp = tau_req * np.array([1.0, 1.0, 0.0])
+    yaw = tau_req * np.array([0.0, 0.0, 1.0])
+    d_rp = rotor_thrusts_from_wrench(params, np.zeros_like(t), rp, arm_length_m)
+    s_rp = _max_scale(base, d_rp, lo, hi)
+    base = base + s_rp[..., None] * d_rp
+    d_y = rotor_thrusts_from_wrench(params, np.zeros_like(t), yaw, arm_length_m)
+    s_y = _max_scale(base, d_y, lo, hi)
+    f = np.clip(base + s_y[..., None] * d_y, lo, hi)
+    thrust, torque = wrench_from_rotor_thrusts(params, f, arm_length_m)
+    tol = 1e-9 * max(1.0, 4.0 * hi)
+    saturated = (np.abs(t - t_req) > tol) | (s_rp < 1.0 - 1e-12) | (s_y < 1.0 - 1e-12)
+    speed = np.sqrt(f / params.thrust_coeff_n_per_radps2)
+    return AllocationResult(speed, thrust, torque, saturated, s_rp, s_y)
+
+
+def torque_bounds_nm(params: VehicleParams, thrust_n, arm_length_m) -> np.ndarray:
+    """Symmetric torque magnitudes available about each body axis at a given thrust and arm.
+
+    Each axis is taken alone (the others zero), with the rotors inside their range:
+    ``|tau1|, |tau2| <= 2 l min(f_hover-ish margins)`` and ``|tau3| <= 4 kappa margin``.
+
+    Returns
+    -------
+    ndarray, shape (..., 3), N m (non-negative)
+    """
+    lo, hi = params.rotor_thrust_min_n, params.rotor_thrust_max_n
+    q = np.clip(0.25 * np.asarray(thrust_n, dtype=float), lo, hi)
+    margin = np.minimum(q - lo, hi - q)
+    ell = np.asarray(arm_length_m, dtype=float)
+    return np.stack([2.0 * ell * margin, 2.0 * ell * margin,
+                     4.0 * params.moment_to_thrust_m * margin], axis=-1)
+
+
+ROTOR_SPIN_SIGNS = np.array([-1.0, 1.0, -1.0, 1.0])
+"""Spin direction of each rotor about body +z (1 and 3 opposite to 2 and 4, consistent with eq. 2)."""
+
+
+def gyroscopic_torque_nm(params: VehicleParams, body_rate_radps, rotor_speed_radps) -> np.ndarray:
+    """Rotor gyroscopic torque ``-w x h_r`` with ``h_r = J_r sum_j s_j w_j e3`` (body frame).
+
+    Parameters
+    ----------
+    body_rate_radps : (..., 3)
+    rotor_speed_radps : (..., 4)
+
+    Returns
+    -------
+    ndarray (..., 3), N m -- the torque the rotors exert on the body.
+    """
+    om = np.asarray(body_rate_radps, dtype=float)
+    h = params.rotor_inertia_kgm2 * np.asarray(rotor_speed_radps, dtype=float) @ ROTOR_SPIN_SIGNS
+    return np.stack([-om[..., 1] * h, om[..., 0] * h, np.zeros_like(h)], axis=-1)
