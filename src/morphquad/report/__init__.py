@@ -1,0 +1,1 @@
+"""Reports: metrics, figures and summaries read from result objects."""
