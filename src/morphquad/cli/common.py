@@ -3,15 +3,13 @@
 from __future__ import annotations
 
 import contextlib
-import json
-import math
 from typing import Any
 
-import numpy as np
 import typer
 from rich.console import Console
 
 from morphquad.errors import MorphquadError
+from morphquad.io_utils import to_json
 
 stdout = Console()
 stderr = Console(stderr=True)
@@ -29,28 +27,6 @@ def user_errors():
     except MorphquadError as exc:
         stderr.print(f"[bold red]error:[/] {exc}", highlight=False, markup=True)
         raise typer.Exit(EXIT_BAD_INPUT) from None
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj
-
-
-def to_json(obj: Any) -> str:
-    """JSON text of nested dicts/lists/arrays (non-finite numbers become null)."""
-    return json.dumps(_jsonable(obj), indent=2)
 
 
 def print_json(obj: Any) -> None:

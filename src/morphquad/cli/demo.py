@@ -9,9 +9,9 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from morphquad.cli.common import stdout, to_json, user_errors
+from morphquad.cli.common import stdout, user_errors
 from morphquad.flatness import FigureEight, flat_state
-from morphquad.io_utils import atomic_write_text
+from morphquad.io_utils import atomic_write_text, to_json
 from morphquad.model.presets import get_preset
 from morphquad.report.feedforward import plot_feedforward, summarize_feedforward
 from morphquad.sim import FeedForwardController, Simulator

@@ -1,0 +1,165 @@
+"""``morphquad plan``, ``morphquad compare`` and ``morphquad scenarios``."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import typer
+from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from morphquad.cli.common import EXIT_INFEASIBLE, print_json, stderr, stdout, user_errors
+from morphquad.errors import InputFileError
+from morphquad.model.vehicle_file import load_vehicle
+from morphquad.planning import Planner, PlannerOptions, PlanResult
+from morphquad.report.plan_report import plan_summary, write_plan_outputs
+from morphquad.scenarios import describe_builtins, load_scenario
+
+
+class LazyProgress:
+    """A rich spinner on stderr that only appears once a run has lasted a second."""
+
+    def __init__(self, enabled: bool = True):
+        self.enabled = enabled
+        self.t0 = time.perf_counter()
+        self.progress = None
+        self.task = None
+
+    def __call__(self, message: str) -> None:
+        if not self.enabled:
+            return
+        if self.progress is None and time.perf_counter() - self.t0 > 1.0:
+            self.progress = Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
+                                     console=stderr, transient=True)
+            self.progress.start()
+            self.task = self.progress.add_task(message)
+        if self.progress is not None:
+            self.progress.update(self.task, description=message)
+
+    def close(self) -> None:
+        if self.progress is not None:
+            self.progress.stop()
+
+
+def run_plan(scenario_ref: str, vehicle_ref: str | None, *, rigid: bool, arm_length: float | None,
+             two_stage: bool, progress: LazyProgress | None = None, limits=None) -> PlanResult:
+    """Load, plan and return (raises the library's typed errors)."""
+    scenario = load_scenario(scenario_ref, vehicle=vehicle_ref)
+    vehicle = load_vehicle(scenario.vehicle)
+    if arm_length is not None and not rigid:
+        raise InputFileError("--arm-length only applies to a rigid plan (add --rigid)")
+    opts = PlannerOptions(rigid=rigid, arm_length_m=arm_length, two_stage=two_stage)
+    return Planner(opts).plan(scenario, vehicle, limits=limits, on_progress=progress)
+
+
+def _print_plan(result: PlanResult) -> None:
+    t = Table(title=f"plan '{result.scenario_name}' — {result.mode}, vehicle '{result.vehicle.name}'")
+    t.add_column("quantity"), t.add_column("value", justify="right")
+    t.add_row("lap time", f"{result.lap_time_s:.3f} s")
+    t.add_row("path length", f"{result.path_length_m:.2f} m")
+    t.add_row("arm length", f"{result.arm_length_min_m:.3f} .. {result.arm_length_max_m:.3f} m")
+    t.add_row("verdict", "[green]feasible[/]" if result.feasible else
+              "[red]infeasible: " + ", ".join(c.name for c in result.violated) + "[/]")
+    t.add_row("iterations / evaluations", f"{result.iterations} / {result.evaluations}")
+    t.add_row("wall time", f"{result.wall_time_s * 1e3:.0f} ms")
+    t.add_row("extra limits", result.limits.describe())
+    stdout.print(t)
+    w = Table(title="waypoints")
+    for col in ("#", "t (s)", "arm (m)", "hole (m)", "offset (m)", "allowed (m)", "clearance (mm)", "radius used"):
+        w.add_column(col, justify="right")
+    for p in result.waypoints:
+        w.add_row(str(p.index + 1), f"{p.time_s:.3f}", f"{p.arm_length_m:.4f}", f"{p.radius_m:.3f}",
+                  f"{p.distance_m:.4f}", f"{p.allowed_m:.4f}", f"{p.clearance_m * 1e3:.2f}",
+                  f"{100 * p.radius_used_fraction:.0f} %")
+    stdout.print(w)
+    c = Table(title="dense constraint check (excess > 0 is a violation)")
+    for col in ("constraint", "limit", "worst", "excess", "ok"):
+        c.add_column(col, justify="right")
+    for ch in result.checks:
+        c.add_row(ch.name, f"{ch.limit:.4g} {ch.unit}", f"{ch.worst:.4g}", f"{ch.excess:+.4g}",
+                  "[green]yes[/]" if ch.satisfied else "[red]NO[/]")
+    stdout.print(c)
+
+
+def plan(scenario: str = typer.Argument(..., help="built-in scenario name or scenario TOML path"),
+         vehicle: str = typer.Option(None, "--vehicle", help="preset name or vehicle TOML (overrides the scenario's)"),
+         rigid: bool = typer.Option(False, "--rigid", help="fixed arm (the TOGT baseline)"),
+         arm_length: float = typer.Option(None, "--arm-length", help="fixed arm length of --rigid, m (default: max)"),
+         out: Path = typer.Option(None, "--out", help="write plan.json, trajectory.csv, plan.npz and figures here"),
+         json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object"),
+         two_stage: bool = typer.Option(False, "--two-stage", help="coarse solve, then refine with 3 pieces/segment"),
+         rate: float = typer.Option(200.0, "--rate", help="trajectory.csv sample rate, Hz")) -> None:
+    """Plan a time-optimal trajectory. Exit 0 feasible, 3 solved but infeasible, 2 bad input."""
+    progress = LazyProgress()
+    try:
+        with user_errors():
+            if not rate > 0:
+                raise InputFileError(f"--rate must be > 0 Hz, got {rate}")
+            result = run_plan(scenario, vehicle, rigid=rigid, arm_length=arm_length, two_stage=two_stage,
+                              progress=progress)
+            summary = plan_summary(result)
+            if out is not None:
+                write_plan_outputs(result, out, rate_hz=rate, summary=summary)
+    finally:
+        progress.close()
+    if json_out:
+        print_json(summary)
+    else:
+        _print_plan(result)
+        if out is not None:
+            stdout.print(f"outputs written to {out}/ (plan.json, trajectory.csv, plan.npz, figures)", highlight=False)
+    if not result.feasible:
+        raise typer.Exit(EXIT_INFEASIBLE)
+
+
+def _pct(rigid: float, morph: float) -> float:
+    return 100.0 * (rigid - morph) / rigid
+
+
+PAPER_FIG2 = {"paper-fig2-a": (14.39, 19.77), "paper-fig2-b": (5.08, 2.23), "paper-fig2-c": (0.2, 0.08)}
+
+
+def compare(scenario: str = typer.Argument(..., help="built-in scenario name or scenario TOML path"),
+            vehicle: str = typer.Option(None, "--vehicle", help="preset name or vehicle TOML"),
+            json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object"),
+            two_stage: bool = typer.Option(False, "--two-stage", help="refine both plans")) -> None:
+    """Plan morphing and rigid (fixed arm at its maximum) and compare them (paper Fig. 2)."""
+    progress = LazyProgress()
+    try:
+        with user_errors():
+            morph = run_plan(scenario, vehicle, rigid=False, arm_length=None, two_stage=two_stage, progress=progress)
+            if morph.mode != "morphing":
+                raise InputFileError(f"vehicle '{morph.vehicle.name}' is rigid: nothing to compare")
+            rig = run_plan(scenario, vehicle, rigid=True, arm_length=None, two_stage=two_stage, progress=progress)
+    finally:
+        progress.close()
+    data = {"scenario": morph.scenario_name, "morphing": plan_summary(morph), "rigid": plan_summary(rig),
+            "lap_time_reduction_pct": _pct(rig.lap_time_s, morph.lap_time_s),
+            "path_length_reduction_pct": _pct(rig.path_length_m, morph.path_length_m)}
+    paper = PAPER_FIG2.get(morph.scenario_name)
+    if paper:
+        data["paper_path_length_reduction_pct"], data["paper_lap_time_reduction_pct"] = paper
+    if json_out:
+        print_json(data)
+    else:
+        t = Table(title=f"'{morph.scenario_name}': morphing vs rigid (arm {rig.arm_length_max_m:.3f} m)")
+        for col in ("", "morphing", "rigid", "reduction", "paper"):
+            t.add_column(col, justify="right")
+        t.add_row("lap time (s)", f"{morph.lap_time_s:.3f}", f"{rig.lap_time_s:.3f}",
+                  f"{data['lap_time_reduction_pct']:.2f} %", f"{paper[1]:.2f} %" if paper else "-")
+        t.add_row("path length (m)", f"{morph.path_length_m:.3f}", f"{rig.path_length_m:.3f}",
+                  f"{data['path_length_reduction_pct']:.2f} %", f"{paper[0]:.2f} %" if paper else "-")
+        t.add_row("feasible", str(morph.feasible), str(rig.feasible), "", "")
+        stdout.print(t)
+    if not (morph.feasible and rig.feasible):
+        raise typer.Exit(EXIT_INFEASIBLE)
+
+
+def scenarios() -> None:
+    """List the built-in scenarios."""
+    t = Table(title="built-in scenarios")
+    t.add_column("name"), t.add_column("description")
+    for name, desc in describe_builtins():
+        t.add_row(name, desc)
+    stdout.print(t)

@@ -1,0 +1,303 @@
+"""Compiled per-sample kernels of the flatness map and its VJP (numba, ``cache=True``).
+
+The math is documented in :mod:`morphquad.flatness.map`; this module holds the only
+implementation.  Vehicle constants come packed by :func:`vehicle_constants`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from morphquad.constants import GRAVITY_MPS2
+from morphquad.model.params import VehicleParams
+
+# layout of the packed constants
+_M, _G, _CD, _JB, _JA, _KAPPA, _HAS_ARM, _ARM = 0, 1, 2, 3, 6, 9, 10, 11
+NUM_CONSTS = 15
+
+
+def vehicle_constants(params: VehicleParams) -> np.ndarray:
+    """Pack what the kernels need: mass, g, drag, J_base (3), J_arm (3), kappa, arm (a, b, c, d)."""
+    dyn = params.arm.dynamics if params.arm is not None else None
+    c = np.zeros(NUM_CONSTS)
+    c[_M], c[_G], c[_CD] = params.mass_kg, GRAVITY_MPS2, params.drag_coeff_per_s
+    c[_JB:_JB + 3] = params.inertia_base_kgm2
+    c[_JA:_JA + 3] = params.inertia_arm_kg
+    c[_KAPPA] = params.moment_to_thrust_m
+    if dyn is not None:
+        c[_HAS_ARM] = 1.0
+        c[_ARM:_ARM + 4] = (dyn.a_per_s, dyn.b_per_s2, dyn.c_m_per_rad_s2, dyn.d_m_per_s2)
+    return c
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _front(i, vel, acc, jerk, snap, cd, g):
+    """Normalised thrust direction z and its first two derivatives, plus n, n', n''."""
+    t0 = acc[i, 0] + cd * vel[i, 0]
+    t1 = acc[i, 1] + cd * vel[i, 1]
+    t2 = acc[i, 2] + cd * vel[i, 2] + g
+    d0 = jerk[i, 0] + cd * acc[i, 0]
+    d1 = jerk[i, 1] + cd * acc[i, 1]
+    d2 = jerk[i, 2] + cd * acc[i, 2]
+    e0 = snap[i, 0] + cd * jerk[i, 0]
+    e1 = snap[i, 1] + cd * jerk[i, 1]
+    e2 = snap[i, 2] + cd * jerk[i, 2]
+    n = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+    z0, z1, z2 = t0 / n, t1 / n, t2 / n
+    nd = z0 * d0 + z1 * d1 + z2 * d2
+    zd0, zd1, zd2 = (d0 - nd * z0) / n, (d1 - nd * z1) / n, (d2 - nd * z2) / n
+    ndd = zd0 * d0 + zd1 * d1 + zd2 * d2 + z0 * e0 + z1 * e1 + z2 * e2
+    zdd0 = (e0 - 2.0 * nd * zd0 - ndd * z0) / n
+    zdd1 = (e1 - 2.0 * nd * zd1 - ndd * z1) / n
+    zdd2 = (e2 - 2.0 * nd * zd2 - ndd * z2) / n
+    return (n, nd, ndd, z0, z1, z2, zd0, zd1, zd2, zdd0, zdd1, zdd2, d0, d1, d2, e0, e1, e2)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def flat_forward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, ellddd, c, min_n, min_opc,
+                 quat, omega, omegad, thrust, torque, f, cos_tilt, servo, servo_rate):
+    """Forward map for every sample; returns (bad_index, code): code 1 free fall, 2 inverted, 0 ok."""
+    m, g, cd, kap = c[_M], c[_G], c[_CD], c[_KAPPA]
+    for i in range(vel.shape[0]):
+        (n, nd, ndd, a, b, cz, ad, bd, cdt, add, bdd, cdd, d0, d1, d2, e0, e1, e2) = _front(i, vel, acc, jerk, snap, cd, g)
+        if not n >= min_n:
+            return i, 1
+        opc = 1.0 + cz
+        if not opc >= min_opc:
+            return i, 2
+        k = 1.0 / opc
+        u = cdt * k
+        w = cdd * k - u * u
+        W1 = -bd + b * u
+        W2 = ad - a * u
+        W3 = (b * ad - a * bd) * k
+        Wd1 = -bdd + bd * u + b * w
+        Wd2 = add - ad * u - a * w
+        Wd3 = (b * add - a * bdd) * k - W3 * u
+        cp, sp = math.cos(psi[i]), math.sin(psi[i])
+        o1 = cp * W1 + sp * W2
+        o2 = -sp * W1 + cp * W2
+        o3 = W3 + psid[i]
+        r1 = cp * Wd1 + sp * Wd2
+        r2 = -sp * Wd1 + cp * Wd2
+        od1 = r1 + psid[i] * o2
+        od2 = r2 - psid[i] * o1
+        od3 = Wd3 + psidd[i]
+        l = ell[i]
+        l2 = l * l
+        jx, jy, jz = c[_JB] + c[_JA] * l2, c[_JB + 1] + c[_JA + 1] * l2, c[_JB + 2] + c[_JA + 2] * l2
+        djx = 2.0 * c[_JA] * l * elld[i]
+        djy = 2.0 * c[_JA + 1] * l * elld[i]
+        djz = 2.0 * c[_JA + 2] * l * elld[i]
+        # tau = J w' + J' w + w x (J w)
+        t1 = jx * od1 + djx * o1 + (o2 * jz * o3 - o3 * jy * o2)
+        t2 = jy * od2 + djy * o2 + (o3 * jx * o1 - o1 * jz * o3)
+        t3 = jz * od3 + djz * o3 + (o1 * jy * o2 - o2 * jx * o1)
+        T = m * n
+        q4 = 0.25 * T
+        rr = 0.5 * t1 / l
+        pp = 0.5 * t2 / l
+        yy = 0.25 * t3 / kap
+        f[i, 0] = q4 - pp + yy
+        f[i, 1] = q4 + rr - yy
+        f[i, 2] = q4 + pp + yy
+        f[i, 3] = q4 - rr - yy
+        thrust[i] = T
+        torque[i, 0], torque[i, 1], torque[i, 2] = t1, t2, t3
+        omega[i, 0], omega[i, 1], omega[i, 2] = o1, o2, o3
+        omegad[i, 0], omegad[i, 1], omegad[i, 2] = od1, od2, od3
+        cos_tilt[i] = cz
+        s2 = math.sqrt(2.0 * opc)
+        qw, qx, qy = opc / s2, -b / s2, a / s2
+        ch, sh = math.cos(0.5 * psi[i]), math.sin(0.5 * psi[i])
+        quat[i, 0] = qw * ch
+        quat[i, 1] = qx * ch + qy * sh
+        quat[i, 2] = qy * ch - qx * sh
+        quat[i, 3] = qw * sh
+        if c[_HAS_ARM] > 0.0:
+            aa, bb, cc, dd = c[_ARM], c[_ARM + 1], c[_ARM + 2], c[_ARM + 3]
+            servo[i] = (elldd[i] - aa * elld[i] - bb * l - dd) / cc
+            servo_rate[i] = (ellddd[i] - aa * elldd[i] - bb * elld[i]) / cc
+    return -1, 0
+
+
+@numba.njit(cache=True, error_model="numpy")
+def flat_backward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, ellddd, c,
+                  g_thrust, g_om_in, g_omd_in, g_tau_in, g_f, g_cos, g_servo, g_rate,
+                  o_vel, o_acc, o_jerk, o_snap, o_psi, o_psid, o_psidd, o_ell, o_elld, o_elldd, o_ellddd):
+    """Vector-Jacobian product of :func:`flat_forward`, written into the ``o_*`` arrays (overwritten)."""
+    m, g, cd, kap = c[_M], c[_G], c[_CD], c[_KAPPA]
+    for i in range(vel.shape[0]):
+        (n, nd, ndd, a, b, cz, ad, bd, cdt, add, bdd, cdd, d0, d1, d2, e0, e1, e2) = _front(i, vel, acc, jerk, snap, cd, g)
+        opc = 1.0 + cz
+        k = 1.0 / opc
+        u = cdt * k
+        w = cdd * k - u * u
+        W1 = -bd + b * u
+        W2 = ad - a * u
+        W3 = (b * ad - a * bd) * k
+        Wd1 = -bdd + bd * u + b * w
+        Wd2 = add - ad * u - a * w
+        cp, sp = math.cos(psi[i]), math.sin(psi[i])
+        o1 = cp * W1 + sp * W2
+        o2 = -sp * W1 + cp * W2
+        o3 = W3 + psid[i]
+        r1 = cp * Wd1 + sp * Wd2
+        r2 = -sp * Wd1 + cp * Wd2
+        od1 = r1 + psid[i] * o2
+        od2 = r2 - psid[i] * o1
+        od3 = (b * add - a * bdd) * k - W3 * u + psidd[i]
+        l = ell[i]
+        l2 = l * l
+        jx, jy, jz = c[_JB] + c[_JA] * l2, c[_JB + 1] + c[_JA + 1] * l2, c[_JB + 2] + c[_JA + 2] * l2
+        djx = 2.0 * c[_JA] * l * elld[i]
+        djy = 2.0 * c[_JA + 1] * l * elld[i]
+        djz = 2.0 * c[_JA + 2] * l * elld[i]
+        t1 = jx * od1 + djx * o1 + (o2 * jz * o3 - o3 * jy * o2)
+        t2 = jy * od2 + djy * o2 + (o3 * jx * o1 - o1 * jz * o3)
+        # ---- allocation inverse
+        gf0, gf1, gf2, gf3 = g_f[i, 0], g_f[i, 1], g_f[i, 2], g_f[i, 3]
+        gT = g_thrust[i] + 0.25 * (gf0 + gf1 + gf2 + gf3)
+        g_r = gf1 - gf3
+        g_p = gf2 - gf0
+        g_y = gf0 - gf1 + gf2 - gf3
+        gt1 = g_tau_in[i, 0] + 0.5 * g_r / l
+        gt2 = g_tau_in[i, 1] + 0.5 * g_p / l
+        gt3 = g_tau_in[i, 2] + 0.25 * g_y / kap
+        g_l = -0.5 * (g_r * t1 + g_p * t2) / (l * l)
+        g_ld = 0.0
+        # ---- torque
+        gw1 = g_omd_in[i, 0] + jx * gt1
+        gw2 = g_omd_in[i, 1] + jy * gt2
+        gw3 = g_omd_in[i, 2] + jz * gt3
+        jw1, jw2, jw3 = jx * o1, jy * o2, jz * o3
+        # cross(jw, gt) + J * cross(gt, omega)
+        go1 = g_om_in[i, 0] + djx * gt1 + (jw2 * gt3 - jw3 * gt2) + jx * (gt2 * o3 - gt3 * o2)
+        go2 = g_om_in[i, 1] + djy * gt2 + (jw3 * gt1 - jw1 * gt3) + jy * (gt3 * o1 - gt1 * o3)
+        go3 = g_om_in[i, 2] + djz * gt3 + (jw1 * gt2 - jw2 * gt1) + jz * (gt1 * o2 - gt2 * o1)
+        gj1 = gt1 * od1 + o1 * (gt2 * o3 - gt3 * o2)
+        gj2 = gt2 * od2 + o2 * (gt3 * o1 - gt1 * o3)
+        gj3 = gt3 * od3 + o3 * (gt1 * o2 - gt2 * o1)
+        gjd1, gjd2, gjd3 = gt1 * o1, gt2 * o2, gt3 * o3
+        dj1, dj2, dj3 = 2.0 * c[_JA] * l, 2.0 * c[_JA + 1] * l, 2.0 * c[_JA + 2] * l
+        g_l += gj1 * dj1 + gj2 * dj2 + gj3 * dj3
+        g_l += 2.0 * elld[i] * (gjd1 * c[_JA] + gjd2 * c[_JA + 1] + gjd3 * c[_JA + 2])
+        g_ld += gjd1 * dj1 + gjd2 * dj2 + gjd3 * dj3
+        # ---- yaw rotation
+        go2 += gw1 * psid[i]
+        go1 -= gw2 * psid[i]
+        g_psid = gw1 * o2 - gw2 * o1 + go3
+        g_psidd = gw3
+        g_psi = gw1 * r2 - gw2 * r1 + go1 * o2 - go2 * o1
+        gWd1 = cp * gw1 - sp * gw2
+        gWd2 = sp * gw1 + cp * gw2
+        gWd3 = gw3
+        gW1 = cp * go1 - sp * go2
+        gW2 = sp * go1 + cp * go2
+        gW3 = go3
+        # ---- Hopf tilt rates
+        gz0 = 0.0
+        gz1 = 0.0
+        gz2 = g_cos[i]
+        gzd0 = 0.0
+        gzd1 = 0.0
+        gzd2 = 0.0
+        gzdd0 = 0.0
+        gzdd1 = 0.0
+        gzdd2 = 0.0
+        gW3 -= gWd3 * u
+        g_u = -gWd3 * W3
+        g_k = gWd3 * (b * add - a * bdd)
+        gz1 += gWd3 * add * k
+        gzdd0 += gWd3 * b * k
+        gz0 -= gWd3 * bdd * k
+        gzdd1 -= gWd3 * a * k
+        gzdd0 += gWd2
+        gzd0 -= gWd2 * u
+        g_u -= gWd2 * ad
+        gz0 -= gWd2 * w
+        g_w = -gWd2 * a
+        gzdd1 -= gWd1
+        gzd1 += gWd1 * u
+        g_u += gWd1 * bd
+        gz1 += gWd1 * w
+        g_w += gWd1 * b
+        gz1 += gW3 * ad * k
+        gzd0 += gW3 * b * k
+        gz0 -= gW3 * bd * k
+        gzd1 -= gW3 * a * k
+        g_k += gW3 * (b * ad - a * bd)
+        gzd0 += gW2
+        gz0 -= gW2 * u
+        g_u -= gW2 * a
+        gzd1 -= gW1
+        gz1 += gW1 * u
+        g_u += gW1 * b
+        gzdd2 += g_w * k
+        g_k += g_w * cdd
+        g_u -= 2.0 * u * g_w
+        gzd2 += g_u * k
+        g_k += g_u * cdt
+        gz2 -= g_k * k * k
+        # ---- normalisation
+        inv_n = 1.0 / n
+        g_n = m * gT
+        g_e0, g_e1, g_e2 = gzdd0 * inv_n, gzdd1 * inv_n, gzdd2 * inv_n
+        g_nd = -2.0 * (gzdd0 * ad + gzdd1 * bd + gzdd2 * cdt) * inv_n
+        s_ = -2.0 * nd * inv_n
+        gzd0 += s_ * gzdd0
+        gzd1 += s_ * gzdd1
+        gzd2 += s_ * gzdd2
+        g_ndd = -(gzdd0 * a + gzdd1 * b + gzdd2 * cz) * inv_n
+        s_ = -ndd * inv_n
+        gz0 += s_ * gzdd0
+        gz1 += s_ * gzdd1
+        gz2 += s_ * gzdd2
+        g_n -= (gzdd0 * add + gzdd1 * bdd + gzdd2 * cdd) * inv_n
+        gzd0 += g_ndd * d0
+        gzd1 += g_ndd * d1
+        gzd2 += g_ndd * d2
+        g_d0, g_d1, g_d2 = g_ndd * ad, g_ndd * bd, g_ndd * cdt
+        gz0 += g_ndd * e0
+        gz1 += g_ndd * e1
+        gz2 += g_ndd * e2
+        g_e0 += g_ndd * a
+        g_e1 += g_ndd * b
+        g_e2 += g_ndd * cz
+        g_d0 += gzd0 * inv_n
+        g_d1 += gzd1 * inv_n
+        g_d2 += gzd2 * inv_n
+        g_nd -= (gzd0 * a + gzd1 * b + gzd2 * cz) * inv_n
+        s_ = -nd * inv_n
+        gz0 += s_ * gzd0
+        gz1 += s_ * gzd1
+        gz2 += s_ * gzd2
+        g_n -= (gzd0 * ad + gzd1 * bd + gzd2 * cdt) * inv_n
+        gz0 += g_nd * d0
+        gz1 += g_nd * d1
+        gz2 += g_nd * d2
+        g_d0 += g_nd * a
+        g_d1 += g_nd * b
+        g_d2 += g_nd * cz
+        proj = gz0 * a + gz1 * b + gz2 * cz
+        g_t0 = (gz0 - proj * a) * inv_n + g_n * a
+        g_t1 = (gz1 - proj * b) * inv_n + g_n * b
+        g_t2 = (gz2 - proj * cz) * inv_n + g_n * cz
+        o_snap[i, 0], o_snap[i, 1], o_snap[i, 2] = g_e0, g_e1, g_e2
+        o_jerk[i, 0], o_jerk[i, 1], o_jerk[i, 2] = g_d0 + cd * g_e0, g_d1 + cd * g_e1, g_d2 + cd * g_e2
+        o_acc[i, 0], o_acc[i, 1], o_acc[i, 2] = g_t0 + cd * g_d0, g_t1 + cd * g_d1, g_t2 + cd * g_d2
+        o_vel[i, 0], o_vel[i, 1], o_vel[i, 2] = cd * g_t0, cd * g_t1, cd * g_t2
+        o_psi[i], o_psid[i], o_psidd[i] = g_psi, g_psid, g_psidd
+        g_ldd = 0.0
+        g_lddd = 0.0
+        if c[_HAS_ARM] > 0.0:
+            aa, bb, cc = c[_ARM], c[_ARM + 1], c[_ARM + 2]
+            ga, gr = g_servo[i], g_rate[i]
+            g_l += -bb / cc * ga
+            g_ld += -aa / cc * ga - bb / cc * gr
+            g_ldd += ga / cc - aa / cc * gr
+            g_lddd += gr / cc
+        o_ell[i], o_elld[i], o_elldd[i], o_ellddd[i] = g_l, g_ld, g_ldd, g_lddd

@@ -1,0 +1,243 @@
+"""Dynamic constraints of the planner, all through the flatness map (paper eqs. 8, 13e, 15).
+
+Each constraint is ``h <= 0`` in physical units, evaluated per sample:
+
+=====================  =========================================  ===========  ====================
+name                   h                                          unit         scale (normalises h)
+=====================  =========================================  ===========  ====================
+rotor_thrust_max       f_j - f_max   (4 per sample)               N            f_max - f_min
+rotor_thrust_min       f_min - f_j                                N            f_max - f_min
+arm_length_max/min     l - l_max,  l_min - l                      m            l_max - l_min
+servo_angle_max/min    alpha - alpha_max, alpha_min - alpha       rad          alpha range
+servo_rate             |alpha'| - rate_max                        rad/s        rate_max
+speed                  |v| - v_max                                m/s          v_max
+tilt                   cos(tilt_max) - cos(tilt)                  1            1
+body_rate              |w_k| - w_max,k  (per axis)                rad/s        w_max,k
+min_height             z_min - z                                  m            1
+total_thrust           T - T_max                                  N            T_max
+=====================  =========================================  ===========  ====================
+
+Rotor thrusts come from the arm-length-dependent allocation and ``J(l)``, so a short arm (which
+passes a narrower hole) costs torque authority: the planner sees that trade-off.
+The penalty is ``sum_c w_c sum_samples quad_weight * smoothedL1(h / scale)`` (eq. 15).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from morphquad.flatness.map import FlatState, FlatStateGrad
+from morphquad.flatness.outputs import FlatOutputs
+from morphquad.model.params import VehicleParams
+from morphquad.planning import kernels as kn
+from morphquad.scenarios.schema import Limits
+
+
+@dataclass(frozen=True)
+class ConstraintCheck:
+    """Worst value of one constraint over a dense check.
+
+    Attributes
+    ----------
+    name : str
+    unit : str
+    limit : float
+        The bound in physical units.
+    worst : float
+        The worst value of the constrained quantity.
+    excess : float
+        ``max h`` (positive means violated), physical units.
+    relative_excess : float
+        ``excess / scale``.
+    tolerance : float
+        Largest excess the verdict accepts (physical units).
+    """
+
+    name: str
+    unit: str
+    limit: float
+    worst: float
+    excess: float
+    relative_excess: float
+    tolerance: float
+
+    @property
+    def satisfied(self) -> bool:
+        """``excess <= tolerance``."""
+        return self.excess <= self.tolerance
+
+
+@dataclass(frozen=True)
+class _Spec:
+    name: str
+    unit: str
+    limit: float
+    scale: float
+    tolerance: float
+    sign: float  # +1: quantity <= limit ; -1: quantity >= limit
+
+
+class ConstraintSet:
+    """The constraints in force for a vehicle, extra limits and a mode.
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+    limits : Limits
+    morphing : bool
+        False fixes the arm (no arm-length or servo constraints apply).
+    margin : float
+        Fraction of each constraint's scale kept free during optimisation (the dense check uses
+        the true limits).  Not applied to the arm-length and servo-angle ranges, whose end
+        values the boundary states may sit on.
+    rotor_tolerance : float
+        Fraction of ``f_max`` accepted as excess by the verdict (default 0.5 %).
+    """
+
+    def __init__(self, vehicle: VehicleParams, limits: Limits, *, morphing: bool,
+                 margin: float = 0.0, rotor_tolerance: float = 0.005):
+        v = vehicle
+        self.vehicle = v
+        self.morphing = morphing and v.arm is not None
+        f_lo, f_hi = v.rotor_thrust_min_n, v.rotor_thrust_max_n
+        f_rng = f_hi - f_lo
+        m = margin * f_rng
+        mg = 1.0 - margin
+        specs = [
+            _Spec("rotor_thrust_max", "N", f_hi - m, f_rng, rotor_tolerance * f_hi, 1.0),
+            _Spec("rotor_thrust_min", "N", f_lo + m, f_rng, rotor_tolerance * f_hi, -1.0),
+        ]
+        if self.morphing:
+            arm = v.arm
+            l_rng = v.arm_length_max_m - v.arm_length_min_m
+            a_rng = arm.servo_angle_max_rad - arm.servo_angle_min_rad
+            specs += [
+                _Spec("arm_length_max", "m", v.arm_length_max_m, l_rng, 5e-4, 1.0),
+                _Spec("arm_length_min", "m", v.arm_length_min_m, l_rng, 5e-4, -1.0),
+                _Spec("servo_angle_max", "rad", arm.servo_angle_max_rad, a_rng, 0.005 * a_rng, 1.0),
+                _Spec("servo_angle_min", "rad", arm.servo_angle_min_rad, a_rng, 0.005 * a_rng, -1.0),
+                _Spec("servo_rate", "rad/s", mg * arm.servo_rate_max_radps, arm.servo_rate_max_radps,
+                      0.005 * arm.servo_rate_max_radps, 1.0),
+            ]
+        if limits.max_speed_mps is not None:
+            specs.append(_Spec("speed", "m/s", mg * limits.max_speed_mps, limits.max_speed_mps,
+                               0.005 * limits.max_speed_mps, 1.0))
+        if limits.max_tilt_deg is not None:
+            specs.append(_Spec("tilt", "deg", mg * limits.max_tilt_deg, 1.0, 0.005 * limits.max_tilt_deg, 1.0))
+        rates = None
+        if v.max_body_rate_radps is not None:
+            rates = np.asarray(v.max_body_rate_radps, dtype=float)
+        if limits.max_body_rate_radps is not None:
+            lim = np.full(3, limits.max_body_rate_radps)
+            rates = lim if rates is None else np.minimum(rates, lim)
+        self._rates = rates
+        if rates is not None:
+            for k, ax in enumerate("xyz"):
+                specs.append(_Spec(f"body_rate_{ax}", "rad/s", mg * float(rates[k]), float(rates[k]),
+                                   0.005 * float(rates[k]), 1.0))
+        if limits.min_height_m is not None:
+            specs.append(_Spec("min_height", "m", limits.min_height_m, 1.0, 1e-3, -1.0))
+        if limits.max_total_thrust_n is not None:
+            specs.append(_Spec("total_thrust", "N", mg * limits.max_total_thrust_n, limits.max_total_thrust_n,
+                               0.005 * limits.max_total_thrust_n, 1.0))
+        self.specs = tuple(specs)
+        self.names = tuple(s.name for s in specs)
+
+    # ------------------------------------------------------------------ quantities
+    def _quantity(self, spec: _Spec, flat: FlatOutputs, st: FlatState) -> np.ndarray:
+        """The constrained quantity (N, k) in physical units."""
+        n = spec.name
+        if n.startswith("rotor_thrust"):
+            return st.rotor_thrust_n
+        if n.startswith("arm_length"):
+            return flat.arm_length_m[:, None]
+        if n.startswith("servo_angle"):
+            return st.servo_angle_rad[:, None]
+        if n == "servo_rate":
+            return np.abs(st.servo_rate_radps)[:, None]
+        if n == "speed":
+            return np.linalg.norm(flat.velocity_mps, axis=1)[:, None]
+        if n == "tilt":
+            return np.degrees(st.tilt_rad)[:, None]
+        if n.startswith("body_rate"):
+            return np.abs(st.body_rate_radps[:, "xyz".index(n[-1])])[:, None]
+        if n == "min_height":
+            return flat.position_m[:, 2:3]
+        if n == "total_thrust":
+            return st.thrust_n[:, None]
+        raise KeyError(n)  # pragma: no cover
+
+    def check(self, flat: FlatOutputs, st: FlatState) -> tuple[ConstraintCheck, ...]:
+        """Worst excess of every constraint over the given samples."""
+        out = []
+        for spec in self.specs:
+            qv = self._quantity(spec, flat, st)
+            h = spec.sign * (qv - spec.limit)
+            idx = np.unravel_index(np.argmax(h), h.shape)
+            ex = float(h[idx])
+            out.append(ConstraintCheck(spec.name, spec.unit, spec.limit, float(qv[idx]), ex, ex / spec.scale,
+                                       spec.tolerance))
+        return tuple(out)
+
+    # ------------------------------------------------------------------ penalty
+    def kernel_table(self, weights: dict[str, float]) -> np.ndarray:
+        """Rows ``(kind, limit, scale, sign, weight)`` for :func:`~morphquad.planning.kernels.penalty_kernel`."""
+        rows = []
+        for spec in self.specs:
+            nm, lim = spec.name, spec.limit
+            if nm.startswith("rotor_thrust"):
+                kind = kn.K_ROTOR
+            elif nm.startswith("arm_length"):
+                kind = kn.K_ARM
+            elif nm.startswith("servo_angle"):
+                kind = kn.K_SERVO
+            elif nm == "servo_rate":
+                kind = kn.K_SERVO_RATE
+            elif nm == "speed":
+                kind = kn.K_SPEED
+            elif nm == "tilt":
+                kind, lim = kn.K_TILT, float(np.cos(np.radians(spec.limit)))
+            elif nm.startswith("body_rate"):
+                kind = kn.K_RATE_X + "xyz".index(nm[-1])
+            elif nm == "min_height":
+                kind = kn.K_HEIGHT
+            else:
+                kind = kn.K_THRUST
+            rows.append((kind, lim, spec.scale, spec.sign, weights[nm]))
+        return np.array(rows, dtype=float).reshape(-1, 5)
+
+    def penalty(self, flat: FlatOutputs, st: FlatState, sample_weight: np.ndarray, table: np.ndarray, mu: float):
+        """Penalty value and its gradient (compiled kernel).
+
+        Parameters
+        ----------
+        sample_weight : (N,)
+            Quadrature weight of each sample (``T_i / kappa * gamma_j``).
+        table : ndarray
+            :meth:`kernel_table` for the current weights.
+        mu : float
+            Smoothing width of the smoothed L1 (in normalised units).
+
+        Returns
+        -------
+        value : float
+        per_sample : (N,)        penalty per sample (for the explicit duration gradient)
+        grad_state : FlatStateGrad
+        grad_position_z : (N,)   d/dz (min height)
+        grad_velocity : (N, 3)   d/dv (speed)
+        grad_arm_length : (N,)   d/dl (arm range)
+        """
+        n = flat.num_samples
+        total, g_cos, g_alpha, g_rate, g_thrust, g_z, g_l = (np.zeros(n) for _ in range(7))
+        g_f, g_om, g_v = np.zeros((n, 4)), np.zeros((n, 3)), np.zeros((n, 3))
+        servo = st.servo_angle_rad if st.servo_angle_rad is not None else total
+        rate = st.servo_rate_radps if st.servo_rate_radps is not None else total
+        kn.penalty_kernel(table, mu, sample_weight, st.rotor_thrust_n, st.cos_tilt, servo, rate, st.body_rate_radps,
+                          st.thrust_n, flat.position_m, flat.velocity_mps, flat.arm_length_m, total, g_f, g_cos,
+                          g_alpha, g_rate, g_om, g_thrust, g_z, g_v, g_l)
+        grad = FlatStateGrad(thrust_n=g_thrust, body_rate_radps=g_om, rotor_thrust_n=g_f, cos_tilt=g_cos,
+                             servo_angle_rad=g_alpha if self.morphing else None,
+                             servo_rate_radps=g_rate if self.morphing else None)
+        return float(total.sum()), total, grad, g_z, g_v, g_l

@@ -1,0 +1,151 @@
+"""L-BFGS with the Lewis-Overton weak-Wolfe line search (as GCOPTER / TOGT use).
+
+The weak-Wolfe bracketing search (Lewis & Overton 2013) suits costs that are only piecewise
+smooth (our smoothed-L1 penalties): it needs no interpolation, only the sufficient-decrease
+condition ``f(x + a d) <= f + c1 a g^T d`` and the weak curvature condition
+``g(x + a d)^T d >= c2 g^T d``, bisecting or doubling the step until both hold.
+A cost that raises :class:`~morphquad.errors.MorphquadError` or returns a non-finite value at a
+trial point is treated as +inf (the step is shortened).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from enum import Enum
+from typing import Callable
+
+import numpy as np
+
+from morphquad.errors import MorphquadError
+
+
+@dataclass(frozen=True, kw_only=True)
+class LbfgsOptions:
+    """Options of :func:`minimize_lbfgs`.
+
+    Parameters
+    ----------
+    memory : int
+        Correction pairs kept (default 16).
+    max_iterations : int
+        Iteration cap (default 2000).
+    gradient_tolerance : float
+        Stop when ``|g|_inf <= gradient_tolerance * max(1, |x|_inf)`` (default 1e-6).
+    relative_decrease : float
+        Stop when the cost fell by less than this fraction over ``past`` iterations (default 1e-6).
+    past : int
+        Window of the relative-decrease test (default 3).
+    c1, c2 : float
+        Wolfe constants (defaults 1e-4 and 0.9).
+    max_line_search : int
+        Trial steps per iteration (default 60).
+    """
+
+    memory: int = 16
+    max_iterations: int = 2000
+    gradient_tolerance: float = 1e-6
+    relative_decrease: float = 1e-6
+    past: int = 3
+    c1: float = 1e-4
+    c2: float = 0.9
+    max_line_search: int = 60
+
+
+class LbfgsStatus(str, Enum):
+    """Why the optimiser stopped."""
+
+    CONVERGED = "converged"
+    STALLED = "stalled"
+    MAX_ITERATIONS = "max_iterations"
+    LINE_SEARCH_FAILED = "line_search_failed"
+
+
+@dataclass(frozen=True)
+class LbfgsResult:
+    """Outcome of :func:`minimize_lbfgs`."""
+
+    x: np.ndarray
+    cost: float
+    gradient: np.ndarray
+    iterations: int
+    evaluations: int
+    status: LbfgsStatus
+
+
+def minimize_lbfgs(fun: Callable[[np.ndarray], tuple[float, np.ndarray]], x0: np.ndarray,
+                   options: LbfgsOptions | None = None) -> LbfgsResult:
+    """Minimise ``fun(x) -> (f, g)`` from ``x0``."""
+    opts = options or LbfgsOptions()
+    evals = 0
+
+    def call(x):
+        nonlocal evals
+        evals += 1
+        try:
+            f, g = fun(x)
+        except (MorphquadError, np.linalg.LinAlgError, FloatingPointError):
+            return np.inf, None
+        if not np.isfinite(f) or g is None or not np.all(np.isfinite(g)):
+            return np.inf, None
+        return float(f), g
+
+    x = np.array(x0, dtype=float)
+    f, g = call(x)
+    if not np.isfinite(f):
+        raise MorphquadError("the cost is undefined at the initial guess")
+    s_hist: deque = deque(maxlen=opts.memory)
+    y_hist: deque = deque(maxlen=opts.memory)
+    past = deque([f], maxlen=opts.past + 1)
+    status = LbfgsStatus.MAX_ITERATIONS
+    it = 0
+    for it in range(1, opts.max_iterations + 1):
+        # two-loop recursion
+        d = -g.copy()
+        alphas = []
+        for s_v, y_v in zip(reversed(s_hist), reversed(y_hist)):
+            rho = 1.0 / np.dot(y_v, s_v)
+            a = rho * np.dot(s_v, d)
+            alphas.append((a, rho))
+            d -= a * y_v
+        if s_hist:
+            d *= np.dot(s_hist[-1], y_hist[-1]) / np.dot(y_hist[-1], y_hist[-1])
+        for (s_v, y_v), (a, rho) in zip(zip(s_hist, y_hist), reversed(alphas)):
+            b = rho * np.dot(y_v, d)
+            d += (a - b) * s_v
+        dg = float(np.dot(d, g))
+        if dg >= 0:  # not a descent direction: restart
+            s_hist.clear(), y_hist.clear()
+            d, dg = -g, -float(np.dot(g, g))
+        step = 1.0 if s_hist else min(1.0, 1.0 / max(np.linalg.norm(g), 1e-300))
+        lo, hi = 0.0, np.inf
+        accepted = False
+        for _ in range(opts.max_line_search):
+            xn = x + step * d
+            fn, gn = call(xn)
+            if not (fn <= f + opts.c1 * step * dg):
+                hi = step
+            elif float(np.dot(gn, d)) < opts.c2 * dg:
+                lo = step
+            else:
+                accepted = True
+                break
+            step = 0.5 * (lo + hi) if np.isfinite(hi) else 2.0 * lo
+        if not accepted:
+            if np.isfinite(fn) and fn < f:  # take the decrease we found
+                pass
+            else:
+                status = LbfgsStatus.LINE_SEARCH_FAILED
+                break
+        s_v, y_v = xn - x, gn - g
+        if np.dot(s_v, y_v) > 1e-12 * np.dot(y_v, y_v):
+            s_hist.append(s_v), y_hist.append(y_v)
+        x, f, g = xn, fn, gn
+        if np.max(np.abs(g)) <= opts.gradient_tolerance * max(1.0, np.max(np.abs(x))):
+            status = LbfgsStatus.CONVERGED
+            break
+        past.append(f)
+        if len(past) == past.maxlen and (past[0] - f) <= opts.relative_decrease * max(1.0, abs(f)):
+            status = LbfgsStatus.STALLED
+            break
+    return LbfgsResult(x, f, g, it, evals, status)

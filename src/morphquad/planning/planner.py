@@ -1,0 +1,351 @@
+"""Time-optimal morphing-aware planner (paper Sec. III) and its rigid (TOGT-style) baseline."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from morphquad.constants import GRAVITY_MPS2
+from morphquad.errors import InfeasibleProblemError
+from morphquad.flatness.map import flat_state
+from morphquad.model.params import VehicleParams
+from morphquad.planning.constraints import ConstraintCheck, ConstraintSet
+from morphquad.planning.lbfgs import LbfgsOptions, minimize_lbfgs
+from morphquad.planning.maps import ball_inverse, logit, tau_from_time
+from morphquad.planning.polynomial import PolyTrajectory
+from morphquad.planning.problem import DIM, CostOptions, TrajectoryProblem
+from morphquad.planning.result import PlanResult, PlanStatus, StageInfo, WaypointPass
+from morphquad.scenarios.schema import Limits, Scenario
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlannerOptions:
+    """Planner options (every default documented; unknown keywords raise ``TypeError``).
+
+    Parameters
+    ----------
+    rigid : bool
+        Plan with a fixed arm (the TOGT baseline). Default False (morphing).
+    arm_length_m : float or None
+        Fixed arm of a rigid plan (default: ``arm_length_max_m``).
+    minco_order : int
+        MINCO control order ``s`` (4: minimum snap, default; 3: minimum jerk).
+    pieces_per_segment : int
+        Polynomial pieces between consecutive waypoints (default 1).
+    two_stage : bool
+        Solve with one piece per segment first, then refine with ``refine_pieces`` (default False).
+    refine_pieces : int
+        Pieces per segment of the refinement stage (default 3).
+    samples_per_piece : int
+        Quadrature samples per piece in the cost, eq. (15) (default 16).
+    check_samples_per_piece : int
+        Samples per piece of the dense feasibility check (default 64, at least 64).
+    r_floor_m : float
+        Smallest centre radius a waypoint may have (SPEC-NOTES ``r_floor``, default 0.01 m).
+    clearance_margin_m : float
+        Kept between the frame and the hole at every waypoint (default 1 mm).
+    constraint_margin : float
+        Fraction of each constraint's scale kept free while optimising, so that the soft
+        penalties' residual violation stays inside the true limits (default 0.01).
+    initial_weight : float
+        Penalty weight of the first solve (default 1e3).  While the dense check fails, the
+        weight is multiplied by ``weight_growth`` and the quadrature samples are doubled (up to
+        ``check_samples_per_piece``; narrow violations hide between samples), for at most
+        ``max_weight_rounds`` solves per stage.
+    weight_growth : float
+        Continuation factor (default 10).
+    max_weight_rounds : int
+        Solves per stage at most (default 4).
+    smoothing : float
+        Smoothed-L1 width in normalised constraint units (default 0.01).
+    energy_weight : float
+        Weight of the control effort regulariser (default 0: purely time-optimal).
+    corner_cut_fraction : float
+        Initial pass points sit this fraction of the allowed radius toward the inside of the
+        corner (default 0.6), so the optimiser starts away from the ball centre.
+    initial_accel_mps2 : float or None
+        Acceleration used for the initial time allocation (default: ``0.5 g sqrt(TW^2 - 1)``).
+    lbfgs : LbfgsOptions
+    """
+
+    rigid: bool = False
+    arm_length_m: float | None = None
+    minco_order: int = 4
+    pieces_per_segment: int = 1
+    two_stage: bool = False
+    refine_pieces: int = 3
+    samples_per_piece: int = 16
+    check_samples_per_piece: int = 64
+    r_floor_m: float = 0.01
+    clearance_margin_m: float = 1e-3
+    constraint_margin: float = 0.01
+    initial_weight: float = 1e3
+    weight_growth: float = 10.0
+    max_weight_rounds: int = 4
+    smoothing: float = 1e-2
+    energy_weight: float = 0.0
+    corner_cut_fraction: float = 0.6
+    initial_accel_mps2: float | None = None
+    lbfgs: LbfgsOptions = field(default_factory=LbfgsOptions)
+
+    def __post_init__(self) -> None:
+        if self.minco_order not in (3, 4):
+            raise ValueError(f"minco_order must be 3 or 4, got {self.minco_order}")
+        if self.pieces_per_segment < 1 or self.refine_pieces < 1:
+            raise ValueError("pieces_per_segment and refine_pieces must be >= 1")
+        if self.check_samples_per_piece < 64:
+            raise ValueError(f"check_samples_per_piece must be >= 64, got {self.check_samples_per_piece}")
+        if self.samples_per_piece < 2:
+            raise ValueError("samples_per_piece must be >= 2")
+
+    @classmethod
+    def from_mapping(cls, values: dict) -> "PlannerOptions":
+        """Build from a mapping, refusing unknown keys with the list of known ones."""
+        known = {f.name for f in fields(cls)}
+        unknown = set(values) - known
+        if unknown:
+            raise ValueError(f"unknown planner option(s) {sorted(unknown)}; known: {sorted(known)}")
+        return cls(**values)
+
+
+@dataclass(frozen=True)
+class _Gates:
+    centers: np.ndarray
+    radius: np.ndarray    # effective hole radius (minus the clearance margin)
+    hole: np.ndarray      # true hole radius
+    r_min: np.ndarray
+    r_max: np.ndarray
+
+
+def _gates(scenario: Scenario, vehicle: VehicleParams, opts: PlannerOptions, morphing: bool, fixed_arm: float) -> _Gates:
+    centers = np.array([w.center_m for w in scenario.waypoints], dtype=float).reshape(-1, 3)
+    hole = np.array([w.radius_m for w in scenario.waypoints], dtype=float)
+    eff = hole - opts.clearance_margin_m
+    if morphing:
+        r_max = eff - vehicle.arm_length_min_m
+        r_min = np.maximum(eff - vehicle.arm_length_max_m, opts.r_floor_m)
+        need, arm_txt = vehicle.arm_length_min_m, f"the shortest arm {vehicle.arm_length_min_m:g} m"
+    else:
+        r_max = eff - fixed_arm
+        r_min = r_max.copy()
+        need, arm_txt = fixed_arm, f"the fixed arm {fixed_arm:g} m"
+    bad = np.flatnonzero(r_max < opts.r_floor_m)
+    if bad.size:
+        i = int(bad[0])
+        raise InfeasibleProblemError(
+            f"waypoint {i} (centre ({', '.join(f'{c:g}' for c in centers[i])}), hole radius {hole[i]:g} m) is impassable "
+            f"with {arm_txt}: hole - arm - clearance margin = {r_max[i]:.4f} m < r_floor {opts.r_floor_m:g} m "
+            f"(needs a hole of at least {need + opts.r_floor_m + opts.clearance_margin_m:.4f} m)"
+            + (f"; {bad.size} of {hole.size} waypoints are impassable" if bad.size > 1 else ""))
+    r_min = np.minimum(r_min, r_max)
+    return _Gates(centers, eff, hole, r_min, r_max)
+
+
+def _boundary(b, arm: float, s: int) -> np.ndarray:
+    out = np.zeros((s, DIM))
+    out[0, :3] = b.position_m
+    out[1, :3] = b.velocity_mps
+    if s > 2:
+        out[2, :3] = b.acceleration_mps2
+    out[0, 3] = arm
+    return out
+
+
+def _initial_guess(problem: TrajectoryProblem, scenario: Scenario, gates: _Gates, opts: PlannerOptions,
+                   vehicle: VehicleParams) -> np.ndarray:
+    lay = problem.layout
+    n = gates.centers.shape[0]
+    pts = np.vstack([scenario.start.position_m, gates.centers, scenario.end.position_m])
+    # pass points toward the inside of each corner
+    u = np.zeros((n, 3))
+    for i in range(n):
+        a = pts[i] - pts[i + 1]
+        b = pts[i + 2] - pts[i + 1]
+        na, nb = np.linalg.norm(a), np.linalg.norm(b)
+        if na > 1e-9 and nb > 1e-9:
+            bis = a / na + b / nb
+            if np.linalg.norm(bis) > 1e-9:
+                u[i] = bis / np.linalg.norm(bis)
+    frac = opts.corner_cut_fraction
+    q = ball_inverse(frac * u)
+    s = np.zeros(n if lay.morphing else 0)
+    # straight-line pass points (for the time allocation and free points)
+    r0 = 0.5 * (gates.r_min + gates.r_max)
+    passes = gates.centers + frac * r0[:, None] * u
+    path = np.vstack([scenario.start.position_m, passes, scenario.end.position_m])
+    dist = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    acc = opts.initial_accel_mps2 or 0.5 * GRAVITY_MPS2 * np.sqrt(max(vehicle.thrust_to_weight**2 - 1.0, 0.25))
+    seg_t = np.maximum(2.0 * np.sqrt(dist / acc), 0.3)
+    k = problem.K
+    tau = tau_from_time(np.repeat(seg_t / k, k))
+    ell_wp = problem.radius - r0 if lay.morphing else np.full(n, problem.fixed_arm_m)
+    ell_path = np.concatenate([[problem.head[0, 3]], ell_wp, [problem.tail[0, 3] if not lay.free_end_arm
+                                                            else 0.5 * (vehicle.arm_length_min_m + vehicle.arm_length_max_m)]])
+    xi = []
+    for j in range(n + 1):
+        for m in range(1, k):
+            w = m / k
+            p = (1 - w) * path[j] + w * path[j + 1]
+            ell = (1 - w) * ell_path[j] + w * ell_path[j + 1]
+            xi.append(np.r_[p, ell][: lay.free_dim])
+    xi = np.array(xi).reshape(-1, lay.free_dim)
+    e = np.zeros(1 if lay.free_end_arm else 0)
+    return lay.join(tau, q, s, xi, e)
+
+
+def _refined_guess(coarse: TrajectoryProblem, x_coarse: np.ndarray, fine: TrajectoryProblem) -> np.ndarray:
+    """Split every coarse piece into K equal-time pieces, interior points from the coarse plan."""
+    _, c_ev = coarse.evaluate(x_coarse, need_grad=False)[1:]
+    traj = PolyTrajectory(c_ev.coefficients, c_ev.durations_s)
+    tau_c, q, s, _, e = coarse.layout.split(x_coarse)
+    k = fine.K
+    durations = np.repeat(c_ev.durations_s / k, k)
+    starts = np.concatenate([[0.0], np.cumsum(c_ev.durations_s)])
+    xi = []
+    for j in range(coarse.M):
+        for m in range(1, k):
+            t = starts[j] + c_ev.durations_s[j] * m / k
+            d = traj.derivatives([t], 0)[0, 0]
+            xi.append(d[: fine.layout.free_dim])
+    xi = np.array(xi).reshape(-1, fine.layout.free_dim)
+    return fine.layout.join(tau_from_time(durations), q, s, xi, e)
+
+
+class Planner:
+    """Plans a scenario; reusable across scenarios.
+
+    Parameters
+    ----------
+    options : PlannerOptions, optional
+    """
+
+    def __init__(self, options: PlannerOptions | None = None):
+        self.options = options or PlannerOptions()
+
+    def plan(self, scenario: Scenario, vehicle: VehicleParams, *, limits: Limits | None = None,
+             on_progress=None) -> PlanResult:
+        """Plan ``scenario`` for ``vehicle``.
+
+        Parameters
+        ----------
+        limits : Limits, optional
+            Extra limits (default: the scenario's).
+        on_progress : callable(str), optional
+            Called with a short message at each stage.
+
+        Returns
+        -------
+        PlanResult
+            Status FEASIBLE or INFEASIBLE after the dense check (never raises for that).
+
+        Raises
+        ------
+        InfeasibleProblemError
+            A waypoint is impassable, or a boundary arm length is outside the vehicle's range.
+        """
+        opts = self.options
+        t_start = time.perf_counter()
+        limits = limits if limits is not None else scenario.limits
+        morphing = not opts.rigid and not vehicle.is_rigid
+        fixed_arm = opts.arm_length_m if opts.arm_length_m is not None else vehicle.arm_length_max_m
+        if not morphing and not (vehicle.arm_length_min_m - 1e-12 <= fixed_arm <= vehicle.arm_length_max_m + 1e-12):
+            raise InfeasibleProblemError(
+                f"--arm-length {fixed_arm:g} m is outside the vehicle's range "
+                f"[{vehicle.arm_length_min_m:g}, {vehicle.arm_length_max_m:g}] m")
+        gates = _gates(scenario, vehicle, opts, morphing, fixed_arm)
+        s = opts.minco_order
+        start_arm = fixed_arm if not morphing else (scenario.start.arm_length_m or vehicle.arm_length_max_m)
+        end_arm = fixed_arm if not morphing else (scenario.end.arm_length_m or vehicle.arm_length_max_m)
+        for label, arm in (("start", start_arm), ("end", end_arm)):
+            if morphing and not (vehicle.arm_length_min_m <= arm <= vehicle.arm_length_max_m):
+                raise InfeasibleProblemError(
+                    f"{label} arm_length {arm:g} m is outside the vehicle's range "
+                    f"[{vehicle.arm_length_min_m:g}, {vehicle.arm_length_max_m:g}] m")
+        head = _boundary(scenario.start, start_arm, s)
+        tail = _boundary(scenario.end, end_arm, s)
+        free_end = morphing and scenario.end.arm_length_m is None
+        constraints = ConstraintSet(vehicle, limits, morphing=morphing, margin=opts.constraint_margin)
+        check_set = ConstraintSet(vehicle, limits, morphing=morphing, margin=0.0)
+        cost_opts = CostOptions(samples_per_piece=opts.samples_per_piece, smoothing=opts.smoothing,
+                                energy_weight=opts.energy_weight)
+
+        def make(k):
+            return TrajectoryProblem(vehicle, constraints, head, tail, gates.centers, gates.r_min, gates.r_max,
+                                     gates.radius, pieces_per_segment=k, morphing=morphing, fixed_arm_m=fixed_arm,
+                                     s=s, options=cost_opts, free_end_arm=free_end)
+
+        stages_k = [1, opts.refine_pieces] if opts.two_stage else [opts.pieces_per_segment]
+        stage_log: list[StageInfo] = []
+        problem = x = None
+        checks = ()
+        traj = None
+        weight = opts.initial_weight
+        for si, k in enumerate(stages_k):
+            new = make(k)
+            if problem is None:
+                x = _initial_guess(new, scenario, gates, opts, vehicle)
+            else:
+                x = _refined_guess(problem, x, new)
+            problem = new
+            kappa = opts.samples_per_piece
+            for rnd in range(opts.max_weight_rounds):
+                problem.set_weights({nm: weight for nm in constraints.names})
+                problem.set_samples(kappa)
+                if on_progress is not None:
+                    on_progress(f"stage {si + 1}/{len(stages_k)}: {k} piece(s)/segment, weight {weight:.0e}")
+                t0 = time.perf_counter()
+                res = minimize_lbfgs(lambda z: problem.evaluate(z)[:2], x, opts.lbfgs)
+                x = res.x
+                ev = problem.evaluate(x, need_grad=False)[2]
+                traj = PolyTrajectory(ev.coefficients, ev.durations_s)
+                checks = self._dense_check(traj, check_set, vehicle, problem)
+                stage_log.append(StageInfo(k, weight, res.iterations, res.evaluations, traj.duration_s,
+                                           res.status.value, time.perf_counter() - t0))
+                if all(c.satisfied for c in checks):
+                    break
+                if rnd < opts.max_weight_rounds - 1:
+                    weight *= opts.weight_growth
+                    kappa = min(2 * kappa, opts.check_samples_per_piece)
+        wps, clearance = self._waypoint_passes(traj, gates, problem.K)
+        checks = checks + (clearance,)
+        status = PlanStatus.FEASIBLE if all(c.satisfied for c in checks) else PlanStatus.INFEASIBLE
+        dense_t = np.linspace(0.0, traj.duration_s, max(2000, 64 * traj.num_pieces))
+        d = traj.derivatives(dense_t, 1)
+        speed = np.linalg.norm(d[1, :, :3], axis=1)
+        path_len = float(np.trapezoid(speed, dense_t))
+        return PlanResult(
+            scenario_name=scenario.name, vehicle=vehicle, mode="morphing" if morphing else "rigid",
+            trajectory=traj, lap_time_s=traj.duration_s, path_length_m=path_len,
+            arm_length_min_m=float(d[0, :, 3].min()), arm_length_max_m=float(d[0, :, 3].max()),
+            waypoints=wps, checks=checks, status=status,
+            iterations=sum(si.iterations for si in stage_log), evaluations=sum(si.evaluations for si in stage_log),
+            wall_time_s=time.perf_counter() - t_start, limits=limits, stages=tuple(stage_log))
+
+    def _dense_check(self, traj: PolyTrajectory, check_set: ConstraintSet, vehicle: VehicleParams,
+                     problem: TrajectoryProblem) -> tuple[ConstraintCheck, ...]:
+        k = self.options.check_samples_per_piece
+        local = np.linspace(0.0, 1.0, k)
+        t = (traj.start_times_s[:, None] + local[None, :] * traj.durations_s[:, None]).ravel()
+        flat = traj.sample(t)
+        st = flat_state(vehicle, flat)
+        return check_set.check(flat, st)
+
+    def _waypoint_passes(self, traj: PolyTrajectory, gates: _Gates, k: int):
+        n = gates.centers.shape[0]
+        ends = np.cumsum(traj.durations_s)
+        t_wp = ends[k * np.arange(1, n + 1) - 1]
+        d = traj.derivatives(t_wp, 0)[0]
+        out = []
+        worst = -np.inf
+        for i in range(n):
+            p, ell = d[i, :3], float(d[i, 3])
+            dist = float(np.linalg.norm(p - gates.centers[i]))
+            allowed = float(gates.hole[i] - ell)
+            clear = allowed - dist
+            worst = max(worst, -clear)
+            out.append(WaypointPass(i, float(t_wp[i]), p, ell, gates.centers[i], float(gates.hole[i]), dist, allowed,
+                                    clear, dist / allowed if allowed > 0 else float("inf")))
+        check = ConstraintCheck("gate_clearance", "m", 0.0, -worst, worst, worst, 1e-3)
+        return tuple(out), check

@@ -1,0 +1,129 @@
+"""Piecewise polynomials in local time: basis tables, evaluation, and the trajectory object.
+
+A piece ``i`` is ``x_i(t) = sum_m c[i, m] t^m`` for local time ``t in [0, T_i]``; coefficient
+arrays have shape ``(M, n, D)`` (pieces, ``n = 2 s`` coefficients, output dimensions).
+The planner's flat output is ``D = 4``: ``(x, y, z, l)`` with yaw held at zero.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from morphquad.errors import InputFileError
+from morphquad.flatness.outputs import FlatOutputs
+from morphquad.io_utils import atomic_write
+
+
+@lru_cache(maxsize=32)
+def derivative_table(n: int, max_order: int) -> np.ndarray:
+    """``D[k, m] = m! / (m - k)!`` (0 for m < k): the k-th derivative factor of ``t^m``.
+
+    Returns
+    -------
+    ndarray, shape (max_order + 1, n), read-only
+    """
+    d = np.zeros((max_order + 1, n))
+    for k in range(max_order + 1):
+        for m in range(k, n):
+            d[k, m] = math.factorial(m) / math.factorial(m - k)
+    d.setflags(write=False)
+    return d
+
+
+def basis(t: np.ndarray, n: int, max_order: int) -> np.ndarray:
+    """``B[k, ..., m] = d^k/dt^k t^m`` at times ``t`` (any shape).
+
+    Returns
+    -------
+    ndarray, shape (max_order + 1,) + t.shape + (n,)
+    """
+    t = np.asarray(t, dtype=float)
+    d = derivative_table(n, max_order)
+    m = np.arange(n)
+    out = np.zeros((max_order + 1,) + t.shape + (n,))
+    for k in range(max_order + 1):
+        e = np.maximum(m - k, 0)
+        out[k] = d[k] * np.power(t[..., None], e)
+    return out
+
+
+@dataclass(frozen=True)
+class PolyTrajectory:
+    """Piecewise-polynomial flat-output trajectory ``(x, y, z, l)`` (yaw 0).
+
+    Attributes
+    ----------
+    coefficients : ndarray (M, n, 4)
+        Per-piece coefficients in local time (m, m/s^k, ...).
+    durations_s : ndarray (M,)
+    """
+
+    coefficients: np.ndarray
+    durations_s: np.ndarray
+
+    @property
+    def num_pieces(self) -> int:
+        """M."""
+        return int(self.durations_s.size)
+
+    @property
+    def duration_s(self) -> float:
+        """Total duration (the lap time), s."""
+        return float(np.sum(self.durations_s))
+
+    @property
+    def start_times_s(self) -> np.ndarray:
+        """Start time of each piece, (M,)."""
+        return np.concatenate([[0.0], np.cumsum(self.durations_s)[:-1]])
+
+    def locate(self, time_s) -> tuple[np.ndarray, np.ndarray]:
+        """Piece index and local time for global times (clipped to ``[0, duration]``)."""
+        t = np.clip(np.atleast_1d(np.asarray(time_s, dtype=float)), 0.0, self.duration_s)
+        starts = self.start_times_s
+        idx = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, self.num_pieces - 1)
+        return idx, t - starts[idx]
+
+    def derivatives(self, time_s, max_order: int) -> np.ndarray:
+        """All derivatives up to ``max_order`` at global times.
+
+        Returns
+        -------
+        ndarray (max_order + 1, N, 4)
+        """
+        idx, tau = self.locate(time_s)
+        b = basis(tau, self.coefficients.shape[1], max_order)  # (K, N, n)
+        return np.einsum("knm,nmd->knd", b, self.coefficients[idx])
+
+    def sample(self, time_s) -> FlatOutputs:
+        """Flat outputs (position to snap, arm length to jerk, yaw 0) at global times."""
+        t = np.atleast_1d(np.asarray(time_s, dtype=float))
+        d = self.derivatives(t, 4)
+        return FlatOutputs.from_position(
+            t, d[0, :, :3], d[1, :, :3], d[2, :, :3], d[3, :, :3], d[4, :, :3],
+            arm_length_m=d[0, :, 3], arm_rate_mps=d[1, :, 3], arm_acc_mps2=d[2, :, 3], arm_jerk_mps3=d[3, :, 3])
+
+    def position_at(self, time_s) -> np.ndarray:
+        """Positions (N, 3) at global times."""
+        return self.derivatives(time_s, 0)[0, :, :3]
+
+    def save_npz(self, path: str | Path, **extra) -> Path:
+        """Write the exact coefficients and durations (atomic); extra arrays are stored too."""
+        return atomic_write(path, lambda fh: np.savez(fh, coefficients=self.coefficients,
+                                                      durations_s=self.durations_s, **extra))
+
+    @classmethod
+    def load_npz(cls, path: str | Path) -> "PolyTrajectory":
+        """Reload a trajectory written by :meth:`save_npz`."""
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                c, d = np.array(z["coefficients"]), np.array(z["durations_s"])
+        except (OSError, KeyError, ValueError) as exc:
+            raise InputFileError(f"{path}: not a morphquad plan file: {exc}") from None
+        if c.ndim != 3 or c.shape[0] != d.size or c.shape[2] != 4 or np.any(d <= 0):
+            raise InputFileError(f"{path}: inconsistent plan arrays {c.shape}, {d.shape}")
+        return cls(c, d)

@@ -1,0 +1,117 @@
+"""Planner result objects."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+from morphquad.model.params import VehicleParams
+from morphquad.planning.constraints import ConstraintCheck
+from morphquad.planning.polynomial import PolyTrajectory
+from morphquad.scenarios.schema import Limits
+
+
+class PlanStatus(str, Enum):
+    """Verdict of a plan after the dense re-check."""
+
+    FEASIBLE = "feasible"
+    INFEASIBLE = "infeasible"
+
+
+@dataclass(frozen=True)
+class WaypointPass:
+    """How the plan passes one waypoint ball.
+
+    Attributes
+    ----------
+    index : int                    0-based waypoint index
+    time_s : float                 pass time t_i
+    position_m : ndarray (3,)      p(t_i)
+    arm_length_m : float           l(t_i)
+    center_m : ndarray (3,)
+    radius_m : float               hole radius delta_i
+    distance_m : float             |p(t_i) - o_i|
+    allowed_m : float              delta_i - l(t_i), the largest centre offset allowed
+    clearance_m : float            allowed - distance (>= 0: the frame is inside the hole)
+    radius_used_fraction : float   distance / allowed
+    """
+
+    index: int
+    time_s: float
+    position_m: np.ndarray
+    arm_length_m: float
+    center_m: np.ndarray
+    radius_m: float
+    distance_m: float
+    allowed_m: float
+    clearance_m: float
+    radius_used_fraction: float
+
+
+@dataclass(frozen=True)
+class StageInfo:
+    """One optimisation stage (a solve at fixed weights and piece structure)."""
+
+    pieces_per_segment: int
+    weight_scale: float
+    iterations: int
+    evaluations: int
+    lap_time_s: float
+    optimizer_status: str
+    wall_time_s: float
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """A planned trajectory with its verdict.
+
+    Attributes
+    ----------
+    scenario_name : str
+    vehicle : VehicleParams
+    mode : str                              "morphing" or "rigid"
+    trajectory : PolyTrajectory             evaluates p, l and derivatives at any t
+    lap_time_s, path_length_m : float
+    arm_length_min_m, arm_length_max_m : float   range used along the plan
+    waypoints : tuple of WaypointPass
+    checks : tuple of ConstraintCheck       dense re-check (>= 64 samples per piece + waypoints)
+    status : PlanStatus
+    iterations, evaluations : int           totals over all stages
+    wall_time_s : float
+    limits : Limits                         the extra limits used
+    stages : tuple of StageInfo
+    """
+
+    scenario_name: str
+    vehicle: VehicleParams
+    mode: str
+    trajectory: PolyTrajectory
+    lap_time_s: float
+    path_length_m: float
+    arm_length_min_m: float
+    arm_length_max_m: float
+    waypoints: tuple[WaypointPass, ...]
+    checks: tuple[ConstraintCheck, ...]
+    status: PlanStatus
+    iterations: int
+    evaluations: int
+    wall_time_s: float
+    limits: Limits
+    stages: tuple[StageInfo, ...] = field(default=())
+
+    @property
+    def feasible(self) -> bool:
+        """True when every constraint passed the dense check."""
+        return self.status is PlanStatus.FEASIBLE
+
+    @property
+    def max_excess(self) -> dict[str, float]:
+        """Worst excess per constraint name (physical units; <= 0 means satisfied)."""
+        return {c.name: c.excess for c in self.checks}
+
+    @property
+    def violated(self) -> tuple[ConstraintCheck, ...]:
+        """The checks that failed."""
+        return tuple(c for c in self.checks if not c.satisfied)

@@ -1,0 +1,178 @@
+"""Plan outputs: JSON summary, trajectory CSV, reloadable ``plan.npz`` and the figures."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from morphquad.flatness.map import flat_state
+from morphquad.io_utils import atomic_write_text, to_json
+from morphquad.model.presets import RPM_TO_RADPS
+from morphquad.planning.polynomial import PolyTrajectory
+from morphquad.planning.result import PlanResult
+from morphquad.report.figures import new_figure, save_figure
+from morphquad.report.trajectory_csv import trajectory_table, write_trajectory_csv
+
+
+def plan_summary(result: PlanResult) -> dict:
+    """The ``plan --json`` object (see the CLI documentation)."""
+    return {
+        "scenario": result.scenario_name,
+        "vehicle": result.vehicle.name,
+        "mode": result.mode,
+        "lap_time_s": result.lap_time_s,
+        "path_length_m": result.path_length_m,
+        "arm_length_m": {"min": result.arm_length_min_m, "max": result.arm_length_max_m},
+        "waypoints": [
+            {"index": w.index, "time_s": w.time_s, "position_m": w.position_m, "arm_length_m": w.arm_length_m,
+             "clearance_m": w.clearance_m, "radius_used_fraction": w.radius_used_fraction,
+             "allowed_offset_m": w.allowed_m}
+            for w in result.waypoints
+        ],
+        "max_excess": result.max_excess,
+        "limits": {c.name: {"limit": c.limit, "worst": c.worst, "unit": c.unit, "tolerance": c.tolerance,
+                            "satisfied": c.satisfied} for c in result.checks},
+        "violated": [c.name for c in result.violated],
+        "feasible": result.feasible,
+        "status": result.status.value,
+        "iterations": result.iterations,
+        "evaluations": result.evaluations,
+        "wall_time_s": result.wall_time_s,
+        "extra_limits": result.limits.describe(),
+        "stages": [{"pieces_per_segment": s.pieces_per_segment, "weight": s.weight_scale, "iterations": s.iterations,
+                    "lap_time_s": s.lap_time_s, "optimizer_status": s.optimizer_status} for s in result.stages],
+    }
+
+
+def plan_table(result: PlanResult, rate_hz: float = 200.0) -> np.ndarray:
+    """Trajectory table sampled at ``rate_hz`` (the CSV rows)."""
+    traj = result.trajectory
+    t = np.arange(0.0, traj.duration_s, 1.0 / rate_hz)
+    t = np.append(t, traj.duration_s) if t[-1] < traj.duration_s - 1e-9 else t
+    flat = traj.sample(t)
+    st = flat_state(result.vehicle, flat)
+    return trajectory_table(t, flat.position_m, flat.velocity_mps, st.quaternion_wxyz, st.body_rate_radps,
+                            flat.acceleration_mps2, st.body_acc_radps2, st.rotor_thrust_n, flat.jerk_mps3,
+                            flat.snap_mps4, flat.arm_length_m, flat.arm_rate_mps, flat.arm_acc_mps2,
+                            st.servo_angle_rad)
+
+
+def save_plan_npz(result: PlanResult, path: str | Path) -> Path:
+    """Exact coefficients and durations plus identification metadata; reload with :func:`load_plan_npz`."""
+    return result.trajectory.save_npz(path, scenario=np.array(result.scenario_name), vehicle=np.array(result.vehicle.name),
+                                      mode=np.array(result.mode))
+
+
+def load_plan_npz(path: str | Path) -> PolyTrajectory:
+    """The trajectory of a ``plan.npz``."""
+    return PolyTrajectory.load_npz(path)
+
+
+def _frame_cross(ax, p, ell, yaw=0.0, **kw):
+    for ang in (0.0, np.pi / 2):
+        d = ell * np.array([np.cos(yaw + ang), np.sin(yaw + ang), 0.0])
+        ax.plot([p[0] - d[0], p[0] + d[0]], [p[1] - d[1], p[1] + d[1]], [p[2] - d[2], p[2] + d[2]], **kw)
+
+
+def _circle(center, radius, normal, n=60):
+    normal = np.asarray(normal, float) / max(np.linalg.norm(normal), 1e-12)
+    a = np.cross(normal, [0, 0, 1.0])
+    if np.linalg.norm(a) < 1e-6:
+        a = np.array([1.0, 0, 0])
+    a /= np.linalg.norm(a)
+    b = np.cross(normal, a)
+    th = np.linspace(0, 2 * np.pi, n)
+    return center + radius * (np.outer(np.cos(th), a) + np.outer(np.sin(th), b))
+
+
+def plot_plan(result: PlanResult, out_dir: str | Path, prefix: str = "") -> list[Path]:
+    """The paper's Fig. 3 panels and the dynamic limits: returns the written PNG paths."""
+    out = Path(out_dir)
+    traj, v = result.trajectory, result.vehicle
+    t = np.linspace(0.0, traj.duration_s, max(1500, 40 * traj.num_pieces))
+    flat = traj.sample(t)
+    st = flat_state(v, flat)
+    pos = flat.position_m
+    paths = []
+    title = f"{result.scenario_name} ({result.mode}, {v.name}): {result.lap_time_s:.3f} s, {result.path_length_m:.2f} m"
+    # 3-D with frame crosses and waypoint circles (paper Fig. 3a)
+    fig = new_figure(1, 1, width_in=8, height_in=6.5)[0]
+    fig.clf()
+    ax = fig.add_subplot(111, projection="3d")
+    ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], color="#4fa3e0", lw=1.5, label="trajectory")
+    for tc in np.linspace(0.0, traj.duration_s, 45):
+        d = traj.derivatives([tc], 0)[0, 0]
+        _frame_cross(ax, d[:3], d[3] * 4.0, color="k", lw=0.8)
+    for w in result.waypoints:
+        vel = traj.derivatives([w.time_s], 1)[1, 0, :3]
+        c = _circle(w.center_m, w.radius_m, vel)
+        ax.plot(c[:, 0], c[:, 1], c[:, 2], color="tab:orange", lw=2)
+    ax.plot([], [], "k-", lw=0.8, label="arm length (x4 scale)")
+    ax.plot([], [], color="tab:orange", lw=2, label="waypoints")
+    ax.set_xlabel("x [m]"), ax.set_ylabel("y [m]"), ax.set_zlabel("z [m]"), ax.legend(loc="upper left")
+    ax.set_title(title)
+    paths.append(save_figure(fig, out / f"{prefix}trajectory_3d.png"))
+    # top view (paper Fig. 3b / Fig. 2)
+    fig, ax = new_figure(1, 1, width_in=7, height_in=6)
+    a = ax[0, 0]
+    a.plot(pos[:, 0], pos[:, 1], color="#4fa3e0", lw=1.5, label="trajectory")
+    for w in result.waypoints:
+        th = np.linspace(0, 2 * np.pi, 60)
+        a.plot(w.center_m[0] + w.radius_m * np.cos(th), w.center_m[1] + w.radius_m * np.sin(th), color="tab:orange")
+        a.annotate(f"p{w.index + 1}", w.center_m[:2], textcoords="offset points", xytext=(5, 5), fontsize=8)
+    a.set_xlabel("x [m]"), a.set_ylabel("y [m]"), a.axis("equal"), a.set_title("top view: " + title), a.legend()
+    paths.append(save_figure(fig, out / f"{prefix}top_view.png"))
+    # arm length (paper Fig. 3c)
+    fig, ax = new_figure(2, 1, width_in=8, height_in=5.5, sharex=True)
+    a = ax[0, 0]
+    a.plot(t, flat.arm_length_m, color="tab:blue", label="arm length")
+    a.axhline(v.arm_length_min_m, color="gray", ls="--", lw=1, label="bounds")
+    a.axhline(v.arm_length_max_m, color="gray", ls="--", lw=1)
+    for w in result.waypoints:
+        a.plot(w.time_s, w.arm_length_m, "o", color="tab:orange", ms=4)
+        a.plot(w.time_s, w.radius_m, "v", color="tab:red", ms=4)
+    a.plot([], [], "v", color="tab:red", label="hole radius")
+    a.set_ylabel("arm length [m]"), a.legend(fontsize=7), a.set_title("arm length: " + title)
+    a = ax[1, 0]
+    if st.servo_angle_rad is not None:
+        a.plot(t, st.servo_angle_rad, label="servo angle [rad]")
+        a.plot(t, st.servo_rate_radps, label="servo rate [rad/s]", lw=0.8)
+        arm = v.arm
+        for y in (arm.servo_angle_min_rad, arm.servo_angle_max_rad, arm.servo_rate_max_radps, -arm.servo_rate_max_radps):
+            a.axhline(y, color="gray", ls=":", lw=1)
+        a.legend(fontsize=7)
+    a.set_xlabel("t [s]"), a.set_ylabel("servo")
+    paths.append(save_figure(fig, out / f"{prefix}arm_length.png"))
+    # speed, tilt and rotor speeds with bounds
+    fig, ax = new_figure(3, 1, width_in=8, height_in=7.5, sharex=True)
+    speed = np.linalg.norm(flat.velocity_mps, axis=1)
+    ax[0, 0].plot(t, speed, color="k")
+    if result.limits.max_speed_mps:
+        ax[0, 0].axhline(result.limits.max_speed_mps, color="r", ls="--")
+    ax[0, 0].set_ylabel("speed [m/s]"), ax[0, 0].set_title("dynamics: " + title)
+    ax[1, 0].plot(t, np.degrees(st.tilt_rad), color="tab:purple")
+    if result.limits.max_tilt_deg:
+        ax[1, 0].axhline(result.limits.max_tilt_deg, color="r", ls="--")
+    ax[1, 0].set_ylabel("tilt [deg]")
+    rpm = st.rotor_speed_radps / RPM_TO_RADPS
+    for j in range(4):
+        ax[2, 0].plot(t, rpm[:, j], lw=0.8, label=f"rotor {j + 1}")
+    for y in (v.rotor_speed_min_radps, v.rotor_speed_max_radps):
+        ax[2, 0].axhline(y / RPM_TO_RADPS, color="r", ls="--", lw=1)
+    ax[2, 0].set_ylabel("rotor speed [rpm]"), ax[2, 0].set_xlabel("t [s]"), ax[2, 0].legend(ncol=4, fontsize=7)
+    paths.append(save_figure(fig, out / f"{prefix}dynamics.png"))
+    return paths
+
+
+def write_plan_outputs(result: PlanResult, out_dir: str | Path, *, rate_hz: float = 200.0, figures: bool = True,
+                       summary: dict | None = None) -> list[Path]:
+    """Write ``plan.json``, ``trajectory.csv``, ``plan.npz`` and the figures into ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [atomic_write_text(out / "plan.json", to_json(summary or plan_summary(result)) + "\n"),
+             write_trajectory_csv(out / "trajectory.csv", plan_table(result, rate_hz)),
+             save_plan_npz(result, out / "plan.npz")]
+    if figures:
+        paths += plot_plan(result, out)
+    return paths

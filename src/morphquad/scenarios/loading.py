@@ -1,0 +1,63 @@
+"""Load scenarios: built-in names (package data) or TOML paths, validated with clear messages."""
+
+from __future__ import annotations
+
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+from pydantic import ValidationError
+
+from morphquad.errors import InputFileError
+from morphquad.model.vehicle_file import format_validation_error
+from morphquad.scenarios.schema import Scenario, ScenarioFile
+
+_BUILTIN = resources.files("morphquad.scenarios") / "builtin"
+
+
+def builtin_names() -> tuple[str, ...]:
+    """Names of the built-in scenarios, sorted."""
+    return tuple(sorted(p.name[:-5] for p in _BUILTIN.iterdir() if p.name.endswith(".toml")))
+
+
+def _parse(text: str, source: str) -> ScenarioFile:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputFileError(f"{source}: invalid TOML: {exc}") from None
+    try:
+        return ScenarioFile.model_validate(data)
+    except ValidationError as err:
+        raise InputFileError(format_validation_error(source, err)) from None
+
+
+def load_scenario(name_or_path: str | Path, vehicle: str | None = None) -> Scenario:
+    """A built-in scenario by name or a scenario TOML by path.
+
+    A relative vehicle path inside a file is resolved against the file's folder.
+
+    Raises
+    ------
+    InputFileError
+        Unknown name, unreadable file, or a field that fails validation (named in the message).
+    """
+    text = str(name_or_path)
+    if text in builtin_names():
+        return _parse((_BUILTIN / f"{text}.toml").read_text(encoding="utf-8"), f"built-in:{text}").to_scenario(vehicle)
+    path = Path(text)
+    if not path.is_file():
+        raise InputFileError(f"scenario {text!r} is neither built in ({', '.join(builtin_names())}) nor a file")
+    try:
+        raw = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputFileError(f"{path}: cannot read: {exc}") from None
+    sf = _parse(raw, str(path))
+    v = sf.vehicle
+    if vehicle is None and (v.endswith(".toml") and not Path(v).is_absolute()):
+        v = str(path.parent / v)
+    return sf.to_scenario(vehicle or v)
+
+
+def describe_builtins() -> list[tuple[str, str]]:
+    """(name, one-line description) of every built-in scenario."""
+    return [(n, load_scenario(n).description) for n in builtin_names()]
