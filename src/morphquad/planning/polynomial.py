@@ -66,6 +66,10 @@ class PolyTrajectory:
     coefficients: np.ndarray
     durations_s: np.ndarray
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "coefficients", np.ascontiguousarray(self.coefficients, dtype=float))
+        object.__setattr__(self, "durations_s", np.atleast_1d(np.asarray(self.durations_s, dtype=float)))
+
     @property
     def num_pieces(self) -> int:
         """M."""

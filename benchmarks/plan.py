@@ -1,0 +1,67 @@
+"""Planner benchmark: median wall time over N runs per built-in scenario and mode, beside the
+peer figures of SPEC-NOTES.  Run: ``python benchmarks/plan.py [--runs 5] [--quick]``.
+
+Columns: wall time (median over runs, after one warm-up run that pays numba's cache load),
+iterations, lap time, path length, worst relative excess over all constraints, the smallest
+share of the allowed ball radius used at a waypoint, and the verdict.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+from rich.console import Console
+from rich.table import Table
+
+from morphquad.model import get_preset
+from morphquad.planning import Planner, PlannerOptions
+from morphquad.scenarios import load_scenario
+
+CASES = [
+    # scenario, vehicle, rigid, two_stage, peer note
+    ("paper-fig2-a", "morphing", False, False, "paper: -19.77 % time vs rigid"),
+    ("paper-fig2-a", "morphing", True, False, ""),
+    ("paper-fig2-b", "morphing", False, False, "paper: -2.23 % time vs rigid"),
+    ("paper-fig2-b", "morphing", True, False, ""),
+    ("paper-fig2-c", "morphing", False, False, "paper: -0.08 % time vs rigid"),
+    ("paper-fig2-c", "morphing", True, False, ""),
+    ("paper-fig3-seven-stage", "morphing", False, False, "paper 10.0168 s; point mass 10.04 s"),
+    ("paper-fig3-seven-stage", "morphing", False, True, "target <= 11.0 s in <= 300 ms"),
+    ("split-s", "cpc", True, False, "TOGT one-shot 22.0 s / 97 ms; GCOPTER-style 20.5 s / 34-41 ms"),
+    ("split-s", "cpc", True, True, "TOGT two-stage 17.92 s / 6-7 s; CPC 17.56 s"),
+]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--quick", action="store_true", help="one-shot cases only")
+    args = ap.parse_args()
+    table = Table(title=f"morphquad planner, median of {args.runs} runs")
+    for col in ("scenario", "mode", "stages", "wall (ms)", "iters", "lap (s)", "length (m)", "worst rel. excess",
+                "min ball use", "feasible", "peer / paper"):
+        table.add_column(col, justify="right")
+    for name, vname, rigid, two, note in CASES:
+        if args.quick and two:
+            continue
+        sc = load_scenario(name)
+        v = get_preset(vname)
+        planner = Planner(PlannerOptions(rigid=rigid, two_stage=two))
+        planner.plan(sc, v)  # warm-up
+        walls, res = [], None
+        for _ in range(args.runs):
+            t0 = time.perf_counter()
+            res = planner.plan(sc, v)
+            walls.append(time.perf_counter() - t0)
+        worst = max(c.relative_excess for c in res.checks if c.name != "gate_clearance")
+        use = min(w.radius_used_fraction for w in res.waypoints)
+        table.add_row(name, res.mode, "two" if two else "one", f"{1e3 * statistics.median(walls):.0f}",
+                      str(res.iterations), f"{res.lap_time_s:.3f}", f"{res.path_length_m:.2f}", f"{worst:+.4f}",
+                      f"{100 * use:.0f} %", str(res.feasible), note)
+    Console(width=200).print(table)
+
+
+if __name__ == "__main__":
+    main()

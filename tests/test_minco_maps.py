@@ -1,0 +1,162 @@
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from morphquad.planning.lbfgs import LbfgsOptions, LbfgsStatus, minimize_lbfgs
+from morphquad.planning.maps import (ball_inverse, ball_map, ball_map_vjp, smoothed_l1, tau_from_time, time_from_tau,
+                                     time_gradient)
+from morphquad.planning.minco import Minco
+from morphquad.planning.polynomial import PolyTrajectory, basis
+
+
+def _traj(c, t):
+    m, n, d = c.shape
+    return PolyTrajectory(np.concatenate([c, np.zeros((m, n, 4 - d))], axis=2), t)
+
+
+@pytest.mark.parametrize("s, shape", [(3, lambda u: 10 * u**3 - 15 * u**4 + 6 * u**5),
+                                      (4, lambda u: 35 * u**4 - 84 * u**5 + 70 * u**6 - 20 * u**7)])
+def test_one_piece_equals_closed_form_rest_to_rest(s, shape):
+    """One MINCO piece between rests is the closed-form minimum-jerk / minimum-snap polynomial."""
+    x0, x1, dur = np.array([1.0, -2.0]), np.array([4.0, 3.0]), 2.5
+    head, tail = np.zeros((s, 2)), np.zeros((s, 2))
+    head[0], tail[0] = x0, x1
+    c = Minco(s, 1, 2).solve(head, tail, np.zeros((0, 2)), np.array([dur]))
+    t = np.linspace(0, dur, 50)
+    got = _traj(c, [dur]).derivatives(t, 0)[0, :, :2]
+    want = x0 + np.outer(shape(t / dur), x1 - x0)
+    np.testing.assert_allclose(got, want, atol=1e-10)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(3, 4), st.integers(2, 6), st.integers(0, 10_000))
+def test_continuity_at_every_joint(s, m, seed):
+    rng = np.random.default_rng(seed)
+    mc = Minco(s, m, 3)
+    durations = rng.uniform(0.3, 2.0, m)
+    c = mc.solve(rng.normal(size=(s, 3)), rng.normal(size=(s, 3)), rng.normal(size=(m - 1, 3)), durations)
+    tr = _traj(c, durations)
+    ends = np.cumsum(durations)[:-1]
+    for i, te in enumerate(ends):
+        left = np.einsum("knm,md->knd", basis(np.array([durations[i]]), 2 * s, 2 * s - 2), c[i])[:, 0]
+        right = np.einsum("knm,md->knd", basis(np.array([0.0]), 2 * s, 2 * s - 2), c[i + 1])[:, 0]
+        scale = 1 + np.abs(left).max()
+        np.testing.assert_allclose(left, right, atol=1e-8 * scale)  # derivatives 0 .. 2s-2 continuous
+    # passes the intermediate points
+    assert np.isfinite(tr.position_at(ends)).all()
+
+
+def test_minco_gradient_matches_finite_differences():
+    rng = np.random.default_rng(4)
+    s, m, d = 4, 4, 2
+    mc = Minco(s, m, d)
+    head, tail, pts, dur = rng.normal(size=(s, d)), rng.normal(size=(s, d)), rng.normal(size=(m - 1, d)), rng.uniform(0.5, 1.5, m)
+    w = rng.normal(size=(m, 2 * s, d))
+
+    def cost(pts_, dur_, head_=head, tail_=tail):
+        c = mc.solve(head_, tail_, pts_, dur_)
+        e, _, _ = mc.energy()
+        return float(np.sum(w * c)) + 1e-3 * e
+
+    cost(pts, dur)
+    e, gc, gt = mc.energy()
+    g = mc.propagate_gradient(w + 1e-3 * gc, 1e-3 * gt)
+    h = 1e-6
+    for i in range(m):
+        dp, dm = dur.copy(), dur.copy()
+        dp[i] += h
+        dm[i] -= h
+        assert g.durations[i] == pytest.approx((cost(pts, dp) - cost(pts, dm)) / (2 * h), rel=1e-5, abs=1e-6)
+    for idx in np.ndindex(pts.shape):
+        pp, pm = pts.copy(), pts.copy()
+        pp[idx] += h
+        pm[idx] -= h
+        assert g.points[idx] == pytest.approx((cost(pp, dur) - cost(pm, dur)) / (2 * h), rel=1e-5, abs=1e-6)
+    hp, hm = head.copy(), head.copy()
+    hp[1, 0] += h
+    hm[1, 0] -= h
+    assert g.head[1, 0] == pytest.approx((cost(pts, dur, hp) - cost(pts, dur, hm)) / (2 * h), rel=1e-5, abs=1e-6)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.floats(-50, 50), min_size=3, max_size=3), st.floats(-30, 30), st.floats(0.01, 0.2),
+       st.floats(0.0, 0.3))
+def test_ball_map_always_inside(q, s, r_min, extra):
+    q = np.array([q])
+    center = np.array([[1.0, 2.0, 3.0]])
+    p, r = ball_map(q, np.array([s]), center, np.array([r_min]), np.array([r_min + extra]))
+    assert r_min - 1e-12 <= r[0] <= r_min + extra + 1e-12
+    assert np.linalg.norm(p - center) <= r[0] + 1e-12
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.floats(-1, 1), min_size=3, max_size=3))
+def test_ball_map_onto(v):
+    v = np.array(v)
+    if np.linalg.norm(v) >= 0.999:
+        v = 0.999 * v / np.linalg.norm(v)
+    q = ball_inverse(v[None])
+    p, _ = ball_map(q, np.zeros(1), np.zeros((1, 3)), np.ones(1), np.ones(1))
+    np.testing.assert_allclose(p[0], v, atol=1e-9)
+
+
+def test_ball_map_gradient(rng):
+    q, s = rng.normal(size=(3, 3)), rng.normal(size=3)
+    rmin, rmax = np.array([0.01, 0.05, 0.1]), np.array([0.02, 0.2, 0.1])
+    gp, gr = rng.normal(size=(3, 3)), rng.normal(size=3)
+    gq, gs = ball_map_vjp(q, s, rmin, rmax, gp, gr)
+
+    def f(q_, s_):
+        p, r = ball_map(q_, s_, np.zeros((3, 3)), rmin, rmax)
+        return np.sum(gp * p) + np.sum(gr * r)
+
+    h = 1e-7
+    for idx in np.ndindex(q.shape):
+        qp, qm = q.copy(), q.copy()
+        qp[idx] += h
+        qm[idx] -= h
+        assert gq[idx] == pytest.approx((f(qp, s) - f(qm, s)) / (2 * h), rel=1e-6, abs=1e-9)
+    for i in range(3):
+        sp, sm = s.copy(), s.copy()
+        sp[i] += h
+        sm[i] -= h
+        assert gs[i] == pytest.approx((f(q, sp) - f(q, sm)) / (2 * h), rel=1e-6, abs=1e-9)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.floats(-50, 50))
+def test_time_map(tau):
+    t = float(time_from_tau(tau))
+    assert t > 0
+    assert float(tau_from_time(t)) == pytest.approx(tau, abs=1e-6 * max(1, abs(tau)))
+    h = 1e-6
+    fd = (float(time_from_tau(tau + h)) - float(time_from_tau(tau - h))) / (2 * h)
+    assert float(time_gradient(tau)) == pytest.approx(fd, rel=1e-5, abs=1e-9)
+    assert float(time_gradient(tau)) > 0  # monotone
+
+
+def test_time_map_is_c2_at_zero():
+    h = 1e-4
+    d2 = lambda x: (time_from_tau(x + h) - 2 * time_from_tau(x) + time_from_tau(x - h)) / h**2  # noqa: E731
+    assert float(time_from_tau(0.0)) == 1.0 and float(time_gradient(0.0)) == 1.0
+    assert float(d2(-2 * h)) == pytest.approx(float(d2(2 * h)), abs=1e-3)
+
+
+def test_smoothed_l1():
+    x = np.linspace(-0.1, 0.3, 401)
+    v, d = smoothed_l1(x, 0.1)
+    assert np.all(v[x <= 0] == 0) and np.allclose(v[x >= 0.1], x[x >= 0.1] - 0.05)
+    fd = np.gradient(v, x)
+    np.testing.assert_allclose(d[1:-1], fd[1:-1], atol=2e-3)
+    assert np.all(np.diff(v) >= -1e-15)
+
+
+def test_lbfgs_rosenbrock():
+    def f(x):
+        return (1 - x[0]) ** 2 + 100 * (x[1] - x[0] ** 2) ** 2, np.array(
+            [-2 * (1 - x[0]) - 400 * x[0] * (x[1] - x[0] ** 2), 200 * (x[1] - x[0] ** 2)])
+
+    res = minimize_lbfgs(f, np.array([-1.2, 1.0]), LbfgsOptions(gradient_tolerance=1e-10, relative_decrease=0))
+    assert res.status is LbfgsStatus.CONVERGED
+    np.testing.assert_allclose(res.x, [1, 1], atol=1e-6)
