@@ -160,3 +160,47 @@ def test_lbfgs_rosenbrock():
     res = minimize_lbfgs(f, np.array([-1.2, 1.0]), LbfgsOptions(gradient_tolerance=1e-10, relative_decrease=0))
     assert res.status is LbfgsStatus.CONVERGED
     np.testing.assert_allclose(res.x, [1, 1], atol=1e-6)
+
+
+@pytest.mark.parametrize("s", [3, 4])
+def test_band_lu_matches_lapack(s):
+    """The pivot-free band LU agrees with LAPACK's pivoted solve over a wide range of durations."""
+    from scipy.linalg import solve_banded
+
+    rng = np.random.default_rng(s)
+    m = 12
+    mc = Minco(s, m, 4)
+    for durations in (rng.uniform(0.05, 5.0, m), np.full(m, 0.02), np.full(m, 8.0)):
+        head, tail, pts = rng.normal(size=(s, 4)), rng.normal(size=(s, 4)), rng.normal(size=(m - 1, 4))
+        c = mc.solve(head, tail, pts, durations)
+        # rebuild the dense system independently and solve with LAPACK
+        n = 2 * s
+        size = n * m
+        a = np.zeros((size, size))
+        b = np.zeros((size, 4))
+        from morphquad.planning.polynomial import derivative_table
+
+        dt = derivative_table(n, n)
+        for k in range(s):
+            a[k, k] = dt[k, k]
+            b[k] = head[k]
+        for i in range(m - 1):
+            r0 = s + n * i
+            for j in range(n):
+                order = 0 if j == 0 else j - 1
+                for mm in range(order, n):
+                    a[r0 + j, n * i + mm] = dt[order, mm] * durations[i] ** (mm - order)
+                if j:
+                    a[r0 + j, n * (i + 1) + order] = -dt[order, order]
+            b[r0] = pts[i]
+        for k in range(s):
+            for mm in range(k, n):
+                a[size - s + k, n * (m - 1) + mm] = dt[k, mm] * durations[-1] ** (mm - k)
+            b[size - s + k] = tail[k]
+        kl, ku = s + 1, s - 1
+        band = np.zeros((kl + ku + 1, size))
+        for i in range(size):
+            for j in range(max(0, i - kl), min(size, i + ku + 1)):
+                band[ku + i - j, j] = a[i, j]
+        ref = solve_banded((kl, ku), band, b)
+        np.testing.assert_allclose(c.reshape(size, 4), ref, rtol=1e-7, atol=1e-7 * np.abs(ref).max())

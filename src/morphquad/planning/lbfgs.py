@@ -15,9 +15,32 @@ from dataclasses import dataclass
 from enum import Enum
 from typing import Callable
 
+import numba
 import numpy as np
 
 from morphquad.errors import MorphquadError
+
+
+@numba.njit(cache=True)
+def _two_loop(s_mat, y_mat, count, newest, g):
+    """L-BFGS direction ``-H g`` from the ``count`` most recent pairs (circular buffer)."""
+    mem = s_mat.shape[0]
+    d = -g.copy()
+    alpha = np.zeros(mem)
+    rho = np.zeros(mem)
+    for k in range(count):
+        i = (newest - k) % mem
+        rho[i] = 1.0 / np.dot(y_mat[i], s_mat[i])
+        alpha[i] = rho[i] * np.dot(s_mat[i], d)
+        d -= alpha[i] * y_mat[i]
+    if count > 0:
+        i = newest % mem
+        d *= np.dot(s_mat[i], y_mat[i]) / np.dot(y_mat[i], y_mat[i])
+    for k in range(count - 1, -1, -1):
+        i = (newest - k) % mem
+        beta = rho[i] * np.dot(y_mat[i], d)
+        d += (alpha[i] - beta) * s_mat[i]
+    return d
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -29,7 +52,7 @@ class LbfgsOptions:
     memory : int
         Correction pairs kept (default 16).
     max_iterations : int
-        Iteration cap (default 2000).
+        Iteration cap (default 3000).
     gradient_tolerance : float
         Stop when ``|g|_inf <= gradient_tolerance * max(1, |x|_inf)`` (default 1e-6).
     relative_decrease : float
@@ -43,7 +66,7 @@ class LbfgsOptions:
     """
 
     memory: int = 16
-    max_iterations: int = 2000
+    max_iterations: int = 3000
     gradient_tolerance: float = 1e-6
     relative_decrease: float = 1e-6
     past: int = 3
@@ -94,30 +117,19 @@ def minimize_lbfgs(fun: Callable[[np.ndarray], tuple[float, np.ndarray]], x0: np
     f, g = call(x)
     if not np.isfinite(f):
         raise MorphquadError("the cost is undefined at the initial guess")
-    s_hist: deque = deque(maxlen=opts.memory)
-    y_hist: deque = deque(maxlen=opts.memory)
+    s_mat = np.zeros((opts.memory, x.size))
+    y_mat = np.zeros((opts.memory, x.size))
+    count, newest = 0, -1
     past = deque([f], maxlen=opts.past + 1)
     status = LbfgsStatus.MAX_ITERATIONS
     it = 0
     for it in range(1, opts.max_iterations + 1):
-        # two-loop recursion
-        d = -g.copy()
-        alphas = []
-        for s_v, y_v in zip(reversed(s_hist), reversed(y_hist)):
-            rho = 1.0 / np.dot(y_v, s_v)
-            a = rho * np.dot(s_v, d)
-            alphas.append((a, rho))
-            d -= a * y_v
-        if s_hist:
-            d *= np.dot(s_hist[-1], y_hist[-1]) / np.dot(y_hist[-1], y_hist[-1])
-        for (s_v, y_v), (a, rho) in zip(zip(s_hist, y_hist), reversed(alphas)):
-            b = rho * np.dot(y_v, d)
-            d += (a - b) * s_v
+        d = _two_loop(s_mat, y_mat, count, newest, g)
         dg = float(np.dot(d, g))
         if dg >= 0:  # not a descent direction: restart
-            s_hist.clear(), y_hist.clear()
+            count = 0
             d, dg = -g, -float(np.dot(g, g))
-        step = 1.0 if s_hist else min(1.0, 1.0 / max(np.linalg.norm(g), 1e-300))
+        step = 1.0 if count else min(1.0, 1.0 / max(np.linalg.norm(g), 1e-300))
         lo, hi = 0.0, np.inf
         accepted = False
         for _ in range(opts.max_line_search):
@@ -139,7 +151,9 @@ def minimize_lbfgs(fun: Callable[[np.ndarray], tuple[float, np.ndarray]], x0: np
                 break
         s_v, y_v = xn - x, gn - g
         if np.dot(s_v, y_v) > 1e-12 * np.dot(y_v, y_v):
-            s_hist.append(s_v), y_hist.append(y_v)
+            newest = (newest + 1) % opts.memory
+            s_mat[newest], y_mat[newest] = s_v, y_v
+            count = min(count + 1, opts.memory)
         x, f, g = xn, fn, gn
         if np.max(np.abs(g)) <= opts.gradient_tolerance * max(1.0, np.max(np.abs(x))):
             status = LbfgsStatus.CONVERGED

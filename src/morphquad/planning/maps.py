@@ -104,8 +104,8 @@ def ball_inverse(direction_fraction: np.ndarray) -> np.ndarray:
     a = np.linalg.norm(v, axis=-1, keepdims=True)
     a = np.minimum(a, 1.0 - 1e-9)
     with np.errstate(invalid="ignore", divide="ignore"):
-        rho = np.where(a > 1e-12, (1.0 - np.sqrt(1.0 - a * a)) / np.maximum(a, 1e-300), 0.0)
-        unit = np.where(a > 1e-12, v / np.maximum(a, 1e-300), 0.0)
+        rho = a / (1.0 + np.sqrt(1.0 - a * a))
+        unit = np.where(a > 0, v / np.maximum(a, 1e-300), 0.0)
     return unit * rho
 
 

@@ -8,22 +8,163 @@ durations ``T`` and ``M - 1`` intermediate points ``q``, head and tail derivativ
 * joint i, row 0: ``x_i(T_i) = q_i``; rows 1..2s-1: ``x_i^(k)(T_i) - x_{i+1}^(k)(0) = 0``, k < 2s-1;
 * tail rows: ``x_M^(k)(T_M) = tail_k``, k < s.
 
-With unknowns ordered piece by piece this matrix has lower bandwidth ``s + 1`` and upper
-bandwidth ``s - 1``; it is LU-factorised once per solve (LAPACK ``gbtrf``, O(M)) and the same
-factors solve the adjoint system ``A^T lam = dK/dc`` (``gbtrs`` transposed).  The gradient of a
-cost ``K(c, T)`` is then ``dK/db = lam`` and ``dK/dT_i = dK/dT_i|explicit - lam_i^T dA/dT_i c``
-where ``dA/dT_i c`` only involves the rows that evaluate piece i at ``T_i``:
-``d/dT x_i^(k)(T_i) = x_i^(k+1)(T_i)``.
+With unknowns ordered piece by piece and GCOPTER's row order the matrix has bandwidths
+``kl = ku = 2s``.  It is LU-factorised in band storage without pivoting (as GCOPTER does;
+the tests check it against LAPACK's pivoted ``gbsv``), O(M); the same factors solve the adjoint
+system ``A^T lam = dK/dc``.  The gradient of a cost ``K(c, T)`` is ``dK/db = lam`` and
+``dK/dT_i = dK/dT_i|explicit - lam^T (dA/dT_i) c``, where only the rows that evaluate piece i
+at ``T_i`` depend on ``T_i``: ``d/dT x_i^(k)(T_i) = x_i^(k+1)(T_i)``.
+All kernels are compiled with numba and shared with the planner's fused cost.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
-from scipy.linalg.lapack import dgbtrf, dgbtrs
 
 from morphquad.planning.polynomial import derivative_table
+
+
+@numba.njit(cache=True, inline="always")
+def _row_order(s, j, last):
+    """Derivative order evaluated at T_i by row j of piece i's block (GCOPTER's row order)."""
+    if last:
+        return j  # tail rows: orders 0..s-1
+    if j < s - 1:
+        return s + j  # continuity of orders s..2s-2 first
+    if j == s - 1:
+        return 0  # the position row x_i(T_i) = q_i
+    return j - s  # continuity of orders 0..s-1
+
+
+@numba.njit(cache=True, error_model="numpy")
+def minco_factorize(s, durations, dtab, ab):
+    """Build ``A(T)`` in band storage ``ab[ku + i - j, j]`` (kl = ku = 2s) and LU it in place.
+
+    Row order inside joint i (GCOPTER's, so that no pivoting is needed): continuity of
+    derivatives s..2s-2, then the position row, then continuity of derivatives 0..s-1.
+    """
+    n = 2 * s
+    m_pieces = durations.size
+    size = n * m_pieces
+    kl = ku = 2 * s
+    ab[:, :] = 0.0
+    for k in range(s):
+        ab[ku, k] = dtab[k, k]
+    for i in range(m_pieces):
+        t = durations[i]
+        last = i == m_pieces - 1
+        base = size - s if last else s + n * i
+        nrows = s if last else n
+        for j in range(nrows):
+            order = _row_order(s, j, last)
+            r = base + j
+            p = 1.0
+            for m in range(order, n):
+                col = n * i + m
+                ab[ku + r - col, col] = dtab[order, m] * p
+                p *= t
+            if not last and j != s - 1:
+                col = n * (i + 1) + order
+                ab[ku + r - col, col] = -dtab[order, order]
+    # LU without pivoting (L unit-lower stored below the diagonal)
+    for k in range(size):
+        piv = ab[ku, k]
+        for i in range(k + 1, min(k + kl, size - 1) + 1):
+            l = ab[ku + i - k, k] / piv
+            ab[ku + i - k, k] = l
+            if l != 0.0:
+                for j in range(k + 1, min(k + ku, size - 1) + 1):
+                    ab[ku + i - j, j] -= l * ab[ku + k - j, j]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def minco_solve(s, ab, b):
+    """Solve ``L U x = b`` in place (b: (size, D))."""
+    size, dim = b.shape
+    kl = ku = 2 * s
+    for i in range(size):
+        for k in range(max(0, i - kl), i):
+            l = ab[ku + i - k, k]
+            if l != 0.0:
+                for d in range(dim):
+                    b[i, d] -= l * b[k, d]
+    for i in range(size - 1, -1, -1):
+        for j in range(i + 1, min(i + ku, size - 1) + 1):
+            u = ab[ku + i - j, j]
+            if u != 0.0:
+                for d in range(dim):
+                    b[i, d] -= u * b[j, d]
+        inv = 1.0 / ab[ku, i]
+        for d in range(dim):
+            b[i, d] *= inv
+
+
+@numba.njit(cache=True, error_model="numpy")
+def minco_solve_transposed(s, ab, g):
+    """Solve ``(L U)^T lam = g`` in place (g: (size, D))."""
+    size, dim = g.shape
+    kl = ku = 2 * s
+    for i in range(size):  # U^T y = g
+        for k in range(max(0, i - ku), i):
+            u = ab[ku + k - i, i]
+            if u != 0.0:
+                for d in range(dim):
+                    g[i, d] -= u * g[k, d]
+        inv = 1.0 / ab[ku, i]
+        for d in range(dim):
+            g[i, d] *= inv
+    for i in range(size - 1, -1, -1):  # L^T lam = y
+        for k in range(i + 1, min(i + kl, size - 1) + 1):
+            l = ab[ku + k - i, i]
+            if l != 0.0:
+                for d in range(dim):
+                    g[i, d] -= l * g[k, d]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def minco_duration_gradient(s, coeffs, durations, dtab, lam, grad_t):
+    """Add the implicit part ``-lam^T (dA/dT_i) c`` to grad_t (M,)."""
+    n = 2 * s
+    m_pieces, _, dim = coeffs.shape
+    size = n * m_pieces
+    for i in range(m_pieces):
+        t = durations[i]
+        last = i == m_pieces - 1
+        base = size - s if last else s + n * i
+        nrows = s if last else n
+        for j in range(nrows):
+            order = _row_order(s, j, last)
+            k1 = order + 1
+            r = base + j
+            for d in range(dim):
+                acc = 0.0
+                for m in range(n - 1, k1 - 1, -1):
+                    acc = acc * t + coeffs[i, m, d] * dtab[k1, m]
+                grad_t[i] -= lam[r, d] * acc
+
+
+@numba.njit(cache=True, error_model="numpy")
+def minco_energy(s, coeffs, durations, dtab, grad_c, grad_t, weight):
+    """``weight * sum_i int_0^T_i |x_i^(s)|^2``; adds its gradients into grad_c and grad_t."""
+    n = 2 * s
+    m_pieces, _, dim = coeffs.shape
+    total = 0.0
+    for i in range(m_pieces):
+        t = durations[i]
+        for a in range(s, n):
+            for b in range(s, n):
+                p = a + b - 2 * s + 1
+                dd = dtab[s, a] * dtab[s, b]
+                tp = t ** p
+                for d in range(dim):
+                    cc = coeffs[i, a, d] * coeffs[i, b, d]
+                    total += weight * dd / p * tp * cc
+                    grad_c[i, a, d] += 2.0 * weight * dd / p * tp * coeffs[i, b, d]
+                    grad_t[i] += weight * dd * t ** (p - 1) * cc
+    return total
 
 
 @dataclass(frozen=True)
@@ -49,7 +190,7 @@ class Minco:
     Parameters
     ----------
     s : int
-        Control order (3 or 4).
+        Control order (2, 3 or 4).
     num_pieces : int
     dim : int
     """
@@ -60,53 +201,13 @@ class Minco:
         if num_pieces < 1:
             raise ValueError("need at least one piece")
         self.s, self.num_pieces, self.dim = s, num_pieces, dim
-        n = 2 * s
-        self.n = n
-        self.kl, self.ku = s + 1, s - 1
-        self._dtab = derivative_table(n, n)
-        size = n * num_pieces
-        self.size = size
-        # --- static part of A (the "-k!" entries at t = 0 of the next piece, and the head rows)
-        rows_t, cols_t, ords_t, piece_t = [], [], [], []  # entries depending on T: A[r, c] = D[k, m] T^(m-k)
-        rows_c, cols_c, vals_c = [], [], []
-        for k in range(s):
-            rows_c.append(k), cols_c.append(k), vals_c.append(self._dtab[k, k])
-        self._joint_rows = []  # (piece, row, order) for rows that evaluate piece i at T_i
-        for i in range(num_pieces - 1):
-            base = s + n * i
-            for j in range(n):
-                order = 0 if j == 0 else j - 1
-                r = base + j
-                self._joint_rows.append((i, r, order))
-                for m in range(order, n):
-                    rows_t.append(r), cols_t.append(n * i + m), ords_t.append((order, m)), piece_t.append(i)
-                if j >= 1:
-                    rows_c.append(r), cols_c.append(n * (i + 1) + order), vals_c.append(-self._dtab[order, order])
-        for k in range(s):
-            r = size - s + k
-            i = num_pieces - 1
-            self._joint_rows.append((i, r, k))
-            for m in range(k, n):
-                rows_t.append(r), cols_t.append(n * i + m), ords_t.append((k, m)), piece_t.append(i)
-        self._rows_t = np.array(rows_t)
-        self._cols_t = np.array(cols_t)
-        ords = np.array(ords_t)
-        self._ord_k, self._ord_m = ords[:, 0], ords[:, 1]
-        self._coef_t = self._dtab[self._ord_k, self._ord_m]
-        self._pow_t = self._ord_m - self._ord_k
-        self._piece_t = np.array(piece_t)
-        self._rows_c, self._cols_c, self._vals_c = np.array(rows_c), np.array(cols_c), np.array(vals_c)
-        jr = np.array(self._joint_rows)
-        self._jr_piece, self._jr_row, self._jr_order = jr[:, 0], jr[:, 1], jr[:, 2]
-        self._point_rows = s + n * np.arange(num_pieces - 1)
-        self._band_rows = 2 * self.kl + self.ku + 1
-        self._lu = None
-        self._piv = None
+        self.n = 2 * s
+        self.size = self.n * num_pieces
+        self.dtab = np.ascontiguousarray(derivative_table(self.n, self.n))
+        self.point_rows = 2 * s - 1 + self.n * np.arange(num_pieces - 1)
+        self._ab = np.zeros((4 * s + 1, self.size))
         self.coefficients = None
         self.durations = None
-
-    def _band_index(self, rows, cols):
-        return self.kl + self.ku + rows - cols, cols
 
     def solve(self, head: np.ndarray, tail: np.ndarray, points: np.ndarray, durations: np.ndarray) -> np.ndarray:
         """Solve for the coefficients.
@@ -121,41 +222,26 @@ class Minco:
         -------
         ndarray (M, 2s, D)  coefficients (also kept for :meth:`propagate_gradient`)
         """
-        durations = np.asarray(durations, dtype=float)
-        ab = np.zeros((self._band_rows, self.size))
-        vals = self._coef_t * durations[self._piece_t] ** self._pow_t
-        br, bc = self._band_index(self._rows_t, self._cols_t)
-        ab[br, bc] = vals
-        br, bc = self._band_index(self._rows_c, self._cols_c)
-        ab[br, bc] = self._vals_c
-        lu, piv, info = dgbtrf(ab, self.kl, self.ku)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"MINCO system singular (info={info}); durations {durations}")
+        durations = np.ascontiguousarray(durations, dtype=float)
+        minco_factorize(self.s, durations, self.dtab, self._ab)
         b = np.zeros((self.size, self.dim))
         b[: self.s] = head
-        b[self._point_rows] = points
+        b[self.point_rows] = points
         b[self.size - self.s:] = tail
-        x, info = dgbtrs(lu, self.kl, self.ku, b, piv)
-        self._lu, self._piv = lu, piv
+        minco_solve(self.s, self._ab, b)
+        if not np.all(np.isfinite(b)):
+            raise np.linalg.LinAlgError(f"MINCO system singular for durations {durations}")
         self.durations = durations
-        self.coefficients = x.reshape(self.num_pieces, self.n, self.dim)
+        self.coefficients = b.reshape(self.num_pieces, self.n, self.dim)
         return self.coefficients
 
     def propagate_gradient(self, grad_coeffs: np.ndarray, grad_durations: np.ndarray) -> MincoGradient:
         """Adjoint of :meth:`solve`: from ``dK/dc`` (M, 2s, D) and explicit ``dK/dT`` (M,)."""
-        lam, info = dgbtrs(self._lu, self.kl, self.ku, grad_coeffs.reshape(self.size, self.dim), self._piv, trans=1)
-        c = self.coefficients
-        t = self.durations
-        # x_i^(k+1)(T_i) for each row that evaluates piece i at its end
-        piece, order = self._jr_piece, self._jr_order
-        m = np.arange(self.n)
-        k1 = order + 1
-        e = np.maximum(m[None, :] - k1[:, None], 0)
-        fac = self._dtab[k1][:, :] * np.power(t[piece][:, None], e)  # (R, n)
-        deriv = np.einsum("rm,rmd->rd", fac, c[piece])
-        g_t = np.array(grad_durations, dtype=float).copy()
-        np.add.at(g_t, piece, -np.sum(lam[self._jr_row] * deriv, axis=1))
-        return MincoGradient(points=lam[self._point_rows].copy(), durations=g_t,
+        lam = np.array(grad_coeffs, dtype=float).reshape(self.size, self.dim)
+        minco_solve_transposed(self.s, self._ab, lam)
+        g_t = np.array(grad_durations, dtype=float)
+        minco_duration_gradient(self.s, self.coefficients, self.durations, self.dtab, lam, g_t)
+        return MincoGradient(points=lam[self.point_rows].copy(), durations=g_t,
                              head=lam[: self.s].copy(), tail=lam[self.size - self.s:].copy())
 
     def energy(self) -> tuple[float, np.ndarray, np.ndarray]:
@@ -167,20 +253,7 @@ class Minco:
         grad_coeffs : (M, 2s, D)
         grad_durations : (M,)
         """
-        s, n = self.s, self.n
-        c, t = self.coefficients, self.durations
-        d = self._dtab[s]
-        m = np.arange(s, n)
-        # G[a, b](T) = d_a d_b T^(a+b-2s+1) / (a+b-2s+1)
-        p = m[:, None] + m[None, :] - 2 * s + 1
-        dd = d[m][:, None] * d[m][None, :]
-        tp = np.power(t[:, None, None], p[None])  # (M, k, k)
-        g = dd / p * tp
-        cs = c[:, s:, :]  # (M, k, D)
-        gc = np.einsum("iab,ibd->iad", g, cs)
-        value = float(np.einsum("iad,iad->", cs, gc))
-        grad_c = np.zeros_like(c)
-        grad_c[:, s:, :] = 2.0 * gc
-        dg = dd * np.power(t[:, None, None], p[None] - 1)
-        grad_t = np.einsum("iad,iab,ibd->i", cs, dg, cs)
-        return value, grad_c, grad_t
+        gc = np.zeros_like(self.coefficients)
+        gt = np.zeros(self.num_pieces)
+        val = minco_energy(self.s, self.coefficients, self.durations, self.dtab, gc, gt, 1.0)
+        return float(val), gc, gt

@@ -59,7 +59,7 @@ class PlannerOptions:
     max_weight_rounds : int
         Solves per stage at most (default 4).
     smoothing : float
-        Smoothed-L1 width in normalised constraint units (default 0.01).
+        Smoothed-L1 width in normalised constraint units (default 0.1; wider converges faster).
     energy_weight : float
         Weight of the control effort regulariser (default 0: purely time-optimal).
     corner_cut_fraction : float
@@ -84,7 +84,7 @@ class PlannerOptions:
     initial_weight: float = 1e3
     weight_growth: float = 10.0
     max_weight_rounds: int = 4
-    smoothing: float = 1e-2
+    smoothing: float = 0.1
     energy_weight: float = 0.0
     corner_cut_fraction: float = 0.6
     initial_accel_mps2: float | None = None
@@ -290,7 +290,9 @@ class Planner:
                 x = _refined_guess(problem, x, new)
             problem = new
             kappa = opts.samples_per_piece
-            for rnd in range(opts.max_weight_rounds):
+            last_stage = si == len(stages_k) - 1
+            # only the final stage's verdict matters: a coarse stage is solved once
+            for rnd in range(opts.max_weight_rounds if last_stage else 1):
                 problem.set_weights({nm: weight for nm in constraints.names})
                 problem.set_samples(kappa)
                 if on_progress is not None:

@@ -20,12 +20,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphquad.flatness.map import FlatnessOptions, flat_state, flat_state_vjp
-from morphquad.flatness.outputs import FlatOutputs
+from morphquad.errors import FlatnessSingularityError
+from morphquad.flatness.kernels import vehicle_constants
+from morphquad.flatness.map import FlatnessOptions
 from morphquad.planning.constraints import ConstraintSet
+from morphquad.planning.fused import MAX_ORDER, cost_kernel
 from morphquad.planning.maps import ball_map, ball_map_vjp, sigmoid, time_from_tau, time_gradient
-from morphquad.planning.minco import Minco
-from morphquad.planning.kernels import accumulate_gradients, sample_pieces
 from morphquad.planning.polynomial import derivative_table
 
 DIM = 4  # flat output (x, y, z, l)
@@ -136,11 +136,10 @@ class TrajectoryProblem:
         self.s = s
         self.options = options
         self.layout = VariableLayout(self.M, n, self.K, morphing, free_end_arm and morphing)
-        self.minco = Minco(s, self.M, DIM)
+        self._consts = vehicle_constants(vehicle)
         self.set_samples(options.samples_per_piece)
         self._n = 2 * s
-        self._max_order = 5
-        self._dtab = derivative_table(self._n, self._max_order + 1)
+        self._dtab = np.ascontiguousarray(derivative_table(self._n, max(MAX_ORDER + 1, self._n)))
         # row index of each waypoint among the M - 1 interior points
         self._wp_rows = self.K * np.arange(1, n + 1) - 1
         mask = np.ones(self.M - 1, dtype=bool)
@@ -181,7 +180,7 @@ class TrajectoryProblem:
         else:
             p, _ = ball_map(q, np.zeros(self.num_waypoints), self.centers, self.r_min, self.r_max)
             ell = np.full(self.num_waypoints, self.fixed_arm_m)
-        points = np.empty((self.M - 1, DIM))
+        points = np.zeros((self.M - 1, DIM))
         points[self._wp_rows, :3] = p
         points[self._wp_rows, 3] = ell
         if self.layout.num_free_points:
@@ -197,63 +196,43 @@ class TrajectoryProblem:
         return durations, p, ell, points, tail, end_arm
 
     def evaluate(self, x: np.ndarray, *, need_grad: bool = True):
-        """Cost and gradient at ``x``.
+        """Cost and gradient at ``x`` (one compiled call, :func:`~morphquad.planning.fused.cost_kernel`).
 
         Returns
         -------
         cost : float
         grad : ndarray (size,) or None
         evaluation : Evaluation
+
+        Raises
+        ------
+        FlatnessSingularityError
+            The trajectory crosses zero thrust or inverts (the optimiser backs off).
         """
         self.num_evaluations += 1
         lay = self.layout
         tau, q, sv, xi, e = lay.split(x)
         durations, p, ell, points, tail, end_arm = self._assemble(x)
-        c = self.minco.solve(self.head, tail, points, durations)
-        M, J = self.M, self.kappa + 1
-        der = np.empty((self._max_order + 1, M, J, DIM))
-        sample_pieces(c, durations, self._tau, self._dtab, self._max_order, der)
-        flat_d = der.reshape(self._max_order + 1, M * J, DIM)
-        flat = FlatOutputs.from_position(
-            np.zeros(M * J), flat_d[0, :, :3], flat_d[1, :, :3], flat_d[2, :, :3], flat_d[3, :, :3], flat_d[4, :, :3],
-            arm_length_m=flat_d[0, :, 3], arm_rate_mps=flat_d[1, :, 3], arm_acc_mps2=flat_d[2, :, 3],
-            arm_jerk_mps3=flat_d[3, :, 3])
-        st = flat_state(self.vehicle, flat, self.flat_options)
-        sw = (durations[:, None] / self.kappa * self._gamma[None, :]).ravel()
-        pen, per_sample, gstate, g_z, g_v, g_l = self.constraints.penalty(
-            flat, st, sw, self._table, self.options.smoothing)
-        energy = 0.0
-        if self.options.energy_weight > 0:
-            energy, ge_c, ge_t = self.minco.energy()
-        total_t = float(durations.sum())
-        cost = total_t + pen + self.options.energy_weight * energy
-        ev = Evaluation(cost, total_t, pen, energy, durations, c, p, ell, end_arm)
+        M = self.M
+        coeffs = np.empty((M, self._n, DIM))
+        g_pts = np.empty((M - 1, DIM))
+        g_t = np.empty(M)
+        g_tail = np.empty((self.s, DIM))
+        fo = self.flat_options
+        code, bad, total_t, pen, energy = cost_kernel(
+            self.s, np.ascontiguousarray(durations), points, self.head, tail, self._dtab, self._tau, self._gamma,
+            self._table, self.options.smoothing, self._consts, self.options.energy_weight,
+            fo.min_specific_thrust_mps2, fo.min_one_plus_cos_tilt, coeffs, g_pts, g_t, g_tail)
+        if code == 3:
+            raise FlatnessSingularityError(-1, f"MINCO system singular for durations {durations}")
+        if code != 0:
+            raise FlatnessSingularityError(int(bad), "trajectory crosses a flatness singularity "
+                                                     f"({'zero thrust' if code == 1 else 'inverted'}) at sample {bad}")
+        cost = total_t + pen + energy
+        ev = Evaluation(cost, total_t, pen, energy, durations, coeffs, p, ell, end_arm)
         if not need_grad:
             return cost, None, ev
-        gflat = flat_state_vjp(self.vehicle, st, gstate)
-        # gradient on derivative samples: orders 0..4 (position), 0..3 (arm)
-        G = np.zeros((5, M * J, DIM))
-        G[0, :, 2] = g_z
-        G[0, :, 3] = g_l + gflat.arm_length_m
-        G[1, :, :3] = g_v + gflat.velocity_mps
-        G[1, :, 3] = gflat.arm_rate_mps
-        G[2, :, :3] = gflat.acceleration_mps2
-        G[2, :, 3] = gflat.arm_acc_mps2
-        G[3, :, :3] = gflat.jerk_mps3
-        G[3, :, 3] = gflat.arm_jerk_mps3
-        G[4, :, :3] = gflat.snap_mps4
-        G = G.reshape(5, M, J, DIM)
-        grad_c = np.zeros_like(c)
-        # explicit duration gradient: quadrature factor T_i and sample times tau_j T_i
-        grad_t = per_sample.reshape(M, J).sum(axis=1) / durations
-        accumulate_gradients(G, der, durations, self._tau, self._dtab, grad_c, grad_t)
-        if self.options.energy_weight > 0:
-            grad_c += self.options.energy_weight * ge_c
-            grad_t += self.options.energy_weight * ge_t
-        grad_t += 1.0
-        mg = self.minco.propagate_gradient(grad_c, grad_t)
-        g_tau = mg.durations * time_gradient(tau)
-        g_pts = mg.points
+        g_tau = g_t * time_gradient(tau)
         g_p = g_pts[self._wp_rows, :3]
         if self.morphing:
             g_r = -g_pts[self._wp_rows, 3]
@@ -267,5 +246,5 @@ class TrajectoryProblem:
         if lay.free_end_arm:
             v = self.vehicle
             sg = float(sigmoid(e[0]))
-            g_e = np.array([mg.tail[0, 3] * (v.arm_length_max_m - v.arm_length_min_m) * sg * (1 - sg)])
+            g_e = np.array([g_tail[0, 3] * (v.arm_length_max_m - v.arm_length_min_m) * sg * (1 - sg)])
         return cost, lay.join(g_tau, g_q, g_s, g_xi, g_e), ev
