@@ -4,8 +4,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from morphquad.planning.lbfgs import LbfgsOptions, LbfgsStatus, minimize_lbfgs
-from morphquad.planning.maps import (ball_inverse, ball_map, ball_map_vjp, smoothed_l1, tau_from_time, time_from_tau,
-                                     time_gradient)
+from morphquad.planning.kernels import smoothed_l1 as _sl1
+from morphquad.planning.maps import ball_inverse, ball_map, ball_map_vjp, tau_from_time, time_from_tau, time_gradient
 from morphquad.planning.minco import Minco
 from morphquad.planning.polynomial import PolyTrajectory, basis
 
@@ -145,7 +145,7 @@ def test_time_map_is_c2_at_zero():
 
 def test_smoothed_l1():
     x = np.linspace(-0.1, 0.3, 401)
-    v, d = smoothed_l1(x, 0.1)
+    v, d = np.array([_sl1(float(xi), 0.1) for xi in x]).T
     assert np.all(v[x <= 0] == 0) and np.allclose(v[x >= 0.1], x[x >= 0.1] - 0.05)
     fd = np.gradient(v, x)
     np.testing.assert_allclose(d[1:-1], fd[1:-1], atol=2e-3)

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphquad.flatness.map import FlatState, FlatStateGrad
+from morphquad.flatness.map import FlatState
 from morphquad.flatness.outputs import FlatOutputs
 from morphquad.model.params import VehicleParams
 from morphquad.planning import kernels as kn
@@ -207,37 +207,3 @@ class ConstraintSet:
                 kind = kn.K_THRUST
             rows.append((kind, lim, spec.scale, spec.sign, weights[nm]))
         return np.array(rows, dtype=float).reshape(-1, 5)
-
-    def penalty(self, flat: FlatOutputs, st: FlatState, sample_weight: np.ndarray, table: np.ndarray, mu: float):
-        """Penalty value and its gradient (compiled kernel).
-
-        Parameters
-        ----------
-        sample_weight : (N,)
-            Quadrature weight of each sample (``T_i / kappa * gamma_j``).
-        table : ndarray
-            :meth:`kernel_table` for the current weights.
-        mu : float
-            Smoothing width of the smoothed L1 (in normalised units).
-
-        Returns
-        -------
-        value : float
-        per_sample : (N,)        penalty per sample (for the explicit duration gradient)
-        grad_state : FlatStateGrad
-        grad_position_z : (N,)   d/dz (min height)
-        grad_velocity : (N, 3)   d/dv (speed)
-        grad_arm_length : (N,)   d/dl (arm range)
-        """
-        n = flat.num_samples
-        total, g_cos, g_alpha, g_rate, g_thrust, g_z, g_l = (np.zeros(n) for _ in range(7))
-        g_f, g_om, g_v = np.zeros((n, 4)), np.zeros((n, 3)), np.zeros((n, 3))
-        servo = st.servo_angle_rad if st.servo_angle_rad is not None else total
-        rate = st.servo_rate_radps if st.servo_rate_radps is not None else total
-        kn.penalty_kernel(table, mu, sample_weight, st.rotor_thrust_n, st.cos_tilt, servo, rate, st.body_rate_radps,
-                          st.thrust_n, flat.position_m, flat.velocity_mps, flat.arm_length_m, total, g_f, g_cos,
-                          g_alpha, g_rate, g_om, g_thrust, g_z, g_v, g_l)
-        grad = FlatStateGrad(thrust_n=g_thrust, body_rate_radps=g_om, rotor_thrust_n=g_f, cos_tilt=g_cos,
-                             servo_angle_rad=g_alpha if self.morphing else None,
-                             servo_rate_radps=g_rate if self.morphing else None)
-        return float(total.sum()), total, grad, g_z, g_v, g_l

@@ -60,7 +60,11 @@ def accumulate_gradients(g, der, durations, nodes, dtab, grad_c, grad_t):
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _sl1(x, mu):
+def smoothed_l1(x, mu):
+    """Smoothed L1 (GCOPTER): 0 for x <= 0; x^3/mu^2 - x^4/(2 mu^3) below mu; x - mu/2 beyond.
+
+    Returns (value, derivative).
+    """
     if x <= 0.0:
         return 0.0, 0.0
     if x >= mu:
@@ -83,43 +87,43 @@ def penalty_kernel(table, mu, sw, f, cos_tilt, servo, servo_rate, omega, thrust,
             ws = w * sw[i]
             if kind == K_ROTOR:
                 for j in range(4):
-                    v, dv = _sl1(sign * (f[i, j] - lim) / scale, mu)
+                    v, dv = smoothed_l1(sign * (f[i, j] - lim) / scale, mu)
                     total[i] += ws * v
                     g_f[i, j] += ws * dv * sign / scale
             elif kind == K_ARM:
-                v, dv = _sl1(sign * (ell[i] - lim) / scale, mu)
+                v, dv = smoothed_l1(sign * (ell[i] - lim) / scale, mu)
                 total[i] += ws * v
                 g_l[i] += ws * dv * sign / scale
             elif kind == K_SERVO:
-                v, dv = _sl1(sign * (servo[i] - lim) / scale, mu)
+                v, dv = smoothed_l1(sign * (servo[i] - lim) / scale, mu)
                 total[i] += ws * v
                 g_servo[i] += ws * dv * sign / scale
             elif kind == K_SERVO_RATE:
                 q = servo_rate[i]
-                v, dv = _sl1((q * q - lim * lim) / (lim * lim), mu)
+                v, dv = smoothed_l1((q * q - lim * lim) / (lim * lim), mu)
                 total[i] += ws * v
                 g_rate[i] += ws * dv * 2.0 * q / (lim * lim)
             elif kind == K_SPEED:
                 v2 = vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2
-                v, dv = _sl1((v2 - lim * lim) / (lim * lim), mu)
+                v, dv = smoothed_l1((v2 - lim * lim) / (lim * lim), mu)
                 total[i] += ws * v
                 for d in range(3):
                     g_v[i, d] += ws * dv * 2.0 * vel[i, d] / (lim * lim)
             elif kind == K_TILT:
-                v, dv = _sl1(lim - cos_tilt[i], mu)  # lim holds cos(max tilt)
+                v, dv = smoothed_l1(lim - cos_tilt[i], mu)  # lim holds cos(max tilt)
                 total[i] += ws * v
                 g_cos[i] -= ws * dv
             elif kind == K_RATE_X or kind == K_RATE_Y or kind == K_RATE_Z:
                 ax = kind - K_RATE_X
                 om = omega[i, ax]
-                v, dv = _sl1((om * om - lim * lim) / (lim * lim), mu)
+                v, dv = smoothed_l1((om * om - lim * lim) / (lim * lim), mu)
                 total[i] += ws * v
                 g_om[i, ax] += ws * dv * 2.0 * om / (lim * lim)
             elif kind == K_HEIGHT:
-                v, dv = _sl1(sign * (pos[i, 2] - lim) / scale, mu)
+                v, dv = smoothed_l1(sign * (pos[i, 2] - lim) / scale, mu)
                 total[i] += ws * v
                 g_z[i] += ws * dv * sign / scale
             elif kind == K_THRUST:
-                v, dv = _sl1(sign * (thrust[i] - lim) / scale, mu)
+                v, dv = smoothed_l1(sign * (thrust[i] - lim) / scale, mu)
                 total[i] += ws * v
                 g_thrust[i] += ws * dv * sign / scale

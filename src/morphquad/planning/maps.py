@@ -11,7 +11,6 @@
 
   so ``|p - o| <= r`` always and every point of the ball is reached; the arm length at the
   waypoint is ``l = delta - r`` (SPEC-NOTES: ``r = delta - l``).
-* Smoothed L1 penalty (GCOPTER), zero for ``x <= 0``, ``x - mu/2`` for ``x >= mu``.
 """
 
 from __future__ import annotations
@@ -107,18 +106,3 @@ def ball_inverse(direction_fraction: np.ndarray) -> np.ndarray:
         rho = a / (1.0 + np.sqrt(1.0 - a * a))
         unit = np.where(a > 0, v / np.maximum(a, 1e-300), 0.0)
     return unit * rho
-
-
-def smoothed_l1(x: np.ndarray, mu: float) -> tuple[np.ndarray, np.ndarray]:
-    """Smoothed ``max(x, 0)``: value and derivative, elementwise.
-
-    ``0`` for ``x <= 0``; ``x^3/mu^2 - x^4/(2 mu^3)`` for ``0 < x < mu``; ``x - mu/2`` beyond.
-    """
-    x = np.asarray(x, dtype=float)
-    xc = np.clip(x, 0.0, mu)
-    small = xc**3 / mu**2 - xc**4 / (2.0 * mu**3)
-    dsmall = 3.0 * xc**2 / mu**2 - 2.0 * xc**3 / mu**3
-    big = x >= mu
-    val = np.where(big, x - 0.5 * mu, np.where(x > 0, small, 0.0))
-    der = np.where(big, 1.0, np.where(x > 0, dsmall, 0.0))
-    return val, der
