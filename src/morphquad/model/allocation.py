@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from morphquad.model.params import VehicleParams
@@ -130,13 +131,54 @@ class AllocationResult:
     yaw_scale: np.ndarray
 
 
-def _max_scale(base: np.ndarray, delta: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """Largest s in [0, 1] with lo <= base + s*delta <= hi for all 4 rotors (last axis)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s_hi = np.where(delta > 0, (hi - base) / delta, np.inf)
-        s_lo = np.where(delta < 0, (lo - base) / delta, np.inf)
-    s = np.minimum(s_hi, s_lo).min(axis=-1)
-    return np.clip(s, 0.0, 1.0)
+@numba.njit(cache=True, error_model="numpy")
+def _allocate_kernel(thrust, torque, ell, kappa, lo, hi, k_t, speed, thrust_out, torque_out, saturated, s_rp, s_y):
+    """Per-sample saturating allocation (see :func:`allocate`); all arrays 1-D/2-D over samples."""
+    for i in range(thrust.size):
+        t = min(max(thrust[i], 4.0 * lo), 4.0 * hi)
+        q = 0.25 * t
+        inv2l = 0.5 / ell[i]
+        k4 = 0.25 / kappa
+        dr = torque[i, 0] * inv2l
+        dp = torque[i, 1] * inv2l
+        dy = torque[i, 2] * k4
+        base = (q, q, q, q)
+        d_rp = (-dp, dr, dp, -dr)
+        d_y = (dy, -dy, dy, -dy)
+        s1 = 1.0
+        for j in range(4):
+            if d_rp[j] > 0.0:
+                s1 = min(s1, (hi - base[j]) / d_rp[j])
+            elif d_rp[j] < 0.0:
+                s1 = min(s1, (lo - base[j]) / d_rp[j])
+        s1 = max(s1, 0.0)
+        f0 = q + s1 * d_rp[0]
+        f1 = q + s1 * d_rp[1]
+        f2 = q + s1 * d_rp[2]
+        f3 = q + s1 * d_rp[3]
+        fb = (f0, f1, f2, f3)
+        s2 = 1.0
+        for j in range(4):
+            if d_y[j] > 0.0:
+                s2 = min(s2, (hi - fb[j]) / d_y[j])
+            elif d_y[j] < 0.0:
+                s2 = min(s2, (lo - fb[j]) / d_y[j])
+        s2 = max(s2, 0.0)
+        tot = 0.0
+        fs = np.empty(4)
+        for j in range(4):
+            fj = min(max(fb[j] + s2 * d_y[j], lo), hi)
+            fs[j] = fj
+            speed[i, j] = np.sqrt(fj / k_t)
+            tot += fj
+        thrust_out[i] = tot
+        torque_out[i, 0] = ell[i] * (fs[1] - fs[3])
+        torque_out[i, 1] = ell[i] * (fs[2] - fs[0])
+        torque_out[i, 2] = kappa * (fs[0] - fs[1] + fs[2] - fs[3])
+        tol = 1e-9 * max(1.0, 4.0 * hi)
+        saturated[i] = abs(t - thrust[i]) > tol or s1 < 1.0 - 1e-12 or s2 < 1.0 - 1e-12
+        s_rp[i] = s1
+        s_y[i] = s2
 
 
 def allocate(params: VehicleParams, thrust_n, torque_nm, arm_length_m) -> AllocationResult:
@@ -148,25 +190,19 @@ def allocate(params: VehicleParams, thrust_n, torque_nm, arm_length_m) -> Alloca
     torque_nm : ndarray, shape (..., 3)
     arm_length_m : float or ndarray, shape (...)
     """
-    lo, hi = params.rotor_thrust_min_n, params.rotor_thrust_max_n
     t_req = np.asarray(thrust_n, dtype=float)
     tau_req = np.asarray(torque_nm, dtype=float)
-    t = np.clip(t_req, 4.0 * lo, 4.0 * hi)
-    zero = np.zeros_like(tau_req)
-    base = rotor_thrusts_from_wrench(params, t, zero, arm_length_m)
-    rp = tau_req * np.array([1.0, 1.0, 0.0])
-    yaw = tau_req * np.array([0.0, 0.0, 1.0])
-    d_rp = rotor_thrusts_from_wrench(params, np.zeros_like(t), rp, arm_length_m)
-    s_rp = _max_scale(base, d_rp, lo, hi)
-    base = base + s_rp[..., None] * d_rp
-    d_y = rotor_thrusts_from_wrench(params, np.zeros_like(t), yaw, arm_length_m)
-    s_y = _max_scale(base, d_y, lo, hi)
-    f = np.clip(base + s_y[..., None] * d_y, lo, hi)
-    thrust, torque = wrench_from_rotor_thrusts(params, f, arm_length_m)
-    tol = 1e-9 * max(1.0, 4.0 * hi)
-    saturated = (np.abs(t - t_req) > tol) | (s_rp < 1.0 - 1e-12) | (s_y < 1.0 - 1e-12)
-    speed = np.sqrt(f / params.thrust_coeff_n_per_radps2)
-    return AllocationResult(speed, thrust, torque, saturated, s_rp, s_y)
+    shape = np.broadcast_shapes(t_req.shape, tau_req.shape[:-1], np.shape(arm_length_m))
+    n = int(np.prod(shape)) if shape else 1
+    t = np.ascontiguousarray(np.broadcast_to(t_req, shape), dtype=float).reshape(n)
+    tau = np.ascontiguousarray(np.broadcast_to(tau_req, shape + (3,)), dtype=float).reshape(n, 3)
+    ell = np.ascontiguousarray(np.broadcast_to(np.asarray(arm_length_m, float), shape)).reshape(n)
+    speed, torque = np.empty((n, 4)), np.empty((n, 3))
+    thrust, sat, s_rp, s_y = np.empty(n), np.empty(n, dtype=np.bool_), np.empty(n), np.empty(n)
+    _allocate_kernel(t, tau, ell, params.moment_to_thrust_m, params.rotor_thrust_min_n, params.rotor_thrust_max_n,
+                     params.thrust_coeff_n_per_radps2, speed, thrust, torque, sat, s_rp, s_y)
+    return AllocationResult(speed.reshape(shape + (4,)), thrust.reshape(shape), torque.reshape(shape + (3,)),
+                            sat.reshape(shape), s_rp.reshape(shape), s_y.reshape(shape))
 
 
 def torque_bounds_nm(params: VehicleParams, thrust_n, arm_length_m) -> np.ndarray:

@@ -6,6 +6,9 @@ All functions are vectorised over leading axes.
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
 
@@ -82,9 +85,23 @@ def rotmat_to_euler_zyx(r: np.ndarray) -> np.ndarray:
     return np.stack([roll, pitch, yaw], -1)
 
 
+@numba.njit(cache=True)
+def _euler_kernel(q, out):
+    for i in range(q.shape[0]):
+        w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
+        out[i, 0] = math.atan2(2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
+        out[i, 1] = -math.asin(min(max(2.0 * (x * z - w * y), -1.0), 1.0))
+        out[i, 2] = math.atan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z))
+
+
 def quat_to_euler_zyx(q: np.ndarray) -> np.ndarray:
-    """Quaternions ``(..., 4)`` -> (roll, pitch, yaw) ``(..., 3)`` in rad."""
-    return rotmat_to_euler_zyx(quat_to_rotmat(q))
+    """Quaternions ``(..., 4)`` -> (roll, pitch, yaw) ``(..., 3)`` in rad (same angles as
+    :func:`rotmat_to_euler_zyx` of :func:`quat_to_rotmat`, from the components directly)."""
+    q = np.asarray(q, dtype=float)
+    flat = np.ascontiguousarray(q.reshape(-1, 4))
+    out = np.empty((flat.shape[0], 3))
+    _euler_kernel(flat, out)
+    return out.reshape(q.shape[:-1] + (3,))
 
 
 def euler_zyx_to_quat(roll_rad, pitch_rad, yaw_rad) -> np.ndarray:

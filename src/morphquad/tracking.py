@@ -1,0 +1,105 @@
+"""Plan-and-fly orchestration: plans that a controller can track, closed-loop flights, metrics."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from morphquad.control.dual_loop import ControllerOptions, ControllerTrace, DualLoopController
+from morphquad.flatness.map import flat_state
+from morphquad.model.params import VehicleParams
+from morphquad.planning.planner import Planner, PlannerOptions
+from morphquad.planning.result import PlanResult
+from morphquad.report.flight import FlightMetrics, flight_metrics
+from morphquad.scenarios.schema import Limits, Scenario
+from morphquad.sim.disturbance import UniformDisturbance
+from morphquad.sim.log import SimLog
+from morphquad.sim.simulator import SimOptions, Simulator
+
+TRACKING_ROTOR_MARGIN = 0.05
+"""Fraction of the rotor-thrust range a trackable plan leaves to the feedback (default 5 %)."""
+
+
+def tracking_limits(vehicle: VehicleParams, controller: ControllerOptions, scenario_limits: Limits | None = None) -> Limits:
+    """The scenario's limits tightened to what the controller honours: tilt <= its bound
+    (pi/5), total thrust <= its bound (2 m g)."""
+    base = scenario_limits or Limits()
+    tilt = math.degrees(controller.tilt_max_rad)
+    thrust = controller.thrust_max_factor * vehicle.weight_n
+    return dataclasses.replace(
+        base, max_tilt_deg=min(tilt, base.max_tilt_deg or tilt),
+        max_total_thrust_n=min(thrust, base.max_total_thrust_n or thrust))
+
+
+def plan_for_tracking(scenario: Scenario, vehicle: VehicleParams, controller: ControllerOptions | None = None,
+                      planner_options: PlannerOptions | None = None, on_progress=None) -> PlanResult:
+    """Plan with the controller's limits and a rotor margin for the feedback."""
+    controller = controller or ControllerOptions()
+    opts = planner_options or PlannerOptions(constraint_margin=TRACKING_ROTOR_MARGIN)
+    return Planner(opts).plan(scenario, vehicle, limits=tracking_limits(vehicle, controller, scenario.limits),
+                              on_progress=on_progress)
+
+
+@dataclass(frozen=True, kw_only=True)
+class FlightOptions:
+    """Closed-loop flight options.
+
+    Parameters
+    ----------
+    controller : ControllerOptions
+    disturbance_mps2 : float
+        Amplitude of the paper's uniform random acceleration disturbance (default 0.01).
+    seed : int
+        Seed of the disturbance generator (default 0).
+    initial_offset_m : tuple of 3 floats
+        Initial position deviation from the plan (default (0.05, -0.05, 0.05) m: "minor
+        initial deviations").
+    tail_s : float
+        Flight past the plan's end, hovering at the end point (default 0.5 s).
+    sim : SimOptions
+    """
+
+    controller: ControllerOptions = field(default_factory=ControllerOptions)
+    disturbance_mps2: float = 0.01
+    seed: int = 0
+    initial_offset_m: tuple[float, float, float] = (0.05, -0.05, 0.05)
+    tail_s: float = 0.5
+    sim: SimOptions = field(default_factory=SimOptions)
+
+
+@dataclass(frozen=True)
+class FlightResult:
+    """A flown plan: the simulator log, what the controller did, and the metrics."""
+
+    plan: PlanResult
+    log: SimLog
+    trace: ControllerTrace
+    metrics: FlightMetrics
+    options: FlightOptions
+
+
+def fly_plan(plan: PlanResult, options: FlightOptions | None = None, plant_vehicle: VehicleParams | None = None,
+             on_progress=None) -> FlightResult:
+    """Fly ``plan`` with the dual-loop MPC in the nonlinear simulator.
+
+    Parameters
+    ----------
+    plant_vehicle : VehicleParams, optional
+        The simulated vehicle if it differs from the controller's model (parameter error).
+    """
+    opts = options or FlightOptions()
+    model = plan.vehicle
+    plant = plant_vehicle or model
+    ctrl = DualLoopController(model, plan.trajectory, opts.controller)
+    s0 = flat_state(model, plan.trajectory.sample([0.0])).plant_state(0)
+    s0 = dataclasses.replace(s0, position_m=s0.position_m + np.asarray(opts.initial_offset_m, dtype=float))
+    dist = UniformDisturbance(amplitude_mps2=opts.disturbance_mps2) if opts.disturbance_mps2 > 0 else None
+    t0 = time.perf_counter()
+    log = Simulator(plant, opts.sim).run(ctrl, plan.lap_time_s + opts.tail_s, s0, dist,
+                                         np.random.default_rng(opts.seed), on_progress=on_progress)
+    wall = time.perf_counter() - t0
+    return FlightResult(plan, log, ctrl.trace, flight_metrics(log, plan, ctrl.trace, wall), opts)
