@@ -29,13 +29,3 @@ def test_vehicle_show_bad_file_exit_2(tmp_path):
     res = runner.invoke(app, ["vehicle", "show", str(f)])
     assert res.exit_code == 2
     assert "arm_length_min_m" in res.stderr and "Traceback" not in res.output + res.stderr
-
-
-def test_demo_writes_outputs(tmp_path):
-    out = tmp_path / "demo"
-    res = runner.invoke(app, ["demo", "--out", str(out)])
-    assert res.exit_code == 0, res.output
-    for name in ("summary.json", "feedforward.png", "flight.npz"):
-        assert (out / name).is_file()
-    summary = json.loads((out / "summary.json").read_text())["summary"]
-    assert summary["position_max_error_1s_m"] < 0.02

@@ -5,14 +5,15 @@ from __future__ import annotations
 import typer
 
 from morphquad import __version__
-from morphquad.cli import demo as demo_cmd
 from morphquad.cli import plan as plan_cmd
+from morphquad.cli import track as track_cmd
 from morphquad.cli import vehicle as vehicle_cmd
 
 app = typer.Typer(name="morphquad", add_completion=False, no_args_is_help=True,
                   help="Time-optimal planning and dual-loop MPC for morphing quadrotors.",
                   pretty_exceptions_enable=False)
-app.command("demo")(demo_cmd.demo)
+app.command("demo")(track_cmd.demo)
+app.command("track")(track_cmd.track)
 app.command("plan")(plan_cmd.plan)
 app.command("compare")(plan_cmd.compare)
 app.command("scenarios")(plan_cmd.scenarios)

@@ -2,9 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
+
+from morphquad.errors import InputFileError
+from morphquad.model.params import VehicleParams
+from morphquad.model.presets import get_preset
+from morphquad.planning.result import PlanStatus, WaypointPass
+from morphquad.scenarios.schema import Limits
 
 from morphquad.flatness.map import flat_state
 from morphquad.io_utils import atomic_write_text, to_json
@@ -59,14 +67,63 @@ def plan_table(result: PlanResult, rate_hz: float = 200.0) -> np.ndarray:
 
 
 def save_plan_npz(result: PlanResult, path: str | Path) -> Path:
-    """Exact coefficients and durations plus identification metadata; reload with :func:`load_plan_npz`."""
-    return result.trajectory.save_npz(path, scenario=np.array(result.scenario_name), vehicle=np.array(result.vehicle.name),
-                                      mode=np.array(result.mode))
+    """Exact coefficients and durations plus what a flight needs (waypoints, vehicle, limits);
+    reload with :func:`load_plan_npz` or :func:`load_plan`."""
+    w = result.waypoints
+    return result.trajectory.save_npz(
+        path, scenario=np.array(result.scenario_name), vehicle=np.array(result.vehicle.name),
+        mode=np.array(result.mode), status=np.array(result.status.value),
+        waypoint_centers_m=np.array([x.center_m for x in w]).reshape(-1, 3),
+        waypoint_radii_m=np.array([x.radius_m for x in w]), waypoint_times_s=np.array([x.time_s for x in w]),
+        limits=np.array(to_json(dataclasses.asdict(result.limits))))
 
 
 def load_plan_npz(path: str | Path) -> PolyTrajectory:
     """The trajectory of a ``plan.npz``."""
     return PolyTrajectory.load_npz(path)
+
+
+def load_plan(path: str | Path, vehicle: VehicleParams | None = None) -> PlanResult:
+    """A :class:`PlanResult` from a ``plan.npz`` (or the folder holding it), ready to fly.
+
+    The vehicle is the preset named in the file unless ``vehicle`` is given; the dense checks
+    are not stored (``checks`` is empty) but the verdict is.
+
+    Raises
+    ------
+    InputFileError
+        Not a plan file, or its vehicle is not a preset and none was given.
+    """
+    p = Path(path)
+    if p.is_dir():
+        p = p / "plan.npz"
+    traj = PolyTrajectory.load_npz(p)
+    try:
+        with np.load(p, allow_pickle=False) as z:
+            meta = {k: z[k] for k in z.files}
+        centers, radii, times = meta["waypoint_centers_m"], meta["waypoint_radii_m"], meta["waypoint_times_s"]
+        name, vname, mode, status = (str(meta[k]) for k in ("scenario", "vehicle", "mode", "status"))
+        limits = Limits(**json.loads(str(meta["limits"])))
+    except (KeyError, ValueError, TypeError) as exc:
+        raise InputFileError(f"{p}: plan file lacks flight metadata ({exc}); re-plan with this version") from None
+    if vehicle is None:
+        try:
+            vehicle = get_preset(vname)
+        except KeyError:
+            raise InputFileError(f"{p}: vehicle {vname!r} is not a preset; pass --vehicle FILE") from None
+    d = traj.derivatives(times, 0)[0]
+    passes = []
+    for i in range(radii.size):
+        dist = float(np.linalg.norm(d[i, :3] - centers[i]))
+        allowed = float(radii[i] - d[i, 3])
+        passes.append(WaypointPass(i, float(times[i]), d[i, :3], float(d[i, 3]), centers[i], float(radii[i]), dist,
+                                   allowed, allowed - dist, dist / allowed if allowed > 0 else float("inf")))
+    dense = traj.derivatives(np.linspace(0, traj.duration_s, 4000), 1)
+    length = float(np.trapezoid(np.linalg.norm(dense[1, :, :3], axis=1), np.linspace(0, traj.duration_s, 4000)))
+    return PlanResult(scenario_name=name, vehicle=vehicle, mode=mode, trajectory=traj, lap_time_s=traj.duration_s,
+                      path_length_m=length, arm_length_min_m=float(dense[0, :, 3].min()),
+                      arm_length_max_m=float(dense[0, :, 3].max()), waypoints=tuple(passes), checks=(),
+                      status=PlanStatus(status), iterations=0, evaluations=0, wall_time_s=0.0, limits=limits)
 
 
 def _frame_cross(ax, p, ell, yaw=0.0, **kw):

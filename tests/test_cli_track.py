@@ -1,0 +1,57 @@
+import json
+
+import numpy as np
+from typer.testing import CliRunner
+
+from morphquad.cli.main import app
+from morphquad.report.trajectory_csv import COLUMNS, read_trajectory_csv
+from morphquad.sim import SimLog
+
+runner = CliRunner()
+
+
+def test_track_scenario_json_and_outputs(tmp_path):
+    out = tmp_path / "f"
+    res = runner.invoke(app, ["track", "paper-fig2-a", "--json", "--out", str(out), "--seed", "2"])
+    assert res.exit_code == 0, res.output
+    d = json.loads(res.stdout)
+    for key in ("position_rmse_m", "position_max_error_m", "attitude_rmse_rad", "arm_length_rmse_m",
+                "rotor_saturation_fraction", "qp_fallbacks", "controller_step_us", "flight_time_s", "sim_wall_time_s"):
+        assert key in d
+    assert set(d["controller_step_us"]) >= {"median", "p99"}
+    assert d["position_rmse_m"] < 0.05 and d["qp_fallbacks"] == 0 and d["all_gates_passed"]
+    for name in ("flight.json", "flight.csv", "flight.npz", "position.png", "outer_outputs.png", "attitude.png",
+                 "torques.png", "arm_rotors.png", "flight_top_view.png"):
+        assert (out / name).is_file(), name
+    assert (out / "flight.csv").read_text().splitlines()[0].split(",") == COLUMNS
+    log = SimLog.load_npz(out / "flight.npz")
+    csv = read_trajectory_csv(out / "flight.csv")
+    np.testing.assert_allclose(csv["p_x"], log.position_m[:, 0], rtol=1e-7, atol=1e-9)
+
+
+def test_track_a_saved_plan(tmp_path):
+    res = runner.invoke(app, ["plan", "paper-fig2-b", "--out", str(tmp_path / "p"), "--json"])
+    assert res.exit_code == 0
+    res = runner.invoke(app, ["track", str(tmp_path / "p"), "--json", "--controller", "paper"])
+    assert res.exit_code == 0, res.output
+    d = json.loads(res.stdout)
+    assert d["controller"] == "paper" and d["scenario"] == "paper-fig2-b"
+
+
+def test_track_bad_inputs():
+    assert runner.invoke(app, ["track", "paper-fig2-a", "--controller", "pid"]).exit_code == 2
+    assert runner.invoke(app, ["track", "paper-fig2-a", "--disturbance", "-1"]).exit_code == 2
+    assert runner.invoke(app, ["track", "nothing-here"]).exit_code == 2
+
+
+def test_demo_writes_everything(tmp_path):
+    out = tmp_path / "demo"
+    res = runner.invoke(app, ["demo", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    s = json.loads((out / "summary.json").read_text())
+    assert s["plan"]["feasible"] and s["flight"]["all_gates_passed"]
+    assert s["flight"]["position_rmse_m"] < 0.05 and s["flight"]["arm_length_rmse_m"] < 5e-3
+    assert s["flight"]["qp_fallbacks"] == 0
+    assert (out / "summary.md").read_text().startswith("# morphquad demo")
+    assert len(list(out.glob("*.png"))) >= 10
+    assert str(out.resolve()) in res.stdout.replace("\n", "")
