@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,13 +81,17 @@ class OuterLoop:
         self._a_bounds = (self.mpc.u_min.copy(), self.mpc.u_max.copy())
 
     def _to_attitude(self, u: np.ndarray) -> np.ndarray:
+        """Paper: ``u`` is already (phi, theta, T).  Improved: exact inversion of the acceleration
+        ``u``: ``T = m |u + g e3|`` and the yaw-0 ZYX angles of the body z axis
+        (:func:`~morphquad.control.reference.tilt_angles_from_z`), clipped to the bounds."""
         if self.kind == "paper":
             return u.copy()
-        t_vec = u + np.array([0.0, 0.0, GRAVITY_MPS2])
-        thrust = self.params.mass_kg * np.linalg.norm(t_vec)
-        roll, pitch = tilt_angles_from_z(t_vec / np.linalg.norm(t_vec))
-        return np.array([np.clip(roll, -self.tilt_max, self.tilt_max), np.clip(pitch, -self.tilt_max, self.tilt_max),
-                         np.clip(thrust, 0.0, self.thrust_max)])
+        tx, ty, tz = float(u[0]), float(u[1]), float(u[2]) + GRAVITY_MPS2
+        n = math.sqrt(tx * tx + ty * ty + tz * tz)
+        roll, pitch = tilt_angles_from_z(np.array([tx / n, ty / n, tz / n]))
+        lim = self.tilt_max
+        return np.array([min(max(float(roll), -lim), lim), min(max(float(pitch), -lim), lim),
+                         min(max(self.params.mass_kg * n, 0.0), self.thrust_max)])
 
     def step(self, position, velocity, reference: np.ndarray, plan_accel=None) -> OuterCommand:
         """One outer step.

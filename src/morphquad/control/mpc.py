@@ -150,7 +150,7 @@ class AugmentedMpc:
         self._gain = np.ones(m)
         self._apply_gain()
         self.backend = DaqpBackend(self.M, self.D1)
-        self.set_bounds(spec.u_min, spec.u_max, spec.du_min, spec.du_max)
+        self.set_bounds(*(np.asarray(b, dtype=float) for b in (spec.u_min, spec.u_max, spec.du_min, spec.du_max)))
         self.c0 = c0
         self.reset(np.zeros(self.nx), np.zeros(m))
 
@@ -169,10 +169,9 @@ class AugmentedMpc:
             self._gain = gain.copy()
             self._apply_gain()
 
-    def set_bounds(self, u_min, u_max, du_min, du_max) -> None:
-        """Input and increment bounds (m,) for the following steps."""
-        self.u_min, self.u_max = np.asarray(u_min, float), np.asarray(u_max, float)
-        self.du_min, self.du_max = np.asarray(du_min, float), np.asarray(du_max, float)
+    def set_bounds(self, u_min: np.ndarray, u_max: np.ndarray, du_min: np.ndarray, du_max: np.ndarray) -> None:
+        """Input and increment bounds, float arrays (m,), for the following steps."""
+        self.u_min, self.u_max, self.du_min, self.du_max = u_min, u_max, du_min, du_max
         rep = self._rep
         self._du_lo, self._du_hi = self.du_min[rep], self.du_max[rep]
 

@@ -190,6 +190,8 @@ def allocate(params: VehicleParams, thrust_n, torque_nm, arm_length_m) -> Alloca
     torque_nm : ndarray, shape (..., 3)
     arm_length_m : float or ndarray, shape (...)
     """
+    if np.ndim(thrust_n) == 0 and np.ndim(arm_length_m) == 0 and np.shape(torque_nm) == (3,):
+        return _allocate_one(params, float(thrust_n), torque_nm, float(arm_length_m))
     t_req = np.asarray(thrust_n, dtype=float)
     tau_req = np.asarray(torque_nm, dtype=float)
     shape = np.broadcast_shapes(t_req.shape, tau_req.shape[:-1], np.shape(arm_length_m))
@@ -203,6 +205,16 @@ def allocate(params: VehicleParams, thrust_n, torque_nm, arm_length_m) -> Alloca
                      params.thrust_coeff_n_per_radps2, speed, thrust, torque, sat, s_rp, s_y)
     return AllocationResult(speed.reshape(shape + (4,)), thrust.reshape(shape), torque.reshape(shape + (3,)),
                             sat.reshape(shape), s_rp.reshape(shape), s_y.reshape(shape))
+
+
+def _allocate_one(params: VehicleParams, thrust: float, torque, ell: float) -> AllocationResult:
+    """:func:`allocate` for one sample (the controller's hot path), same kernel."""
+    speed, torque_out = np.empty((1, 4)), np.empty((1, 3))
+    thr, sat, s_rp, s_y = np.empty(1), np.empty(1, dtype=np.bool_), np.empty(1), np.empty(1)
+    _allocate_kernel(np.array([thrust]), np.asarray(torque, dtype=float).reshape(1, 3), np.array([ell]),
+                     params.moment_to_thrust_m, params.rotor_thrust_min_n, params.rotor_thrust_max_n,
+                     params.thrust_coeff_n_per_radps2, speed, thr, torque_out, sat, s_rp, s_y)
+    return AllocationResult(speed[0], thr[0], torque_out[0], sat[0], s_rp[0], s_y[0])
 
 
 def torque_bounds_nm(params: VehicleParams, thrust_n, arm_length_m) -> np.ndarray:
