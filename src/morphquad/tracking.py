@@ -20,6 +20,8 @@ from morphquad.sim.disturbance import UniformDisturbance
 from morphquad.sim.log import SimLog
 from morphquad.sim.simulator import SimOptions, Simulator
 
+PLANTS = ("morphquad", "rotorpy", "rotorpy-aero")
+
 TRACKING_ROTOR_MARGIN = 0.05
 """Fraction of the rotor-thrust range a trackable plan leaves to the feedback (default 5 %)."""
 
@@ -60,6 +62,9 @@ class FlightOptions:
         initial deviations").
     tail_s : float
         Flight past the plan's end, hovering at the end point (default 0.5 s).
+    plant : str
+        ``"morphquad"`` (our simulator, default), ``"rotorpy"`` or ``"rotorpy-aero"`` (RotorPy with
+        its aerodynamics; optional extra).
     sim : SimOptions
     """
 
@@ -68,7 +73,12 @@ class FlightOptions:
     seed: int = 0
     initial_offset_m: tuple[float, float, float] = (0.05, -0.05, 0.05)
     tail_s: float = 0.5
+    plant: str = "morphquad"
     sim: SimOptions = field(default_factory=SimOptions)
+
+    def __post_init__(self) -> None:
+        if self.plant not in PLANTS:
+            raise ValueError(f"plant must be one of {PLANTS}, got {self.plant!r}")
 
 
 @dataclass(frozen=True)
@@ -99,7 +109,13 @@ def fly_plan(plan: PlanResult, options: FlightOptions | None = None, plant_vehic
     s0 = dataclasses.replace(s0, position_m=s0.position_m + np.asarray(opts.initial_offset_m, dtype=float))
     dist = UniformDisturbance(amplitude_mps2=opts.disturbance_mps2) if opts.disturbance_mps2 > 0 else None
     t0 = time.perf_counter()
-    log = Simulator(plant, opts.sim).run(ctrl, plan.lap_time_s + opts.tail_s, s0, dist,
-                                         np.random.default_rng(opts.seed), on_progress=on_progress)
+    if opts.plant == "morphquad":
+        sim = Simulator(plant, opts.sim)
+    else:
+        from morphquad.sim.rotorpy_plant import RotorPySimulator
+
+        sim = RotorPySimulator(plant, aero=opts.plant == "rotorpy-aero", options=opts.sim)
+    log = sim.run(ctrl, plan.lap_time_s + opts.tail_s, s0, dist, np.random.default_rng(opts.seed),
+                  on_progress=on_progress)
     wall = time.perf_counter() - t0
     return FlightResult(plan, log, ctrl.trace, flight_metrics(log, plan, ctrl.trace, wall), opts)

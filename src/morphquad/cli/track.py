@@ -18,7 +18,7 @@ from morphquad.model.vehicle_file import load_vehicle
 from morphquad.report.flight_report import flight_summary, write_flight_outputs
 from morphquad.report.plan_report import load_plan, plan_summary, write_plan_outputs
 from morphquad.scenarios import load_scenario
-from morphquad.tracking import FlightOptions, FlightResult, fly_plan, plan_for_tracking
+from morphquad.tracking import PLANTS, FlightOptions, FlightResult, fly_plan, plan_for_tracking
 
 
 def _resolve_plan(target: str, vehicle: str | None, controller: ControllerOptions, progress):
@@ -40,7 +40,8 @@ def _fly(plan, options: FlightOptions, show_progress: bool) -> FlightResult:
 
 def _print_flight(result: FlightResult) -> None:
     m = result.metrics
-    t = Table(title=f"flight '{result.plan.scenario_name}' — {result.options.controller.kind} dual-loop MPC")
+    t = Table(title=f"flight '{result.plan.scenario_name}' — {result.options.controller.kind} dual-loop MPC, "
+                    f"plant {result.options.plant}")
     t.add_column("metric"), t.add_column("value", justify="right")
     t.add_row("position RMSE / max", f"{100 * m.position_rmse_m:.2f} / {100 * m.position_max_error_m:.2f} cm")
     t.add_row("attitude RMSE", f"{m.attitude_rmse_rad:.4f} rad")
@@ -70,7 +71,9 @@ def track(target: str = typer.Argument(..., metavar="PLAN_DIR|SCENARIO",
           json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object"),
           seed: int = typer.Option(0, "--seed", help="disturbance seed"),
           disturbance: float = typer.Option(0.01, "--disturbance", help="uniform disturbance amplitude, m/s^2"),
-          controller: str = typer.Option("improved", "--controller", help="paper | improved")) -> None:
+          controller: str = typer.Option("improved", "--controller", help="paper | improved"),
+          plant: str = typer.Option("morphquad", "--plant",
+                                    help="morphquad | rotorpy | rotorpy-aero (RotorPy needs the 'rotorpy' extra)")) -> None:
     """Fly a plan with the dual-loop MPC in the nonlinear simulator (a scenario is planned first with
     the controller's limits: tilt <= pi/5, thrust <= 2 m g)."""
     progress = LazyProgress(enabled=not json_out)
@@ -79,12 +82,14 @@ def track(target: str = typer.Argument(..., metavar="PLAN_DIR|SCENARIO",
             raise InputFileError(f"--controller must be 'paper' or 'improved', got {controller!r}")
         if not disturbance >= 0:
             raise InputFileError(f"--disturbance must be >= 0, got {disturbance}")
+        if plant not in PLANTS:
+            raise InputFileError(f"--plant must be one of {', '.join(PLANTS)}, got {plant!r}")
         copts = ControllerOptions(kind=controller)
         try:
             plan = _resolve_plan(target, vehicle, copts, progress)
         finally:
             progress.close()
-        result = _fly(plan, FlightOptions(controller=copts, seed=seed, disturbance_mps2=disturbance),
+        result = _fly(plan, FlightOptions(controller=copts, seed=seed, disturbance_mps2=disturbance, plant=plant),
                       show_progress=not json_out)
         if out is not None:
             write_flight_outputs(result, out)

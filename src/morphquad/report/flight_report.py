@@ -22,6 +22,7 @@ def flight_summary(result) -> dict:
         "scenario": result.plan.scenario_name,
         "vehicle": result.plan.vehicle.name,
         "controller": opts.controller.kind,
+        "plant": opts.plant,
         "position_rmse_m": m.position_rmse_m,
         "position_max_error_m": m.position_max_error_m,
         "attitude_rmse_rad": m.attitude_rmse_rad,

@@ -73,6 +73,11 @@ class Simulator:
         self.options = options or SimOptions()
         self._consts = plant_constants(params)
 
+    def _advance(self, x: np.ndarray, rotor_cmd: np.ndarray, servo_angle: float, disturbance: np.ndarray,
+                 dt: float) -> np.ndarray:
+        """One plant step of the packed state (inputs held); plants other than ours override this."""
+        return rk4_step(x, rotor_cmd, servo_angle, disturbance, self._consts, dt)
+
     def run(self, controller: Controller, duration_s: float, initial_state: PlantState,
             disturbance: Disturbance | None = None, rng: np.random.Generator | None = None,
             on_progress=None) -> SimLog:
@@ -126,7 +131,7 @@ class Simulator:
                 alpha = min(max(alpha, arm.servo_angle_min_rad), arm.servo_angle_max_rad)
             d = zero if disturbance is None else disturbance.sample(t, rng)
             dist_log[k] = d
-            x = rk4_step(x, w_cmd, alpha, d, self._consts, dt)
+            x = self._advance(x, w_cmd, alpha, d, dt)
             if on_progress is not None and k % report_every == 0:
                 on_progress(k / steps)
         xs[steps] = x
