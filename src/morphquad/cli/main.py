@@ -17,6 +17,7 @@ app.command("track")(track_cmd.track)
 app.command("plan")(plan_cmd.plan)
 app.command("compare")(plan_cmd.compare)
 app.command("scenarios")(plan_cmd.scenarios)
+app.command("bound")(plan_cmd.bound)
 app.add_typer(vehicle_cmd.app, name="vehicle")
 
 

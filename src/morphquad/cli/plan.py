@@ -13,6 +13,7 @@ from morphquad.cli.common import EXIT_INFEASIBLE, print_json, stderr, stdout, us
 from morphquad.errors import InputFileError
 from morphquad.model.vehicle_file import load_vehicle
 from morphquad.planning import Planner, PlannerOptions, PlanResult
+from morphquad.planning.bound import BoundOptions, point_mass_bound, reference_available
 from morphquad.report.plan_report import plan_summary, write_plan_outputs
 from morphquad.scenarios import describe_builtins, load_scenario
 
@@ -99,6 +100,13 @@ def plan(scenario: str = typer.Argument(..., help="built-in scenario name or sce
             result = run_plan(scenario, vehicle, rigid=rigid, arm_length=arm_length, two_stage=two_stage,
                               progress=progress)
             summary = plan_summary(result)
+            if reference_available():
+                sc = load_scenario(scenario, vehicle=vehicle)
+                b = point_mass_bound(sc, result.vehicle, result.limits,
+                                     BoundOptions(rigid=rigid, arm_length_m=arm_length))
+                if b.success:
+                    summary["lower_bound_s"] = b.lap_time_s
+                    summary["optimality_gap_pct"] = 100.0 * (result.lap_time_s - b.lap_time_s) / b.lap_time_s
             if out is not None:
                 write_plan_outputs(result, out, rate_hz=rate, summary=summary)
     finally:
@@ -107,6 +115,9 @@ def plan(scenario: str = typer.Argument(..., help="built-in scenario name or sce
         print_json(summary)
     else:
         _print_plan(result)
+        if "lower_bound_s" in summary:
+            stdout.print(f"point-mass lower bound {summary['lower_bound_s']:.3f} s: gap "
+                         f"{summary['optimality_gap_pct']:.1f} %", highlight=False)
         if out is not None:
             stdout.print(f"outputs written to {out}/ (plan.json, trajectory.csv, plan.npz, figures)", highlight=False)
     if not result.feasible:
@@ -153,6 +164,29 @@ def compare(scenario: str = typer.Argument(..., help="built-in scenario name or 
         t.add_row("feasible", str(morph.feasible), str(rig.feasible), "", "")
         stdout.print(t)
     if not (morph.feasible and rig.feasible):
+        raise typer.Exit(EXIT_INFEASIBLE)
+
+
+def bound(scenario: str = typer.Argument(..., help="built-in scenario name or scenario TOML path"),
+          vehicle: str = typer.Option(None, "--vehicle", help="preset name or vehicle TOML"),
+          rigid: bool = typer.Option(False, "--rigid", help="centre radius with the fixed (maximum) arm"),
+          no_thrust_floor: bool = typer.Option(False, "--no-thrust-floor", help="ignore the rotors' minimum thrust"),
+          json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object")) -> None:
+    """Point-mass minimum time through the same balls (CasADi + IPOPT, extra 'reference'): a lower
+    bound for any planner with the same thrust range and limits."""
+    with user_errors():
+        sc = load_scenario(scenario, vehicle=vehicle)
+        v = load_vehicle(sc.vehicle)
+        b = point_mass_bound(sc, v, sc.limits, BoundOptions(rigid=rigid, use_thrust_floor=not no_thrust_floor))
+    data = {"scenario": sc.name, "vehicle": v.name, "lower_bound_s": b.lap_time_s, "path_length_m": b.path_length_m,
+            "segment_times_s": b.segment_times_s, "status": b.status, "success": b.success,
+            "wall_time_s": b.wall_time_s, "assumptions": list(b.assumptions)}
+    if json_out:
+        print_json(data)
+    else:
+        stdout.print(f"point-mass minimum time for '{sc.name}' ({v.name}): [bold]{b.lap_time_s:.3f} s[/], "
+                     f"{b.path_length_m:.2f} m, IPOPT: {b.status}, {b.wall_time_s:.2f} s\n  " + "; ".join(b.assumptions))
+    if not b.success:
         raise typer.Exit(EXIT_INFEASIBLE)
 
 

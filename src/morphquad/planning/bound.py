@@ -1,0 +1,186 @@
+"""Point-mass minimum-time reference (optional extra ``morphquad[reference]``: CasADi + IPOPT).
+
+The point mass ``p'' = u - g e3`` with the mass-normalised thrust vector ``u`` in the vehicle's
+range (``|u| in [4 f_min / m, 4 f_max / m]``) and the scenario's limits (tilt:
+``u_x^2 + u_y^2 <= tan^2(tilt) u_z^2``; speed; minimum height; total thrust) must pass every
+waypoint ball at a segment end with the most permissive centre radius (``delta - l_min`` for a
+morphing vehicle, ``delta - l`` for a rigid one) and reach the end state.  A point mass ignores
+rotation, so its minimum time lower-bounds every planner with those limits.
+
+Direct collocation with free segment durations: each segment has ``K`` intervals of equal length
+and a constant thrust vector per interval, whose motion is integrated exactly.  Piecewise-constant
+thrust is a restriction of the continuous problem (the discrete optimum converges to the
+continuous one from above as ``K`` grows), while path limits are imposed at the nodes; the
+default ``K = 30`` per segment is within 0.1-0.3 % of the continuous value on the built-in
+scenarios (``K = 60`` changes the seven-stage bound by < 0.02 s).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from morphquad.constants import GRAVITY_MPS2
+from morphquad.errors import MorphquadError
+from morphquad.model.params import VehicleParams
+from morphquad.scenarios.schema import Limits, Scenario
+
+
+def reference_available() -> bool:
+    """True when CasADi (with IPOPT) imports."""
+    try:
+        import casadi  # noqa: F401
+    except Exception:  # pragma: no cover
+        return False
+    return True
+
+
+@dataclass(frozen=True, kw_only=True)
+class BoundOptions:
+    """Options of :func:`point_mass_bound`.
+
+    Parameters
+    ----------
+    intervals_per_segment : int
+        Collocation intervals between consecutive waypoints (default 30).
+    rigid : bool
+        Use the fixed arm (``arm_length_m``, default the maximum) instead of the shortest one.
+    arm_length_m : float or None
+    use_thrust_floor : bool
+        Impose the rotors' minimum total thrust (default True; SPEC-NOTES' 10.04 s ignores it).
+    max_iterations : int
+        IPOPT iteration cap (default 3000).
+    """
+
+    intervals_per_segment: int = 30
+    rigid: bool = False
+    arm_length_m: float | None = None
+    use_thrust_floor: bool = True
+    max_iterations: int = 3000
+
+
+@dataclass(frozen=True)
+class BoundResult:
+    """Point-mass minimum time.
+
+    Attributes
+    ----------
+    lap_time_s : float
+    segment_times_s : ndarray (n + 1,)
+    path_length_m : float
+    positions_m : ndarray (N, 3)   collocation nodes
+    status : str                   IPOPT's return status
+    success : bool
+    wall_time_s : float
+    assumptions : tuple of str     the limits it used
+    """
+
+    lap_time_s: float
+    segment_times_s: np.ndarray
+    path_length_m: float
+    positions_m: np.ndarray
+    status: str
+    success: bool
+    wall_time_s: float
+    assumptions: tuple[str, ...]
+
+
+def point_mass_bound(scenario: Scenario, vehicle: VehicleParams, limits: Limits | None = None,
+                     options: BoundOptions | None = None) -> BoundResult:
+    """Solve the point-mass minimum-time problem (module docstring).
+
+    Raises
+    ------
+    MorphquadError
+        When CasADi is not installed.
+    """
+    if not reference_available():
+        raise MorphquadError("the minimum-time bound needs the optional extra: pip install 'morphquad[reference]'")
+    import casadi as ca
+
+    opts = options or BoundOptions()
+    lim = limits if limits is not None else scenario.limits
+    t0 = time.perf_counter()
+    k_int = int(opts.intervals_per_segment)
+    centers = np.array([w.center_m for w in scenario.waypoints], dtype=float).reshape(-1, 3)
+    holes = np.array([w.radius_m for w in scenario.waypoints], dtype=float)
+    if opts.rigid or vehicle.is_rigid:
+        arm = opts.arm_length_m if opts.arm_length_m is not None else vehicle.arm_length_max_m
+    else:
+        arm = vehicle.arm_length_min_m
+    radius = np.maximum(holes - arm, 0.0)
+    n_seg = centers.shape[0] + 1
+    a_max = 4.0 * vehicle.rotor_thrust_max_n / vehicle.mass_kg
+    if lim.max_total_thrust_n is not None:
+        a_max = min(a_max, lim.max_total_thrust_n / vehicle.mass_kg)
+    a_min = 4.0 * vehicle.rotor_thrust_min_n / vehicle.mass_kg if opts.use_thrust_floor else 0.0
+    notes = [f"thrust/mass in [{a_min:.3f}, {a_max:.3f}] m/s^2", f"centre radius = hole - {arm:g} m"]
+    opti = ca.Opti()
+    nn = n_seg * k_int
+    X = opti.variable(6, nn + 1)
+    U = opti.variable(3, nn)
+    T = opti.variable(n_seg)
+    g = np.array([0.0, 0.0, GRAVITY_MPS2])
+    opti.minimize(ca.sum1(T))
+    opti.subject_to(T >= 1e-3)
+    for j in range(n_seg):
+        dt = T[j] / k_int
+        for i in range(k_int):
+            k = j * k_int + i
+            acc = U[:, k] - g
+            opti.subject_to(X[0:3, k + 1] == X[0:3, k] + X[3:6, k] * dt + 0.5 * acc * dt * dt)
+            opti.subject_to(X[3:6, k + 1] == X[3:6, k] + acc * dt)
+        if j < n_seg - 1:
+            node = (j + 1) * k_int
+            d = X[0:3, node] - centers[j]
+            opti.subject_to(ca.sumsqr(d) <= radius[j] ** 2)
+    un2 = ca.sum1(U**2)
+    opti.subject_to(un2 <= a_max**2)
+    if a_min > 0:
+        opti.subject_to(un2 >= a_min**2)
+    if lim.max_tilt_deg is not None:
+        tan2 = math.tan(math.radians(lim.max_tilt_deg)) ** 2
+        opti.subject_to(U[0, :] ** 2 + U[1, :] ** 2 <= tan2 * U[2, :] ** 2)
+        opti.subject_to(U[2, :] >= 0)
+        notes.append(f"tilt <= {lim.max_tilt_deg:g} deg")
+    if lim.max_speed_mps is not None:
+        opti.subject_to(ca.sum1(X[3:6, :] ** 2) <= lim.max_speed_mps**2)
+        notes.append(f"speed <= {lim.max_speed_mps:g} m/s")
+    if lim.min_height_m is not None:
+        opti.subject_to(X[2, :] >= lim.min_height_m)
+        notes.append(f"height >= {lim.min_height_m:g} m")
+    opti.subject_to(X[0:3, 0] == scenario.start.position_m)
+    opti.subject_to(X[3:6, 0] == scenario.start.velocity_mps)
+    opti.subject_to(X[0:3, nn] == scenario.end.position_m)
+    opti.subject_to(X[3:6, nn] == scenario.end.velocity_mps)
+    # initial guess: straight lines through the centres at a nominal speed
+    pts = np.vstack([scenario.start.position_m, centers, scenario.end.position_m])
+    seg_len = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    t_guess = np.maximum(2.0 * np.sqrt(seg_len / (0.5 * a_max)), 0.2)
+    guess = np.zeros((6, nn + 1))
+    for j in range(n_seg):
+        for i in range(k_int + 1):
+            w = i / k_int
+            k = j * k_int + i
+            guess[0:3, k] = (1 - w) * pts[j] + w * pts[j + 1]
+            guess[3:6, k] = (pts[j + 1] - pts[j]) / t_guess[j]
+    opti.set_initial(X, guess)
+    opti.set_initial(U, np.tile(g[:, None], (1, nn)))
+    opti.set_initial(T, t_guess)
+    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "max_iter": opts.max_iterations, "tol": 1e-8,
+                                                 "sb": "yes"})
+    try:
+        sol = opti.solve()
+        status, ok = sol.stats()["return_status"], True
+        xs, ts = sol.value(X), sol.value(T)
+    except RuntimeError:
+        status, ok = opti.stats()["return_status"], False
+        xs, ts = opti.debug.value(X), opti.debug.value(T)
+    ts = np.atleast_1d(np.asarray(ts, dtype=float))
+    pos = np.asarray(xs, dtype=float)[0:3].T
+    return BoundResult(float(ts.sum()), ts, float(np.linalg.norm(np.diff(pos, axis=0), axis=1).sum()), pos,
+                       str(status), ok and status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"),
+                       time.perf_counter() - t0, tuple(notes))

@@ -1,0 +1,43 @@
+"""Point-mass minimum-time reference (optional extra; skipped with a reason when absent)."""
+
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from morphquad.cli.main import app
+from morphquad.model import get_preset
+from morphquad.planning import Planner
+from morphquad.planning.bound import BoundOptions, point_mass_bound, reference_available
+from morphquad.scenarios import load_scenario
+
+pytestmark = pytest.mark.skipif(not reference_available(), reason="optional extra 'reference' (casadi) not installed")
+
+
+def test_seven_stage_bound_matches_spec_notes():
+    r = point_mass_bound(load_scenario("paper-fig3-seven-stage"), get_preset("morphing"),
+                         options=BoundOptions(use_thrust_floor=False))
+    assert r.success
+    assert r.lap_time_s == pytest.approx(10.04, abs=0.05)  # SPEC-NOTES: 10.04 s, 87.0 m at thrust-to-weight 2
+    assert r.path_length_m == pytest.approx(87.0, abs=0.5)
+
+
+@pytest.mark.parametrize("name, rigid", [("paper-fig2-a", False), ("paper-fig2-a", True), ("paper-fig3-seven-stage", False)])
+def test_bound_is_below_the_planner(name, rigid):
+    from morphquad.planning import PlannerOptions
+
+    sc, v = load_scenario(name), get_preset("morphing")
+    plan = Planner(PlannerOptions(rigid=rigid)).plan(sc, v)
+    b = point_mass_bound(sc, v, options=BoundOptions(rigid=rigid))
+    assert b.success and b.lap_time_s < plan.lap_time_s
+
+
+def test_bound_cli_and_plan_gap():
+    res = CliRunner().invoke(app, ["bound", "paper-fig2-b", "--json"])
+    assert res.exit_code == 0, res.output
+    d = json.loads(res.stdout)
+    assert d["success"] and d["lower_bound_s"] > 0
+    res = CliRunner().invoke(app, ["plan", "paper-fig2-b", "--json"])
+    p = json.loads(res.stdout)
+    assert p["lower_bound_s"] == pytest.approx(d["lower_bound_s"], rel=1e-6)
+    assert p["optimality_gap_pct"] > 0
