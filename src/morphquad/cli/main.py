@@ -14,6 +14,7 @@ app = typer.Typer(name="morphquad", add_completion=False, no_args_is_help=True,
                   pretty_exceptions_enable=False)
 app.command("demo")(track_cmd.demo)
 app.command("track")(track_cmd.track)
+app.command("reproduce")(track_cmd.reproduce_cmd)
 app.command("plan")(plan_cmd.plan)
 app.command("compare")(plan_cmd.compare)
 app.command("scenarios")(plan_cmd.scenarios)

@@ -152,3 +152,19 @@ def _markdown(plan, result) -> str:
     for w, g in zip(plan.waypoints, m.gates):
         lines.append(f"| {w.index + 1} | {1e3 * w.clearance_m:.2f} | {1e3 * g.clearance_m:.2f} |")
     return "\n".join(lines) + "\n"
+
+
+def reproduce_cmd(out: Path = typer.Option(Path("morphquad-reproduce"), "--out", help="output folder"),
+                  one_shot: bool = typer.Option(False, "--one-shot", help="one-shot plans instead of two-stage")) -> None:
+    """Run the paper's experiments (Figs. 2-5, peers) and write report.md, report.html and the figures."""
+    from morphquad.report.reproduce import ReproduceOptions, reproduce
+
+    t0 = time.perf_counter()
+    with user_errors():
+        with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+                      TimeElapsedColumn(), console=stderr, transient=True) as prog:
+            task = prog.add_task("reproducing", total=1.0)
+            md = reproduce(out, ReproduceOptions(two_stage=not one_shot),
+                           on_progress=lambda msg, f: prog.update(task, completed=f, description=msg))
+    stdout.print(f"report: {md.resolve()} and {md.with_suffix('.html').resolve()} "
+                 f"({time.perf_counter() - t0:.0f} s)", highlight=False)

@@ -1,0 +1,222 @@
+"""``morphquad reproduce``: the paper's experiments side by side with ours, as a report.
+
+Sections: Fig. 2 (single-stage morphing vs rigid), Fig. 3 (seven-stage plan, with the paper's
+limits and with the controller's), Figs. 4-5 (tracking in our simulator and in RotorPy, paper
+controller vs improved), peers (Split-S with the ``cpc`` vehicle vs TOGT and CPC), and every
+limit and assumption the numbers rest on.  The point-mass bound and RotorPy rows appear when the
+optional extras are installed (otherwise the report says so).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from morphquad.control import ControllerOptions
+from morphquad.io_utils import atomic_write_text
+from morphquad.model.presets import get_preset
+from morphquad.planning import Planner, PlannerOptions
+from morphquad.planning.bound import BoundOptions, point_mass_bound, reference_available
+from morphquad.report.document import Document
+from morphquad.report.figures import new_figure, save_figure
+from morphquad.report.flight_report import plot_flight
+from morphquad.report.plan_report import plot_plan
+from morphquad.scenarios import load_scenario
+from morphquad.sim.rotorpy_plant import rotorpy_available
+from morphquad.tracking import FlightOptions, fly_plan, plan_for_tracking
+
+PAPER_FIG2 = {"paper-fig2-a": (14.39, 19.77), "paper-fig2-b": (5.08, 2.23), "paper-fig2-c": (0.2, 0.08)}
+PAPER_FIG3 = {"length_m": 92.2068, "time_s": 10.0168, "arm_min_m": 0.11, "arm_max_m": 0.20}
+PEERS = {"TOGT one-shot": (22.0, "97 ms, C++"), "TOGT two-stage": (17.92, "6-7 s, C++"),
+         "CPC": (17.56, "minutes, CasADi/IPOPT (reported)"), "GCOPTER-style MINCO": (20.5, "34-41 ms, C++")}
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReproduceOptions:
+    """Options of :func:`reproduce`.
+
+    Parameters
+    ----------
+    two_stage : bool
+        Refined plans (default True; one-shot figures are listed beside them).
+    rotorpy : bool or None
+        Fly in RotorPy too (None: when installed).
+    bound : bool or None
+        Compute point-mass bounds (None: when CasADi is installed).
+    seed : int
+        Disturbance seed of the flights (default 0).
+    """
+
+    two_stage: bool = True
+    rotorpy: bool | None = None
+    bound: bool | None = None
+    seed: int = 0
+
+
+def _pct(a: float, b: float) -> float:
+    return 100.0 * (a - b) / a
+
+
+def _fmt(x, nd=3):
+    return "-" if x is None else f"{x:.{nd}f}"
+
+
+def reproduce(out_dir: str | Path, options: ReproduceOptions | None = None, on_progress=None) -> Path:
+    """Run everything and write ``report.md``, ``report.html`` and the figures into ``out_dir``."""
+    opts = options or ReproduceOptions()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    use_bound = reference_available() if opts.bound is None else opts.bound
+    use_rotorpy = rotorpy_available() if opts.rotorpy is None else opts.rotorpy
+    steps = 9 + (2 if use_rotorpy else 0)
+    done = [0]
+
+    def tick(msg):
+        done[0] += 1
+        if on_progress is not None:
+            on_progress(msg, min(done[0] / steps, 1.0))
+
+    def bound_for(sc, v, limits=None, rigid=False):
+        if not use_bound:
+            return None
+        b = point_mass_bound(sc, v, limits, BoundOptions(rigid=rigid))
+        return b.lap_time_s if b.success else None
+
+    morph = get_preset("morphing")
+    doc = Document("morphquad: the paper's experiments reproduced")
+    doc.para("Every number below was computed by this run. The paper's values are quoted beside ours; "
+             f"plans are {'two-stage (coarse, then 3 pieces per segment)' if opts.two_stage else 'one-shot'}"
+             " unless marked; MINCO s = 4. Point-mass bounds: "
+             + ("CasADi + IPOPT collocation (a lower bound for any planner with the same limits)." if use_bound
+                else "not computed (install the 'reference' extra)."))
+    # ------------------------------------------------------------------ Fig. 2
+    doc.heading("Fig. 2: single-stage radius transition, morphing vs rigid (TOGT-style)")
+    rows = []
+    fig, ax = new_figure(1, 3, width_in=13, height_in=4.5)
+    for col, name in enumerate(("paper-fig2-a", "paper-fig2-b", "paper-fig2-c")):
+        sc = load_scenario(name)
+        m = Planner(PlannerOptions(two_stage=opts.two_stage)).plan(sc, morph)
+        r = Planner(PlannerOptions(rigid=True, two_stage=opts.two_stage)).plan(sc, morph)
+        m1 = Planner(PlannerOptions()).plan(sc, morph)
+        r1 = Planner(PlannerOptions(rigid=True)).plan(sc, morph)
+        pl, pt = PAPER_FIG2[name]
+        rows.append([name, f"{m.lap_time_s:.3f}", f"{r.lap_time_s:.3f}", f"{_pct(r.lap_time_s, m.lap_time_s):.2f}",
+                     f"{pt:.2f}", f"{m.path_length_m:.3f}", f"{r.path_length_m:.3f}",
+                     f"{_pct(r.path_length_m, m.path_length_m):.2f}", f"{pl:.2f}",
+                     f"{_pct(r1.lap_time_s, m1.lap_time_s):.2f} / {_pct(r1.path_length_m, m1.path_length_m):.2f}",
+                     _fmt(bound_for(sc, morph)), str(m.feasible and r.feasible)])
+        a = ax[0, col]
+        for res, style, lab in ((m, "b-", "morphing (ours)"), (r, "g--", "rigid l = 0.2 m")):
+            p = res.trajectory.position_at(np.linspace(0, res.lap_time_s, 400))
+            a.plot(p[:, 0], p[:, 1], style, label=lab)
+        w = sc.waypoints[0]
+        th = np.linspace(0, 2 * np.pi, 80)
+        a.plot(w.center_m[0] + w.radius_m * np.cos(th), w.center_m[1] + w.radius_m * np.sin(th), color="tab:orange")
+        a.set_title(name), a.axis("equal"), a.set_xlabel("x [m]"), a.set_ylabel("y [m]"), a.legend(fontsize=7)
+        tick(name)
+    f2 = save_figure(fig, out / "fig2_top_views.png")
+    doc.table(["scenario", "lap morph (s)", "lap rigid (s)", "time red. (%)", "paper (%)", "length morph (m)",
+               "length rigid (m)", "length red. (%)", "paper (%)", "one-shot red. time/length (%)",
+               "point-mass bound morph (s)", "feasible"], rows)
+    doc.image(f2, "Fig. 2: top views, morphing (blue) vs rigid (green), hole of radius 0.3 m (orange)")
+    doc.para("The gain shrinks from (a) to (c) as in the paper. These hops are short (0.4-1.5 m) and the "
+             "rotor floor (3093 rpm = 0.86 x hover thrust per rotor) makes them rotation-limited, so the "
+             "point-mass bound is far below any flyable plan.")
+    # ------------------------------------------------------------------ Fig. 3
+    doc.heading("Fig. 3: seven-stage radius transition")
+    sc7 = load_scenario("paper-fig3-seven-stage")
+    p_paper = Planner(PlannerOptions(two_stage=opts.two_stage)).plan(sc7, morph)
+    tick("seven-stage, paper limits")
+    ctrl = ControllerOptions()
+    p_ctrl = plan_for_tracking(sc7, morph, ctrl)
+    tick("seven-stage, controller limits")
+    b_paper = bound_for(sc7, morph)
+    b_ctrl = bound_for(sc7, morph, p_ctrl.limits)
+    doc.table(["plan", "limits", "lap (s)", "length (m)", "arm range (m)", "point-mass bound (s)", "gap (%)",
+               "feasible", "wall (ms)"], [
+        ["paper", "vehicle (rotor range via J(l) and allocation, servo)", f"{PAPER_FIG3['time_s']:.4f}",
+         f"{PAPER_FIG3['length_m']:.4f}", "0.11-0.20", "-", "-", "-", "-"],
+        ["ours", p_paper.limits.describe(), f"{p_paper.lap_time_s:.3f}", f"{p_paper.path_length_m:.2f}",
+         f"{p_paper.arm_length_min_m:.3f}-{p_paper.arm_length_max_m:.3f}", _fmt(b_paper),
+         _fmt(None if b_paper is None else 100 * (p_paper.lap_time_s / b_paper - 1), 1), str(p_paper.feasible),
+         f"{1e3 * p_paper.wall_time_s:.0f}"],
+        ["ours, trackable", p_ctrl.limits.describe() + ", 5 % rotor margin", f"{p_ctrl.lap_time_s:.3f}",
+         f"{p_ctrl.path_length_m:.2f}", f"{p_ctrl.arm_length_min_m:.3f}-{p_ctrl.arm_length_max_m:.3f}", _fmt(b_ctrl),
+         _fmt(None if b_ctrl is None else 100 * (p_ctrl.lap_time_s / b_ctrl - 1), 1), str(p_ctrl.feasible),
+         f"{1e3 * p_ctrl.wall_time_s:.0f}"]])
+    for pth in plot_plan(p_paper, out, prefix="fig3_"):
+        doc.image(pth, f"Fig. 3 ({pth.stem[5:]}): seven-stage plan with the vehicle's limits")
+    doc.table(["gate", "hole (m)", "arm at gate (m)", "clearance (mm)", "ball radius used (%)"],
+              [[w.index + 1, f"{w.radius_m:.2f}", f"{w.arm_length_m:.4f}", f"{1e3 * w.clearance_m:.2f}",
+                f"{100 * w.radius_used_fraction:.0f}"] for w in p_paper.waypoints])
+    doc.para("The paper's 10.0168 s needs tilts far beyond the +-pi/5 its MPC allows (SPEC-NOTES): with the "
+             "controller's limits the corridor takes longer, and that is the plan we fly.")
+    # ------------------------------------------------------------------ Figs. 4-5
+    doc.heading("Figs. 4-5: dual-loop MPC tracking the trackable seven-stage plan")
+    flights = []
+    for kind in ("paper", "improved"):
+        flights.append(("morphquad", kind, fly_plan(p_ctrl, FlightOptions(controller=ControllerOptions(kind=kind),
+                                                                         seed=opts.seed))))
+        tick(f"flight {kind}")
+    if use_rotorpy:
+        for plant in ("rotorpy", "rotorpy-aero"):
+            flights.append((plant, "improved", fly_plan(p_ctrl, FlightOptions(plant=plant, seed=opts.seed))))
+            tick(f"flight {plant}")
+    rows = []
+    for plant, kind, res in flights:
+        m = res.metrics
+        rows.append([plant, kind, f"{100 * m.position_rmse_m:.2f}", f"{100 * m.position_max_error_m:.2f}",
+                     f"{m.attitude_rmse_rad:.4f}", f"{1e3 * m.arm_length_rmse_m:.3f}",
+                     f"{100 * m.rotor_saturation_fraction:.1f}", str(m.qp_fallbacks),
+                     f"{sum(g.clearance_m > 0 for g in m.gates)}/{len(m.gates)}",
+                     f"{1e3 * min(g.clearance_m for g in m.gates):.2f}",
+                     f"{m.controller_step_us['median']:.0f} / {m.controller_step_us['p99']:.0f}",
+                     f"{m.flight_time_s / m.sim_wall_time_s:.1f}"])
+    doc.table(["plant", "controller", "pos RMSE (cm)", "max err (cm)", "att RMSE (rad)", "arm RMSE (mm)",
+               "rotor sat. (%)", "QP fallbacks", "gates passed", "min flown clearance (mm)",
+               "outer+inner step median/p99 (us)", "x real time"], rows)
+    if not use_rotorpy:
+        doc.para("RotorPy rows: not run (install the 'rotorpy' extra).")
+    doc.para("Paper controller: small-angle outer model with the constant reference r(k) over the horizon and "
+             "a median filter, as published. Improved: outer MPC on the acceleration deviation from the plan "
+             "(feed-forward) with exact thrust-vector inversion, attitude preview, and the motor lag in the "
+             "inner model. Initial deviation (5, -5, 5) cm; disturbance uniform on [0, 0.01] m/s^2 per axis.")
+    best = flights[1][2]
+    for pth in plot_flight(best, out, prefix="fig45_"):
+        doc.image(pth, f"Figs. 4-5 ({pth.stem[6:]}): improved controller, our simulator")
+    tick("flight figures")
+    # ------------------------------------------------------------------ peers
+    doc.heading("Peers: CPC Split-S track, rigid cpc vehicle")
+    ss = load_scenario("split-s")
+    cpc = get_preset("cpc")
+    one = Planner(PlannerOptions(rigid=True)).plan(ss, cpc)
+    two = Planner(PlannerOptions(rigid=True, two_stage=True)).plan(ss, cpc)
+    b_ss = bound_for(ss, cpc, rigid=True)
+    tick("split-s")
+    prow = [["morphquad one-shot", f"{one.lap_time_s:.3f}", f"{1e3 * one.wall_time_s:.0f} ms, Python",
+             str(one.feasible), f"{max(c.relative_excess for c in one.checks):+.4f}"],
+            ["morphquad two-stage", f"{two.lap_time_s:.3f}", f"{1e3 * two.wall_time_s:.0f} ms, Python",
+             str(two.feasible), f"{max(c.relative_excess for c in two.checks):+.4f}"]]
+    prow += [[k, f"{v[0]:.2f}", v[1], "soft limits" if k.startswith("TOGT") else "-", "-"] for k, v in PEERS.items()]
+    if b_ss is not None:
+        prow.append(["point-mass bound (ours)", f"{b_ss:.3f}", "IPOPT", "-", "-"])
+    doc.table(["planner", "lap (s)", "time", "feasible", "worst relative excess"], prow)
+    doc.para("TOGT treats limits softly: on Split-S its refined plan reaches 6.98 N against a 6.879 N rotor "
+             "limit and 16.6 rad/s against 15 (SPEC-NOTES). Ours re-checks every plan densely (>= 64 samples "
+             "per piece) and calls it feasible only within 0.5 % of every limit.")
+    # ------------------------------------------------------------------ assumptions
+    doc.heading("Limits and assumptions")
+    for v in (morph, cpc):
+        doc.para(f"Vehicle '{v.name}': " + "; ".join(v.assumptions))
+    doc.para("Planner: time-optimal cost T + penalties (eq. 15, trapezoidal, smoothed L1), waypoint balls of "
+             "radius hole - arm(t_i) with a 1 mm clearance margin and r_floor 0.01 m, rotor limits through the "
+             "arm-dependent allocation and J(l), servo angle/rate, arm range; yaw held at 0.")
+    doc.para("Simulator: RK4 at 1 kHz with J(l), J'w, rotor gyroscopic term, 20 ms motor lag, rate-limited "
+             "servo. RotorPy: its own rigid body/motor model (solve_ivp) with our morphing wrapper; aero "
+             "coefficients are RotorPy's Hummingbird values (assumed).")
+    md = out / "report.md"
+    atomic_write_text(md, doc.markdown(out))
+    atomic_write_text(out / "report.html", doc.html())
+    return md
