@@ -18,8 +18,8 @@ GOLDEN = {
     ("paper-fig2-a", False): 1.218, ("paper-fig2-a", True): 1.427,
     ("paper-fig2-b", False): 1.744, ("paper-fig2-b", True): 1.847,
     ("paper-fig2-c", False): 2.048, ("paper-fig2-c", True): 2.124,
-    ("paper-fig3-seven-stage", False): 15.38,
-    ("split-s", True): 22.21,
+    ("paper-fig3-seven-stage", False): 15.30,
+    ("split-s", True): 22.19,
 }
 
 

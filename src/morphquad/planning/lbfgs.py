@@ -50,7 +50,7 @@ class LbfgsOptions:
     Parameters
     ----------
     memory : int
-        Correction pairs kept (default 16).
+        Correction pairs kept (default 32; 16 and 64 converge slower on the built-in scenarios).
     max_iterations : int
         Iteration cap (default 3000).
     gradient_tolerance : float
@@ -65,7 +65,7 @@ class LbfgsOptions:
         Trial steps per iteration (default 60).
     """
 
-    memory: int = 16
+    memory: int = 32
     max_iterations: int = 3000
     gradient_tolerance: float = 1e-6
     relative_decrease: float = 1e-6
