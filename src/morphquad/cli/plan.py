@@ -44,13 +44,15 @@ class LazyProgress:
 
 
 def run_plan(scenario_ref: str, vehicle_ref: str | None, *, rigid: bool, arm_length: float | None,
-             two_stage: bool, progress: LazyProgress | None = None, limits=None) -> PlanResult:
+             two_stage: bool, progress: LazyProgress | None = None, limits=None, minco_order: int = 4) -> PlanResult:
     """Load, plan and return (raises the library's typed errors)."""
     scenario = load_scenario(scenario_ref, vehicle=vehicle_ref)
     vehicle = load_vehicle(scenario.vehicle)
     if arm_length is not None and not rigid:
         raise InputFileError("--arm-length only applies to a rigid plan (add --rigid)")
-    opts = PlannerOptions(rigid=rigid, arm_length_m=arm_length, two_stage=two_stage)
+    if minco_order not in (3, 4):
+        raise InputFileError(f"--minco-order must be 3 or 4, got {minco_order}")
+    opts = PlannerOptions(rigid=rigid, arm_length_m=arm_length, two_stage=two_stage, minco_order=minco_order)
     return Planner(opts).plan(scenario, vehicle, limits=limits, on_progress=progress)
 
 
@@ -90,7 +92,8 @@ def plan(scenario: str = typer.Argument(..., help="built-in scenario name or sce
          out: Path = typer.Option(None, "--out", help="write plan.json, trajectory.csv, plan.npz and figures here"),
          json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object"),
          two_stage: bool = typer.Option(False, "--two-stage", help="coarse solve, then refine with 3 pieces/segment"),
-         rate: float = typer.Option(200.0, "--rate", help="trajectory.csv sample rate, Hz")) -> None:
+         rate: float = typer.Option(200.0, "--rate", help="trajectory.csv sample rate, Hz"),
+         minco_order: int = typer.Option(4, "--minco-order", help="MINCO order s: 4 (minimum snap) or 3 (jerk)")) -> None:
     """Plan a time-optimal trajectory. Exit 0 feasible, 3 solved but infeasible, 2 bad input."""
     progress = LazyProgress()
     try:
@@ -98,7 +101,7 @@ def plan(scenario: str = typer.Argument(..., help="built-in scenario name or sce
             if not rate > 0:
                 raise InputFileError(f"--rate must be > 0 Hz, got {rate}")
             result = run_plan(scenario, vehicle, rigid=rigid, arm_length=arm_length, two_stage=two_stage,
-                              progress=progress)
+                              progress=progress, minco_order=minco_order)
             summary = plan_summary(result)
             if reference_available():
                 sc = load_scenario(scenario, vehicle=vehicle)
