@@ -56,6 +56,41 @@ def _front(i, vel, acc, jerk, snap, cd, g):
     return (n, nd, ndd, z0, z1, z2, zd0, zd1, zd2, zdd0, zdd1, zdd2, d0, d1, d2, e0, e1, e2)
 
 
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _rates_torque(i, a, b, cz, ad, bd, cdt, add, bdd, cdd, psi, psid, psidd, ell, elld, c):
+    """Hopf tilt rates, yaw rotation, body rates/accelerations, inertia and torque for sample i."""
+    opc = 1.0 + cz
+    k = 1.0 / opc
+    u = cdt * k
+    w = cdd * k - u * u
+    W1 = -bd + b * u
+    W2 = ad - a * u
+    W3 = (b * ad - a * bd) * k
+    Wd1 = -bdd + bd * u + b * w
+    Wd2 = add - ad * u - a * w
+    Wd3 = (b * add - a * bdd) * k - W3 * u
+    cp, sp = math.cos(psi[i]), math.sin(psi[i])
+    o1 = cp * W1 + sp * W2
+    o2 = -sp * W1 + cp * W2
+    o3 = W3 + psid[i]
+    r1 = cp * Wd1 + sp * Wd2
+    r2 = -sp * Wd1 + cp * Wd2
+    od1 = r1 + psid[i] * o2
+    od2 = r2 - psid[i] * o1
+    od3 = Wd3 + psidd[i]
+    l = ell[i]
+    l2 = l * l
+    jx, jy, jz = c[_JB] + c[_JA] * l2, c[_JB + 1] + c[_JA + 1] * l2, c[_JB + 2] + c[_JA + 2] * l2
+    djx = 2.0 * c[_JA] * l * elld[i]
+    djy = 2.0 * c[_JA + 1] * l * elld[i]
+    djz = 2.0 * c[_JA + 2] * l * elld[i]
+    # tau = J w' + J' w + w x (J w)
+    t1 = jx * od1 + djx * o1 + (o2 * jz * o3 - o3 * jy * o2)
+    t2 = jy * od2 + djy * o2 + (o3 * jx * o1 - o1 * jz * o3)
+    t3 = jz * od3 + djz * o3 + (o1 * jy * o2 - o2 * jx * o1)
+    return (k, u, w, W3, cp, sp, o1, o2, o3, r1, r2, od1, od2, od3, jx, jy, jz, djx, djy, djz, t1, t2, t3)
+
+
 @numba.njit(cache=True, error_model="numpy")
 def flat_forward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, ellddd, c, min_n, min_opc,
                  quat, omega, omegad, thrust, torque, f, cos_tilt, servo, servo_rate):
@@ -68,34 +103,9 @@ def flat_forward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, elldd
         opc = 1.0 + cz
         if not opc >= min_opc:
             return i, 2
-        k = 1.0 / opc
-        u = cdt * k
-        w = cdd * k - u * u
-        W1 = -bd + b * u
-        W2 = ad - a * u
-        W3 = (b * ad - a * bd) * k
-        Wd1 = -bdd + bd * u + b * w
-        Wd2 = add - ad * u - a * w
-        Wd3 = (b * add - a * bdd) * k - W3 * u
-        cp, sp = math.cos(psi[i]), math.sin(psi[i])
-        o1 = cp * W1 + sp * W2
-        o2 = -sp * W1 + cp * W2
-        o3 = W3 + psid[i]
-        r1 = cp * Wd1 + sp * Wd2
-        r2 = -sp * Wd1 + cp * Wd2
-        od1 = r1 + psid[i] * o2
-        od2 = r2 - psid[i] * o1
-        od3 = Wd3 + psidd[i]
+        (k, u, w, W3, cp, sp, o1, o2, o3, r1, r2, od1, od2, od3, jx, jy, jz, djx, djy, djz, t1, t2,
+         t3) = _rates_torque(i, a, b, cz, ad, bd, cdt, add, bdd, cdd, psi, psid, psidd, ell, elld, c)
         l = ell[i]
-        l2 = l * l
-        jx, jy, jz = c[_JB] + c[_JA] * l2, c[_JB + 1] + c[_JA + 1] * l2, c[_JB + 2] + c[_JA + 2] * l2
-        djx = 2.0 * c[_JA] * l * elld[i]
-        djy = 2.0 * c[_JA + 1] * l * elld[i]
-        djz = 2.0 * c[_JA + 2] * l * elld[i]
-        # tau = J w' + J' w + w x (J w)
-        t1 = jx * od1 + djx * o1 + (o2 * jz * o3 - o3 * jy * o2)
-        t2 = jy * od2 + djy * o2 + (o3 * jx * o1 - o1 * jz * o3)
-        t3 = jz * od3 + djz * o3 + (o1 * jy * o2 - o2 * jx * o1)
         T = m * n
         q4 = 0.25 * T
         rr = 0.5 * t1 / l
@@ -132,32 +142,9 @@ def flat_backward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, elld
     m, g, cd, kap = c[_M], c[_G], c[_CD], c[_KAPPA]
     for i in range(vel.shape[0]):
         (n, nd, ndd, a, b, cz, ad, bd, cdt, add, bdd, cdd, d0, d1, d2, e0, e1, e2) = _front(i, vel, acc, jerk, snap, cd, g)
-        opc = 1.0 + cz
-        k = 1.0 / opc
-        u = cdt * k
-        w = cdd * k - u * u
-        W1 = -bd + b * u
-        W2 = ad - a * u
-        W3 = (b * ad - a * bd) * k
-        Wd1 = -bdd + bd * u + b * w
-        Wd2 = add - ad * u - a * w
-        cp, sp = math.cos(psi[i]), math.sin(psi[i])
-        o1 = cp * W1 + sp * W2
-        o2 = -sp * W1 + cp * W2
-        o3 = W3 + psid[i]
-        r1 = cp * Wd1 + sp * Wd2
-        r2 = -sp * Wd1 + cp * Wd2
-        od1 = r1 + psid[i] * o2
-        od2 = r2 - psid[i] * o1
-        od3 = (b * add - a * bdd) * k - W3 * u + psidd[i]
+        (k, u, w, W3, cp, sp, o1, o2, o3, r1, r2, od1, od2, od3, jx, jy, jz, djx, djy, djz, t1, t2,
+         t3) = _rates_torque(i, a, b, cz, ad, bd, cdt, add, bdd, cdd, psi, psid, psidd, ell, elld, c)
         l = ell[i]
-        l2 = l * l
-        jx, jy, jz = c[_JB] + c[_JA] * l2, c[_JB + 1] + c[_JA + 1] * l2, c[_JB + 2] + c[_JA + 2] * l2
-        djx = 2.0 * c[_JA] * l * elld[i]
-        djy = 2.0 * c[_JA + 1] * l * elld[i]
-        djz = 2.0 * c[_JA + 2] * l * elld[i]
-        t1 = jx * od1 + djx * o1 + (o2 * jz * o3 - o3 * jy * o2)
-        t2 = jy * od2 + djy * o2 + (o3 * jx * o1 - o1 * jz * o3)
         # ---- allocation inverse
         gf0, gf1, gf2, gf3 = g_f[i, 0], g_f[i, 1], g_f[i, 2], g_f[i, 3]
         gT = g_thrust[i] + 0.25 * (gf0 + gf1 + gf2 + gf3)

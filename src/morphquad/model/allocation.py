@@ -131,6 +131,18 @@ class AllocationResult:
     yaw_scale: np.ndarray
 
 
+@numba.njit(cache=True, inline="always")
+def _largest_scale(base, delta, lo, hi):
+    """Largest s in [0, 1] with lo <= base_j + s delta_j <= hi for the four rotors."""
+    s = 1.0
+    for j in range(4):
+        if delta[j] > 0.0:
+            s = min(s, (hi - base[j]) / delta[j])
+        elif delta[j] < 0.0:
+            s = min(s, (lo - base[j]) / delta[j])
+    return max(s, 0.0)
+
+
 @numba.njit(cache=True, error_model="numpy")
 def _allocate_kernel(thrust, torque, ell, kappa, lo, hi, k_t, speed, thrust_out, torque_out, saturated, s_rp, s_y):
     """Per-sample saturating allocation (see :func:`allocate`); all arrays 1-D/2-D over samples."""
@@ -145,25 +157,13 @@ def _allocate_kernel(thrust, torque, ell, kappa, lo, hi, k_t, speed, thrust_out,
         base = (q, q, q, q)
         d_rp = (-dp, dr, dp, -dr)
         d_y = (dy, -dy, dy, -dy)
-        s1 = 1.0
-        for j in range(4):
-            if d_rp[j] > 0.0:
-                s1 = min(s1, (hi - base[j]) / d_rp[j])
-            elif d_rp[j] < 0.0:
-                s1 = min(s1, (lo - base[j]) / d_rp[j])
-        s1 = max(s1, 0.0)
+        s1 = _largest_scale(base, d_rp, lo, hi)
         f0 = q + s1 * d_rp[0]
         f1 = q + s1 * d_rp[1]
         f2 = q + s1 * d_rp[2]
         f3 = q + s1 * d_rp[3]
         fb = (f0, f1, f2, f3)
-        s2 = 1.0
-        for j in range(4):
-            if d_y[j] > 0.0:
-                s2 = min(s2, (hi - fb[j]) / d_y[j])
-            elif d_y[j] < 0.0:
-                s2 = min(s2, (lo - fb[j]) / d_y[j])
-        s2 = max(s2, 0.0)
+        s2 = _largest_scale(fb, d_y, lo, hi)
         tot = 0.0
         fs = np.empty(4)
         for j in range(4):

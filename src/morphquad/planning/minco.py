@@ -39,6 +39,14 @@ def _row_order(s, j, last):
     return j - s  # continuity of orders 0..s-1
 
 
+@numba.njit(cache=True, inline="always")
+def _block(s, i, m_pieces):
+    """(is the tail, first row, row count) of the rows that evaluate piece i at its end."""
+    n = 2 * s
+    last = i == m_pieces - 1
+    return last, (n * m_pieces - s if last else s + n * i), (s if last else n)
+
+
 @numba.njit(cache=True, error_model="numpy")
 def minco_factorize(s, durations, dtab, ab):
     """Build ``A(T)`` in band storage ``ab[ku + i - j, j]`` (kl = ku = 2s) and LU it in place.
@@ -55,9 +63,7 @@ def minco_factorize(s, durations, dtab, ab):
         ab[ku, k] = dtab[k, k]
     for i in range(m_pieces):
         t = durations[i]
-        last = i == m_pieces - 1
-        base = size - s if last else s + n * i
-        nrows = s if last else n
+        last, base, nrows = _block(s, i, m_pieces)
         for j in range(nrows):
             order = _row_order(s, j, last)
             r = base + j
@@ -132,9 +138,7 @@ def minco_duration_gradient(s, coeffs, durations, dtab, lam, grad_t):
     size = n * m_pieces
     for i in range(m_pieces):
         t = durations[i]
-        last = i == m_pieces - 1
-        base = size - s if last else s + n * i
-        nrows = s if last else n
+        last, base, nrows = _block(s, i, m_pieces)
         for j in range(nrows):
             order = _row_order(s, j, last)
             k1 = order + 1
