@@ -17,6 +17,7 @@ from rich.table import Table
 
 from morphquad.model import get_preset
 from morphquad.planning import Planner, PlannerOptions
+from morphquad.planning.bound import BoundOptions, point_mass_bound, reference_available
 from morphquad.scenarios import load_scenario
 
 CASES = [
@@ -41,7 +42,7 @@ def main() -> None:
     args = ap.parse_args()
     table = Table(title=f"morphquad planner, median of {args.runs} runs")
     for col in ("scenario", "mode", "stages", "wall (ms)", "iters", "lap (s)", "length (m)", "worst rel. excess",
-                "min ball use", "feasible", "peer / paper"):
+                "min ball use", "feasible", "bound (s)", "gap %", "peer / paper"):
         table.add_column(col, justify="right")
     for name, vname, rigid, two, note in CASES:
         if args.quick and two:
@@ -57,9 +58,14 @@ def main() -> None:
             walls.append(time.perf_counter() - t0)
         worst = max(c.relative_excess for c in res.checks if c.name != "gate_clearance")
         use = min(w.radius_used_fraction for w in res.waypoints)
+        bound = gap = "-"
+        if reference_available():
+            b = point_mass_bound(sc, v, res.limits, BoundOptions(rigid=rigid))
+            if b.success:
+                bound, gap = f"{b.lap_time_s:.3f}", f"{100 * (res.lap_time_s / b.lap_time_s - 1):.1f}"
         table.add_row(name, res.mode, "two" if two else "one", f"{1e3 * statistics.median(walls):.0f}",
                       str(res.iterations), f"{res.lap_time_s:.3f}", f"{res.path_length_m:.2f}", f"{worst:+.4f}",
-                      f"{100 * use:.0f} %", str(res.feasible), note)
+                      f"{100 * use:.0f} %", str(res.feasible), bound, gap, note)
     Console(width=200).print(table)
 
 

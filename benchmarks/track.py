@@ -15,6 +15,7 @@ from rich.table import Table
 from morphquad.control import ControllerOptions
 from morphquad.model import get_preset
 from morphquad.scenarios import load_scenario
+from morphquad.sim.rotorpy_plant import rotorpy_available
 from morphquad.tracking import FlightOptions, fly_plan, plan_for_tracking
 
 
@@ -28,20 +29,24 @@ def main() -> None:
     con = Console(width=200)
     con.print(f"plan: {plan.scenario_name}, lap {plan.lap_time_s:.3f} s, feasible {plan.feasible}, "
               f"limits {plan.limits.describe()}")
-    table = Table(title=f"dual-loop MPC on '{plan.scenario_name}' (median over {args.runs} seeds)")
-    for col in ("controller", "outer us (med/p99)", "inner us (med/p99)", "outer+inner us (med/p99)",
+    table = Table(title=f"dual-loop MPC on '{plan.scenario_name}' (median over {args.runs} seeds; RotorPy: seed 0)")
+    for col in ("plant", "controller", "outer us (med/p99)", "inner us (med/p99)", "outer+inner us (med/p99)",
                 "x real time", "pos RMSE cm", "max err cm", "att RMSE rad", "arm RMSE mm", "sat %", "fallbacks",
                 "max tilt deg", "min flown clearance mm", "gates passed"):
         table.add_column(col, justify="right")
-    for kind in ("paper", "improved"):
-        rows = [fly_plan(plan, FlightOptions(controller=ControllerOptions(kind=kind), seed=s)).metrics
-                for s in range(args.runs)]
+    cases = [("morphquad", "paper"), ("morphquad", "improved")]
+    if rotorpy_available():
+        cases += [("rotorpy", "improved"), ("rotorpy-aero", "improved")]
+    for plant, kind in cases:
+        runs = args.runs if plant == "morphquad" else 1
+        rows = [fly_plan(plan, FlightOptions(controller=ControllerOptions(kind=kind), seed=s, plant=plant)).metrics
+                for s in range(runs)]
 
         def med(f):
             return statistics.median(f(m) for m in rows)
 
         table.add_row(
-            kind, f"{med(lambda m: m.controller_step_us['outer_median']):.0f}/{med(lambda m: m.controller_step_us['outer_p99']):.0f}",
+            plant, kind, f"{med(lambda m: m.controller_step_us['outer_median']):.0f}/{med(lambda m: m.controller_step_us['outer_p99']):.0f}",
             f"{med(lambda m: m.controller_step_us['inner_median']):.0f}/{med(lambda m: m.controller_step_us['inner_p99']):.0f}",
             f"{med(lambda m: m.controller_step_us['median']):.0f}/{med(lambda m: m.controller_step_us['p99']):.0f}",
             f"{med(lambda m: m.flight_time_s / m.sim_wall_time_s):.1f}", f"{100 * med(lambda m: m.position_rmse_m):.2f}",

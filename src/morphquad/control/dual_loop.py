@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from morphquad.constants import GRAVITY_MPS2
 from morphquad.control.loops import ArmLoop, InnerLoop, OuterLoop
 from morphquad.control.reference import TrackingReference
 from morphquad.model.allocation import allocate, wrench_from_rotor_speeds

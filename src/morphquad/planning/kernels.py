@@ -7,7 +7,6 @@ eq. (15) with its gradient.  The math is documented where the Python callers liv
 from __future__ import annotations
 
 import numba
-import numpy as np
 
 # penalty kinds (see constraints.ConstraintSet.kernel_table)
 K_ROTOR, K_ARM, K_SERVO, K_SERVO_RATE, K_SPEED, K_TILT, K_RATE_X, K_RATE_Y, K_RATE_Z, K_HEIGHT, K_THRUST = range(11)

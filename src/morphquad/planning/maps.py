@@ -50,12 +50,6 @@ def sigmoid(x: np.ndarray) -> np.ndarray:
     return 0.5 * (1.0 + np.tanh(0.5 * x))
 
 
-def logit(y: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`sigmoid` for ``y in (0, 1)``."""
-    y = np.clip(np.asarray(y, dtype=float), 1e-12, 1 - 1e-12)
-    return np.log(y / (1.0 - y))
-
-
 def ball_map(q: np.ndarray, s: np.ndarray, center: np.ndarray, r_min: np.ndarray, r_max: np.ndarray):
     """Eq. (11) for n waypoints.
 

@@ -135,7 +135,6 @@ def minco_duration_gradient(s, coeffs, durations, dtab, lam, grad_t):
     """Add the implicit part ``-lam^T (dA/dT_i) c`` to grad_t (M,)."""
     n = 2 * s
     m_pieces, _, dim = coeffs.shape
-    size = n * m_pieces
     for i in range(m_pieces):
         t = durations[i]
         last, base, nrows = _block(s, i, m_pieces)

@@ -13,7 +13,7 @@ from morphquad.flatness.map import flat_state
 from morphquad.model.params import VehicleParams
 from morphquad.planning.constraints import ConstraintCheck, ConstraintSet
 from morphquad.planning.lbfgs import LbfgsOptions, minimize_lbfgs
-from morphquad.planning.maps import ball_inverse, logit, tau_from_time
+from morphquad.planning.maps import ball_inverse, tau_from_time
 from morphquad.planning.polynomial import PolyTrajectory
 from morphquad.planning.problem import DIM, CostOptions, TrajectoryProblem
 from morphquad.planning.result import PlanResult, PlanStatus, StageInfo, WaypointPass
