@@ -79,6 +79,8 @@ class FlightOptions:
     def __post_init__(self) -> None:
         if self.plant not in PLANTS:
             raise ValueError(f"plant must be one of {PLANTS}, got {self.plant!r}")
+        if not (self.tail_s >= 0 and self.disturbance_mps2 >= 0):
+            raise ValueError(f"tail_s and disturbance_mps2 must be >= 0, got {self.tail_s}, {self.disturbance_mps2}")
 
 
 @dataclass(frozen=True)
@@ -93,11 +95,13 @@ class FlightResult:
 
 
 def fly_plan(plan: PlanResult, options: FlightOptions | None = None, plant_vehicle: VehicleParams | None = None,
-             on_progress=None) -> FlightResult:
+             on_progress=None, duration_s: float | None = None) -> FlightResult:
     """Fly ``plan`` with the dual-loop MPC in the nonlinear simulator.
 
     Parameters
     ----------
+    duration_s : float, optional
+        Stop earlier (default: the lap time plus ``tail_s``).
     plant_vehicle : VehicleParams, optional
         The simulated vehicle if it differs from the controller's model (parameter error).
     """
@@ -115,7 +119,7 @@ def fly_plan(plan: PlanResult, options: FlightOptions | None = None, plant_vehic
         from morphquad.sim.rotorpy_plant import RotorPySimulator
 
         sim = RotorPySimulator(plant, aero=opts.plant == "rotorpy-aero", options=opts.sim)
-    log = sim.run(ctrl, plan.lap_time_s + opts.tail_s, s0, dist, np.random.default_rng(opts.seed),
-                  on_progress=on_progress)
+    duration = plan.lap_time_s + opts.tail_s if duration_s is None else duration_s
+    log = sim.run(ctrl, duration, s0, dist, np.random.default_rng(opts.seed), on_progress=on_progress)
     wall = time.perf_counter() - t0
     return FlightResult(plan, log, ctrl.trace, flight_metrics(log, plan, ctrl.trace, wall), opts)

@@ -48,6 +48,11 @@ class ControllerOptions:
         Median filter length on the outer outputs (None: 3 for paper, 1 = off for improved).
     preview : bool or None
         Planned reference over the horizon (None: False for paper, True for improved).
+    torque_reserve : float
+        Fraction of the per-rotor thrust range kept for the attitude loop: the total-thrust command
+        is clipped to ``4 (f_min + r) .. 4 (f_max - r)``, ``r = torque_reserve (f_max - f_min)``
+        (default 0.02, below the 5 % rotor margin of a trackable plan), so that the torque bounds never
+        collapse to zero at the rotor floor or ceiling.
     inner_rate_weights : tuple or None
         Torque-increment weights (None: 1.0 for paper, 0.01 for improved).
     inner_motor_lag : bool or None
@@ -77,6 +82,7 @@ class ControllerOptions:
     arm_rate_weight: float = 1e-4
     median_window: int | None = None
     preview: bool | None = None
+    torque_reserve: float = 0.02
 
     def __post_init__(self) -> None:
         if self.kind not in ("paper", "improved"):
@@ -161,6 +167,9 @@ class DualLoopController:
         self.arm = None if params.arm is None else ArmLoop(params, dt_s=self.dt_in, ny=opts.arm_ny, nu=opts.arm_nu,
                                                            weight=opts.arm_weight, rate_weight=opts.arm_rate_weight)
         self._zero6 = np.zeros(6)
+        reserve = opts.torque_reserve * (params.rotor_thrust_max_n - params.rotor_thrust_min_n)
+        self._thrust_lo = 4.0 * (params.rotor_thrust_min_n + reserve)
+        self._thrust_hi = 4.0 * (params.rotor_thrust_max_n - reserve)
         self._lead = int(round(params.motor_time_constant_s / self.dt_in)) if lag else 0
         self.trace = ControllerTrace()
         self._started = False
@@ -226,14 +235,15 @@ class DualLoopController:
         else:
             ref = self._att_des
         torque_now = wrench_from_rotor_speeds(self.params, state.rotor_speed_radps, state.arm_length_m)[1]
-        st = self.inner.step(euler, state.body_rate_radps, torque_now, state.arm_length_m, self._thrust, ref)
+        thrust = min(max(self._thrust, self._thrust_lo), self._thrust_hi)
+        st = self.inner.step(euler, state.body_rate_radps, torque_now, state.arm_length_m, thrust, ref)
         tau = st.u
         if self.arm is not None:
             arm_ref = r.window(r.arm_length_m, k, opts.arm_ny, 1)[:, None]
             ast = self.arm.step(state.arm_length_m, state.arm_rate_mps, arm_ref)
             self._servo = float(ast.u[0])
             self.trace.fallbacks_arm += int(ast.fallback)
-        alloc = allocate(self.params, self._thrust, tau, state.arm_length_m)
+        alloc = allocate(self.params, thrust, tau, state.arm_length_m)
         self._cmd = ActuatorCommand(alloc.rotor_speed_radps, self._servo)
         tr = self.trace
         tr.inner_time_s.append(t)

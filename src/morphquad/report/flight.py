@@ -89,6 +89,8 @@ def flight_metrics(log: SimLog, plan: PlanResult, trace: ControllerTrace, sim_wa
     gates = []
     for w in plan.waypoints:
         win = np.flatnonzero(np.abs(t - w.time_s) <= 0.5)
+        if win.size == 0:  # the flight ended before this gate: judge it on the closest sample flown
+            win = np.arange(t.size)
         d = np.linalg.norm(log.position_m[win] - w.center_m, axis=1)
         k = win[np.argmin(d)]
         dist = float(np.linalg.norm(log.position_m[k] - w.center_m))
