@@ -17,7 +17,7 @@ GOLDEN = {
     ("paper-fig2-b", False): 1.744, ("paper-fig2-b", True): 1.847,
     ("paper-fig2-c", False): 2.048, ("paper-fig2-c", True): 2.124,
     ("paper-fig3-seven-stage", False): 15.30,
-    ("split-s", True): 22.19,
+    ("split-s", True): 20.62,
 }
 
 
@@ -106,13 +106,15 @@ def test_two_stage_refines(plans):
     assert res.lap_time_s <= plans[("paper-fig2-a", False)].lap_time_s + 1e-3
 
 
-@pytest.mark.parametrize("name, vehicle, morphing, k, limits", [
+@pytest.mark.parametrize("name, vehicle, morphing, k, limits, yaw", [
     ("paper-fig2-b", "morphing", True, 2, Limits(max_speed_mps=1.0, max_tilt_deg=10, max_body_rate_radps=1.0,
-                                                 min_height_m=1.19, max_total_thrust_n=9.0)),
-    ("paper-fig3-seven-stage", "morphing", True, 1, Limits()),
-    ("paper-fig2-a", "cpc", False, 2, Limits()),
+                                                 min_height_m=1.19, max_total_thrust_n=9.0), False),
+    ("paper-fig3-seven-stage", "morphing", True, 1, Limits(), False),
+    ("paper-fig2-a", "cpc", False, 2, Limits(), False),
+    ("paper-fig2-a", "cpc", False, 2, Limits(max_body_rate_radps=2.0), True),
+    ("paper-fig2-c", "morphing", True, 2, Limits(max_body_rate_radps=1.0), True),
 ])
-def test_whole_cost_gradient_matches_finite_differences(name, vehicle, morphing, k, limits):
+def test_whole_cost_gradient_matches_finite_differences(name, vehicle, morphing, k, limits, yaw):
     sc, v = load_scenario(name), get_preset(vehicle)
     opts = PlannerOptions()
     arm = v.arm_length_max_m if not morphing else v.arm_length_max_m
@@ -120,7 +122,8 @@ def test_whole_cost_gradient_matches_finite_differences(name, vehicle, morphing,
     cs = ConstraintSet(v, limits, morphing=morphing, margin=0.01)
     pr = TrajectoryProblem(v, cs, _boundary(sc.start, arm, 4), _boundary(sc.end, arm, 4), g.centers, g.r_min, g.r_max,
                            g.radius, pieces_per_segment=k, morphing=morphing, fixed_arm_m=arm, s=4,
-                           options=CostOptions(samples_per_piece=8, energy_weight=1e-3), free_end_arm=morphing)
+                           options=CostOptions(samples_per_piece=8, energy_weight=1e-3), free_end_arm=morphing,
+                           plan_yaw=yaw)
     pr.set_weights({n: 1e3 for n in cs.names})
     rng = np.random.default_rng(11)
     x = _initial_guess(pr, sc, g, opts, v) + 0.2 * rng.normal(size=pr.layout.size)

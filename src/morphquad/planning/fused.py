@@ -37,7 +37,7 @@ def cost_kernel(s, durations, points, head, tail, dtab, nodes, gamma, table, mu,
     n = 2 * s
     m_pieces = durations.size
     size = n * m_pieces
-    dim = 4
+    dim = coeffs.shape[2]  # 4: (x, y, z, l); 5: plus the yaw
     ab = np.empty((4 * s + 1, size))
     minco_factorize(s, durations, dtab, ab)
     b = np.zeros((size, dim))
@@ -70,7 +70,9 @@ def cost_kernel(s, durations, points, head, tail, dtab, nodes, gamma, table, mu,
     elldd = np.empty(ns)
     ellddd = np.empty(ns)
     sw = np.empty(ns)
-    zeros = np.zeros(ns)
+    psi = np.zeros(ns)
+    psid = np.zeros(ns)
+    psidd = np.zeros(ns)
     for i in range(m_pieces):
         for j in range(nj):
             r = i * nj + j
@@ -84,6 +86,10 @@ def cost_kernel(s, durations, points, head, tail, dtab, nodes, gamma, table, mu,
             elld[r] = der[1, i, j, 3]
             elldd[r] = der[2, i, j, 3]
             ellddd[r] = der[3, i, j, 3]
+            if dim > 4:
+                psi[r] = der[0, i, j, 4]
+                psid[r] = der[1, i, j, 4]
+                psidd[r] = der[2, i, j, 4]
             sw[r] = durations[i] / (nj - 1) * gamma[j]
     quat = np.empty((ns, 4))
     om = np.empty((ns, 3))
@@ -94,7 +100,7 @@ def cost_kernel(s, durations, points, head, tail, dtab, nodes, gamma, table, mu,
     cos_t = np.empty(ns)
     servo = np.zeros(ns)
     rate = np.zeros(ns)
-    bad, code = flat_forward(vel, acc, jerk, snap, zeros, zeros, zeros, ell, elld, elldd, ellddd, consts, min_n,
+    bad, code = flat_forward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, ellddd, consts, min_n,
                              min_opc, quat, om, omd, thrust, torque, f, cos_t, servo, rate)
     if code != 0:
         return code, bad, 0.0, 0.0, 0.0
@@ -122,10 +128,10 @@ def cost_kernel(s, durations, points, head, tail, dtab, nodes, gamma, table, mu,
     o_elldd = np.empty(ns)
     o_ellddd = np.empty(ns)
     zero3 = np.zeros((ns, 3))
-    flat_backward(vel, acc, jerk, snap, zeros, zeros, zeros, ell, elld, elldd, ellddd, consts, g_thrust, g_om, zero3,
+    flat_backward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, ellddd, consts, g_thrust, g_om, zero3,
                   zero3, g_f, g_cos, g_servo, g_rate, o_vel, o_acc, o_jerk, o_snap, o_psi, o_psid, o_psidd, o_ell,
                   o_elld, o_elldd, o_ellddd)
-    g = np.zeros((MAX_ORDER, m_pieces, nj, dim))
+    g = np.zeros((MAX_ORDER, m_pieces, nj, dim))  # orders 0..4
     penalty = 0.0
     for i in range(m_pieces):
         grad_t[i] = 1.0
@@ -143,6 +149,10 @@ def cost_kernel(s, durations, points, head, tail, dtab, nodes, gamma, table, mu,
             g[1, i, j, 3] = o_elld[r]
             g[2, i, j, 3] = o_elldd[r]
             g[3, i, j, 3] = o_ellddd[r]
+            if dim > 4:
+                g[0, i, j, 4] = o_psi[r]
+                g[1, i, j, 4] = o_psid[r]
+                g[2, i, j, 4] = o_psidd[r]
         penalty += piece_pen
         grad_t[i] += piece_pen / durations[i]  # quadrature factor T_i / kappa
     grad_c = np.zeros((m_pieces, n, dim))

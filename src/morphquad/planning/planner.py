@@ -28,6 +28,10 @@ class PlannerOptions:
     ----------
     rigid : bool
         Plan with a fixed arm (the TOGT baseline). Default False (morphing).
+    plan_yaw : bool or None
+        Plan the yaw as a fifth flat output (start yaw 0, the rest free), so that a yaw-rate limit
+        can be met by turning the heading.  None (default): when the vehicle limits the body rates
+        (the ``cpc`` preset: |w_z| <= 3 rad/s); False keeps yaw at 0 as the paper's controller does.
     arm_length_m : float or None
         Fixed arm of a rigid plan (default: ``arm_length_max_m``).
     minco_order : int
@@ -71,6 +75,7 @@ class PlannerOptions:
     """
 
     rigid: bool = False
+    plan_yaw: bool | None = None
     arm_length_m: float | None = None
     minco_order: int = 4
     pieces_per_segment: int = 1
@@ -192,25 +197,24 @@ def _initial_guess(problem: TrajectoryProblem, scenario: Scenario, gates: _Gates
             xi.append(np.r_[p, ell][: lay.free_dim])
     xi = np.array(xi).reshape(-1, lay.free_dim)
     e = np.zeros(1 if lay.free_end_arm else 0)
-    return lay.join(tau, q, s, xi, e)
+    return lay.join(tau, q, s, xi, e, np.zeros(lay.sizes[5]))
 
 
 def _refined_guess(coarse: TrajectoryProblem, x_coarse: np.ndarray, fine: TrajectoryProblem) -> np.ndarray:
     """Split every coarse piece into K equal-time pieces, interior points from the coarse plan."""
     _, c_ev = coarse.evaluate(x_coarse, need_grad=False)[1:]
     traj = PolyTrajectory(c_ev.coefficients, c_ev.durations_s)
-    tau_c, q, s, _, e = coarse.layout.split(x_coarse)
+    tau_c, q, s, _, e, _ = coarse.layout.split(x_coarse)
     k = fine.K
     durations = np.repeat(c_ev.durations_s / k, k)
-    starts = np.concatenate([[0.0], np.cumsum(c_ev.durations_s)])
-    xi = []
-    for j in range(coarse.M):
-        for m in range(1, k):
-            t = starts[j] + c_ev.durations_s[j] * m / k
-            d = traj.derivatives([t], 0)[0, 0]
-            xi.append(d[: fine.layout.free_dim])
-    xi = np.array(xi).reshape(-1, fine.layout.free_dim)
-    return fine.layout.join(tau_from_time(durations), q, s, xi, e)
+    # every interior point of the fine structure, in time order, and the end
+    t_int = np.cumsum(durations)[:-1]
+    d = traj.derivatives(t_int, 0)[0]
+    free = np.ones(fine.M - 1, dtype=bool)
+    free[k - 1::k] = False  # waypoint rows
+    xi = d[free, : fine.layout.free_dim]
+    yaw = np.r_[d[:, DIM], traj.derivatives([traj.duration_s], 0)[0, 0, DIM]] if fine.layout.plan_yaw else ()
+    return fine.layout.join(tau_from_time(durations), q, s, xi, e, yaw)
 
 
 class Planner:
@@ -266,6 +270,7 @@ class Planner:
         head = _boundary(scenario.start, start_arm, s)
         tail = _boundary(scenario.end, end_arm, s)
         free_end = morphing and scenario.end.arm_length_m is None
+        plan_yaw = opts.plan_yaw if opts.plan_yaw is not None else vehicle.max_body_rate_radps is not None
         constraints = ConstraintSet(vehicle, limits, morphing=morphing, margin=opts.constraint_margin)
         check_set = ConstraintSet(vehicle, limits, morphing=morphing, margin=0.0)
         cost_opts = CostOptions(samples_per_piece=opts.samples_per_piece, smoothing=opts.smoothing,
@@ -274,7 +279,7 @@ class Planner:
         def make(k):
             return TrajectoryProblem(vehicle, constraints, head, tail, gates.centers, gates.r_min, gates.r_max,
                                      gates.radius, pieces_per_segment=k, morphing=morphing, fixed_arm_m=fixed_arm,
-                                     s=s, options=cost_opts, free_end_arm=free_end)
+                                     s=s, options=cost_opts, free_end_arm=free_end, plan_yaw=plan_yaw)
 
         stages_k = [1, opts.refine_pieces] if opts.two_stage else [opts.pieces_per_segment]
         stage_log: list[StageInfo] = []

@@ -54,12 +54,13 @@ def basis(t: np.ndarray, n: int, max_order: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class PolyTrajectory:
-    """Piecewise-polynomial flat-output trajectory ``(x, y, z, l)`` (yaw 0).
+    """Piecewise-polynomial flat-output trajectory ``(x, y, z, l)`` and optionally the yaw.
 
     Attributes
     ----------
-    coefficients : ndarray (M, n, 4)
-        Per-piece coefficients in local time (m, m/s^k, ...).
+    coefficients : ndarray (M, n, 4) or (M, n, 5)
+        Per-piece coefficients in local time (m, m/s^k, ...); a fifth column is the yaw (rad),
+        absent means yaw 0.
     durations_s : ndarray (M,)
     """
 
@@ -97,19 +98,21 @@ class PolyTrajectory:
 
         Returns
         -------
-        ndarray (max_order + 1, N, 4)
+        ndarray (max_order + 1, N, D)  D = 4 or 5 columns
         """
         idx, tau = self.locate(time_s)
         b = basis(tau, self.coefficients.shape[1], max_order)  # (K, N, n)
         return np.einsum("knm,nmd->knd", b, self.coefficients[idx])
 
     def sample(self, time_s) -> FlatOutputs:
-        """Flat outputs (position to snap, arm length to jerk, yaw 0) at global times."""
+        """Flat outputs (position to snap, arm length to jerk, yaw to its acceleration) at global times."""
         t = np.atleast_1d(np.asarray(time_s, dtype=float))
         d = self.derivatives(t, 4)
+        yaw = (d[0, :, 4], d[1, :, 4], d[2, :, 4]) if d.shape[2] > 4 else (0.0, 0.0, 0.0)
         return FlatOutputs.from_position(
             t, d[0, :, :3], d[1, :, :3], d[2, :, :3], d[3, :, :3], d[4, :, :3],
-            arm_length_m=d[0, :, 3], arm_rate_mps=d[1, :, 3], arm_acc_mps2=d[2, :, 3], arm_jerk_mps3=d[3, :, 3])
+            arm_length_m=d[0, :, 3], arm_rate_mps=d[1, :, 3], arm_acc_mps2=d[2, :, 3], arm_jerk_mps3=d[3, :, 3],
+            yaw_rad=yaw[0], yaw_rate_radps=yaw[1], yaw_acc_radps2=yaw[2])
 
     def position_at(self, time_s) -> np.ndarray:
         """Positions (N, 3) at global times."""
@@ -128,6 +131,6 @@ class PolyTrajectory:
                 c, d = np.array(z["coefficients"]), np.array(z["durations_s"])
         except (OSError, KeyError, ValueError) as exc:
             raise InputFileError(f"{path}: not a morphquad plan file: {exc}") from None
-        if c.ndim != 3 or c.shape[0] != d.size or c.shape[2] != 4 or np.any(d <= 0):
+        if c.ndim != 3 or c.shape[0] != d.size or c.shape[2] not in (4, 5) or np.any(d <= 0):
             raise InputFileError(f"{path}: inconsistent plan arrays {c.shape}, {d.shape}")
         return cls(c, d)

@@ -7,7 +7,9 @@ Decision vector ``x`` (layout held by :class:`VariableLayout`):
 * ``s`` (n,)              waypoint radius / arm length through the sigmoid of eq. (11) (morphing);
 * ``xi`` (n + 1) (K - 1) x D   free interior points when a segment has K > 1 pieces;
 * ``e`` (1,)              end arm length through a sigmoid onto ``[l_min, l_max]`` (morphing, end
-                          arm length free).
+                          arm length free);
+* ``y`` (M,)              yaw at every interior point and at the end (when yaw is planned, the
+                          fifth flat output; the start yaw is 0).
 
 Cost: ``sum T + rho(T, c) + energy_weight * sum int |x^(s)|^2``; ``rho`` is eq. (15) with
 trapezoidal weights and the constraints of :mod:`morphquad.planning.constraints`.  The gradient
@@ -28,7 +30,7 @@ from morphquad.planning.fused import MAX_ORDER, cost_kernel
 from morphquad.planning.maps import ball_map, ball_map_vjp, sigmoid, time_from_tau, time_gradient
 from morphquad.planning.polynomial import derivative_table
 
-DIM = 4  # flat output (x, y, z, l)
+DIM = 4  # flat output (x, y, z, l); a planned yaw adds a fifth column
 
 
 @dataclass(frozen=True)
@@ -40,6 +42,7 @@ class VariableLayout:
     pieces_per_segment: int
     morphing: bool
     free_end_arm: bool
+    plan_yaw: bool = False
 
     @property
     def free_dim(self) -> int:
@@ -52,11 +55,11 @@ class VariableLayout:
         return (self.num_waypoints + 1) * (self.pieces_per_segment - 1)
 
     @property
-    def sizes(self) -> tuple[int, int, int, int, int]:
-        """Sizes of (tau, q, s, xi, e)."""
+    def sizes(self) -> tuple[int, int, int, int, int, int]:
+        """Sizes of (tau, q, s, xi, e, y)."""
         n = self.num_waypoints
         return (self.num_pieces, 3 * n, n if self.morphing else 0, self.num_free_points * self.free_dim,
-                1 if self.free_end_arm else 0)
+                1 if self.free_end_arm else 0, self.num_pieces if self.plan_yaw else 0)
 
     @property
     def size(self) -> int:
@@ -64,15 +67,14 @@ class VariableLayout:
         return int(sum(self.sizes))
 
     def split(self, x: np.ndarray):
-        """(tau, q (n, 3), s (n,), xi (F, free_dim), e (0|1,)) views of ``x``."""
-        a, b, c, d, _ = self.sizes
-        o = np.cumsum([0, a, b, c, d])
+        """(tau, q (n, 3), s (n,), xi (F, free_dim), e (0|1,), y (0|M,)) views of ``x``."""
+        o = np.cumsum([0, *self.sizes])
         return (x[o[0]:o[1]], x[o[1]:o[2]].reshape(-1, 3), x[o[2]:o[3]],
-                x[o[3]:o[4]].reshape(-1, self.free_dim), x[o[4]:])
+                x[o[3]:o[4]].reshape(-1, self.free_dim), x[o[4]:o[5]], x[o[5]:o[6]])
 
-    def join(self, tau, q, s, xi, e) -> np.ndarray:
+    def join(self, tau, q, s, xi, e, y=()) -> np.ndarray:
         """Inverse of :meth:`split`."""
-        return np.concatenate([np.ravel(tau), np.ravel(q), np.ravel(s), np.ravel(xi), np.ravel(e)])
+        return np.concatenate([np.ravel(tau), np.ravel(q), np.ravel(s), np.ravel(xi), np.ravel(e), np.ravel(y)])
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -115,15 +117,19 @@ class TrajectoryProblem:
     s : int                 MINCO order
     options : CostOptions
     free_end_arm : bool
+    plan_yaw : bool         plan the yaw as a fifth flat output (start yaw 0, the rest free)
     """
 
     def __init__(self, vehicle, constraints: ConstraintSet, head, tail, centers, r_min, r_max, radius, *,
                  pieces_per_segment: int, morphing: bool, fixed_arm_m: float, s: int, options: CostOptions,
-                 free_end_arm: bool):
+                 free_end_arm: bool, plan_yaw: bool = False):
         self.vehicle = vehicle
         self.constraints = constraints
-        self.head = np.array(head, dtype=float)
-        self.tail = np.array(tail, dtype=float)
+        self.dim = DIM + 1 if plan_yaw else DIM
+        self.head = np.zeros((s, self.dim))
+        self.head[:, :DIM] = head
+        self.tail = np.zeros((s, self.dim))
+        self.tail[:, :DIM] = tail
         self.centers = np.asarray(centers, dtype=float).reshape(-1, 3)
         self.r_min, self.r_max = np.asarray(r_min, float), np.asarray(r_max, float)
         self.radius = np.asarray(radius, float)
@@ -135,7 +141,7 @@ class TrajectoryProblem:
         self.fixed_arm_m = float(fixed_arm_m)
         self.s = s
         self.options = options
-        self.layout = VariableLayout(self.M, n, self.K, morphing, free_end_arm and morphing)
+        self.layout = VariableLayout(self.M, n, self.K, morphing, free_end_arm and morphing, plan_yaw)
         self._consts = vehicle_constants(vehicle)
         self.set_samples(options.samples_per_piece)
         self._n = 2 * s
@@ -172,7 +178,7 @@ class TrajectoryProblem:
 
     # ------------------------------------------------------------------ assembly
     def _assemble(self, x: np.ndarray):
-        tau, q, sv, xi, e = self.layout.split(x)
+        tau, q, sv, xi, e, yaw = self.layout.split(x)
         durations = time_from_tau(tau)
         if self.morphing:
             p, r = ball_map(q, sv, self.centers, self.r_min, self.r_max)
@@ -180,7 +186,7 @@ class TrajectoryProblem:
         else:
             p, _ = ball_map(q, np.zeros(self.num_waypoints), self.centers, self.r_min, self.r_max)
             ell = np.full(self.num_waypoints, self.fixed_arm_m)
-        points = np.zeros((self.M - 1, DIM))
+        points = np.zeros((self.M - 1, self.dim))
         points[self._wp_rows, :3] = p
         points[self._wp_rows, 3] = ell
         if self.layout.num_free_points:
@@ -188,6 +194,9 @@ class TrajectoryProblem:
             if not self.morphing:
                 points[self._free_rows, 3] = self.fixed_arm_m
         tail = self.tail.copy()
+        if self.layout.plan_yaw:
+            points[:, DIM] = yaw[:-1]
+            tail[0, DIM] = yaw[-1]
         end_arm = float(tail[0, 3])
         if self.layout.free_end_arm:
             v = self.vehicle
@@ -211,13 +220,13 @@ class TrajectoryProblem:
         """
         self.num_evaluations += 1
         lay = self.layout
-        tau, q, sv, xi, e = lay.split(x)
+        tau, q, sv, xi, e, yaw = lay.split(x)
         durations, p, ell, points, tail, end_arm = self._assemble(x)
         M = self.M
-        coeffs = np.empty((M, self._n, DIM))
-        g_pts = np.empty((M - 1, DIM))
+        coeffs = np.empty((M, self._n, self.dim))
+        g_pts = np.empty((M - 1, self.dim))
         g_t = np.empty(M)
-        g_tail = np.empty((self.s, DIM))
+        g_tail = np.empty((self.s, self.dim))
         fo = self.flat_options
         code, bad, total_t, pen, energy = cost_kernel(
             self.s, np.ascontiguousarray(durations), points, self.head, tail, self._dtab, self._tau, self._gamma,
@@ -247,4 +256,5 @@ class TrajectoryProblem:
             v = self.vehicle
             sg = float(sigmoid(e[0]))
             g_e = np.array([g_tail[0, 3] * (v.arm_length_max_m - v.arm_length_min_m) * sg * (1 - sg)])
-        return cost, lay.join(g_tau, g_q, g_s, g_xi, g_e), ev
+        g_y = np.r_[g_pts[:, DIM], g_tail[0, DIM]] if lay.plan_yaw else np.zeros(0)
+        return cost, lay.join(g_tau, g_q, g_s, g_xi, g_e, g_y), ev
