@@ -22,7 +22,8 @@ from morphquad.tracking import FlightOptions, fly_plan, plan_for_tracking
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--runs", type=int, default=3)
-    ap.add_argument("--scenario", default="paper-fig3-seven-stage")
+    ap.add_argument("--scenario", default="paper-fig3-seven-stage",
+                    help="also try paper-fig2-a, where the paper controller holds")
     args = ap.parse_args()
     v = get_preset("morphing")
     plan = plan_for_tracking(load_scenario(args.scenario), v)
@@ -34,13 +35,13 @@ def main() -> None:
                 "x real time", "pos RMSE cm", "max err cm", "att RMSE rad", "arm RMSE mm", "sat %", "fallbacks",
                 "max tilt deg", "min flown clearance mm", "gates passed"):
         table.add_column(col, justify="right")
-    cases = [("morphquad", "paper"), ("morphquad", "improved")]
+    cases = [("morphquad", "paper"), ("morphquad", "paper+preview"), ("morphquad", "improved")]
     if rotorpy_available():
         cases += [("rotorpy", "improved"), ("rotorpy-aero", "improved")]
     for plant, kind in cases:
         runs = args.runs if plant == "morphquad" else 1
-        rows = [fly_plan(plan, FlightOptions(controller=ControllerOptions(kind=kind), seed=s, plant=plant)).metrics
-                for s in range(runs)]
+        copts = ControllerOptions(kind=kind.split("+")[0], preview=True if kind.endswith("+preview") else None)
+        rows = [fly_plan(plan, FlightOptions(controller=copts, seed=s, plant=plant)).metrics for s in range(runs)]
 
         def med(f):
             return statistics.median(f(m) for m in rows)
