@@ -167,6 +167,7 @@ class DualLoopController:
         self.arm = None if params.arm is None else ArmLoop(params, dt_s=self.dt_in, ny=opts.arm_ny, nu=opts.arm_nu,
                                                            weight=opts.arm_weight, rate_weight=opts.arm_rate_weight)
         self._zero6 = np.zeros(6)
+        self._zero3 = np.zeros(3)
         reserve = opts.torque_reserve * (params.rotor_thrust_max_n - params.rotor_thrust_min_n)
         self._thrust_lo = 4.0 * (params.rotor_thrust_min_n + reserve)
         self._thrust_hi = 4.0 * (params.rotor_thrust_max_n - reserve)
@@ -234,7 +235,9 @@ class DualLoopController:
             self._thrust = float(r.thrust_n[min(k + self._lead, r.thrust_n.size - 1)]) + self._thrust_offset
         else:
             ref = self._att_des
-        torque_now = wrench_from_rotor_speeds(self.params, state.rotor_speed_radps, state.arm_length_m)[1]
+        # the torque the rotors give now: the motor-lag model's state (unused by the paper's model)
+        torque_now = (wrench_from_rotor_speeds(self.params, state.rotor_speed_radps, state.arm_length_m)[1]
+                      if self.inner.lag else self._zero3)
         thrust = min(max(self._thrust, self._thrust_lo), self._thrust_hi)
         st = self.inner.step(euler, state.body_rate_radps, torque_now, state.arm_length_m, thrust, ref)
         tau = st.u
