@@ -17,7 +17,7 @@ GOLDEN = {
     ("paper-fig2-b", False): 1.744, ("paper-fig2-b", True): 1.847,
     ("paper-fig2-c", False): 2.048, ("paper-fig2-c", True): 2.124,
     ("paper-fig3-seven-stage", False): 15.30,
-    ("split-s", True): 20.62,
+    ("split-s", True): 20.92,
 }
 
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from morphquad.constants import GRAVITY_MPS2
-from morphquad.errors import InfeasibleProblemError
+from morphquad.errors import InfeasibleProblemError, MorphquadError
 from morphquad.flatness.map import flat_state
 from morphquad.model.params import VehicleParams
 from morphquad.planning.constraints import ConstraintCheck, ConstraintSet
@@ -197,7 +197,20 @@ def _initial_guess(problem: TrajectoryProblem, scenario: Scenario, gates: _Gates
             xi.append(np.r_[p, ell][: lay.free_dim])
     xi = np.array(xi).reshape(-1, lay.free_dim)
     e = np.zeros(1 if lay.free_end_arm else 0)
-    return lay.join(tau, q, s, xi, e, np.zeros(lay.sizes[5]))
+    x0 = lay.join(tau, q, s, xi, e, np.zeros(lay.sizes[5]))
+    if not lay.plan_yaw:
+        return x0
+    # initial heading: turn with the thrust axis, psi' = -W3, so that the body yaw rate starts near 0
+    try:
+        ev = problem.evaluate(x0, need_grad=False)[2]
+    except MorphquadError:
+        return x0
+    traj = PolyTrajectory(ev.coefficients, ev.durations_s)
+    t = np.linspace(0.0, traj.duration_s, 40 * traj.num_pieces + 1)
+    w_z = flat_state(vehicle, traj.sample(t)).body_rate_radps[:, 2]
+    psi = -np.concatenate([[0.0], np.cumsum(0.5 * (w_z[1:] + w_z[:-1]) * np.diff(t))])
+    knots = np.append(np.cumsum(ev.durations_s)[:-1], traj.duration_s)
+    return lay.join(tau, q, s, xi, e, np.interp(knots, t, psi))
 
 
 def _refined_guess(coarse: TrajectoryProblem, x_coarse: np.ndarray, fine: TrajectoryProblem) -> np.ndarray:
