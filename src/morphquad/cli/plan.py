@@ -175,8 +175,7 @@ def bound(scenario: str = typer.Argument(..., help="built-in scenario name or sc
           rigid: bool = typer.Option(False, "--rigid", help="centre radius with the fixed (maximum) arm"),
           no_thrust_floor: bool = typer.Option(False, "--no-thrust-floor", help="ignore the rotors' minimum thrust"),
           json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object")) -> None:
-    """Point-mass minimum time through the same balls (CasADi + IPOPT, extra 'reference'): a lower
-    bound for any planner with the same thrust range and limits."""
+    """Point-mass minimum time through the same balls: a lower bound (needs the 'reference' extra)."""
     with user_errors():
         sc = load_scenario(scenario, vehicle=vehicle)
         v = load_vehicle(sc.vehicle)

@@ -74,8 +74,7 @@ def track(target: str = typer.Argument(..., metavar="PLAN_DIR|SCENARIO",
           controller: str = typer.Option("improved", "--controller", help="paper | improved"),
           plant: str = typer.Option("morphquad", "--plant",
                                     help="morphquad | rotorpy | rotorpy-aero (RotorPy needs the 'rotorpy' extra)")) -> None:
-    """Fly a plan with the dual-loop MPC in the nonlinear simulator (a scenario is planned first with
-    the controller's limits: tilt <= pi/5, thrust <= 2 m g)."""
+    """Fly a plan with the dual-loop MPC (a scenario is planned first with the controller's limits)."""
     progress = LazyProgress(enabled=not json_out)
     with user_errors():
         if controller not in ("paper", "improved"):
@@ -102,9 +101,7 @@ def track(target: str = typer.Argument(..., metavar="PLAN_DIR|SCENARIO",
 
 
 def demo(out: Path = typer.Option(Path("morphquad-demo"), "--out", help="output folder")) -> None:
-    """The main job: plan the paper's seven-stage corridor with the controller's limits, fly it with
-    the dual-loop MPC (the paper's disturbance, a small initial deviation), write every figure and
-    a summary."""
+    """The main job: plan the seven-stage corridor, fly it with the dual-loop MPC, write figures and a summary."""
     t0 = time.perf_counter()
     progress = LazyProgress()
     with user_errors():
