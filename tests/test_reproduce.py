@@ -17,4 +17,7 @@ def test_reproduce_writes_a_report(tmp_path):
 @pytest.mark.slow
 def test_reproduce_full(tmp_path):
     md = reproduce(tmp_path)
-    assert "rotorpy" in md.read_text() or "not run" in md.read_text()
+    text = md.read_text()
+    assert "| morphquad | improved |" in text and "| morphquad | paper |" in text
+    assert "| rotorpy | improved |" in text or "RotorPy rows: not run" in text
+    assert (tmp_path / "report.html").stat().st_size > 100_000  # figures embedded

@@ -10,9 +10,9 @@ rotation, so its minimum time lower-bounds every planner with those limits.
 Direct collocation with free segment durations: each segment has ``K`` intervals of equal length
 and a constant thrust vector per interval, whose motion is integrated exactly.  Piecewise-constant
 thrust is a restriction of the continuous problem (the discrete optimum converges to the
-continuous one from above as ``K`` grows), while path limits are imposed at the nodes; the
-default ``K = 30`` per segment is within 0.1-0.3 % of the continuous value on the built-in
-scenarios (``K = 60`` changes the seven-stage bound by < 0.02 s).
+continuous one from above as ``K`` grows), while path limits are imposed at the nodes; on the
+built-in scenarios the default ``K = 30`` per segment is within 0.02 % of ``K = 90``
+(seven-stage: 10.0447 s vs 10.0433 s).
 """
 
 from __future__ import annotations

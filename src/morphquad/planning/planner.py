@@ -215,9 +215,9 @@ def _initial_guess(problem: TrajectoryProblem, scenario: Scenario, gates: _Gates
 
 def _refined_guess(coarse: TrajectoryProblem, x_coarse: np.ndarray, fine: TrajectoryProblem) -> np.ndarray:
     """Split every coarse piece into K equal-time pieces, interior points from the coarse plan."""
-    _, c_ev = coarse.evaluate(x_coarse, need_grad=False)[1:]
+    c_ev = coarse.evaluate(x_coarse, need_grad=False)[2]
     traj = PolyTrajectory(c_ev.coefficients, c_ev.durations_s)
-    tau_c, q, s, _, e, _ = coarse.layout.split(x_coarse)
+    _, q, s, _, e, _ = coarse.layout.split(x_coarse)
     k = fine.K
     durations = np.repeat(c_ev.durations_s / k, k)
     # every interior point of the fine structure, in time order, and the end
