@@ -11,24 +11,32 @@ import numba
 import numpy as np
 
 from morphquad.flatness.kernels import flat_backward, flat_forward
-from morphquad.planning.kernels import accumulate_gradients, penalty_kernel, sample_pieces
+from morphquad.planning.kernels import accumulate_piece, node_basis, penalty_kernel, sample_piece
 from morphquad.planning.minco import (minco_duration_gradient, minco_energy, minco_factorize, minco_solve,
                                       minco_solve_transposed)
 
 MAX_ORDER = 5
 
 
-@numba.njit(cache=True, error_model="numpy")
-def cost_kernel(s, durations, points, head, tail, dtab, nodes, gamma, table, mu, consts, energy_weight,
-                min_n, min_opc, coeffs, grad_points, grad_t, grad_tail):
+@numba.njit(cache=True, error_model="numpy", parallel=True)
+def cost_kernel(s, durations, points, head, tail, dtab, nodes, gamma, table, mu, lam, rho, viol, consts,
+                energy_weight, min_n, min_opc, coeffs, grad_points, grad_t, grad_tail, n_threads):
     """Evaluate ``T_sum + rho + w_E E`` and its gradient w.r.t. points, durations and tail.
 
     Parameters
     ----------
-    s : int; durations (M,); points (M-1, 4); head, tail (s, 4); dtab (>= 6, 2s);
+    s : int; durations (M,); points (M-1, D); head, tail (s, D); dtab (>= 6, 2s);
     nodes (J,) in [0, 1]; gamma (J,) trapezoid weights; table penalty rows; mu smoothing;
+    lam, viol (M, R, J, 4) augmented-Lagrangian multipliers and the recorded constraint values
+    (used when rho > 0, see :func:`~morphquad.planning.kernels.penalty_kernel`);
     consts flatness constants; energy_weight; min_n, min_opc flatness guards.
-    Outputs: coeffs (M, 2s, 4); grad_points (M-1, 4); grad_t (M,); grad_tail (s, 4).
+    Outputs: coeffs (M, 2s, D); grad_points (M-1, D); grad_t (M,); grad_tail (s, D).
+    n_threads : pieces are shared out over this many threads (pass ``numba.get_num_threads()``;
+    calling it in here would stop numba caching the kernel).
+
+    The pieces are shared out over the threads (numba ``prange``), each thread reusing one
+    small scratch set; a piece writes only its own rows, so the result does not depend on the
+    thread count.
 
     Returns
     -------
@@ -57,118 +65,111 @@ def cost_kernel(s, durations, points, head, tail, dtab, nodes, gamma, table, mu,
                     return 3, -1, 0.0, 0.0, 0.0
                 coeffs[i, m, d] = v
     nj = nodes.size
-    ns = m_pieces * nj
-    der = np.empty((MAX_ORDER + 1, m_pieces, nj, dim))
-    sample_pieces(coeffs, durations, nodes, dtab, MAX_ORDER, der)
-    pos = np.empty((ns, 3))
-    vel = np.empty((ns, 3))
-    acc = np.empty((ns, 3))
-    jerk = np.empty((ns, 3))
-    snap = np.empty((ns, 3))
-    ell = np.empty(ns)
-    elld = np.empty(ns)
-    elldd = np.empty(ns)
-    ellddd = np.empty(ns)
-    sw = np.empty(ns)
-    psi = np.zeros(ns)
-    psid = np.zeros(ns)
-    psidd = np.zeros(ns)
+    basis = node_basis(nodes, dtab, MAX_ORDER + 1, n)
+    grad_c = np.zeros((m_pieces, n, dim))
+    piece_pen = np.zeros(m_pieces)
+    codes = np.zeros(m_pieces, dtype=np.int64)
+    bads = np.full(m_pieces, -1, dtype=np.int64)
+    n_threads = max(1, min(n_threads, m_pieces))
+    # one scratch set per thread, reused piece after piece (small enough to stay in cache)
+    for t in numba.prange(n_threads):
+        dp = np.empty((MAX_ORDER + 1, dim, nj))
+        pos, vel, acc, jerk, snap = (np.empty((nj, 3)), np.empty((nj, 3)), np.empty((nj, 3)), np.empty((nj, 3)),
+                                     np.empty((nj, 3)))
+        ell, elld, elldd, ellddd = np.empty(nj), np.empty(nj), np.empty(nj), np.empty(nj)
+        psi, psid, psidd = np.zeros(nj), np.zeros(nj), np.zeros(nj)
+        sw = np.empty(nj)
+        quat, f = np.empty((nj, 4)), np.empty((nj, 4))
+        om, omd, torque = np.empty((nj, 3)), np.empty((nj, 3)), np.empty((nj, 3))
+        thrust, cos_t = np.empty(nj), np.empty(nj)
+        servo, rate = np.zeros(nj), np.zeros(nj)
+        total = np.empty(nj)
+        g_f = np.empty((nj, 4))
+        g_cos, g_servo, g_rate = np.empty(nj), np.empty(nj), np.empty(nj)
+        g_om, g_v = np.empty((nj, 3)), np.empty((nj, 3))
+        g_thrust, g_z, g_l = np.empty(nj), np.empty(nj), np.empty(nj)
+        o_vel, o_acc, o_jerk, o_snap = np.empty((nj, 3)), np.empty((nj, 3)), np.empty((nj, 3)), np.empty((nj, 3))
+        o_psi, o_psid, o_psidd = np.empty(nj), np.empty(nj), np.empty(nj)
+        o_ell, o_elld, o_elldd, o_ellddd = np.empty(nj), np.empty(nj), np.empty(nj), np.empty(nj)
+        zero3 = np.zeros((nj, 3))
+        gp = np.zeros((MAX_ORDER, dim, nj))  # orders 0..4; entries never set stay 0
+        for i in range(t, m_pieces, n_threads):
+            sample_piece(coeffs[i], durations[i], basis, dp)
+            for j in range(nj):
+                for d in range(3):
+                    pos[j, d] = dp[0, d, j]
+                    vel[j, d] = dp[1, d, j]
+                    acc[j, d] = dp[2, d, j]
+                    jerk[j, d] = dp[3, d, j]
+                    snap[j, d] = dp[4, d, j]
+                ell[j] = dp[0, 3, j]
+                elld[j] = dp[1, 3, j]
+                elldd[j] = dp[2, 3, j]
+                ellddd[j] = dp[3, 3, j]
+                if dim > 4:
+                    psi[j] = dp[0, 4, j]
+                    psid[j] = dp[1, 4, j]
+                    psidd[j] = dp[2, 4, j]
+                sw[j] = durations[i] / (nj - 1) * gamma[j]
+            bad, code = flat_forward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, ellddd, consts, min_n,
+                                     min_opc, quat, om, omd, thrust, torque, f, cos_t, servo, rate)
+            if code != 0:
+                codes[i] = code
+                bads[i] = i * nj + bad
+                continue
+            total[:] = 0.0
+            g_f[:, :] = 0.0
+            g_cos[:] = 0.0
+            g_servo[:] = 0.0
+            g_rate[:] = 0.0
+            g_om[:, :] = 0.0
+            g_v[:, :] = 0.0
+            g_thrust[:] = 0.0
+            g_z[:] = 0.0
+            g_l[:] = 0.0
+            penalty_kernel(table, mu, lam[i], rho, viol[i], sw, f, cos_t, servo, rate, om, thrust, pos, vel, ell,
+                           total, g_f, g_cos, g_servo, g_rate, g_om, g_thrust, g_z, g_v, g_l)
+            flat_backward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, ellddd, consts, g_thrust, g_om,
+                          zero3, zero3, g_f, g_cos, g_servo, g_rate, o_vel, o_acc, o_jerk, o_snap, o_psi, o_psid,
+                          o_psidd, o_ell, o_elld, o_elldd, o_ellddd)
+            pp = 0.0
+            for j in range(nj):
+                pp += total[j]
+                gp[0, 2, j] = g_z[j]
+                gp[0, 3, j] = g_l[j] + o_ell[j]
+                for d in range(3):
+                    gp[1, d, j] = g_v[j, d] + o_vel[j, d]
+                    gp[2, d, j] = o_acc[j, d]
+                    gp[3, d, j] = o_jerk[j, d]
+                    gp[4, d, j] = o_snap[j, d]
+                gp[1, 3, j] = o_elld[j]
+                gp[2, 3, j] = o_elldd[j]
+                gp[3, 3, j] = o_ellddd[j]
+                if dim > 4:
+                    gp[0, 4, j] = o_psi[j]
+                    gp[1, 4, j] = o_psid[j]
+                    gp[2, 4, j] = o_psidd[j]
+            piece_pen[i] = pp
+            # 1 from T_sum, pp / T_i from the quadrature factor T_i / kappa, then the sample times
+            grad_t[i] = 1.0 + pp / durations[i] + accumulate_piece(gp, dp, durations[i], nodes, basis, grad_c[i])
     for i in range(m_pieces):
-        for j in range(nj):
-            r = i * nj + j
-            for d in range(3):
-                pos[r, d] = der[0, i, j, d]
-                vel[r, d] = der[1, i, j, d]
-                acc[r, d] = der[2, i, j, d]
-                jerk[r, d] = der[3, i, j, d]
-                snap[r, d] = der[4, i, j, d]
-            ell[r] = der[0, i, j, 3]
-            elld[r] = der[1, i, j, 3]
-            elldd[r] = der[2, i, j, 3]
-            ellddd[r] = der[3, i, j, 3]
-            if dim > 4:
-                psi[r] = der[0, i, j, 4]
-                psid[r] = der[1, i, j, 4]
-                psidd[r] = der[2, i, j, 4]
-            sw[r] = durations[i] / (nj - 1) * gamma[j]
-    quat = np.empty((ns, 4))
-    om = np.empty((ns, 3))
-    omd = np.empty((ns, 3))
-    thrust = np.empty(ns)
-    torque = np.empty((ns, 3))
-    f = np.empty((ns, 4))
-    cos_t = np.empty(ns)
-    servo = np.zeros(ns)
-    rate = np.zeros(ns)
-    bad, code = flat_forward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, ellddd, consts, min_n,
-                             min_opc, quat, om, omd, thrust, torque, f, cos_t, servo, rate)
-    if code != 0:
-        return code, bad, 0.0, 0.0, 0.0
-    total = np.zeros(ns)
-    g_f = np.zeros((ns, 4))
-    g_cos = np.zeros(ns)
-    g_servo = np.zeros(ns)
-    g_rate = np.zeros(ns)
-    g_om = np.zeros((ns, 3))
-    g_thrust = np.zeros(ns)
-    g_z = np.zeros(ns)
-    g_v = np.zeros((ns, 3))
-    g_l = np.zeros(ns)
-    penalty_kernel(table, mu, sw, f, cos_t, servo, rate, om, thrust, pos, vel, ell, total, g_f, g_cos, g_servo,
-                   g_rate, g_om, g_thrust, g_z, g_v, g_l)
-    o_vel = np.empty((ns, 3))
-    o_acc = np.empty((ns, 3))
-    o_jerk = np.empty((ns, 3))
-    o_snap = np.empty((ns, 3))
-    o_psi = np.empty(ns)
-    o_psid = np.empty(ns)
-    o_psidd = np.empty(ns)
-    o_ell = np.empty(ns)
-    o_elld = np.empty(ns)
-    o_elldd = np.empty(ns)
-    o_ellddd = np.empty(ns)
-    zero3 = np.zeros((ns, 3))
-    flat_backward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, ellddd, consts, g_thrust, g_om, zero3,
-                  zero3, g_f, g_cos, g_servo, g_rate, o_vel, o_acc, o_jerk, o_snap, o_psi, o_psid, o_psidd, o_ell,
-                  o_elld, o_elldd, o_ellddd)
-    g = np.zeros((MAX_ORDER, m_pieces, nj, dim))  # orders 0..4
+        if codes[i] != 0:
+            return codes[i], bads[i], 0.0, 0.0, 0.0
     penalty = 0.0
     for i in range(m_pieces):
-        grad_t[i] = 1.0
-        piece_pen = 0.0
-        for j in range(nj):
-            r = i * nj + j
-            piece_pen += total[r]
-            g[0, i, j, 2] = g_z[r]
-            g[0, i, j, 3] = g_l[r] + o_ell[r]
-            for d in range(3):
-                g[1, i, j, d] = g_v[r, d] + o_vel[r, d]
-                g[2, i, j, d] = o_acc[r, d]
-                g[3, i, j, d] = o_jerk[r, d]
-                g[4, i, j, d] = o_snap[r, d]
-            g[1, i, j, 3] = o_elld[r]
-            g[2, i, j, 3] = o_elldd[r]
-            g[3, i, j, 3] = o_ellddd[r]
-            if dim > 4:
-                g[0, i, j, 4] = o_psi[r]
-                g[1, i, j, 4] = o_psid[r]
-                g[2, i, j, 4] = o_psidd[r]
-        penalty += piece_pen
-        grad_t[i] += piece_pen / durations[i]  # quadrature factor T_i / kappa
-    grad_c = np.zeros((m_pieces, n, dim))
-    accumulate_gradients(g, der, durations, nodes, dtab, grad_c, grad_t)
+        penalty += piece_pen[i]
     energy = 0.0
     if energy_weight > 0.0:
         energy = minco_energy(s, coeffs, durations, dtab, grad_c, grad_t, energy_weight)
-    lam = grad_c.reshape(size, dim)
-    minco_solve_transposed(s, ab, lam)
-    minco_duration_gradient(s, coeffs, durations, dtab, lam, grad_t)
+    lam_c = grad_c.reshape(size, dim)
+    minco_solve_transposed(s, ab, lam_c)
+    minco_duration_gradient(s, coeffs, durations, dtab, lam_c, grad_t)
     for i in range(m_pieces - 1):
         for d in range(dim):
-            grad_points[i, d] = lam[2 * s - 1 + n * i, d]
+            grad_points[i, d] = lam_c[2 * s - 1 + n * i, d]
     for k in range(s):
         for d in range(dim):
-            grad_tail[k, d] = lam[size - s + k, d]
+            grad_tail[k, d] = lam_c[size - s + k, d]
     total_time = 0.0
     for i in range(m_pieces):
         total_time += durations[i]

@@ -7,55 +7,80 @@ eq. (15) with its gradient.  The math is documented where the Python callers liv
 from __future__ import annotations
 
 import numba
+import numpy as np
 
 # penalty kinds (see constraints.ConstraintSet.kernel_table)
 K_ROTOR, K_ARM, K_SERVO, K_SERVO_RATE, K_SPEED, K_TILT, K_RATE_X, K_RATE_Y, K_RATE_Z, K_HEIGHT, K_THRUST = range(11)
 
 
 @numba.njit(cache=True, error_model="numpy")
-def sample_pieces(c, durations, nodes, dtab, max_order, out):
-    """``out[k, i, j, d] = d^k/dt^k x_i(nodes[j] * T_i)`` for k <= max_order.
+def node_basis(nodes, dtab, orders, n):
+    """``B[k, m, j] = m!/(m-k)! nodes_j^(m-k)`` (0 for m < k), shape (orders, n, J).
 
-    c (M, n, D), durations (M,), nodes (J,), dtab (>= max_order + 1, n) the factors
-    ``m!/(m-k)!``, out (max_order + 1, M, J, D).
+    With ``c_hat[m] = c[m] T^m`` a piece's k-th derivative at ``t = nodes_j T`` is
+    ``T^-k sum_m c_hat[m] B[k, m, j]``: axpy loops over the nodes instead of a Horner chain.
     """
-    m_pieces, n, dim = c.shape
     nj = nodes.size
-    for i in range(m_pieces):
-        for j in range(nj):
-            t = nodes[j] * durations[i]
-            for k in range(max_order + 1):
-                for d in range(dim):
-                    acc = 0.0
-                    # Horner on sum_{m>=k} c_m m!/(m-k)! t^(m-k)
-                    for m in range(n - 1, k - 1, -1):
-                        acc = acc * t + c[i, m, d] * dtab[k, m]
-                    out[k, i, j, d] = acc
+    b = np.zeros((orders, n, nj))
+    for j in range(nj):
+        for k in range(orders):
+            p = 1.0
+            for m in range(k, n):
+                b[k, m, j] = dtab[k, m] * p
+                p *= nodes[j]
+    return b
 
 
 @numba.njit(cache=True, error_model="numpy")
-def accumulate_gradients(g, der, durations, nodes, dtab, grad_c, grad_t):
-    """Chain the sample gradients to the coefficients and the durations.
+def sample_piece(c, duration, basis, out):
+    """``out[k, d, j] = d^k/dt^k x_d(nodes_j T)`` of one piece, k < out.shape[0].
 
-    g (K, M, J, D) with K = orders 0..K-1 of the sample gradients; der (K + 1, M, J, D) the
-    sampled derivatives.  Adds ``sum_jk g[k] d x^(k) / d c`` into grad_c (M, n, D) and the
-    sample-time part ``sum_jk g[k] nodes_j x^(k+1)`` into grad_t (M,).
+    c (n, D) coefficients, duration T, basis (>= K, n, J) from :func:`node_basis`, out (K, D, J).
     """
-    korders, m_pieces, nj, dim = g.shape
-    n = grad_c.shape[1]
-    for i in range(m_pieces):
-        for j in range(nj):
-            t = nodes[j] * durations[i]
-            for k in range(korders):
-                for d in range(dim):
-                    gv = g[k, i, j, d]
-                    if gv == 0.0:
-                        continue
-                    grad_t[i] += gv * nodes[j] * der[k + 1, i, j, d]
-                    p = 1.0  # t^(m-k)
-                    for m in range(k, n):
-                        grad_c[i, m, d] += gv * dtab[k, m] * p
-                        p *= t
+    korders, dim, nj = out.shape
+    n = c.shape[0]
+    for k in range(korders):
+        for d in range(dim):
+            row = out[k, d]
+            row[:] = 0.0
+            p = 1.0  # T^(m-k), from m = k
+            for m in range(k, n):
+                w = c[m, d] * p
+                bk = basis[k, m]
+                for j in range(nj):
+                    row[j] += w * bk[j]
+                p *= duration
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath={"reassoc", "contract"})
+def accumulate_piece(g, der, duration, nodes, basis, grad_c):
+    """Chain one piece's sample gradients to its coefficients and duration.
+
+    g (K, D, J) gradients w.r.t. the derivatives of orders 0..K-1 at the nodes; der (K + 1, D, J)
+    those derivatives (:func:`sample_piece`).  Adds ``sum_jk g[k] d x^(k) / d c`` into grad_c
+    (n, D) and returns the sample-time part ``sum_jk g[k] nodes_j x^(k+1)`` (the transpose of
+    :func:`sample_piece` through the same basis).
+    """
+    korders, dim, nj = g.shape
+    n = grad_c.shape[0]
+    gt = 0.0
+    for k in range(korders):
+        for d in range(dim):
+            gk = g[k, d]
+            dk = der[k + 1, d]
+            acc = 0.0
+            for j in range(nj):
+                acc += gk[j] * nodes[j] * dk[j]
+            gt += acc
+            p = 1.0  # T^(m-k), from m = k
+            for m in range(k, n):
+                bk = basis[k, m]
+                acc = 0.0
+                for j in range(nj):
+                    acc += bk[j] * gk[j]
+                grad_c[m, d] += acc * p
+                p *= duration
+    return gt
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -71,8 +96,21 @@ def smoothed_l1(x, mu):
     return x * x * x / (mu * mu) - x * x * x * x / (2.0 * mu * mu * mu), 3.0 * x * x / (mu * mu) - 2.0 * x * x * x / (mu * mu * mu)
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _term(x, r, i, j, mu, lam, rho, viol):
+    """Penalty of one normalised violation ``x``: smoothed L1 (rho <= 0) or PHR augmented Lagrangian."""
+    if rho <= 0.0:
+        return smoothed_l1(x, mu)
+    viol[r, i, j] = x
+    lm = lam[r, i, j]
+    y = lm + rho * x
+    if y <= 0.0:
+        return -lm * lm / (2.0 * rho), 0.0
+    return (y * y - lm * lm) / (2.0 * rho), y
+
+
 @numba.njit(cache=True, error_model="numpy")
-def penalty_kernel(table, mu, sw, f, cos_tilt, servo, servo_rate, omega, thrust, pos, vel, ell,
+def penalty_kernel(table, mu, lam, rho, viol, sw, f, cos_tilt, servo, servo_rate, omega, thrust, pos, vel, ell,
                    total, g_f, g_cos, g_servo, g_rate, g_om, g_thrust, g_z, g_v, g_l):
     """Evaluate every penalty row of ``table`` (kind, limit, scale, sign, weight) on every sample.
 
@@ -86,43 +124,43 @@ def penalty_kernel(table, mu, sw, f, cos_tilt, servo, servo_rate, omega, thrust,
             ws = w * sw[i]
             if kind == K_ROTOR:
                 for j in range(4):
-                    v, dv = smoothed_l1(sign * (f[i, j] - lim) / scale, mu)
+                    v, dv = _term(sign * (f[i, j] - lim) / scale, r, i, j, mu, lam, rho, viol)
                     total[i] += ws * v
                     g_f[i, j] += ws * dv * sign / scale
             elif kind == K_ARM:
-                v, dv = smoothed_l1(sign * (ell[i] - lim) / scale, mu)
+                v, dv = _term(sign * (ell[i] - lim) / scale, r, i, 0, mu, lam, rho, viol)
                 total[i] += ws * v
                 g_l[i] += ws * dv * sign / scale
             elif kind == K_SERVO:
-                v, dv = smoothed_l1(sign * (servo[i] - lim) / scale, mu)
+                v, dv = _term(sign * (servo[i] - lim) / scale, r, i, 0, mu, lam, rho, viol)
                 total[i] += ws * v
                 g_servo[i] += ws * dv * sign / scale
             elif kind == K_SERVO_RATE:
                 q = servo_rate[i]
-                v, dv = smoothed_l1((q * q - lim * lim) / (lim * lim), mu)
+                v, dv = _term((q * q - lim * lim) / (lim * lim), r, i, 0, mu, lam, rho, viol)
                 total[i] += ws * v
                 g_rate[i] += ws * dv * 2.0 * q / (lim * lim)
             elif kind == K_SPEED:
                 v2 = vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2
-                v, dv = smoothed_l1((v2 - lim * lim) / (lim * lim), mu)
+                v, dv = _term((v2 - lim * lim) / (lim * lim), r, i, 0, mu, lam, rho, viol)
                 total[i] += ws * v
                 for d in range(3):
                     g_v[i, d] += ws * dv * 2.0 * vel[i, d] / (lim * lim)
             elif kind == K_TILT:
-                v, dv = smoothed_l1(lim - cos_tilt[i], mu)  # lim holds cos(max tilt)
+                v, dv = _term(lim - cos_tilt[i], r, i, 0, mu, lam, rho, viol)  # lim holds cos(max tilt)
                 total[i] += ws * v
                 g_cos[i] -= ws * dv
             elif kind == K_RATE_X or kind == K_RATE_Y or kind == K_RATE_Z:
                 ax = kind - K_RATE_X
                 om = omega[i, ax]
-                v, dv = smoothed_l1((om * om - lim * lim) / (lim * lim), mu)
+                v, dv = _term((om * om - lim * lim) / (lim * lim), r, i, 0, mu, lam, rho, viol)
                 total[i] += ws * v
                 g_om[i, ax] += ws * dv * 2.0 * om / (lim * lim)
             elif kind == K_HEIGHT:
-                v, dv = smoothed_l1(sign * (pos[i, 2] - lim) / scale, mu)
+                v, dv = _term(sign * (pos[i, 2] - lim) / scale, r, i, 0, mu, lam, rho, viol)
                 total[i] += ws * v
                 g_z[i] += ws * dv * sign / scale
             elif kind == K_THRUST:
-                v, dv = smoothed_l1(sign * (thrust[i] - lim) / scale, mu)
+                v, dv = _term(sign * (thrust[i] - lim) / scale, r, i, 0, mu, lam, rho, viol)
                 total[i] += ws * v
                 g_thrust[i] += ws * dv * sign / scale

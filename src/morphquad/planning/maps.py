@@ -15,25 +15,27 @@
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
 
-def time_from_tau(tau: np.ndarray) -> np.ndarray:
-    """Durations ``T(tau) > 0``, elementwise."""
-    tau = np.asarray(tau, dtype=float)
-    pos = (0.5 * tau + 1.0) * tau + 1.0
-    with np.errstate(divide="ignore", over="ignore"):
-        neg = 1.0 / ((0.5 * tau - 1.0) * tau + 1.0)
-    return np.where(tau >= 0, pos, neg)
+@numba.vectorize(["float64(float64)"], cache=True)
+def time_from_tau(tau):
+    """Durations ``T(tau) > 0``, elementwise (a ufunc, also callable from compiled code)."""
+    if tau >= 0.0:
+        return (0.5 * tau + 1.0) * tau + 1.0
+    return 1.0 / ((0.5 * tau - 1.0) * tau + 1.0)
 
 
-def time_gradient(tau: np.ndarray) -> np.ndarray:
-    """``dT/dtau``, elementwise."""
-    tau = np.asarray(tau, dtype=float)
+@numba.vectorize(["float64(float64)"], cache=True)
+def time_gradient(tau):
+    """``dT/dtau``, elementwise (a ufunc)."""
+    if tau >= 0.0:
+        return tau + 1.0
     den = (0.5 * tau - 1.0) * tau + 1.0
-    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
-        neg = (1.0 - tau) / (den * den)
-    return np.where(tau >= 0, tau + 1.0, neg)
+    return (1.0 - tau) / (den * den)
 
 
 def tau_from_time(t: np.ndarray) -> np.ndarray:
@@ -44,13 +46,14 @@ def tau_from_time(t: np.ndarray) -> np.ndarray:
     return np.where(t >= 1.0, pos, neg)
 
 
-def sigmoid(x: np.ndarray) -> np.ndarray:
-    """Logistic function, numerically safe."""
-    x = np.asarray(x, dtype=float)
-    return 0.5 * (1.0 + np.tanh(0.5 * x))
+@numba.vectorize(["float64(float64)"], cache=True)
+def sigmoid(x):
+    """Logistic function, numerically safe (a ufunc)."""
+    return 0.5 * (1.0 + math.tanh(0.5 * x))
 
 
-def ball_map(q: np.ndarray, s: np.ndarray, center: np.ndarray, r_min: np.ndarray, r_max: np.ndarray):
+@numba.njit(cache=True)
+def ball_map(q, s, center, r_min, r_max):
     """Eq. (11) for n waypoints.
 
     Parameters
@@ -62,11 +65,18 @@ def ball_map(q: np.ndarray, s: np.ndarray, center: np.ndarray, r_min: np.ndarray
     p : (n, 3)    pass points
     r : (n,)      centre radius (``delta - l``)
     """
-    r = r_min + (r_max - r_min) * sigmoid(s)
-    den = np.sum(q * q, axis=1) + 1.0
-    return center + (2.0 * r / den)[:, None] * q, r
+    n = q.shape[0]
+    p = np.empty((n, 3))
+    r = np.empty(n)
+    for i in range(n):
+        r[i] = r_min[i] + (r_max[i] - r_min[i]) * sigmoid(s[i])
+        k = 2.0 * r[i] / (q[i, 0] ** 2 + q[i, 1] ** 2 + q[i, 2] ** 2 + 1.0)
+        for d in range(3):
+            p[i, d] = center[i, d] + k * q[i, d]
+    return p, r
 
 
+@numba.njit(cache=True)
 def ball_map_vjp(q, s, r_min, r_max, grad_p, grad_r):
     """Gradient of a scalar through :func:`ball_map`.
 
@@ -79,15 +89,20 @@ def ball_map_vjp(q, s, r_min, r_max, grad_p, grad_r):
     -------
     grad_q : (n, 3), grad_s : (n,)
     """
-    sg = sigmoid(s)
-    r = r_min + (r_max - r_min) * sg
-    den = np.sum(q * q, axis=1) + 1.0
-    u = 2.0 * q / den[:, None]  # p = o + r u
-    gu = r[:, None] * grad_p
-    # du/dq = 2/den (I - 2 q q^T / den)
-    gq = (2.0 / den)[:, None] * (gu - (2.0 * np.sum(q * gu, axis=1) / den)[:, None] * q)
-    g_r = grad_r + np.sum(u * grad_p, axis=1)
-    gs = g_r * (r_max - r_min) * sg * (1.0 - sg)
+    n = q.shape[0]
+    gq = np.empty((n, 3))
+    gs = np.empty(n)
+    for i in range(n):
+        sg = sigmoid(s[i])
+        r = r_min[i] + (r_max[i] - r_min[i]) * sg
+        den = q[i, 0] ** 2 + q[i, 1] ** 2 + q[i, 2] ** 2 + 1.0
+        # p = o + r u, u = 2 q / den, du/dq = 2/den (I - 2 q q^T / den)
+        qgu = r * (q[i, 0] * grad_p[i, 0] + q[i, 1] * grad_p[i, 1] + q[i, 2] * grad_p[i, 2])
+        ugp = 0.0
+        for d in range(3):
+            gq[i, d] = 2.0 / den * (r * grad_p[i, d] - 2.0 * qgu / den * q[i, d])
+            ugp += 2.0 * q[i, d] / den * grad_p[i, d]
+        gs[i] = (grad_r[i] + ugp) * (r_max[i] - r_min[i]) * sg * (1.0 - sg)
     return gq, gs
 
 

@@ -1,0 +1,109 @@
+"""Decision vector -> cost and gradient in one compiled call (numba, ``cache=True``).
+
+Chains the unconstraining maps of :mod:`morphquad.planning.maps` (time map, eq. 11 ball map,
+end-arm sigmoid), the MINCO boundary/point assembly, :func:`~morphquad.planning.fused.cost_kernel`
+and the gradient back through the same maps.  The layout of ``x`` is documented in
+:mod:`morphquad.planning.problem` (:class:`~morphquad.planning.problem.VariableLayout`); here it
+arrives as the offsets ``o`` (7,) of its blocks ``(tau, q, s, xi, e, y)``.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from morphquad.planning.fused import cost_kernel
+from morphquad.planning.maps import ball_map, ball_map_vjp, sigmoid, time_from_tau, time_gradient
+
+ARM = 3  # column of the arm length in the flat output; the yaw, when planned, is column 4
+
+
+@numba.njit(cache=True, error_model="numpy")
+def assemble(x, o, free_dim, centers, r_min, r_max, radius, morphing, fixed_arm, arm_lo, arm_hi, wp_rows,
+             free_rows, tail_template):
+    """Durations (M,), interior points (M-1, D), tail (s, D), pass points (n, 3), arm lengths (n,)."""
+    n = centers.shape[0]
+    m_pieces = o[1] - o[0]
+    dim = tail_template.shape[1]
+    durations = time_from_tau(x[o[0]:o[1]])
+    q = x[o[1]:o[2]].reshape((n, 3))
+    sv = x[o[2]:o[3]] if morphing else np.zeros(n)
+    p, r = ball_map(q, sv, centers, r_min, r_max)
+    ell = np.empty(n)
+    points = np.zeros((m_pieces - 1, dim))
+    for i in range(n):
+        ell[i] = radius[i] - r[i] if morphing else fixed_arm
+        row = wp_rows[i]
+        for d in range(3):
+            points[row, d] = p[i, d]
+        points[row, ARM] = ell[i]
+    xi = x[o[3]:o[4]]
+    for j in range(free_rows.size):
+        row = free_rows[j]
+        for d in range(free_dim):
+            points[row, d] = xi[j * free_dim + d]
+        if not morphing:
+            points[row, ARM] = fixed_arm
+    tail = tail_template.copy()
+    if o[6] > o[5]:  # planned yaw: interior points, then the end
+        for i in range(m_pieces - 1):
+            points[i, ARM + 1] = x[o[5] + i]
+        tail[0, ARM + 1] = x[o[6] - 1]
+    if o[5] > o[4]:  # free end arm length
+        tail[0, ARM] = arm_lo + (arm_hi - arm_lo) * sigmoid(x[o[4]])
+    return durations, points, tail, p, ell
+
+
+@numba.njit(cache=True, error_model="numpy")
+def problem_kernel(x, o, free_dim, centers, r_min, r_max, radius, morphing, fixed_arm, arm_lo, arm_hi, wp_rows,
+                   free_rows, s, head, tail_template, dtab, nodes, gamma, table, mu, lam, rho, viol, consts,
+                   energy_weight, min_n, min_opc, coeffs, grad, n_threads):
+    """Cost of the decision vector ``x`` and its gradient, written into ``grad`` (same size).
+
+    Returns ``(code, bad_sample, total_time, penalty, energy)`` as
+    :func:`~morphquad.planning.fused.cost_kernel` (code 0: ok).  ``coeffs`` (M, 2s, D) receives
+    the MINCO coefficients.
+    """
+    n = centers.shape[0]
+    m_pieces = o[1] - o[0]
+    dim = tail_template.shape[1]
+    durations, points, tail, p, ell = assemble(x, o, free_dim, centers, r_min, r_max, radius, morphing, fixed_arm,
+                                               arm_lo, arm_hi, wp_rows, free_rows, tail_template)
+    g_pts = np.empty((m_pieces - 1, dim))
+    g_t = np.empty(m_pieces)
+    g_tail = np.empty((s, dim))
+    code, bad, total_t, pen, energy = cost_kernel(s, durations, points, head, tail, dtab, nodes, gamma, table, mu,
+                                                  lam, rho, viol, consts, energy_weight, min_n, min_opc, coeffs,
+                                                  g_pts, g_t, g_tail, n_threads)
+    if code != 0:
+        return code, bad, total_t, pen, energy
+    tg = time_gradient(x[o[0]:o[1]])
+    for i in range(m_pieces):
+        grad[o[0] + i] = g_t[i] * tg[i]
+    g_p = np.empty((n, 3))
+    g_r = np.zeros(n)
+    for i in range(n):
+        row = wp_rows[i]
+        for d in range(3):
+            g_p[i, d] = g_pts[row, d]
+        if morphing:
+            g_r[i] = -g_pts[row, ARM]
+    q = x[o[1]:o[2]].reshape((n, 3))
+    sv = x[o[2]:o[3]] if morphing else np.zeros(n)
+    g_q, g_s = ball_map_vjp(q, sv, r_min, r_max, g_p, g_r)
+    for i in range(n):
+        for d in range(3):
+            grad[o[1] + 3 * i + d] = g_q[i, d]
+        if morphing:
+            grad[o[2] + i] = g_s[i]
+    for j in range(free_rows.size):
+        for d in range(free_dim):
+            grad[o[3] + j * free_dim + d] = g_pts[free_rows[j], d]
+    if o[5] > o[4]:
+        sg = sigmoid(x[o[4]])
+        grad[o[4]] = g_tail[0, ARM] * (arm_hi - arm_lo) * sg * (1.0 - sg)
+    if o[6] > o[5]:
+        for i in range(m_pieces - 1):
+            grad[o[5] + i] = g_pts[i, ARM + 1]
+        grad[o[6] - 1] = g_tail[0, ARM + 1]
+    return code, bad, total_t, pen, energy
