@@ -11,13 +11,14 @@ from morphquad.planning.problem import CostOptions, TrajectoryProblem
 from morphquad.scenarios import builtin_names, load_scenario
 from morphquad.scenarios.schema import Limits
 
-# golden lap times measured with the default options (one piece per segment, s = 4)
+# golden lap times measured with the default options (one piece per segment, s = 4, augmented
+# Lagrangian)
 GOLDEN = {
-    ("paper-fig2-a", False): 1.218, ("paper-fig2-a", True): 1.427,
-    ("paper-fig2-b", False): 1.744, ("paper-fig2-b", True): 1.847,
-    ("paper-fig2-c", False): 2.048, ("paper-fig2-c", True): 2.124,
-    ("paper-fig3-seven-stage", False): 15.30,
-    ("split-s", True): 20.92,
+    ("paper-fig2-a", False): 1.229, ("paper-fig2-a", True): 1.452,
+    ("paper-fig2-b", False): 1.767, ("paper-fig2-b", True): 1.878,
+    ("paper-fig2-c", False): 2.082, ("paper-fig2-c", True): 2.156,
+    ("paper-fig3-seven-stage", False): 14.71,
+    ("split-s", True): 20.97,
 }
 
 

@@ -182,11 +182,16 @@ class ConstraintSet:
         return tuple(out)
 
     # ------------------------------------------------------------------ penalty
-    def kernel_table(self, weights: dict[str, float]) -> np.ndarray:
-        """Rows ``(kind, limit, scale, sign, weight)`` for :func:`~morphquad.planning.kernels.penalty_kernel`."""
+    def kernel_table(self, weights: dict[str, float], tighten: dict[str, float] | None = None) -> np.ndarray:
+        """Rows ``(kind, limit, scale, sign, weight)`` for :func:`~morphquad.planning.kernels.penalty_kernel`.
+
+        ``tighten`` moves named limits inward by that amount (physical units, e.g. rad/s).
+        """
         rows = []
+        tighten = tighten or {}
         for spec in self.specs:
-            nm, lim = spec.name, spec.limit
+            nm = spec.name
+            lim = spec.limit - spec.sign * tighten.get(nm, 0.0)
             if nm.startswith("rotor_thrust"):
                 kind = kn.K_ROTOR
             elif nm.startswith("arm_length"):
@@ -198,7 +203,7 @@ class ConstraintSet:
             elif nm == "speed":
                 kind = kn.K_SPEED
             elif nm == "tilt":
-                kind, lim = kn.K_TILT, float(np.cos(np.radians(spec.limit)))
+                kind, lim = kn.K_TILT, float(np.cos(np.radians(lim)))
             elif nm.startswith("body_rate"):
                 kind = kn.K_RATE_X + "xyz".index(nm[-1])
             elif nm == "min_height":

@@ -85,6 +85,19 @@ class LbfgsStatus(str, Enum):
 
 
 @dataclass(frozen=True)
+class LbfgsMemory:
+    """The correction pairs of a finished run, to warm-start the next one on a nearby cost.
+
+    ``s``, ``y`` (memory, n) circular buffers; ``count`` pairs held; ``newest`` the last index.
+    """
+
+    s: np.ndarray
+    y: np.ndarray
+    count: int
+    newest: int
+
+
+@dataclass(frozen=True)
 class LbfgsResult:
     """Outcome of :func:`minimize_lbfgs`."""
 
@@ -94,11 +107,17 @@ class LbfgsResult:
     iterations: int
     evaluations: int
     status: LbfgsStatus
+    memory: LbfgsMemory | None = None
 
 
 def minimize_lbfgs(fun: Callable[[np.ndarray], tuple[float, np.ndarray]], x0: np.ndarray,
-                   options: LbfgsOptions | None = None) -> LbfgsResult:
-    """Minimise ``fun(x) -> (f, g)`` from ``x0``."""
+                   options: LbfgsOptions | None = None, memory: LbfgsMemory | None = None) -> LbfgsResult:
+    """Minimise ``fun(x) -> (f, g)`` from ``x0``.
+
+    ``memory`` (from a previous result on the same variables) seeds the curvature pairs, so a
+    sequence of nearby problems (augmented-Lagrangian rounds) does not restart from steepest
+    descent each time.
+    """
     opts = options or LbfgsOptions()
     evals = 0
 
@@ -120,6 +139,9 @@ def minimize_lbfgs(fun: Callable[[np.ndarray], tuple[float, np.ndarray]], x0: np
     s_mat = np.zeros((opts.memory, x.size))
     y_mat = np.zeros((opts.memory, x.size))
     count, newest = 0, -1
+    if memory is not None and memory.s.shape == s_mat.shape:
+        s_mat[:], y_mat[:] = memory.s, memory.y
+        count, newest = memory.count, memory.newest
     past = deque([f], maxlen=opts.past + 1)
     status = LbfgsStatus.MAX_ITERATIONS
     it = 0
@@ -162,4 +184,4 @@ def minimize_lbfgs(fun: Callable[[np.ndarray], tuple[float, np.ndarray]], x0: np
         if len(past) == past.maxlen and (past[0] - f) <= opts.relative_decrease * max(1.0, abs(f)):
             status = LbfgsStatus.STALLED
             break
-    return LbfgsResult(x, f, g, it, evals, status)
+    return LbfgsResult(x, f, g, it, evals, status, LbfgsMemory(s_mat, y_mat, count, newest))

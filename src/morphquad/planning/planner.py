@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
@@ -18,6 +18,10 @@ from morphquad.planning.polynomial import PolyTrajectory
 from morphquad.planning.problem import DIM, CostOptions, TrajectoryProblem
 from morphquad.planning.result import PlanResult, PlanStatus, StageInfo, WaypointPass
 from morphquad.scenarios.schema import Limits, Scenario
+
+
+PENALTIES = ("alm", "smoothed-l1")
+ALLOCATIONS = ("rotation", "uniform")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -39,9 +43,22 @@ class PlannerOptions:
     pieces_per_segment : int
         Polynomial pieces between consecutive waypoints (default 1).
     two_stage : bool
-        Solve with one piece per segment first, then refine with ``refine_pieces`` (default False).
+        Solve with one piece per segment first, then refine (default False).
+    refine_allocation : str
+        How the refinement stage splits the segments.  ``"rotation"`` (default): one piece per
+        ``refine_rotation_per_piece_rad`` of thrust-axis turn in the coarse plan (the integral of
+        the tilt rate ``|(w_x, w_y)|`` over the segment), ``refine_pieces`` to
+        ``refine_max_pieces`` pieces, so flips get more pieces than straights.  ``"uniform"``:
+        ``refine_pieces`` in every segment.
+    refine_rotation_per_piece_rad : float
+        Default 0.5 rad (about 29 deg).  Measured on the built-in scenarios (two-stage):
+        seven-stage 10.78 s, Split-S 17.80 s; 0.6 gives 10.87 / 17.88 s a little faster;
+        ``"uniform"`` with 3 pieces gives 10.97 / 18.07 s.
+    refine_max_pieces : int
+        Most pieces a segment gets under ``"rotation"`` (default 8).
     refine_pieces : int
-        Pieces per segment of the refinement stage (default 3).
+        Pieces per segment under ``"uniform"``, the least a segment gets under ``"rotation"``
+        (default 3).
     samples_per_piece : int
         Quadrature samples per piece in the cost, eq. (15) (default 16).
     check_samples_per_piece : int
@@ -50,18 +67,52 @@ class PlannerOptions:
         Smallest centre radius a waypoint may have (SPEC-NOTES ``r_floor``, default 0.01 m).
     clearance_margin_m : float
         Kept between the frame and the hole at every waypoint (default 1 mm).
-    constraint_margin : float
-        Fraction of each constraint's scale kept free while optimising, so that the soft
-        penalties' residual violation stays inside the true limits (default 0.01).
+    constraint_margin : float or None
+        Fraction of each constraint's scale kept free while optimising, so that the residual
+        violation (and the one between samples) stays inside the true limits.  None (default):
+        0.003 with ``penalty="alm"`` (which meets the sampled constraints almost exactly), 0.01
+        with ``"smoothed-l1"``.
+    penalty : str
+        ``"alm"`` (default): the constraints of the quadrature of eq. (15), sample by sample,
+        enforced by a PHR augmented Lagrangian (a smooth quadratic penalty plus multipliers
+        updated between L-BFGS solves); it needs about 3x fewer iterations than the exact
+        penalty on the built-in scenarios.  ``"smoothed-l1"``: eq. (15) literally, a weighted
+        smoothed-L1 penalty with weight continuation (the paper's / GCOPTER's formulation).
+    alm_rho : float
+        Initial augmented-Lagrangian penalty ``rho`` (default 30, per second of normalised
+        violation squared).
+    alm_rho_growth : float
+        ``rho`` is multiplied by this when a solve did not cut the worst sampled violation
+        below ``alm_progress`` times the previous one (defaults 10 and 0.25).
+    alm_progress : float
+    alm_rho_max : float
+        Cap on ``rho`` (default 1e6).
+    alm_rounds : int
+        Solves (multiplier updates) per stage at most (default 16).
+    alm_tolerance : float
+        Worst normalised violation at the quadrature samples accepted as converged (default
+        1e-3, i.e. 0.1 % of a constraint's scale beyond the margined limit).
+    alm_tighten_factor : float
+        When the sampled constraints hold at the most samples but the dense check finds a peak
+        between them, that constraint's optimising limit moves inward by this factor times the
+        excess found (default 1.5) and the solve continues from the multipliers it has.
+    alm_lbfgs : LbfgsOptions
+        Optimiser options of each augmented-Lagrangian solve (default: relative decrease 1e-4,
+        loose: the multiplier updates carry the accuracy).
+    refine_relative_decrease : float
+        In a refinement stage the inner relative-decrease tolerance tightens by
+        ``alm_decrease_factor`` (default 0.1) per round from ``alm_lbfgs``'s down to this
+        (default 1e-5): the refined plan is the accurate one.
+    alm_decrease_factor : float
     initial_weight : float
-        Penalty weight of the first solve (default 1e3).  While the dense check fails, the
-        weight is multiplied by ``weight_growth`` and the quadrature samples are doubled (up to
-        ``check_samples_per_piece``; narrow violations hide between samples), for at most
+        Smoothed-L1 only: penalty weight of the first solve (default 1e3).  While the dense check
+        fails, the weight is multiplied by ``weight_growth`` and the quadrature samples are doubled
+        (up to ``check_samples_per_piece``; narrow violations hide between samples), for at most
         ``max_weight_rounds`` solves per stage.
     weight_growth : float
-        Continuation factor (default 10).
+        Smoothed-L1 continuation factor (default 10).
     max_weight_rounds : int
-        Solves per stage at most (default 4).
+        Smoothed-L1 solves per stage at most (default 4).
     smoothing : float
         Smoothed-L1 width in normalised constraint units (default 0.1; wider converges faster).
     energy_weight : float
@@ -72,6 +123,7 @@ class PlannerOptions:
     initial_accel_mps2 : float or None
         Acceleration used for the initial time allocation (default: ``0.5 g sqrt(TW^2 - 1)``).
     lbfgs : LbfgsOptions
+        Optimiser options of the smoothed-L1 solves.
     """
 
     rigid: bool = False
@@ -81,11 +133,25 @@ class PlannerOptions:
     pieces_per_segment: int = 1
     two_stage: bool = False
     refine_pieces: int = 3
+    refine_allocation: str = "rotation"
+    refine_rotation_per_piece_rad: float = 0.5
+    refine_max_pieces: int = 8
     samples_per_piece: int = 16
     check_samples_per_piece: int = 64
     r_floor_m: float = 0.01
     clearance_margin_m: float = 1e-3
-    constraint_margin: float = 0.01
+    constraint_margin: float | None = None
+    penalty: str = "alm"
+    alm_rho: float = 30.0
+    alm_rho_growth: float = 10.0
+    alm_progress: float = 0.25
+    alm_rho_max: float = 1e6
+    alm_rounds: int = 16
+    alm_tolerance: float = 1e-3
+    alm_tighten_factor: float = 1.5
+    alm_lbfgs: LbfgsOptions = field(default_factory=lambda: LbfgsOptions(relative_decrease=1e-4))
+    refine_relative_decrease: float = 1e-5
+    alm_decrease_factor: float = 0.1
     initial_weight: float = 1e3
     weight_growth: float = 10.0
     max_weight_rounds: int = 4
@@ -104,6 +170,23 @@ class PlannerOptions:
             raise ValueError(f"check_samples_per_piece must be >= 64, got {self.check_samples_per_piece}")
         if self.samples_per_piece < 2:
             raise ValueError("samples_per_piece must be >= 2")
+        if self.refine_allocation not in ALLOCATIONS:
+            raise ValueError(f"refine_allocation must be one of {ALLOCATIONS}, got {self.refine_allocation!r}")
+        if not (self.refine_rotation_per_piece_rad > 0 and self.refine_max_pieces >= 1):
+            raise ValueError("refine_rotation_per_piece_rad must be > 0 and refine_max_pieces >= 1")
+        if self.penalty not in PENALTIES:
+            raise ValueError(f"penalty must be one of {PENALTIES}, got {self.penalty!r}")
+        if not (self.alm_rho > 0 and self.alm_rho_growth >= 1 and self.alm_rho_max >= self.alm_rho
+                and self.alm_rounds >= 1 and self.alm_tolerance > 0 and 0 < self.alm_progress <= 1):
+            raise ValueError("augmented-Lagrangian options: need alm_rho > 0, alm_rho_growth >= 1, "
+                             "alm_rho_max >= alm_rho, alm_rounds >= 1, alm_tolerance > 0, 0 < alm_progress <= 1")
+
+    @property
+    def margin(self) -> float:
+        """The constraint margin in force (see ``constraint_margin``)."""
+        if self.constraint_margin is not None:
+            return self.constraint_margin
+        return 0.003 if self.penalty == "alm" else 0.01
 
     @classmethod
     def from_mapping(cls, values: dict) -> "PlannerOptions":
@@ -183,15 +266,15 @@ def _initial_guess(problem: TrajectoryProblem, scenario: Scenario, gates: _Gates
     dist = np.linalg.norm(np.diff(path, axis=0), axis=1)
     acc = opts.initial_accel_mps2 or 0.5 * GRAVITY_MPS2 * np.sqrt(max(vehicle.thrust_to_weight**2 - 1.0, 0.25))
     seg_t = np.maximum(2.0 * np.sqrt(dist / acc), 0.3)
-    k = problem.K
-    tau = tau_from_time(np.repeat(seg_t / k, k))
+    ks = problem.segment_pieces
+    tau = tau_from_time(np.repeat(seg_t / ks, ks))
     ell_wp = problem.radius - r0 if lay.morphing else np.full(n, problem.fixed_arm_m)
     ell_path = np.concatenate([[problem.head[0, 3]], ell_wp, [problem.tail[0, 3] if not lay.free_end_arm
                                                             else 0.5 * (vehicle.arm_length_min_m + vehicle.arm_length_max_m)]])
     xi = []
     for j in range(n + 1):
-        for m in range(1, k):
-            w = m / k
+        for m in range(1, ks[j]):
+            w = m / ks[j]
             p = (1 - w) * path[j] + w * path[j + 1]
             ell = (1 - w) * ell_path[j] + w * ell_path[j + 1]
             xi.append(np.r_[p, ell][: lay.free_dim])
@@ -213,18 +296,31 @@ def _initial_guess(problem: TrajectoryProblem, scenario: Scenario, gates: _Gates
     return lay.join(tau, q, s, xi, e, np.interp(knots, t, psi))
 
 
+def _pieces_by_rotation(traj: PolyTrajectory, vehicle: VehicleParams, per_piece_rad: float, k_min: int,
+                        k_max: int) -> np.ndarray:
+    """Pieces per segment from how far the thrust axis turns in it (integral of the tilt rate
+    ``|(w_x, w_y)|`` over the coarse piece): one piece per ``per_piece_rad``, k_min..k_max."""
+    n = 64
+    local = np.linspace(0.0, 1.0, n)
+    t = (traj.start_times_s[:, None] + local[None, :] * traj.durations_s[:, None]).ravel()
+    w = np.linalg.norm(flat_state(vehicle, traj.sample(t)).body_rate_radps[:, :2], axis=1).reshape(-1, n)
+    turn = np.trapezoid(w, dx=1.0 / (n - 1), axis=1) * traj.durations_s
+    return np.clip(np.rint(turn / per_piece_rad), k_min, max(k_min, k_max)).astype(np.int64)
+
+
 def _refined_guess(coarse: TrajectoryProblem, x_coarse: np.ndarray, fine: TrajectoryProblem) -> np.ndarray:
-    """Split every coarse piece into K equal-time pieces, interior points from the coarse plan."""
+    """Split every coarse piece (one per segment) into the fine structure's equal-time pieces,
+    interior points from the coarse plan."""
     c_ev = coarse.evaluate(x_coarse, need_grad=False)[2]
     traj = PolyTrajectory(c_ev.coefficients, c_ev.durations_s)
     _, q, s, _, e, _ = coarse.layout.split(x_coarse)
-    k = fine.K
-    durations = np.repeat(c_ev.durations_s / k, k)
+    ks = fine.segment_pieces
+    durations = np.repeat(c_ev.durations_s / ks, ks)
     # every interior point of the fine structure, in time order, and the end
     t_int = np.cumsum(durations)[:-1]
     d = traj.derivatives(t_int, 0)[0]
     free = np.ones(fine.M - 1, dtype=bool)
-    free[k - 1::k] = False  # waypoint rows
+    free[fine.waypoint_rows] = False
     xi = d[free, : fine.layout.free_dim]
     yaw = np.r_[d[:, DIM], traj.derivatives([traj.duration_s], 0)[0, 0, DIM]] if fine.layout.plan_yaw else ()
     return fine.layout.join(tau_from_time(durations), q, s, xi, e, yaw)
@@ -284,7 +380,7 @@ class Planner:
         tail = _boundary(scenario.end, end_arm, s)
         free_end = morphing and scenario.end.arm_length_m is None
         plan_yaw = opts.plan_yaw if opts.plan_yaw is not None else vehicle.max_body_rate_radps is not None
-        constraints = ConstraintSet(vehicle, limits, morphing=morphing, margin=opts.constraint_margin)
+        constraints = ConstraintSet(vehicle, limits, morphing=morphing, margin=opts.margin)
         check_set = ConstraintSet(vehicle, limits, morphing=morphing, margin=0.0)
         cost_opts = CostOptions(samples_per_piece=opts.samples_per_piece, smoothing=opts.smoothing,
                                 energy_weight=opts.energy_weight)
@@ -301,34 +397,26 @@ class Planner:
         traj = None
         weight = opts.initial_weight
         for si, k in enumerate(stages_k):
-            new = make(k)
+            if si > 0 and opts.refine_allocation == "rotation":
+                new = make(_pieces_by_rotation(traj, vehicle, opts.refine_rotation_per_piece_rad, opts.refine_pieces,
+                                               opts.refine_max_pieces))
+            else:
+                new = make(k)
             if problem is None:
                 x = _initial_guess(new, scenario, gates, opts, vehicle)
             else:
                 x = _refined_guess(problem, x, new)
             problem = new
-            kappa = opts.samples_per_piece
-            last_stage = si == len(stages_k) - 1
-            # only the final stage's verdict matters: a coarse stage is solved once
-            for rnd in range(opts.max_weight_rounds if last_stage else 1):
-                problem.set_weights({nm: weight for nm in constraints.names})
-                problem.set_samples(kappa)
-                if on_progress is not None:
-                    on_progress(f"stage {si + 1}/{len(stages_k)}: {k} piece(s)/segment, weight {weight:.0e}")
-                t0 = time.perf_counter()
-                res = minimize_lbfgs(lambda z: problem.evaluate(z)[:2], x, opts.lbfgs)
-                x = res.x
-                ev = problem.evaluate(x, need_grad=False)[2]
-                traj = PolyTrajectory(ev.coefficients, ev.durations_s)
-                checks = self._dense_check(traj, check_set, vehicle, problem)
-                stage_log.append(StageInfo(k, weight, res.iterations, res.evaluations, traj.duration_s,
-                                           res.status.value, time.perf_counter() - t0))
-                if all(c.satisfied for c in checks):
-                    break
-                if rnd < opts.max_weight_rounds - 1:
-                    weight *= opts.weight_growth
-                    kappa = min(2 * kappa, opts.check_samples_per_piece)
-        wps, clearance = self._waypoint_passes(traj, gates, problem.K)
+            # only the final stage's verdict matters: a coarse stage is solved once (smoothed-L1)
+            last = si == len(stages_k) - 1
+            label = f"stage {si + 1}/{len(stages_k)}: {k} piece(s)/segment"
+            if opts.penalty == "alm":
+                x, traj, checks = self._solve_alm(problem, x, check_set, vehicle, stage_log, label, on_progress,
+                                                  final=last, refine=si > 0)
+            else:
+                x, traj, checks, weight = self._solve_l1(problem, x, check_set, vehicle, stage_log, label,
+                                                         on_progress, weight, opts.max_weight_rounds if last else 1)
+        wps, clearance = self._waypoint_passes(traj, gates, problem.waypoint_rows)
         checks = checks + (clearance,)
         status = PlanStatus.FEASIBLE if all(c.satisfied for c in checks) else PlanStatus.INFEASIBLE
         dense_t = np.linspace(0.0, traj.duration_s, max(2000, 64 * traj.num_pieces))
@@ -343,6 +431,83 @@ class Planner:
             iterations=sum(si.iterations for si in stage_log), evaluations=sum(si.evaluations for si in stage_log),
             wall_time_s=time.perf_counter() - t_start, limits=limits, stages=tuple(stage_log))
 
+    def _solve_l1(self, problem, x, check_set, vehicle, stage_log, label, on_progress, weight, rounds):
+        """Eq. (15) with a smoothed-L1 penalty; weight continuation while the dense check fails."""
+        opts = self.options
+        kappa = opts.samples_per_piece
+        for rnd in range(rounds):
+            problem.set_weights({nm: weight for nm in problem.constraints.names})
+            problem.set_samples(kappa)
+            if on_progress is not None:
+                on_progress(f"{label}, weight {weight:.0e}")
+            t0 = time.perf_counter()
+            res = minimize_lbfgs(problem.cost_and_gradient, x, opts.lbfgs)
+            x = res.x
+            traj, checks = self._verdict(problem, x, check_set, vehicle)
+            stage_log.append(StageInfo(problem.K, weight, res.iterations, res.evaluations, traj.duration_s,
+                                       res.status.value, time.perf_counter() - t0))
+            if all(c.satisfied for c in checks):
+                break
+            if rnd < opts.max_weight_rounds - 1:
+                weight *= opts.weight_growth
+                kappa = min(2 * kappa, opts.check_samples_per_piece)
+        return x, traj, checks, weight
+
+    def _solve_alm(self, problem, x, check_set, vehicle, stage_log, label, on_progress, *, final, refine):
+        """PHR augmented Lagrangian on the sampled constraints of eq. (15).
+
+        Each round minimises ``T_sum + sum_i w_i (max(0, lam_i + rho h_i)^2 - lam_i^2) / (2 rho)``
+        (``h_i`` the normalised constraint at quadrature sample i, ``w_i`` its quadrature weight)
+        with L-BFGS, then updates ``lam_i <- max(0, lam_i + rho h_i)``; ``rho`` grows when the
+        worst violation did not shrink enough.  It stops when the sampled constraints hold to
+        ``alm_tolerance`` and the dense check passes (a coarse stage stops at the first).  A
+        dense-check failure with the samples satisfied means a peak between samples: the samples
+        are doubled (multipliers interpolated) up to ``check_samples_per_piece``, after that the
+        violated limit is tightened (``alm_tighten_factor``).  The L-BFGS curvature pairs carry
+        over from round to round.
+        """
+        opts = self.options
+        problem.set_weights({nm: 1.0 for nm in problem.constraints.names})
+        problem.set_samples(opts.samples_per_piece)
+        problem.reset_multipliers()
+        rho, prev = opts.alm_rho, np.inf
+        memory = None
+        decrease = opts.alm_lbfgs.relative_decrease
+        floor = opts.refine_relative_decrease if refine else decrease
+        for _ in range(opts.alm_rounds):
+            problem.rho = rho
+            if on_progress is not None:
+                on_progress(f"{label}, rho {rho:.0e}")
+            t0 = time.perf_counter()
+            inner = replace(opts.alm_lbfgs, relative_decrease=max(floor, decrease))
+            decrease *= opts.alm_decrease_factor
+            res = minimize_lbfgs(problem.cost_and_gradient, x, inner, memory)
+            x, memory = res.x, res.memory
+            traj, checks = self._verdict(problem, x, check_set, vehicle)  # refreshes the sampled h_i
+            worst = problem.update_multipliers()
+            stage_log.append(StageInfo(problem.K, rho, res.iterations, res.evaluations, traj.duration_s,
+                                       res.status.value, time.perf_counter() - t0, worst))
+            if worst <= opts.alm_tolerance:
+                violated = [c for c in checks if not c.satisfied]
+                if not violated or not final:  # a coarse stage only seeds the next one
+                    break
+                # the samples hold but the dense grid does not: a peak between samples
+                if problem.kappa < opts.check_samples_per_piece:
+                    problem.set_samples(min(2 * problem.kappa, opts.check_samples_per_piece))
+                else:
+                    for c in violated:
+                        problem.tighten(c.name, opts.alm_tighten_factor * c.excess)
+                continue
+            if worst > opts.alm_progress * prev:
+                rho = min(rho * opts.alm_rho_growth, opts.alm_rho_max)
+            prev = worst
+        return x, traj, checks
+
+    def _verdict(self, problem, x, check_set, vehicle):
+        ev = problem.evaluate(x, need_grad=False)[2]
+        traj = PolyTrajectory(ev.coefficients, ev.durations_s)
+        return traj, self._dense_check(traj, check_set, vehicle, problem)
+
     def _dense_check(self, traj: PolyTrajectory, check_set: ConstraintSet, vehicle: VehicleParams,
                      problem: TrajectoryProblem) -> tuple[ConstraintCheck, ...]:
         k = self.options.check_samples_per_piece
@@ -352,10 +517,10 @@ class Planner:
         st = flat_state(vehicle, flat)
         return check_set.check(flat, st)
 
-    def _waypoint_passes(self, traj: PolyTrajectory, gates: _Gates, k: int):
+    def _waypoint_passes(self, traj: PolyTrajectory, gates: _Gates, rows: np.ndarray):
         n = gates.centers.shape[0]
         ends = np.cumsum(traj.durations_s)
-        t_wp = ends[k * np.arange(1, n + 1) - 1]
+        t_wp = ends[rows]
         d = traj.derivatives(t_wp, 0)[0]
         out = []
         worst = -np.inf

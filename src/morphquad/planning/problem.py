@@ -20,14 +20,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from morphquad.errors import FlatnessSingularityError
 from morphquad.flatness.kernels import vehicle_constants
 from morphquad.flatness.map import FlatnessOptions
 from morphquad.planning.constraints import ConstraintSet
-from morphquad.planning.fused import MAX_ORDER, cost_kernel
-from morphquad.planning.maps import ball_map, ball_map_vjp, sigmoid, time_from_tau, time_gradient
+from morphquad.planning.assembly import assemble, problem_kernel
+from morphquad.planning.fused import MAX_ORDER
 from morphquad.planning.polynomial import derivative_table
 
 DIM = 4  # flat output (x, y, z, l); a planned yaw adds a fifth column
@@ -39,7 +40,6 @@ class VariableLayout:
 
     num_pieces: int
     num_waypoints: int
-    pieces_per_segment: int
     morphing: bool
     free_end_arm: bool
     plan_yaw: bool = False
@@ -51,8 +51,8 @@ class VariableLayout:
 
     @property
     def num_free_points(self) -> int:
-        """Free interior points, (n + 1)(K - 1)."""
-        return (self.num_waypoints + 1) * (self.pieces_per_segment - 1)
+        """Free interior points, ``M - (n + 1)`` (``sum_i (K_i - 1)`` over the segments)."""
+        return self.num_pieces - (self.num_waypoints + 1)
 
     @property
     def sizes(self) -> tuple[int, int, int, int, int, int]:
@@ -111,7 +111,7 @@ class TrajectoryProblem:
     head, tail : (s, 4)     boundary derivatives of (x, y, z, l); the tail arm length is
                             overwritten by ``e`` when the end arm is free
     centers : (n, 3), r_min, r_max, radius : (n,)   waypoint balls (centre radius range, hole radius)
-    pieces_per_segment : int
+    pieces_per_segment : int or (n + 1,) ints   pieces of each segment (one number: all alike)
     morphing : bool
     fixed_arm_m : float     arm length of a rigid plan
     s : int                 MINCO order
@@ -135,36 +135,75 @@ class TrajectoryProblem:
         self.radius = np.asarray(radius, float)
         n = self.centers.shape[0]
         self.num_waypoints = n
-        self.K = int(pieces_per_segment)
-        self.M = self.K * (n + 1)
+        self.segment_pieces = np.broadcast_to(np.asarray(pieces_per_segment, dtype=np.int64), (n + 1,)).copy()
+        if self.segment_pieces.min() < 1:
+            raise ValueError(f"pieces_per_segment must be >= 1, got {pieces_per_segment}")
+        self.K = int(round(float(self.segment_pieces.mean())))  # nominal, for reports
+        self.M = int(self.segment_pieces.sum())
         self.morphing = morphing
         self.fixed_arm_m = float(fixed_arm_m)
         self.s = s
         self.options = options
-        self.layout = VariableLayout(self.M, n, self.K, morphing, free_end_arm and morphing, plan_yaw)
+        self.layout = VariableLayout(self.M, n, morphing, free_end_arm and morphing, plan_yaw)
         self._consts = vehicle_constants(vehicle)
         self.set_samples(options.samples_per_piece)
         self._n = 2 * s
         self._dtab = np.ascontiguousarray(derivative_table(self._n, max(MAX_ORDER + 1, self._n)))
         # row index of each waypoint among the M - 1 interior points
-        self._wp_rows = self.K * np.arange(1, n + 1) - 1
+        self._wp_rows = np.cumsum(self.segment_pieces)[:-1] - 1
         mask = np.ones(self.M - 1, dtype=bool)
         mask[self._wp_rows] = False
         self._free_rows = np.flatnonzero(mask)
         self._weights = {name: 1.0 for name in constraints.names}
         if options.weights:
             self._weights.update(options.weights)
+        self.tightening: dict[str, float] = {}
         self._table = constraints.kernel_table(self._weights)
         self.flat_options = FlatnessOptions()
         self.num_evaluations = 0
+        self._geo = self._geometry_args()
 
     def set_samples(self, kappa: int) -> None:
-        """Quadrature intervals per piece (``kappa + 1`` trapezoidal nodes), eq. (15)."""
+        """Quadrature intervals per piece (``kappa + 1`` trapezoidal nodes), eq. (15).
+
+        Augmented-Lagrangian multipliers carry over: on a refinement of the nodes (``kappa``
+        doubled) the new nodes take the mean of their neighbours'; otherwise they restart at 0.
+        """
+        old_kappa = getattr(self, "kappa", None)
         self.kappa = int(kappa)
         self._tau = np.linspace(0.0, 1.0, self.kappa + 1)
         gam = np.ones(self.kappa + 1)
         gam[0] = gam[-1] = 0.5
         self._gamma = gam
+        rows = len(self.constraints.names)
+        shape = (self.M, rows, self.kappa + 1, 4)  # piece, constraint row, node, rotor
+        lam = np.zeros(shape)
+        if old_kappa is not None and self.kappa == 2 * old_kappa:
+            old = self.multipliers
+            lam[:, :, ::2] = old
+            lam[:, :, 1::2] = 0.5 * (old[:, :, :-1] + old[:, :, 1:])
+        self.multipliers = lam
+        self.violations = np.zeros(shape)
+        if old_kappa is None:
+            self.rho = 0.0  # 0: smoothed-L1 penalty; > 0: augmented Lagrangian with this rho
+
+    def reset_multipliers(self) -> None:
+        """Zero the augmented-Lagrangian multipliers (one per constraint, sample and rotor)."""
+        self.multipliers[...] = 0.0
+
+    def update_multipliers(self) -> float:
+        """PHR update ``lam <- max(0, lam + rho h)`` from the last evaluation; returns ``max h``.
+
+        ``h`` is the normalised constraint value at each quadrature sample (recorded by the
+        kernel while ``rho > 0``).
+        """
+        np.maximum(self.multipliers + self.rho * self.violations, 0.0, out=self.multipliers)
+        return float(self.violations.max()) if self.violations.size else 0.0
+
+    @property
+    def waypoint_rows(self) -> np.ndarray:
+        """Index of each waypoint among the M - 1 interior points (and of the piece ending there)."""
+        return self._wp_rows.copy()
 
     @property
     def weights(self) -> dict:
@@ -174,87 +213,61 @@ class TrajectoryProblem:
     def set_weights(self, weights: dict) -> None:
         """Replace penalty weights (continuation between solves)."""
         self._weights.update(weights)
-        self._table = self.constraints.kernel_table(self._weights)
+        self._table = self.constraints.kernel_table(self._weights, self.tightening)
 
-    # ------------------------------------------------------------------ assembly
-    def _assemble(self, x: np.ndarray):
-        tau, q, sv, xi, e, yaw = self.layout.split(x)
-        durations = time_from_tau(tau)
-        if self.morphing:
-            p, r = ball_map(q, sv, self.centers, self.r_min, self.r_max)
-            ell = self.radius - r
-        else:
-            p, _ = ball_map(q, np.zeros(self.num_waypoints), self.centers, self.r_min, self.r_max)
-            ell = np.full(self.num_waypoints, self.fixed_arm_m)
-        points = np.zeros((self.M - 1, self.dim))
-        points[self._wp_rows, :3] = p
-        points[self._wp_rows, 3] = ell
-        if self.layout.num_free_points:
-            points[self._free_rows, : self.layout.free_dim] = xi
-            if not self.morphing:
-                points[self._free_rows, 3] = self.fixed_arm_m
-        tail = self.tail.copy()
-        if self.layout.plan_yaw:
-            points[:, DIM] = yaw[:-1]
-            tail[0, DIM] = yaw[-1]
-        end_arm = float(tail[0, 3])
-        if self.layout.free_end_arm:
-            v = self.vehicle
-            end_arm = v.arm_length_min_m + (v.arm_length_max_m - v.arm_length_min_m) * float(sigmoid(e[0]))
-            tail[0, 3] = end_arm
-        return durations, p, ell, points, tail, end_arm
+    def tighten(self, name: str, amount: float) -> None:
+        """Move constraint ``name``'s optimising limit inward by ``amount`` more (physical units)."""
+        self.tightening[name] = self.tightening.get(name, 0.0) + float(amount)
+        self._table = self.constraints.kernel_table(self._weights, self.tightening)
 
-    def evaluate(self, x: np.ndarray, *, need_grad: bool = True):
-        """Cost and gradient at ``x`` (one compiled call, :func:`~morphquad.planning.fused.cost_kernel`).
+    # ------------------------------------------------------------------ evaluation
+    def _geometry_args(self):
+        lay, v = self.layout, self.vehicle
+        offsets = np.cumsum([0, *lay.sizes]).astype(np.int64)
+        lo = v.arm_length_min_m if v.arm is not None else self.fixed_arm_m
+        hi = v.arm_length_max_m if v.arm is not None else self.fixed_arm_m
+        return (offsets, lay.free_dim, self.centers, self.r_min, self.r_max, self.radius, self.morphing,
+                self.fixed_arm_m, lo, hi, self._wp_rows.astype(np.int64), self._free_rows.astype(np.int64))
 
-        Returns
-        -------
-        cost : float
-        grad : ndarray (size,) or None
-        evaluation : Evaluation
+    def _run(self, x: np.ndarray, grad: np.ndarray):
+        self.num_evaluations += 1
+        fo = self.flat_options
+        coeffs = np.empty((self.M, self._n, self.dim))
+        code, bad, total_t, pen, energy = problem_kernel(
+            np.ascontiguousarray(x, dtype=float), *self._geo, self.s, self.head, self.tail, self._dtab, self._tau,
+            self._gamma, self._table, self.options.smoothing, self.multipliers, self.rho, self.violations,
+            self._consts, self.options.energy_weight, fo.min_specific_thrust_mps2, fo.min_one_plus_cos_tilt,
+            coeffs, grad, numba.get_num_threads())
+        if code == 3:
+            raise FlatnessSingularityError(-1, "MINCO system singular (degenerate durations)")
+        if code != 0:
+            raise FlatnessSingularityError(int(bad), "trajectory crosses a flatness singularity "
+                                                     f"({'zero thrust' if code == 1 else 'inverted'}) at sample {bad}")
+        return total_t, pen, energy, coeffs
+
+    def cost_and_gradient(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        """Cost and gradient at ``x`` (one compiled call, :func:`~morphquad.planning.assembly.problem_kernel`).
 
         Raises
         ------
         FlatnessSingularityError
             The trajectory crosses zero thrust or inverts (the optimiser backs off).
         """
-        self.num_evaluations += 1
-        lay = self.layout
-        tau, q, sv, xi, e, yaw = lay.split(x)
-        durations, p, ell, points, tail, end_arm = self._assemble(x)
-        M = self.M
-        coeffs = np.empty((M, self._n, self.dim))
-        g_pts = np.empty((M - 1, self.dim))
-        g_t = np.empty(M)
-        g_tail = np.empty((self.s, self.dim))
-        fo = self.flat_options
-        code, bad, total_t, pen, energy = cost_kernel(
-            self.s, np.ascontiguousarray(durations), points, self.head, tail, self._dtab, self._tau, self._gamma,
-            self._table, self.options.smoothing, self._consts, self.options.energy_weight,
-            fo.min_specific_thrust_mps2, fo.min_one_plus_cos_tilt, coeffs, g_pts, g_t, g_tail)
-        if code == 3:
-            raise FlatnessSingularityError(-1, f"MINCO system singular for durations {durations}")
-        if code != 0:
-            raise FlatnessSingularityError(int(bad), "trajectory crosses a flatness singularity "
-                                                     f"({'zero thrust' if code == 1 else 'inverted'}) at sample {bad}")
+        grad = np.empty(self.layout.size)
+        total_t, pen, energy, _ = self._run(x, grad)
+        return total_t + pen + energy, grad
+
+    def evaluate(self, x: np.ndarray, *, need_grad: bool = True):
+        """Cost, gradient (or None) and the :class:`Evaluation` at ``x``.
+
+        Raises
+        ------
+        FlatnessSingularityError
+            The trajectory crosses zero thrust or inverts.
+        """
+        grad = np.empty(self.layout.size)
+        total_t, pen, energy, coeffs = self._run(x, grad)
+        durations, _, tail, p, ell = assemble(np.ascontiguousarray(x, dtype=float), *self._geo, self.tail)
         cost = total_t + pen + energy
-        ev = Evaluation(cost, total_t, pen, energy, durations, coeffs, p, ell, end_arm)
-        if not need_grad:
-            return cost, None, ev
-        g_tau = g_t * time_gradient(tau)
-        g_p = g_pts[self._wp_rows, :3]
-        if self.morphing:
-            g_r = -g_pts[self._wp_rows, 3]
-            g_q, g_s = ball_map_vjp(q, sv, self.r_min, self.r_max, g_p, g_r)
-        else:
-            g_q, _ = ball_map_vjp(q, np.zeros(self.num_waypoints), self.r_min, self.r_max, g_p,
-                                  np.zeros(self.num_waypoints))
-            g_s = np.zeros(0)
-        g_xi = g_pts[self._free_rows, : lay.free_dim] if lay.num_free_points else np.zeros((0, lay.free_dim))
-        g_e = np.zeros(0)
-        if lay.free_end_arm:
-            v = self.vehicle
-            sg = float(sigmoid(e[0]))
-            g_e = np.array([g_tail[0, 3] * (v.arm_length_max_m - v.arm_length_min_m) * sg * (1 - sg)])
-        g_y = np.r_[g_pts[:, DIM], g_tail[0, DIM]] if lay.plan_yaw else np.zeros(0)
-        return cost, lay.join(g_tau, g_q, g_s, g_xi, g_e, g_y), ev
+        ev = Evaluation(cost, total_t, pen, energy, durations, coeffs, p, ell, float(tail[0, 3]))
+        return cost, (grad if need_grad else None), ev

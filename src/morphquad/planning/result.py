@@ -52,7 +52,12 @@ class WaypointPass:
 
 @dataclass(frozen=True)
 class StageInfo:
-    """One optimisation stage (a solve at fixed weights and piece structure)."""
+    """One solve at a fixed piece structure and penalty parameter.
+
+    ``weight_scale`` is the penalty weight (smoothed-L1) or the augmented-Lagrangian penalty
+    ``rho``; ``max_sampled_violation`` is the worst normalised constraint value at the quadrature
+    samples after the solve (<= 0: satisfied; NaN when not measured).
+    """
 
     pieces_per_segment: int
     weight_scale: float
@@ -61,6 +66,7 @@ class StageInfo:
     lap_time_s: float
     optimizer_status: str
     wall_time_s: float
+    max_sampled_violation: float = float("nan")
 
 
 @dataclass(frozen=True)

@@ -49,7 +49,8 @@ def plan_summary(result: PlanResult) -> dict:
         "wall_time_s": result.wall_time_s,
         "extra_limits": result.limits.describe(),
         "stages": [{"pieces_per_segment": s.pieces_per_segment, "weight": s.weight_scale, "iterations": s.iterations,
-                    "lap_time_s": s.lap_time_s, "optimizer_status": s.optimizer_status} for s in result.stages],
+                    "lap_time_s": s.lap_time_s, "optimizer_status": s.optimizer_status,
+                    "max_sampled_violation": s.max_sampled_violation} for s in result.stages],
     }
 
 

@@ -1,0 +1,107 @@
+"""The augmented-Lagrangian penalty, the rotation-based refinement and the issue's planner targets."""
+
+import numpy as np
+import pytest
+
+from morphquad.model import get_preset
+from morphquad.planning import Planner, PlannerOptions
+from morphquad.planning.constraints import ConstraintSet
+from morphquad.planning.lbfgs import LbfgsOptions, minimize_lbfgs
+from morphquad.planning.planner import _boundary, _gates, _initial_guess, _pieces_by_rotation
+from morphquad.planning.problem import CostOptions, TrajectoryProblem
+from morphquad.scenarios import load_scenario
+from morphquad.scenarios.schema import Limits
+
+
+def _problem(name, vehicle, morphing, pieces, limits=Limits(), yaw=False, kappa=8):
+    sc, v = load_scenario(name), get_preset(vehicle)
+    opts = PlannerOptions()
+    arm = v.arm_length_max_m
+    g = _gates(sc, v, opts, morphing, arm)
+    cs = ConstraintSet(v, limits, morphing=morphing, margin=0.003)
+    pr = TrajectoryProblem(v, cs, _boundary(sc.start, arm, 4), _boundary(sc.end, arm, 4), g.centers, g.r_min,
+                           g.r_max, g.radius, pieces_per_segment=pieces, morphing=morphing, fixed_arm_m=arm, s=4,
+                           options=CostOptions(samples_per_piece=kappa), free_end_arm=morphing, plan_yaw=yaw)
+    return sc, v, g, opts, pr
+
+
+@pytest.mark.parametrize("name, vehicle, morphing, pieces, yaw", [
+    ("paper-fig2-b", "morphing", True, [1, 3], False),
+    ("paper-fig3-seven-stage", "morphing", True, [1, 2, 1, 3, 1, 1, 2, 1], False),
+    ("paper-fig2-a", "cpc", False, [2, 1], True),
+])
+def test_alm_cost_gradient_matches_finite_differences(name, vehicle, morphing, pieces, yaw):
+    """The PHR terms (rho > 0, multipliers > 0) and uneven pieces per segment keep an exact gradient."""
+    sc, v, g, opts, pr = _problem(name, vehicle, morphing, pieces, Limits(max_body_rate_radps=1.5) if yaw else Limits(),
+                                  yaw)
+    rng = np.random.default_rng(5)
+    pr.rho = 50.0
+    pr.multipliers[...] = rng.uniform(0.0, 2.0, size=pr.multipliers.shape)
+    x = _initial_guess(pr, sc, g, opts, v) + 0.1 * rng.normal(size=pr.layout.size)
+    f, grad = pr.cost_and_gradient(x)
+    h = 1e-6
+    fd = np.array([(pr.cost_and_gradient(x + h * e)[0] - pr.cost_and_gradient(x - h * e)[0]) / (2 * h)
+                   for e in np.eye(x.size)])
+    np.testing.assert_allclose(grad, fd, rtol=1e-4, atol=1e-6 * (1 + np.abs(fd).max()))
+
+
+def test_multiplier_update_and_resampling():
+    _, _, _, _, pr = _problem("paper-fig2-a", "morphing", True, 1, kappa=4)
+    pr.rho = 10.0
+    pr.violations[...] = -1.0
+    pr.violations[0, 0, 2, 1] = 0.3
+    worst = pr.update_multipliers()
+    assert worst == pytest.approx(0.3) and pr.multipliers.max() == pytest.approx(3.0)
+    assert np.count_nonzero(pr.multipliers) == 1
+    pr.multipliers[0, 0, 3, 1] = 1.0  # neighbours 3.0 at node 2 and 1.0 at node 3
+    pr.set_samples(8)  # doubled: old nodes kept, the new ones in between take the mean
+    lam = pr.multipliers[0, 0, :, 1]
+    assert lam.shape == (9,) and lam[4] == 3.0 and lam[6] == 1.0 and lam[5] == 2.0 and lam[3] == 1.5
+    pr.set_samples(5)  # not a refinement: restart at zero
+    assert not pr.multipliers.any()
+
+
+def test_lbfgs_memory_warm_start_saves_iterations():
+    a = np.diag(np.geomspace(1.0, 1e3, 30))
+
+    def f(x):
+        return 0.5 * x @ a @ x, a @ x
+
+    opts = LbfgsOptions(gradient_tolerance=1e-9, relative_decrease=0.0)
+    cold = minimize_lbfgs(f, np.ones(30), opts)
+    warm = minimize_lbfgs(f, np.full(30, 0.5), opts, cold.memory)
+    fresh = minimize_lbfgs(f, np.full(30, 0.5), opts)
+    assert warm.iterations < fresh.iterations
+
+
+def test_rotation_allocation_gives_flips_more_pieces():
+    sc, v = load_scenario("split-s"), get_preset("cpc")
+    coarse = Planner(PlannerOptions(rigid=True)).plan(sc, v)
+    ks = _pieces_by_rotation(coarse.trajectory, v, 0.5, 1, 8)
+    assert ks.shape == (20,) and ks.min() >= 1 and ks.max() <= 8 and ks.max() > ks.min()
+    assert np.all(_pieces_by_rotation(coarse.trajectory, v, 1e3, 2, 8) == 2)
+    assert np.all(_pieces_by_rotation(coarse.trajectory, v, 1e-3, 1, 5) == 5)
+
+
+def test_smoothed_l1_penalty_still_plans():
+    """The paper's literal eq. (15) penalty stays available and feasible."""
+    sc = load_scenario("paper-fig2-a")
+    res = Planner(PlannerOptions(penalty="smoothed-l1")).plan(sc, get_preset("morphing"))
+    assert res.feasible and res.lap_time_s == pytest.approx(1.218, rel=0.02)
+
+
+@pytest.mark.parametrize("bad", [dict(penalty="l2"), dict(refine_allocation="random"), dict(alm_rho=0.0),
+                                 dict(refine_rotation_per_piece_rad=-1.0)])
+def test_bad_planner_options(bad):
+    with pytest.raises(ValueError):
+        PlannerOptions(**bad)
+
+
+@pytest.mark.parametrize("name, rigid, limit", [("paper-fig3-seven-stage", False, 11.0), ("split-s", True, 17.9)])
+def test_two_stage_targets(name, rigid, limit):
+    """The issue's two-stage lap targets, feasible under the dense check."""
+    sc = load_scenario(name)
+    res = Planner(PlannerOptions(rigid=rigid, two_stage=True)).plan(sc, get_preset(sc.vehicle))
+    assert res.feasible, res.violated
+    assert res.lap_time_s <= limit
+    assert min(w.clearance_m for w in res.waypoints) >= 0.0
