@@ -42,6 +42,19 @@ def test_plan_bad_inputs_exit_2(tmp_path):
     assert runner.invoke(app, ["plan", "paper-fig2-a", "--arm-length", "0.15"]).exit_code == 2
     assert runner.invoke(app, ["plan", "paper-fig2-a", "--rigid", "--arm-length", "0.5"]).exit_code == 2
     assert runner.invoke(app, ["plan", "paper-fig2-a", "--vehicle", "nope"]).exit_code == 2
+    assert runner.invoke(app, ["plan", "paper-fig2-a", "--penalty", "l2"]).exit_code == 2
+    assert runner.invoke(app, ["plan", "paper-fig2-a", "--two-stage", "--refine-pieces", "0"]).exit_code == 2
+
+
+def test_plan_two_stage_and_smoothed_l1_json():
+    res = runner.invoke(app, ["plan", "paper-fig2-a", "--two-stage", "--refine-pieces", "2", "--json"])
+    assert res.exit_code == 0, res.output
+    d = json.loads(res.stdout)
+    assert [s["pieces_per_segment"] for s in d["stages"]][-1] >= 2
+    assert all(s["max_sampled_violation"] is not None for s in d["stages"])
+    res = runner.invoke(app, ["plan", "paper-fig2-a", "--penalty", "smoothed-l1", "--json"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["feasible"] is True
 
 
 def test_plan_infeasible_exit_3(tmp_path):

@@ -11,14 +11,18 @@ Conventions (used everywhere in the package)
 * Arrays of samples are time-major: axis 0 is time / sample index.
 """
 
-from morphquad.constants import GRAVITY_MPS2
-from morphquad.errors import (
+from morphquad import _numba_cache
+
+_numba_cache.configure()  # before any kernel module is imported
+
+from morphquad.constants import GRAVITY_MPS2  # noqa: E402
+from morphquad.errors import (  # noqa: E402
     FlatnessSingularityError,
     MorphquadError,
     VehicleParamsError,
 )
-from morphquad.model.params import VehicleParams
-from morphquad.model.presets import get_preset, preset_names
+from morphquad.model.params import VehicleParams  # noqa: E402
+from morphquad.model.presets import get_preset, preset_names  # noqa: E402
 
 __version__ = "0.1.0"
 

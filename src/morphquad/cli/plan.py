@@ -13,6 +13,7 @@ from morphquad.cli.common import EXIT_INFEASIBLE, print_json, stderr, stdout, us
 from morphquad.errors import InputFileError
 from morphquad.model.vehicle_file import load_vehicle
 from morphquad.planning import Planner, PlannerOptions, PlanResult
+from morphquad.planning.planner import PENALTIES
 from morphquad.planning.bound import BoundOptions, point_mass_bound, reference_available
 from morphquad.report.plan_report import plan_summary, write_plan_outputs
 from morphquad.scenarios import describe_builtins, load_scenario
@@ -44,7 +45,8 @@ class LazyProgress:
 
 
 def run_plan(scenario_ref: str, vehicle_ref: str | None, *, rigid: bool, arm_length: float | None,
-             two_stage: bool, progress: LazyProgress | None = None, limits=None, minco_order: int = 4) -> PlanResult:
+             two_stage: bool, progress: LazyProgress | None = None, limits=None, minco_order: int = 4,
+             penalty: str = "alm", refine_pieces: int = 3) -> PlanResult:
     """Load, plan and return (raises the library's typed errors)."""
     scenario = load_scenario(scenario_ref, vehicle=vehicle_ref)
     vehicle = load_vehicle(scenario.vehicle)
@@ -52,8 +54,18 @@ def run_plan(scenario_ref: str, vehicle_ref: str | None, *, rigid: bool, arm_len
         raise InputFileError("--arm-length only applies to a rigid plan (add --rigid)")
     if minco_order not in (3, 4):
         raise InputFileError(f"--minco-order must be 3 or 4, got {minco_order}")
-    opts = PlannerOptions(rigid=rigid, arm_length_m=arm_length, two_stage=two_stage, minco_order=minco_order)
+    if penalty not in PENALTIES:
+        raise InputFileError(f"--penalty must be one of {', '.join(PENALTIES)}, got {penalty!r}")
+    if refine_pieces < 1:
+        raise InputFileError(f"--refine-pieces must be >= 1, got {refine_pieces}")
+    opts = PlannerOptions(rigid=rigid, arm_length_m=arm_length, two_stage=two_stage, minco_order=minco_order,
+                          penalty=penalty, refine_pieces=refine_pieces)
     return Planner(opts).plan(scenario, vehicle, limits=limits, on_progress=progress)
+
+
+TWO_STAGE_HELP = "coarse solve, then refine: one piece per 0.5 rad of thrust-axis turn (3..8 per segment)"
+REFINE_HELP = "least pieces per segment of the --two-stage refinement"
+PENALTY_HELP = "constraint handling: alm (augmented Lagrangian) or smoothed-l1 (eq. 15 literally)"
 
 
 def _print_plan(result: PlanResult) -> None:
@@ -91,7 +103,9 @@ def plan(scenario: str = typer.Argument(..., help="built-in scenario name or sce
          arm_length: float = typer.Option(None, "--arm-length", help="fixed arm length of --rigid, m (default: max)"),
          out: Path = typer.Option(None, "--out", help="write plan.json, trajectory.csv, plan.npz and figures here"),
          json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object"),
-         two_stage: bool = typer.Option(False, "--two-stage", help="coarse solve, then refine with 3 pieces/segment"),
+         two_stage: bool = typer.Option(False, "--two-stage", help=TWO_STAGE_HELP),
+         refine_pieces: int = typer.Option(3, "--refine-pieces", help=REFINE_HELP),
+         penalty: str = typer.Option("alm", "--penalty", help=PENALTY_HELP),
          rate: float = typer.Option(200.0, "--rate", help="trajectory.csv sample rate, Hz"),
          minco_order: int = typer.Option(4, "--minco-order", help="MINCO order s: 4 (minimum snap) or 3 (jerk)")) -> None:
     """Plan a time-optimal trajectory. Exit 0 feasible, 3 solved but infeasible, 2 bad input."""
@@ -101,7 +115,8 @@ def plan(scenario: str = typer.Argument(..., help="built-in scenario name or sce
             if not rate > 0:
                 raise InputFileError(f"--rate must be > 0 Hz, got {rate}")
             result = run_plan(scenario, vehicle, rigid=rigid, arm_length=arm_length, two_stage=two_stage,
-                              progress=progress, minco_order=minco_order)
+                              progress=progress, minco_order=minco_order, penalty=penalty,
+                              refine_pieces=refine_pieces)
             summary = plan_summary(result)
             if reference_available():
                 sc = load_scenario(scenario, vehicle=vehicle)
@@ -137,15 +152,18 @@ PAPER_FIG2 = {"paper-fig2-a": (14.39, 19.77), "paper-fig2-b": (5.08, 2.23), "pap
 def compare(scenario: str = typer.Argument(..., help="built-in scenario name or scenario TOML path"),
             vehicle: str = typer.Option(None, "--vehicle", help="preset name or vehicle TOML"),
             json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object"),
-            two_stage: bool = typer.Option(False, "--two-stage", help="refine both plans")) -> None:
+            two_stage: bool = typer.Option(False, "--two-stage", help="refine both plans"),
+            refine_pieces: int = typer.Option(3, "--refine-pieces", help=REFINE_HELP),
+            penalty: str = typer.Option("alm", "--penalty", help=PENALTY_HELP)) -> None:
     """Plan morphing and rigid (fixed arm at its maximum) and compare them (paper Fig. 2)."""
     progress = LazyProgress()
+    common = dict(arm_length=None, two_stage=two_stage, progress=progress, penalty=penalty, refine_pieces=refine_pieces)
     try:
         with user_errors():
-            morph = run_plan(scenario, vehicle, rigid=False, arm_length=None, two_stage=two_stage, progress=progress)
+            morph = run_plan(scenario, vehicle, rigid=False, **common)
             if morph.mode != "morphing":
                 raise InputFileError(f"vehicle '{morph.vehicle.name}' is rigid: nothing to compare")
-            rig = run_plan(scenario, vehicle, rigid=True, arm_length=None, two_stage=two_stage, progress=progress)
+            rig = run_plan(scenario, vehicle, rigid=True, **common)
     finally:
         progress.close()
     data = {"scenario": morph.scenario_name, "morphing": plan_summary(morph), "rigid": plan_summary(rig),

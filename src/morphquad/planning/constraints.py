@@ -19,7 +19,8 @@ total_thrust           T - T_max                                  N            T
 
 Rotor thrusts come from the arm-length-dependent allocation and ``J(l)``, so a short arm (which
 passes a narrower hole) costs torque authority: the planner sees that trade-off.
-The penalty is ``sum_c w_c sum_samples quad_weight * smoothedL1(h / scale)`` (eq. 15).
+The penalty is ``sum_c w_c sum_samples quad_weight * P(h / scale)`` (eq. 15), ``P`` the
+smoothed L1 or the augmented-Lagrangian term (:mod:`morphquad.planning.problem`).
 """
 
 from __future__ import annotations

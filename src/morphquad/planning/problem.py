@@ -11,8 +11,12 @@ Decision vector ``x`` (layout held by :class:`VariableLayout`):
 * ``y`` (M,)              yaw at every interior point and at the end (when yaw is planned, the
                           fifth flat output; the start yaw is 0).
 
-Cost: ``sum T + rho(T, c) + energy_weight * sum int |x^(s)|^2``; ``rho`` is eq. (15) with
-trapezoidal weights and the constraints of :mod:`morphquad.planning.constraints`.  The gradient
+Cost: ``sum T + rho(T, c) + energy_weight * sum int |x^(s)|^2``; ``rho`` is the quadrature of
+eq. (15) (trapezoidal weights ``w_i``) over the constraints ``h_i`` of
+:mod:`morphquad.planning.constraints`, each sample's term either the smoothed L1 of eq. (15)
+(``self.rho == 0``) or the PHR augmented-Lagrangian term
+``(max(0, lam_i + rho h_i)^2 - lam_i^2) / (2 rho)`` with a multiplier per constraint row, sample
+and rotor (``self.rho > 0``; see :meth:`TrajectoryProblem.update_multipliers`).  The gradient
 runs backwards through the flatness map (VJP), the sample times, MINCO's adjoint and the maps.
 """
 

@@ -87,7 +87,7 @@ def reproduce(out_dir: str | Path, options: ReproduceOptions | None = None, on_p
     morph = get_preset("morphing")
     doc = Document("morphquad: the paper's experiments reproduced")
     doc.para("Every number below was computed by this run. The paper's values are quoted beside ours; "
-             f"plans are {'two-stage (coarse, then 3 pieces per segment)' if opts.two_stage else 'one-shot'}"
+             f"plans are {'two-stage (coarse, then one piece per 0.5 rad of thrust-axis turn, 3-8 per segment)' if opts.two_stage else 'one-shot'}"
              " unless marked; MINCO s = 4. Point-mass bounds: "
              + ("CasADi + IPOPT collocation (a lower bound for any planner with the same limits)." if use_bound
                 else "not computed (install the 'reference' extra)."))
@@ -210,9 +210,12 @@ def reproduce(out_dir: str | Path, options: ReproduceOptions | None = None, on_p
     doc.heading("Limits and assumptions")
     for v in (morph, cpc):
         doc.para(f"Vehicle '{v.name}': " + "; ".join(v.assumptions))
-    doc.para("Planner: time-optimal cost T + penalties (eq. 15, trapezoidal, smoothed L1), waypoint balls of "
+    doc.para("Planner: minimum time T subject to the dynamic constraints at the trapezoidal quadrature samples "
+             "of eq. (15), enforced by a PHR augmented Lagrangian (eq. 15's smoothed L1 is penalty='smoothed-l1'), "
+             "0.3 % constraint margin while optimising; waypoint balls of "
              "radius hole - arm(t_i) with a 1 mm clearance margin and r_floor 0.01 m, rotor limits through the "
-             "arm-dependent allocation and J(l), servo angle/rate, arm range; yaw held at 0.")
+             "arm-dependent allocation and J(l), servo angle/rate, arm range; yaw held at 0 for the morphing "
+             "vehicle, planned for cpc (its 3 rad/s yaw-rate limit).")
     doc.para("Simulator: RK4 at 1 kHz with J(l), J'w, rotor gyroscopic term, 20 ms motor lag, rate-limited "
              "servo. RotorPy: its own rigid body/motor model (solve_ivp) with our morphing wrapper; aero "
              "coefficients are RotorPy's Hummingbird values (assumed).")
