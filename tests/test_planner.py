@@ -6,7 +6,8 @@ from morphquad.flatness import flat_state
 from morphquad.model import get_preset
 from morphquad.planning import Planner, PlannerOptions, PolyTrajectory
 from morphquad.planning.constraints import ConstraintSet
-from morphquad.planning.planner import _boundary, _gates, _initial_guess
+from morphquad.planning.guess import initial_guess as _initial_guess
+from morphquad.planning.planner import _boundary, _gates
 from morphquad.planning.problem import CostOptions, TrajectoryProblem
 from morphquad.scenarios import builtin_names, load_scenario
 from morphquad.scenarios.schema import Limits

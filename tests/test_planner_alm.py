@@ -7,7 +7,8 @@ from morphquad.model import get_preset
 from morphquad.planning import Planner, PlannerOptions
 from morphquad.planning.constraints import ConstraintSet
 from morphquad.planning.lbfgs import LbfgsOptions, minimize_lbfgs
-from morphquad.planning.planner import _boundary, _gates, _initial_guess, _pieces_by_rotation
+from morphquad.planning.guess import initial_guess as _initial_guess, pieces_by_rotation as _pieces_by_rotation
+from morphquad.planning.planner import _boundary, _gates
 from morphquad.planning.problem import CostOptions, TrajectoryProblem
 from morphquad.scenarios import load_scenario
 from morphquad.scenarios.schema import Limits
