@@ -18,6 +18,94 @@ from morphquad.planning.minco import (minco_duration_gradient, minco_energy, min
 MAX_ORDER = 5
 
 
+@numba.njit(cache=True, error_model="numpy")
+def _thread_pieces(t, n_threads, coeffs, durations, nodes, gamma, basis, table, mu, lam, rho, viol, consts, min_n,
+                   min_opc, grad_c, grad_t, piece_pen, codes, bads):
+    """Pieces t, t + n_threads, ... of :func:`cost_kernel`: sample, flatness map, penalty, VJP and the
+    chain to the piece's coefficients (``grad_c[i]``) and duration (``grad_t[i]``)."""
+    m_pieces, _, dim = coeffs.shape
+    nj = nodes.size
+    dp = np.empty((MAX_ORDER + 1, dim, nj))
+    pos, vel, acc, jerk, snap = (np.empty((nj, 3)), np.empty((nj, 3)), np.empty((nj, 3)), np.empty((nj, 3)),
+                                 np.empty((nj, 3)))
+    ell, elld, elldd, ellddd = np.empty(nj), np.empty(nj), np.empty(nj), np.empty(nj)
+    psi, psid, psidd = np.zeros(nj), np.zeros(nj), np.zeros(nj)
+    sw = np.empty(nj)
+    quat, f = np.empty((nj, 4)), np.empty((nj, 4))
+    om, omd, torque = np.empty((nj, 3)), np.empty((nj, 3)), np.empty((nj, 3))
+    thrust, cos_t = np.empty(nj), np.empty(nj)
+    servo, rate = np.zeros(nj), np.zeros(nj)
+    total = np.empty(nj)
+    g_f = np.empty((nj, 4))
+    g_cos, g_servo, g_rate = np.empty(nj), np.empty(nj), np.empty(nj)
+    g_om, g_v = np.empty((nj, 3)), np.empty((nj, 3))
+    g_thrust, g_z, g_l = np.empty(nj), np.empty(nj), np.empty(nj)
+    o_vel, o_acc, o_jerk, o_snap = np.empty((nj, 3)), np.empty((nj, 3)), np.empty((nj, 3)), np.empty((nj, 3))
+    o_psi, o_psid, o_psidd = np.empty(nj), np.empty(nj), np.empty(nj)
+    o_ell, o_elld, o_elldd, o_ellddd = np.empty(nj), np.empty(nj), np.empty(nj), np.empty(nj)
+    zero3 = np.zeros((nj, 3))
+    gp = np.zeros((MAX_ORDER, dim, nj))  # orders 0..4; entries never set stay 0
+    for i in range(t, m_pieces, n_threads):
+        sample_piece(coeffs[i], durations[i], basis, dp)
+        for j in range(nj):
+            for d in range(3):
+                pos[j, d] = dp[0, d, j]
+                vel[j, d] = dp[1, d, j]
+                acc[j, d] = dp[2, d, j]
+                jerk[j, d] = dp[3, d, j]
+                snap[j, d] = dp[4, d, j]
+            ell[j] = dp[0, 3, j]
+            elld[j] = dp[1, 3, j]
+            elldd[j] = dp[2, 3, j]
+            ellddd[j] = dp[3, 3, j]
+            if dim > 4:
+                psi[j] = dp[0, 4, j]
+                psid[j] = dp[1, 4, j]
+                psidd[j] = dp[2, 4, j]
+            sw[j] = durations[i] / (nj - 1) * gamma[j]
+        bad, code = flat_forward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, ellddd, consts, min_n,
+                                 min_opc, quat, om, omd, thrust, torque, f, cos_t, servo, rate)
+        if code != 0:
+            codes[i] = code
+            bads[i] = i * nj + bad
+            continue
+        total[:] = 0.0
+        g_f[:, :] = 0.0
+        g_cos[:] = 0.0
+        g_servo[:] = 0.0
+        g_rate[:] = 0.0
+        g_om[:, :] = 0.0
+        g_v[:, :] = 0.0
+        g_thrust[:] = 0.0
+        g_z[:] = 0.0
+        g_l[:] = 0.0
+        penalty_kernel(table, mu, lam[i], rho, viol[i], sw, f, cos_t, servo, rate, om, thrust, pos, vel, ell,
+                       total, g_f, g_cos, g_servo, g_rate, g_om, g_thrust, g_z, g_v, g_l)
+        flat_backward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, ellddd, consts, g_thrust, g_om,
+                      zero3, zero3, g_f, g_cos, g_servo, g_rate, o_vel, o_acc, o_jerk, o_snap, o_psi, o_psid,
+                      o_psidd, o_ell, o_elld, o_elldd, o_ellddd)
+        pp = 0.0
+        for j in range(nj):
+            pp += total[j]
+            gp[0, 2, j] = g_z[j]
+            gp[0, 3, j] = g_l[j] + o_ell[j]
+            for d in range(3):
+                gp[1, d, j] = g_v[j, d] + o_vel[j, d]
+                gp[2, d, j] = o_acc[j, d]
+                gp[3, d, j] = o_jerk[j, d]
+                gp[4, d, j] = o_snap[j, d]
+            gp[1, 3, j] = o_elld[j]
+            gp[2, 3, j] = o_elldd[j]
+            gp[3, 3, j] = o_ellddd[j]
+            if dim > 4:
+                gp[0, 4, j] = o_psi[j]
+                gp[1, 4, j] = o_psid[j]
+                gp[2, 4, j] = o_psidd[j]
+        piece_pen[i] = pp
+        # 1 from T_sum, pp / T_i from the quadrature factor T_i / kappa, then the sample times
+        grad_t[i] = 1.0 + pp / durations[i] + accumulate_piece(gp, dp, durations[i], nodes, basis, grad_c[i])
+
+
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def cost_kernel(s, durations, points, head, tail, dtab, nodes, gamma, table, mu, lam, rho, viol, consts,
                 energy_weight, min_n, min_opc, coeffs, grad_points, grad_t, grad_tail, n_threads):
@@ -64,7 +152,6 @@ def cost_kernel(s, durations, points, head, tail, dtab, nodes, gamma, table, mu,
                 if not np.isfinite(v):
                     return 3, -1, 0.0, 0.0, 0.0
                 coeffs[i, m, d] = v
-    nj = nodes.size
     basis = node_basis(nodes, dtab, MAX_ORDER + 1, n)
     grad_c = np.zeros((m_pieces, n, dim))
     piece_pen = np.zeros(m_pieces)
@@ -73,85 +160,8 @@ def cost_kernel(s, durations, points, head, tail, dtab, nodes, gamma, table, mu,
     n_threads = max(1, min(n_threads, m_pieces))
     # one scratch set per thread, reused piece after piece (small enough to stay in cache)
     for t in numba.prange(n_threads):
-        dp = np.empty((MAX_ORDER + 1, dim, nj))
-        pos, vel, acc, jerk, snap = (np.empty((nj, 3)), np.empty((nj, 3)), np.empty((nj, 3)), np.empty((nj, 3)),
-                                     np.empty((nj, 3)))
-        ell, elld, elldd, ellddd = np.empty(nj), np.empty(nj), np.empty(nj), np.empty(nj)
-        psi, psid, psidd = np.zeros(nj), np.zeros(nj), np.zeros(nj)
-        sw = np.empty(nj)
-        quat, f = np.empty((nj, 4)), np.empty((nj, 4))
-        om, omd, torque = np.empty((nj, 3)), np.empty((nj, 3)), np.empty((nj, 3))
-        thrust, cos_t = np.empty(nj), np.empty(nj)
-        servo, rate = np.zeros(nj), np.zeros(nj)
-        total = np.empty(nj)
-        g_f = np.empty((nj, 4))
-        g_cos, g_servo, g_rate = np.empty(nj), np.empty(nj), np.empty(nj)
-        g_om, g_v = np.empty((nj, 3)), np.empty((nj, 3))
-        g_thrust, g_z, g_l = np.empty(nj), np.empty(nj), np.empty(nj)
-        o_vel, o_acc, o_jerk, o_snap = np.empty((nj, 3)), np.empty((nj, 3)), np.empty((nj, 3)), np.empty((nj, 3))
-        o_psi, o_psid, o_psidd = np.empty(nj), np.empty(nj), np.empty(nj)
-        o_ell, o_elld, o_elldd, o_ellddd = np.empty(nj), np.empty(nj), np.empty(nj), np.empty(nj)
-        zero3 = np.zeros((nj, 3))
-        gp = np.zeros((MAX_ORDER, dim, nj))  # orders 0..4; entries never set stay 0
-        for i in range(t, m_pieces, n_threads):
-            sample_piece(coeffs[i], durations[i], basis, dp)
-            for j in range(nj):
-                for d in range(3):
-                    pos[j, d] = dp[0, d, j]
-                    vel[j, d] = dp[1, d, j]
-                    acc[j, d] = dp[2, d, j]
-                    jerk[j, d] = dp[3, d, j]
-                    snap[j, d] = dp[4, d, j]
-                ell[j] = dp[0, 3, j]
-                elld[j] = dp[1, 3, j]
-                elldd[j] = dp[2, 3, j]
-                ellddd[j] = dp[3, 3, j]
-                if dim > 4:
-                    psi[j] = dp[0, 4, j]
-                    psid[j] = dp[1, 4, j]
-                    psidd[j] = dp[2, 4, j]
-                sw[j] = durations[i] / (nj - 1) * gamma[j]
-            bad, code = flat_forward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, ellddd, consts, min_n,
-                                     min_opc, quat, om, omd, thrust, torque, f, cos_t, servo, rate)
-            if code != 0:
-                codes[i] = code
-                bads[i] = i * nj + bad
-                continue
-            total[:] = 0.0
-            g_f[:, :] = 0.0
-            g_cos[:] = 0.0
-            g_servo[:] = 0.0
-            g_rate[:] = 0.0
-            g_om[:, :] = 0.0
-            g_v[:, :] = 0.0
-            g_thrust[:] = 0.0
-            g_z[:] = 0.0
-            g_l[:] = 0.0
-            penalty_kernel(table, mu, lam[i], rho, viol[i], sw, f, cos_t, servo, rate, om, thrust, pos, vel, ell,
-                           total, g_f, g_cos, g_servo, g_rate, g_om, g_thrust, g_z, g_v, g_l)
-            flat_backward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, ellddd, consts, g_thrust, g_om,
-                          zero3, zero3, g_f, g_cos, g_servo, g_rate, o_vel, o_acc, o_jerk, o_snap, o_psi, o_psid,
-                          o_psidd, o_ell, o_elld, o_elldd, o_ellddd)
-            pp = 0.0
-            for j in range(nj):
-                pp += total[j]
-                gp[0, 2, j] = g_z[j]
-                gp[0, 3, j] = g_l[j] + o_ell[j]
-                for d in range(3):
-                    gp[1, d, j] = g_v[j, d] + o_vel[j, d]
-                    gp[2, d, j] = o_acc[j, d]
-                    gp[3, d, j] = o_jerk[j, d]
-                    gp[4, d, j] = o_snap[j, d]
-                gp[1, 3, j] = o_elld[j]
-                gp[2, 3, j] = o_elldd[j]
-                gp[3, 3, j] = o_ellddd[j]
-                if dim > 4:
-                    gp[0, 4, j] = o_psi[j]
-                    gp[1, 4, j] = o_psid[j]
-                    gp[2, 4, j] = o_psidd[j]
-            piece_pen[i] = pp
-            # 1 from T_sum, pp / T_i from the quadrature factor T_i / kappa, then the sample times
-            grad_t[i] = 1.0 + pp / durations[i] + accumulate_piece(gp, dp, durations[i], nodes, basis, grad_c[i])
+        _thread_pieces(t, n_threads, coeffs, durations, nodes, gamma, basis, table, mu, lam, rho, viol, consts, min_n,
+                       min_opc, grad_c, grad_t, piece_pen, codes, bads)
     for i in range(m_pieces):
         if codes[i] != 0:
             return codes[i], bads[i], 0.0, 0.0, 0.0
