@@ -397,13 +397,17 @@ class Planner:
             decrease *= opts.alm_decrease_factor
             res = minimize_lbfgs(problem.cost_and_gradient, x, inner, memory)
             x, memory = res.x, res.memory
-            traj, checks = self._verdict(problem, x, check_set, vehicle)  # refreshes the sampled h_i
+            traj = self._trajectory(problem, x)  # also refreshes the sampled h_i
             worst = problem.update_multipliers()
+            checks = None  # the dense check only where it decides something
             stage_log.append(StageInfo(problem.K, rho, res.iterations, res.evaluations, traj.duration_s,
                                        res.status.value, time.perf_counter() - t0, worst))
             if worst <= opts.alm_tolerance:
+                if not final:  # a coarse stage only seeds the next one
+                    break
+                checks = self._dense_check(traj, check_set, vehicle, problem)
                 violated = [c for c in checks if not c.satisfied]
-                if not violated or not final:  # a coarse stage only seeds the next one
+                if not violated:
                     break
                 # the samples hold but the dense grid does not: a peak between samples
                 if problem.kappa < opts.check_samples_per_piece:
@@ -415,11 +419,16 @@ class Planner:
             if worst > opts.alm_progress * prev:
                 rho = min(rho * opts.alm_rho_growth, opts.alm_rho_max)
             prev = worst
+        if checks is None:
+            checks = self._dense_check(traj, check_set, vehicle, problem)
         return x, traj, checks
 
-    def _verdict(self, problem, x, check_set, vehicle):
+    def _trajectory(self, problem, x) -> PolyTrajectory:
         ev = problem.evaluate(x, need_grad=False)[2]
-        traj = PolyTrajectory(ev.coefficients, ev.durations_s)
+        return PolyTrajectory(ev.coefficients, ev.durations_s)
+
+    def _verdict(self, problem, x, check_set, vehicle):
+        traj = self._trajectory(problem, x)
         return traj, self._dense_check(traj, check_set, vehicle, problem)
 
     def _dense_check(self, traj: PolyTrajectory, check_set: ConstraintSet, vehicle: VehicleParams,
