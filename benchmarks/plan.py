@@ -44,6 +44,7 @@ def main() -> None:
     for col in ("scenario", "mode", "stages", "wall (ms)", "iters", "lap (s)", "length (m)", "worst rel. excess",
                 "min ball use", "feasible", "bound (s)", "gap %", "peer / paper"):
         table.add_column(col, justify="right")
+    timed = []
     for name, vname, rigid, two, note in CASES:
         if args.quick and two:
             continue
@@ -56,6 +57,9 @@ def main() -> None:
             t0 = time.perf_counter()
             res = planner.plan(sc, v)
             walls.append(time.perf_counter() - t0)
+        timed.append((sc, v, rigid, two, note, res, statistics.median(walls)))
+    # the bounds afterwards: IPOPT runs just before a timing slowed its first runs by up to 1.7x
+    for sc, v, rigid, two, note, res, wall in timed:
         worst = max(c.relative_excess for c in res.checks if c.name != "gate_clearance")
         use = min(w.radius_used_fraction for w in res.waypoints)
         bound = gap = "-"
@@ -63,7 +67,7 @@ def main() -> None:
             b = point_mass_bound(sc, v, res.limits, BoundOptions(rigid=rigid))
             if b.success:
                 bound, gap = f"{b.lap_time_s:.3f}", f"{100 * (res.lap_time_s / b.lap_time_s - 1):.1f}"
-        table.add_row(name, res.mode, "two" if two else "one", f"{1e3 * statistics.median(walls):.0f}",
+        table.add_row(sc.name, res.mode, "two" if two else "one", f"{1e3 * wall:.0f}",
                       str(res.iterations), f"{res.lap_time_s:.3f}", f"{res.path_length_m:.2f}", f"{worst:+.4f}",
                       f"{100 * use:.0f} %", str(res.feasible), bound, gap, note)
     Console(width=200).print(table)
