@@ -323,7 +323,9 @@ class Planner:
             problem = new
             # only the final stage's verdict matters: a coarse stage is solved once (smoothed-L1)
             last = si == len(stages_k) - 1
-            label = f"stage {si + 1}/{len(stages_k)}: {k} piece(s)/segment"
+            ks = problem.segment_pieces
+            per = f"{ks.min()}" if ks.min() == ks.max() else f"{ks.min()}-{ks.max()}"
+            label = f"stage {si + 1}/{len(stages_k)}: {problem.M} pieces ({per}/segment)"
             if opts.penalty == "alm":
                 x, traj, checks = self._solve_alm(problem, x, check_set, vehicle, stage_log, label, on_progress,
                                                   final=last, refine=si > 0)
@@ -359,7 +361,7 @@ class Planner:
             x = res.x
             traj, checks = self._verdict(problem, x, check_set, vehicle)
             stage_log.append(StageInfo(problem.K, weight, res.iterations, res.evaluations, traj.duration_s,
-                                       res.status.value, time.perf_counter() - t0))
+                                       res.status.value, time.perf_counter() - t0, num_pieces=problem.M))
             if all(c.satisfied for c in checks):
                 break
             if rnd < opts.max_weight_rounds - 1:
@@ -401,7 +403,7 @@ class Planner:
             worst = problem.update_multipliers()
             checks = None  # the dense check only where it decides something
             stage_log.append(StageInfo(problem.K, rho, res.iterations, res.evaluations, traj.duration_s,
-                                       res.status.value, time.perf_counter() - t0, worst))
+                                       res.status.value, time.perf_counter() - t0, worst, problem.M))
             if worst <= opts.alm_tolerance:
                 if not final:  # a coarse stage only seeds the next one
                     break

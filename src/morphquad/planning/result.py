@@ -56,7 +56,8 @@ class StageInfo:
 
     ``weight_scale`` is the penalty weight (smoothed-L1) or the augmented-Lagrangian penalty
     ``rho``; ``max_sampled_violation`` is the worst normalised constraint value at the quadrature
-    samples after the solve (<= 0: satisfied; NaN when not measured).
+    samples after the solve (<= 0: satisfied; NaN when not measured); ``pieces_per_segment`` is
+    the mean (rounded) when the segments have different counts, ``num_pieces`` the total.
     """
 
     pieces_per_segment: int
@@ -67,6 +68,7 @@ class StageInfo:
     optimizer_status: str
     wall_time_s: float
     max_sampled_violation: float = float("nan")
+    num_pieces: int = 0
 
 
 @dataclass(frozen=True)

@@ -50,7 +50,7 @@ def plan_summary(result: PlanResult) -> dict:
         "extra_limits": result.limits.describe(),
         "stages": [{"pieces_per_segment": s.pieces_per_segment, "weight": s.weight_scale, "iterations": s.iterations,
                     "lap_time_s": s.lap_time_s, "optimizer_status": s.optimizer_status,
-                    "max_sampled_violation": s.max_sampled_violation} for s in result.stages],
+                    "max_sampled_violation": s.max_sampled_violation, "num_pieces": s.num_pieces} for s in result.stages],
     }
 
 
