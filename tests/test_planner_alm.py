@@ -106,3 +106,21 @@ def test_two_stage_targets(name, rigid, limit):
     assert res.feasible, res.violated
     assert res.lap_time_s <= limit
     assert min(w.clearance_m for w in res.waypoints) >= 0.0
+
+
+def test_cost_does_not_depend_on_thread_count():
+    """The fused kernel shares pieces over threads; each piece writes only its own rows."""
+    import numba
+
+    sc, v, g, opts, pr = _problem("paper-fig3-seven-stage", "morphing", True, 2)
+    x = _initial_guess(pr, sc, g, opts, v)
+    pr.rho = 30.0
+    saved = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        f1, g1 = pr.cost_and_gradient(x)
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+        f2, g2 = pr.cost_and_gradient(x)
+    finally:
+        numba.set_num_threads(saved)
+    assert f1 == f2 and np.array_equal(g1, g2)
