@@ -384,8 +384,7 @@ class Planner:
         """
         opts = self.options
         problem.set_weights({nm: 1.0 for nm in problem.constraints.names})
-        problem.set_samples(opts.samples_per_piece)
-        problem.reset_multipliers()
+        problem.set_samples(opts.samples_per_piece)  # same count: the multipliers start at 0
         rho, prev = opts.alm_rho, np.inf
         memory = None
         decrease = opts.alm_lbfgs.relative_decrease

@@ -150,6 +150,7 @@ class TrajectoryProblem:
         self.options = options
         self.layout = VariableLayout(self.M, n, morphing, free_end_arm and morphing, plan_yaw)
         self._consts = vehicle_constants(vehicle)
+        self.rho = 0.0  # 0: smoothed-L1 penalty; > 0: augmented Lagrangian with this rho
         self.set_samples(options.samples_per_piece)
         self._n = 2 * s
         self._dtab = np.ascontiguousarray(derivative_table(self._n, max(MAX_ORDER + 1, self._n)))
@@ -188,15 +189,10 @@ class TrajectoryProblem:
             lam[:, :, 1::2] = 0.5 * (old[:, :, :-1] + old[:, :, 1:])
         self.multipliers = lam
         self.violations = np.zeros(shape)
-        if old_kappa is None:
-            self.rho = 0.0  # 0: smoothed-L1 penalty; > 0: augmented Lagrangian with this rho
-
-    def reset_multipliers(self) -> None:
-        """Zero the augmented-Lagrangian multipliers (one per constraint, sample and rotor)."""
-        self.multipliers[...] = 0.0
 
     def update_multipliers(self) -> float:
-        """PHR update ``lam <- max(0, lam + rho h)`` from the last evaluation; returns ``max h``.
+        """PHR update ``lam <- max(0, lam + rho h)`` from the last evaluation; returns
+        ``max(0, max h)`` (the unused rotor slots of one-valued constraints hold 0).
 
         ``h`` is the normalised constraint value at each quadrature sample (recorded by the
         kernel while ``rho > 0``).

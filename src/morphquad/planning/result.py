@@ -56,8 +56,9 @@ class StageInfo:
 
     ``weight_scale`` is the penalty weight (smoothed-L1) or the augmented-Lagrangian penalty
     ``rho``; ``max_sampled_violation`` is the worst normalised constraint value at the quadrature
-    samples after the solve (<= 0: satisfied; NaN when not measured); ``pieces_per_segment`` is
-    the mean (rounded) when the segments have different counts, ``num_pieces`` the total.
+    samples after the solve, floored at 0 (0: all satisfied; NaN when not measured);
+    ``pieces_per_segment`` is the mean (rounded) when the segments have different counts,
+    ``num_pieces`` the total.
     """
 
     pieces_per_segment: int
