@@ -16,7 +16,7 @@ from morphquad.control import ControllerOptions
 from morphquad.model import get_preset
 from morphquad.scenarios import load_scenario
 from morphquad.sim.rotorpy_plant import rotorpy_available
-from morphquad.tracking import FlightOptions, fly_plan, plan_for_tracking
+from morphquad.flight import FlightOptions, fly_plan, plan_for_tracking
 
 
 def main() -> None:

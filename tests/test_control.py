@@ -7,7 +7,7 @@ from morphquad.control.models import double_integrator, outer_paper_model
 from morphquad.control.mpc import augment
 from morphquad.model import get_preset
 from morphquad.scenarios import load_scenario
-from morphquad.tracking import FlightOptions, fly_plan, plan_for_tracking
+from morphquad.flight import FlightOptions, fly_plan, plan_for_tracking
 
 
 def _spec(ny=8, nu=3, bound=1e3, dbound=1e3, rate=1e-2):

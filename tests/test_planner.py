@@ -7,7 +7,8 @@ from morphquad.model import get_preset
 from morphquad.planning import Planner, PlannerOptions, PolyTrajectory
 from morphquad.planning.constraints import ConstraintSet
 from morphquad.planning.guess import initial_guess as _initial_guess
-from morphquad.planning.planner import _boundary, _gates
+from morphquad.planning.gates import gate_set
+from morphquad.planning.problem import boundary_rows
 from morphquad.planning.problem import CostOptions, TrajectoryProblem
 from morphquad.scenarios import builtin_names, load_scenario
 from morphquad.scenarios.schema import Limits
@@ -120,9 +121,10 @@ def test_whole_cost_gradient_matches_finite_differences(name, vehicle, morphing,
     sc, v = load_scenario(name), get_preset(vehicle)
     opts = PlannerOptions()
     arm = v.arm_length_max_m if not morphing else v.arm_length_max_m
-    g = _gates(sc, v, opts, morphing, arm)
+    g = gate_set(sc, v, clearance_margin_m=opts.clearance_margin_m, r_floor_m=opts.r_floor_m, morphing=morphing,
+                 fixed_arm=arm)
     cs = ConstraintSet(v, limits, morphing=morphing, margin=0.01)
-    pr = TrajectoryProblem(v, cs, _boundary(sc.start, arm, 4), _boundary(sc.end, arm, 4), g.centers, g.r_min, g.r_max,
+    pr = TrajectoryProblem(v, cs, boundary_rows(sc.start, arm, 4), boundary_rows(sc.end, arm, 4), g.centers, g.r_min, g.r_max,
                            g.radius, pieces_per_segment=k, morphing=morphing, fixed_arm_m=arm, s=4,
                            options=CostOptions(samples_per_piece=8, energy_weight=1e-3), free_end_arm=morphing,
                            plan_yaw=yaw)

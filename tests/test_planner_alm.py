@@ -8,7 +8,8 @@ from morphquad.planning import Planner, PlannerOptions
 from morphquad.planning.constraints import ConstraintSet
 from morphquad.planning.lbfgs import LbfgsOptions, minimize_lbfgs
 from morphquad.planning.guess import initial_guess as _initial_guess, pieces_by_rotation as _pieces_by_rotation
-from morphquad.planning.planner import _boundary, _gates
+from morphquad.planning.gates import gate_set
+from morphquad.planning.problem import boundary_rows
 from morphquad.planning.problem import CostOptions, TrajectoryProblem
 from morphquad.scenarios import load_scenario
 from morphquad.scenarios.schema import Limits
@@ -18,9 +19,10 @@ def _problem(name, vehicle, morphing, pieces, limits=Limits(), yaw=False, kappa=
     sc, v = load_scenario(name), get_preset(vehicle)
     opts = PlannerOptions()
     arm = v.arm_length_max_m
-    g = _gates(sc, v, opts, morphing, arm)
+    g = gate_set(sc, v, clearance_margin_m=opts.clearance_margin_m, r_floor_m=opts.r_floor_m, morphing=morphing,
+                 fixed_arm=arm)
     cs = ConstraintSet(v, limits, morphing=morphing, margin=0.003)
-    pr = TrajectoryProblem(v, cs, _boundary(sc.start, arm, 4), _boundary(sc.end, arm, 4), g.centers, g.r_min,
+    pr = TrajectoryProblem(v, cs, boundary_rows(sc.start, arm, 4), boundary_rows(sc.end, arm, 4), g.centers, g.r_min,
                            g.r_max, g.radius, pieces_per_segment=pieces, morphing=morphing, fixed_arm_m=arm, s=4,
                            options=CostOptions(samples_per_piece=kappa), free_end_arm=morphing, plan_yaw=yaw)
     return sc, v, g, opts, pr

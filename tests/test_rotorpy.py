@@ -44,7 +44,7 @@ def test_feed_forward_agrees_with_our_simulator(morphing):
 def test_planned_morphing_flight_in_rotorpy():
     from morphquad.model import get_preset
     from morphquad.scenarios import load_scenario
-    from morphquad.tracking import FlightOptions, fly_plan, plan_for_tracking
+    from morphquad.flight import FlightOptions, fly_plan, plan_for_tracking
 
     plan = plan_for_tracking(load_scenario("paper-fig2-a"), get_preset("morphing"))
     m = fly_plan(plan, FlightOptions(plant="rotorpy", seed=1)).metrics

@@ -1,29 +1,89 @@
-"""Typed exceptions.  The library raises these; only the CLI turns them into exit codes."""
+"""Typed exceptions.  The library raises these; only the CLI turns them into exit codes.
+
+Every class carries the exit code the command line maps it to (``exit_code``): 2 for bad input
+(the user can fix the command or the file), 3 for a problem that was well posed but could not be
+solved or flown (an infeasible plan, a failed flight).  The hierarchy::
+
+    MorphquadError
+    +-- InputError (2, also a ValueError)
+    |   +-- VehicleParamsError      a vehicle field is missing, unknown or out of range
+    |   +-- InputFileError          a user file cannot be read or is invalid
+    |   +-- OptionsError            an option (keyword, flag) is unknown or out of range
+    |   +-- InfeasibleProblemError  refused before solving: a constraint cannot be met
+    |   +-- UnknownNameError        a preset, scenario or sweep name is not known (also a KeyError)
+    |   +-- OutputError             an output folder cannot be written
+    |   +-- ExtraNotInstalledError  an optional extra is needed (also an ImportError)
+    +-- SolveError (3, also a RuntimeError)
+        +-- FlatnessSingularityError  the flatness map is undefined along a trajectory
+        +-- MincoSingularError        MINCO's linear system is singular
+        +-- PlanningFailedError       the optimiser could not produce a trajectory
+        +-- FlightFailedError         a closed-loop flight diverged
+"""
+
+from __future__ import annotations
 
 
 class MorphquadError(Exception):
     """Base class of every error morphquad raises on purpose."""
 
+    exit_code = 2
 
-class VehicleParamsError(MorphquadError, ValueError):
+
+class InputError(MorphquadError, ValueError):
+    """Bad input: a file, a value or an option the user can correct (exit code 2)."""
+
+    exit_code = 2
+
+
+class VehicleParamsError(InputError):
     """A vehicle parameter is missing, unknown, non-finite or out of range.
 
     Attributes
     ----------
     field : str
-        Dotted name of the offending field (e.g. ``"mass_kg"``).
+        Dotted name of the offending field (e.g. ``"mass_kg"``, ``"arm.dynamics.a_per_s"``).
     """
 
     def __init__(self, field: str, message: str):
         self.field = field
+        self.detail = message
         super().__init__(f"{field}: {message}")
 
 
-class InputFileError(MorphquadError, ValueError):
-    """A user file (vehicle, scenario, CSV, plan) cannot be read or is invalid."""
+class InputFileError(InputError):
+    """A user file (vehicle, scenario, CSV, plan, sweep) cannot be read or is invalid."""
 
 
-class FlatnessSingularityError(MorphquadError, ValueError):
+class OptionsError(InputError):
+    """An option is unknown or out of range; the message names the option, value and limit."""
+
+
+class InfeasibleProblemError(InputError):
+    """A problem is refused before solving because a constraint cannot be met (names the cause)."""
+
+
+class UnknownNameError(InputError, KeyError):
+    """A preset, built-in scenario or built-in sweep name is not known (lists the known ones)."""
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0]) if self.args else ""
+
+
+class OutputError(InputError):
+    """An output path cannot be used (exists as a file, not writable, disk full)."""
+
+
+class ExtraNotInstalledError(InputError, ImportError):
+    """An optional extra (``rotorpy``, ``reference``, ...) is needed but not installed."""
+
+
+class SolveError(MorphquadError, RuntimeError):
+    """A well-posed problem could not be solved or flown (exit code 3)."""
+
+    exit_code = 3
+
+
+class FlatnessSingularityError(SolveError):
     """The flatness map is undefined (thrust ~ 0 or vehicle near inverted).
 
     Attributes
@@ -37,5 +97,13 @@ class FlatnessSingularityError(MorphquadError, ValueError):
         super().__init__(message)
 
 
-class InfeasibleProblemError(MorphquadError, ValueError):
-    """A problem is refused before solving because a constraint cannot be met."""
+class MincoSingularError(SolveError):
+    """MINCO's banded linear system is singular (degenerate piece durations)."""
+
+
+class PlanningFailedError(SolveError):
+    """The optimiser could not produce a trajectory (e.g. every trial point is singular)."""
+
+
+class FlightFailedError(SolveError):
+    """A closed-loop flight diverged (position error beyond the abort bound)."""

@@ -13,7 +13,7 @@ from morphquad.cli.common import EXIT_INFEASIBLE, print_json, stderr, stdout, us
 from morphquad.errors import InputFileError
 from morphquad.model.vehicle_file import load_vehicle
 from morphquad.planning import Planner, PlannerOptions, PlanResult
-from morphquad.planning.planner import PENALTIES
+from morphquad.planning.options import PENALTIES
 from morphquad.planning.bound import BoundOptions, point_mass_bound, reference_available
 from morphquad.report.plan_report import plan_summary, write_plan_outputs
 from morphquad.scenarios import describe_builtins, load_scenario

@@ -18,7 +18,7 @@ from morphquad.model.vehicle_file import load_vehicle
 from morphquad.report.flight_report import flight_summary, write_flight_outputs
 from morphquad.report.plan_report import load_plan, plan_summary, write_plan_outputs
 from morphquad.scenarios import load_scenario
-from morphquad.tracking import PLANTS, FlightOptions, FlightResult, fly_plan, plan_for_tracking
+from morphquad.flight import PLANTS, FlightOptions, FlightResult, fly_plan, plan_for_tracking
 
 
 def _resolve_plan(target: str, vehicle: str | None, controller: ControllerOptions, progress):

@@ -1,7 +1,7 @@
 """Compiled per-sample kernels of the flatness map and its VJP (numba, ``cache=True``).
 
 The math is documented in :mod:`morphquad.flatness.map`; this module holds the only
-implementation.  Vehicle constants come packed by :func:`vehicle_constants`.
+implementation.  Vehicle constants come packed by :func:`morphquad.model.packing.pack_vehicle`.
 """
 
 from __future__ import annotations
@@ -11,26 +11,7 @@ import math
 import numba
 import numpy as np
 
-from morphquad.constants import GRAVITY_MPS2
-from morphquad.model.params import VehicleParams
-
-# layout of the packed constants
-_M, _G, _CD, _JB, _JA, _KAPPA, _HAS_ARM, _ARM = 0, 1, 2, 3, 6, 9, 10, 11
-NUM_CONSTS = 15
-
-
-def vehicle_constants(params: VehicleParams) -> np.ndarray:
-    """Pack what the kernels need: mass, g, drag, J_base (3), J_arm (3), kappa, arm (a, b, c, d)."""
-    dyn = params.arm.dynamics if params.arm is not None else None
-    c = np.zeros(NUM_CONSTS)
-    c[_M], c[_G], c[_CD] = params.mass_kg, GRAVITY_MPS2, params.drag_coeff_per_s
-    c[_JB:_JB + 3] = params.inertia_base_kgm2
-    c[_JA:_JA + 3] = params.inertia_arm_kg
-    c[_KAPPA] = params.moment_to_thrust_m
-    if dyn is not None:
-        c[_HAS_ARM] = 1.0
-        c[_ARM:_ARM + 4] = (dyn.a_per_s, dyn.b_per_s2, dyn.c_m_per_rad_s2, dyn.d_m_per_s2)
-    return c
+from morphquad.model.packing import C_ARM, C_CD, C_G, C_HAS_ARM, C_JA, C_JB, C_KAPPA, C_MASS
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
@@ -80,10 +61,10 @@ def _rates_torque(i, a, b, cz, ad, bd, cdt, add, bdd, cdd, psi, psid, psidd, ell
     od3 = Wd3 + psidd[i]
     l = ell[i]
     l2 = l * l
-    jx, jy, jz = c[_JB] + c[_JA] * l2, c[_JB + 1] + c[_JA + 1] * l2, c[_JB + 2] + c[_JA + 2] * l2
-    djx = 2.0 * c[_JA] * l * elld[i]
-    djy = 2.0 * c[_JA + 1] * l * elld[i]
-    djz = 2.0 * c[_JA + 2] * l * elld[i]
+    jx, jy, jz = c[C_JB] + c[C_JA] * l2, c[C_JB + 1] + c[C_JA + 1] * l2, c[C_JB + 2] + c[C_JA + 2] * l2
+    djx = 2.0 * c[C_JA] * l * elld[i]
+    djy = 2.0 * c[C_JA + 1] * l * elld[i]
+    djz = 2.0 * c[C_JA + 2] * l * elld[i]
     # tau = J w' + J' w + w x (J w)
     t1 = jx * od1 + djx * o1 + (o2 * jz * o3 - o3 * jy * o2)
     t2 = jy * od2 + djy * o2 + (o3 * jx * o1 - o1 * jz * o3)
@@ -95,7 +76,7 @@ def _rates_torque(i, a, b, cz, ad, bd, cdt, add, bdd, cdd, psi, psid, psidd, ell
 def flat_forward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, ellddd, c, min_n, min_opc,
                  quat, omega, omegad, thrust, torque, f, cos_tilt, servo, servo_rate):
     """Forward map for every sample; returns (bad_index, code): code 1 free fall, 2 inverted, 0 ok."""
-    m, g, cd, kap = c[_M], c[_G], c[_CD], c[_KAPPA]
+    m, g, cd, kap = c[C_MASS], c[C_G], c[C_CD], c[C_KAPPA]
     for i in range(vel.shape[0]):
         (n, nd, ndd, a, b, cz, ad, bd, cdt, add, bdd, cdd, d0, d1, d2, e0, e1, e2) = _front(i, vel, acc, jerk, snap, cd, g)
         if not n >= min_n:
@@ -127,8 +108,8 @@ def flat_forward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, elldd
         quat[i, 1] = qx * ch + qy * sh
         quat[i, 2] = qy * ch - qx * sh
         quat[i, 3] = qw * sh
-        if c[_HAS_ARM] > 0.0:
-            aa, bb, cc, dd = c[_ARM], c[_ARM + 1], c[_ARM + 2], c[_ARM + 3]
+        if c[C_HAS_ARM] > 0.0:
+            aa, bb, cc, dd = c[C_ARM], c[C_ARM + 1], c[C_ARM + 2], c[C_ARM + 3]
             servo[i] = (elldd[i] - aa * elld[i] - bb * l - dd) / cc
             servo_rate[i] = (ellddd[i] - aa * elldd[i] - bb * elld[i]) / cc
     return -1, 0
@@ -139,7 +120,7 @@ def flat_backward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, elld
                   g_thrust, g_om_in, g_omd_in, g_tau_in, g_f, g_cos, g_servo, g_rate,
                   o_vel, o_acc, o_jerk, o_snap, o_psi, o_psid, o_psidd, o_ell, o_elld, o_elldd, o_ellddd):
     """Vector-Jacobian product of :func:`flat_forward`, written into the ``o_*`` arrays (overwritten)."""
-    m, g, cd, kap = c[_M], c[_G], c[_CD], c[_KAPPA]
+    m, g, cd, kap = c[C_MASS], c[C_G], c[C_CD], c[C_KAPPA]
     for i in range(vel.shape[0]):
         (n, nd, ndd, a, b, cz, ad, bd, cdt, add, bdd, cdd, d0, d1, d2, e0, e1, e2) = _front(i, vel, acc, jerk, snap, cd, g)
         (k, u, w, W3, cp, sp, o1, o2, o3, r1, r2, od1, od2, od3, jx, jy, jz, djx, djy, djz, t1, t2,
@@ -169,9 +150,9 @@ def flat_backward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, elld
         gj2 = gt2 * od2 + o2 * (gt3 * o1 - gt1 * o3)
         gj3 = gt3 * od3 + o3 * (gt1 * o2 - gt2 * o1)
         gjd1, gjd2, gjd3 = gt1 * o1, gt2 * o2, gt3 * o3
-        dj1, dj2, dj3 = 2.0 * c[_JA] * l, 2.0 * c[_JA + 1] * l, 2.0 * c[_JA + 2] * l
+        dj1, dj2, dj3 = 2.0 * c[C_JA] * l, 2.0 * c[C_JA + 1] * l, 2.0 * c[C_JA + 2] * l
         g_l += gj1 * dj1 + gj2 * dj2 + gj3 * dj3
-        g_l += 2.0 * elld[i] * (gjd1 * c[_JA] + gjd2 * c[_JA + 1] + gjd3 * c[_JA + 2])
+        g_l += 2.0 * elld[i] * (gjd1 * c[C_JA] + gjd2 * c[C_JA + 1] + gjd3 * c[C_JA + 2])
         g_ld += gjd1 * dj1 + gjd2 * dj2 + gjd3 * dj3
         # ---- yaw rotation
         go2 += gw1 * psid[i]
@@ -280,8 +261,8 @@ def flat_backward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, elld
         o_psi[i], o_psid[i], o_psidd[i] = g_psi, g_psid, g_psidd
         g_ldd = 0.0
         g_lddd = 0.0
-        if c[_HAS_ARM] > 0.0:
-            aa, bb, cc = c[_ARM], c[_ARM + 1], c[_ARM + 2]
+        if c[C_HAS_ARM] > 0.0:
+            aa, bb, cc = c[C_ARM], c[C_ARM + 1], c[C_ARM + 2]
             ga, gr = g_servo[i], g_rate[i]
             g_l += -bb / cc * ga
             g_ld += -aa / cc * ga - bb / cc * gr

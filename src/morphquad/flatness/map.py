@@ -34,7 +34,8 @@ import numpy as np
 from morphquad.constants import GRAVITY_MPS2
 from morphquad.errors import FlatnessSingularityError
 from morphquad.flatness.outputs import FlatOutputs, FlatOutputsGrad
-from morphquad.flatness.kernels import flat_backward, flat_forward, vehicle_constants
+from morphquad.flatness.kernels import flat_backward, flat_forward
+from morphquad.model.packing import pack_vehicle
 from morphquad.model.params import VehicleParams
 
 
@@ -134,7 +135,7 @@ def flat_state(params: VehicleParams, flat: FlatOutputs, options: FlatnessOption
     quat, om, omd, thrust, torque, rf, cos_tilt, servo, rate = _alloc(f.num_samples)
     bad, code = flat_forward(f.velocity_mps, f.acceleration_mps2, f.jerk_mps3, f.snap_mps4, f.yaw_rad,
                              f.yaw_rate_radps, f.yaw_acc_radps2, f.arm_length_m, f.arm_rate_mps, f.arm_acc_mps2,
-                             f.arm_jerk_mps3, vehicle_constants(params), opts.min_specific_thrust_mps2,
+                             f.arm_jerk_mps3, pack_vehicle(params), opts.min_specific_thrust_mps2,
                              opts.min_one_plus_cos_tilt, quat, om, omd, thrust, torque, rf, cos_tilt, servo, rate)
     if code == 1:
         t = f.acceleration_mps2[bad] + params.drag_coeff_per_s * f.velocity_mps[bad] + [0.0, 0.0, GRAVITY_MPS2]
@@ -175,7 +176,7 @@ def flat_state_vjp(params: VehicleParams, state: FlatState, grad: FlatStateGrad)
     out = FlatOutputsGrad(*(np.empty((n, 3)) for _ in range(4)), *(np.empty(n) for _ in range(7)))
     flat_backward(f.velocity_mps, f.acceleration_mps2, f.jerk_mps3, f.snap_mps4, f.yaw_rad, f.yaw_rate_radps,
                   f.yaw_acc_radps2, f.arm_length_m, f.arm_rate_mps, f.arm_acc_mps2, f.arm_jerk_mps3,
-                  vehicle_constants(params), g(grad.thrust_n, n), g(grad.body_rate_radps, (n, 3)),
+                  pack_vehicle(params), g(grad.thrust_n, n), g(grad.body_rate_radps, (n, 3)),
                   g(grad.body_acc_radps2, (n, 3)), g(grad.torque_nm, (n, 3)), g(grad.rotor_thrust_n, (n, 4)),
                   g(grad.cos_tilt, n), g(grad.servo_angle_rad, n), g(grad.servo_rate_radps, n),
                   out.velocity_mps, out.acceleration_mps2, out.jerk_mps3, out.snap_mps4, out.yaw_rad,

@@ -17,7 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphquad.errors import VehicleParamsError
+from morphquad.errors import InputError, VehicleParamsError
+from morphquad.model.schema import normalise, param, validate_declared
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -30,17 +31,17 @@ class ArmGeometry:
         The paper's ``l_x``, ``l_f``, ``l_d`` and (constant) ``l_p``.
     """
 
-    lx_m: float
-    lf_m: float
-    ld_m: float
-    lp_m: float
+    lx_m: float = param("m", "crank length l_x (Fig. 1c)", gt=0)
+    lf_m: float = param("m", "fixed link length l_f", gt=0)
+    ld_m: float = param("m", "offset l_d", gt=0)
+    lp_m: float = param("m", "constant l_p (SPEC-NOTES: the paper's l_p = l1 + l2 is a misprint)", gt=0)
+
+    def __post_init__(self) -> None:
+        normalise(self)
 
     def validate(self, prefix: str = "geometry") -> None:
         """Raise :class:`VehicleParamsError` on a non-positive or non-finite length."""
-        for name in ("lx_m", "lf_m", "ld_m", "lp_m"):
-            v = getattr(self, name)
-            if not math.isfinite(v) or v <= 0:
-                raise VehicleParamsError(f"{prefix}.{name}", f"must be finite and > 0, got {v!r}")
+        validate_declared(self, f"{prefix}.")
 
     def _l1(self, alpha_rad: np.ndarray) -> np.ndarray:
         return np.sqrt(
@@ -58,12 +59,12 @@ class ArmGeometry:
         return -self.lx_m * self.lf_m * np.sin(alpha) / self._l1(alpha)
 
     def servo_angle_rad(self, arm_length_m: np.ndarray | float) -> np.ndarray:
-        """Inverse map on ``alpha in [0, pi]``; raises ValueError outside the reachable range."""
+        """Inverse map on ``alpha in [0, pi]``; raises :class:`InputError` outside the reachable range."""
         ell = np.asarray(arm_length_m, dtype=float)
         lo, hi = float(self.arm_length_m(math.pi)), float(self.arm_length_m(0.0))
         tol = 1e-12
         if np.any(~np.isfinite(ell)) or np.any(ell < lo - tol) or np.any(ell > hi + tol):
-            raise ValueError(
+            raise InputError(
                 f"arm length outside the mechanism's reachable range [{lo:.4f}, {hi:.4f}] m: "
                 f"got min {np.nanmin(ell):.4f}, max {np.nanmax(ell):.4f}"
             )
@@ -88,10 +89,13 @@ class ArmDynamics:
         Offset ``d`` (m/s^2); 0 reproduces the paper's form.
     """
 
-    a_per_s: float
-    b_per_s2: float
-    c_m_per_rad_s2: float
-    d_m_per_s2: float = 0.0
+    a_per_s: float = param("1/s", "damping term a of eq. (4) (< 0: stable)", lt=0)
+    b_per_s2: float = param("1/s^2", "stiffness term b of eq. (4) (< 0: stable)", lt=0)
+    c_m_per_rad_s2: float = param("m/(rad s^2)", "servo gain c of eq. (4) (non-zero)")
+    d_m_per_s2: float = param("m/s^2", "offset d (SPEC-NOTES; 0 is the paper's form)", default=0.0)
+
+    def __post_init__(self) -> None:
+        normalise(self)
 
     @classmethod
     def from_second_order(
@@ -123,15 +127,7 @@ class ArmDynamics:
 
     def validate(self, prefix: str = "dynamics") -> None:
         """Raise :class:`VehicleParamsError` for non-finite, unstable or input-free models."""
-        for name in ("a_per_s", "b_per_s2", "c_m_per_rad_s2", "d_m_per_s2"):
-            v = getattr(self, name)
-            if not math.isfinite(v):
-                raise VehicleParamsError(f"{prefix}.{name}", f"must be finite, got {v!r}")
-        if self.a_per_s >= 0 or self.b_per_s2 >= 0:
-            raise VehicleParamsError(
-                f"{prefix}.{'a_per_s' if self.a_per_s >= 0 else 'b_per_s2'}",
-                f"a and b must be < 0 for a stable arm, got a={self.a_per_s}, b={self.b_per_s2}",
-            )
+        validate_declared(self, f"{prefix}.")
         if self.c_m_per_rad_s2 == 0:
             raise VehicleParamsError(f"{prefix}.c_m_per_rad_s2", "must be non-zero")
 

@@ -7,7 +7,7 @@ State (world z-up, quaternion scalar first, body rates in the body frame)::
 Equations::
 
     p' = v
-    m v' = -m g e3 + R(q) [0, 0, T] - m c_d v + m d(t)          (eq. 1b, drag, disturbance)
+    m v' = -m g e3 + R(q) [0, 0, T] - m (c_d + c_2 |v|) v + m d(t)   (eq. 1b, drag, disturbance)
     q' = 1/2 q x (0, w)
     d(J(l) w)/dt = tau - w x J(l) w - w x h_r                    (eq. 1c with J' w, gyro)
     w_j' = (w_cmd_j - w_j) / tau_m                               (first-order motors)
@@ -24,7 +24,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from morphquad.constants import GRAVITY_MPS2
+from morphquad.model.packing import (C_ARM, C_CD, C_CD2, C_G, C_HAS_ARM, C_JA, C_JB, C_JR, C_KM, C_KT, C_MASS,
+                                     C_TAU_M, pack_vehicle)
 from morphquad.model.params import VehicleParams
 
 STATE_SIZE = 19
@@ -98,23 +99,10 @@ class PlantState:
                    np.full(4, w), ell, 0.0, float(servo_angle_rad))
 
 
-def plant_constants(params: VehicleParams) -> np.ndarray:
-    """Pack the parameters the compiled kernel needs (internal layout, see ``_derivative``)."""
-    dyn = params.arm.dynamics if params.arm is not None else None
-    return np.array([
-        params.mass_kg, GRAVITY_MPS2, params.thrust_coeff_n_per_radps2, params.moment_coeff_nm_per_radps2,
-        *params.inertia_base_kgm2, *params.inertia_arm_kg, params.motor_time_constant_s,
-        params.rotor_inertia_kgm2, params.drag_coeff_per_s,
-        0.0 if dyn is None else dyn.a_per_s, 0.0 if dyn is None else dyn.b_per_s2,
-        0.0 if dyn is None else dyn.c_m_per_rad_s2, 0.0 if dyn is None else dyn.d_m_per_s2,
-        0.0 if dyn is None else 1.0,
-    ])
-
-
 @numba.njit(cache=True)
 def _derivative(x, rotor_cmd, alpha, dist, c):
-    m, g, kt, km = c[0], c[1], c[2], c[3]
-    tau_m, jr, cd = c[10], c[11], c[12]
+    m, g, kt, km = c[C_MASS], c[C_G], c[C_KT], c[C_KM]
+    tau_m, jr, cd, cd2 = c[C_TAU_M], c[C_JR], c[C_CD], c[C_CD2]
     dx = np.zeros(19)
     w1, w2, w3, w4 = x[13], x[14], x[15], x[16]
     f1, f2, f3, f4 = kt * w1 * w1, kt * w2 * w2, kt * w3 * w3, kt * w4 * w4
@@ -129,18 +117,19 @@ def _derivative(x, rotor_cmd, alpha, dist, c):
     zy = 2.0 * (qy * qz - qw * qx)
     zz = 1.0 - 2.0 * (qx * qx + qy * qy)
     a_t = thrust / m
+    drag = cd + cd2 * np.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5])
     dx[0], dx[1], dx[2] = x[3], x[4], x[5]
-    dx[3] = a_t * zx - cd * x[3] + dist[0]
-    dx[4] = a_t * zy - cd * x[4] + dist[1]
-    dx[5] = a_t * zz - g - cd * x[5] + dist[2]
+    dx[3] = a_t * zx - drag * x[3] + dist[0]
+    dx[4] = a_t * zy - drag * x[4] + dist[1]
+    dx[5] = a_t * zz - g - drag * x[5] + dist[2]
     p, q, r = x[10], x[11], x[12]
     dx[6] = 0.5 * (-qx * p - qy * q - qz * r)
     dx[7] = 0.5 * (qw * p + qy * r - qz * q)
     dx[8] = 0.5 * (qw * q + qz * p - qx * r)
     dx[9] = 0.5 * (qw * r + qx * q - qy * p)
     l2 = ell * ell
-    jx, jy, jz = c[4] + c[7] * l2, c[5] + c[8] * l2, c[6] + c[9] * l2
-    djx, djy, djz = 2.0 * c[7] * ell * ell_d, 2.0 * c[8] * ell * ell_d, 2.0 * c[9] * ell * ell_d
+    jx, jy, jz = c[C_JB] + c[C_JA] * l2, c[C_JB + 1] + c[C_JA + 1] * l2, c[C_JB + 2] + c[C_JA + 2] * l2
+    djx, djy, djz = 2.0 * c[C_JA] * ell * ell_d, 2.0 * c[C_JA + 1] * ell * ell_d, 2.0 * c[C_JA + 2] * ell * ell_d
     h = jr * (-w1 + w2 - w3 + w4)
     dx[10] = (t1 - djx * p - (q * jz * r - r * jy * q) - q * h) / jx
     dx[11] = (t2 - djy * q - (r * jx * p - p * jz * r) + p * h) / jy
@@ -148,9 +137,9 @@ def _derivative(x, rotor_cmd, alpha, dist, c):
     if tau_m > 0.0:
         for j in range(4):
             dx[13 + j] = (rotor_cmd[j] - x[13 + j]) / tau_m
-    if c[17] > 0.0:
+    if c[C_HAS_ARM] > 0.0:
         dx[17] = ell_d
-        dx[18] = c[13] * ell_d + c[14] * ell + c[15] * alpha + c[16]
+        dx[18] = c[C_ARM] * ell_d + c[C_ARM + 1] * ell + c[C_ARM + 2] * alpha + c[C_ARM + 3]
     return dx
 
 
@@ -164,10 +153,10 @@ def rk4_step(x, rotor_cmd, alpha, dist, c, dt):
     rotor_cmd : ndarray (4,)  commanded rotor speeds, rad/s (already within range)
     alpha : float  servo angle, rad
     dist : ndarray (3,)  additive translational acceleration, m/s^2
-    c : ndarray  :func:`plant_constants`
+    c : ndarray  :func:`~morphquad.model.packing.pack_vehicle`
     dt : float  step, s
     """
-    if c[10] <= 0.0:
+    if c[C_TAU_M] <= 0.0:
         x = x.copy()
         x[13:17] = rotor_cmd
     k1 = _derivative(x, rotor_cmd, alpha, dist, c)
@@ -189,4 +178,4 @@ def state_derivative(params: VehicleParams, state: PlantState, rotor_cmd_radps, 
     ndarray (19,)  in the layout of :meth:`PlantState.to_vector`
     """
     return _derivative(state.to_vector(), np.asarray(rotor_cmd_radps, float), float(state.servo_angle_rad),
-                       np.asarray(disturbance_mps2, float), plant_constants(params))
+                       np.asarray(disturbance_mps2, float), pack_vehicle(params))

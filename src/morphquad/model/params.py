@@ -9,24 +9,14 @@ vehicle has ``arm_length_min_m == arm_length_max_m`` and no arm mechanism.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from morphquad.constants import GRAVITY_MPS2, NUM_ROTORS
 from morphquad.errors import VehicleParamsError
 from morphquad.model.arm import ArmDynamics, ArmGeometry
-
-
-def _check_finite(name: str, value: float) -> None:
-    if not math.isfinite(value):
-        raise VehicleParamsError(name, f"must be finite, got {value!r}")
-
-
-def _check_positive(name: str, value: float, *, allow_zero: bool = False) -> None:
-    _check_finite(name, value)
-    if value < 0 or (value == 0 and not allow_zero):
-        raise VehicleParamsError(name, f"must be {'>= 0' if allow_zero else '> 0'}, got {value!r}")
+from morphquad.model.schema import normalise, param, validate_declared
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -45,30 +35,36 @@ class ArmMechanism:
         Servo slew-rate limit in rad/s (default 6).
     """
 
-    geometry: ArmGeometry
-    dynamics: ArmDynamics
-    servo_angle_min_rad: float = 0.0
-    servo_angle_max_rad: float = math.pi
-    servo_rate_max_radps: float = 6.0
+    geometry: ArmGeometry = param("", "linkage lengths of the arm (Fig. 1c)")
+    dynamics: ArmDynamics = param("", "arm-length dynamics of eq. (4)")
+    servo_angle_min_rad: float = param("rad", "smallest servo angle", default=0.0)
+    servo_angle_max_rad: float = param("rad", "largest servo angle", default=math.pi)
+    servo_rate_max_radps: float = param("rad/s", "servo slew-rate limit", default=6.0, gt=0)
+
+    def __post_init__(self) -> None:
+        normalise(self)
 
     def validate(self, prefix: str = "arm") -> None:
         """Raise :class:`VehicleParamsError` naming the first invalid field."""
+        validate_declared(self, f"{prefix}.")
         self.geometry.validate(f"{prefix}.geometry")
         self.dynamics.validate(f"{prefix}.dynamics")
-        for name in ("servo_angle_min_rad", "servo_angle_max_rad"):
-            _check_finite(f"{prefix}.{name}", getattr(self, name))
         if self.servo_angle_min_rad >= self.servo_angle_max_rad:
             raise VehicleParamsError(
                 f"{prefix}.servo_angle_min_rad",
                 f"must be < servo_angle_max_rad ({self.servo_angle_max_rad}), "
                 f"got {self.servo_angle_min_rad}",
             )
-        _check_positive(f"{prefix}.servo_rate_max_radps", self.servo_rate_max_radps)
 
 
 @dataclass(frozen=True, kw_only=True)
 class VehicleParams:
     """Parameters of a (morphing) "+" quadrotor, SI units, world z-up.
+
+    Every field is declared once here (unit, description, bounds); the vehicle-file schema,
+    ``vehicle show`` and the packed kernel constants are derived from these declarations
+    (:mod:`morphquad.model.schema`).  The inertia model is
+    ``J(l) = diag(inertia_base_kgm2 + inertia_arm_kg * l**2)``.
 
     Parameters
     ----------
@@ -93,7 +89,15 @@ class VehicleParams:
     rotor_inertia_kgm2 : float
         Rotor + propeller inertia about its spin axis (gyroscopic term).
     drag_coeff_per_s : float
-        Optional isotropic linear drag: acceleration ``-drag_coeff_per_s * v``.
+        Isotropic linear drag: acceleration ``-drag_coeff_per_s * v`` (plant, flatness map,
+        planner and controller).
+    drag_quadratic_per_m : float
+        Isotropic quadratic drag: acceleration ``-drag_quadratic_per_m * |v| v`` (plant and the
+        controller's feed-forward; the planner's flatness map uses the linear term only).
+    frame_margin_m : float
+        Frame radius beyond the arm length (propellers, guards): the footprint that must fit
+        through a gate is a disc of radius ``arm length + frame_margin_m`` (default 0: the
+        paper's frame of radius l).
     max_body_rate_radps : tuple of 3 floats or None
         Body-rate limits used by the planner (|w_x|, |w_y|, |w_z|), None for none.
     arm : ArmMechanism or None
@@ -102,53 +106,39 @@ class VehicleParams:
         Human-readable statements of every assumed value.
     """
 
-    name: str
-    mass_kg: float
-    arm_length_min_m: float
-    arm_length_max_m: float
-    inertia_base_kgm2: tuple[float, float, float]
-    inertia_arm_kg: tuple[float, float, float]
-    thrust_coeff_n_per_radps2: float
-    moment_coeff_nm_per_radps2: float
-    rotor_speed_min_radps: float
-    rotor_speed_max_radps: float
-    motor_time_constant_s: float = 0.02
-    rotor_inertia_kgm2: float = 0.0
-    drag_coeff_per_s: float = 0.0
-    max_body_rate_radps: tuple[float, float, float] | None = None
-    arm: ArmMechanism | None = None
-    assumptions: tuple[str, ...] = field(default=(), compare=False)
+    name: str = param("", "preset or file name")
+    mass_kg: float = param("kg", "total mass", gt=0)
+    arm_length_min_m: float = param("m", "shortest arm (centre to rotor axis)", gt=0)
+    arm_length_max_m: float = param("m", "longest arm (equal to the shortest: rigid)", gt=0)
+    inertia_base_kgm2: tuple[float, float, float] = param("kg m^2", "diagonal inertia at zero arm length", gt=0)
+    inertia_arm_kg: tuple[float, float, float] = param("kg", "coefficients of l^2 in the diagonal inertia", ge=0)
+    thrust_coeff_n_per_radps2: float = param("N/(rad/s)^2", "rotor thrust coefficient k_T", gt=0)
+    moment_coeff_nm_per_radps2: float = param("N m/(rad/s)^2", "rotor drag-moment coefficient k_M", gt=0)
+    rotor_speed_min_radps: float = param("rad/s", "smallest rotor speed", ge=0)
+    rotor_speed_max_radps: float = param("rad/s", "largest rotor speed", gt=0)
+    motor_time_constant_s: float = param("s", "first-order motor lag (0: instantaneous)", default=0.02, ge=0)
+    rotor_inertia_kgm2: float = param("kg m^2", "rotor + propeller inertia (gyroscopic term)", default=0.0, ge=0)
+    drag_coeff_per_s: float = param("1/s", "isotropic linear drag -c v", default=0.0, ge=0)
+    drag_quadratic_per_m: float = param("1/m", "isotropic quadratic drag -c |v| v", default=0.0, ge=0)
+    frame_margin_m: float = param("m", "frame radius beyond the arm length (propellers, guards)", default=0.0, ge=0)
+    max_body_rate_radps: tuple[float, float, float] | None = param(
+        "rad/s", "body-rate limits for the planner (none: unlimited)", default=None, gt=0)
+    arm: ArmMechanism | None = param("", "arm mechanism (none: rigid)", default=None)
+    assumptions: tuple[str, ...] = param("", "statements of every assumed value", default=(), compare=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "inertia_base_kgm2", tuple(float(x) for x in self.inertia_base_kgm2))
-        object.__setattr__(self, "inertia_arm_kg", tuple(float(x) for x in self.inertia_arm_kg))
-        if self.max_body_rate_radps is not None:
-            object.__setattr__(
-                self, "max_body_rate_radps", tuple(float(x) for x in self.max_body_rate_radps)
-            )
+        normalise(self)
         self.validate()
 
     # ------------------------------------------------------------------ validation
     def validate(self) -> None:
         """Check every field; raise :class:`VehicleParamsError` naming the first bad one."""
-        _check_positive("mass_kg", self.mass_kg)
-        _check_positive("arm_length_min_m", self.arm_length_min_m)
-        _check_positive("arm_length_max_m", self.arm_length_max_m)
+        validate_declared(self)
         if self.arm_length_min_m > self.arm_length_max_m:
             raise VehicleParamsError(
                 "arm_length_min_m",
                 f"must be <= arm_length_max_m ({self.arm_length_max_m}), got {self.arm_length_min_m}",
             )
-        for name in ("inertia_base_kgm2", "inertia_arm_kg"):
-            vals = getattr(self, name)
-            if len(vals) != 3:
-                raise VehicleParamsError(name, f"must have 3 entries, got {len(vals)}")
-            for k, v in enumerate(vals):
-                _check_positive(f"{name}[{k}]", v, allow_zero=(name == "inertia_arm_kg"))
-        _check_positive("thrust_coeff_n_per_radps2", self.thrust_coeff_n_per_radps2)
-        _check_positive("moment_coeff_nm_per_radps2", self.moment_coeff_nm_per_radps2)
-        _check_positive("rotor_speed_min_radps", self.rotor_speed_min_radps, allow_zero=True)
-        _check_positive("rotor_speed_max_radps", self.rotor_speed_max_radps)
         if self.rotor_speed_min_radps >= self.rotor_speed_max_radps:
             raise VehicleParamsError(
                 "rotor_speed_min_radps",
@@ -162,14 +152,6 @@ class VehicleParams:
                 f"rotor range [{self.rotor_speed_min_radps:.1f}, {self.rotor_speed_max_radps:.1f}] rad/s "
                 f"cannot hover: hover needs {hover:.1f} rad/s",
             )
-        _check_positive("motor_time_constant_s", self.motor_time_constant_s, allow_zero=True)
-        _check_positive("rotor_inertia_kgm2", self.rotor_inertia_kgm2, allow_zero=True)
-        _check_positive("drag_coeff_per_s", self.drag_coeff_per_s, allow_zero=True)
-        if self.max_body_rate_radps is not None:
-            if len(self.max_body_rate_radps) != 3:
-                raise VehicleParamsError("max_body_rate_radps", "must have 3 entries")
-            for k, v in enumerate(self.max_body_rate_radps):
-                _check_positive(f"max_body_rate_radps[{k}]", v)
         if self.arm is not None:
             self.arm.validate("arm")
             if self.is_rigid:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 from morphquad.constants import GRAVITY_MPS2
+from morphquad.errors import UnknownNameError
 from morphquad.model.arm import ArmDynamics, ArmGeometry
 from morphquad.model.params import ArmMechanism, VehicleParams
 
@@ -107,10 +108,11 @@ def get_preset(name: str) -> VehicleParams:
 
     Raises
     ------
-    KeyError
-        With the list of known names.
+    UnknownNameError
+        With the list of known names (also a ``KeyError``).
     """
     try:
-        return _PRESETS[name]()
+        make = _PRESETS[name]
     except KeyError:
-        raise KeyError(f"unknown vehicle preset {name!r}; known: {', '.join(_PRESETS)}") from None
+        raise UnknownNameError(f"unknown vehicle preset {name!r}; known: {', '.join(_PRESETS)}") from None
+    return make()

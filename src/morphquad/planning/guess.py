@@ -4,24 +4,21 @@ the split of a coarse plan into the refinement stage's pieces.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from morphquad.constants import GRAVITY_MPS2
 from morphquad.errors import MorphquadError
 from morphquad.flatness.map import flat_state
 from morphquad.model.params import VehicleParams
+from morphquad.planning.gates import GateSet
 from morphquad.planning.maps import ball_inverse, tau_from_time
+from morphquad.planning.options import PlannerOptions
 from morphquad.planning.polynomial import PolyTrajectory
 from morphquad.planning.problem import DIM, TrajectoryProblem
 from morphquad.scenarios.schema import Scenario
 
-if TYPE_CHECKING:  # pragma: no cover
-    from morphquad.planning.planner import PlannerOptions, _Gates
 
-
-def initial_guess(problem: TrajectoryProblem, scenario: Scenario, gates: _Gates, opts: PlannerOptions,
+def initial_guess(problem: TrajectoryProblem, scenario: Scenario, gates: GateSet, opts: PlannerOptions,
                    vehicle: VehicleParams) -> np.ndarray:
     lay = problem.layout
     n = gates.centers.shape[0]

@@ -28,7 +28,7 @@ import numba
 import numpy as np
 
 from morphquad.errors import FlatnessSingularityError
-from morphquad.flatness.kernels import vehicle_constants
+from morphquad.model.packing import pack_vehicle
 from morphquad.flatness.map import FlatnessOptions
 from morphquad.planning.constraints import ConstraintSet
 from morphquad.planning.assembly import assemble, problem_kernel
@@ -36,6 +36,18 @@ from morphquad.planning.fused import MAX_ORDER
 from morphquad.planning.polynomial import derivative_table
 
 DIM = 4  # flat output (x, y, z, l); a planned yaw adds a fifth column
+
+
+def boundary_rows(b, arm: float, s: int) -> np.ndarray:
+    """MINCO boundary rows (s, 4) of a start or end state: position, velocity, acceleration and the
+    arm length (its derivatives zero)."""
+    out = np.zeros((s, DIM))
+    out[0, :3] = b.position_m
+    out[1, :3] = b.velocity_mps
+    if s > 2:
+        out[2, :3] = b.acceleration_mps2
+    out[0, 3] = arm
+    return out
 
 
 @dataclass(frozen=True)
@@ -149,7 +161,7 @@ class TrajectoryProblem:
         self.s = s
         self.options = options
         self.layout = VariableLayout(self.M, n, morphing, free_end_arm and morphing, plan_yaw)
-        self._consts = vehicle_constants(vehicle)
+        self._consts = pack_vehicle(vehicle)
         self.rho = 0.0  # 0: smoothed-L1 penalty; > 0: augmented Lagrangian with this rho
         self.set_samples(options.samples_per_piece)
         self._n = 2 * s

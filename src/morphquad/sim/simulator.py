@@ -13,7 +13,8 @@ from typing import Protocol
 
 import numpy as np
 
-from morphquad.model.dynamics import PlantState, plant_constants, rk4_step
+from morphquad.model.dynamics import PlantState, rk4_step
+from morphquad.model.packing import pack_vehicle
 from morphquad.model.params import VehicleParams
 from morphquad.sim.disturbance import Disturbance
 from morphquad.sim.log import SimLog
@@ -71,7 +72,7 @@ class Simulator:
     def __init__(self, params: VehicleParams, options: SimOptions | None = None):
         self.params = params
         self.options = options or SimOptions()
-        self._consts = plant_constants(params)
+        self._consts = pack_vehicle(params)
 
     def _advance(self, x: np.ndarray, rotor_cmd: np.ndarray, servo_angle: float, disturbance: np.ndarray,
                  dt: float) -> np.ndarray:

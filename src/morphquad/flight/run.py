@@ -1,9 +1,8 @@
-"""Plan-and-fly orchestration: plans that a controller can track, closed-loop flights, metrics."""
+"""Closed-loop flights: a plan flown by the dual-loop MPC in a simulator, with its metrics."""
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from dataclasses import dataclass, field
 
@@ -12,39 +11,13 @@ import numpy as np
 from morphquad.control.dual_loop import ControllerOptions, ControllerTrace, DualLoopController
 from morphquad.flatness.map import flat_state
 from morphquad.model.params import VehicleParams
-from morphquad.planning.planner import Planner, PlannerOptions
 from morphquad.planning.result import PlanResult
-from morphquad.report.flight import FlightMetrics, flight_metrics
-from morphquad.scenarios.schema import Limits, Scenario
+from morphquad.flight.metrics import FlightMetrics, flight_metrics
 from morphquad.sim.disturbance import UniformDisturbance
 from morphquad.sim.log import SimLog
 from morphquad.sim.simulator import SimOptions, Simulator
 
 PLANTS = ("morphquad", "rotorpy", "rotorpy-aero")
-
-TRACKING_ROTOR_MARGIN = 0.05
-"""Fraction of the rotor-thrust range a trackable plan leaves to the feedback (default 5 %)."""
-
-
-def tracking_limits(vehicle: VehicleParams, controller: ControllerOptions, scenario_limits: Limits | None = None) -> Limits:
-    """The scenario's limits tightened to what the controller honours: tilt <= its bound
-    (pi/5), total thrust <= its bound (2 m g)."""
-    base = scenario_limits or Limits()
-    tilt = math.degrees(controller.tilt_max_rad)
-    thrust = controller.thrust_max_factor * vehicle.weight_n
-    return dataclasses.replace(
-        base, max_tilt_deg=min(tilt, base.max_tilt_deg or tilt),
-        max_total_thrust_n=min(thrust, base.max_total_thrust_n or thrust))
-
-
-def plan_for_tracking(scenario: Scenario, vehicle: VehicleParams, controller: ControllerOptions | None = None,
-                      planner_options: PlannerOptions | None = None, on_progress=None) -> PlanResult:
-    """Plan with the controller's limits and a rotor margin for the feedback."""
-    controller = controller or ControllerOptions()
-    opts = planner_options or PlannerOptions(constraint_margin=TRACKING_ROTOR_MARGIN)
-    return Planner(opts).plan(scenario, vehicle, limits=tracking_limits(vehicle, controller, scenario.limits),
-                              on_progress=on_progress)
-
 
 @dataclass(frozen=True, kw_only=True)
 class FlightOptions:

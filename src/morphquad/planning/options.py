@@ -1,0 +1,186 @@
+"""Options of the planner (keyword-only, documented defaults, unknown keys refused)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+from morphquad.errors import OptionsError
+from morphquad.planning.lbfgs import LbfgsOptions
+
+
+PENALTIES = ("alm", "smoothed-l1")
+ALLOCATIONS = ("rotation", "uniform")
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlannerOptions:
+    """Planner options (every default documented; unknown keywords raise ``TypeError``).
+
+    Parameters
+    ----------
+    rigid : bool
+        Plan with a fixed arm (the TOGT baseline). Default False (morphing).
+    plan_yaw : bool or None
+        Plan the yaw as a fifth flat output (start yaw 0, the rest free), so that a yaw-rate limit
+        can be met by turning the heading.  None (default): when the vehicle limits the body rates
+        (the ``cpc`` preset: |w_z| <= 3 rad/s); False keeps yaw at 0 as the paper's controller does.
+    arm_length_m : float or None
+        Fixed arm of a rigid plan (default: ``arm_length_max_m``).
+    minco_order : int
+        MINCO control order ``s`` (4: minimum snap, default; 3: minimum jerk).
+    pieces_per_segment : int
+        Polynomial pieces between consecutive waypoints (default 1).
+    two_stage : bool
+        Solve with one piece per segment first, then refine (default False).
+    refine_allocation : str
+        How the refinement stage splits the segments.  ``"rotation"`` (default): one piece per
+        ``refine_rotation_per_piece_rad`` of thrust-axis turn in the coarse plan (the integral of
+        the tilt rate ``|(w_x, w_y)|`` over the segment), ``refine_pieces`` to
+        ``refine_max_pieces`` pieces, so flips get more pieces than straights.  ``"uniform"``:
+        ``refine_pieces`` in every segment.
+    refine_rotation_per_piece_rad : float
+        Default 0.5 rad (about 29 deg).  Measured on the built-in scenarios (two-stage):
+        seven-stage 10.78 s, Split-S 17.80 s; 0.6 gives 10.87 / 17.88 s a little faster;
+        ``"uniform"`` with 3 pieces gives 10.97 / 18.07 s.
+    refine_max_pieces : int
+        Most pieces a segment gets under ``"rotation"`` (default 8).
+    refine_pieces : int
+        Pieces per segment under ``"uniform"``, the least a segment gets under ``"rotation"``
+        (default 3).
+    samples_per_piece : int
+        Quadrature samples per piece in the cost, eq. (15) (default 16).
+    check_samples_per_piece : int
+        Samples per piece of the dense feasibility check (default 64, at least 64).
+    r_floor_m : float
+        Smallest centre radius a waypoint may have (SPEC-NOTES ``r_floor``, default 0.01 m).
+    clearance_margin_m : float
+        Kept between the frame and the hole at every waypoint (default 1 mm).
+    constraint_margin : float or None
+        Fraction of each constraint's scale kept free while optimising, so that the residual
+        violation (and the one between samples) stays inside the true limits.  None (default):
+        0.003 with ``penalty="alm"`` (which meets the sampled constraints almost exactly), 0.01
+        with ``"smoothed-l1"``.
+    penalty : str
+        ``"alm"`` (default): the constraints of the quadrature of eq. (15), sample by sample,
+        enforced by a PHR augmented Lagrangian (a smooth quadratic penalty plus multipliers
+        updated between L-BFGS solves); it needs about 3x fewer iterations than the exact
+        penalty on the built-in scenarios.  ``"smoothed-l1"``: eq. (15) literally, a weighted
+        smoothed-L1 penalty with weight continuation (the paper's / GCOPTER's formulation).
+    alm_rho : float
+        Initial augmented-Lagrangian penalty ``rho`` (default 30, per second of normalised
+        violation squared).
+    alm_rho_growth : float
+        ``rho`` is multiplied by this when a solve did not cut the worst sampled violation
+        below ``alm_progress`` times the previous one (defaults 10 and 0.25).
+    alm_progress : float
+    alm_rho_max : float
+        Cap on ``rho`` (default 1e6).
+    alm_rounds : int
+        Solves (multiplier updates) per stage at most (default 16).
+    alm_tolerance : float
+        Worst normalised violation at the quadrature samples accepted as converged (default
+        1e-3, i.e. 0.1 % of a constraint's scale beyond the margined limit).
+    alm_tighten_factor : float
+        When the sampled constraints hold at the most samples but the dense check finds a peak
+        between them, that constraint's optimising limit moves inward by this factor times the
+        excess found (default 1.5) and the solve continues from the multipliers it has.
+    alm_lbfgs : LbfgsOptions
+        Optimiser options of each augmented-Lagrangian solve (default: relative decrease 1e-4,
+        loose: the multiplier updates carry the accuracy).
+    refine_relative_decrease : float
+        In a refinement stage the inner relative-decrease tolerance tightens by
+        ``alm_decrease_factor`` (default 0.1) per round from ``alm_lbfgs``'s down to this
+        (default 1e-5): the refined plan is the accurate one.
+    alm_decrease_factor : float
+    initial_weight : float
+        Smoothed-L1 only: penalty weight of the first solve (default 1e3).  While the dense check
+        fails, the weight is multiplied by ``weight_growth`` and the quadrature samples are doubled
+        (up to ``check_samples_per_piece``; narrow violations hide between samples), for at most
+        ``max_weight_rounds`` solves per stage.
+    weight_growth : float
+        Smoothed-L1 continuation factor (default 10).
+    max_weight_rounds : int
+        Smoothed-L1 solves per stage at most (default 4).
+    smoothing : float
+        Smoothed-L1 width in normalised constraint units (default 0.1; wider converges faster).
+    energy_weight : float
+        Weight of the control effort regulariser (default 0: purely time-optimal).
+    corner_cut_fraction : float
+        Initial pass points sit this fraction of the allowed radius toward the inside of the
+        corner (default 0.6), so the optimiser starts away from the ball centre.
+    initial_accel_mps2 : float or None
+        Acceleration used for the initial time allocation (default: ``0.5 g sqrt(TW^2 - 1)``).
+    lbfgs : LbfgsOptions
+        Optimiser options of the smoothed-L1 solves.
+    """
+
+    rigid: bool = False
+    plan_yaw: bool | None = None
+    arm_length_m: float | None = None
+    minco_order: int = 4
+    pieces_per_segment: int = 1
+    two_stage: bool = False
+    refine_pieces: int = 3
+    refine_allocation: str = "rotation"
+    refine_rotation_per_piece_rad: float = 0.5
+    refine_max_pieces: int = 8
+    samples_per_piece: int = 16
+    check_samples_per_piece: int = 64
+    r_floor_m: float = 0.01
+    clearance_margin_m: float = 1e-3
+    constraint_margin: float | None = None
+    penalty: str = "alm"
+    alm_rho: float = 30.0
+    alm_rho_growth: float = 10.0
+    alm_progress: float = 0.25
+    alm_rho_max: float = 1e6
+    alm_rounds: int = 16
+    alm_tolerance: float = 1e-3
+    alm_tighten_factor: float = 1.5
+    alm_lbfgs: LbfgsOptions = field(default_factory=lambda: LbfgsOptions(relative_decrease=1e-4))
+    refine_relative_decrease: float = 1e-5
+    alm_decrease_factor: float = 0.1
+    initial_weight: float = 1e3
+    weight_growth: float = 10.0
+    max_weight_rounds: int = 4
+    smoothing: float = 0.1
+    energy_weight: float = 0.0
+    corner_cut_fraction: float = 0.6
+    initial_accel_mps2: float | None = None
+    lbfgs: LbfgsOptions = field(default_factory=LbfgsOptions)
+
+    def __post_init__(self) -> None:
+        if self.minco_order not in (3, 4):
+            raise OptionsError(f"minco_order must be 3 or 4, got {self.minco_order}")
+        if self.pieces_per_segment < 1 or self.refine_pieces < 1:
+            raise OptionsError("pieces_per_segment and refine_pieces must be >= 1")
+        if self.check_samples_per_piece < 64:
+            raise OptionsError(f"check_samples_per_piece must be >= 64, got {self.check_samples_per_piece}")
+        if self.samples_per_piece < 2:
+            raise OptionsError("samples_per_piece must be >= 2")
+        if self.refine_allocation not in ALLOCATIONS:
+            raise OptionsError(f"refine_allocation must be one of {ALLOCATIONS}, got {self.refine_allocation!r}")
+        if not (self.refine_rotation_per_piece_rad > 0 and self.refine_max_pieces >= 1):
+            raise OptionsError("refine_rotation_per_piece_rad must be > 0 and refine_max_pieces >= 1")
+        if self.penalty not in PENALTIES:
+            raise OptionsError(f"penalty must be one of {PENALTIES}, got {self.penalty!r}")
+        if not (self.alm_rho > 0 and self.alm_rho_growth >= 1 and self.alm_rho_max >= self.alm_rho
+                and self.alm_rounds >= 1 and self.alm_tolerance > 0 and 0 < self.alm_progress <= 1):
+            raise OptionsError("augmented-Lagrangian options: need alm_rho > 0, alm_rho_growth >= 1, "
+                             "alm_rho_max >= alm_rho, alm_rounds >= 1, alm_tolerance > 0, 0 < alm_progress <= 1")
+
+    @property
+    def margin(self) -> float:
+        """The constraint margin in force (see ``constraint_margin``)."""
+        if self.constraint_margin is not None:
+            return self.constraint_margin
+        return 0.003 if self.penalty == "alm" else 0.01
+
+    @classmethod
+    def from_mapping(cls, values: dict) -> "PlannerOptions":
+        """Build from a mapping, refusing unknown keys with the list of known ones."""
+        known = {f.name for f in fields(cls)}
+        unknown = set(values) - known
+        if unknown:
+            raise OptionsError(f"unknown planner option(s) {sorted(unknown)}; known: {sorted(known)}")
+        return cls(**values)
