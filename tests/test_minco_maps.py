@@ -5,7 +5,7 @@ from hypothesis import strategies as st
 
 from morphquad.planning.lbfgs import LbfgsOptions, LbfgsStatus, minimize_lbfgs
 from morphquad.planning.kernels import smoothed_l1 as _sl1
-from morphquad.planning.maps import ball_inverse, ball_map, ball_map_vjp, tau_from_time, time_from_tau, time_gradient
+from morphquad.planning.maps import ball_inverse, ball_map, ball_map_vjp, tau_from_time, duration_from_tau, duration_gradient
 from morphquad.planning.minco import Minco
 from morphquad.planning.polynomial import PolyTrajectory, basis
 
@@ -127,19 +127,19 @@ def test_ball_map_gradient(rng):
 @settings(max_examples=100, deadline=None)
 @given(st.floats(-50, 50))
 def test_time_map(tau):
-    t = float(time_from_tau(tau))
+    t = float(duration_from_tau(tau))
     assert t > 0
     assert float(tau_from_time(t)) == pytest.approx(tau, abs=1e-6 * max(1, abs(tau)))
     h = 1e-6
-    fd = (float(time_from_tau(tau + h)) - float(time_from_tau(tau - h))) / (2 * h)
-    assert float(time_gradient(tau)) == pytest.approx(fd, rel=1e-5, abs=1e-9)
-    assert float(time_gradient(tau)) > 0  # monotone
+    fd = (float(duration_from_tau(tau + h)) - float(duration_from_tau(tau - h))) / (2 * h)
+    assert float(duration_gradient(tau)) == pytest.approx(fd, rel=1e-5, abs=1e-9)
+    assert float(duration_gradient(tau)) > 0  # monotone
 
 
 def test_time_map_is_c2_at_zero():
     h = 1e-4
-    d2 = lambda x: (time_from_tau(x + h) - 2 * time_from_tau(x) + time_from_tau(x - h)) / h**2  # noqa: E731
-    assert float(time_from_tau(0.0)) == 1.0 and float(time_gradient(0.0)) == 1.0
+    d2 = lambda x: (duration_from_tau(x + h) - 2 * duration_from_tau(x) + duration_from_tau(x - h)) / h**2  # noqa: E731
+    assert float(duration_from_tau(0.0)) == 1.0 and float(duration_gradient(0.0)) == 1.0
     assert float(d2(-2 * h)) == pytest.approx(float(d2(2 * h)), abs=1e-3)
 
 

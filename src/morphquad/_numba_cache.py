@@ -1,28 +1,34 @@
-"""Where numba caches morphquad's compiled kernels, keyed by the kernels' source.
+"""Where numba caches morphquad's compiled kernels, and when a cached kernel is stale.
 
 numba's ``cache=True`` checks only the file that defines a function: a kernel that calls a
 kernel from another module keeps its cached machine code when only the callee's file changes
-(e.g. after ``git pull`` in an editable install), and would silently run the old code.  So the
-cache lives in a folder named after a hash of every package module that compiles with numba;
-any change there starts a fresh folder (siblings unused for a week are removed).
+(e.g. after ``git pull`` in an editable install) and would silently run the old code.  So
+morphquad's kernels use their own cache locator, whose source stamp is a hash of *every*
+package module that compiles with numba: any change there invalidates every cached kernel,
+which numba then recompiles and overwrites in place.
 
-The folder is ``$NUMBA_CACHE_DIR`` if the user set it, else ``$XDG_CACHE_HOME/morphquad`` or
-``~/.cache/morphquad``; if that is not writable numba's default (``__pycache__``) is kept.
+The locator only claims functions defined inside this package; every other package's numba
+functions keep numba's own locators, and ``numba.config`` is left untouched.  It is registered
+when the first kernel module is imported (``import morphquad`` imports no kernel).
+
+The folder is ``$NUMBA_CACHE_DIR/morphquad`` when the user set that variable, else
+``$XDG_CACHE_HOME/morphquad/numba`` or ``~/.cache/morphquad/numba``; when it is not writable,
+numba's default locators (``__pycache__``) take over.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
-import shutil
-import time
+from functools import lru_cache
 from pathlib import Path
 
-_STALE_S = 7 * 24 * 3600.0
+from numba.core import caching
 
 _PACKAGE = Path(__file__).resolve().parent
 
 
+@lru_cache(maxsize=1)
 def source_key() -> str:
     """Hash of the sources of every module that uses numba (16 hex digits)."""
     digest = hashlib.sha256()
@@ -34,26 +40,53 @@ def source_key() -> str:
     return digest.hexdigest()[:16]
 
 
-def configure() -> Path | None:
-    """Point numba's cache at the keyed folder (call before any kernel module is imported)."""
-    import numba
+def cache_root() -> Path:
+    """The folder holding morphquad's compiled kernels."""
+    user = os.environ.get("NUMBA_CACHE_DIR")
+    if user:
+        return Path(user) / "morphquad"
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "morphquad" / "numba"
 
-    base = Path(os.environ.get("NUMBA_CACHE_DIR") or
-                Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "morphquad")
-    target = base / f"morphquad-{source_key()}"
-    try:
-        target.mkdir(parents=True, exist_ok=True)
-        probe = target / ".writable"
-        probe.touch()
-    except OSError:
-        return None
-    now = time.time()
-    for old in base.glob("morphquad-*"):
+
+class MorphquadCacheLocator(caching._CacheLocator):
+    """numba cache locator for morphquad's kernels (stamp: :func:`source_key`)."""
+
+    def __init__(self, py_func, py_file: str):
+        self._py_file = py_file
+        self._lineno = py_func.__code__.co_firstlineno
+        rel = Path(py_file).resolve().relative_to(_PACKAGE).with_suffix("")
+        self._cache_path = str(cache_root() / "_".join(rel.parts))
+
+    def get_cache_path(self) -> str:
+        return self._cache_path
+
+    def get_source_stamp(self) -> str:
+        return source_key()
+
+    def get_disambiguator(self) -> str:
+        return str(self._lineno)
+
+    @classmethod
+    def from_function(cls, py_func, py_file):
         try:
-            stale = old != target and old.is_dir() and now - (old / ".writable").stat().st_mtime > _STALE_S
+            Path(py_file).resolve().relative_to(_PACKAGE)
+        except (ValueError, OSError):
+            return None  # not ours: numba's own locators decide
+        self = cls(py_func, py_file)
+        try:
+            self.ensure_cache_path()
         except OSError:
-            stale = False
-        if stale:
-            shutil.rmtree(old, ignore_errors=True)
-    numba.config.CACHE_DIR = str(target)
-    return target
+            return None
+        return self
+
+
+def register() -> None:
+    """Put :class:`MorphquadCacheLocator` first among numba's locators (idempotent)."""
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl")  # numba >= 0.61 / 0.60
+    classes = impl._locator_classes
+    if MorphquadCacheLocator not in classes:
+        classes.insert(0, MorphquadCacheLocator)
+
+
+register()

@@ -1,8 +1,14 @@
 """Differential flatness: flat outputs (p, yaw, arm length) -> states and inputs, with gradients."""
 
-from morphquad.flatness.analytic import FigureEight
-from morphquad.flatness.map import FlatnessOptions, FlatState, FlatStateGrad, flat_state, flat_state_vjp
-from morphquad.flatness.outputs import FlatOutputs, FlatOutputsGrad
+from morphquad._lazy import attach
 
-__all__ = ["FigureEight", "FlatOutputs", "FlatOutputsGrad", "FlatState", "FlatStateGrad",
-           "FlatnessOptions", "flat_state", "flat_state_vjp"]
+__getattr__, __dir__, __all__ = attach(__name__, {
+    "FigureEight": "morphquad.flatness.analytic",
+    "FlatOutputs": "morphquad.flatness.outputs",
+    "FlatOutputsGrad": "morphquad.flatness.outputs",
+    "FlatState": "morphquad.flatness.map",
+    "FlatStateGrad": "morphquad.flatness.map",
+    "FlatnessOptions": "morphquad.flatness.map",
+    "flat_state": "morphquad.flatness.map",
+    "flat_state_vjp": "morphquad.flatness.map",
+})

@@ -1,8 +1,16 @@
 """Closed-loop flights and their metrics: trackable plans, the flight loop, the metrics."""
 
-from morphquad.flight.metrics import FlightMetrics, GateFlyby, flight_metrics
-from morphquad.flight.run import PLANTS, FlightOptions, FlightResult, fly_plan
-from morphquad.flight.trackable import TRACKING_ROTOR_MARGIN, plan_for_tracking, tracking_limits
+from morphquad._lazy import attach
 
-__all__ = ["PLANTS", "TRACKING_ROTOR_MARGIN", "FlightMetrics", "FlightOptions", "FlightResult", "GateFlyby",
-           "flight_metrics", "fly_plan", "plan_for_tracking", "tracking_limits"]
+__getattr__, __dir__, __all__ = attach(__name__, {
+    "FlightMetrics": "morphquad.flight.metrics",
+    "FlightOptions": "morphquad.flight.run",
+    "FlightResult": "morphquad.flight.run",
+    "GateFlyby": "morphquad.flight.metrics",
+    "PLANTS": "morphquad.flight.run",
+    "TRACKING_ROTOR_MARGIN": "morphquad.flight.trackable",
+    "flight_metrics": "morphquad.flight.metrics",
+    "fly_plan": "morphquad.flight.run",
+    "plan_for_tracking": "morphquad.flight.trackable",
+    "tracking_limits": "morphquad.flight.trackable",
+})

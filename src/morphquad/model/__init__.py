@@ -1,14 +1,20 @@
 """Vehicle model: parameters and presets, arm mechanism and identification, allocation, dynamics."""
 
-from morphquad.model.allocation import AllocationResult, allocate, allocation_matrix
-from morphquad.model.arm import ArmDynamics, ArmGeometry
-from morphquad.model.identification import ArmFit, identify_arm_dynamics, identify_arm_dynamics_csv
-from morphquad.model.params import ArmMechanism, VehicleParams
-from morphquad.model.presets import get_preset, preset_names
-from morphquad.model.vehicle_file import load_vehicle, vehicle_from_mapping
+from morphquad._lazy import attach
 
-__all__ = [
-    "AllocationResult", "ArmDynamics", "ArmFit", "ArmGeometry", "ArmMechanism", "VehicleParams",
-    "allocate", "allocation_matrix", "get_preset", "identify_arm_dynamics", "identify_arm_dynamics_csv",
-    "load_vehicle", "preset_names", "vehicle_from_mapping",
-]
+__getattr__, __dir__, __all__ = attach(__name__, {
+    "AllocationResult": "morphquad.model.allocation",
+    "ArmDynamics": "morphquad.model.arm",
+    "ArmFit": "morphquad.model.identification",
+    "ArmGeometry": "morphquad.model.arm",
+    "ArmMechanism": "morphquad.model.params",
+    "VehicleParams": "morphquad.model.params",
+    "allocate": "morphquad.model.allocation",
+    "allocation_matrix": "morphquad.model.allocation",
+    "get_preset": "morphquad.model.presets",
+    "identify_arm_dynamics": "morphquad.model.identification",
+    "identify_arm_dynamics_csv": "morphquad.model.identification",
+    "load_vehicle": "morphquad.model.vehicle_file",
+    "preset_names": "morphquad.model.presets",
+    "vehicle_from_mapping": "morphquad.model.vehicle_file",
+})

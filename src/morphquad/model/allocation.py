@@ -26,6 +26,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
+
 from morphquad.model.params import VehicleParams
 
 

@@ -24,6 +24,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
+
 from morphquad.model.packing import (C_ARM, C_CD, C_CD2, C_G, C_HAS_ARM, C_JA, C_JB, C_JR, C_KM, C_KT, C_MASS,
                                      C_TAU_M, pack_vehicle)
 from morphquad.model.params import VehicleParams

@@ -11,6 +11,8 @@ import math
 import numba
 import numpy as np
 
+from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
+
 
 def quat_to_rotmat(q: np.ndarray) -> np.ndarray:
     """Quaternion(s) ``(..., 4)`` -> rotation matrices ``(..., 3, 3)`` (body -> world)."""

@@ -1,12 +1,18 @@
 """Time-optimal morphing-aware trajectory planning: MINCO, maps, constraints, optimiser, planner."""
 
-from morphquad.planning.constraints import ConstraintCheck, ConstraintSet
-from morphquad.planning.lbfgs import LbfgsOptions, LbfgsResult, minimize_lbfgs
-from morphquad.planning.minco import Minco
-from morphquad.planning.planner import Planner
-from morphquad.planning.options import PlannerOptions
-from morphquad.planning.polynomial import PolyTrajectory
-from morphquad.planning.result import PlanResult, PlanStatus, WaypointPass
+from morphquad._lazy import attach
 
-__all__ = ["ConstraintCheck", "ConstraintSet", "LbfgsOptions", "LbfgsResult", "Minco", "PlanResult", "PlanStatus",
-           "Planner", "PlannerOptions", "PolyTrajectory", "WaypointPass", "minimize_lbfgs"]
+__getattr__, __dir__, __all__ = attach(__name__, {
+    "ConstraintCheck": "morphquad.planning.constraints",
+    "ConstraintSet": "morphquad.planning.constraints",
+    "LbfgsOptions": "morphquad.planning.lbfgs",
+    "LbfgsResult": "morphquad.planning.lbfgs",
+    "Minco": "morphquad.planning.minco",
+    "PlanResult": "morphquad.planning.result",
+    "PlanStatus": "morphquad.planning.result",
+    "Planner": "morphquad.planning.planner",
+    "PlannerOptions": "morphquad.planning.options",
+    "PolyTrajectory": "morphquad.planning.polynomial",
+    "WaypointPass": "morphquad.planning.result",
+    "minimize_lbfgs": "morphquad.planning.lbfgs",
+})

@@ -10,6 +10,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
+
 from morphquad.flatness.kernels import flat_backward, flat_forward
 from morphquad.planning.kernels import accumulate_piece, node_basis, penalty_kernel, sample_piece
 from morphquad.planning.minco import (minco_duration_gradient, minco_energy, minco_factorize, minco_solve,

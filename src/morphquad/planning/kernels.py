@@ -9,6 +9,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
+
 # penalty kinds (see constraints.ConstraintSet.kernel_table)
 K_ROTOR, K_ARM, K_SERVO, K_SERVO_RATE, K_SPEED, K_TILT, K_RATE_X, K_RATE_Y, K_RATE_Z, K_HEIGHT, K_THRUST = range(11)
 

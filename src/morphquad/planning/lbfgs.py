@@ -18,6 +18,8 @@ from typing import Callable
 import numba
 import numpy as np
 
+from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
+
 from morphquad.errors import MorphquadError
 
 

@@ -20,22 +20,42 @@ import math
 import numba
 import numpy as np
 
+from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
 
-@numba.vectorize(["float64(float64)"], cache=True)
-def time_from_tau(tau):
-    """Durations ``T(tau) > 0``, elementwise (a ufunc, also callable from compiled code)."""
+
+@numba.njit(cache=True, inline="always")
+def duration_from_tau(tau):
+    """``T(tau) > 0`` of one scalar."""
     if tau >= 0.0:
         return (0.5 * tau + 1.0) * tau + 1.0
     return 1.0 / ((0.5 * tau - 1.0) * tau + 1.0)
 
 
-@numba.vectorize(["float64(float64)"], cache=True)
-def time_gradient(tau):
-    """``dT/dtau``, elementwise (a ufunc)."""
+@numba.njit(cache=True, inline="always")
+def duration_gradient(tau):
+    """``dT/dtau`` of one scalar."""
     if tau >= 0.0:
         return tau + 1.0
     den = (0.5 * tau - 1.0) * tau + 1.0
     return (1.0 - tau) / (den * den)
+
+
+@numba.njit(cache=True)
+def time_from_tau(tau):
+    """Durations ``T(tau) > 0`` of a 1-D array."""
+    out = np.empty(tau.size)
+    for i in range(tau.size):
+        out[i] = duration_from_tau(tau[i])
+    return out
+
+
+@numba.njit(cache=True)
+def time_gradient(tau):
+    """``dT/dtau`` of a 1-D array."""
+    out = np.empty(tau.size)
+    for i in range(tau.size):
+        out[i] = duration_gradient(tau[i])
+    return out
 
 
 def tau_from_time(t: np.ndarray) -> np.ndarray:
@@ -46,9 +66,9 @@ def tau_from_time(t: np.ndarray) -> np.ndarray:
     return np.where(t >= 1.0, pos, neg)
 
 
-@numba.vectorize(["float64(float64)"], cache=True)
+@numba.njit(cache=True, inline="always")
 def sigmoid(x):
-    """Logistic function, numerically safe (a ufunc)."""
+    """Logistic function of a scalar, numerically safe."""
     return 0.5 * (1.0 + math.tanh(0.5 * x))
 
 

@@ -10,7 +10,7 @@ import numpy as np
 from morphquad.flatness.outputs import FlatOutputs
 from morphquad.model.params import VehicleParams
 from morphquad.model.presets import RPM_TO_RADPS
-from morphquad.report.figures import new_figure, save_figure
+from morphquad.report.figures import new_figure, save_figure, styled
 from morphquad.sim.log import SimLog
 
 
@@ -50,6 +50,7 @@ def summarize_feedforward(log: SimLog, ref: FlatOutputs) -> FeedForwardSummary:
         peak_speed_mps=float(np.linalg.norm(ref.velocity_mps, axis=1).max()))
 
 
+@styled
 def plot_feedforward(log: SimLog, ref: FlatOutputs, params: VehicleParams, path: str | Path) -> Path:
     """Four panels: top view, position error, arm length with bounds, rotor speeds with bounds."""
     fig, ax = new_figure(2, 2, width_in=10, height_in=7)

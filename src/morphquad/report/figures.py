@@ -1,31 +1,67 @@
-"""Shared figure helpers: headless backend, consistent style, atomic PNG output."""
+"""Shared figure helpers: figures drawn without pyplot (no backend is selected and no global
+state is changed, so importing this module leaves a notebook's matplotlib setup alone), one
+style applied inside :func:`styled` only, atomic PNG output."""
 
 from __future__ import annotations
 
+import functools
 import io
+import warnings
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any, TypeVar
 
-import matplotlib
+from morphquad.io_utils import atomic_write
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+STYLE = {"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3, "font.size": 9,
+         "legend.fontsize": 8, "axes.titlesize": 10}
+"""The rcParams the report's figures are drawn with (applied in a context, never globally)."""
 
-from morphquad.io_utils import atomic_write  # noqa: E402
-
-plt.rcParams.update({"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3, "font.size": 9,
-                     "legend.fontsize": 8, "axes.titlesize": 10})
+F = TypeVar("F", bound=Callable[..., Any])
 
 
-def save_figure(fig, path: str | Path) -> Path:
-    """Render ``fig`` to PNG and write it atomically; closes the figure."""
+def styled(fn: F) -> F:
+    """Run a plotting function inside ``matplotlib.rc_context(STYLE)``, with missing-glyph
+    warnings (scenario names in scripts the font lacks) silenced."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        import matplotlib
+
+        with matplotlib.rc_context(STYLE), warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*[Gg]lyph.*missing.*")
+            return fn(*args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
+
+
+def save_figure(fig: Any, path: str | Path) -> Path:
+    """Render ``fig`` to PNG and write it atomically."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    FigureCanvasAgg(fig)
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", bbox_inches="tight")
-    plt.close(fig)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*[Gg]lyph.*missing.*")
+        fig.savefig(buf, format="png", bbox_inches="tight")
     return atomic_write(path, lambda fh: fh.write(buf.getvalue()))
 
 
-def new_figure(rows: int = 1, cols: int = 1, *, width_in: float = 7.0, height_in: float = 4.5, **kw):
-    """A figure and its axes array (always 2-D)."""
+def new_figure(rows: int = 1, cols: int = 1, *, width_in: float = 7.0, height_in: float = 4.5, **kw: Any):
+    """A figure (not registered with pyplot) and its axes array (always 2-D)."""
+    from matplotlib.figure import Figure
+
     kw.setdefault("layout", "constrained")
-    fig, axes = plt.subplots(rows, cols, figsize=(width_in, height_in), squeeze=False, **kw)
+    sharex = kw.pop("sharex", False)
+    fig = Figure(figsize=(width_in, height_in), **kw)
+    axes = fig.subplots(rows, cols, squeeze=False, sharex=sharex)
     return fig, axes
+
+
+def new_3d_figure(*, width_in: float = 8.0, height_in: float = 6.5):
+    """A figure with one 3-D axes."""
+    from matplotlib.figure import Figure
+    from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the projection)
+
+    fig = Figure(figsize=(width_in, height_in), layout="constrained")
+    return fig, fig.add_subplot(111, projection="3d")

@@ -10,7 +10,7 @@ import numpy as np
 from morphquad.io_utils import atomic_write_text, to_json
 from morphquad.model.presets import RPM_TO_RADPS
 from morphquad.model.rotation import quat_to_euler_zyx
-from morphquad.report.figures import new_figure, save_figure
+from morphquad.report.figures import new_figure, save_figure, styled
 from morphquad.report.trajectory_csv import trajectory_table, write_trajectory_csv
 
 
@@ -61,6 +61,7 @@ def flight_table(result) -> np.ndarray:
                             np.gradient(log.arm_rate_mps, t), servo)
 
 
+@styled
 def plot_flight(result, out_dir: str | Path, prefix: str = "") -> list[Path]:
     """Figures like the paper's Figs. 4 and 5 plus arm, rotors and the flown top view."""
     out = Path(out_dir)

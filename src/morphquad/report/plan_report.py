@@ -19,7 +19,7 @@ from morphquad.io_utils import atomic_write_text, to_json
 from morphquad.model.presets import RPM_TO_RADPS
 from morphquad.planning.polynomial import PolyTrajectory
 from morphquad.planning.result import PlanResult
-from morphquad.report.figures import new_figure, save_figure
+from morphquad.report.figures import new_3d_figure, new_figure, save_figure, styled
 from morphquad.report.trajectory_csv import trajectory_table, write_trajectory_csv
 
 
@@ -144,6 +144,7 @@ def _circle(center, radius, normal, n=60):
     return center + radius * (np.outer(np.cos(th), a) + np.outer(np.sin(th), b))
 
 
+@styled
 def plot_plan(result: PlanResult, out_dir: str | Path, prefix: str = "") -> list[Path]:
     """The paper's Fig. 3 panels and the dynamic limits: returns the written PNG paths."""
     out = Path(out_dir)
@@ -155,9 +156,7 @@ def plot_plan(result: PlanResult, out_dir: str | Path, prefix: str = "") -> list
     paths = []
     title = f"{result.scenario_name} ({result.mode}, {v.name}): {result.lap_time_s:.3f} s, {result.path_length_m:.2f} m"
     # 3-D with frame crosses and waypoint circles (paper Fig. 3a)
-    fig = new_figure(1, 1, width_in=8, height_in=6.5)[0]
-    fig.clf()
-    ax = fig.add_subplot(111, projection="3d")
+    fig, ax = new_3d_figure(width_in=8, height_in=6.5)
     ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], color="#4fa3e0", lw=1.5, label="trajectory")
     for tc in np.linspace(0.0, traj.duration_s, 45):
         d = traj.derivatives([tc], 0)[0, 0]

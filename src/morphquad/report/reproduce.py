@@ -20,7 +20,7 @@ from morphquad.model.presets import get_preset
 from morphquad.planning import Planner, PlannerOptions
 from morphquad.planning.bound import BoundOptions, point_mass_bound, reference_available
 from morphquad.report.document import Document
-from morphquad.report.figures import new_figure, save_figure
+from morphquad.report.figures import new_figure, save_figure, styled
 from morphquad.report.flight_report import plot_flight
 from morphquad.report.plan_report import plot_plan
 from morphquad.scenarios import load_scenario
@@ -63,6 +63,7 @@ def _fmt(x, nd=3):
     return "-" if x is None else f"{x:.{nd}f}"
 
 
+@styled
 def reproduce(out_dir: str | Path, options: ReproduceOptions | None = None, on_progress=None) -> Path:
     """Run everything and write ``report.md``, ``report.html`` and the figures into ``out_dir``."""
     opts = options or ReproduceOptions()

@@ -1,10 +1,15 @@
 """Nonlinear simulation: RK4 integrator, simulator, disturbances, logs, feed-forward replay."""
 
-from morphquad.model.dynamics import PlantState
-from morphquad.sim.disturbance import ConstantDisturbance, GustDisturbance, UniformDisturbance
-from morphquad.sim.feedforward import FeedForwardController
-from morphquad.sim.log import SimLog
-from morphquad.sim.simulator import ActuatorCommand, SimOptions, Simulator
+from morphquad._lazy import attach
 
-__all__ = ["ActuatorCommand", "ConstantDisturbance", "FeedForwardController", "GustDisturbance",
-           "PlantState", "SimLog", "SimOptions", "Simulator", "UniformDisturbance"]
+__getattr__, __dir__, __all__ = attach(__name__, {
+    "ActuatorCommand": "morphquad.sim.simulator",
+    "ConstantDisturbance": "morphquad.sim.disturbance",
+    "FeedForwardController": "morphquad.sim.feedforward",
+    "GustDisturbance": "morphquad.sim.disturbance",
+    "PlantState": "morphquad.model.dynamics",
+    "SimLog": "morphquad.sim.log",
+    "SimOptions": "morphquad.sim.simulator",
+    "Simulator": "morphquad.sim.simulator",
+    "UniformDisturbance": "morphquad.sim.disturbance",
+})
