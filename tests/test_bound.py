@@ -27,7 +27,7 @@ def test_bound_is_below_the_planner(name, rigid):
     from morphquad.planning import PlannerOptions
 
     sc, v = load_scenario(name), get_preset("morphing")
-    plan = Planner(PlannerOptions(rigid=rigid)).plan(sc, v)
+    plan = Planner(PlannerOptions(rigid=rigid, two_stage=False)).plan(sc, v)
     b = point_mass_bound(sc, v, options=BoundOptions(rigid=rigid))
     assert b.success and b.lap_time_s < plan.lap_time_s
 
@@ -37,7 +37,9 @@ def test_bound_cli_and_plan_gap():
     assert res.exit_code == 0, res.output
     d = json.loads(res.stdout)
     assert d["success"] and d["lower_bound_s"] > 0
-    res = CliRunner().invoke(app, ["plan", "paper-fig2-b", "--json"])
+    res = CliRunner().invoke(app, ["plan", "paper-fig2-b", "--json", "--fast"])
+    assert "lower_bound_s" not in json.loads(res.stdout)  # the bound never runs unasked
+    res = CliRunner().invoke(app, ["plan", "paper-fig2-b", "--json", "--fast", "--bound"])
     p = json.loads(res.stdout)
     assert p["lower_bound_s"] == pytest.approx(d["lower_bound_s"], rel=1e-6)
     assert p["optimality_gap_pct"] > 0

@@ -1,6 +1,7 @@
 import json
 
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 from morphquad.cli.main import app
@@ -30,18 +31,35 @@ def test_track_scenario_json_and_outputs(tmp_path):
 
 
 def test_track_a_saved_plan(tmp_path):
-    res = runner.invoke(app, ["plan", "paper-fig2-b", "--out", str(tmp_path / "p"), "--json"])
+    res = runner.invoke(app, ["plan", "paper-fig2-b", "--for-tracking", "--out", str(tmp_path / "p"), "--json"])
     assert res.exit_code == 0
-    res = runner.invoke(app, ["track", str(tmp_path / "p"), "--json", "--controller", "paper"])
+    res = runner.invoke(app, ["track", str(tmp_path / "p"), "--json", "--sensors", "ideal"])
     assert res.exit_code == 0, res.output
     d = json.loads(res.stdout)
-    assert d["controller"] == "paper" and d["scenario"] == "paper-fig2-b"
+    assert d["controller"] == "improved" and d["scenario"] == "paper-fig2-b" and d["sensors"] == "ideal"
+    assert d["all_gates_passed"] and d["provenance"]["vehicle"]["mass_kg"] == 0.85
 
 
-def test_track_bad_inputs():
-    assert runner.invoke(app, ["track", "paper-fig2-a", "--controller", "pid"]).exit_code == 2
-    assert runner.invoke(app, ["track", "paper-fig2-a", "--disturbance", "-1"]).exit_code == 2
-    assert runner.invoke(app, ["track", "nothing-here"]).exit_code == 2
+@pytest.mark.parametrize("args, message", [
+    (["paper-fig2-a", "--controller", "pid"], "'pid' is not one of"),
+    (["paper-fig2-a", "--disturbance", "-1"], "--disturbance must be in [0, 50]"),
+    (["paper-fig2-a", "--seed", "-1"], "--seed must be an integer >= 0"),
+    (["paper-fig2-a", "--sensors", "gps"], "'gps' is not one of"),
+    (["nothing-here"], "neither built in"),
+    (["paper-fig2-a", "--plant-vehicle", "nope.toml"], "neither a preset"),
+])
+def test_track_bad_inputs_exit_2_naming_the_cause(args, message):
+    res = runner.invoke(app, ["track", *args])
+    assert res.exit_code == 2, res.output
+    assert message in res.output + res.stderr and "Traceback" not in res.output + res.stderr
+
+
+def test_track_diverging_flight_exits_3():
+    res = runner.invoke(app, ["track", "paper-fig2-a", "--fast", "--no-calibrate", "--disturbance", "50", "--json"])
+    assert res.exit_code == 3, res.output
+    d = json.loads(res.stdout)
+    assert d["status"] == "diverged" and not d["passed"]
+    assert "diverged" in res.stderr
 
 
 def test_demo_writes_everything(tmp_path):

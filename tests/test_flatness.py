@@ -5,7 +5,7 @@ import pytest
 
 from morphquad.constants import GRAVITY_MPS2
 from morphquad.errors import FlatnessSingularityError
-from morphquad.flatness import FigureEight, FlatOutputs, FlatStateGrad, flat_state, flat_state_vjp
+from morphquad.flatness import FigureEight, FlatnessOptions, FlatOutputs, FlatStateGrad, flat_state, flat_state_vjp
 from morphquad.model.allocation import wrench_from_rotor_thrusts
 from morphquad.model.rotation import quat_to_rotmat
 
@@ -63,20 +63,24 @@ def test_yaw_enters_as_expected(morphing, rng):
                                np.linalg.norm(st0.body_rate_radps[:, :2], axis=1))
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
-def test_vjp_matches_central_differences(morphing, seed):
+@pytest.mark.parametrize("seed, lift, ext", [(1, 0.0, (0, 0, 0)), (2, 0.0, (0, 0, 0)), (3, 0.0, (0, 0, 0)),
+                                             (4, 0.05, (0.7, -0.4, 1.1)), (5, 0.2, (0, 0, 0))])
+def test_vjp_matches_central_differences(morphing, seed, lift, ext):
+    """Seeded finite-difference check of the hand-written VJP, with drag, translational lift and
+    an external acceleration (which shifts the thrust direction but carries no gradient)."""
     rng = np.random.default_rng(seed)
-    vehicle = dataclasses.replace(morphing, drag_coeff_per_s=0.3)
+    vehicle = dataclasses.replace(morphing, drag_coeff_per_s=0.3, translational_lift_n_per_mps2=lift)
+    opts = FlatnessOptions(external_acceleration_mps2=ext)
     n = 6
     flat = _random_flat(rng, n)
-    st = flat_state(vehicle, flat)
+    st = flat_state(vehicle, flat, opts)
     weights = {k: rng.normal(size=np.shape(getattr(st, k))) for k in OUTPUTS}
 
     def scalar(f):
-        s = flat_state(vehicle, f)
+        s = flat_state(vehicle, f, opts)
         return sum(np.sum(w * getattr(s, k)) for k, w in weights.items())
 
-    grad = flat_state_vjp(vehicle, st, FlatStateGrad(**weights))
+    grad = flat_state_vjp(vehicle, st, FlatStateGrad(**weights), opts)
     h = 1e-6
     for name in INPUTS:
         base = getattr(flat, name)
@@ -109,3 +113,14 @@ def test_rigid_vehicle_has_no_servo(cpc):
     st = flat_state(cpc, flat)
     assert st.servo_angle_rad is None
     assert st.rotor_thrust_n == pytest.approx(np.full((1, 4), cpc.weight_n / 4))
+
+
+def test_lift_and_external_acceleration_in_hover(morphing):
+    """Lift carries part of the weight in forward flight; an updraft lowers the hover thrust."""
+    v = dataclasses.replace(morphing, translational_lift_n_per_mps2=0.01)
+    fwd = FlatOutputs.from_position([0.0], [[0, 0, 1]], [[5.0, 0, 0]], 0, 0, 0, arm_length_m=0.15)
+    st = flat_state(v, fwd)
+    assert st.thrust_n[0] == pytest.approx(morphing.weight_n - 0.01 * 25.0)
+    up = flat_state(morphing, FlatOutputs.from_position([0.0], [[0, 0, 1]], 0, 0, 0, 0, arm_length_m=0.15),
+                    FlatnessOptions(external_acceleration_mps2=(0.0, 0.0, 1.0)))
+    assert up.thrust_n[0] == pytest.approx(morphing.mass_kg * (9.81 - 1.0))

@@ -29,7 +29,7 @@ def plans():
     out = {}
     for (name, rigid) in GOLDEN:
         sc = load_scenario(name)
-        out[(name, rigid)] = Planner(PlannerOptions(rigid=rigid)).plan(sc, get_preset(sc.vehicle))
+        out[(name, rigid)] = Planner(PlannerOptions(rigid=rigid, two_stage=False)).plan(sc, get_preset(sc.vehicle))
     return out
 
 
@@ -90,7 +90,7 @@ def test_morphing_gate_too_small_is_refused(tmp_path):
 def test_plan_with_extra_limits_honours_them():
     sc = load_scenario("paper-fig2-b")
     lim = Limits(max_speed_mps=1.5, max_tilt_deg=20.0, max_body_rate_radps=2.0, min_height_m=1.1)
-    res = Planner().plan(sc, get_preset("morphing"), limits=lim)
+    res = Planner(PlannerOptions(two_stage=False)).plan(sc, get_preset("morphing"), limits=lim)
     assert res.feasible
     names = set(res.max_excess)
     assert {"speed", "tilt", "body_rate_x", "min_height"} <= names

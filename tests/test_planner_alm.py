@@ -79,7 +79,7 @@ def test_lbfgs_memory_warm_start_saves_iterations():
 
 def test_rotation_allocation_gives_flips_more_pieces():
     sc, v = load_scenario("split-s"), get_preset("cpc")
-    coarse = Planner(PlannerOptions(rigid=True)).plan(sc, v)
+    coarse = Planner(PlannerOptions(rigid=True, two_stage=False)).plan(sc, v)
     ks = _pieces_by_rotation(coarse.trajectory, v, 0.5, 1, 8)
     assert ks.shape == (20,) and ks.min() >= 1 and ks.max() <= 8 and ks.max() > ks.min()
     assert np.all(_pieces_by_rotation(coarse.trajectory, v, 1e3, 2, 8) == 2)
@@ -89,7 +89,7 @@ def test_rotation_allocation_gives_flips_more_pieces():
 def test_smoothed_l1_penalty_still_plans():
     """The paper's literal eq. (15) penalty stays available and feasible."""
     sc = load_scenario("paper-fig2-a")
-    res = Planner(PlannerOptions(penalty="smoothed-l1")).plan(sc, get_preset("morphing"))
+    res = Planner(PlannerOptions(penalty="smoothed-l1", two_stage=False)).plan(sc, get_preset("morphing"))
     assert res.feasible and res.lap_time_s == pytest.approx(1.218, rel=0.02)
 
 

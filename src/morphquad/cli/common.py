@@ -1,34 +1,215 @@
-"""CLI plumbing: consoles, error-to-exit-code mapping, JSON output."""
+"""CLI plumbing: the one place exceptions become exit codes, progress on stderr, JSON output,
+logging levels.  Only the CLI prints or exits.
+
+Exit codes (every command)::
+
+    0    success
+    2    bad input: a file, value, option or output folder the user can correct
+    3    well posed but failed: an infeasible plan, a flight that missed a gate or diverged
+    130  interrupted (Ctrl-C); outputs are left as they were
+"""
 
 from __future__ import annotations
 
 import contextlib
-from typing import Any
+import functools
+import logging
+import os
+import sys
+import time
+from collections.abc import Callable, Iterator
+from typing import Any, TypeVar
+
+from enum import Enum
 
 import typer
-from rich.console import Console
-
-from morphquad.errors import MorphquadError
-from morphquad.io_utils import to_json
-
-stdout = Console()
-stderr = Console(stderr=True)
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
-EXIT_INFEASIBLE = 3
+EXIT_FAILED = 3
+EXIT_INTERRUPTED = 130
+
+F = TypeVar("F", bound=Callable[..., Any])
 
 
-@contextlib.contextmanager
-def user_errors():
-    """Turn the library's typed errors into a one-line message and exit code 2 (no traceback)."""
-    try:
-        yield
-    except MorphquadError as exc:
-        stderr.print(f"[bold red]error:[/] {exc}", highlight=False, markup=True)
-        raise typer.Exit(EXIT_BAD_INPUT) from None
+class Settings:
+    """Per-invocation output settings (set by the root callback)."""
+
+    quiet = False
+    verbose = 0
+
+
+def _err(text: str) -> None:
+    sys.stderr.write(text + "\n")
+    sys.stderr.flush()
+
+
+def configure_logging(verbose: int, quiet: bool) -> None:
+    """Route the library's ``logging`` records to stderr: warnings by default, info with ``-v``,
+    debug with ``-vv``, errors only with ``--quiet``."""
+    level = logging.ERROR if quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(verbose, 2)]
+    log = logging.getLogger("morphquad")
+    log.setLevel(level)
+    if not any(getattr(h, "_morphquad", False) for h in log.handlers):
+        h = logging.StreamHandler(sys.stderr)
+        h.setFormatter(logging.Formatter("morphquad: %(levelname)s: %(message)s"))
+        h._morphquad = True  # type: ignore[attr-defined]
+        log.addHandler(h)
+    Settings.quiet, Settings.verbose = quiet, verbose
+
+
+def handle_errors(fn: F) -> F:
+    """Run a command: library errors become a one-line message and their exit code, Ctrl-C
+    becomes exit 130 with a one-line message; no traceback reaches the user (``-vv`` shows it)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        from morphquad.errors import MorphquadError
+
+        try:
+            return fn(*args, **kwargs)
+        except MorphquadError as exc:
+            if Settings.verbose >= 2:
+                import traceback
+
+                traceback.print_exc()
+            _err(f"error: {exc}")
+            raise typer.Exit(exc.exit_code) from None
+        except KeyboardInterrupt:
+            _err("interrupted: nothing was written")
+            raise typer.Exit(EXIT_INTERRUPTED) from None
+        except BrokenPipeError:  # stdout closed (e.g. piped into head)
+            with contextlib.suppress(OSError):
+                sys.stdout = open(os.devnull, "w")  # noqa: SIM115
+            raise typer.Exit(EXIT_OK) from None
+
+    return wrapper  # type: ignore[return-value]
+
+
+def fail(message: str, code: int = EXIT_FAILED) -> None:
+    """Print ``message`` on stderr and exit with ``code`` (a failed plan or flight: 3)."""
+    _err(message)
+    raise typer.Exit(code)
+
+
+class Progress:
+    """Progress of a long command on stderr: a live line on a terminal, otherwise one line per
+    new stage (so a log or CI shows where a slow first run spends its time).  Silent with
+    ``--quiet``.  Call with a message (a stage) and optionally a fraction in [0, 1]."""
+
+    def __init__(self, enabled: bool = True):
+        self.enabled = enabled and not Settings.quiet
+        self.tty = sys.stderr.isatty()
+        self.t0 = time.perf_counter()
+        self._last = ""
+        self._live = None
+        self._task = None
+
+    def __call__(self, message: str, fraction: float | None = None) -> None:
+        if not self.enabled:
+            return
+        if not self.tty:
+            if message != self._last:
+                _err(f"[{time.perf_counter() - self.t0:6.1f} s] {message}")
+                self._last = message
+            return
+        if self._live is None:
+            from rich.console import Console
+            from rich.progress import BarColumn, Progress as RichProgress, TextColumn, TimeElapsedColumn
+
+            self._live = RichProgress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(),
+                                      console=Console(stderr=True), transient=True)
+            self._live.start()
+            self._task = self._live.add_task(message, total=1.0)
+        self._live.update(self._task, description=message, completed=fraction or 0.0)
+
+    def close(self) -> None:
+        if self._live is not None:
+            self._live.stop()
+            self._live = None
+
+    def __enter__(self) -> Progress:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def first_run_notice(progress: Progress) -> None:
+    """Say so when numba has no cached kernels for this version yet (the slow first run)."""
+    from morphquad import _numba_cache
+
+    marker = _numba_cache.cache_root() / f".warm-{_numba_cache.source_key()}"
+    if not marker.exists():
+        progress("first run of this version: numba compiles the kernels once and caches them "
+                 f"in {_numba_cache.cache_root()} (about a minute on 2 cores)")
+
+
+def mark_warm() -> None:
+    """Record that this version's kernels are compiled and cached."""
+    from morphquad import _numba_cache
+
+    with contextlib.suppress(OSError):
+        root = _numba_cache.cache_root()
+        root.mkdir(parents=True, exist_ok=True)
+        (root / f".warm-{_numba_cache.source_key()}").touch()
 
 
 def print_json(obj: Any) -> None:
     """Exactly one JSON object on standard output."""
+    from morphquad.io_utils import to_json
+
     typer.echo(to_json(obj))
+
+
+@contextlib.contextmanager
+def console() -> Iterator[Any]:
+    """A rich console on stdout (tables), imported on first use."""
+    from rich.console import Console
+
+    yield Console(highlight=False)
+
+
+def check(condition: bool, message: str) -> None:
+    """Raise :class:`~morphquad.errors.OptionsError` with ``message`` unless ``condition``."""
+    if not condition:
+        from morphquad.errors import OptionsError
+
+        raise OptionsError(message)
+
+
+class Penalty(str, Enum):
+    """``--penalty`` choices."""
+
+    alm = "alm"
+    smoothed_l1 = "smoothed-l1"
+
+
+class MincoOrder(str, Enum):
+    """``--minco-order`` choices."""
+
+    snap = "4"
+    jerk = "3"
+
+
+class Controller(str, Enum):
+    """``--controller`` choices."""
+
+    improved = "improved"
+    paper = "paper"
+
+
+class Plant(str, Enum):
+    """``--plant`` choices."""
+
+    morphquad = "morphquad"
+    rotorpy = "rotorpy"
+    rotorpy_aero = "rotorpy-aero"
+
+
+class Sensors(str, Enum):
+    """``--sensors`` choices."""
+
+    mocap = "mocap"
+    onboard = "onboard"
+    ideal = "ideal"

@@ -1,24 +1,31 @@
-"""The ``morphquad`` command line (the only layer that prints or exits)."""
+"""The ``morphquad`` command line (the only layer that prints or exits).
+
+Commands are registered here; their modules import only typer and click at the top, so
+``morphquad --version``, ``--help`` and every usage error answer without loading numpy's
+planning stack, numba or matplotlib.
+"""
 
 from __future__ import annotations
 
 import typer
 
-from morphquad import __version__
+from morphquad._version import __version__
 from morphquad.cli import plan as plan_cmd
 from morphquad.cli import track as track_cmd
 from morphquad.cli import vehicle as vehicle_cmd
+from morphquad.cli.common import configure_logging
 
-app = typer.Typer(name="morphquad", add_completion=False, no_args_is_help=True,
-                  help="Time-optimal planning and dual-loop MPC for morphing quadrotors.",
-                  pretty_exceptions_enable=False)
+app = typer.Typer(name="morphquad", add_completion=False, no_args_is_help=True, rich_markup_mode=None,
+                  pretty_exceptions_enable=False,
+                  help="Time-optimal planning and dual-loop MPC for morphing quadrotors.\n\n"
+                       "Exit codes: 0 success, 2 bad input, 3 infeasible plan or failed flight, 130 interrupted.")
 app.command("demo")(track_cmd.demo)
-app.command("track")(track_cmd.track)
-app.command("reproduce")(track_cmd.reproduce_cmd)
 app.command("plan")(plan_cmd.plan)
+app.command("track")(track_cmd.track)
 app.command("compare")(plan_cmd.compare)
 app.command("scenarios")(plan_cmd.scenarios)
 app.command("bound")(plan_cmd.bound)
+app.command("reproduce")(track_cmd.reproduce_cmd)
 app.add_typer(vehicle_cmd.app, name="vehicle")
 
 
@@ -30,13 +37,23 @@ def _version(value: bool) -> None:
 
 @app.callback()
 def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
-                                       help="print the version and exit")) -> None:
+                                       help="print the version and exit"),
+          verbose: int = typer.Option(0, "--verbose", "-v", count=True,
+                                      help="more log output on stderr (-v info, -vv debug and tracebacks)"),
+          quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress or warnings on stderr, errors only")) -> None:
     """Time-optimal planning and dual-loop MPC for morphing quadrotors."""
+    configure_logging(verbose, quiet)
 
 
 def main() -> None:
-    """Console-script entry point."""
-    app()
+    """Console-script entry point (exit codes: see the module docstring of :mod:`morphquad.cli.common`)."""
+    import sys
+
+    try:
+        app()
+    except KeyboardInterrupt:  # outside a command (argument parsing, imports)
+        sys.stderr.write("interrupted\n")
+        raise SystemExit(130) from None
 
 
 if __name__ == "__main__":

@@ -1,85 +1,68 @@
-"""``morphquad plan``, ``morphquad compare`` and ``morphquad scenarios``."""
+"""``morphquad plan``, ``compare``, ``scenarios`` and ``bound``.
+
+Only light modules are imported here: the planner, numba and matplotlib load inside the
+commands, after every argument and file has been validated.
+"""
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
+from typing import Any
 
 import typer
-from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
-from rich.table import Table
 
-from morphquad.cli.common import EXIT_INFEASIBLE, print_json, stderr, stdout, user_errors
-from morphquad.errors import InputFileError
-from morphquad.model.vehicle_file import load_vehicle
-from morphquad.planning import Planner, PlannerOptions, PlanResult
-from morphquad.planning.options import PENALTIES
-from morphquad.planning.bound import BoundOptions, point_mass_bound, reference_available
-from morphquad.report.plan_report import plan_summary, write_plan_outputs
-from morphquad.scenarios import describe_builtins, load_scenario
+from morphquad.cli.common import (EXIT_FAILED, MincoOrder, Penalty, Progress, check, console, fail, first_run_notice,
+                                  handle_errors, mark_warm, print_json)
+MAX_RATE_HZ = 1000.0
+"""Cap on ``--rate`` (trajectory.csv rows per second); 1 kHz is the simulator's rate."""
 
-
-class LazyProgress:
-    """A rich spinner on stderr that only appears once a run has lasted a second."""
-
-    def __init__(self, enabled: bool = True):
-        self.enabled = enabled
-        self.t0 = time.perf_counter()
-        self.progress = None
-        self.task = None
-
-    def __call__(self, message: str) -> None:
-        if not self.enabled:
-            return
-        if self.progress is None and time.perf_counter() - self.t0 > 1.0:
-            self.progress = Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
-                                     console=stderr, transient=True)
-            self.progress.start()
-            self.task = self.progress.add_task(message)
-        if self.progress is not None:
-            self.progress.update(self.task, description=message)
-
-    def close(self) -> None:
-        if self.progress is not None:
-            self.progress.stop()
-
-
-def run_plan(scenario_ref: str, vehicle_ref: str | None, *, rigid: bool, arm_length: float | None,
-             two_stage: bool, progress: LazyProgress | None = None, limits=None, minco_order: int = 4,
-             penalty: str = "alm", refine_pieces: int = 3) -> PlanResult:
-    """Load, plan and return (raises the library's typed errors)."""
-    scenario = load_scenario(scenario_ref, vehicle=vehicle_ref)
-    vehicle = load_vehicle(scenario.vehicle)
-    if arm_length is not None and not rigid:
-        raise InputFileError("--arm-length only applies to a rigid plan (add --rigid)")
-    if minco_order not in (3, 4):
-        raise InputFileError(f"--minco-order must be 3 or 4, got {minco_order}")
-    if penalty not in PENALTIES:
-        raise InputFileError(f"--penalty must be one of {', '.join(PENALTIES)}, got {penalty!r}")
-    if refine_pieces < 1:
-        raise InputFileError(f"--refine-pieces must be >= 1, got {refine_pieces}")
-    opts = PlannerOptions(rigid=rigid, arm_length_m=arm_length, two_stage=two_stage, minco_order=minco_order,
-                          penalty=penalty, refine_pieces=refine_pieces)
-    return Planner(opts).plan(scenario, vehicle, limits=limits, on_progress=progress)
-
-
-TWO_STAGE_HELP = "coarse solve, then refine: one piece per 0.5 rad of thrust-axis turn (3..8 per segment)"
-REFINE_HELP = "least pieces per segment of the --two-stage refinement"
+REFINE_HELP = "least pieces per segment of the refinement (1-16)"
 PENALTY_HELP = "constraint handling: alm (augmented Lagrangian) or smoothed-l1 (eq. 15 literally)"
+FAST_HELP = "one-shot plan (one piece per segment), no refinement: quicker, slower laps"
+CLEARANCE_HELP = "kept between the frame and every hole, m (default: 0.001, or the scenario's [limits])"
 
 
-def _print_plan(result: PlanResult) -> None:
-    t = Table(title=f"plan '{result.scenario_name}' — {result.mode}, vehicle '{result.vehicle.name}'")
+def planner_options(*, rigid: bool = False, arm_length: float | None = None, fast: bool = False,
+                    refine_pieces: int = 3, penalty: str = "alm", minco_order: int = 4,
+                    clearance_margin: float | None = None) -> Any:
+    """The :class:`~morphquad.planning.options.PlannerOptions` of the CLI flags (validated)."""
+    from morphquad.planning.options import PlannerOptions
+
+    check(arm_length is None or rigid, "--arm-length only applies to a rigid plan (add --rigid)")
+    kw: dict[str, Any] = dict(rigid=rigid, arm_length_m=arm_length, two_stage=not fast, minco_order=minco_order,
+                              penalty=penalty, refine_pieces=refine_pieces)
+    if clearance_margin is not None:
+        kw["clearance_margin_m"] = clearance_margin
+    try:
+        return PlannerOptions(**kw)
+    except Exception as exc:
+        from morphquad.errors import OptionsError
+
+        if isinstance(exc, OptionsError):
+            flag = {"refine_pieces": "--refine-pieces", "clearance_margin_m": "--clearance-margin",
+                    "arm_length_m": "--arm-length"}
+            msg = str(exc)
+            for k, v in flag.items():
+                msg = msg.replace(k, v)
+            raise OptionsError(msg) from None
+        raise
+
+
+def print_plan(result: Any) -> None:
+    """Tables of a plan: summary, waypoints, dense check."""
+    from rich.table import Table
+
+    t = Table(title=f"plan '{result.scenario_name}' - {result.mode}, vehicle '{result.vehicle.name}'")
     t.add_column("quantity"), t.add_column("value", justify="right")
     t.add_row("lap time", f"{result.lap_time_s:.3f} s")
     t.add_row("path length", f"{result.path_length_m:.2f} m")
     t.add_row("arm length", f"{result.arm_length_min_m:.3f} .. {result.arm_length_max_m:.3f} m")
     t.add_row("verdict", "[green]feasible[/]" if result.feasible else
               "[red]infeasible: " + ", ".join(c.name for c in result.violated) + "[/]")
+    t.add_row("pieces", str(result.trajectory.num_pieces))
     t.add_row("iterations / evaluations", f"{result.iterations} / {result.evaluations}")
     t.add_row("wall time", f"{result.wall_time_s * 1e3:.0f} ms")
     t.add_row("extra limits", result.limits.describe())
-    stdout.print(t)
     w = Table(title="waypoints")
     for col in ("#", "t (s)", "arm (m)", "hole (m)", "offset (m)", "allowed (m)", "clearance (mm)", "radius used"):
         w.add_column(col, justify="right")
@@ -87,59 +70,98 @@ def _print_plan(result: PlanResult) -> None:
         w.add_row(str(p.index + 1), f"{p.time_s:.3f}", f"{p.arm_length_m:.4f}", f"{p.radius_m:.3f}",
                   f"{p.distance_m:.4f}", f"{p.allowed_m:.4f}", f"{p.clearance_m * 1e3:.2f}",
                   f"{100 * p.radius_used_fraction:.0f} %")
-    stdout.print(w)
-    c = Table(title="dense constraint check (excess > 0 is a violation)")
-    for col in ("constraint", "limit", "worst", "excess", "ok"):
+    c = Table(title="dense constraint check (violated when excess > tolerance)")
+    for col in ("constraint", "limit", "worst", "excess", "tolerance", "ok"):
         c.add_column(col, justify="right")
     for ch in result.checks:
-        c.add_row(ch.name, f"{ch.limit:.4g} {ch.unit}", f"{ch.worst:.4g}", f"{ch.excess:+.4g}",
+        c.add_row(ch.name, f"{ch.limit:.4g} {ch.unit}", f"{ch.worst:.4g}", f"{ch.excess:+.4g}", f"{ch.tolerance:.3g}",
                   "[green]yes[/]" if ch.satisfied else "[red]NO[/]")
-    stdout.print(c)
+    with console() as out:
+        out.print(t)
+        out.print(w)
+        out.print(c)
 
 
+@handle_errors
 def plan(scenario: str = typer.Argument(..., help="built-in scenario name or scenario TOML path"),
-         vehicle: str = typer.Option(None, "--vehicle", help="preset name or vehicle TOML (overrides the scenario's)"),
+         vehicle: str = typer.Option(None, "--vehicle", help="preset name or vehicle file (overrides the scenario's)"),
          rigid: bool = typer.Option(False, "--rigid", help="fixed arm (the TOGT baseline)"),
          arm_length: float = typer.Option(None, "--arm-length", help="fixed arm length of --rigid, m (default: max)"),
-         out: Path = typer.Option(None, "--out", help="write plan.json, trajectory.csv, plan.npz and figures here"),
-         json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object"),
-         two_stage: bool = typer.Option(False, "--two-stage", help=TWO_STAGE_HELP),
+         fast: bool = typer.Option(False, "--fast", help=FAST_HELP),
          refine_pieces: int = typer.Option(3, "--refine-pieces", help=REFINE_HELP),
-         penalty: str = typer.Option("alm", "--penalty", help=PENALTY_HELP),
-         rate: float = typer.Option(200.0, "--rate", help="trajectory.csv sample rate, Hz"),
-         minco_order: int = typer.Option(4, "--minco-order", help="MINCO order s: 4 (minimum snap) or 3 (jerk)")) -> None:
-    """Plan a time-optimal trajectory. Exit 0 feasible, 3 solved but infeasible, 2 bad input."""
-    progress = LazyProgress()
-    try:
-        with user_errors():
-            if not rate > 0:
-                raise InputFileError(f"--rate must be > 0 Hz, got {rate}")
-            result = run_plan(scenario, vehicle, rigid=rigid, arm_length=arm_length, two_stage=two_stage,
-                              progress=progress, minco_order=minco_order, penalty=penalty,
-                              refine_pieces=refine_pieces)
-            summary = plan_summary(result)
-            if reference_available():
-                sc = load_scenario(scenario, vehicle=vehicle)
-                b = point_mass_bound(sc, result.vehicle, result.limits,
-                                     BoundOptions(rigid=rigid, arm_length_m=arm_length))
-                if b.success:
-                    summary["lower_bound_s"] = b.lap_time_s
-                    summary["optimality_gap_pct"] = 100.0 * (result.lap_time_s - b.lap_time_s) / b.lap_time_s
-            if out is not None:
-                write_plan_outputs(result, out, rate_hz=rate, summary=summary)
-    finally:
-        progress.close()
+         penalty: Penalty = typer.Option(Penalty.alm, "--penalty", help=PENALTY_HELP),
+         clearance_margin: float = typer.Option(None, "--clearance-margin", help=CLEARANCE_HELP),
+         minco_order: MincoOrder = typer.Option(MincoOrder.snap, "--minco-order",
+                                                help="MINCO order s: 4 (minimum snap) or 3 (minimum jerk)"),
+         bound: bool = typer.Option(False, "--bound", help="also solve the point-mass lower bound ('reference' extra)"),
+         for_tracking: bool = typer.Option(False, "--for-tracking",
+                                           help="plan with the controller's limits and the tracking margins (a plan "
+                                                "'track PLAN_DIR' can fly)"),
+         out: Path = typer.Option(None, "--out", help="write plan.json, trajectory.csv, plan.npz and figures here"),
+         rate: float = typer.Option(200.0, "--rate", help=f"trajectory.csv sample rate, Hz (at most {MAX_RATE_HZ:g})"),
+         json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object")) -> None:
+    """Plan a time-optimal trajectory (refined by default). Exit 0 feasible, 3 infeasible, 2 bad input."""
+    from morphquad.io_utils import OutputDir
+
+    check(0 < rate <= MAX_RATE_HZ, f"--rate must be in (0, {MAX_RATE_HZ:g}] Hz, got {rate:g}")
+    opts = planner_options(rigid=rigid, arm_length=arm_length, fast=fast, refine_pieces=refine_pieces,
+                           penalty=penalty.value, minco_order=int(minco_order.value), clearance_margin=clearance_margin)
+    target = OutputDir(out) if out is not None else None
+    if bound:
+        from morphquad.planning.bound import require_reference
+
+        require_reference()
+    from morphquad.scenarios import load_scenario
+
+    sc = load_scenario(scenario, vehicle=vehicle)
+    result, summary = run_plan(sc, opts, bound=bound, progress=not json_out, for_tracking=for_tracking)
+    if target is not None:
+        from morphquad.report.plan_report import write_plan_outputs
+
+        with target as staging:
+            write_plan_outputs(result, staging, rate_hz=rate, summary=summary)
     if json_out:
         print_json(summary)
     else:
-        _print_plan(result)
-        if "lower_bound_s" in summary:
-            stdout.print(f"point-mass lower bound {summary['lower_bound_s']:.3f} s: gap "
-                         f"{summary['optimality_gap_pct']:.1f} %", highlight=False)
-        if out is not None:
-            stdout.print(f"outputs written to {out}/ (plan.json, trajectory.csv, plan.npz, figures)", highlight=False)
+        print_plan(result)
+        with console() as c:
+            if "lower_bound_s" in summary:
+                c.print(f"point-mass lower bound {summary['lower_bound_s']:.3f} s: gap "
+                        f"{summary['optimality_gap_pct']:.1f} %")
+            if out is not None:
+                c.print(f"outputs written to {out}/ (plan.json, trajectory.csv, plan.npz, figures)")
     if not result.feasible:
-        raise typer.Exit(EXIT_INFEASIBLE)
+        fail(f"plan infeasible: {', '.join(c.name for c in result.violated)} beyond tolerance", EXIT_FAILED)
+
+
+def run_plan(scenario: Any, opts: Any, *, bound: bool = False, progress: bool = True,
+             for_tracking: bool = False) -> tuple[Any, dict]:
+    """Plan ``scenario`` with its vehicle; the ``plan --json`` summary (with the bound if asked)."""
+    from morphquad.model.vehicle_file import load_vehicle
+    from morphquad.planning import Planner
+    from morphquad.report.plan_report import plan_summary
+
+    v = load_vehicle(scenario.vehicle)
+    with Progress(enabled=progress) as prog:
+        first_run_notice(prog)
+        if for_tracking:
+            from morphquad.flight.trackable import plan_for_tracking
+
+            result = plan_for_tracking(scenario, v, planner_options=opts, on_progress=prog)
+        else:
+            result = Planner(opts).plan(scenario, v, on_progress=prog)
+        mark_warm()
+        summary = plan_summary(result, scenario=scenario, options=opts)
+        if bound:
+            from morphquad.planning.bound import BoundOptions, point_mass_bound
+
+            prog("point-mass lower bound (IPOPT)")
+            b = point_mass_bound(scenario, result.vehicle, result.limits,
+                                 BoundOptions(rigid=opts.rigid, arm_length_m=opts.arm_length_m))
+            if b.success:
+                summary["lower_bound_s"] = b.lap_time_s
+                summary["optimality_gap_pct"] = 100.0 * (result.lap_time_s - b.lap_time_s) / b.lap_time_s
+    return result, summary
 
 
 def _pct(rigid: float, morph: float) -> float:
@@ -149,54 +171,79 @@ def _pct(rigid: float, morph: float) -> float:
 PAPER_FIG2 = {"paper-fig2-a": (14.39, 19.77), "paper-fig2-b": (5.08, 2.23), "paper-fig2-c": (0.2, 0.08)}
 
 
+@handle_errors
 def compare(scenario: str = typer.Argument(..., help="built-in scenario name or scenario TOML path"),
-            vehicle: str = typer.Option(None, "--vehicle", help="preset name or vehicle TOML"),
-            json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object"),
-            two_stage: bool = typer.Option(False, "--two-stage", help="refine both plans"),
+            vehicle: str = typer.Option(None, "--vehicle", help="preset name or vehicle file"),
+            fast: bool = typer.Option(False, "--fast", help=FAST_HELP),
             refine_pieces: int = typer.Option(3, "--refine-pieces", help=REFINE_HELP),
-            penalty: str = typer.Option("alm", "--penalty", help=PENALTY_HELP)) -> None:
-    """Plan morphing and rigid (fixed arm at its maximum) and compare them (paper Fig. 2)."""
-    progress = LazyProgress()
-    common = dict(arm_length=None, two_stage=two_stage, progress=progress, penalty=penalty, refine_pieces=refine_pieces)
+            penalty: Penalty = typer.Option(Penalty.alm, "--penalty", help=PENALTY_HELP),
+            json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object")) -> None:
+    """Plan morphing and rigid (arm fixed at its maximum) and compare them (paper Fig. 2)."""
+    from morphquad.errors import InputFileError
+    from morphquad.scenarios import load_scenario
+
+    common: dict[str, Any] = dict(fast=fast, refine_pieces=refine_pieces, penalty=penalty.value)
+    m_opts, r_opts = planner_options(**common), planner_options(rigid=True, **common)
+    sc = load_scenario(scenario, vehicle=vehicle)
+    morph, m_sum = run_plan(sc, m_opts, progress=not json_out)
+    if morph.mode != "morphing":
+        raise InputFileError(f"vehicle '{morph.vehicle.name}' is rigid: nothing to compare")
+    from morphquad.errors import InfeasibleProblemError
+
     try:
-        with user_errors():
-            morph = run_plan(scenario, vehicle, rigid=False, **common)
-            if morph.mode != "morphing":
-                raise InputFileError(f"vehicle '{morph.vehicle.name}' is rigid: nothing to compare")
-            rig = run_plan(scenario, vehicle, rigid=True, **common)
-    finally:
-        progress.close()
-    data = {"scenario": morph.scenario_name, "morphing": plan_summary(morph), "rigid": plan_summary(rig),
-            "lap_time_reduction_pct": _pct(rig.lap_time_s, morph.lap_time_s),
-            "path_length_reduction_pct": _pct(rig.path_length_m, morph.path_length_m)}
+        rig, r_sum = run_plan(sc, r_opts, progress=not json_out)
+    except InfeasibleProblemError as exc:  # the rigid frame cannot pass a gate: that is the answer
+        rig, r_sum = None, {"feasible": False, "refused": str(exc)}
+    data: dict[str, Any] = {"scenario": morph.scenario_name, "morphing": m_sum, "rigid": r_sum}
+    if rig is not None:
+        data["lap_time_reduction_pct"] = _pct(rig.lap_time_s, morph.lap_time_s)
+        data["path_length_reduction_pct"] = _pct(rig.path_length_m, morph.path_length_m)
     paper = PAPER_FIG2.get(morph.scenario_name)
     if paper:
         data["paper_path_length_reduction_pct"], data["paper_lap_time_reduction_pct"] = paper
     if json_out:
         print_json(data)
     else:
-        t = Table(title=f"'{morph.scenario_name}': morphing vs rigid (arm {rig.arm_length_max_m:.3f} m)")
+        from rich.table import Table
+
+        t = Table(title=f"'{morph.scenario_name}': morphing vs rigid"
+                        + (f" (arm {rig.arm_length_max_m:.3f} m)" if rig is not None else ""))
         for col in ("", "morphing", "rigid", "reduction", "paper"):
             t.add_column(col, justify="right")
-        t.add_row("lap time (s)", f"{morph.lap_time_s:.3f}", f"{rig.lap_time_s:.3f}",
-                  f"{data['lap_time_reduction_pct']:.2f} %", f"{paper[1]:.2f} %" if paper else "-")
-        t.add_row("path length (m)", f"{morph.path_length_m:.3f}", f"{rig.path_length_m:.3f}",
-                  f"{data['path_length_reduction_pct']:.2f} %", f"{paper[0]:.2f} %" if paper else "-")
-        t.add_row("feasible", str(morph.feasible), str(rig.feasible), "", "")
-        stdout.print(t)
-    if not (morph.feasible and rig.feasible):
-        raise typer.Exit(EXIT_INFEASIBLE)
+        if rig is not None:
+            t.add_row("lap time (s)", f"{morph.lap_time_s:.3f}", f"{rig.lap_time_s:.3f}",
+                      f"{data['lap_time_reduction_pct']:.2f} %", f"{paper[1]:.2f} %" if paper else "-")
+            t.add_row("path length (m)", f"{morph.path_length_m:.3f}", f"{rig.path_length_m:.3f}",
+                      f"{data['path_length_reduction_pct']:.2f} %", f"{paper[0]:.2f} %" if paper else "-")
+            t.add_row("feasible", str(morph.feasible), str(rig.feasible), "", "")
+        else:
+            t.add_row("lap time (s)", f"{morph.lap_time_s:.3f}", "impassable", "", "")
+        with console() as c:
+            c.print(t)
+            if rig is None:
+                c.print(f"rigid: {r_sum['refused']}")
+    if not morph.feasible or (rig is not None and not rig.feasible):
+        fail("a plan is infeasible (see the table)", EXIT_FAILED)
 
 
+@handle_errors
 def bound(scenario: str = typer.Argument(..., help="built-in scenario name or scenario TOML path"),
-          vehicle: str = typer.Option(None, "--vehicle", help="preset name or vehicle TOML"),
+          vehicle: str = typer.Option(None, "--vehicle", help="preset name or vehicle file"),
           rigid: bool = typer.Option(False, "--rigid", help="centre radius with the fixed (maximum) arm"),
           no_thrust_floor: bool = typer.Option(False, "--no-thrust-floor", help="ignore the rotors' minimum thrust"),
           json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object")) -> None:
-    """Point-mass minimum time through the same balls: a lower bound (needs the 'reference' extra)."""
-    with user_errors():
-        sc = load_scenario(scenario, vehicle=vehicle)
-        v = load_vehicle(sc.vehicle)
+    """Point-mass minimum time through the same holes: a lower bound (needs the 'reference' extra)."""
+    from morphquad.planning.bound import require_reference
+
+    require_reference()
+    from morphquad.model.vehicle_file import load_vehicle
+    from morphquad.planning.bound import BoundOptions, point_mass_bound
+    from morphquad.scenarios import load_scenario
+
+    sc = load_scenario(scenario, vehicle=vehicle)
+    v = load_vehicle(sc.vehicle)
+    with Progress(enabled=not json_out) as prog:
+        prog("point-mass minimum time (IPOPT)")
         b = point_mass_bound(sc, v, sc.limits, BoundOptions(rigid=rigid, use_thrust_floor=not no_thrust_floor))
     data = {"scenario": sc.name, "vehicle": v.name, "lower_bound_s": b.lap_time_s, "path_length_m": b.path_length_m,
             "segment_times_s": b.segment_times_s, "status": b.status, "success": b.success,
@@ -204,16 +251,23 @@ def bound(scenario: str = typer.Argument(..., help="built-in scenario name or sc
     if json_out:
         print_json(data)
     else:
-        stdout.print(f"point-mass minimum time for '{sc.name}' ({v.name}): [bold]{b.lap_time_s:.3f} s[/], "
-                     f"{b.path_length_m:.2f} m, IPOPT: {b.status}, {b.wall_time_s:.2f} s\n  " + "; ".join(b.assumptions))
+        with console() as c:
+            c.print(f"point-mass minimum time for '{sc.name}' ({v.name}): [bold]{b.lap_time_s:.3f} s[/], "
+                    f"{b.path_length_m:.2f} m, IPOPT: {b.status}, {b.wall_time_s:.2f} s\n  " + "; ".join(b.assumptions))
     if not b.success:
-        raise typer.Exit(EXIT_INFEASIBLE)
+        fail(f"IPOPT did not converge: {b.status}", EXIT_FAILED)
 
 
+@handle_errors
 def scenarios() -> None:
     """List the built-in scenarios."""
+    from rich.table import Table
+
+    from morphquad.scenarios import describe_builtins
+
     t = Table(title="built-in scenarios")
     t.add_column("name"), t.add_column("description")
     for name, desc in describe_builtins():
         t.add_row(name, desc)
-    stdout.print(t)
+    with console() as c:
+        c.print(t)

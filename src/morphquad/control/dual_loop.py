@@ -1,7 +1,9 @@
 """Dual-loop MPC (paper Fig. 1a, Sec. II.C, IV.C): outer position MPC -> (T, phi, theta); inner
 attitude MPC -> tau and arm-length MPC -> servo angle; allocation with the current arm length.
 
-The controller is called by the simulator every plant step and runs each loop at its own rate,
+The controller reads a :class:`~morphquad.estimation.estimator.StateEstimate`, never the true
+state (with ``ideal`` sensors the estimate *is* the true state).  It is stepped at the inner-loop
+rate (:meth:`DualLoopController.due` says when) and runs the outer loop every few inner steps,
 holding its outputs in between.  It never raises mid-flight: a failed QP falls back to the
 projected unconstrained move and is counted.
 """
@@ -15,11 +17,21 @@ import numpy as np
 
 from morphquad.control.loops import ArmLoop, InnerLoop, OuterLoop
 from morphquad.control.reference import TrackingReference
+from morphquad.errors import OptionsError
+from morphquad.estimation.estimator import StateEstimate
+from morphquad.flatness.map import FlatnessOptions
 from morphquad.model.allocation import allocate, wrench_from_rotor_speeds
-from morphquad.model.dynamics import PlantState
 from morphquad.model.params import VehicleParams
 from morphquad.model.rotation import quat_to_euler_zyx
 from morphquad.sim.simulator import ActuatorCommand
+
+
+KINDS = ("paper", "improved")
+
+PAPER_OUTER_RATE_WEIGHTS = (30.0, 30.0, 1.0)
+"""The paper's outer-loop increment weights K (not given in the paper): the lightest of a measured
+sweep that passes all three Fig. 2 gates (``benchmarks/paper_controller.py``); lighter ones make the
+small-angle loop diverge, heavier ones miss the gate by lagging."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -58,6 +70,21 @@ class ControllerOptions:
     inner_motor_lag : bool or None
         Model the motor lag in the inner loop, with the torque state from the measured rotor
         speeds (None: False for paper, True for improved).
+    disturbance_rejection : bool or None
+        Feed the estimator's acceleration and torque disturbances into the outer and inner loops
+        (None: False for paper, True for improved).
+    drag_feed_forward : bool or None
+        Add the vehicle's modelled drag (linear and quadratic) to the outer command, so that the
+        disturbance observer only has what the model misses (None: True for improved).
+    allocation_priority : str or None
+        ``"thrust"`` or ``"torque"`` (None: thrust for paper, torque for improved; see
+        :func:`~morphquad.model.allocation.allocate`).
+    gate_weight : float
+        Improved controller: the outer MPC weighs its predicted position error at each gate's
+        pass time by up to this factor (a Gaussian in time of width ``gate_window_s``), so the
+        feedback spends its authority where the clearance is decided (default 10; 1 disables).
+    gate_window_s : float
+        Width of that emphasis (default 0.15 s).
     """
 
     kind: str = "improved"
@@ -83,12 +110,45 @@ class ControllerOptions:
     median_window: int | None = None
     preview: bool | None = None
     torque_reserve: float = 0.02
+    disturbance_rejection: bool | None = None
+    drag_feed_forward: bool | None = None
+    allocation_priority: str | None = None
+    gate_weight: float = 10.0
+    gate_window_s: float = 0.15
 
     def __post_init__(self) -> None:
-        if self.kind not in ("paper", "improved"):
-            raise ValueError(f"kind must be 'paper' or 'improved', got {self.kind!r}")
+        if self.kind not in KINDS:
+            raise OptionsError(f"controller kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
         if not (self.inner_rate_hz >= self.outer_rate_hz > 0):
-            raise ValueError("need inner_rate_hz >= outer_rate_hz > 0")
+            raise OptionsError(f"need inner_rate_hz >= outer_rate_hz > 0, got {self.inner_rate_hz}, "
+                               f"{self.outer_rate_hz}")
+        if self.allocation_priority not in (None, "thrust", "torque"):
+            raise OptionsError(f"allocation_priority must be 'thrust' or 'torque', got {self.allocation_priority!r}")
+        if not 0 <= self.torque_reserve < 0.5:
+            raise OptionsError(f"torque_reserve must be in [0, 0.5), got {self.torque_reserve}")
+        if not (self.gate_weight >= 1 and self.gate_window_s > 0):
+            raise OptionsError(f"need gate_weight >= 1 and gate_window_s > 0, got {self.gate_weight}, "
+                               f"{self.gate_window_s}")
+
+    def _default(self, value, improved_value, paper_value):
+        if value is not None:
+            return value
+        return improved_value if self.kind == "improved" else paper_value
+
+    @property
+    def rejects_disturbances(self) -> bool:
+        """Effective disturbance-rejection flag."""
+        return bool(self._default(self.disturbance_rejection, True, False))
+
+    @property
+    def effective_priority(self) -> str:
+        """Effective allocation priority."""
+        return str(self._default(self.allocation_priority, "torque", "thrust"))
+
+    @property
+    def uses_drag_feed_forward(self) -> bool:
+        """Effective drag feed-forward flag."""
+        return bool(self._default(self.drag_feed_forward, True, False))
 
     @property
     def uses_preview(self) -> bool:
@@ -139,80 +199,107 @@ class DualLoopController:
         The controller's model of the vehicle.
     trajectory : PolyTrajectory or FlatTrajectory
     options : ControllerOptions, optional
+    flatness : FlatnessOptions, optional
+        The flatness map the plan was made with (``PlanResult.flatness``).
+
+    Call :meth:`step` with the current estimate whenever :meth:`due` is true (every inner-loop
+    period); it returns the actuator command to hold until the next call.
     """
 
-    def __init__(self, params: VehicleParams, trajectory, options: ControllerOptions | None = None):
+    def __init__(self, params: VehicleParams, trajectory, options: ControllerOptions | None = None,
+                 flatness: FlatnessOptions | None = None, gate_times_s=()):
         self.params = params
         self.options = opts = options or ControllerOptions()
         self.dt_in = 1.0 / opts.inner_rate_hz
         self.dt_out = 1.0 / opts.outer_rate_hz
         self.ratio = max(1, int(round(opts.inner_rate_hz / opts.outer_rate_hz)))
-        self.ref = TrackingReference.from_trajectory(params, trajectory, self.dt_in)
+        self.ref = TrackingReference.from_trajectory(params, trajectory, self.dt_in, flatness=flatness)
         thrust_max = opts.thrust_max_factor * params.weight_n
         rate_w = opts.outer_rate_weights
+        improved = opts.kind == "improved"
         if rate_w is None:
-            rate_w = (3000.0, 3000.0, 10.0) if opts.kind == "paper" else (0.3, 0.3, 0.3)
+            rate_w = (0.3, 0.3, 0.3) if improved else PAPER_OUTER_RATE_WEIGHTS
+        reserve = opts.torque_reserve * (params.rotor_thrust_max_n - params.rotor_thrust_min_n)
+        self._thrust_lo = 4.0 * (params.rotor_thrust_min_n + reserve)
+        self._thrust_hi = 4.0 * (params.rotor_thrust_max_n - reserve)
         self.outer = OuterLoop(params, kind=opts.kind, dt_s=self.dt_out, ny=opts.outer_ny, nu=opts.outer_nu,
-                               tilt_max_rad=opts.tilt_max_rad, thrust_max_n=thrust_max,
+                               tilt_max_rad=opts.tilt_max_rad, thrust_max_n=min(thrust_max, self._thrust_hi),
+                               thrust_min_n=self._thrust_lo if improved else 0.0,
                                change_fraction=opts.change_fraction, position_weight=opts.outer_position_weight,
                                velocity_weight=opts.outer_velocity_weight, rate_weights=np.asarray(rate_w),
                                median_window=opts.effective_median_window)
-        improved = opts.kind == "improved"
         lag = improved if opts.inner_motor_lag is None else opts.inner_motor_lag
         in_w = opts.inner_rate_weights or ((1e-2,) * 3 if improved else (1.0,) * 3)
         self.inner = InnerLoop(params, dt_s=self.dt_in, ny=opts.inner_ny, nu=opts.inner_nu,
                                attitude_weight=np.full(3, opts.inner_attitude_weight), rate_weights=np.asarray(in_w),
                                change_fraction=opts.change_fraction,
-                               motor_lag_s=params.motor_time_constant_s if lag else 0.0)
+                               motor_lag_s=params.motor_time_constant_s if lag else 0.0, incremental=not improved)
         self.arm = None if params.arm is None else ArmLoop(params, dt_s=self.dt_in, ny=opts.arm_ny, nu=opts.arm_nu,
                                                            weight=opts.arm_weight, rate_weight=opts.arm_rate_weight)
         self._zero6 = np.zeros(6)
         self._zero3 = np.zeros(3)
-        reserve = opts.torque_reserve * (params.rotor_thrust_max_n - params.rotor_thrust_min_n)
-        self._thrust_lo = 4.0 * (params.rotor_thrust_min_n + reserve)
-        self._thrust_hi = 4.0 * (params.rotor_thrust_max_n - reserve)
         self._lead = int(round(params.motor_time_constant_s / self.dt_in)) if lag else 0
+        self._reject = opts.rejects_disturbances
+        self._priority = opts.effective_priority
+        self._drag1 = params.drag_coeff_per_s if opts.uses_drag_feed_forward else 0.0
+        self._drag2 = params.drag_quadratic_per_m if opts.uses_drag_feed_forward else 0.0
+        self._lift = params.translational_lift_n_per_mps2 if improved else 0.0
+        self._gates = np.asarray(gate_times_s, dtype=float) if improved and opts.gate_weight > 1 else np.zeros(0)
+        self._horizon = (np.arange(opts.outer_ny) + 1) * self.dt_out
         self.trace = ControllerTrace()
         self._started = False
-        self._next_outer = 0.0
         self._next_inner = 0.0
         self._inner_count = 0
-        self._cmd = None
+        self._cmd: ActuatorCommand | None = None
         self._outer_cmd = None
 
     # ------------------------------------------------------------------ helpers
-    def _start(self, state: PlantState) -> None:
+    def _start(self, est: StateEstimate) -> None:
         r = self.ref
         k = 0
         if self.options.kind == "paper":
             u0 = np.array([r.attitude_rad[k, 0], r.attitude_rad[k, 1], r.thrust_n[k]])
-            self.outer.reset(state.position_m, state.velocity_mps, u0)
+            self.outer.reset(est.position_m, est.velocity_mps, u0)
         else:
-            self.outer.reset(state.position_m - r.position_m[k], state.velocity_mps - r.velocity_mps[k], np.zeros(3),
+            self.outer.reset(est.position_m - r.position_m[k], est.velocity_mps - r.velocity_mps[k], np.zeros(3),
                              r.acceleration_mps2[k])
-        euler = quat_to_euler_zyx(state.quaternion_wxyz)
-        self.inner.reset(euler, state.body_rate_radps, r.torque_nm[k], state.arm_length_m)
+        euler = quat_to_euler_zyx(est.quaternion_wxyz)
+        self.inner.reset(euler, est.body_rate_radps, r.torque_nm[k], est.arm_length_m)
         if self.arm is not None:
-            self.arm.reset(state.arm_length_m, state.arm_rate_mps, state.servo_angle_rad)
+            self.arm.reset(est.arm_length_m, est.arm_rate_mps, est.servo_angle_rad)
         self._thrust = float(r.thrust_n[k])
         self._att_des = r.attitude_rad[k].copy()
         self._att_offset = np.zeros(3)
         self._thrust_offset = 0.0
-        self._servo = float(state.servo_angle_rad)
+        self._servo = float(est.servo_angle_rad)
         self._started = True
 
-    def _outer_step(self, t: float, state: PlantState) -> None:
+    def _outer_step(self, t: float, est: StateEstimate) -> None:
         r, opts = self.ref, self.options
         k = r.index(t)
         ny = opts.outer_ny
         if opts.kind == "paper":
             ref = r.window(r.position_m, k, ny, self.ratio) if opts.uses_preview else r.position_m[k]
-            cmd = self.outer.step(state.position_m, state.velocity_mps, ref)
+            cmd = self.outer.step(est.position_m, est.velocity_mps, ref)
         else:  # error to the plan, driven to zero; the plan's acceleration is the feed-forward
-            cmd = self.outer.step(state.position_m - r.position_m[k], state.velocity_mps - r.velocity_mps[k],
-                                  self._zero6, r.acceleration_mps2[k])
+            if self._gates.size:
+                self.outer.mpc.set_output_weights(self._gate_weights(t))
+            ff = r.acceleration_mps2[k].copy()
+            if self._reject:
+                ff -= est.accel_disturbance_mps2
+            if self._drag1 > 0.0 or self._drag2 > 0.0:  # the modelled drag the thrust must overcome
+                v = est.velocity_mps
+                ff += (self._drag1 + self._drag2 * float(np.sqrt(v @ v))) * v
+            cmd = self.outer.step(est.position_m - r.position_m[k], est.velocity_mps - r.velocity_mps[k],
+                                  self._zero6, ff)
         self._outer_cmd = cmd
         self._thrust = cmd.thrust_n
+        if self._lift > 0.0:  # the rotors give the thrust less the translational lift
+            q = est.quaternion_wxyz
+            z = np.array([2.0 * (q[1] * q[3] + q[0] * q[2]), 2.0 * (q[2] * q[3] - q[0] * q[1]),
+                          1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2])])
+            v = est.velocity_mps
+            self._thrust -= self._lift * max(float(v @ v) - float(v @ z) ** 2, 0.0)
         self._att_des = np.array([cmd.roll_rad, cmd.pitch_rad, 0.0])
         # offsets of the outer command from the plan's attitude and thrust, carried between outer
         # steps and over the inner preview (improved controller)
@@ -224,10 +311,22 @@ class DualLoopController:
         tr.outer_filtered.append([cmd.roll_rad, cmd.pitch_rad, cmd.thrust_n])
         tr.fallbacks_outer += int(cmd.step.fallback)
 
-    def _inner_step(self, t: float, state: PlantState) -> None:
+    def _gate_weights(self, t: float):
+        """Per-step output weight factors of the outer horizon (None when no gate is near)."""
+        ahead = t + self._horizon
+        d = np.abs(ahead[:, None] - self._gates[None, :]).min(axis=1)
+        w = self.options.gate_window_s
+        bump = np.exp(-0.5 * (d / w) ** 2)
+        if bump.max() < 1e-3:
+            return None
+        f = np.ones((ahead.size, 6))
+        f[:, :3] += (self.options.gate_weight - 1.0) * bump[:, None]
+        return f
+
+    def _inner_step(self, t: float, est: StateEstimate) -> None:
         r, opts = self.ref, self.options
         k = r.index(t)
-        euler = quat_to_euler_zyx(state.quaternion_wxyz)
+        euler = quat_to_euler_zyx(est.quaternion_wxyz)
         if opts.uses_preview:
             ref = r.window(r.attitude_rad, k, opts.inner_ny, 1) + self._att_offset
             ref[:, 2] = 0.0
@@ -236,17 +335,18 @@ class DualLoopController:
         else:
             ref = self._att_des
         # the torque the rotors give now: the motor-lag model's state (unused by the paper's model)
-        torque_now = (wrench_from_rotor_speeds(self.params, state.rotor_speed_radps, state.arm_length_m)[1]
+        torque_now = (wrench_from_rotor_speeds(self.params, est.rotor_speed_radps, est.arm_length_m)[1]
                       if self.inner.lag else self._zero3)
         thrust = min(max(self._thrust, self._thrust_lo), self._thrust_hi)
-        st = self.inner.step(euler, state.body_rate_radps, torque_now, state.arm_length_m, thrust, ref)
+        st = self.inner.step(euler, est.body_rate_radps, torque_now, est.arm_length_m, thrust, ref,
+                             est.torque_disturbance_nm if self._reject else None)
         tau = st.u
         if self.arm is not None:
             arm_ref = r.window(r.arm_length_m, k, opts.arm_ny, 1)[:, None]
-            ast = self.arm.step(state.arm_length_m, state.arm_rate_mps, arm_ref)
+            ast = self.arm.step(est.arm_length_m, est.arm_rate_mps, arm_ref)
             self._servo = float(ast.u[0])
             self.trace.fallbacks_arm += int(ast.fallback)
-        alloc = allocate(self.params, thrust, tau, state.arm_length_m)
+        alloc = allocate(self.params, thrust, tau, est.arm_length_m, self._priority)
         self._cmd = ActuatorCommand(alloc.rotor_speed_radps, self._servo)
         tr = self.trace
         tr.inner_time_s.append(t)
@@ -258,19 +358,27 @@ class DualLoopController:
         tr.fallbacks_inner += int(st.fallback)
 
     # ------------------------------------------------------------------ the controller
-    def __call__(self, time_s: float, state: PlantState) -> ActuatorCommand:
-        """Command for the plant step starting at ``time_s``."""
+    def due(self, time_s: float) -> bool:
+        """True when :meth:`step` must run for the plant step starting at ``time_s``."""
+        return self._cmd is None or time_s + 1e-9 >= self._next_inner
+
+    def step(self, time_s: float, estimate: StateEstimate) -> ActuatorCommand:
+        """Run the loops on ``estimate`` (the outer one every ``ratio`` inner steps)."""
         if not self._started:
-            self._start(state)
-        eps = 1e-9
-        if time_s + eps >= self._next_inner:
-            t0 = time.perf_counter()
-            if self._inner_count % self.ratio == 0:
-                self._outer_step(time_s, state)
-                self.trace.outer_us.append(1e6 * (time.perf_counter() - t0))
-            t1 = time.perf_counter()
-            self._inner_step(time_s, state)
-            self.trace.inner_us.append(1e6 * (time.perf_counter() - t1))
-            self._inner_count += 1
-            self._next_inner += self.dt_in
+            self._start(estimate)
+        t0 = time.perf_counter()
+        if self._inner_count % self.ratio == 0:
+            self._outer_step(time_s, estimate)
+            self.trace.outer_us.append(1e6 * (time.perf_counter() - t0))
+        t1 = time.perf_counter()
+        self._inner_step(time_s, estimate)
+        self.trace.inner_us.append(1e6 * (time.perf_counter() - t1))
+        self._inner_count += 1
+        self._next_inner += self.dt_in
+        assert self._cmd is not None
+        return self._cmd
+
+    @property
+    def command(self) -> ActuatorCommand | None:
+        """The command being held (None before the first step)."""
         return self._cmd

@@ -11,6 +11,7 @@ from morphquad.constants import GRAVITY_MPS2
 from morphquad.control.models import arm_model, attitude_lag_model, double_integrator, outer_paper_model
 from morphquad.control.mpc import AugmentedMpc, MpcSpec, MpcStep
 from morphquad.control.reference import tilt_angles_from_z
+from morphquad.errors import OptionsError
 from morphquad.model.allocation import torque_bounds_nm
 from morphquad.model.params import VehicleParams
 
@@ -37,19 +38,21 @@ class OuterLoop:
     """Position loop.
 
     ``paper``: small-angle model, inputs (phi, theta, T) with phi, theta in [-pi/5, pi/5],
-    T in [0, 2 m g], increments <= 60 % of the maxima; outputs the position.
-    ``improved``: double integrator on the acceleration deviation from the plan (state: position
-    and velocity errors, outputs both), the command ``a = a_plan + da`` inverted exactly into
-    thrust and attitude (``T = m |a + g e3|``, body z along ``a + g e3``), which stays right at
-    tilts where the small-angle model is wrong.  The bounds on ``a`` become time-varying bounds
-    on ``da``.
+    T in [0, 2 m g], increments <= 60 % of the maxima; outputs the position; eq. (5)'s
+    incremental form on the measured state.
+    ``improved``: double integrator on the acceleration correction ``u`` to the plan (state: the
+    position and velocity errors from the estimator, both weighted), in the positional form; the
+    command ``a = a_plan + u - d_hat`` (``d_hat`` the estimator's acceleration disturbance) is
+    inverted exactly into thrust and attitude (``T = m |a + g e3|``, body z along ``a + g e3``),
+    which stays right at tilts where the small-angle model is wrong.  The bounds on ``a`` become
+    time-varying bounds on ``u``.
     """
 
     def __init__(self, params: VehicleParams, *, kind: str, dt_s: float, ny: int, nu: int, tilt_max_rad: float,
                  thrust_max_n: float, change_fraction: float, position_weight: float, velocity_weight: float,
-                 rate_weights: np.ndarray, median_window: int):
+                 rate_weights: np.ndarray, median_window: int, thrust_min_n: float = 0.0):
         self.params, self.kind, self.dt_s = params, kind, dt_s
-        self.tilt_max, self.thrust_max = tilt_max_rad, thrust_max_n
+        self.tilt_max, self.thrust_max, self.thrust_min = tilt_max_rad, thrust_max_n, thrust_min_n
         m = params.mass_kg
         if kind == "paper":
             a0, b0, c0 = outer_paper_model(m, dt_s)
@@ -61,15 +64,18 @@ class OuterLoop:
             c0 = np.eye(6)
             a_xy = GRAVITY_MPS2 * np.tan(tilt_max_rad)
             a_up = thrust_max_n / m - GRAVITY_MPS2
+            # the rotors' floor bounds the descent: commanding less would wind the loop up
+            a_down = thrust_min_n / m - GRAVITY_MPS2
             u_max = np.array([a_xy, a_xy, a_up])
-            u_min = np.array([-a_xy, -a_xy, -GRAVITY_MPS2])
+            u_min = np.array([-a_xy, -a_xy, a_down])
             q = np.r_[np.full(3, position_weight), np.full(3, velocity_weight)]
         else:
-            raise ValueError(f"controller kind must be 'paper' or 'improved', got {kind!r}")
+            raise OptionsError(f"controller kind must be 'paper' or 'improved', got {kind!r}")
         span = change_fraction * np.maximum(np.abs(u_max), np.abs(u_min))
         self.mpc = AugmentedMpc(MpcSpec(a0=a0, b0=b0, c0=c0, ny=ny, nu=nu, output_weight=q,
                                         rate_weight=np.asarray(rate_weights, float), u_min=u_min, u_max=u_max,
-                                        du_min=-span, du_max=span))
+                                        du_min=-span, du_max=span, incremental=kind == "paper"))
+        self._a_bounds = (u_min.copy(), u_max.copy())
         self.median_window = max(1, int(median_window))
         self._history: list[np.ndarray] = []
 
@@ -78,7 +84,6 @@ class OuterLoop:
         self.mpc.reset(np.r_[position, velocity], u0)
         full = u0 if plan_accel is None else plan_accel + u0
         self._history = [self._to_attitude(full)] * self.median_window
-        self._a_bounds = (self.mpc.u_min.copy(), self.mpc.u_max.copy())
 
     def _to_attitude(self, u: np.ndarray) -> np.ndarray:
         """Paper: ``u`` is already (phi, theta, T).  Improved: exact inversion of the acceleration
@@ -86,25 +91,38 @@ class OuterLoop:
         (:func:`~morphquad.control.reference.tilt_angles_from_z`), clipped to the bounds."""
         if self.kind == "paper":
             return u.copy()
-        tx, ty, tz = float(u[0]), float(u[1]), float(u[2]) + GRAVITY_MPS2
+        tx, ty, tz = float(u[0]), float(u[1]), max(float(u[2]) + GRAVITY_MPS2, 1e-3)
         n = math.sqrt(tx * tx + ty * ty + tz * tz)
         roll, pitch = tilt_angles_from_z(np.array([tx / n, ty / n, tz / n]))
         lim = self.tilt_max
         return np.array([min(max(float(roll), -lim), lim), min(max(float(pitch), -lim), lim),
-                         min(max(self.params.mass_kg * n, 0.0), self.thrust_max)])
+                         min(max(self.params.mass_kg * n, self.thrust_min), self.thrust_max)])
 
-    def step(self, position, velocity, reference: np.ndarray, plan_accel=None) -> OuterCommand:
+    def step(self, position, velocity, reference: np.ndarray, feed_forward=None) -> OuterCommand:
         """One outer step.
 
         ``paper``: ``position``/``velocity`` measured, ``reference`` (3,) or (ny, 3) positions.
         ``improved``: ``position``/``velocity`` are the errors to the plan, ``reference`` zeros
-        (6,), ``plan_accel`` the planned acceleration now.
+        (6,), ``feed_forward`` the acceleration the plan and the disturbance estimate ask for
+        (``a_plan - d_hat`` plus the modelled drag beyond the plan's).
         """
-        if plan_accel is not None:
-            lo, hi = self._a_bounds
-            self.mpc.set_bounds(lo - plan_accel, hi - plan_accel, self.mpc.du_min, self.mpc.du_max)
+        if feed_forward is not None:
+            lo, hi = self._a_bounds[0].copy(), self._a_bounds[1].copy()
+            # the tilt bound limits a_x, a_y relative to the vertical specific thrust a_z + g (a
+            # box at hover thrust would forbid what a plan does at 2 m g)
+            vertical = max(float(feed_forward[2]) + GRAVITY_MPS2, 0.0)
+            a_xy = math.tan(self.tilt_max) * vertical
+            lo[0] = lo[1] = -a_xy
+            hi[0] = hi[1] = a_xy
+            if self.thrust_min > 0.0:
+                # the rotors' floor bounds |a + g e3| from below: with the horizontal acceleration
+                # the plan asks for, the least vertical acceleration is sqrt((T_min/m)^2 - a_h^2) - g
+                f_min = self.thrust_min / self.params.mass_kg
+                a_h2 = float(feed_forward[0] ** 2 + feed_forward[1] ** 2)
+                lo[2] = math.sqrt(max(f_min * f_min - a_h2, 0.0)) - GRAVITY_MPS2
+            self.mpc.set_bounds(lo - feed_forward, hi - feed_forward, self.mpc.du_min, self.mpc.du_max)
         st = self.mpc.step(np.r_[position, velocity], reference)
-        raw = self._to_attitude(st.u if plan_accel is None else plan_accel + st.u)
+        raw = self._to_attitude(st.u if feed_forward is None else feed_forward + st.u)
         self._history.append(raw)
         self._history = self._history[-self.median_window:]
         filt = np.median(np.array(self._history), axis=0) if self.median_window > 1 else raw
@@ -119,10 +137,14 @@ class InnerLoop:
 
     With ``motor_lag_s > 0`` the model also carries the motor lag (the torque reaches the body
     through ``tau_m``), and the measured rotor speeds give the torque state: this lets the loop
-    be fast without the limit cycle the lag causes on the paper's double integrator."""
+    be fast without the limit cycle the lag causes on the paper's double integrator.
+    ``incremental=False`` uses the positional form on the estimated state; ``torque_disturbance``
+    (the estimator's) then adds to the torque state and is subtracted from the command, so that
+    the loop acts on the attitude dynamics its model describes."""
 
     def __init__(self, params: VehicleParams, *, dt_s: float, ny: int, nu: int, attitude_weight: np.ndarray,
-                 rate_weights: np.ndarray, change_fraction: float, motor_lag_s: float = 0.0):
+                 rate_weights: np.ndarray, change_fraction: float, motor_lag_s: float = 0.0,
+                 incremental: bool = True):
         self.params = params
         self.lag = motor_lag_s > 0
         if self.lag:
@@ -134,7 +156,7 @@ class InnerLoop:
         self.mpc = AugmentedMpc(MpcSpec(a0=a0, b0=b0, c0=c0, ny=ny, nu=nu,
                                         output_weight=np.asarray(attitude_weight, float),
                                         rate_weight=np.asarray(rate_weights, float), u_min=-big, u_max=big,
-                                        du_min=-big, du_max=big))
+                                        du_min=-big, du_max=big, incremental=incremental))
         self.torque_bound = np.zeros(3)
         self._jb = np.asarray(params.inertia_base_kgm2, dtype=float)
         self._ja = np.asarray(params.inertia_arm_kg, dtype=float)
@@ -149,9 +171,11 @@ class InnerLoop:
         """Initial Euler angles, rates and previous (and current) torque."""
         self.mpc.reset(self._state(attitude, rates, torque0, self.params.inertia_diag_kgm2(arm_length_m)), torque0)
 
-    def step(self, attitude, rates, torque, arm_length_m: float, thrust_n: float, reference: np.ndarray) -> MpcStep:
+    def step(self, attitude, rates, torque, arm_length_m: float, thrust_n: float, reference: np.ndarray,
+             torque_disturbance=None) -> MpcStep:
         """One inner step at the measured arm length; ``torque`` is the torque the rotors give now
-        (used by the motor-lag model); ``reference`` (3,) or (ny, 3)."""
+        (used by the motor-lag model); ``reference`` (3,) or (ny, 3).  The returned ``u`` is the
+        rotor torque to command (the disturbance estimate already taken off)."""
         p = self.params
         l2 = arm_length_m * arm_length_m
         j = self._jb + self._ja * l2
@@ -160,8 +184,13 @@ class InnerLoop:
             self._gain_arm = arm_length_m
         bound = np.maximum(torque_bounds_nm(p, thrust_n, arm_length_m), 1e-6)
         self.torque_bound = bound
-        self.mpc.set_bounds(-bound, bound, -self.change_fraction * bound, self.change_fraction * bound)
-        return self.mpc.step(self._state(attitude, rates, torque, j), reference)
+        d = np.zeros(3) if torque_disturbance is None else np.asarray(torque_disturbance, float)
+        # the MPC's input is the torque acting on its model, rotor torque + disturbance
+        self.mpc.set_bounds(d - bound, d + bound, -self.change_fraction * bound, self.change_fraction * bound)
+        st = self.mpc.step(self._state(attitude, rates, torque + d, j), reference)
+        if torque_disturbance is None:
+            return st
+        return MpcStep(st.u - d, st.du, st.fallback, st.qp_status, st.iterations)
 
 
 class ArmLoop:
@@ -171,6 +200,7 @@ class ArmLoop:
 
     def __init__(self, params: VehicleParams, *, dt_s: float, ny: int, nu: int, weight: float, rate_weight: float):
         arm = params.arm
+        assert arm is not None
         d = arm.dynamics
         a0, b0, c0 = arm_model(d.a_per_s, d.b_per_s2, d.c_m_per_rad_s2, dt_s)
         step = arm.servo_rate_max_radps * dt_s

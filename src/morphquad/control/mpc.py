@@ -17,6 +17,13 @@ constant offsets (gravity, a constant disturbance): tracking is offset-free.
 
 The reference ``R_s`` is either the paper's constant ``r(k)`` repeated over the horizon or the
 planned future reference (preview): :meth:`AugmentedMpc.step` takes either shape.
+
+``incremental=False`` (the ``improved`` controller's loops) keeps the same decision variables,
+input bounds and cost but predicts from the state itself, ``[x(k); u(k-1)]`` with
+``A = [[A0, B0], [0, I]]``, ``B = [[B0], [I]]``, ``C = [C0, 0]``: the state comes from an
+estimator, so it is not differenced (differencing a noisy measured state and extrapolating it
+over the horizon is what makes eq. (5) fragile outside a perfect world); offset-free tracking
+then comes from the estimator's disturbance estimate instead of the increments.
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from morphquad.control.qp import DaqpBackend
+from morphquad.errors import OptionsError
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -44,6 +52,9 @@ class MpcSpec:
         Diagonal of ``K`` (per input increment, repeated over the control horizon).
     u_min, u_max, du_min, du_max : (m,)
         Input and input-increment bounds.
+    incremental : bool
+        True (default): the augmented incremental model of eq. (5).  False: the positional
+        form of the module docstring.
     """
 
     a0: np.ndarray
@@ -57,16 +68,17 @@ class MpcSpec:
     u_max: np.ndarray
     du_min: np.ndarray
     du_max: np.ndarray
+    incremental: bool = True
 
     def __post_init__(self) -> None:
         if not 1 <= self.nu <= self.ny:
-            raise ValueError(f"need 1 <= nu <= ny, got nu={self.nu}, ny={self.ny}")
+            raise OptionsError(f"need 1 <= nu <= ny, got nu={self.nu}, ny={self.ny}")
         nx, m = np.shape(self.b0)
         if np.shape(self.a0) != (nx, nx) or np.shape(self.c0)[1] != nx:
-            raise ValueError("inconsistent model shapes")
+            raise OptionsError("inconsistent model shapes")
         for name in ("u_min", "u_max", "du_min", "du_max", "rate_weight"):
             if np.shape(getattr(self, name)) != (m,):
-                raise ValueError(f"{name} must have shape ({m},)")
+                raise OptionsError(f"{name} must have shape ({m},)")
 
 
 @dataclass(frozen=True)
@@ -87,6 +99,19 @@ class MpcStep:
     fallback: bool
     qp_status: int
     iterations: int
+
+
+def positional(a0, b0, c0):
+    """The positional form: state ``[x(k); u(k-1)]``, input ``du(k)`` (module docstring)."""
+    nx, m = b0.shape
+    p = c0.shape[0]
+    a = np.zeros((nx + m, nx + m))
+    a[:nx, :nx] = a0
+    a[:nx, nx:] = b0
+    a[nx:, nx:] = np.eye(m)
+    b = np.vstack([b0, np.eye(m)])
+    c = np.hstack([c0, np.zeros((p, m))])
+    return a, b, c
 
 
 def augment(a0, b0, c0):
@@ -137,9 +162,13 @@ class AugmentedMpc:
         a0, b0, c0 = (np.asarray(x, dtype=float) for x in (spec.a0, spec.b0, spec.c0))
         self.nx, self.m = b0.shape
         self.p = c0.shape[0]
-        self.A, self.B, self.C = augment(a0, b0, c0)
+        self.incremental = bool(spec.incremental)
+        self.A, self.B, self.C = (augment if self.incremental else positional)(a0, b0, c0)
         self.P, self._h_unit = prediction_matrices(self.A, self.B, self.C, spec.ny, spec.nu)
+        self._p_unit = self.P.copy()
         self._q = np.tile(np.asarray(spec.output_weight, dtype=float), spec.ny)
+        self._q_base = self._q.copy()
+        self._q_scaled = False
         self._k = np.tile(np.asarray(spec.rate_weight, dtype=float), spec.nu)
         self._ref_rep = np.tile(np.arange(self.p), spec.ny)
         self._htqh_unit = self._h_unit.T @ (self._q[:, None] * self._h_unit)
@@ -157,10 +186,35 @@ class AugmentedMpc:
     # ------------------------------------------------------------------ matrices
     def _apply_gain(self) -> None:
         s = np.tile(self._gain, self.spec.nu)
+        if not self.incremental:  # u(k-1) in the state enters through B0 too
+            self.P = self._p_unit.copy()
+            self.P[:, self.nx:] *= self._gain[None, :]
         self.H = self._h_unit * s[None, :]
         self.M = 2.0 * (self._htqh_unit * np.outer(s, s) + np.diag(self._k))
         self._htq = self._htq_unit * s[:, None]
         self._new_h = True
+
+    def set_output_weights(self, weights: np.ndarray | None) -> None:
+        """Multiply the output weights per horizon step: ``weights`` (ny, p) of factors, or None
+        for the spec's uniform weights.  Rebuilds ``M`` (used, e.g., to weigh the predicted
+        position at a gate's pass time)."""
+        if weights is None:
+            if self._q_scaled:
+                self._q = self._q_base.copy()
+                self._q_scaled = False
+                self._rebuild_q()
+            return
+        q = self._q_base * np.asarray(weights, dtype=float).reshape(-1)
+        if self._q_scaled and np.array_equal(q, self._q):
+            return
+        self._q = q
+        self._q_scaled = True
+        self._rebuild_q()
+
+    def _rebuild_q(self) -> None:
+        self._htqh_unit = self._h_unit.T @ (self._q[:, None] * self._h_unit)
+        self._htq_unit = self._h_unit.T * self._q[None, :]
+        self._apply_gain()
 
     def set_input_gain(self, gain: np.ndarray) -> None:
         """Scale ``B0``'s columns by ``gain`` (m,) for the following steps (no-op if unchanged)."""
@@ -182,8 +236,10 @@ class AugmentedMpc:
 
     # ------------------------------------------------------------------ solve
     def augmented_state(self, x: np.ndarray) -> np.ndarray:
-        """``[x(k) - x(k-1); C0 x(k)]``."""
-        return np.concatenate([x - self.x_prev, self.c0 @ x])
+        """``[x(k) - x(k-1); C0 x(k)]`` (eq. 5), or ``[x(k); u(k-1)]`` in the positional form."""
+        if self.incremental:
+            return np.concatenate([x - self.x_prev, self.c0 @ x])
+        return np.concatenate([x, self.u_prev])
 
     def qp_terms(self, x: np.ndarray, reference: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(M, F)`` of eq. (6) for state ``x`` and reference ``(p,)`` or ``(ny, p)``."""

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphquad.flatness.map import flat_state
+from morphquad.flatness.map import FlatnessOptions, flat_state
 from morphquad.flatness.outputs import FlatOutputs
 from morphquad.model.params import VehicleParams
 from morphquad.model.rotation import quat_to_rotmat
@@ -54,8 +54,10 @@ class TrackingReference:
     servo_angle_rad: np.ndarray
 
     @classmethod
-    def from_trajectory(cls, params: VehicleParams, trajectory, dt_s: float, tail_s: float = 1.0) -> "TrackingReference":
-        """Sample ``trajectory.sample(t)`` every ``dt_s`` up to its end plus ``tail_s`` (held)."""
+    def from_trajectory(cls, params: VehicleParams, trajectory, dt_s: float, tail_s: float = 1.0,
+                        flatness: FlatnessOptions | None = None) -> "TrackingReference":
+        """Sample ``trajectory.sample(t)`` every ``dt_s`` up to its end plus ``tail_s`` (held);
+        ``flatness`` is the map the plan was made with (its external acceleration)."""
         n = int(np.ceil((trajectory.duration_s + tail_s) / dt_s)) + 1
         t = np.arange(n) * dt_s
         flat: FlatOutputs = trajectory.sample(np.minimum(t, trajectory.duration_s))
@@ -65,7 +67,7 @@ class TrackingReference:
                 arr[past] = 0.0
             for arr in (flat.arm_rate_mps, flat.arm_acc_mps2, flat.arm_jerk_mps3):
                 arr[past] = 0.0
-        st = flat_state(params, flat)
+        st = flat_state(params, flat, flatness)
         z = quat_to_rotmat(st.quaternion_wxyz)[:, :, 2]
         roll, pitch = tilt_angles_from_z(z)
         att = np.stack([roll, pitch, np.zeros(n)], axis=1)

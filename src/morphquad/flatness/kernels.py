@@ -13,15 +13,15 @@ import numpy as np
 
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
 
-from morphquad.model.packing import C_ARM, C_CD, C_G, C_HAS_ARM, C_JA, C_JB, C_KAPPA, C_MASS
+from morphquad.model.packing import C_ARM, C_CD, C_EXT, C_G, C_HAS_ARM, C_JA, C_JB, C_KAPPA, C_LIFT, C_MASS
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
-def _front(i, vel, acc, jerk, snap, cd, g):
+def _front(i, vel, acc, jerk, snap, cd, g, c):
     """Normalised thrust direction z and its first two derivatives, plus n, n', n''."""
-    t0 = acc[i, 0] + cd * vel[i, 0]
-    t1 = acc[i, 1] + cd * vel[i, 1]
-    t2 = acc[i, 2] + cd * vel[i, 2] + g
+    t0 = acc[i, 0] + cd * vel[i, 0] - c[C_EXT]
+    t1 = acc[i, 1] + cd * vel[i, 1] - c[C_EXT + 1]
+    t2 = acc[i, 2] + cd * vel[i, 2] + g - c[C_EXT + 2]
     d0 = jerk[i, 0] + cd * acc[i, 0]
     d1 = jerk[i, 1] + cd * acc[i, 1]
     d2 = jerk[i, 2] + cd * acc[i, 2]
@@ -74,13 +74,23 @@ def _rates_torque(i, a, b, cz, ad, bd, cdt, add, bdd, cdd, psi, psid, psidd, ell
     return (k, u, w, W3, cp, sp, o1, o2, o3, r1, r2, od1, od2, od3, jx, jy, jz, djx, djy, djz, t1, t2, t3)
 
 
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _lift(i, vel, a, b, cz, c):
+    """Translational lift ``k (|v|^2 - (v.z)^2)`` along the body z axis ``z = (a, b, cz)``."""
+    kl = c[C_LIFT]
+    if kl == 0.0:
+        return 0.0
+    vz = vel[i, 0] * a + vel[i, 1] * b + vel[i, 2] * cz
+    return kl * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2 - vz * vz)
+
+
 @numba.njit(cache=True, error_model="numpy")
 def flat_forward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, ellddd, c, min_n, min_opc,
                  quat, omega, omegad, thrust, torque, f, cos_tilt, servo, servo_rate):
     """Forward map for every sample; returns (bad_index, code): code 1 free fall, 2 inverted, 0 ok."""
     m, g, cd, kap = c[C_MASS], c[C_G], c[C_CD], c[C_KAPPA]
     for i in range(vel.shape[0]):
-        (n, nd, ndd, a, b, cz, ad, bd, cdt, add, bdd, cdd, d0, d1, d2, e0, e1, e2) = _front(i, vel, acc, jerk, snap, cd, g)
+        (n, nd, ndd, a, b, cz, ad, bd, cdt, add, bdd, cdd, d0, d1, d2, e0, e1, e2) = _front(i, vel, acc, jerk, snap, cd, g, c)
         if not n >= min_n:
             return i, 1
         opc = 1.0 + cz
@@ -89,7 +99,7 @@ def flat_forward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, elldd
         (k, u, w, W3, cp, sp, o1, o2, o3, r1, r2, od1, od2, od3, jx, jy, jz, djx, djy, djz, t1, t2,
          t3) = _rates_torque(i, a, b, cz, ad, bd, cdt, add, bdd, cdd, psi, psid, psidd, ell, elld, c)
         l = ell[i]
-        T = m * n
+        T = m * n - _lift(i, vel, a, b, cz, c)
         q4 = 0.25 * T
         rr = 0.5 * t1 / l
         pp = 0.5 * t2 / l
@@ -124,13 +134,19 @@ def flat_backward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, elld
     """Vector-Jacobian product of :func:`flat_forward`, written into the ``o_*`` arrays (overwritten)."""
     m, g, cd, kap = c[C_MASS], c[C_G], c[C_CD], c[C_KAPPA]
     for i in range(vel.shape[0]):
-        (n, nd, ndd, a, b, cz, ad, bd, cdt, add, bdd, cdd, d0, d1, d2, e0, e1, e2) = _front(i, vel, acc, jerk, snap, cd, g)
+        (n, nd, ndd, a, b, cz, ad, bd, cdt, add, bdd, cdd, d0, d1, d2, e0, e1, e2) = _front(i, vel, acc, jerk, snap, cd, g, c)
         (k, u, w, W3, cp, sp, o1, o2, o3, r1, r2, od1, od2, od3, jx, jy, jz, djx, djy, djz, t1, t2,
          t3) = _rates_torque(i, a, b, cz, ad, bd, cdt, add, bdd, cdd, psi, psid, psidd, ell, elld, c)
         l = ell[i]
         # ---- allocation inverse
         gf0, gf1, gf2, gf3 = g_f[i, 0], g_f[i, 1], g_f[i, 2], g_f[i, 3]
         gT = g_thrust[i] + 0.25 * (gf0 + gf1 + gf2 + gf3)
+        # translational lift: T = m n - k (|v|^2 - (v.z)^2)
+        kl = c[C_LIFT]
+        vz = vel[i, 0] * a + vel[i, 1] * b + vel[i, 2] * cz
+        lv0 = -2.0 * kl * gT * (vel[i, 0] - vz * a)
+        lv1 = -2.0 * kl * gT * (vel[i, 1] - vz * b)
+        lv2 = -2.0 * kl * gT * (vel[i, 2] - vz * cz)
         g_r = gf1 - gf3
         g_p = gf2 - gf0
         g_y = gf0 - gf1 + gf2 - gf3
@@ -169,9 +185,9 @@ def flat_backward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, elld
         gW2 = sp * go1 + cp * go2
         gW3 = go3
         # ---- Hopf tilt rates
-        gz0 = 0.0
-        gz1 = 0.0
-        gz2 = g_cos[i]
+        gz0 = 2.0 * kl * gT * vz * vel[i, 0]
+        gz1 = 2.0 * kl * gT * vz * vel[i, 1]
+        gz2 = g_cos[i] + 2.0 * kl * gT * vz * vel[i, 2]
         gzd0 = 0.0
         gzd1 = 0.0
         gzd2 = 0.0
@@ -259,7 +275,7 @@ def flat_backward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, elld
         o_snap[i, 0], o_snap[i, 1], o_snap[i, 2] = g_e0, g_e1, g_e2
         o_jerk[i, 0], o_jerk[i, 1], o_jerk[i, 2] = g_d0 + cd * g_e0, g_d1 + cd * g_e1, g_d2 + cd * g_e2
         o_acc[i, 0], o_acc[i, 1], o_acc[i, 2] = g_t0 + cd * g_d0, g_t1 + cd * g_d1, g_t2 + cd * g_d2
-        o_vel[i, 0], o_vel[i, 1], o_vel[i, 2] = cd * g_t0, cd * g_t1, cd * g_t2
+        o_vel[i, 0], o_vel[i, 1], o_vel[i, 2] = cd * g_t0 + lv0, cd * g_t1 + lv1, cd * g_t2 + lv2
         o_psi[i], o_psid[i], o_psidd[i] = g_psi, g_psid, g_psidd
         g_ldd = 0.0
         g_lddd = 0.0

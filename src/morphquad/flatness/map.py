@@ -6,8 +6,9 @@ thrust, torques, per-rotor thrusts and speeds (with the arm-dependent allocation
 
 Steps (vectorised over samples)::
 
-    t  = a + g e3 + c_d v,   t' = j + c_d a,   t'' = s + c_d j        (eq. 1b with linear drag)
-    n  = |t|,  T = m n,  z = t / n,  z' , z''                         (body z axis and derivatives)
+    t  = a + g e3 + c_d v - a_ext,   t' = j + c_d a,   t'' = s + c_d j   (eq. 1b, drag, environment)
+    n  = |t|,  z = t / n,  z' , z''                                   (body z axis and derivatives)
+    T  = m n - k_L (|v|^2 - (v . z)^2)                                (rotor thrust: less the lift)
     Hopf tilt (z = (za, zb, zc), k = 1/(1 + zc), u = zc' k, w = zc'' k - u^2):
         W1 = -zb' + zb u,  W2 = za' - za u,  W3 = (zb za' - za zb') k
         W1' = -zb'' + zb' u + zb w,  W2' = za'' - za' u - za w,  W3' = (zb za'' - za zb'') k - W3 u
@@ -50,10 +51,14 @@ class FlatnessOptions:
         is undefined.
     min_one_plus_cos_tilt : float
         Smallest ``1 + cos(tilt)`` accepted (default 1e-6, i.e. tilt up to ~179.9 deg).
+    external_acceleration_mps2 : tuple of 3 floats
+        A steady acceleration the environment adds (world frame, e.g. a known updraft or a
+        calibrated bias; default zero): the thrust then provides ``a + g e3 + c_d v - a_ext``.
     """
 
     min_specific_thrust_mps2: float = 1e-3
     min_one_plus_cos_tilt: float = 1e-6
+    external_acceleration_mps2: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -65,7 +70,8 @@ class FlatState:
     quaternion_wxyz : (N, 4)       body -> world, scalar first
     body_rate_radps : (N, 3)       body frame
     body_acc_radps2 : (N, 3)       body frame
-    thrust_n : (N,)                total thrust
+    thrust_n : (N,)                the rotors' total thrust (the force along body z less the
+                                   translational lift, when the vehicle has one)
     torque_nm : (N, 3)             body torques
     rotor_thrust_n : (N, 4)        per-rotor thrusts (may be negative if infeasible)
     rotor_speed_radps : (N, 4)     ``sqrt(max(f, 0) / k_T)``
@@ -135,10 +141,12 @@ def flat_state(params: VehicleParams, flat: FlatOutputs, options: FlatnessOption
     quat, om, omd, thrust, torque, rf, cos_tilt, servo, rate = _alloc(f.num_samples)
     bad, code = flat_forward(f.velocity_mps, f.acceleration_mps2, f.jerk_mps3, f.snap_mps4, f.yaw_rad,
                              f.yaw_rate_radps, f.yaw_acc_radps2, f.arm_length_m, f.arm_rate_mps, f.arm_acc_mps2,
-                             f.arm_jerk_mps3, pack_vehicle(params), opts.min_specific_thrust_mps2,
+                             f.arm_jerk_mps3, pack_vehicle(params, opts.external_acceleration_mps2),
+                             opts.min_specific_thrust_mps2,
                              opts.min_one_plus_cos_tilt, quat, om, omd, thrust, torque, rf, cos_tilt, servo, rate)
     if code == 1:
-        t = f.acceleration_mps2[bad] + params.drag_coeff_per_s * f.velocity_mps[bad] + [0.0, 0.0, GRAVITY_MPS2]
+        t = (f.acceleration_mps2[bad] + params.drag_coeff_per_s * f.velocity_mps[bad] + [0.0, 0.0, GRAVITY_MPS2]
+             - np.asarray(opts.external_acceleration_mps2))
         raise FlatnessSingularityError(
             bad, f"flatness map undefined at sample {bad} (t = {f.time_s[bad]:.4f} s): specific thrust "
                  f"|a + g e3| = {np.linalg.norm(t):.2e} m/s^2 < {opts.min_specific_thrust_mps2:g} (free fall)")
@@ -152,7 +160,8 @@ def flat_state(params: VehicleParams, flat: FlatOutputs, options: FlatnessOption
                      rate if has_arm else None, flat)
 
 
-def flat_state_vjp(params: VehicleParams, state: FlatState, grad: FlatStateGrad) -> FlatOutputsGrad:
+def flat_state_vjp(params: VehicleParams, state: FlatState, grad: FlatStateGrad,
+                   options: FlatnessOptions | None = None) -> FlatOutputsGrad:
     """Vector-Jacobian product of :func:`flat_state` (reverse mode, hand-written, compiled).
 
     Parameters
@@ -176,7 +185,8 @@ def flat_state_vjp(params: VehicleParams, state: FlatState, grad: FlatStateGrad)
     out = FlatOutputsGrad(*(np.empty((n, 3)) for _ in range(4)), *(np.empty(n) for _ in range(7)))
     flat_backward(f.velocity_mps, f.acceleration_mps2, f.jerk_mps3, f.snap_mps4, f.yaw_rad, f.yaw_rate_radps,
                   f.yaw_acc_radps2, f.arm_length_m, f.arm_rate_mps, f.arm_acc_mps2, f.arm_jerk_mps3,
-                  pack_vehicle(params), g(grad.thrust_n, n), g(grad.body_rate_radps, (n, 3)),
+                  pack_vehicle(params, (options or FlatnessOptions()).external_acceleration_mps2),
+                  g(grad.thrust_n, n), g(grad.body_rate_radps, (n, 3)),
                   g(grad.body_acc_radps2, (n, 3)), g(grad.torque_nm, (n, 3)), g(grad.rotor_thrust_n, (n, 4)),
                   g(grad.cos_tilt, n), g(grad.servo_angle_rad, n), g(grad.servo_rate_radps, n),
                   out.velocity_mps, out.acceleration_mps2, out.jerk_mps3, out.snap_mps4, out.yaw_rad,

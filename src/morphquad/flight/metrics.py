@@ -8,6 +8,7 @@ import numpy as np
 
 from morphquad.control.dual_loop import ControllerTrace
 from morphquad.control.reference import tilt_angles_from_z
+from morphquad.flight.autopilot import EstimateLog
 from morphquad.flatness.map import flat_state
 from morphquad.model.rotation import attitude_error_rad, euler_zyx_to_quat, quat_to_euler_zyx, quat_to_rotmat
 from morphquad.planning.result import PlanResult
@@ -41,6 +42,8 @@ class FlightMetrics:
     Attributes
     ----------
     position_rmse_m, position_max_error_m : float
+    position_rmse_settled_m : float       position RMSE after the first ``SETTLE_S`` (0.5 s: the
+                                          initial offset has been taken out)
     attitude_rmse_rad : float             geodesic angle to the planned attitude (yaw-0 tilt)
     arm_length_rmse_m : float
     rotor_saturation_fraction : float     inner steps whose wrench request was saturated
@@ -51,10 +54,17 @@ class FlightMetrics:
     max_tilt_rad : float
     max_servo_rate_radps : float
     gates : tuple of GateFlyby
+    estimation_position_rmse_m, estimation_velocity_rmse_mps, estimation_attitude_rmse_rad : float
+        Error of the estimate the controller flew on against the truth (0 with ideal sensors).
+    nis_mean : float                      mean normalised innovation of the pose updates (6 for
+                                          a consistent filter; NaN with ideal sensors)
+    pose_updates_rejected : int
+    aborted : bool                        the flight was stopped (divergence)
     """
 
     position_rmse_m: float
     position_max_error_m: float
+    position_rmse_settled_m: float
     attitude_rmse_rad: float
     arm_length_rmse_m: float
     rotor_saturation_fraction: float
@@ -67,6 +77,12 @@ class FlightMetrics:
     max_tilt_rad: float
     max_servo_rate_radps: float
     gates: tuple[GateFlyby, ...]
+    estimation_position_rmse_m: float = 0.0
+    estimation_velocity_rmse_mps: float = 0.0
+    estimation_attitude_rmse_rad: float = 0.0
+    nis_mean: float = float("nan")
+    pose_updates_rejected: int = 0
+    aborted: bool = False
 
     @property
     def all_gates_passed(self) -> bool:
@@ -74,13 +90,29 @@ class FlightMetrics:
         return all(g.clearance_m > 0 for g in self.gates)
 
 
-def flight_metrics(log: SimLog, plan: PlanResult, trace: ControllerTrace, sim_wall_time_s: float) -> FlightMetrics:
+SETTLE_S = 0.5
+"""The settled RMSE ignores the first half second (the initial offset of the flight)."""
+
+
+def _estimation_errors(log: SimLog, est: EstimateLog) -> tuple[float, float, float]:
+    if est.time_s.size == 0:
+        return 0.0, 0.0, 0.0
+    dt = log.time_s[1] - log.time_s[0] if log.time_s.size > 1 else 1e-3
+    idx = np.clip(np.rint(est.time_s / dt).astype(int), 0, log.time_s.size - 1)
+    ep = np.linalg.norm(est.position_m - log.position_m[idx], axis=1)
+    ev = np.linalg.norm(est.velocity_mps - log.velocity_mps[idx], axis=1)
+    ea = attitude_error_rad(est.quaternion_wxyz, log.quaternion_wxyz[idx])
+    return tuple(float(np.sqrt(np.mean(e ** 2))) for e in (ep, ev, ea))  # type: ignore[return-value]
+
+
+def flight_metrics(log: SimLog, plan: PlanResult, trace: ControllerTrace, sim_wall_time_s: float,
+                   estimates: EstimateLog | None = None) -> FlightMetrics:
     """Compare a flight with its plan (the reference is held at the end point after the lap)."""
     traj = plan.trajectory
     t = log.time_s
     ref = traj.sample(np.minimum(t, traj.duration_s))
     err = np.linalg.norm(log.position_m - ref.position_m, axis=1)
-    st = flat_state(plan.vehicle, ref)
+    st = flat_state(plan.vehicle, ref, plan.flatness)
     roll, pitch = tilt_angles_from_z(quat_to_rotmat(st.quaternion_wxyz)[:, :, 2])
     q_ref = euler_zyx_to_quat(roll, pitch, np.zeros_like(roll))
     euler = quat_to_euler_zyx(log.quaternion_wxyz)
@@ -102,9 +134,13 @@ def flight_metrics(log: SimLog, plan: PlanResult, trace: ControllerTrace, sim_wa
     combined = outer_us + inner_us[::ratio][: len(outer_us)]
     z = quat_to_rotmat(log.quaternion_wxyz)[:, :, 2]
     servo_rate = np.abs(np.diff(log.servo_angle_rad)) / np.diff(t)
+    settled = err[t >= SETTLE_S] if np.any(t >= SETTLE_S) else err
+    e_p, e_v, e_a = _estimation_errors(log, estimates) if estimates is not None else (0.0, 0.0, 0.0)
+    nis = estimates.nis if estimates is not None else np.zeros(0)
     return FlightMetrics(
         position_rmse_m=float(np.sqrt(np.mean(err**2))),
         position_max_error_m=float(err.max()),
+        position_rmse_settled_m=float(np.sqrt(np.mean(settled**2))),
         attitude_rmse_rad=float(np.sqrt(np.mean(att_err**2))),
         arm_length_rmse_m=float(np.sqrt(np.mean((log.arm_length_m - ref.arm_length_m) ** 2))),
         rotor_saturation_fraction=float(np.mean(arr["saturated"])) if arr["saturated"].size else 0.0,
@@ -121,4 +157,8 @@ def flight_metrics(log: SimLog, plan: PlanResult, trace: ControllerTrace, sim_wa
         min_rotor_speed_radps=float(log.rotor_speed_radps.min()),
         max_tilt_rad=float(np.arccos(np.clip(z[:, 2], -1, 1)).max()),
         max_servo_rate_radps=float(servo_rate.max()) if servo_rate.size else 0.0,
-        gates=tuple(gates))
+        gates=tuple(gates),
+        estimation_position_rmse_m=e_p, estimation_velocity_rmse_mps=e_v, estimation_attitude_rmse_rad=e_a,
+        nis_mean=float(np.mean(nis)) if nis.size else float("nan"),
+        pose_updates_rejected=int(estimates.rejected) if estimates is not None else 0,
+        aborted=bool(log.aborted))

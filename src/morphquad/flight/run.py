@@ -1,35 +1,60 @@
-"""Closed-loop flights: a plan flown by the dual-loop MPC in a simulator, with its metrics."""
+"""Closed-loop flights: a plan flown by the dual-loop MPC on an estimator fed by the simulated
+sensors, in our simulator or RotorPy, with its metrics and a verdict.
+
+Realistic by default: the ``mocap`` sensors (a lab's motion capture, an IMU, an arm encoder and
+rotor telemetry) and the error-state filter; ``sensors="ideal"`` flies on the true state.
+"""
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from dataclasses import dataclass, field
+from enum import Enum
 
 import numpy as np
 
 from morphquad.control.dual_loop import ControllerOptions, ControllerTrace, DualLoopController
+from morphquad.errors import OptionsError
+from morphquad.estimation.estimator import EstimatorOptions, StateEstimator, TruthEstimator
 from morphquad.flatness.map import flat_state
+from morphquad.flight.autopilot import Autopilot, EstimateLog
+from morphquad.flight.metrics import FlightMetrics, flight_metrics
 from morphquad.model.params import VehicleParams
 from morphquad.planning.result import PlanResult
-from morphquad.flight.metrics import FlightMetrics, flight_metrics
 from morphquad.sim.disturbance import UniformDisturbance
 from morphquad.sim.log import SimLog
+from morphquad.sim.sensors import SensorStream, SensorSuite, sensor_preset
 from morphquad.sim.simulator import SimOptions, Simulator
 
 PLANTS = ("morphquad", "rotorpy", "rotorpy-aero")
 
+
+class FlightStatus(str, Enum):
+    """Verdict of a flight."""
+
+    PASSED = "passed"          # every gate passed with positive flown clearance
+    MISSED_GATE = "missed_gate"
+    DIVERGED = "diverged"      # stopped: the position error exceeded ``divergence_m``
+
+
 @dataclass(frozen=True, kw_only=True)
 class FlightOptions:
-    """Closed-loop flight options.
+    """Closed-loop flight options (keyword-only, documented defaults, unknown keywords raise).
 
     Parameters
     ----------
     controller : ControllerOptions
+    sensors : SensorSuite or str
+        A preset name (``ideal``, ``mocap``, ``onboard``; default ``mocap``) or a suite.
+    estimator : EstimatorOptions
     disturbance_mps2 : float
-        Amplitude of the paper's uniform random acceleration disturbance (default 0.01).
+        Amplitude of the paper's uniform random acceleration disturbance, each axis U[0, a] every
+        step (default 0.01; 2.0 has a mean of 1 m/s^2 on every axis, upward included).
     seed : int
-        Seed of the disturbance generator (default 0).
+        Seed of the flight (>= 0): disturbance, sensor noise and the initial estimation error are
+        drawn from independent streams of it (default 0).
     initial_offset_m : tuple of 3 floats
         Initial position deviation from the plan (default (0.05, -0.05, 0.05) m: "minor
         initial deviations").
@@ -38,53 +63,116 @@ class FlightOptions:
     plant : str
         ``"morphquad"`` (our simulator, default), ``"rotorpy"`` or ``"rotorpy-aero"`` (RotorPy with
         its aerodynamics; optional extra).
+    divergence_m : float
+        The flight is stopped, and judged diverged, when the position error exceeds this
+        (default 2 m).
     sim : SimOptions
     """
 
     controller: ControllerOptions = field(default_factory=ControllerOptions)
+    sensors: SensorSuite | str = "mocap"
+    estimator: EstimatorOptions = field(default_factory=EstimatorOptions)
     disturbance_mps2: float = 0.01
     seed: int = 0
     initial_offset_m: tuple[float, float, float] = (0.05, -0.05, 0.05)
     tail_s: float = 0.5
     plant: str = "morphquad"
+    divergence_m: float = 2.0
     sim: SimOptions = field(default_factory=SimOptions)
 
     def __post_init__(self) -> None:
+        if isinstance(self.sensors, str):
+            object.__setattr__(self, "sensors", sensor_preset(self.sensors))
         if self.plant not in PLANTS:
-            raise ValueError(f"plant must be one of {PLANTS}, got {self.plant!r}")
-        if not (self.tail_s >= 0 and self.disturbance_mps2 >= 0):
-            raise ValueError(f"tail_s and disturbance_mps2 must be >= 0, got {self.tail_s}, {self.disturbance_mps2}")
+            raise OptionsError(f"plant must be one of {', '.join(PLANTS)}, got {self.plant!r}")
+        for name in ("tail_s", "disturbance_mps2", "divergence_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise OptionsError(f"{name} must be finite and >= 0, got {v!r}")
+        if self.divergence_m <= 0:
+            raise OptionsError(f"divergence_m must be > 0, got {self.divergence_m}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise OptionsError(f"seed must be an integer >= 0, got {self.seed!r}")
+        off = tuple(float(x) for x in self.initial_offset_m)
+        if len(off) != 3 or not all(math.isfinite(x) for x in off):
+            raise OptionsError(f"initial_offset_m must be 3 finite numbers, got {self.initial_offset_m!r}")
+        object.__setattr__(self, "initial_offset_m", off)
+
+    @property
+    def sensor_suite(self) -> SensorSuite:
+        """The sensors as a :class:`SensorSuite`."""
+        assert isinstance(self.sensors, SensorSuite)
+        return self.sensors
 
 
 @dataclass(frozen=True)
 class FlightResult:
-    """A flown plan: the simulator log, what the controller did, and the metrics."""
+    """A flown plan: the simulator log, what the controller did, its estimates, the metrics and the verdict."""
 
     plan: PlanResult
     log: SimLog
     trace: ControllerTrace
+    estimates: EstimateLog
     metrics: FlightMetrics
     options: FlightOptions
+    plant_vehicle: VehicleParams
+    status: FlightStatus
+
+    @property
+    def passed(self) -> bool:
+        """Every gate passed and no divergence."""
+        return self.status is FlightStatus.PASSED
 
 
 def fly_plan(plan: PlanResult, options: FlightOptions | None = None, plant_vehicle: VehicleParams | None = None,
              on_progress=None, duration_s: float | None = None) -> FlightResult:
-    """Fly ``plan`` with the dual-loop MPC in the nonlinear simulator.
+    """Fly ``plan`` with the dual-loop MPC on the estimator, in the nonlinear simulator.
 
     Parameters
     ----------
+    plan : PlanResult
+        Its vehicle is the controller's (and the estimator's) model.
+    options : FlightOptions, optional
+    plant_vehicle : VehicleParams, optional
+        The simulated vehicle if it differs from the model (model error).
+    on_progress : callable(fraction), optional
     duration_s : float, optional
         Stop earlier (default: the lap time plus ``tail_s``).
-    plant_vehicle : VehicleParams, optional
-        The simulated vehicle if it differs from the controller's model (parameter error).
+
+    Returns
+    -------
+    FlightResult
+        Never raises for a failed flight: ``status`` says diverged or missed a gate.
     """
     opts = options or FlightOptions()
     model = plan.vehicle
     plant = plant_vehicle or model
-    ctrl = DualLoopController(model, plan.trajectory, opts.controller)
-    s0 = flat_state(model, plan.trajectory.sample([0.0])).plant_state(0)
+    suite = opts.sensor_suite
+    seeds = np.random.SeedSequence(opts.seed).spawn(3)
+    rng_dist, rng_sens, rng_est = (np.random.default_rng(s) for s in seeds)
+    ctrl = DualLoopController(model, plan.trajectory, opts.controller, plan.flatness,
+                              gate_times_s=[w.time_s for w in plan.waypoints])
+    s0 = flat_state(model, plan.trajectory.sample([0.0]), plan.flatness).plant_state(0)
     s0 = dataclasses.replace(s0, position_m=s0.position_m + np.asarray(opts.initial_offset_m, dtype=float))
+    dt = opts.sim.dt_s
+    duration = plan.lap_time_s + opts.tail_s if duration_s is None else duration_s
+    steps = int(round(duration / dt))
+    if suite.ideal:
+        estimator: StateEstimator | TruthEstimator = TruthEstimator(model, opts.estimator)
+        stream = None
+    else:
+        estimator = StateEstimator(model, suite, dt, s0, rng_est, opts.estimator)
+        stream = SensorStream(suite, steps, dt, rng_sens)
+    autopilot = Autopilot(ctrl, estimator)
     dist = UniformDisturbance(amplitude_mps2=opts.disturbance_mps2) if opts.disturbance_mps2 > 0 else None
+    check_t = np.minimum(np.arange(steps // 10 + 2) * 10 * dt, plan.trajectory.duration_s)
+    check_ref = plan.trajectory.position_at(check_t)  # the stop test runs every 10 steps
+
+    def diverged(t: float, pos: np.ndarray) -> bool:
+        ref = check_ref[min(int(round(t / (10 * dt))), check_ref.shape[0] - 1)]
+        d = pos - ref
+        return bool(d @ d > opts.divergence_m ** 2)
+
     t0 = time.perf_counter()
     if opts.plant == "morphquad":
         sim = Simulator(plant, opts.sim)
@@ -92,7 +180,14 @@ def fly_plan(plan: PlanResult, options: FlightOptions | None = None, plant_vehic
         from morphquad.sim.rotorpy_plant import RotorPySimulator
 
         sim = RotorPySimulator(plant, aero=opts.plant == "rotorpy-aero", options=opts.sim)
-    duration = plan.lap_time_s + opts.tail_s if duration_s is None else duration_s
-    log = sim.run(ctrl, duration, s0, dist, np.random.default_rng(opts.seed), on_progress=on_progress)
+    log = sim.run(autopilot, duration, s0, dist, rng_dist, sensors=stream, on_progress=on_progress, stop=diverged)
     wall = time.perf_counter() - t0
-    return FlightResult(plan, log, ctrl.trace, flight_metrics(log, plan, ctrl.trace, wall), opts)
+    est_log = autopilot.estimate_log()
+    metrics = flight_metrics(log, plan, ctrl.trace, wall, est_log)
+    if log.aborted:
+        status = FlightStatus.DIVERGED
+    elif not metrics.all_gates_passed:
+        status = FlightStatus.MISSED_GATE
+    else:
+        status = FlightStatus.PASSED
+    return FlightResult(plan, log, ctrl.trace, est_log, metrics, opts, plant, status)

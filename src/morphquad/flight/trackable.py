@@ -1,37 +1,124 @@
 """Plans a controller can track: the scenario's limits tightened to what the controller honours,
-with margins left to the feedback."""
+with explicit margins left to the feedback at both rotor limits, in tilt and thrust, and at every
+hole.
+
+Why these margins (the ``morphing`` preset): hover needs only 7.9 % more rotor speed than the
+rotors' minimum (four rotors at minimum give 0.86 m g), so a plant 10 % lighter than the model,
+or an updraft of 1 m/s^2, needs ~0.9 m g of thrust and the plan's descents must leave that much
+room above the floor; the tilt and thrust limits of the controller (pi/5, 2 m g) would leave the
+feedback nothing if the plan used them fully.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from dataclasses import dataclass
 
 from morphquad.control.dual_loop import ControllerOptions
+from morphquad.errors import OptionsError
 from morphquad.model.params import VehicleParams
-from morphquad.planning.planner import Planner
 from morphquad.planning.options import PlannerOptions
+from morphquad.planning.planner import Planner
 from morphquad.planning.result import PlanResult
 from morphquad.scenarios.schema import Limits, Scenario
 
-TRACKING_ROTOR_MARGIN = 0.05
-"""Fraction of the rotor-thrust range a trackable plan leaves to the feedback (default 5 %)."""
+
+@dataclass(frozen=True, kw_only=True)
+class TrackingMargins:
+    """What a trackable plan leaves to the feedback (documented defaults).
+
+    Parameters
+    ----------
+    rotor_floor : float
+        Fraction of the rotor-thrust range kept above the rotors' minimum (default 0.05), and at
+        most half the room hover leaves there (a plan made for a steady updraft hovers close to
+        the floor).
+    rotor_ceiling : float
+        Fraction kept below the maximum (default 0.05).
+    other : float
+        Fraction of every other limit's scale (servo rate, speed, ...; default 0.05).
+    tilt_deg : float
+        The plan's tilt stays this far below the controller's bound (default 0 deg).
+    thrust_fraction : float
+        The plan's total thrust stays below this fraction of the controller's bound (default 1).
+    clearance_m : float
+        Clearance kept at every hole, beyond the planner's; holes that cannot keep it get what
+        they allow (default 5 mm, the order of the tracking error with motion capture).
+    """
+
+    rotor_floor: float = 0.05
+    rotor_ceiling: float = 0.05
+    other: float = 0.05
+    tilt_deg: float = 0.0
+    thrust_fraction: float = 1.0
+    clearance_m: float = 0.005
+
+    def __post_init__(self) -> None:
+        for name in ("rotor_floor", "rotor_ceiling", "other"):
+            v = getattr(self, name)
+            if not 0 <= v < 0.5:
+                raise OptionsError(f"tracking margin {name} must be in [0, 0.5), got {v!r}")
+        if not (0 <= self.tilt_deg < 30 and 0.5 < self.thrust_fraction <= 1 and 0 <= self.clearance_m < 0.5):
+            raise OptionsError("tracking margins: need 0 <= tilt_deg < 30, 0.5 < thrust_fraction <= 1, "
+                               "0 <= clearance_m < 0.5")
 
 
-def tracking_limits(vehicle: VehicleParams, controller: ControllerOptions, scenario_limits: Limits | None = None) -> Limits:
-    """The scenario's limits tightened to what the controller honours: tilt <= its bound
-    (pi/5), total thrust <= its bound (2 m g)."""
+TRACKING_ROTOR_MARGIN = TrackingMargins().other
+"""The general constraint margin of a trackable plan (kept for scripts of earlier versions)."""
+
+
+def tracking_limits(vehicle: VehicleParams, controller: ControllerOptions, scenario_limits: Limits | None = None,
+                    margins: TrackingMargins | None = None) -> Limits:
+    """The scenario's limits tightened to what the controller honours, less the margins: tilt
+    below its bound (pi/5), total thrust below its bound (2 m g)."""
+    m = margins or TrackingMargins()
     base = scenario_limits or Limits()
-    tilt = math.degrees(controller.tilt_max_rad)
-    thrust = controller.thrust_max_factor * vehicle.weight_n
+    tilt = math.degrees(controller.tilt_max_rad) - m.tilt_deg
+    thrust = m.thrust_fraction * controller.thrust_max_factor * vehicle.weight_n
     return dataclasses.replace(
         base, max_tilt_deg=min(tilt, base.max_tilt_deg or tilt),
         max_total_thrust_n=min(thrust, base.max_total_thrust_n or thrust))
 
 
+def trackable_planner_options(planner_options: PlannerOptions | None = None,
+                              margins: TrackingMargins | None = None, vehicle: VehicleParams | None = None) -> PlannerOptions:
+    """``planner_options`` (default: the planner's defaults) with the tracking margins applied:
+    the margins are *raised* to the tracking ones, never lowered (a caller's larger margin stays),
+    except that the floor margin keeps at most half the room hover leaves above the rotors'
+    minimum (``vehicle`` given), so a plan for a known updraft can still hover."""
+    m = margins or TrackingMargins()
+    base = planner_options or PlannerOptions()
+    floor = m.rotor_floor
+    if vehicle is not None:
+        import numpy as np
+
+        from morphquad.constants import GRAVITY_MPS2
+
+        ext = np.asarray(base.external_acceleration_mps2, dtype=float)
+        hover = vehicle.mass_kg * float(np.linalg.norm(np.array([0.0, 0.0, GRAVITY_MPS2]) - ext)) / 4.0
+        room = (hover - vehicle.rotor_thrust_min_n) / (vehicle.rotor_thrust_max_n - vehicle.rotor_thrust_min_n)
+        floor = min(floor, max(0.5 * room, 0.0))
+
+    def at_least(value: float | None, floor: float) -> float:
+        return floor if value is None else max(value, floor)
+
+    return dataclasses.replace(
+        base, constraint_margin=at_least(base.constraint_margin, m.other),
+        rotor_floor_margin=at_least(base.rotor_floor_margin, floor),
+        rotor_ceiling_margin=at_least(base.rotor_ceiling_margin, m.rotor_ceiling),
+        clearance_margin_m=max(base.clearance_margin_m, m.clearance_m), clip_clearance_margin=True)
+
+
 def plan_for_tracking(scenario: Scenario, vehicle: VehicleParams, controller: ControllerOptions | None = None,
-                      planner_options: PlannerOptions | None = None, on_progress=None) -> PlanResult:
-    """Plan with the controller's limits and a rotor margin for the feedback."""
+                      planner_options: PlannerOptions | None = None, on_progress=None, *,
+                      margins: TrackingMargins | None = None) -> PlanResult:
+    """Plan with the controller's limits and the tracking margins (module docstring).
+
+    ``planner_options`` sets everything else (refinement, penalty, ...); its margins are raised
+    to the tracking margins, never dropped.
+    """
     controller = controller or ControllerOptions()
-    opts = planner_options or PlannerOptions(constraint_margin=TRACKING_ROTOR_MARGIN)
-    return Planner(opts).plan(scenario, vehicle, limits=tracking_limits(vehicle, controller, scenario.limits),
+    opts = trackable_planner_options(planner_options, margins, vehicle)
+    return Planner(opts).plan(scenario, vehicle, limits=tracking_limits(vehicle, controller, scenario.limits, margins),
                               on_progress=on_progress)

@@ -12,11 +12,18 @@ Inverse (exact)::
     f1 = T/4 - tau2/(2l) + tau3/(4 kappa)     f2 = T/4 + tau1/(2l) - tau3/(4 kappa)
     f3 = T/4 + tau2/(2l) + tau3/(4 kappa)     f4 = T/4 - tau1/(2l) - tau3/(4 kappa)
 
-Saturating inverse, priority (documented): (1) total thrust is clipped to the range the rotors
-can give together; (2) the roll/pitch torque pair is scaled by one common factor in [0, 1]
-(direction kept) until every rotor is within range with zero yaw torque; (3) the yaw torque is
-scaled by the largest factor in [0, 1] that keeps every rotor within range.  So thrust is
-honoured first, then roll/pitch, then yaw.
+Saturating inverse, two priorities (documented):
+
+* ``priority="thrust"`` (the paper's controller): (1) total thrust is clipped to the range the
+  rotors can give together; (2) the roll/pitch torque pair is scaled by one common factor in
+  [0, 1] (direction kept) until every rotor is within range with zero yaw torque; (3) the yaw
+  torque is scaled by the largest factor in [0, 1] that keeps every rotor within range.  So
+  thrust is honoured first, then roll/pitch, then yaw.  At the rotor floor or ceiling this
+  leaves no attitude authority at all.
+* ``priority="torque"`` (the improved controller, as flight stacks do): (1) the roll/pitch pair
+  is scaled only if no collective thrust could carry it within the rotor range; (2) the total
+  thrust is then clipped to what the rotors can give *with* that torque (the collective moves
+  away from the floor or ceiling instead of the attitude torque collapsing); (3) yaw as above.
 """
 
 from __future__ import annotations
@@ -28,6 +35,7 @@ import numpy as np
 
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
 
+from morphquad.errors import OptionsError
 from morphquad.model.params import VehicleParams
 
 
@@ -146,20 +154,27 @@ def _largest_scale(base, delta, lo, hi):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _allocate_kernel(thrust, torque, ell, kappa, lo, hi, k_t, speed, thrust_out, torque_out, saturated, s_rp, s_y):
+def _allocate_kernel(thrust, torque, ell, kappa, lo, hi, k_t, torque_first, speed, thrust_out, torque_out, saturated,
+                     s_rp, s_y):
     """Per-sample saturating allocation (see :func:`allocate`); all arrays 1-D/2-D over samples."""
     for i in range(thrust.size):
-        t = min(max(thrust[i], 4.0 * lo), 4.0 * hi)
-        q = 0.25 * t
         inv2l = 0.5 / ell[i]
         k4 = 0.25 / kappa
         dr = torque[i, 0] * inv2l
         dp = torque[i, 1] * inv2l
         dy = torque[i, 2] * k4
-        base = (q, q, q, q)
         d_rp = (-dp, dr, dp, -dr)
         d_y = (dy, -dy, dy, -dy)
-        s1 = _largest_scale(base, d_rp, lo, hi)
+        if torque_first:
+            spread = 2.0 * max(abs(dr), abs(dp))  # max d - min d of the roll/pitch differentials
+            s1 = 1.0 if spread <= hi - lo else (hi - lo) / spread
+            dmax = s1 * max(abs(dr), abs(dp))
+            q = min(max(0.25 * thrust[i], lo + dmax), hi - dmax)
+            t = 4.0 * q
+        else:
+            t = min(max(thrust[i], 4.0 * lo), 4.0 * hi)
+            q = 0.25 * t
+            s1 = _largest_scale((q, q, q, q), d_rp, lo, hi)
         f0 = q + s1 * d_rp[0]
         f1 = q + s1 * d_rp[1]
         f2 = q + s1 * d_rp[2]
@@ -183,17 +198,25 @@ def _allocate_kernel(thrust, torque, ell, kappa, lo, hi, k_t, speed, thrust_out,
         s_y[i] = s2
 
 
-def allocate(params: VehicleParams, thrust_n, torque_nm, arm_length_m) -> AllocationResult:
-    """Saturating inverse of eq. (2) onto the rotor speed range (priority in module doc).
+PRIORITIES = ("thrust", "torque")
+
+
+def allocate(params: VehicleParams, thrust_n, torque_nm, arm_length_m, priority: str = "thrust") -> AllocationResult:
+    """Saturating inverse of eq. (2) onto the rotor speed range (priorities in the module doc).
 
     Parameters
     ----------
     thrust_n : float or ndarray, shape (...)
     torque_nm : ndarray, shape (..., 3)
     arm_length_m : float or ndarray, shape (...)
+    priority : str
+        ``"thrust"`` (default, the paper's) or ``"torque"``.
     """
+    if priority not in PRIORITIES:
+        raise OptionsError(f"priority must be one of {PRIORITIES}, got {priority!r}")
+    first = priority == "torque"
     if np.ndim(thrust_n) == 0 and np.ndim(arm_length_m) == 0 and np.shape(torque_nm) == (3,):
-        return _allocate_one(params, float(thrust_n), torque_nm, float(arm_length_m))
+        return _allocate_one(params, float(thrust_n), torque_nm, float(arm_length_m), first)
     t_req = np.asarray(thrust_n, dtype=float)
     tau_req = np.asarray(torque_nm, dtype=float)
     shape = np.broadcast_shapes(t_req.shape, tau_req.shape[:-1], np.shape(arm_length_m))
@@ -204,18 +227,18 @@ def allocate(params: VehicleParams, thrust_n, torque_nm, arm_length_m) -> Alloca
     speed, torque = np.empty((n, 4)), np.empty((n, 3))
     thrust, sat, s_rp, s_y = np.empty(n), np.empty(n, dtype=np.bool_), np.empty(n), np.empty(n)
     _allocate_kernel(t, tau, ell, params.moment_to_thrust_m, params.rotor_thrust_min_n, params.rotor_thrust_max_n,
-                     params.thrust_coeff_n_per_radps2, speed, thrust, torque, sat, s_rp, s_y)
+                     params.thrust_coeff_n_per_radps2, first, speed, thrust, torque, sat, s_rp, s_y)
     return AllocationResult(speed.reshape(shape + (4,)), thrust.reshape(shape), torque.reshape(shape + (3,)),
                             sat.reshape(shape), s_rp.reshape(shape), s_y.reshape(shape))
 
 
-def _allocate_one(params: VehicleParams, thrust: float, torque, ell: float) -> AllocationResult:
+def _allocate_one(params: VehicleParams, thrust: float, torque, ell: float, first: bool) -> AllocationResult:
     """:func:`allocate` for one sample (the controller's hot path), same kernel."""
     speed, torque_out = np.empty((1, 4)), np.empty((1, 3))
     thr, sat, s_rp, s_y = np.empty(1), np.empty(1, dtype=np.bool_), np.empty(1), np.empty(1)
     _allocate_kernel(np.array([thrust]), np.asarray(torque, dtype=float).reshape(1, 3), np.array([ell]),
                      params.moment_to_thrust_m, params.rotor_thrust_min_n, params.rotor_thrust_max_n,
-                     params.thrust_coeff_n_per_radps2, speed, thr, torque_out, sat, s_rp, s_y)
+                     params.thrust_coeff_n_per_radps2, first, speed, thr, torque_out, sat, s_rp, s_y)
     return AllocationResult(speed[0], thr[0], torque_out[0], sat[0], s_rp[0], s_y[0])
 
 

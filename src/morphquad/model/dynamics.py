@@ -7,7 +7,8 @@ State (world z-up, quaternion scalar first, body rates in the body frame)::
 Equations::
 
     p' = v
-    m v' = -m g e3 + R(q) [0, 0, T] - m (c_d + c_2 |v|) v + m d(t)   (eq. 1b, drag, disturbance)
+    m v' = -m g e3 + R(q) [0, 0, T + k_L |v_perp|^2] - m (c_d + c_2 |v|) v + m d(t)
+                                                                 (eq. 1b, lift, drag, disturbance)
     q' = 1/2 q x (0, w)
     d(J(l) w)/dt = tau - w x J(l) w - w x h_r                    (eq. 1c with J' w, gyro)
     w_j' = (w_cmd_j - w_j) / tau_m                               (first-order motors)
@@ -26,8 +27,8 @@ import numpy as np
 
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
 
-from morphquad.model.packing import (C_ARM, C_CD, C_CD2, C_G, C_HAS_ARM, C_JA, C_JB, C_JR, C_KM, C_KT, C_MASS,
-                                     C_TAU_M, pack_vehicle)
+from morphquad.model.packing import (C_ARM, C_CD, C_CD2, C_G, C_HAS_ARM, C_JA, C_JB, C_JR, C_KM, C_KT, C_LIFT,
+                                     C_MASS, C_TAU_M, pack_vehicle)
 from morphquad.model.params import VehicleParams
 
 STATE_SIZE = 19
@@ -118,6 +119,9 @@ def _derivative(x, rotor_cmd, alpha, dist, c):
     zx = 2.0 * (qx * qz + qw * qy)
     zy = 2.0 * (qy * qz - qw * qx)
     zz = 1.0 - 2.0 * (qx * qx + qy * qy)
+    if c[C_LIFT] > 0.0:  # translational lift: k |v_perp|^2 along body z
+        vz = x[3] * zx + x[4] * zy + x[5] * zz
+        thrust += c[C_LIFT] * max(x[3] * x[3] + x[4] * x[4] + x[5] * x[5] - vz * vz, 0.0)
     a_t = thrust / m
     drag = cd + cd2 * np.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5])
     dx[0], dx[1], dx[2] = x[3], x[4], x[5]
@@ -181,3 +185,26 @@ def state_derivative(params: VehicleParams, state: PlantState, rotor_cmd_radps, 
     """
     return _derivative(state.to_vector(), np.asarray(rotor_cmd_radps, float), float(state.servo_angle_rad),
                        np.asarray(disturbance_mps2, float), pack_vehicle(params))
+
+
+@numba.njit(cache=True)
+def imu_truth(x0, x1, dt, g):
+    """The true IMU sample over one step from state ``x0`` to ``x1`` (packed, (19,)).
+
+    Returns (6,): the mean body rate (rad/s) and the mean specific force ``R^T (a + g e3)``
+    (m/s^2, body frame) with ``a = (v1 - v0) / dt`` and ``R`` at the step's mid-attitude.
+    """
+    out = np.empty(6)
+    for i in range(3):
+        out[i] = 0.5 * (x0[10 + i] + x1[10 + i])
+    qw, qx, qy, qz = x0[6] + x1[6], x0[7] + x1[7], x0[8] + x1[8], x0[9] + x1[9]
+    n = np.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    qw, qx, qy, qz = qw / n, qx / n, qy / n, qz / n
+    a0 = (x1[3] - x0[3]) / dt
+    a1 = (x1[4] - x0[4]) / dt
+    a2 = (x1[5] - x0[5]) / dt + g
+    # R^T a
+    out[3] = (1 - 2 * (qy * qy + qz * qz)) * a0 + 2 * (qx * qy + qw * qz) * a1 + 2 * (qx * qz - qw * qy) * a2
+    out[4] = 2 * (qx * qy - qw * qz) * a0 + (1 - 2 * (qx * qx + qz * qz)) * a1 + 2 * (qy * qz + qw * qx) * a2
+    out[5] = 2 * (qx * qz + qw * qy) * a0 + 2 * (qy * qz - qw * qx) * a1 + (1 - 2 * (qx * qx + qy * qy)) * a2
+    return out

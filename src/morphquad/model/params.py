@@ -94,6 +94,10 @@ class VehicleParams:
     drag_quadratic_per_m : float
         Isotropic quadratic drag: acceleration ``-drag_quadratic_per_m * |v| v`` (plant and the
         controller's feed-forward; the planner's flatness map uses the linear term only).
+    translational_lift_n_per_mps2 : float
+        Translational lift of the rotors: extra thrust ``k |v_perp|^2`` along the body z axis,
+        ``v_perp`` the airspeed in the rotor plane (plant, flatness map, planner and controller;
+        RotorPy's ``k_h`` times four).
     frame_margin_m : float
         Frame radius beyond the arm length (propellers, guards): the footprint that must fit
         through a gate is a disc of radius ``arm length + frame_margin_m`` (default 0: the
@@ -120,6 +124,8 @@ class VehicleParams:
     rotor_inertia_kgm2: float = param("kg m^2", "rotor + propeller inertia (gyroscopic term)", default=0.0, ge=0)
     drag_coeff_per_s: float = param("1/s", "isotropic linear drag -c v", default=0.0, ge=0)
     drag_quadratic_per_m: float = param("1/m", "isotropic quadratic drag -c |v| v", default=0.0, ge=0)
+    translational_lift_n_per_mps2: float = param("N/(m/s)^2", "translational lift k |v_perp|^2 along body z",
+                                                 default=0.0, ge=0)
     frame_margin_m: float = param("m", "frame radius beyond the arm length (propellers, guards)", default=0.0, ge=0)
     max_body_rate_radps: tuple[float, float, float] | None = param(
         "rad/s", "body-rate limits for the planner (none: unlimited)", default=None, gt=0)

@@ -24,18 +24,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from morphquad.constants import GRAVITY_MPS2
-from morphquad.errors import MorphquadError
+from morphquad.extras import available, require
 from morphquad.model.params import VehicleParams
 from morphquad.scenarios.schema import Limits, Scenario
 
 
 def reference_available() -> bool:
-    """True when CasADi (with IPOPT) imports."""
-    try:
-        import casadi  # noqa: F401
-    except Exception:  # pragma: no cover
-        return False
-    return True
+    """True when CasADi (with IPOPT) is installed (a broken install raises)."""
+    return available("reference")
+
+
+def require_reference() -> None:
+    """Raise :class:`~morphquad.errors.ExtraNotInstalledError` unless CasADi is installed."""
+    require("reference")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -94,11 +95,10 @@ def point_mass_bound(scenario: Scenario, vehicle: VehicleParams, limits: Limits 
 
     Raises
     ------
-    MorphquadError
+    ExtraNotInstalledError
         When CasADi is not installed.
     """
-    if not reference_available():
-        raise MorphquadError("the minimum-time bound needs the optional extra: pip install 'morphquad[reference]'")
+    require("reference")
     import casadi as ca
 
     opts = options or BoundOptions()

@@ -95,20 +95,26 @@ class ConstraintSet:
         values the boundary states may sit on.
     rotor_tolerance : float
         Fraction of ``f_max`` accepted as excess by the verdict (default 0.5 %).
+    rotor_floor_margin, rotor_ceiling_margin : float or None
+        Fractions of the rotor-thrust range kept free above the minimum and below the maximum
+        rotor thrust (None: ``margin``); a trackable plan keeps more at the floor, where a lighter
+        plant or an updraft needs it.
     """
 
     def __init__(self, vehicle: VehicleParams, limits: Limits, *, morphing: bool,
-                 margin: float = 0.0, rotor_tolerance: float = 0.005):
+                 margin: float = 0.0, rotor_tolerance: float = 0.005, rotor_floor_margin: float | None = None,
+                 rotor_ceiling_margin: float | None = None):
         v = vehicle
         self.vehicle = v
         self.morphing = morphing and v.arm is not None
         f_lo, f_hi = v.rotor_thrust_min_n, v.rotor_thrust_max_n
         f_rng = f_hi - f_lo
-        m = margin * f_rng
+        m_lo = (margin if rotor_floor_margin is None else rotor_floor_margin) * f_rng
+        m_hi = (margin if rotor_ceiling_margin is None else rotor_ceiling_margin) * f_rng
         mg = 1.0 - margin
         specs = [
-            _Spec("rotor_thrust_max", "N", f_hi - m, f_rng, rotor_tolerance * f_hi, 1.0),
-            _Spec("rotor_thrust_min", "N", f_lo + m, f_rng, rotor_tolerance * f_hi, -1.0),
+            _Spec("rotor_thrust_max", "N", f_hi - m_hi, f_rng, rotor_tolerance * f_hi, 1.0),
+            _Spec("rotor_thrust_min", "N", f_lo + m_lo, f_rng, rotor_tolerance * f_hi, -1.0),
         ]
         if self.morphing:
             arm = v.arm

@@ -3,6 +3,7 @@ eq. (11), refused with the gate named when no allowed arm length passes it."""
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -10,6 +11,8 @@ import numpy as np
 from morphquad.errors import InfeasibleProblemError
 from morphquad.model.params import VehicleParams
 from morphquad.scenarios.schema import Scenario
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -32,10 +35,26 @@ class GateSet:
 
 
 def gate_set(scenario: Scenario, vehicle: VehicleParams, *, clearance_margin_m: float, r_floor_m: float, morphing: bool,
-             fixed_arm: float) -> GateSet:
+             fixed_arm: float, clip_margin: bool = False) -> GateSet:
+    """The gates of ``scenario`` for the planner.
+
+    Raises
+    ------
+    InfeasibleProblemError
+        A hole no allowed arm length passes (with the clearance margin), naming it.
+    """
     centers = np.array([w.center_m for w in scenario.waypoints], dtype=float).reshape(-1, 3)
     hole = np.array([w.radius_m for w in scenario.waypoints], dtype=float)
-    eff = hole - clearance_margin_m
+    margin = np.full(hole.size, float(clearance_margin_m))
+    if clip_margin:
+        arm = vehicle.arm_length_min_m if morphing else fixed_arm
+        room = np.maximum(hole - arm - r_floor_m, 0.0)
+        small = np.flatnonzero(room < margin)
+        for i in small:
+            log.warning("waypoint %d (hole %.3f m) leaves %.1f mm of play: its clearance margin is %.1f mm instead "
+                        "of %.1f mm", i, hole[i], 1e3 * room[i], 1e3 * room[i], 1e3 * margin[i])
+        margin = np.minimum(margin, room)
+    eff = hole - margin
     if morphing:
         r_max = eff - vehicle.arm_length_min_m
         r_min = np.maximum(eff - vehicle.arm_length_max_m, r_floor_m)

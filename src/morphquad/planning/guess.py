@@ -8,7 +8,7 @@ import numpy as np
 
 from morphquad.constants import GRAVITY_MPS2
 from morphquad.errors import MorphquadError
-from morphquad.flatness.map import flat_state
+from morphquad.flatness.map import FlatnessOptions, flat_state
 from morphquad.model.params import VehicleParams
 from morphquad.planning.gates import GateSet
 from morphquad.planning.maps import ball_inverse, tau_from_time
@@ -67,20 +67,21 @@ def initial_guess(problem: TrajectoryProblem, scenario: Scenario, gates: GateSet
         return x0
     traj = PolyTrajectory(ev.coefficients, ev.durations_s)
     t = np.linspace(0.0, traj.duration_s, 40 * traj.num_pieces + 1)
-    w_z = flat_state(vehicle, traj.sample(t)).body_rate_radps[:, 2]
+    w_z = flat_state(vehicle, traj.sample(t), problem.flat_options).body_rate_radps[:, 2]
     psi = -np.concatenate([[0.0], np.cumsum(0.5 * (w_z[1:] + w_z[:-1]) * np.diff(t))])
     knots = np.append(np.cumsum(ev.durations_s)[:-1], traj.duration_s)
     return lay.join(tau, q, s, xi, e, np.interp(knots, t, psi))
 
 
 def pieces_by_rotation(traj: PolyTrajectory, vehicle: VehicleParams, per_piece_rad: float, k_min: int,
-                        k_max: int) -> np.ndarray:
+                        k_max: int, flat_options: FlatnessOptions | None = None) -> np.ndarray:
     """Pieces per segment from how far the thrust axis turns in it (integral of the tilt rate
     ``|(w_x, w_y)|`` over the coarse piece): one piece per ``per_piece_rad``, k_min..k_max."""
     n = 64
     local = np.linspace(0.0, 1.0, n)
     t = (traj.start_times_s[:, None] + local[None, :] * traj.durations_s[:, None]).ravel()
-    w = np.linalg.norm(flat_state(vehicle, traj.sample(t)).body_rate_radps[:, :2], axis=1).reshape(-1, n)
+    w = np.linalg.norm(flat_state(vehicle, traj.sample(t), flat_options).body_rate_radps[:, :2],
+                       axis=1).reshape(-1, n)
     turn = np.trapezoid(w, dx=1.0 / (n - 1), axis=1) * traj.durations_s
     return np.clip(np.rint(turn / per_piece_rad), k_min, max(k_min, k_max)).astype(np.int64)
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
 
-from morphquad.errors import MorphquadError
+from morphquad.errors import MorphquadError, PlanningFailedError
 
 
 @numba.njit(cache=True)
@@ -137,7 +137,8 @@ def minimize_lbfgs(fun: Callable[[np.ndarray], tuple[float, np.ndarray]], x0: np
     x = np.array(x0, dtype=float)
     f, g = call(x)
     if not np.isfinite(f):
-        raise MorphquadError("the cost is undefined at the initial guess")
+        raise PlanningFailedError("the cost is undefined at the initial guess "
+                                  "(a flatness singularity or a singular MINCO system)")
     s_mat = np.zeros((opts.memory, x.size))
     y_mat = np.zeros((opts.memory, x.size))
     count, newest = 0, -1

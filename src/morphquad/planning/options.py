@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, fields
 
 from morphquad.errors import OptionsError
 from morphquad.planning.lbfgs import LbfgsOptions
 
+
+MAX_PIECES_PER_SEGMENT = 16
+"""Cap on the polynomial pieces of one segment (``--refine-pieces``): beyond it the plans do not
+improve measurably on the built-in scenarios while the cost grows linearly."""
+
+MAX_SAMPLES_PER_PIECE = 128
+"""Cap on the quadrature samples per piece."""
 
 PENALTIES = ("alm", "smoothed-l1")
 ALLOCATIONS = ("rotation", "uniform")
@@ -31,7 +39,8 @@ class PlannerOptions:
     pieces_per_segment : int
         Polynomial pieces between consecutive waypoints (default 1).
     two_stage : bool
-        Solve with one piece per segment first, then refine (default False).
+        Solve with one piece per segment first, then refine (default True: the refined plan is
+        the good plan; False gives the one-shot plan, ``plan --fast``).
     refine_allocation : str
         How the refinement stage splits the segments.  ``"rotation"`` (default): one piece per
         ``refine_rotation_per_piece_rad`` of thrust-axis turn in the coarse plan (the integral of
@@ -60,6 +69,18 @@ class PlannerOptions:
         violation (and the one between samples) stays inside the true limits.  None (default):
         0.003 with ``penalty="alm"`` (which meets the sampled constraints almost exactly), 0.01
         with ``"smoothed-l1"``.
+    rotor_floor_margin, rotor_ceiling_margin : float or None
+        Fractions of the rotor-thrust range kept free above the rotors' minimum and below their
+        maximum thrust while optimising (None, default: ``constraint_margin``'s value).  A plan
+        for the controller keeps more at the floor (:mod:`morphquad.flight.trackable`).
+    clip_clearance_margin : bool
+        False (default): a hole that cannot keep ``clearance_margin_m`` with the shortest arm is
+        refused, naming it.  True: such a hole gets the largest margin it allows (a logged
+        warning); used by trackable plans, whose margin is a wish, not a limit.
+    external_acceleration_mps2 : tuple of 3 floats
+        A steady acceleration the environment adds, world frame (a known updraft or wind, or the
+        bias a hover calibration measured; default zero): the flatness map plans the thrust for
+        ``a + g e3 + c_d v - a_ext`` (:class:`~morphquad.flatness.map.FlatnessOptions`).
     penalty : str
         ``"alm"`` (default): the constraints of the quadrature of eq. (15), sample by sample,
         enforced by a PHR augmented Lagrangian (a smooth quadratic penalty plus multipliers
@@ -119,7 +140,7 @@ class PlannerOptions:
     arm_length_m: float | None = None
     minco_order: int = 4
     pieces_per_segment: int = 1
-    two_stage: bool = False
+    two_stage: bool = True
     refine_pieces: int = 3
     refine_allocation: str = "rotation"
     refine_rotation_per_piece_rad: float = 0.5
@@ -129,6 +150,10 @@ class PlannerOptions:
     r_floor_m: float = 0.01
     clearance_margin_m: float = 1e-3
     constraint_margin: float | None = None
+    rotor_floor_margin: float | None = None
+    rotor_ceiling_margin: float | None = None
+    clip_clearance_margin: bool = False
+    external_acceleration_mps2: tuple[float, float, float] = (0.0, 0.0, 0.0)
     penalty: str = "alm"
     alm_rho: float = 30.0
     alm_rho_growth: float = 10.0
@@ -152,16 +177,29 @@ class PlannerOptions:
     def __post_init__(self) -> None:
         if self.minco_order not in (3, 4):
             raise OptionsError(f"minco_order must be 3 or 4, got {self.minco_order}")
-        if self.pieces_per_segment < 1 or self.refine_pieces < 1:
-            raise OptionsError("pieces_per_segment and refine_pieces must be >= 1")
-        if self.check_samples_per_piece < 64:
-            raise OptionsError(f"check_samples_per_piece must be >= 64, got {self.check_samples_per_piece}")
-        if self.samples_per_piece < 2:
-            raise OptionsError("samples_per_piece must be >= 2")
+        for name, lo, hi in (("pieces_per_segment", 1, MAX_PIECES_PER_SEGMENT), ("refine_pieces", 1, MAX_PIECES_PER_SEGMENT),
+                             ("refine_max_pieces", 1, MAX_PIECES_PER_SEGMENT),
+                             ("samples_per_piece", 2, MAX_SAMPLES_PER_PIECE),
+                             ("check_samples_per_piece", 64, 4 * MAX_SAMPLES_PER_PIECE)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+                raise OptionsError(f"{name} must be an integer in [{lo}, {hi}], got {v!r}")
         if self.refine_allocation not in ALLOCATIONS:
             raise OptionsError(f"refine_allocation must be one of {ALLOCATIONS}, got {self.refine_allocation!r}")
-        if not (self.refine_rotation_per_piece_rad > 0 and self.refine_max_pieces >= 1):
-            raise OptionsError("refine_rotation_per_piece_rad must be > 0 and refine_max_pieces >= 1")
+        if not self.refine_rotation_per_piece_rad > 0:
+            raise OptionsError(f"refine_rotation_per_piece_rad must be > 0, got {self.refine_rotation_per_piece_rad}")
+        for name in ("r_floor_m", "clearance_margin_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v < 1.0):
+                raise OptionsError(f"{name} must be in [0, 1) m, got {v!r}")
+        for name in ("constraint_margin", "rotor_floor_margin", "rotor_ceiling_margin"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, (int, float)) and 0 <= v < 0.5):
+                raise OptionsError(f"{name} must be in [0, 0.5), got {v!r}")
+        ext = tuple(self.external_acceleration_mps2)
+        if len(ext) != 3 or not all(isinstance(x, (int, float)) and math.isfinite(x) and abs(x) < 5.0 for x in ext):
+            raise OptionsError(f"external_acceleration_mps2 must be 3 finite numbers below 5 m/s^2, got {ext!r}")
+        object.__setattr__(self, "external_acceleration_mps2", tuple(float(x) for x in ext))
         if self.penalty not in PENALTIES:
             raise OptionsError(f"penalty must be one of {PENALTIES}, got {self.penalty!r}")
         if not (self.alm_rho > 0 and self.alm_rho_growth >= 1 and self.alm_rho_max >= self.alm_rho

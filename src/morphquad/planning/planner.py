@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import replace
 
 import numpy as np
 
 from morphquad.errors import InfeasibleProblemError
-from morphquad.flatness.map import flat_state
+from morphquad.flatness.map import FlatnessOptions, flat_state
 from morphquad.model.params import VehicleParams
 from morphquad.planning.constraints import ConstraintCheck, ConstraintSet
 from morphquad.planning.gates import GateSet, gate_set
@@ -18,7 +19,10 @@ from morphquad.planning.guess import initial_guess, pieces_by_rotation, refined_
 from morphquad.planning.polynomial import PolyTrajectory
 from morphquad.planning.problem import CostOptions, TrajectoryProblem, boundary_rows
 from morphquad.planning.result import PlanResult, PlanStatus, StageInfo, WaypointPass
+from morphquad.planning.validate import validate_problem
 from morphquad.scenarios.schema import Limits, Scenario
+
+log = logging.getLogger(__name__)
 
 
 class Planner:
@@ -63,7 +67,16 @@ class Planner:
                 f"--arm-length {fixed_arm:g} m is outside the vehicle's range "
                 f"[{vehicle.arm_length_min_m:g}, {vehicle.arm_length_max_m:g}] m")
         gates = gate_set(scenario, vehicle, clearance_margin_m=opts.clearance_margin_m, r_floor_m=opts.r_floor_m,
-                         morphing=morphing, fixed_arm=fixed_arm)
+                         morphing=morphing, fixed_arm=fixed_arm, clip_margin=opts.clip_clearance_margin)
+        final_k = opts.refine_max_pieces if opts.two_stage else opts.pieces_per_segment
+        f_rng = vehicle.rotor_thrust_max_n - vehicle.rotor_thrust_min_n
+        floor = opts.margin if opts.rotor_floor_margin is None else opts.rotor_floor_margin
+        ceiling = opts.margin if opts.rotor_ceiling_margin is None else opts.rotor_ceiling_margin
+        validate_problem(scenario, vehicle, limits, max_center_offset_m=gates.r_max,
+                         pieces=final_k * (len(scenario.waypoints) + 1),
+                         rotor_floor_n=vehicle.rotor_thrust_min_n + floor * f_rng,
+                         rotor_ceiling_n=vehicle.rotor_thrust_max_n - ceiling * f_rng,
+                         external_acceleration_mps2=opts.external_acceleration_mps2)
         s = opts.minco_order
         start_arm = fixed_arm if not morphing else (scenario.start.arm_length_m or vehicle.arm_length_max_m)
         end_arm = fixed_arm if not morphing else (scenario.end.arm_length_m or vehicle.arm_length_max_m)
@@ -76,15 +89,19 @@ class Planner:
         tail = boundary_rows(scenario.end, end_arm, s)
         free_end = morphing and scenario.end.arm_length_m is None
         plan_yaw = opts.plan_yaw if opts.plan_yaw is not None else vehicle.max_body_rate_radps is not None
-        constraints = ConstraintSet(vehicle, limits, morphing=morphing, margin=opts.margin)
+        constraints = ConstraintSet(vehicle, limits, morphing=morphing, margin=opts.margin,
+                                    rotor_floor_margin=opts.rotor_floor_margin,
+                                    rotor_ceiling_margin=opts.rotor_ceiling_margin)
         check_set = ConstraintSet(vehicle, limits, morphing=morphing, margin=0.0)
         cost_opts = CostOptions(samples_per_piece=opts.samples_per_piece, smoothing=opts.smoothing,
                                 energy_weight=opts.energy_weight)
+        flat_opts = FlatnessOptions(external_acceleration_mps2=opts.external_acceleration_mps2)
 
         def make(k):
             return TrajectoryProblem(vehicle, constraints, head, tail, gates.centers, gates.r_min, gates.r_max,
                                      gates.radius, pieces_per_segment=k, morphing=morphing, fixed_arm_m=fixed_arm,
-                                     s=s, options=cost_opts, free_end_arm=free_end, plan_yaw=plan_yaw)
+                                     s=s, options=cost_opts, free_end_arm=free_end, plan_yaw=plan_yaw,
+                                     flat_options=flat_opts)
 
         stages_k = [1, opts.refine_pieces] if opts.two_stage else [opts.pieces_per_segment]
         stage_log: list[StageInfo] = []
@@ -95,7 +112,7 @@ class Planner:
         for si, k in enumerate(stages_k):
             if si > 0 and opts.refine_allocation == "rotation":
                 new = make(pieces_by_rotation(traj, vehicle, opts.refine_rotation_per_piece_rad, opts.refine_pieces,
-                                               opts.refine_max_pieces))
+                                               opts.refine_max_pieces, flat_opts))
             else:
                 new = make(k)
             if problem is None:
@@ -127,7 +144,7 @@ class Planner:
             arm_length_min_m=float(d[0, :, 3].min()), arm_length_max_m=float(d[0, :, 3].max()),
             waypoints=wps, checks=checks, status=status,
             iterations=sum(si.iterations for si in stage_log), evaluations=sum(si.evaluations for si in stage_log),
-            wall_time_s=time.perf_counter() - t_start, limits=limits, stages=tuple(stage_log))
+            wall_time_s=time.perf_counter() - t_start, limits=limits, stages=tuple(stage_log), flatness=flat_opts)
 
     def _solve_l1(self, problem, x, check_set, vehicle, stage_log, label, on_progress, weight, rounds):
         """Eq. (15) with a smoothed-L1 penalty; weight continuation while the dense check fails."""
@@ -169,6 +186,7 @@ class Planner:
         problem.set_samples(opts.samples_per_piece)  # same count: the multipliers start at 0
         rho, prev = opts.alm_rho, np.inf
         memory = None
+        iterates = []  # (lap, x) of every round, for a feasible fallback
         decrease = opts.alm_lbfgs.relative_decrease
         floor = opts.refine_relative_decrease if refine else decrease
         for _ in range(opts.alm_rounds):
@@ -181,6 +199,7 @@ class Planner:
             res = minimize_lbfgs(problem.cost_and_gradient, x, inner, memory)
             x, memory = res.x, res.memory
             traj = self._trajectory(problem, x)  # also refreshes the sampled h_i
+            iterates.append((traj.duration_s, x.copy()))
             worst = problem.update_multipliers()
             checks = None  # the dense check only where it decides something
             stage_log.append(StageInfo(problem.K, rho, res.iterations, res.evaluations, traj.duration_s,
@@ -204,6 +223,15 @@ class Planner:
             prev = worst
         if checks is None:
             checks = self._dense_check(traj, check_set, vehicle, problem)
+        if final and not all(c.satisfied for c in checks):
+            # the last round violates a limit: fall back to the fastest earlier round that holds
+            for _, xi in sorted(iterates, key=lambda it: it[0]):
+                ti, ci = self._verdict(problem, xi, check_set, vehicle)
+                if all(c.satisfied for c in ci):
+                    log.info("the last augmented-Lagrangian round violates %s; returning the fastest "
+                             "feasible earlier round (%.3f s)", ", ".join(c.name for c in checks if not c.satisfied),
+                             ti.duration_s)
+                    return xi, ti, ci
         return x, traj, checks
 
     def _trajectory(self, problem, x) -> PolyTrajectory:
@@ -220,7 +248,7 @@ class Planner:
         local = np.linspace(0.0, 1.0, k)
         t = (traj.start_times_s[:, None] + local[None, :] * traj.durations_s[:, None]).ravel()
         flat = traj.sample(t)
-        st = flat_state(vehicle, flat)
+        st = flat_state(vehicle, flat, problem.flat_options)
         return check_set.check(flat, st)
 
     def _waypoint_passes(self, traj: PolyTrajectory, gates: GateSet, rows: np.ndarray):
@@ -238,5 +266,5 @@ class Planner:
             worst = max(worst, -clear)
             out.append(WaypointPass(i, float(t_wp[i]), p, ell, gates.centers[i], float(gates.hole[i]), dist, allowed,
                                     clear, dist / allowed if allowed > 0 else float("inf")))
-        check = ConstraintCheck("gate_clearance", "m", 0.0, -worst, worst, worst, 1e-3)
+        check = ConstraintCheck("gate_clearance", "m", 0.0, -worst, worst, worst, 1e-9)
         return tuple(out), check

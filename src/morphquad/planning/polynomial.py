@@ -19,6 +19,32 @@ from morphquad.flatness.outputs import FlatOutputs
 from morphquad.io_utils import atomic_write
 
 
+def read_npz(path: str | Path, required: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
+    """Every array of an ``.npz`` file written by morphquad (no pickles).
+
+    Raises
+    ------
+    InputFileError
+        The file is missing, truncated, not an ``.npz`` archive, or lacks a ``required`` array.
+    """
+    import zipfile
+
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if not hasattr(z, "files"):
+                raise ValueError("a single array, not an .npz archive")
+            data = {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise InputFileError(f"{path}: no such file") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        why = "not an .npz archive" if "pickle" in str(exc) else f"truncated or corrupt ({exc})"
+        raise InputFileError(f"{path}: not a morphquad plan file: {why}") from None
+    missing = [k for k in required if k not in data]
+    if missing:
+        raise InputFileError(f"{path}: not a morphquad plan file: lacks {', '.join(missing)}")
+    return data
+
+
 @lru_cache(maxsize=32)
 def derivative_table(n: int, max_order: int) -> np.ndarray:
     """``D[k, m] = m! / (m - k)!`` (0 for m < k): the k-th derivative factor of ``t^m``.
@@ -126,11 +152,9 @@ class PolyTrajectory:
     @classmethod
     def load_npz(cls, path: str | Path) -> "PolyTrajectory":
         """Reload a trajectory written by :meth:`save_npz`."""
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                c, d = np.array(z["coefficients"]), np.array(z["durations_s"])
-        except (OSError, KeyError, ValueError) as exc:
-            raise InputFileError(f"{path}: not a morphquad plan file: {exc}") from None
-        if c.ndim != 3 or c.shape[0] != d.size or c.shape[2] not in (4, 5) or np.any(d <= 0):
+        data = read_npz(path, ("coefficients", "durations_s"))
+        c, d = np.asarray(data["coefficients"]), np.asarray(data["durations_s"])
+        if (c.ndim != 3 or d.ndim != 1 or c.shape[0] != d.size or c.shape[2] not in (4, 5) or d.size == 0
+                or not np.all(np.isfinite(c)) or not np.all(np.isfinite(d)) or np.any(d <= 0)):
             raise InputFileError(f"{path}: inconsistent plan arrays {c.shape}, {d.shape}")
         return cls(c, d)

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from morphquad.errors import FlatnessSingularityError
+from morphquad.errors import FlatnessSingularityError, MincoSingularError
 from morphquad.model.packing import pack_vehicle
 from morphquad.flatness.map import FlatnessOptions
 from morphquad.planning.constraints import ConstraintSet
@@ -138,7 +138,7 @@ class TrajectoryProblem:
 
     def __init__(self, vehicle, constraints: ConstraintSet, head, tail, centers, r_min, r_max, radius, *,
                  pieces_per_segment: int, morphing: bool, fixed_arm_m: float, s: int, options: CostOptions,
-                 free_end_arm: bool, plan_yaw: bool = False):
+                 free_end_arm: bool, plan_yaw: bool = False, flat_options: FlatnessOptions | None = None):
         self.vehicle = vehicle
         self.constraints = constraints
         self.dim = DIM + 1 if plan_yaw else DIM
@@ -161,7 +161,8 @@ class TrajectoryProblem:
         self.s = s
         self.options = options
         self.layout = VariableLayout(self.M, n, morphing, free_end_arm and morphing, plan_yaw)
-        self._consts = pack_vehicle(vehicle)
+        self.flat_options = flat_options or FlatnessOptions()
+        self._consts = pack_vehicle(vehicle, self.flat_options.external_acceleration_mps2)
         self.rho = 0.0  # 0: smoothed-L1 penalty; > 0: augmented Lagrangian with this rho
         self.set_samples(options.samples_per_piece)
         self._n = 2 * s
@@ -176,7 +177,6 @@ class TrajectoryProblem:
             self._weights.update(options.weights)
         self.tightening: dict[str, float] = {}
         self._table = constraints.kernel_table(self._weights)
-        self.flat_options = FlatnessOptions()
         self.num_evaluations = 0
         self._geo = self._geometry_args()
 
@@ -251,7 +251,7 @@ class TrajectoryProblem:
             self._consts, self.options.energy_weight, fo.min_specific_thrust_mps2, fo.min_one_plus_cos_tilt,
             coeffs, grad, numba.get_num_threads())
         if code == 3:
-            raise FlatnessSingularityError(-1, "MINCO system singular (degenerate durations)")
+            raise MincoSingularError("MINCO system singular (degenerate piece durations)")
         if code != 0:
             raise FlatnessSingularityError(int(bad), "trajectory crosses a flatness singularity "
                                                      f"({'zero thrust' if code == 1 else 'inverted'}) at sample {bad}")

@@ -7,6 +7,7 @@ from enum import Enum
 
 import numpy as np
 
+from morphquad.flatness.map import FlatnessOptions
 from morphquad.model.params import VehicleParams
 from morphquad.planning.constraints import ConstraintCheck
 from morphquad.planning.polynomial import PolyTrajectory
@@ -91,6 +92,8 @@ class PlanResult:
     wall_time_s : float
     limits : Limits                         the extra limits used
     stages : tuple of StageInfo
+    flatness : FlatnessOptions              the flatness map the plan was made with (its
+                                            external acceleration); use it to evaluate the plan
     """
 
     scenario_name: str
@@ -109,6 +112,7 @@ class PlanResult:
     wall_time_s: float
     limits: Limits
     stages: tuple[StageInfo, ...] = field(default=())
+    flatness: FlatnessOptions = field(default_factory=FlatnessOptions)
 
     @property
     def feasible(self) -> bool:

@@ -14,17 +14,31 @@ from morphquad.report.figures import new_figure, save_figure, styled
 from morphquad.report.trajectory_csv import trajectory_table, write_trajectory_csv
 
 
-def flight_summary(result) -> dict:
-    """The ``track --json`` object."""
+def flight_summary(result, *, scenario=None) -> dict:
+    """The ``track --json`` object, with its provenance."""
+    from morphquad.model.vehicle_file import vehicle_to_mapping
+    from morphquad.provenance import provenance
+
     m = result.metrics
     opts = result.options
+    suite = opts.sensor_suite
     return {
         "scenario": result.plan.scenario_name,
         "vehicle": result.plan.vehicle.name,
+        "plant_vehicle": result.plant_vehicle.name,
         "controller": opts.controller.kind,
         "plant": opts.plant,
+        "sensors": suite.name,
+        "estimator": "truth (ideal sensors)" if suite.ideal else
+                     "error-state Kalman filter (IMU + delayed pose, re-propagated) + disturbance observers",
+        "status": result.status.value,
+        "passed": result.passed,
         "position_rmse_m": m.position_rmse_m,
+        "position_rmse_settled_m": m.position_rmse_settled_m,
         "position_max_error_m": m.position_max_error_m,
+        "estimation_rmse": {"position_m": m.estimation_position_rmse_m, "velocity_mps": m.estimation_velocity_rmse_mps,
+                            "attitude_rad": m.estimation_attitude_rmse_rad, "nis_mean": m.nis_mean,
+                            "pose_updates_rejected": m.pose_updates_rejected},
         "attitude_rmse_rad": m.attitude_rmse_rad,
         "arm_length_rmse_m": m.arm_length_rmse_m,
         "rotor_saturation_fraction": m.rotor_saturation_fraction,
@@ -43,6 +57,9 @@ def flight_summary(result) -> dict:
         "disturbance_mps2": opts.disturbance_mps2,
         "seed": opts.seed,
         "initial_offset_m": list(opts.initial_offset_m),
+        "plan_external_acceleration_mps2": list(result.plan.flatness.external_acceleration_mps2),
+        "provenance": provenance(vehicle=result.plan.vehicle, scenario=scenario, flight_options=opts,
+                                 plant_vehicle=vehicle_to_mapping(result.plant_vehicle)),
     }
 
 
@@ -146,11 +163,11 @@ def plot_flight(result, out_dir: str | Path, prefix: str = "") -> list[Path]:
     return paths
 
 
-def write_flight_outputs(result, out_dir: str | Path, *, figures: bool = True) -> list[Path]:
+def write_flight_outputs(result, out_dir: str | Path, *, figures: bool = True, summary: dict | None = None) -> list[Path]:
     """Write ``flight.json``, ``flight.csv`` (trajectory format), ``flight.npz`` and the figures."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths = [atomic_write_text(out / "flight.json", to_json(flight_summary(result)) + "\n"),
+    paths = [atomic_write_text(out / "flight.json", to_json(summary or flight_summary(result)) + "\n"),
              write_trajectory_csv(out / "flight.csv", flight_table(result)),
              result.log.save_npz(out / "flight.npz")]
     if figures:

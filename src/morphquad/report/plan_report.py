@@ -14,17 +14,19 @@ from morphquad.model.presets import get_preset
 from morphquad.planning.result import PlanStatus, WaypointPass
 from morphquad.scenarios.schema import Limits
 
-from morphquad.flatness.map import flat_state
+from morphquad.flatness.map import FlatnessOptions, flat_state
 from morphquad.io_utils import atomic_write_text, to_json
 from morphquad.model.presets import RPM_TO_RADPS
-from morphquad.planning.polynomial import PolyTrajectory
+from morphquad.planning.polynomial import PolyTrajectory, read_npz
 from morphquad.planning.result import PlanResult
 from morphquad.report.figures import new_3d_figure, new_figure, save_figure, styled
 from morphquad.report.trajectory_csv import trajectory_table, write_trajectory_csv
 
 
-def plan_summary(result: PlanResult) -> dict:
-    """The ``plan --json`` object (see the CLI documentation)."""
+def plan_summary(result: PlanResult, *, scenario=None, options=None) -> dict:
+    """The ``plan --json`` object (see the CLI documentation), with its provenance."""
+    from morphquad.provenance import provenance
+
     return {
         "scenario": result.scenario_name,
         "vehicle": result.vehicle.name,
@@ -51,6 +53,7 @@ def plan_summary(result: PlanResult) -> dict:
         "stages": [{"pieces_per_segment": s.pieces_per_segment, "weight": s.weight_scale, "iterations": s.iterations,
                     "lap_time_s": s.lap_time_s, "optimizer_status": s.optimizer_status,
                     "max_sampled_violation": s.max_sampled_violation, "num_pieces": s.num_pieces} for s in result.stages],
+        "provenance": provenance(vehicle=result.vehicle, scenario=scenario, planner_options=options),
     }
 
 
@@ -60,23 +63,28 @@ def plan_table(result: PlanResult, rate_hz: float = 200.0) -> np.ndarray:
     t = np.arange(0.0, traj.duration_s, 1.0 / rate_hz)
     t = np.append(t, traj.duration_s) if t[-1] < traj.duration_s - 1e-9 else t
     flat = traj.sample(t)
-    st = flat_state(result.vehicle, flat)
+    st = flat_state(result.vehicle, flat, result.flatness)
     return trajectory_table(t, flat.position_m, flat.velocity_mps, st.quaternion_wxyz, st.body_rate_radps,
                             flat.acceleration_mps2, st.body_acc_radps2, st.rotor_thrust_n, flat.jerk_mps3,
                             flat.snap_mps4, flat.arm_length_m, flat.arm_rate_mps, flat.arm_acc_mps2,
                             st.servo_angle_rad)
 
 
-def save_plan_npz(result: PlanResult, path: str | Path) -> Path:
-    """Exact coefficients and durations plus what a flight needs (waypoints, vehicle, limits);
-    reload with :func:`load_plan_npz` or :func:`load_plan`."""
+def save_plan_npz(result: PlanResult, path: str | Path, provenance: dict | None = None) -> Path:
+    """Exact coefficients and durations plus what a flight needs (waypoints, the full vehicle,
+    limits) and the provenance; reload with :func:`load_plan_npz` or :func:`load_plan`."""
+    from morphquad.model.vehicle_file import vehicle_to_mapping
+
     w = result.waypoints
     return result.trajectory.save_npz(
         path, scenario=np.array(result.scenario_name), vehicle=np.array(result.vehicle.name),
+        vehicle_json=np.array(json.dumps(vehicle_to_mapping(result.vehicle))),
+        provenance_json=np.array(to_json(provenance or {})),
         mode=np.array(result.mode), status=np.array(result.status.value),
         waypoint_centers_m=np.array([x.center_m for x in w]).reshape(-1, 3),
         waypoint_radii_m=np.array([x.radius_m for x in w]), waypoint_times_s=np.array([x.time_s for x in w]),
-        limits=np.array(to_json(dataclasses.asdict(result.limits))))
+        limits=np.array(to_json(dataclasses.asdict(result.limits))),
+        external_acceleration_mps2=np.asarray(result.flatness.external_acceleration_mps2, dtype=float))
 
 
 def load_plan_npz(path: str | Path) -> PolyTrajectory:
@@ -87,8 +95,9 @@ def load_plan_npz(path: str | Path) -> PolyTrajectory:
 def load_plan(path: str | Path, vehicle: VehicleParams | None = None) -> PlanResult:
     """A :class:`PlanResult` from a ``plan.npz`` (or the folder holding it), ready to fly.
 
-    The vehicle is the preset named in the file unless ``vehicle`` is given; the dense checks
-    are not stored (``checks`` is empty) but the verdict is.
+    The vehicle is the one stored in the file (every parameter; a plan made from a vehicle file
+    needs no ``--vehicle`` again) unless ``vehicle`` is given; the dense checks are not stored
+    (``checks`` is empty) but the verdict is.
 
     Raises
     ------
@@ -99,14 +108,20 @@ def load_plan(path: str | Path, vehicle: VehicleParams | None = None) -> PlanRes
     if p.is_dir():
         p = p / "plan.npz"
     traj = PolyTrajectory.load_npz(p)
+    meta = read_npz(p)
     try:
-        with np.load(p, allow_pickle=False) as z:
-            meta = {k: z[k] for k in z.files}
         centers, radii, times = meta["waypoint_centers_m"], meta["waypoint_radii_m"], meta["waypoint_times_s"]
         name, vname, mode, status = (str(meta[k]) for k in ("scenario", "vehicle", "mode", "status"))
         limits = Limits(**json.loads(str(meta["limits"])))
     except (KeyError, ValueError, TypeError) as exc:
         raise InputFileError(f"{p}: plan file lacks flight metadata ({exc}); re-plan with this version") from None
+    if vehicle is None and "vehicle_json" in meta:
+        from morphquad.model.vehicle_file import vehicle_from_mapping
+
+        try:
+            vehicle = vehicle_from_mapping(json.loads(str(meta["vehicle_json"])), source=f"{p}:vehicle")
+        except ValueError as exc:
+            raise InputFileError(f"{p}: the stored vehicle is invalid: {exc}") from None
     if vehicle is None:
         try:
             vehicle = get_preset(vname)
@@ -124,7 +139,9 @@ def load_plan(path: str | Path, vehicle: VehicleParams | None = None) -> PlanRes
     return PlanResult(scenario_name=name, vehicle=vehicle, mode=mode, trajectory=traj, lap_time_s=traj.duration_s,
                       path_length_m=length, arm_length_min_m=float(dense[0, :, 3].min()),
                       arm_length_max_m=float(dense[0, :, 3].max()), waypoints=tuple(passes), checks=(),
-                      status=PlanStatus(status), iterations=0, evaluations=0, wall_time_s=0.0, limits=limits)
+                      status=PlanStatus(status), iterations=0, evaluations=0, wall_time_s=0.0, limits=limits,
+                      flatness=FlatnessOptions(external_acceleration_mps2=tuple(
+                          float(x) for x in meta.get("external_acceleration_mps2", np.zeros(3)))))
 
 
 def _frame_cross(ax, p, ell, yaw=0.0, **kw):
@@ -151,7 +168,7 @@ def plot_plan(result: PlanResult, out_dir: str | Path, prefix: str = "") -> list
     traj, v = result.trajectory, result.vehicle
     t = np.linspace(0.0, traj.duration_s, max(1500, 40 * traj.num_pieces))
     flat = traj.sample(t)
-    st = flat_state(v, flat)
+    st = flat_state(v, flat, result.flatness)
     pos = flat.position_m
     paths = []
     title = f"{result.scenario_name} ({result.mode}, {v.name}): {result.lap_time_s:.3f} s, {result.path_length_m:.2f} m"
@@ -227,9 +244,10 @@ def write_plan_outputs(result: PlanResult, out_dir: str | Path, *, rate_hz: floa
     """Write ``plan.json``, ``trajectory.csv``, ``plan.npz`` and the figures into ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths = [atomic_write_text(out / "plan.json", to_json(summary or plan_summary(result)) + "\n"),
+    summary = summary or plan_summary(result)
+    paths = [atomic_write_text(out / "plan.json", to_json(summary) + "\n"),
              write_trajectory_csv(out / "trajectory.csv", plan_table(result, rate_hz)),
-             save_plan_npz(result, out / "plan.npz")]
+             save_plan_npz(result, out / "plan.npz", summary.get("provenance"))]
     if figures:
         paths += plot_plan(result, out)
     return paths

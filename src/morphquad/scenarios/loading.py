@@ -43,7 +43,8 @@ def load_scenario(name_or_path: str | Path, vehicle: str | None = None) -> Scena
     """
     text = str(name_or_path)
     if text in builtin_names():
-        return _parse((_BUILTIN / f"{text}.toml").read_text(encoding="utf-8"), f"built-in:{text}").to_scenario(vehicle)
+        raw = (_BUILTIN / f"{text}.toml").read_text(encoding="utf-8")
+        return _parse(raw, f"built-in:{text}").to_scenario(vehicle, source=f"builtin:{text}", text=raw)
     path = Path(text)
     if not path.is_file():
         raise InputFileError(f"scenario {text!r} is neither built in ({', '.join(builtin_names())}) nor a file")
@@ -55,7 +56,7 @@ def load_scenario(name_or_path: str | Path, vehicle: str | None = None) -> Scena
     v = sf.vehicle
     if vehicle is None and (v.endswith(".toml") and not Path(v).is_absolute()):
         v = str(path.parent / v)
-    return sf.to_scenario(vehicle or v)
+    return sf.to_scenario(vehicle or v, source=str(path.resolve()), text=raw)
 
 
 def describe_builtins() -> list[tuple[str, str]]:

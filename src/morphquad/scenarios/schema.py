@@ -20,7 +20,7 @@ File shape (see the planner issue; ``velocity``/``acceleration`` default to zero
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Annotated
 
 import numpy as np
@@ -80,7 +80,11 @@ class Limits:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A planning scenario: start, ordered waypoint balls, end, vehicle and limits."""
+    """A planning scenario: start, ordered waypoint balls, end, vehicle and limits.
+
+    ``source`` says where it came from (``builtin:NAME`` or a path) and ``text`` holds the file's
+    text, so that outputs can record exactly what was planned (:mod:`morphquad.provenance`).
+    """
 
     name: str
     description: str
@@ -89,6 +93,8 @@ class Scenario:
     end: BoundaryState
     waypoints: tuple[Waypoint, ...]
     limits: Limits
+    source: str = ""
+    text: str = field(default="", repr=False, compare=False)
 
 
 class _Model(BaseModel):
@@ -139,7 +145,7 @@ class ScenarioFile(_Model):
             raise ValueError(f"at most 500 waypoints, got {len(v)}")
         return v
 
-    def to_scenario(self, vehicle: str | None = None) -> Scenario:
+    def to_scenario(self, vehicle: str | None = None, *, source: str = "", text: str = "") -> Scenario:
         """Frozen :class:`Scenario` (``vehicle`` overrides the file's)."""
 
         def boundary(b: BoundaryFile) -> BoundaryState:
@@ -149,4 +155,4 @@ class ScenarioFile(_Model):
             name=self.name, description=self.description, vehicle=vehicle or self.vehicle,
             start=boundary(self.start), end=boundary(self.end),
             waypoints=tuple(Waypoint(np.array(w.center), float(w.radius)) for w in self.waypoints),
-            limits=Limits(**self.limits.model_dump()))
+            limits=Limits(**self.limits.model_dump()), source=source, text=text)

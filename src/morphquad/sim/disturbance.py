@@ -18,6 +18,15 @@ class Disturbance(Protocol):
         ...
 
 
+def draw_disturbance(disturbance: Disturbance, times_s: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """The disturbance at every time (N, 3): one vectorised draw when the disturbance offers
+    ``sample_many``, else one ``sample`` per time (same stream either way for ours)."""
+    many = getattr(disturbance, "sample_many", None)
+    if many is not None:
+        return many(np.asarray(times_s, dtype=float), rng)
+    return np.array([disturbance.sample(float(t), rng) for t in times_s]).reshape(-1, 3)
+
+
 @dataclass(frozen=True, kw_only=True)
 class UniformDisturbance:
     """The paper's "0.01 x rand(1)": each axis uniform on ``[0, amplitude]`` every step.
@@ -33,6 +42,10 @@ class UniformDisturbance:
     def sample(self, time_s: float, rng: np.random.Generator) -> np.ndarray:
         """A fresh draw, shape (3,)."""
         return rng.uniform(0.0, self.amplitude_mps2, size=3)
+
+    def sample_many(self, times_s: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Draws for every time, shape (N, 3) (the same numbers as N calls of :meth:`sample`)."""
+        return rng.uniform(0.0, self.amplitude_mps2, size=(np.size(times_s), 3))
 
 
 @dataclass(frozen=True, kw_only=True)

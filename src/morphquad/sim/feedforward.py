@@ -17,9 +17,8 @@ import numpy as np
 from morphquad.flatness.map import flat_state
 from morphquad.flatness.outputs import FlatOutputs
 from morphquad.model.allocation import gyroscopic_torque_nm, rotor_thrusts_from_wrench
-from morphquad.model.dynamics import PlantState
 from morphquad.model.params import VehicleParams
-from morphquad.sim.simulator import ActuatorCommand
+from morphquad.sim.simulator import ActuatorCommand, SensorFrame
 
 
 class FlatTrajectory(Protocol):
@@ -71,7 +70,8 @@ class FeedForwardController:
             w = np.sqrt(np.maximum(f, 0.0) / params.thrust_coeff_n_per_radps2)
         return w
 
-    def __call__(self, time_s: float, state: PlantState) -> ActuatorCommand:
-        """Command for the step starting at ``time_s`` (held at the last one past the end)."""
+    def __call__(self, time_s: float, frame: SensorFrame) -> ActuatorCommand:
+        """Command for the step starting at ``time_s`` (held at the last one past the end); the
+        measurements are not used (open loop)."""
         k = min(int(round(time_s / self.dt_s)), self._rotor.shape[0] - 1)
         return ActuatorCommand(self._rotor[k], float(self._servo[k]))

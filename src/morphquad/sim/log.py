@@ -31,6 +31,7 @@ class SimLog:
     servo_angle_cmd_rad : (N,)              commanded
     disturbance_mps2 : (N, 3)
     vehicle_name : str
+    aborted : bool                          the run was stopped early (divergence)
     """
 
     time_s: np.ndarray
@@ -46,6 +47,7 @@ class SimLog:
     servo_angle_cmd_rad: np.ndarray
     disturbance_mps2: np.ndarray
     vehicle_name: str = ""
+    aborted: bool = False
 
     @property
     def num_samples(self) -> int:
@@ -67,8 +69,10 @@ class SimLog:
         """Read a log written by :meth:`save_npz`."""
         try:
             with np.load(path, allow_pickle=False) as z:
-                kwargs = {f.name: z[f.name] for f in fields(cls)}
+                kwargs = {f.name: z[f.name] for f in fields(cls) if f.name in z.files or f.name != "aborted"}
+            kwargs.setdefault("aborted", np.array(False))
         except (OSError, KeyError, ValueError) as exc:
             raise InputFileError(f"{path}: not a morphquad simulation log: {exc}") from None
         kwargs["vehicle_name"] = str(kwargs["vehicle_name"])
+        kwargs["aborted"] = bool(kwargs["aborted"])
         return cls(**kwargs)

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import expm
 
-from morphquad.errors import MorphquadError
+from morphquad.extras import available, require
 from morphquad.model.dynamics import IDX_ARM, IDX_ARM_RATE, SL_POS, SL_QUAT, SL_RATE, SL_ROTOR, SL_VEL
 from morphquad.model.params import VehicleParams
 from morphquad.sim.simulator import SimOptions, Simulator
@@ -29,12 +29,8 @@ AERO_DEFAULTS = {"c_Dx": 0.5e-2, "c_Dy": 0.5e-2, "c_Dz": 1e-2, "k_d": 1.19e-4, "
 
 
 def rotorpy_available() -> bool:
-    """True when the optional ``rotorpy`` package imports."""
-    try:
-        import rotorpy.vehicles.multirotor  # noqa: F401
-    except Exception:  # pragma: no cover - depends on the environment
-        return False
-    return True
+    """True when the optional ``rotorpy`` package is installed (a broken install raises)."""
+    return available("rotorpy")
 
 
 def quad_params(params: VehicleParams, arm_length_m: float, aero: bool) -> dict:
@@ -100,14 +96,13 @@ class RotorPySimulator(Simulator):
 
     Raises
     ------
-    MorphquadError
+    ExtraNotInstalledError
         When the ``rotorpy`` extra is not installed.
     """
 
     def __init__(self, params: VehicleParams, aero: bool = False, options: SimOptions | None = None):
         super().__init__(params, options)
-        if not rotorpy_available():
-            raise MorphquadError("the RotorPy plant needs the optional extra: pip install 'morphquad[rotorpy]'")
+        require("rotorpy")
         cls = _morphing_class()
         self.aero = aero
         ell = params.arm_length_max_m

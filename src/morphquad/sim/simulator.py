@@ -1,9 +1,10 @@
 """Fixed-step simulator of the nonlinear morphing-quadrotor plant (RK4, default 1 kHz).
 
-Each step: the controller is asked for an :class:`ActuatorCommand` given the current state;
-rotor commands are clipped to the rotor range; the servo moves toward its command within its
-rate limit and angle range (exactly, per step); the disturbance is drawn; then one RK4 step of
-:mod:`morphquad.model.dynamics` integrates the plant with the inputs held.
+Each step: the sensors deliver a :class:`SensorFrame` (what the vehicle measures, never more);
+the autopilot answers with an :class:`ActuatorCommand`; rotor commands are clipped to the rotor
+range; the servo moves toward its command within its rate limit and angle range (exactly, per
+step); the disturbance is drawn; then one RK4 step of :mod:`morphquad.model.dynamics` integrates
+the plant with the inputs held.  A flight can be stopped early by a ``stop`` test (divergence).
 """
 
 from __future__ import annotations
@@ -13,11 +14,14 @@ from typing import Protocol
 
 import numpy as np
 
-from morphquad.model.dynamics import PlantState, rk4_step
+from morphquad.constants import GRAVITY_MPS2
+from morphquad.errors import OptionsError
+from morphquad.model.dynamics import PlantState, imu_truth, rk4_step
 from morphquad.model.packing import pack_vehicle
 from morphquad.model.params import VehicleParams
-from morphquad.sim.disturbance import Disturbance
+from morphquad.sim.disturbance import Disturbance, draw_disturbance
 from morphquad.sim.log import SimLog
+from morphquad.sim.sensors import PoseMeasurement, SensorStream
 
 
 @dataclass(frozen=True)
@@ -36,10 +40,35 @@ class ActuatorCommand:
     servo_angle_rad: float = 0.0
 
 
-class Controller(Protocol):
-    """A controller is called once per simulator step."""
+@dataclass(frozen=True)
+class SensorFrame:
+    """What the sensors deliver at one simulator step.
 
-    def __call__(self, time_s: float, state: PlantState) -> ActuatorCommand:  # pragma: no cover
+    Attributes
+    ----------
+    time_s : float
+    imu : ndarray (6,) or None        gyro (rad/s) and accelerometer (m/s^2) over the last step
+                                      (None at the first step)
+    poses : list of PoseMeasurement   pose measurements delivered now (taken earlier: latency)
+    arm_length_m : float              arm encoder
+    servo_angle_rad : float           servo position feedback
+    rotor_speed_radps : ndarray (4,)  rotor telemetry
+    truth : PlantState or None        the true state, only with ``ideal`` sensors
+    """
+
+    time_s: float
+    imu: np.ndarray | None
+    poses: list[PoseMeasurement]
+    arm_length_m: float
+    servo_angle_rad: float
+    rotor_speed_radps: np.ndarray
+    truth: PlantState | None = None
+
+
+class Autopilot(Protocol):
+    """Anything called once per simulator step with the sensor frame."""
+
+    def __call__(self, time_s: float, frame: SensorFrame) -> ActuatorCommand:  # pragma: no cover
         ...
 
 
@@ -57,7 +86,7 @@ class SimOptions:
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.dt_s) and 0 < self.dt_s <= 0.05):
-            raise ValueError(f"dt_s must be in (0, 0.05] s, got {self.dt_s}")
+            raise OptionsError(f"dt_s must be in (0, 0.05] s, got {self.dt_s}")
 
 
 class Simulator:
@@ -66,6 +95,7 @@ class Simulator:
     Parameters
     ----------
     params : VehicleParams
+        The *plant* (may differ from the controller's model: model error).
     options : SimOptions, optional
     """
 
@@ -79,22 +109,28 @@ class Simulator:
         """One plant step of the packed state (inputs held); plants other than ours override this."""
         return rk4_step(x, rotor_cmd, servo_angle, disturbance, self._consts, dt)
 
-    def run(self, controller: Controller, duration_s: float, initial_state: PlantState,
+    def run(self, autopilot: Autopilot, duration_s: float, initial_state: PlantState,
             disturbance: Disturbance | None = None, rng: np.random.Generator | None = None,
-            on_progress=None) -> SimLog:
+            sensors: SensorStream | None = None, on_progress=None, stop=None) -> SimLog:
         """Simulate ``duration_s`` seconds from ``initial_state``.
 
         Parameters
         ----------
-        controller : Controller
+        autopilot : Autopilot
+            Called every step with the :class:`SensorFrame`.
         duration_s : float
         initial_state : PlantState
         disturbance : Disturbance, optional
             Additive translational acceleration, drawn once per step.
         rng : numpy.random.Generator, optional
             Source of randomness for the disturbance (default: seed 0).
+        sensors : SensorStream, optional
+            The flight's sensors; None gives ideal sensors (the frame carries the true state and
+            a perfect IMU).
         on_progress : callable(fraction), optional
             Called about 100 times during the run.
+        stop : callable(time_s, position_m) -> bool, optional
+            Checked every 10 steps; True ends the run there (the log is truncated).
 
         Returns
         -------
@@ -104,7 +140,7 @@ class Simulator:
         dt = self.options.dt_s
         steps = int(round(duration_s / dt))
         if steps < 1:
-            raise ValueError(f"duration_s must be at least one step ({dt} s), got {duration_s}")
+            raise OptionsError(f"duration_s must be at least one step ({dt} s), got {duration_s}")
         rng = rng if rng is not None else np.random.default_rng(0)
         n = steps + 1
         xs = np.empty((n, 19))
@@ -119,32 +155,56 @@ class Simulator:
         max_step = 0.0 if arm is None else arm.servo_rate_max_radps * dt
         report_every = max(1, steps // 100)
         zero = np.zeros(3)
+        imu = None
+        no_poses: list[PoseMeasurement] = []
+        dist_all = None if disturbance is None else draw_disturbance(disturbance, np.arange(steps) * dt, rng)
+        last = steps
         for k in range(steps):
             t = k * dt
             xs[k] = x
             servo[k] = alpha
-            cmd = controller(t, PlantState.from_vector(x, alpha))
-            w_cmd = np.clip(np.asarray(cmd.rotor_speed_radps, dtype=float), lo, hi)
+            if sensors is None:
+                frame = SensorFrame(t, imu, no_poses, float(x[17]), alpha, x[13:17].copy(),
+                                    PlantState.from_vector(x, alpha))
+            else:
+                if sensors.pose_due(k):
+                    sensors.take_pose(k, x[0:3].copy(), x[6:10].copy())
+                noisy = None
+                if imu is not None:
+                    noisy = imu.copy()
+                    noisy[:3] += sensors.gyro_bias[k] + sensors.gyro_noise[k]
+                    noisy[3:] += sensors.accel_bias[k] + sensors.accel_noise[k]
+                frame = SensorFrame(t, noisy, sensors.delivered(k), float(x[17]) + sensors.arm_noise[k], alpha,
+                                    x[13:17] + sensors.rotor_noise[k])
+            cmd = autopilot(t, frame)
+            w_cmd = np.minimum(np.maximum(cmd.rotor_speed_radps, lo), hi)
             rotor_cmd[k] = w_cmd
             servo_cmd[k] = cmd.servo_angle_rad
             if arm is not None:
-                alpha += float(np.clip(cmd.servo_angle_rad - alpha, -max_step, max_step))
+                alpha += min(max(cmd.servo_angle_rad - alpha, -max_step), max_step)
                 alpha = min(max(alpha, arm.servo_angle_min_rad), arm.servo_angle_max_rad)
-            d = zero if disturbance is None else disturbance.sample(t, rng)
+            d = zero if dist_all is None else dist_all[k]
             dist_log[k] = d
-            x = self._advance(x, w_cmd, alpha, d, dt)
+            x_new = self._advance(x, w_cmd, alpha, d, dt)
+            imu = imu_truth(x, x_new, dt, GRAVITY_MPS2)
+            x = x_new
             if on_progress is not None and k % report_every == 0:
                 on_progress(k / steps)
-        xs[steps] = x
-        servo[steps] = alpha
-        rotor_cmd[steps] = rotor_cmd[steps - 1]
-        servo_cmd[steps] = servo_cmd[steps - 1]
-        dist_log[steps] = dist_log[steps - 1]
+            if stop is not None and k % 10 == 9 and (not np.all(np.isfinite(x)) or stop((k + 1) * dt, x[0:3])):
+                last = k + 1
+                break
+        n = last + 1
+        xs[last] = x
+        servo[last] = alpha
+        rotor_cmd[last] = rotor_cmd[last - 1]
+        servo_cmd[last] = servo_cmd[last - 1]
+        dist_log[last] = dist_log[last - 1]
         if on_progress is not None:
             on_progress(1.0)
+        xs, servo, rotor_cmd, servo_cmd, dist_log = xs[:n], servo[:n], rotor_cmd[:n], servo_cmd[:n], dist_log[:n]
         return SimLog(
             time_s=np.arange(n) * dt, position_m=xs[:, 0:3], velocity_mps=xs[:, 3:6],
             quaternion_wxyz=xs[:, 6:10], body_rate_radps=xs[:, 10:13], rotor_speed_radps=xs[:, 13:17],
             arm_length_m=xs[:, 17], arm_rate_mps=xs[:, 18], servo_angle_rad=servo,
             rotor_speed_cmd_radps=rotor_cmd, servo_angle_cmd_rad=servo_cmd, disturbance_mps2=dist_log,
-            vehicle_name=p.name)
+            vehicle_name=p.name, aborted=last < steps)

@@ -1,0 +1,87 @@
+"""Named flight conditions of the robustness study: sensors, plant mismatch, aerodynamics,
+disturbances and plans, each one change from the nominal flight (and one of all at once).
+
+Used by ``benchmarks/robustness.py`` and the built-in ``robustness`` sweep.  A condition changes
+the *plant* (the simulated vehicle) and the flight, never the controller's model: the controller
+always flies on the nominal vehicle and the plan made for it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from morphquad.errors import UnknownNameError
+from morphquad.model.params import VehicleParams
+
+
+@dataclass(frozen=True, kw_only=True)
+class Condition:
+    """One flight condition.
+
+    Parameters
+    ----------
+    name, description : str
+    sensors : str                 sensor preset (``ideal``, ``mocap``, ``onboard``)
+    plant : str                   ``morphquad``, ``rotorpy`` or ``rotorpy-aero``
+    mass_scale, inertia_scale, motor_time_constant_scale, thrust_coeff_scale : float
+        The plant's parameters over the model's.
+    disturbance_mps2 : float      uniform disturbance amplitude per axis (the paper's: 0.01)
+    refined_plan : bool or None   fly the refined (two-stage) trackable plan; None: the study's default
+    """
+
+    name: str
+    description: str
+    sensors: str = "ideal"
+    plant: str = "morphquad"
+    mass_scale: float = 1.0
+    inertia_scale: float = 1.0
+    motor_time_constant_scale: float = 1.0
+    thrust_coeff_scale: float = 1.0
+    disturbance_mps2: float = 0.01
+    refined_plan: bool | None = None
+
+    def plant_vehicle(self, model: VehicleParams) -> VehicleParams:
+        """The simulated vehicle under this condition."""
+        if (self.mass_scale, self.inertia_scale, self.motor_time_constant_scale, self.thrust_coeff_scale) == (1, 1, 1, 1):
+            return model
+        return dataclasses.replace(
+            model, name=f"{model.name}@{self.name}", mass_kg=model.mass_kg * self.mass_scale,
+            inertia_base_kgm2=tuple(x * self.inertia_scale for x in model.inertia_base_kgm2),
+            inertia_arm_kg=tuple(x * self.inertia_scale for x in model.inertia_arm_kg),
+            motor_time_constant_s=model.motor_time_constant_s * self.motor_time_constant_scale,
+            thrust_coeff_n_per_radps2=model.thrust_coeff_n_per_radps2 * self.thrust_coeff_scale)
+
+
+CONDITIONS: tuple[Condition, ...] = (
+    Condition(name="nominal", description="ideal sensors, the paper's disturbance"),
+    Condition(name="mocap", description="motion capture + IMU + estimator", sensors="mocap"),
+    Condition(name="onboard", description="onboard VIO-grade pose + IMU + estimator", sensors="onboard"),
+    Condition(name="rotorpy-aero", description="RotorPy with its aerodynamics (drag, lift)", plant="rotorpy-aero"),
+    Condition(name="mass+10%", description="plant 10 % heavier than the model", mass_scale=1.1),
+    Condition(name="mass-10%", description="plant 10 % lighter than the model", mass_scale=0.9),
+    Condition(name="inertia x1.3", description="plant inertia 1.3x the model's", inertia_scale=1.3),
+    Condition(name="motor tau x2", description="plant motor lag twice the model's", motor_time_constant_scale=2.0),
+    Condition(name="k_T -5%", description="plant thrust coefficient 5 % below the model's", thrust_coeff_scale=0.95),
+    Condition(name="updraft", description="disturbance U[0, 2] m/s^2 per axis: mean 1 m/s^2 upward",
+              disturbance_mps2=2.0),
+    Condition(name="two-stage plan", description="the refined (two-stage) trackable plan", refined_plan=True),
+    Condition(name="all at once", description="mocap + RotorPy aerodynamics + plant 10 % lighter", sensors="mocap",
+              plant="rotorpy-aero", mass_scale=0.9),
+)
+"""The conditions of ``benchmarks/robustness.py`` (single changes use ideal sensors so each shows its own effect)."""
+
+CONDITION_NAMES = tuple(c.name for c in CONDITIONS)
+
+
+def condition(name: str) -> Condition:
+    """A condition by name.
+
+    Raises
+    ------
+    UnknownNameError
+    """
+    for c in CONDITIONS:
+        if c.name == name:
+            return c
+    raise UnknownNameError(f"unknown flight condition {name!r}; known: {', '.join(CONDITION_NAMES)}")
