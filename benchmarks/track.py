@@ -13,10 +13,10 @@ from rich.console import Console
 from rich.table import Table
 
 from morphquad.control import ControllerOptions
+from morphquad.flight import FlightOptions, fly_plan, plan_for_tracking
 from morphquad.model import get_preset
 from morphquad.scenarios import load_scenario
 from morphquad.sim.rotorpy_plant import rotorpy_available
-from morphquad.flight import FlightOptions, fly_plan, plan_for_tracking
 
 
 def main() -> None:

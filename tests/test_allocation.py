@@ -4,8 +4,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from morphquad.model.allocation import (
-    allocate, allocation_matrix, rotor_thrusts_from_wrench, rotor_thrusts_vjp, torque_bounds_nm,
-    wrench_from_rotor_speeds, wrench_from_rotor_thrusts)
+    allocate,
+    allocation_matrix,
+    rotor_thrusts_from_wrench,
+    rotor_thrusts_vjp,
+    torque_bounds_nm,
+    wrench_from_rotor_speeds,
+    wrench_from_rotor_thrusts,
+)
 from morphquad.model.presets import get_preset
 
 MORPHING = get_preset("morphing")
@@ -101,3 +107,23 @@ def test_rotor_thrusts_vjp_fd(morphing, rng):
         e[k] = h
         np.testing.assert_allclose((val(thrust, tau + e, ell) - val(thrust, tau - e, ell)) / (2 * h),
                                    gtau[:, k], rtol=1e-6)
+
+
+def test_torque_priority_keeps_roll_pitch_at_the_rotor_floor(morphing):
+    """Asked for less thrust than the rotors' floor with a roll torque: thrust priority clips the
+    collective to the floor and leaves no differential (no torque); torque priority raises the
+    collective just enough to keep the roll torque."""
+    v = morphing
+    floor = 4 * v.rotor_thrust_min_n
+    tau = np.array([0.05, 0.0, 0.0])
+    thr = allocate(v, 0.9 * floor, tau, 0.15, priority="thrust")
+    tq = allocate(v, 0.9 * floor, tau, 0.15, priority="torque")
+    assert thr.torque_nm[0] == pytest.approx(0.0, abs=1e-12)
+    assert tq.torque_nm[0] == pytest.approx(0.05, rel=1e-9)
+    assert tq.thrust_n > floor  # the collective moved up, off the floor
+    assert np.all(tq.rotor_speed_radps >= v.rotor_speed_min_radps - 1e-9)
+    # a torque no collective can carry is scaled, direction kept, and the rest is thrust
+    big = allocate(v, v.weight_n, np.array([1.0, 0.5, 0.0]), 0.11, priority="torque")
+    assert big.roll_pitch_scale < 1 and big.torque_nm[0] / big.torque_nm[1] == pytest.approx(2.0)
+    with pytest.raises(Exception, match="priority"):
+        allocate(v, v.weight_n, tau, 0.15, priority="yaw")

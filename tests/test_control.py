@@ -1,13 +1,18 @@
+import dataclasses
+
 import numpy as np
 import pytest
 
 from morphquad.control import AugmentedMpc, ControllerOptions, MpcSpec
-from morphquad.control.loops import InnerLoop
+from morphquad.control.loops import InnerLoop, OuterLoop
 from morphquad.control.models import double_integrator, outer_paper_model
 from morphquad.control.mpc import augment
-from morphquad.model import get_preset
-from morphquad.scenarios import load_scenario
+from morphquad.control.reference import TrackingReference
+from morphquad.errors import OptionsError
 from morphquad.flight import FlightOptions, fly_plan, plan_for_tracking
+from morphquad.model import get_preset
+from morphquad.planning.options import PlannerOptions
+from morphquad.scenarios import load_scenario
 
 
 def _spec(ny=8, nu=3, bound=1e3, dbound=1e3, rate=1e-2):
@@ -82,13 +87,24 @@ def test_offset_free_step_tracking_under_constant_disturbance():
     np.testing.assert_allclose(x[:3], target, atol=1e-6)  # no steady-state offset
 
 
-def test_qp_fallback_flags_and_stays_within_bounds():
+def test_bounds_moving_past_the_input_keep_the_qp_feasible():
+    """The previous input far outside the new bounds (a bound that follows the plan can jump):
+    the QP stays solvable (no fallback) and the applied input is within the bounds."""
     spec = _spec(bound=1.0, dbound=0.01)
     mpc = AugmentedMpc(spec)
-    mpc.reset(np.zeros(6), np.full(3, 5.0))  # previous input far outside the bounds: QP infeasible
+    mpc.reset(np.zeros(6), np.full(3, 5.0))
     st = mpc.step(np.zeros(6), np.zeros(3))
-    assert st.fallback and st.qp_status < 0
+    assert not st.fallback and st.qp_status >= 1
     assert np.all(np.abs(st.u) <= 1.0 + 1e-12)
+
+
+def test_qp_failure_falls_back_within_bounds():
+    spec = _spec(bound=1.0, dbound=0.5)
+    mpc = AugmentedMpc(spec)
+    mpc.reset(np.zeros(6), np.zeros(3))
+    st = mpc.step(np.zeros(6), np.full(3, np.nan))  # a broken reference: DAQP cannot solve
+    assert st.fallback
+    assert np.all(np.isfinite(st.u)) and np.all(np.abs(st.u) <= 1.0 + 1e-12)
 
 
 def test_inner_torque_bounds_shrink_with_arm_length():
@@ -126,14 +142,70 @@ def test_closed_loop_plan_and_fly_improved(fig2_plan):
     assert m.all_gates_passed
 
 
-def test_closed_loop_paper_controller_flies(fig2_plan):
-    res = fly_plan(fig2_plan, FlightOptions(controller=ControllerOptions(kind="paper"), seed=3))
-    assert res.metrics.position_rmse_m < 0.5  # the paper's formulation lags but holds on a short hop
-    assert res.metrics.qp_fallbacks == 0
+@pytest.mark.parametrize("name", ["paper-fig2-a", "paper-fig2-b", "paper-fig2-c"])
+def test_paper_controller_passes_the_fig2_gates(name):
+    """The paper's formulation (small-angle outer model, constant r(k), median filter) with its
+    limits passes the single gate of each Fig. 2 hop on the true state (it lags: RMSE in the tens of cm)."""
+    v = get_preset("morphing")
+    copts = ControllerOptions(kind="paper")
+    plan = plan_for_tracking(load_scenario(name), v, copts, planner_options=PlannerOptions(two_stage=False))
+    res = fly_plan(plan, FlightOptions(controller=copts, sensors="ideal"))
+    assert res.metrics.all_gates_passed and res.metrics.qp_fallbacks == 0
+    assert res.metrics.position_rmse_m > 0.05  # and it is far from the improved controller's centimetre
+
+
+def _linear_rollout(preview):
+    """The paper's outer MPC flying a plant that *is* its own linear model, on the Fig. 2 (a) plan."""
+    v = get_preset("morphing")
+    plan = plan_for_tracking(load_scenario("paper-fig2-a"), v, planner_options=PlannerOptions(two_stage=False))
+    ref = TrackingReference.from_trajectory(v, plan.trajectory, 0.02)
+    ol = OuterLoop(v, kind="paper", dt_s=0.02, ny=20, nu=3, tilt_max_rad=np.pi / 5, thrust_max_n=2 * v.weight_n,
+                   change_fraction=0.6, position_weight=1.0, velocity_weight=0.0,
+                   rate_weights=np.array([1e-2, 1e-2, 1e-4]), median_window=1)
+    x = np.r_[ref.position_m[0], ref.velocity_mps[0]]
+    ol.reset(x[:3], x[3:], np.array([ref.attitude_rad[0, 0], ref.attitude_rad[0, 1], ref.thrust_n[0]]))
+    a0, b0 = ol.mpc.spec.a0, ol.mpc.spec.b0
+    grav = np.r_[0, 0, -0.5 * 9.81 * 0.02 ** 2, 0, 0, -9.81 * 0.02]  # the constant the incremental form removes
+    errs = []
+    for k in range(ref.time_s.size - 21):
+        r = ref.window(ref.position_m, k, 20, 1) if preview else ref.position_m[k]
+        cmd = ol.step(x[:3], x[3:], r)
+        x = a0 @ x + b0 @ np.array([cmd.roll_rad, cmd.pitch_rad, cmd.thrust_n]) + grav
+        errs.append(np.linalg.norm(x[:3] - ref.position_m[k + 1]))
+    return np.array(errs)
+
+
+def test_paper_mpc_tracks_its_own_linear_model():
+    """Checked against its own model the implementation is exact: with the planned reference over
+    the horizon it tracks the plan to millimetres; with the paper's constant r(k) it lags the moving
+    reference (the formulation, not the code, is what falls behind in flight)."""
+    e_prev = _linear_rollout(preview=True)
+    e_const = _linear_rollout(preview=False)
+    assert np.sqrt(np.mean(e_prev[10:] ** 2)) < 5e-3
+    assert np.sqrt(np.mean(e_const[10:] ** 2)) > 5 * np.sqrt(np.mean(e_prev[10:] ** 2))
+
+
+def test_positional_form_predictions_equal_a_rollout(rng):
+    spec = dataclasses.replace(_spec(ny=7, nu=3), incremental=False)
+    mpc = AugmentedMpc(spec)
+    mpc.set_input_gain(np.array([0.5, 2.0, 1.5]))
+    x, u_prev = rng.normal(size=6), rng.normal(size=3)
+    mpc.reset(x, u_prev)
+    du = rng.normal(size=(3, 3))
+    b0 = spec.b0 * mpc._gain[None, :]
+    ys, xs, u = [], x.copy(), u_prev.copy()
+    for i in range(7):
+        if i < 3:
+            u = u + du[i]
+        xs = spec.a0 @ xs + b0 @ u
+        ys.append(spec.c0 @ xs)
+    np.testing.assert_allclose(mpc.P @ mpc.augmented_state(x) + mpc.H @ du.ravel(), np.concatenate(ys), atol=1e-12)
 
 
 def test_controller_options_validation():
-    with pytest.raises(ValueError, match="kind"):
+    with pytest.raises(OptionsError, match="kind"):
         ControllerOptions(kind="pid")
+    with pytest.raises(OptionsError, match="allocation_priority"):
+        ControllerOptions(allocation_priority="yaw")
     with pytest.raises(TypeError):
         ControllerOptions(gain=3)

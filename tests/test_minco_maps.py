@@ -3,9 +3,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from morphquad.planning.lbfgs import LbfgsOptions, LbfgsStatus, minimize_lbfgs
 from morphquad.planning.kernels import smoothed_l1 as _sl1
-from morphquad.planning.maps import ball_inverse, ball_map, ball_map_vjp, tau_from_time, duration_from_tau, duration_gradient
+from morphquad.planning.lbfgs import LbfgsOptions, LbfgsStatus, minimize_lbfgs
+from morphquad.planning.maps import (
+    ball_inverse,
+    ball_map,
+    ball_map_vjp,
+    duration_from_tau,
+    duration_gradient,
+    tau_from_time,
+)
 from morphquad.planning.minco import Minco
 from morphquad.planning.polynomial import PolyTrajectory, basis
 
@@ -138,7 +145,7 @@ def test_time_map(tau):
 
 def test_time_map_is_c2_at_zero():
     h = 1e-4
-    d2 = lambda x: (duration_from_tau(x + h) - 2 * duration_from_tau(x) + duration_from_tau(x - h)) / h**2  # noqa: E731
+    d2 = lambda x: (duration_from_tau(x + h) - 2 * duration_from_tau(x) + duration_from_tau(x - h)) / h**2
     assert float(duration_from_tau(0.0)) == 1.0 and float(duration_gradient(0.0)) == 1.0
     assert float(d2(-2 * h)) == pytest.approx(float(d2(2 * h)), abs=1e-3)
 

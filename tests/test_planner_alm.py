@@ -6,11 +6,11 @@ import pytest
 from morphquad.model import get_preset
 from morphquad.planning import Planner, PlannerOptions
 from morphquad.planning.constraints import ConstraintSet
-from morphquad.planning.lbfgs import LbfgsOptions, minimize_lbfgs
-from morphquad.planning.guess import initial_guess as _initial_guess, pieces_by_rotation as _pieces_by_rotation
 from morphquad.planning.gates import gate_set
-from morphquad.planning.problem import boundary_rows
-from morphquad.planning.problem import CostOptions, TrajectoryProblem
+from morphquad.planning.guess import initial_guess as _initial_guess
+from morphquad.planning.guess import pieces_by_rotation as _pieces_by_rotation
+from morphquad.planning.lbfgs import LbfgsOptions, minimize_lbfgs
+from morphquad.planning.problem import CostOptions, TrajectoryProblem, boundary_rows
 from morphquad.scenarios import load_scenario
 from morphquad.scenarios.schema import Limits
 

@@ -42,11 +42,12 @@ def test_feed_forward_agrees_with_our_simulator(morphing):
 
 
 def test_planned_morphing_flight_in_rotorpy():
+    from morphquad.flight import FlightOptions, fly_plan, plan_for_tracking
     from morphquad.model import get_preset
     from morphquad.scenarios import load_scenario
-    from morphquad.flight import FlightOptions, fly_plan, plan_for_tracking
 
     plan = plan_for_tracking(load_scenario("paper-fig2-a"), get_preset("morphing"))
-    m = fly_plan(plan, FlightOptions(plant="rotorpy", seed=1)).metrics
-    assert m.position_rmse_m < 0.06  # measured 0.043 m, dominated by the 8.7 cm initial offset
+    m = fly_plan(plan, FlightOptions(plant="rotorpy", seed=1)).metrics  # mocap sensors, estimator
+    assert m.position_rmse_settled_m < 0.015  # measured 0.8 cm after the first 0.5 s
     assert m.all_gates_passed and m.qp_fallbacks == 0
+    assert m.estimation_position_rmse_m < 0.002

@@ -5,8 +5,14 @@ import pytest
 
 from morphquad.flatness import FigureEight, flat_state
 from morphquad.model.dynamics import PlantState, state_derivative
-from morphquad.sim import (ActuatorCommand, ConstantDisturbance, FeedForwardController, SimLog, Simulator,
-                           UniformDisturbance)
+from morphquad.sim import (
+    ActuatorCommand,
+    ConstantDisturbance,
+    FeedForwardController,
+    SimLog,
+    Simulator,
+    UniformDisturbance,
+)
 
 
 class Hold:

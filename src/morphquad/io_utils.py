@@ -114,6 +114,27 @@ def check_output_dir(path: str | Path, *, option: str = "--out") -> Path:
     return p
 
 
+def check_output_file(path: str | Path, *, option: str = "-o") -> Path:
+    """Refuse an output file path that cannot be written, before any work is done.
+
+    Raises
+    ------
+    OutputError
+        The path is a folder, or its folder cannot be created or written.
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise OutputError(f"{option} {p}: is a folder; give a file name")
+    if p.exists() and not os.access(p, os.W_OK):
+        raise OutputError(f"{option} {p}: exists and is not writable")
+    parent = p.absolute().parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"{option} {p}: cannot create files in {parent} (permission denied or read-only)")
+    return p
+
+
 class OutputDir:
     """Write an output folder as a whole: ``with OutputDir(path) as staging: ...``.
 

@@ -7,7 +7,7 @@ import dataclasses
 import hashlib
 import platform
 import sys
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from typing import Any
 
 from morphquad._version import __version__
@@ -47,7 +47,7 @@ def provenance(*, vehicle: Any = None, scenario: Any = None, **options: Any) -> 
         "morphquad_version": __version__,
         "python": platform.python_version(),
         "platform": platform.platform(terse=True),
-        "created_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
         "argv": list(sys.argv),
     }
     if vehicle is not None:

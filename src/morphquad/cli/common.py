@@ -18,9 +18,8 @@ import os
 import sys
 import time
 from collections.abc import Callable, Iterator
-from typing import Any, TypeVar
-
 from enum import Enum
+from typing import Any, TypeVar
 
 import typer
 
@@ -80,7 +79,7 @@ def handle_errors(fn: F) -> F:
             raise typer.Exit(EXIT_INTERRUPTED) from None
         except BrokenPipeError:  # stdout closed (e.g. piped into head)
             with contextlib.suppress(OSError):
-                sys.stdout = open(os.devnull, "w")  # noqa: SIM115
+                sys.stdout = open(os.devnull, "w")
             raise typer.Exit(EXIT_OK) from None
 
     return wrapper  # type: ignore[return-value]
@@ -115,7 +114,8 @@ class Progress:
             return
         if self._live is None:
             from rich.console import Console
-            from rich.progress import BarColumn, Progress as RichProgress, TextColumn, TimeElapsedColumn
+            from rich.progress import BarColumn, TextColumn, TimeElapsedColumn
+            from rich.progress import Progress as RichProgress
 
             self._live = RichProgress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(),
                                       console=Console(stderr=True), transient=True)

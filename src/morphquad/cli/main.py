@@ -10,6 +10,7 @@ from __future__ import annotations
 import typer
 
 from morphquad._version import __version__
+from morphquad.cli import identify as identify_cmd
 from morphquad.cli import plan as plan_cmd
 from morphquad.cli import track as track_cmd
 from morphquad.cli import vehicle as vehicle_cmd
@@ -26,6 +27,7 @@ app.command("compare")(plan_cmd.compare)
 app.command("scenarios")(plan_cmd.scenarios)
 app.command("bound")(plan_cmd.bound)
 app.command("reproduce")(track_cmd.reproduce_cmd)
+app.command("identify")(identify_cmd.identify)
 app.add_typer(vehicle_cmd.app, name="vehicle")
 
 

@@ -11,8 +11,20 @@ from typing import Any
 
 import typer
 
-from morphquad.cli.common import (EXIT_FAILED, MincoOrder, Penalty, Progress, check, console, fail, first_run_notice,
-                                  handle_errors, mark_warm, print_json)
+from morphquad.cli.common import (
+    EXIT_FAILED,
+    MincoOrder,
+    Penalty,
+    Progress,
+    check,
+    console,
+    fail,
+    first_run_notice,
+    handle_errors,
+    mark_warm,
+    print_json,
+)
+
 MAX_RATE_HZ = 1000.0
 """Cap on ``--rate`` (trajectory.csv rows per second); 1 kHz is the simulator's rate."""
 

@@ -10,8 +10,20 @@ from typing import Any
 
 import typer
 
-from morphquad.cli.common import (EXIT_FAILED, Controller, Plant, Progress, Sensors, check, console, fail,
-                                  first_run_notice, handle_errors, mark_warm, print_json)
+from morphquad.cli.common import (
+    EXIT_FAILED,
+    Controller,
+    Plant,
+    Progress,
+    Sensors,
+    check,
+    console,
+    fail,
+    first_run_notice,
+    handle_errors,
+    mark_warm,
+    print_json,
+)
 from morphquad.cli.plan import CLEARANCE_HELP, FAST_HELP, print_plan
 
 MAX_DISTURBANCE_MPS2 = 50.0

@@ -25,7 +25,6 @@ from morphquad.model.params import VehicleParams
 from morphquad.model.rotation import quat_to_euler_zyx
 from morphquad.sim.simulator import ActuatorCommand
 
-
 KINDS = ("paper", "improved")
 
 PAPER_OUTER_RATE_WEIGHTS = (30.0, 30.0, 1.0)
@@ -48,6 +47,10 @@ class ControllerOptions:
         Loop rates (defaults 50 and 250 Hz; SPEC-NOTES: 50-100 and 200-500 Hz).
     outer_ny, outer_nu : int
         Outer horizons (paper: 20 and 3).
+    outer_position_weight, outer_velocity_weight : float or None, float
+        Output weights of the outer MPC (position: None gives the paper's identity for paper and
+        2 for improved, which takes out an initial offset twice as fast and still flies a plant 10 %
+        lighter than its model; velocity 0.05, improved only).
     inner_ny, inner_nu, arm_ny, arm_nu : int
         Inner and arm horizons (defaults 25/3 and 10/2).
     tilt_max_rad : float
@@ -79,6 +82,15 @@ class ControllerOptions:
     allocation_priority : str or None
         ``"thrust"`` or ``"torque"`` (None: thrust for paper, torque for improved; see
         :func:`~morphquad.model.allocation.allocate`).
+    collective_shift : float
+        With the torque-priority allocation, the inner loop's roll/pitch torque bound assumes the
+        collective may move by this fraction of the rotor-thrust range to carry the torque
+        (default 0: measured to destabilise the outer loop at the floor; kept as an option).
+    authority_schedule : bool
+        Improved controller: scale the outer position weight by the square of the share of the
+        rotors' downward room that the estimated steady push leaves at hover (the share floored at
+        a quarter): a 1 m/s^2 updraft or a 10 % lighter frame leave a third of it, and the full
+        gain then drives the vehicle into the floor and oscillates (default True).
     gate_weight : float
         Improved controller: the outer MPC weighs its predicted position error at each gate's
         pass time by up to this factor (a Gaussian in time of width ``gate_window_s``), so the
@@ -99,7 +111,7 @@ class ControllerOptions:
     tilt_max_rad: float = np.pi / 5
     thrust_max_factor: float = 2.0
     change_fraction: float = 0.6
-    outer_position_weight: float = 1.0
+    outer_position_weight: float | None = None
     outer_velocity_weight: float = 0.05
     outer_rate_weights: tuple[float, float, float] | None = None
     inner_attitude_weight: float = 1.0
@@ -113,6 +125,8 @@ class ControllerOptions:
     disturbance_rejection: bool | None = None
     drag_feed_forward: bool | None = None
     allocation_priority: str | None = None
+    collective_shift: float = 0.0
+    authority_schedule: bool = True
     gate_weight: float = 10.0
     gate_window_s: float = 0.15
 
@@ -225,7 +239,8 @@ class DualLoopController:
         self.outer = OuterLoop(params, kind=opts.kind, dt_s=self.dt_out, ny=opts.outer_ny, nu=opts.outer_nu,
                                tilt_max_rad=opts.tilt_max_rad, thrust_max_n=min(thrust_max, self._thrust_hi),
                                thrust_min_n=self._thrust_lo if improved else 0.0,
-                               change_fraction=opts.change_fraction, position_weight=opts.outer_position_weight,
+                               change_fraction=opts.change_fraction,
+                               position_weight=opts._default(opts.outer_position_weight, 2.0, 1.0),
                                velocity_weight=opts.outer_velocity_weight, rate_weights=np.asarray(rate_w),
                                median_window=opts.effective_median_window)
         lag = improved if opts.inner_motor_lag is None else opts.inner_motor_lag
@@ -233,7 +248,10 @@ class DualLoopController:
         self.inner = InnerLoop(params, dt_s=self.dt_in, ny=opts.inner_ny, nu=opts.inner_nu,
                                attitude_weight=np.full(3, opts.inner_attitude_weight), rate_weights=np.asarray(in_w),
                                change_fraction=opts.change_fraction,
-                               motor_lag_s=params.motor_time_constant_s if lag else 0.0, incremental=not improved)
+                               motor_lag_s=params.motor_time_constant_s if lag else 0.0, incremental=not improved,
+                               collective_shift_n=(opts.collective_shift * (params.rotor_thrust_max_n
+                                                                            - params.rotor_thrust_min_n)
+                                                   if self._priority_torque(opts) else 0.0))
         self.arm = None if params.arm is None else ArmLoop(params, dt_s=self.dt_in, ny=opts.arm_ny, nu=opts.arm_nu,
                                                            weight=opts.arm_weight, rate_weight=opts.arm_rate_weight)
         self._zero6 = np.zeros(6)
@@ -246,6 +264,9 @@ class DualLoopController:
         self._lift = params.translational_lift_n_per_mps2 if improved else 0.0
         self._gates = np.asarray(gate_times_s, dtype=float) if improved and opts.gate_weight > 1 else np.zeros(0)
         self._horizon = (np.arange(opts.outer_ny) + 1) * self.dt_out
+        self._schedule = improved and opts.authority_schedule
+        self._room0 = params.weight_n / 4.0 - params.rotor_thrust_min_n  # per-rotor room above the floor at hover
+        self._authority = 1.0
         self.trace = ControllerTrace()
         self._started = False
         self._next_inner = 0.0
@@ -282,8 +303,8 @@ class DualLoopController:
             ref = r.window(r.position_m, k, ny, self.ratio) if opts.uses_preview else r.position_m[k]
             cmd = self.outer.step(est.position_m, est.velocity_mps, ref)
         else:  # error to the plan, driven to zero; the plan's acceleration is the feed-forward
-            if self._gates.size:
-                self.outer.mpc.set_output_weights(self._gate_weights(t))
+            if self._gates.size or self._schedule:
+                self.outer.mpc.set_output_weights(self._weights(t, est))
             ff = r.acceleration_mps2[k].copy()
             if self._reject:
                 ff -= est.accel_disturbance_mps2
@@ -311,16 +332,30 @@ class DualLoopController:
         tr.outer_filtered.append([cmd.roll_rad, cmd.pitch_rad, cmd.thrust_n])
         tr.fallbacks_outer += int(cmd.step.fallback)
 
-    def _gate_weights(self, t: float):
-        """Per-step output weight factors of the outer horizon (None when no gate is near)."""
-        ahead = t + self._horizon
-        d = np.abs(ahead[:, None] - self._gates[None, :]).min(axis=1)
-        w = self.options.gate_window_s
-        bump = np.exp(-0.5 * (d / w) ** 2)
-        if bump.max() < 1e-3:
+    def _weights(self, t: float, est: StateEstimate):
+        """Per-step output weight factors of the outer horizon: the gate emphasis times the
+        authority schedule (None when both are 1)."""
+        scale = 1.0
+        if self._schedule:
+            p = self.params
+            need = p.mass_kg * float(np.linalg.norm(np.array([0.0, 0.0, 9.81]) - est.accel_disturbance_mps2)) / 4.0
+            ratio = min(max((need - p.rotor_thrust_min_n) / self._room0, 0.25), 1.0)
+            if abs(ratio - self._authority) > 0.05:  # rebuild the Hessian only on a real change
+                self._authority = ratio
+            scale = self._authority ** 2
+        bump = None
+        if self._gates.size:
+            ahead = t + self._horizon
+            d = np.abs(ahead[:, None] - self._gates[None, :]).min(axis=1)
+            bump = np.exp(-0.5 * (d / self.options.gate_window_s) ** 2)
+            if bump.max() < 1e-3:
+                bump = None
+        if bump is None and scale == 1.0:
             return None
-        f = np.ones((ahead.size, 6))
-        f[:, :3] += (self.options.gate_weight - 1.0) * bump[:, None]
+        f = np.full((self._horizon.size, 6), 1.0)
+        f[:, :3] = scale
+        if bump is not None:
+            f[:, :3] *= 1.0 + (self.options.gate_weight - 1.0) * bump[:, None]
         return f
 
     def _inner_step(self, t: float, est: StateEstimate) -> None:
@@ -377,6 +412,10 @@ class DualLoopController:
         self._next_inner += self.dt_in
         assert self._cmd is not None
         return self._cmd
+
+    @staticmethod
+    def _priority_torque(opts: ControllerOptions) -> bool:
+        return opts.effective_priority == "torque"
 
     @property
     def command(self) -> ActuatorCommand | None:

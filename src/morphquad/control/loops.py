@@ -144,8 +144,9 @@ class InnerLoop:
 
     def __init__(self, params: VehicleParams, *, dt_s: float, ny: int, nu: int, attitude_weight: np.ndarray,
                  rate_weights: np.ndarray, change_fraction: float, motor_lag_s: float = 0.0,
-                 incremental: bool = True):
+                 incremental: bool = True, collective_shift_n: float = 0.0):
         self.params = params
+        self.collective_shift_n = collective_shift_n
         self.lag = motor_lag_s > 0
         if self.lag:
             a0, b0, c0 = attitude_lag_model(motor_lag_s, dt_s)
@@ -182,7 +183,7 @@ class InnerLoop:
         if abs(arm_length_m - self._gain_arm) > 1e-4:  # re-scale the model when the arm moved 0.1 mm
             self.mpc.set_input_gain(1.0 / j)
             self._gain_arm = arm_length_m
-        bound = np.maximum(torque_bounds_nm(p, thrust_n, arm_length_m), 1e-6)
+        bound = np.maximum(torque_bounds_nm(p, thrust_n, arm_length_m, self.collective_shift_n), 1e-6)
         self.torque_bound = bound
         d = np.zeros(3) if torque_disturbance is None else np.asarray(torque_disturbance, float)
         # the MPC's input is the torque acting on its model, rotor torque + disturbance

@@ -228,6 +228,8 @@ class AugmentedMpc:
         self.u_min, self.u_max, self.du_min, self.du_max = u_min, u_max, du_min, du_max
         rep = self._rep
         self._du_lo, self._du_hi = self.du_min[rep], self.du_max[rep]
+        steps = np.repeat(np.arange(1, self.spec.nu + 1), self.m)
+        self._reach_lo, self._reach_hi = steps * self._du_lo, steps * self._du_hi
 
     def reset(self, x: np.ndarray, u: np.ndarray) -> None:
         """Start from state ``x`` with previous input ``u`` (so that ``dx(k) = 0``)."""
@@ -259,8 +261,12 @@ class AugmentedMpc:
         m_mat, f = self.qp_terms(x, reference)
         nu, m = self.spec.nu, self.m
         rep = self._rep
-        upper = np.concatenate([self._du_hi, (self.u_max - self.u_prev)[rep]])
-        lower = np.concatenate([self._du_lo, (self.u_min - self.u_prev)[rep]])
+        # input bounds that moved past u(k-1) faster than the increments can follow would make the
+        # QP infeasible: each step's input bound is relaxed to what the increments can reach
+        u_hi = np.maximum((self.u_max - self.u_prev)[rep], self._reach_lo)
+        u_lo = np.minimum((self.u_min - self.u_prev)[rep], self._reach_hi)
+        upper = np.concatenate([self._du_hi, u_hi])
+        lower = np.concatenate([self._du_lo, u_lo])
         sol = self.backend.solve(f, upper, lower, m_mat if self._new_h else None)
         self._new_h = False
         fallback = not (sol.ok and np.all(np.isfinite(sol.z)))
@@ -268,6 +274,8 @@ class AugmentedMpc:
             try:
                 z = -np.linalg.solve(m_mat, f)
             except np.linalg.LinAlgError:
+                z = np.zeros(nu * m)
+            if not np.all(np.isfinite(z)):
                 z = np.zeros(nu * m)
             du = np.clip(z[:m], self.du_min, self.du_max)
         else:

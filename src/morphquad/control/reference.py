@@ -55,7 +55,7 @@ class TrackingReference:
 
     @classmethod
     def from_trajectory(cls, params: VehicleParams, trajectory, dt_s: float, tail_s: float = 1.0,
-                        flatness: FlatnessOptions | None = None) -> "TrackingReference":
+                        flatness: FlatnessOptions | None = None) -> TrackingReference:
         """Sample ``trajectory.sample(t)`` every ``dt_s`` up to its end plus ``tail_s`` (held);
         ``flatness`` is the map the plan was made with (its external acceleration)."""
         n = int(np.ceil((trajectory.duration_s + tail_s) / dt_s)) + 1

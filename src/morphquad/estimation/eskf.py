@@ -6,7 +6,7 @@ Error state (15): ``dp, dv, dtheta (local, q = q_hat * Exp(dtheta)), db_a, db_g`
 
 Propagation over one IMU sample ``(w_m, f_m)`` of length ``dt``::
 
-    a   = R (f_m - b_a) - g e3,        w = w_m - b_g
+    a   = R_mid (f_m - b_a) - g e3,    w = w_m - b_g      (R_mid: attitude at mid-step)
     p  += v dt + a dt^2 / 2,           v += a dt,            q = q * Exp(w dt)
     F   = I + [dp/dv: I dt; dv/dtheta: -R [f_m - b_a]x dt; dv/db_a: -R dt;
                dtheta/dtheta: Exp(w dt)^T - I; dtheta/db_g: -I dt]
@@ -95,13 +95,16 @@ def propagate(x, p_cov, imu, dt, g, noise, x_out, p_out):
     ``imu`` (6,) = gyro (rad/s), accelerometer (m/s^2); ``noise`` (4,) = white gyro, white
     accel (per sample), gyro-bias walk, accel-bias walk (per sqrt s).
     """
-    r = np.empty((3, 3))
-    _rot(x[6:10], r)
     f = np.empty(3)
     w = np.empty(3)
     for i in range(3):
         f[i] = imu[3 + i] - x[10 + i]
         w[i] = (imu[i] - x[13 + i]) * dt
+    # the accelerometer's sample is the mean over the step: rotate it with the mid-step attitude
+    q_mid = np.empty(4)
+    _qmul_exp(x[6:10], 0.5 * w, q_mid)
+    r = np.empty((3, 3))
+    _rot(q_mid, r)
     acc = np.empty(3)
     for i in range(3):
         acc[i] = r[i, 0] * f[0] + r[i, 1] * f[1] + r[i, 2] * f[2]

@@ -57,6 +57,10 @@ class EstimatorOptions:
         Process noise of the arm filter, on the arm acceleration (default 0.05 m/s^2).
     history : int
         Extra samples kept in the latency ring beyond the latency (default 16).
+    compensate_latency : bool
+        Apply a pose at the step it was taken and re-propagate (default True); False applies it
+        as if it had been taken when it arrived (what a filter unaware of the delay does; kept
+        to measure what the compensation buys).
     """
 
     gate_nis: float = 40.0
@@ -66,6 +70,7 @@ class EstimatorOptions:
     initial_velocity_std_mps: float = 0.05
     arm_accel_std_mps2: float = 0.05
     history: int = 16
+    compensate_latency: bool = True
 
     def __post_init__(self) -> None:
         for name in ("gate_nis", "accel_disturbance_tau_s", "torque_filter_hz", "torque_disturbance_tau_s",
@@ -311,7 +316,7 @@ class StateEstimator:
             self._servo = float(self._enc[n - 1, 1])
             self._n = 0
         for m in self._poses:
-            stamp = int(round(m.stamp_s / self.dt))
+            stamp = int(round(m.stamp_s / self.dt)) if self.o.compensate_latency else self._step
             nis = eskf.delayed_update(self.hx, self.hp, self.himu, self.hstep, self.head, stamp,
                                       np.asarray(m.position_m, float), np.asarray(m.quaternion_wxyz, float),
                                       self.r_diag, self.o.gate_nis, self.dt, GRAVITY_MPS2, self.noise)

@@ -9,10 +9,8 @@ from __future__ import annotations
 import math
 
 import numba
-import numpy as np
 
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
-
 from morphquad.model.packing import C_ARM, C_CD, C_EXT, C_G, C_HAS_ARM, C_JA, C_JB, C_KAPPA, C_LIFT, C_MASS
 
 

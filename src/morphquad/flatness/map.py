@@ -34,8 +34,8 @@ import numpy as np
 
 from morphquad.constants import GRAVITY_MPS2
 from morphquad.errors import FlatnessSingularityError
-from morphquad.flatness.outputs import FlatOutputs, FlatOutputsGrad
 from morphquad.flatness.kernels import flat_backward, flat_forward
+from morphquad.flatness.outputs import FlatOutputs, FlatOutputsGrad
 from morphquad.model.packing import pack_vehicle
 from morphquad.model.params import VehicleParams
 

@@ -85,3 +85,50 @@ def condition(name: str) -> Condition:
         if c.name == name:
             return c
     raise UnknownNameError(f"unknown flight condition {name!r}; known: {', '.join(CONDITION_NAMES)}")
+
+
+def identified_model(scenario, model: VehicleParams, plant_vehicle: VehicleParams, plant: str, seed: int = 0):
+    """The model after one identification flight: the scenario's one-shot trackable plan flown in
+    ``plant`` (ideal sensors), its log fitted for drag and lift
+    (:func:`~morphquad.model.aero_identification.identify_aero`).  Returns ``(model, fit)``."""
+    from morphquad.flight.run import FlightOptions, fly_plan
+    from morphquad.flight.trackable import plan_for_tracking
+    from morphquad.model.aero_identification import identify_aero
+    from morphquad.planning.options import PlannerOptions
+
+    plan = plan_for_tracking(scenario, model, planner_options=PlannerOptions(two_stage=False))
+    res = fly_plan(plan, FlightOptions(sensors="ideal", plant=plant, seed=seed + 7919), plant_vehicle=plant_vehicle)
+    log = res.log
+    thrust = model.thrust_coeff_n_per_radps2 * log.rotor_speed_radps ** 2  # what rotor telemetry gives
+    fit = identify_aero(model, log.time_s, log.velocity_mps, log.quaternion_wxyz, thrust)
+    return fit.apply(model), fit
+
+
+def fly_condition(scenario, model: VehicleParams, cond: Condition, *, seed: int = 0, refined: bool = False,
+                  controller=None, identify_aero: bool = True):
+    """Fly ``scenario`` under ``cond`` the way the robustness study does: (for an aerodynamic plant)
+    one identification flight first, then the hover calibration, the trackable plan and the lap.
+
+    Returns :class:`~morphquad.flight.procedure.ScenarioFlight`.
+    """
+    from morphquad.control import ControllerOptions
+    from morphquad.flight.procedure import CalibrationOptions, fly_scenario
+    from morphquad.flight.run import FlightOptions
+    from morphquad.planning.options import PlannerOptions
+
+    plant_v = cond.plant_vehicle(model)
+    flying_model = model
+    if identify_aero and cond.plant == "rotorpy-aero":
+        from morphquad.errors import InputError
+
+        try:
+            flying_model, _ = identified_model(scenario, model, plant_v, cond.plant, seed)
+        except InputError as exc:  # a hop too slow to tell drag from noise: fly the model as it is
+            import logging
+
+            logging.getLogger(__name__).info("no aerodynamic identification for %s: %s", scenario.name, exc)
+    opts = FlightOptions(controller=controller or ControllerOptions(), sensors=cond.sensors, plant=cond.plant,
+                         disturbance_mps2=cond.disturbance_mps2, seed=seed)
+    use_refined = refined if cond.refined_plan is None else cond.refined_plan
+    return fly_scenario(scenario, flying_model, opts, planner_options=PlannerOptions(two_stage=use_refined),
+                        plant_vehicle=plant_v, calibration=CalibrationOptions())

@@ -8,8 +8,8 @@ import numpy as np
 
 from morphquad.control.dual_loop import ControllerTrace
 from morphquad.control.reference import tilt_angles_from_z
-from morphquad.flight.autopilot import EstimateLog
 from morphquad.flatness.map import flat_state
+from morphquad.flight.autopilot import EstimateLog
 from morphquad.model.rotation import attitude_error_rad, euler_zyx_to_quat, quat_to_euler_zyx, quat_to_rotmat
 from morphquad.planning.result import PlanResult
 from morphquad.sim.log import SimLog

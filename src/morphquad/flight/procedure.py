@@ -110,6 +110,7 @@ def fly_scenario(scenario: Scenario, vehicle: VehicleParams, options: FlightOpti
     """
     opts = options or FlightOptions()
     base = planner_options or PlannerOptions()
+    margins = margins or TrackingMargins.for_sensors(opts.sensor_suite)
     bias = None
     replanned = False
     if calibration is not None:

@@ -44,7 +44,7 @@ class TrackingMargins:
         The plan's total thrust stays below this fraction of the controller's bound (default 1).
     clearance_m : float
         Clearance kept at every hole, beyond the planner's; holes that cannot keep it get what
-        they allow (default 5 mm, the order of the tracking error with motion capture).
+        they allow (default 1 cm, the tracking error of a refined plan with motion capture).
     """
 
     rotor_floor: float = 0.05
@@ -52,7 +52,18 @@ class TrackingMargins:
     other: float = 0.05
     tilt_deg: float = 0.0
     thrust_fraction: float = 1.0
-    clearance_m: float = 0.005
+    clearance_m: float = 0.01
+
+    @classmethod
+    def for_sensors(cls, suite) -> TrackingMargins:
+        """Margins whose clearance is sized to the tracking error these sensors give (measured in
+        ``benchmarks/robustness.py``): 1 cm with ideal sensors or motion capture (a refined plan
+        passes its first gate before an initial offset has gone), 2 cm with the ``onboard``
+        preset; a custom suite gets 1 cm plus twice its position noise."""
+        name = getattr(suite, "name", "")
+        clearance = {"ideal": 0.01, "mocap": 0.01, "onboard": 0.02}.get(
+            name, 0.01 + 2.0 * float(getattr(getattr(suite, "pose", None), "position_noise_m", 0.0)))
+        return cls(clearance_m=clearance)
 
     def __post_init__(self) -> None:
         for name in ("rotor_floor", "rotor_ceiling", "other"):

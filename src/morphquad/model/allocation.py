@@ -34,7 +34,6 @@ import numba
 import numpy as np
 
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
-
 from morphquad.errors import OptionsError
 from morphquad.model.params import VehicleParams
 
@@ -242,11 +241,14 @@ def _allocate_one(params: VehicleParams, thrust: float, torque, ell: float, firs
     return AllocationResult(speed[0], thr[0], torque_out[0], sat[0], s_rp[0], s_y[0])
 
 
-def torque_bounds_nm(params: VehicleParams, thrust_n, arm_length_m) -> np.ndarray:
+def torque_bounds_nm(params: VehicleParams, thrust_n, arm_length_m, collective_shift_n: float = 0.0) -> np.ndarray:
     """Symmetric torque magnitudes available about each body axis at a given thrust and arm.
 
     Each axis is taken alone (the others zero), with the rotors inside their range:
-    ``|tau1|, |tau2| <= 2 l min(f_hover-ish margins)`` and ``|tau3| <= 4 kappa margin``.
+    ``|tau1|, |tau2| <= 2 l margin`` and ``|tau3| <= 4 kappa margin``, ``margin`` the distance of
+    the per-rotor collective ``T/4`` to the nearer rotor limit.  ``collective_shift_n`` lets the
+    roll/pitch pair move the collective by up to that much per rotor (the torque-priority
+    allocation does), so the roll/pitch bound does not vanish at the rotor floor or ceiling.
 
     Returns
     -------
@@ -255,9 +257,9 @@ def torque_bounds_nm(params: VehicleParams, thrust_n, arm_length_m) -> np.ndarra
     lo, hi = params.rotor_thrust_min_n, params.rotor_thrust_max_n
     q = np.clip(0.25 * np.asarray(thrust_n, dtype=float), lo, hi)
     margin = np.minimum(q - lo, hi - q)
+    rp = np.minimum(margin + collective_shift_n, 0.5 * (hi - lo))
     ell = np.asarray(arm_length_m, dtype=float)
-    return np.stack([2.0 * ell * margin, 2.0 * ell * margin,
-                     4.0 * params.moment_to_thrust_m * margin], axis=-1)
+    return np.stack([2.0 * ell * rp, 2.0 * ell * rp, 4.0 * params.moment_to_thrust_m * margin], axis=-1)
 
 
 ROTOR_SPIN_SIGNS = np.array([-1.0, 1.0, -1.0, 1.0])

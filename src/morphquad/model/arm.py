@@ -107,7 +107,7 @@ class ArmDynamics:
         arm_length_at_max_servo_m: float,
         servo_angle_min_rad: float = 0.0,
         servo_angle_max_rad: float = math.pi,
-    ) -> "ArmDynamics":
+    ) -> ArmDynamics:
         """Build ``(a, b, c, d)`` from a natural frequency, a damping ratio and a static line.
 
         The static gain is the straight line through the two geometric end points

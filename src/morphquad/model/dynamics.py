@@ -26,9 +26,22 @@ import numba
 import numpy as np
 
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
-
-from morphquad.model.packing import (C_ARM, C_CD, C_CD2, C_G, C_HAS_ARM, C_JA, C_JB, C_JR, C_KM, C_KT, C_LIFT,
-                                     C_MASS, C_TAU_M, pack_vehicle)
+from morphquad.model.packing import (
+    C_ARM,
+    C_CD,
+    C_CD2,
+    C_G,
+    C_HAS_ARM,
+    C_JA,
+    C_JB,
+    C_JR,
+    C_KM,
+    C_KT,
+    C_LIFT,
+    C_MASS,
+    C_TAU_M,
+    pack_vehicle,
+)
 from morphquad.model.params import VehicleParams
 
 STATE_SIZE = 19
@@ -78,7 +91,7 @@ class PlantState:
         return x
 
     @classmethod
-    def from_vector(cls, x: np.ndarray, servo_angle_rad: float) -> "PlantState":
+    def from_vector(cls, x: np.ndarray, servo_angle_rad: float) -> PlantState:
         """Unpack a (19,) kernel vector."""
         x = np.array(x, dtype=float)
         return cls(x[SL_POS], x[SL_VEL], x[SL_QUAT], x[SL_RATE], x[SL_ROTOR],
@@ -86,7 +99,7 @@ class PlantState:
 
     @classmethod
     def hover(cls, params: VehicleParams, position_m=(0.0, 0.0, 1.0), arm_length_m: float | None = None,
-              servo_angle_rad: float | None = None) -> "PlantState":
+              servo_angle_rad: float | None = None) -> PlantState:
         """Hover at rest at ``position_m`` with rotors at hover speed.
 
         A morphing vehicle's arm defaults to ``arm_length_max_m`` held by the servo angle

@@ -20,12 +20,11 @@ from pathlib import Path
 
 import numba
 import numpy as np
-
-from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
 from scipy.linalg import expm
 from scipy.optimize import least_squares
 from scipy.signal import savgol_filter
 
+from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
 from morphquad.errors import InputFileError
 from morphquad.model.arm import ArmDynamics
 

@@ -15,7 +15,7 @@ import math
 import typing
 from collections.abc import Iterator
 from dataclasses import MISSING, dataclass
-from functools import lru_cache
+from functools import cache
 from typing import Any
 
 from morphquad.errors import VehicleParamsError
@@ -67,7 +67,7 @@ def _strip_optional(tp: Any) -> tuple[Any, bool]:
     return tp, False
 
 
-@lru_cache(maxsize=None)
+@cache
 def _hints(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
@@ -211,7 +211,7 @@ def rows(obj: Any, prefix: str = "") -> list[tuple[str, Any, str, str]]:
     return out
 
 
-@lru_cache(maxsize=None)
+@cache
 def file_model(cls: type) -> Any:
     """A pydantic model of the file shape of ``cls``: every field optional (a file may override
     a base), numbers strict (no strings or booleans), finite, within bounds; unknown keys

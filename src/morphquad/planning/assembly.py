@@ -13,7 +13,6 @@ import numba
 import numpy as np
 
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
-
 from morphquad.planning.fused import cost_kernel
 from morphquad.planning.maps import ball_map, ball_map_vjp, sigmoid, time_from_tau, time_gradient
 

@@ -11,11 +11,15 @@ import numba
 import numpy as np
 
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
-
 from morphquad.flatness.kernels import flat_backward, flat_forward
 from morphquad.planning.kernels import accumulate_piece, node_basis, penalty_kernel, sample_piece
-from morphquad.planning.minco import (minco_duration_gradient, minco_energy, minco_factorize, minco_solve,
-                                      minco_solve_transposed)
+from morphquad.planning.minco import (
+    minco_duration_gradient,
+    minco_energy,
+    minco_factorize,
+    minco_solve,
+    minco_solve_transposed,
+)
 
 MAX_ORDER = 5
 

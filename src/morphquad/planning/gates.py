@@ -48,8 +48,8 @@ def gate_set(scenario: Scenario, vehicle: VehicleParams, *, clearance_margin_m: 
     margin = np.full(hole.size, float(clearance_margin_m))
     if clip_margin:
         arm = vehicle.arm_length_min_m if morphing else fixed_arm
-        room = np.maximum(hole - arm - r_floor_m, 0.0)
-        small = np.flatnonzero(room < margin)
+        room = np.maximum(hole - arm - r_floor_m - 1e-9, 0.0)
+        small = np.flatnonzero(room < margin - 1e-6)
         for i in small:
             log.warning("waypoint %d (hole %.3f m) leaves %.1f mm of play: its clearance margin is %.1f mm instead "
                         "of %.1f mm", i, hole[i], 1e3 * room[i], 1e3 * room[i], 1e3 * margin[i])
@@ -63,7 +63,7 @@ def gate_set(scenario: Scenario, vehicle: VehicleParams, *, clearance_margin_m: 
         r_max = eff - fixed_arm
         r_min = r_max.copy()
         need, arm_txt = fixed_arm, f"the fixed arm {fixed_arm:g} m"
-    bad = np.flatnonzero(r_max < r_floor_m)
+    bad = np.flatnonzero(r_max < r_floor_m - 1e-12)
     if bad.size:
         i = int(bad[0])
         raise InfeasibleProblemError(

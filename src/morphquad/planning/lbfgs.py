@@ -11,15 +11,14 @@ trial point is treated as +inf (the step is shortened).
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
-from typing import Callable
 
 import numba
 import numpy as np
 
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
-
 from morphquad.errors import MorphquadError, PlanningFailedError
 
 

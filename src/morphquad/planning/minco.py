@@ -25,7 +25,6 @@ import numba
 import numpy as np
 
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
-
 from morphquad.planning.polynomial import derivative_table
 
 

@@ -8,7 +8,6 @@ from dataclasses import dataclass, field, fields
 from morphquad.errors import OptionsError
 from morphquad.planning.lbfgs import LbfgsOptions
 
-
 MAX_PIECES_PER_SEGMENT = 16
 """Cap on the polynomial pieces of one segment (``--refine-pieces``): beyond it the plans do not
 improve measurably on the built-in scenarios while the cost grows linearly."""
@@ -215,7 +214,7 @@ class PlannerOptions:
         return 0.003 if self.penalty == "alm" else 0.01
 
     @classmethod
-    def from_mapping(cls, values: dict) -> "PlannerOptions":
+    def from_mapping(cls, values: dict) -> PlannerOptions:
         """Build from a mapping, refusing unknown keys with the list of known ones."""
         known = {f.name for f in fields(cls)}
         unknown = set(values) - known

@@ -13,9 +13,9 @@ from morphquad.flatness.map import FlatnessOptions, flat_state
 from morphquad.model.params import VehicleParams
 from morphquad.planning.constraints import ConstraintCheck, ConstraintSet
 from morphquad.planning.gates import GateSet, gate_set
+from morphquad.planning.guess import initial_guess, pieces_by_rotation, refined_guess
 from morphquad.planning.lbfgs import minimize_lbfgs
 from morphquad.planning.options import PlannerOptions
-from morphquad.planning.guess import initial_guess, pieces_by_rotation, refined_guess
 from morphquad.planning.polynomial import PolyTrajectory
 from morphquad.planning.problem import CostOptions, TrajectoryProblem, boundary_rows
 from morphquad.planning.result import PlanResult, PlanStatus, StageInfo, WaypointPass

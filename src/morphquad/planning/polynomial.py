@@ -150,7 +150,7 @@ class PolyTrajectory:
                                                       durations_s=self.durations_s, **extra))
 
     @classmethod
-    def load_npz(cls, path: str | Path) -> "PolyTrajectory":
+    def load_npz(cls, path: str | Path) -> PolyTrajectory:
         """Reload a trajectory written by :meth:`save_npz`."""
         data = read_npz(path, ("coefficients", "durations_s"))
         c, d = np.asarray(data["coefficients"]), np.asarray(data["durations_s"])

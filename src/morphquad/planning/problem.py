@@ -28,10 +28,10 @@ import numba
 import numpy as np
 
 from morphquad.errors import FlatnessSingularityError, MincoSingularError
-from morphquad.model.packing import pack_vehicle
 from morphquad.flatness.map import FlatnessOptions
-from morphquad.planning.constraints import ConstraintSet
+from morphquad.model.packing import pack_vehicle
 from morphquad.planning.assembly import assemble, problem_kernel
+from morphquad.planning.constraints import ConstraintSet
 from morphquad.planning.fused import MAX_ORDER
 from morphquad.planning.polynomial import derivative_table
 

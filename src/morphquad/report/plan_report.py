@@ -9,18 +9,15 @@ from pathlib import Path
 import numpy as np
 
 from morphquad.errors import InputFileError
-from morphquad.model.params import VehicleParams
-from morphquad.model.presets import get_preset
-from morphquad.planning.result import PlanStatus, WaypointPass
-from morphquad.scenarios.schema import Limits
-
 from morphquad.flatness.map import FlatnessOptions, flat_state
 from morphquad.io_utils import atomic_write_text, to_json
-from morphquad.model.presets import RPM_TO_RADPS
+from morphquad.model.params import VehicleParams
+from morphquad.model.presets import RPM_TO_RADPS, get_preset
 from morphquad.planning.polynomial import PolyTrajectory, read_npz
-from morphquad.planning.result import PlanResult
+from morphquad.planning.result import PlanResult, PlanStatus, WaypointPass
 from morphquad.report.figures import new_3d_figure, new_figure, save_figure, styled
 from morphquad.report.trajectory_csv import trajectory_table, write_trajectory_csv
+from morphquad.scenarios.schema import Limits
 
 
 def plan_summary(result: PlanResult, *, scenario=None, options=None) -> dict:

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from morphquad.control import ControllerOptions
+from morphquad.flight import FlightOptions, fly_plan, plan_for_tracking
 from morphquad.io_utils import atomic_write_text
 from morphquad.model.presets import get_preset
 from morphquad.planning import Planner, PlannerOptions
@@ -25,7 +26,6 @@ from morphquad.report.flight_report import plot_flight
 from morphquad.report.plan_report import plot_plan
 from morphquad.scenarios import load_scenario
 from morphquad.sim.rotorpy_plant import rotorpy_available
-from morphquad.flight import FlightOptions, fly_plan, plan_for_tracking
 
 PAPER_FIG2 = {"paper-fig2-a": (14.39, 19.77), "paper-fig2-b": (5.08, 2.23), "paper-fig2-c": (0.2, 0.08)}
 PAPER_FIG3 = {"length_m": 92.2068, "time_s": 10.0168, "arm_min_m": 0.11, "arm_max_m": 0.20}

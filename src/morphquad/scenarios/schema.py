@@ -26,7 +26,8 @@ from typing import Annotated
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
+Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+"""A number (an int is accepted; a string or a boolean is refused), finite."""
 Vec3 = tuple[Finite, Finite, Finite]
 
 
@@ -130,9 +131,9 @@ class LimitsFile(_Model):
 class ScenarioFile(_Model):
     """The whole scenario TOML file."""
 
-    name: str = Field(min_length=1)
-    description: str = ""
-    vehicle: str = "morphing"
+    name: str = Field(min_length=1, max_length=100, strict=True, pattern=r"^[^\x00-\x1f\x7f]+$")
+    description: str = Field(default="", max_length=500, strict=True)
+    vehicle: str = Field(default="morphing", min_length=1, max_length=1000, strict=True)
     start: BoundaryFile
     end: BoundaryFile
     waypoints: list[WaypointFile] = Field(min_length=1)

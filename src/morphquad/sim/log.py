@@ -65,7 +65,7 @@ class SimLog:
         return atomic_write(path, lambda fh: np.savez_compressed(fh, **data))
 
     @classmethod
-    def load_npz(cls, path: str | Path) -> "SimLog":
+    def load_npz(cls, path: str | Path) -> SimLog:
         """Read a log written by :meth:`save_npz`."""
         try:
             with np.load(path, allow_pickle=False) as z:

@@ -1,0 +1,104 @@
+"""Robustness matrix: flight conditions x scenarios x seeds, the improved dual-loop MPC on the estimator.
+
+Run: ``python benchmarks/robustness.py [--seeds 3] [--jobs 2] [--scenarios ...] [--conditions ...]``.
+
+Every flight follows the same procedure (:func:`morphquad.flight.conditions.fly_condition`): for a
+RotorPy plant with aerodynamics, one identification flight first (drag and lift fitted from its log,
+the workflow of ``morphquad identify drag``); then a 1.5 s hover at the start (the steady push it
+measures is planned for); then the trackable plan (one-shot unless the condition says refined) and
+the lap.  Single changes use ideal sensors so each shows its own effect; ``all at once`` combines
+mocap sensors, RotorPy aerodynamics and a 10 % lighter plant.
+
+Per cell: gates passed (seeds passing every gate / seeds), position RMSE after 0.5 s (median and
+worst seed), the smallest flown clearance, rotor saturation (share of inner steps), QP fallbacks,
+divergences, and the plan's lap time.  The scenarios are the built-ins flown by the morphing vehicle
+(Split-S is the rigid ``cpc`` comparison track, planned with a turning heading the yaw-0 controller
+does not fly) and seeded random tracks (5-8 gates within +-8 m, holes 0.15-0.35 m).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+SCENARIOS = ("paper-fig2-a", "paper-fig2-b", "paper-fig2-c", "paper-fig3-seven-stage", "random-1", "random-2",
+             "random-3")
+
+
+def _scenario(name: str):
+    from morphquad.scenarios import load_scenario
+    from morphquad.scenarios.random import random_track
+
+    return random_track(int(name.split("-")[1])) if name.startswith("random-") else load_scenario(name)
+
+
+def run_cell(args: tuple[str, str, int]) -> dict:
+    """One flight: (scenario, condition, seed) -> its numbers."""
+    name, cond_name, seed = args
+    from morphquad.flight.conditions import condition, fly_condition
+    from morphquad.model import get_preset
+
+    t0 = time.perf_counter()
+    sc = _scenario(name)
+    try:
+        done = fly_condition(sc, get_preset("morphing"), condition(cond_name), seed=seed)
+    except Exception as exc:  # a failed case is a row, never a lost matrix
+        return {"scenario": name, "condition": cond_name, "seed": seed, "passed": False, "status": "error",
+                "error": f"{type(exc).__name__}: {exc}", "rmse_settled_m": float("nan"), "min_clearance_m": float("nan"),
+                "saturation": float("nan"), "fallbacks": 0, "aborted": False, "lap_s": float("nan"),
+                "replanned": False, "wall_s": time.perf_counter() - t0, "worst_gate": 0}
+    m = done.flight.metrics
+    return {"scenario": name, "condition": cond_name, "seed": seed, "passed": done.flight.passed,
+            "status": done.flight.status.value, "rmse_settled_m": m.position_rmse_settled_m,
+            "min_clearance_m": min((g.clearance_m for g in m.gates), default=float("nan")),
+            "saturation": m.rotor_saturation_fraction, "fallbacks": m.qp_fallbacks, "aborted": m.aborted,
+            "lap_s": done.plan.lap_time_s, "replanned": done.replanned, "wall_s": time.perf_counter() - t0,
+            "worst_gate": min(m.gates, key=lambda g: g.clearance_m).index + 1 if m.gates else 0}
+
+
+def main() -> None:
+    from morphquad.flight.conditions import CONDITION_NAMES
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--scenarios", nargs="*", default=list(SCENARIOS))
+    ap.add_argument("--conditions", nargs="*", default=list(CONDITION_NAMES))
+    args = ap.parse_args()
+    cells = [(s, c, k) for s in args.scenarios for c in args.conditions for k in range(args.seeds)]
+    t0 = time.perf_counter()
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")  # one thread per process (README: performance notes)
+    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        rows = list(pool.map(run_cell, cells))
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"robustness: improved dual-loop MPC, {args.seeds} seeds per cell "
+                        f"({len(rows)} flights, {time.perf_counter() - t0:.0f} s)")
+    for col in ("scenario", "condition", "gates passed", "RMSE >0.5 s cm (median / worst)", "min clearance mm",
+                "worst gate", "saturation %", "fallbacks", "diverged", "lap s", "replanned"):
+        table.add_column(col, justify="right")
+    for s in args.scenarios:
+        for c in args.conditions:
+            cell = [r for r in rows if r["scenario"] == s and r["condition"] == c]
+            rm = [r["rmse_settled_m"] for r in cell]
+            table.add_row(s, c, f"{sum(r['passed'] for r in cell)}/{len(cell)}",
+                          f"{100 * statistics.median(rm):.2f} / {100 * max(rm):.2f}",
+                          f"{1e3 * min(r['min_clearance_m'] for r in cell):.1f}",
+                          str(min(cell, key=lambda r: r["min_clearance_m"])["worst_gate"]),
+                          f"{100 * statistics.mean(r['saturation'] for r in cell):.1f}",
+                          str(sum(r["fallbacks"] for r in cell)), str(sum(r["aborted"] for r in cell)),
+                          f"{statistics.median(r['lap_s'] for r in cell):.2f}",
+                          str(sum(r["replanned"] for r in cell)))
+    con = Console(width=220)
+    con.print(table)
+    for r in rows:
+        if r["status"] == "error":
+            con.print(f"error in {r['scenario']} / {r['condition']} / seed {r['seed']}: {r['error']}")
+
+
+if __name__ == "__main__":
+    main()
