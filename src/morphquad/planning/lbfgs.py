@@ -20,6 +20,7 @@ import numpy as np
 
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
 from morphquad.errors import MorphquadError, PlanningFailedError
+from morphquad.planning.lbfgs_options import LbfgsOptions
 
 
 @numba.njit(cache=True)
@@ -42,38 +43,6 @@ def _two_loop(s_mat, y_mat, count, newest, g):
         beta = rho[i] * np.dot(y_mat[i], d)
         d += (alpha[i] - beta) * s_mat[i]
     return d
-
-
-@dataclass(frozen=True, kw_only=True)
-class LbfgsOptions:
-    """Options of :func:`minimize_lbfgs`.
-
-    Parameters
-    ----------
-    memory : int
-        Correction pairs kept (default 32; 16 and 64 converge slower on the built-in scenarios).
-    max_iterations : int
-        Iteration cap (default 3000).
-    gradient_tolerance : float
-        Stop when ``|g|_inf <= gradient_tolerance * max(1, |x|_inf)`` (default 1e-6).
-    relative_decrease : float
-        Stop when the cost fell by less than this fraction over ``past`` iterations (default 1e-6).
-    past : int
-        Window of the relative-decrease test (default 3).
-    c1, c2 : float
-        Wolfe constants (defaults 1e-4 and 0.9).
-    max_line_search : int
-        Trial steps per iteration (default 60).
-    """
-
-    memory: int = 32
-    max_iterations: int = 3000
-    gradient_tolerance: float = 1e-6
-    relative_decrease: float = 1e-6
-    past: int = 3
-    c1: float = 1e-4
-    c2: float = 0.9
-    max_line_search: int = 60
 
 
 class LbfgsStatus(str, Enum):

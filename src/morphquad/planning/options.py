@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass, field, fields
 
 from morphquad.errors import OptionsError
-from morphquad.planning.lbfgs import LbfgsOptions
+from morphquad.planning.lbfgs_options import LbfgsOptions
 
 MAX_PIECES_PER_SEGMENT = 16
 """Cap on the polynomial pieces of one segment (``--refine-pieces``): beyond it the plans do not

@@ -6,11 +6,12 @@ import tomllib
 from importlib import resources
 from pathlib import Path
 
-from pydantic import ValidationError
+from typing import TYPE_CHECKING
 
 from morphquad.errors import InputFileError
-from morphquad.model.vehicle_file import format_validation_error
-from morphquad.scenarios.schema import Scenario, ScenarioFile
+
+if TYPE_CHECKING:  # pragma: no cover
+    from morphquad.scenarios.schema import Scenario, ScenarioFile
 
 _BUILTIN = resources.files("morphquad.scenarios") / "builtin"
 
@@ -21,6 +22,12 @@ def builtin_names() -> tuple[str, ...]:
 
 
 def _parse(text: str, source: str) -> ScenarioFile:
+    # the schema (pydantic, numpy) loads only once there is a file to validate
+    from pydantic import ValidationError
+
+    from morphquad.model.vehicle_file import format_validation_error
+    from morphquad.scenarios.schema import ScenarioFile
+
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -60,5 +67,9 @@ def load_scenario(name_or_path: str | Path, vehicle: str | None = None) -> Scena
 
 
 def describe_builtins() -> list[tuple[str, str]]:
-    """(name, one-line description) of every built-in scenario."""
-    return [(n, load_scenario(n).description) for n in builtin_names()]
+    """(name, one-line description) of every built-in scenario (read without validating)."""
+    out = []
+    for n in builtin_names():
+        data = tomllib.loads((_BUILTIN / f"{n}.toml").read_text(encoding="utf-8"))
+        out.append((n, str(data.get("description", ""))))
+    return out
