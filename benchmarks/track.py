@@ -52,7 +52,7 @@ def main() -> None:
         def med(f, rows=rows):
             return statistics.median(f(m) for m in rows)
 
-        us = lambda key: med(lambda m: m.controller_step_us[key])  # noqa: E731
+        us = lambda key: med(lambda m: m.controller_step_us[key])
         rt = med(lambda m: m.flight_time_s / m.sim_wall_time_s)
         speed[(plant, kind, sensors)] = rt
         table.add_row(

@@ -120,11 +120,10 @@ def test_whole_cost_gradient_matches_finite_differences(name, vehicle, morphing,
     sc, v = load_scenario(name), get_preset(vehicle)
     opts = PlannerOptions()
     arm = v.arm_length_max_m if not morphing else v.arm_length_max_m
-    g = gate_set(sc, v, clearance_margin_m=opts.clearance_margin_m, r_floor_m=opts.r_floor_m, morphing=morphing,
+    g = gate_set(sc, v, clearance_margin_m=1e-3, r_floor_m=opts.r_floor_m, morphing=morphing,
                  fixed_arm=arm)
     cs = ConstraintSet(v, limits, morphing=morphing, margin=0.01)
-    pr = TrajectoryProblem(v, cs, boundary_rows(sc.start, arm, 4), boundary_rows(sc.end, arm, 4), g.centers, g.r_min, g.r_max,
-                           g.radius, pieces_per_segment=k, morphing=morphing, fixed_arm_m=arm, s=4,
+    pr = TrajectoryProblem(v, cs, boundary_rows(sc.start, arm, 4), boundary_rows(sc.end, arm, 4), g, pieces_per_segment=k, morphing=morphing, fixed_arm_m=arm, s=4,
                            options=CostOptions(samples_per_piece=8, energy_weight=1e-3), free_end_arm=morphing,
                            plan_yaw=yaw)
     pr.set_weights({n: 1e3 for n in cs.names})
@@ -138,7 +137,8 @@ def test_whole_cost_gradient_matches_finite_differences(name, vehicle, morphing,
 
 
 def test_builtins_listed():
-    assert set(builtin_names()) == {"paper-fig2-a", "paper-fig2-b", "paper-fig2-c", "paper-fig3-seven-stage", "split-s"}
+    assert set(builtin_names()) == {"paper-fig2-a", "paper-fig2-b", "paper-fig2-c", "paper-fig3-seven-stage", "split-s",
+                                    "togt-7g-multiprisma", "narrow-multigate", "slot"}
     sc = load_scenario("split-s")
     assert len(sc.waypoints) == 19 and sc.vehicle == "cpc"
 

@@ -19,11 +19,10 @@ def _problem(name, vehicle, morphing, pieces, limits=Limits(), yaw=False, kappa=
     sc, v = load_scenario(name), get_preset(vehicle)
     opts = PlannerOptions()
     arm = v.arm_length_max_m
-    g = gate_set(sc, v, clearance_margin_m=opts.clearance_margin_m, r_floor_m=opts.r_floor_m, morphing=morphing,
+    g = gate_set(sc, v, clearance_margin_m=1e-3, r_floor_m=opts.r_floor_m, morphing=morphing,
                  fixed_arm=arm)
     cs = ConstraintSet(v, limits, morphing=morphing, margin=0.003)
-    pr = TrajectoryProblem(v, cs, boundary_rows(sc.start, arm, 4), boundary_rows(sc.end, arm, 4), g.centers, g.r_min,
-                           g.r_max, g.radius, pieces_per_segment=pieces, morphing=morphing, fixed_arm_m=arm, s=4,
+    pr = TrajectoryProblem(v, cs, boundary_rows(sc.start, arm, 4), boundary_rows(sc.end, arm, 4), g, pieces_per_segment=pieces, morphing=morphing, fixed_arm_m=arm, s=4,
                            options=CostOptions(samples_per_piece=kappa), free_end_arm=morphing, plan_yaw=yaw)
     return sc, v, g, opts, pr
 

@@ -215,3 +215,18 @@ def _jsonable(obj: Any) -> Any:
 def to_json(obj: Any) -> str:
     """JSON text of nested dicts/lists/arrays (non-finite numbers become null)."""
     return json.dumps(_jsonable(obj), indent=2)
+
+
+def compact_toml(text: str) -> str:
+    """``tomli_w`` output with arrays of numbers (and arrays of such arrays) on one line each,
+    for files people read (the values are untouched)."""
+    import re
+
+    flat = re.compile(r"\[\s*\n((?:\s*[-+0-9.eEinfa]+,\s*\n)+)\s*\]")
+    inner = re.compile(r"\[\s*\n((?:\s*\[[^\[\]\n]*\],\s*\n)+)\s*\]")
+
+    def one_line(m: re.Match) -> str:
+        items = [x.strip().rstrip(",") for x in m.group(1).strip().splitlines()]
+        return "[" + ", ".join(items) + "]"
+
+    return inner.sub(one_line, flat.sub(one_line, text))

@@ -32,17 +32,19 @@ REFINE_HELP = "least pieces per segment of the refinement (1-16)"
 PENALTY_HELP = "constraint handling: alm (augmented Lagrangian) or smoothed-l1 (eq. 15 literally)"
 FAST_HELP = "one-shot plan (one piece per segment), no refinement: quicker, slower laps"
 CLEARANCE_HELP = "kept between the frame and every hole, m (default: 0.001, or the scenario's [limits])"
+POINT_GATES_HELP = ("TOGT's point model: only the centre must pass each ball or gate opening (for like-for-like "
+                    "comparisons with TOGT-Planner); default: the whole frame at the planned attitude")
 
 
 def planner_options(*, rigid: bool = False, arm_length: float | None = None, fast: bool = False,
                     refine_pieces: int = 3, penalty: str = "alm", minco_order: int = 4,
-                    clearance_margin: float | None = None) -> Any:
+                    clearance_margin: float | None = None, point_gates: bool = False) -> Any:
     """The :class:`~morphquad.planning.options.PlannerOptions` of the CLI flags (validated)."""
     from morphquad.planning.options import PlannerOptions
 
     check(arm_length is None or rigid, "--arm-length only applies to a rigid plan (add --rigid)")
     kw: dict[str, Any] = dict(rigid=rigid, arm_length_m=arm_length, two_stage=not fast, minco_order=minco_order,
-                              penalty=penalty, refine_pieces=refine_pieces)
+                              penalty=penalty, refine_pieces=refine_pieces, point_gates=point_gates)
     if clearance_margin is not None:
         kw["clearance_margin_m"] = clearance_margin
     try:
@@ -75,13 +77,20 @@ def print_plan(result: Any) -> None:
     t.add_row("iterations / evaluations", f"{result.iterations} / {result.evaluations}")
     t.add_row("wall time", f"{result.wall_time_s * 1e3:.0f} ms")
     t.add_row("extra limits", result.limits.describe())
-    w = Table(title="waypoints")
-    for col in ("#", "t (s)", "arm (m)", "hole (m)", "offset (m)", "allowed (m)", "clearance (mm)", "radius used"):
+    import math
+
+    model = "centre only (TOGT's point model)" if result.point_gates else "the whole frame"
+    w = Table(title=f"waypoints and gates ({model}; clearance > 0: passes; tilt of the body z axis to the "
+                    "gate's normal, bank in the gate's plane)")
+    for col in ("#", "shape", "t (s)", "arm (m)", "offset (m)", "tilt (deg)", "bank (deg)", "clearance (mm)"):
         w.add_column(col, justify="right")
+
+    def deg(x: float) -> str:
+        return "" if math.isnan(x) else f"{x:.1f}"
+
     for p in result.waypoints:
-        w.add_row(str(p.index + 1), f"{p.time_s:.3f}", f"{p.arm_length_m:.4f}", f"{p.radius_m:.3f}",
-                  f"{p.distance_m:.4f}", f"{p.allowed_m:.4f}", f"{p.clearance_m * 1e3:.2f}",
-                  f"{100 * p.radius_used_fraction:.0f} %")
+        w.add_row(p.label[1:], p.shape, f"{p.time_s:.3f}", f"{p.arm_length_m:.4f}", f"{p.distance_m:.4f}", deg(p.tilt_to_normal_deg), deg(p.bank_in_plane_deg),
+                  f"{p.clearance_m * 1e3:.2f}")
     c = Table(title="dense constraint check (violated when excess > tolerance)")
     for col in ("constraint", "limit", "worst", "excess", "tolerance", "ok"):
         c.add_column(col, justify="right")
@@ -95,7 +104,7 @@ def print_plan(result: Any) -> None:
 
 
 @handle_errors
-def plan(scenario: str = typer.Argument(..., help="built-in scenario name or scenario TOML path"),
+def plan(scenario: str = typer.Argument(..., help="built-in scenario name, scenario TOML or TOGT race YAML"),
          vehicle: str = typer.Option(None, "--vehicle", help="preset name or vehicle file (overrides the scenario's)"),
          rigid: bool = typer.Option(False, "--rigid", help="fixed arm (the TOGT baseline)"),
          arm_length: float = typer.Option(None, "--arm-length", help="fixed arm length of --rigid, m (default: max)"),
@@ -103,21 +112,33 @@ def plan(scenario: str = typer.Argument(..., help="built-in scenario name or sce
          refine_pieces: int = typer.Option(3, "--refine-pieces", help=REFINE_HELP),
          penalty: Penalty = typer.Option(Penalty.alm, "--penalty", help=PENALTY_HELP),
          clearance_margin: float = typer.Option(None, "--clearance-margin", help=CLEARANCE_HELP),
+         point_gates: bool = typer.Option(False, "--point-mass-gates", help=POINT_GATES_HELP),
          minco_order: MincoOrder = typer.Option(MincoOrder.snap, "--minco-order",
                                                 help="MINCO order s: 4 (minimum snap) or 3 (minimum jerk)"),
          bound: bool = typer.Option(False, "--bound", help="also solve the point-mass lower bound ('reference' extra)"),
          for_tracking: bool = typer.Option(False, "--for-tracking",
                                            help="plan with the controller's limits and the tracking margins (a plan "
                                                 "'track PLAN_DIR' can fly)"),
+         max_tilt: float = typer.Option(None, "--max-tilt", help="with --for-tracking: the controller's tilt bound, "
+                                                                 "deg (default 36, the paper's pi/5)"),
          out: Path = typer.Option(None, "--out", help="write plan.json, trajectory.csv, plan.npz and figures here"),
          rate: float = typer.Option(200.0, "--rate", help=f"trajectory.csv sample rate, Hz (at most {MAX_RATE_HZ:g})"),
          json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object")) -> None:
-    """Plan a time-optimal trajectory (refined by default). Exit 0 feasible, 3 infeasible, 2 bad input."""
+    """Plan a time-optimal trajectory (refined by default). Exit 0 feasible, 3 infeasible, 2 bad input.
+
+    SCENARIO is a built-in name, a scenario TOML or a TOGT-Planner race file (.yaml)."""
     from morphquad.io_utils import OutputDir
 
     check(0 < rate <= MAX_RATE_HZ, f"--rate must be in (0, {MAX_RATE_HZ:g}] Hz, got {rate:g}")
     opts = planner_options(rigid=rigid, arm_length=arm_length, fast=fast, refine_pieces=refine_pieces,
-                           penalty=penalty.value, minco_order=int(minco_order.value), clearance_margin=clearance_margin)
+                           penalty=penalty.value, minco_order=int(minco_order.value), clearance_margin=clearance_margin,
+                           point_gates=point_gates)
+    check(max_tilt is None or for_tracking, "--max-tilt applies to a plan made --for-tracking")
+    controller = None
+    if max_tilt is not None:
+        from morphquad.cli.track import controller_options
+
+        controller = controller_options("improved", max_tilt)
     target = OutputDir(out) if out is not None else None
     if bound:
         from morphquad.planning.bound import require_reference
@@ -126,7 +147,8 @@ def plan(scenario: str = typer.Argument(..., help="built-in scenario name or sce
     from morphquad.scenarios import load_scenario
 
     sc = load_scenario(scenario, vehicle=vehicle)
-    result, summary = run_plan(sc, opts, bound=bound, progress=not json_out, for_tracking=for_tracking)
+    result, summary = run_plan(sc, opts, bound=bound, progress=not json_out, for_tracking=for_tracking,
+                               controller=controller)
     if target is not None:
         from morphquad.report.plan_report import write_plan_outputs
 
@@ -147,7 +169,7 @@ def plan(scenario: str = typer.Argument(..., help="built-in scenario name or sce
 
 
 def run_plan(scenario: Any, opts: Any, *, bound: bool = False, progress: bool = True,
-             for_tracking: bool = False) -> tuple[Any, dict]:
+             for_tracking: bool = False, controller: Any = None) -> tuple[Any, dict]:
     """Plan ``scenario`` with its vehicle; the ``plan --json`` summary (with the bound if asked)."""
     from morphquad.model.vehicle_file import load_vehicle
     from morphquad.planning import Planner
@@ -159,7 +181,7 @@ def run_plan(scenario: Any, opts: Any, *, bound: bool = False, progress: bool = 
         if for_tracking:
             from morphquad.flight.trackable import plan_for_tracking
 
-            result = plan_for_tracking(scenario, v, planner_options=opts, on_progress=prog)
+            result = plan_for_tracking(scenario, v, controller, planner_options=opts, on_progress=prog)
         else:
             result = Planner(opts).plan(scenario, v, on_progress=prog)
         mark_warm()
@@ -178,6 +200,28 @@ def run_plan(scenario: Any, opts: Any, *, bound: bool = False, progress: bool = 
 
 def _pct(rigid: float, morph: float) -> float:
     return 100.0 * (rigid - morph) / rigid
+
+
+def _max_bank(result: Any) -> float:
+    import math
+
+    banks = [abs(w.bank_in_plane_deg) for w in result.waypoints if not math.isnan(w.bank_in_plane_deg)]
+    return max(banks, default=float("nan"))
+
+
+def _level_misfits(scenario: Any, reach_m: float) -> list[str]:
+    """The gates a level frame of ``reach_m`` cannot pass (named, with the numbers)."""
+    from morphquad.scenarios.crossings import crossings
+
+    out = []
+    for c in crossings(scenario):
+        if c.is_ball:
+            continue
+        chord = c.level_chord_m()
+        if 2.0 * reach_m > chord:
+            out.append(f"{c.label} ({c.shape}): the full-arm frame level spans {2 * reach_m:.3f} m, more than the "
+                       f"opening's widest level chord {chord:.3f} m: it must bank (or contract) there")
+    return out
 
 
 PAPER_FIG2 = {"paper-fig2-a": (14.39, 19.77), "paper-fig2-b": (5.08, 2.23), "paper-fig2-c": (0.2, 0.08)}
@@ -210,6 +254,9 @@ def compare(scenario: str = typer.Argument(..., help="built-in scenario name or 
     if rig is not None:
         data["lap_time_reduction_pct"] = _pct(rig.lap_time_s, morph.lap_time_s)
         data["path_length_reduction_pct"] = _pct(rig.path_length_m, morph.path_length_m)
+    misfits = _level_misfits(sc, morph.vehicle.arm_length_max_m + morph.vehicle.frame_margin_m)
+    if misfits:
+        data["rigid_level_misfits"] = misfits
     paper = PAPER_FIG2.get(morph.scenario_name)
     if paper:
         data["paper_path_length_reduction_pct"], data["paper_lap_time_reduction_pct"] = paper
@@ -228,12 +275,18 @@ def compare(scenario: str = typer.Argument(..., help="built-in scenario name or 
             t.add_row("path length (m)", f"{morph.path_length_m:.3f}", f"{rig.path_length_m:.3f}",
                       f"{data['path_length_reduction_pct']:.2f} %", f"{paper[0]:.2f} %" if paper else "-")
             t.add_row("feasible", str(morph.feasible), str(rig.feasible), "", "")
+            if any(w.shape != "ball" for w in morph.waypoints):
+                t.add_row("shortest arm at a gate (m)", f"{min(w.arm_length_m for w in morph.waypoints):.3f}",
+                          f"{min(w.arm_length_m for w in rig.waypoints):.3f}", "", "")
+                t.add_row("largest |bank| in a gate (deg)", f"{_max_bank(morph):.0f}", f"{_max_bank(rig):.0f}", "", "")
         else:
             t.add_row("lap time (s)", f"{morph.lap_time_s:.3f}", "impassable", "", "")
         with console() as c:
             c.print(t)
             if rig is None:
                 c.print(f"rigid: {r_sum['refused']}")
+            for line in data.get("rigid_level_misfits", []):
+                c.print(f"rigid: {line}")
     if not morph.feasible or (rig is not None and not rig.feasible):
         fail("a plan is infeasible (see the table)", EXIT_FAILED)
 

@@ -56,15 +56,48 @@ def print_flight(result: Any) -> None:
     t.add_row("simulated / wall", f"{m.flight_time_s:.2f} s / {m.sim_wall_time_s:.2f} s "
                                   f"({m.flight_time_s / max(m.sim_wall_time_s, 1e-9):.1f}x real time)")
     t.add_row("max tilt", f"{math.degrees(m.max_tilt_rad):.1f} deg")
-    g = Table(title="flown gate clearance (hole - arm - offset; > 0: passed)")
-    for col in ("gate", "t (s)", "offset (mm)", "arm (m)", "clearance (mm)", "passed"):
+    g = Table(title="flown gate clearance (the frame at the flown attitude and arm; > 0: passed)")
+    for col in ("gate", "shape", "t (s)", "offset (mm)", "arm (m)", "bank (deg)", "clearance (mm)", "passed"):
         g.add_column(col, justify="right")
     for x in m.gates:
-        g.add_row(str(x.index + 1), f"{x.time_s:.3f}", f"{1e3 * x.distance_m:.1f}", f"{x.arm_length_m:.4f}",
+        label = f"{x.waypoint + 1}" + (f".{x.section + 1}" if x.section else "")
+        bank = "" if math.isnan(x.bank_in_plane_deg) else f"{x.bank_in_plane_deg:.0f}"
+        g.add_row(label, x.shape, f"{x.time_s:.3f}", f"{1e3 * x.distance_m:.1f}", f"{x.arm_length_m:.4f}", bank,
                   f"{1e3 * x.clearance_m:.2f}", "[green]yes[/]" if x.clearance_m > 0 else "[red]NO[/]")
     with console() as c:
         c.print(t)
         c.print(g)
+
+
+MAX_TILT_HELP = ("the controller's tilt bound, deg (default 36, the paper's pi/5; at most 80); a plan made for "
+                 "tracking stays below it")
+
+
+def controller_options(kind: str, max_tilt_deg: float | None) -> Any:
+    """:class:`~morphquad.control.ControllerOptions` of the ``--controller`` / ``--max-tilt`` flags."""
+    from morphquad.control import ControllerOptions
+
+    if max_tilt_deg is None:
+        return ControllerOptions(kind=kind)
+    check(math.isfinite(max_tilt_deg) and 5 <= max_tilt_deg <= 80, f"--max-tilt must be in [5, 80] deg, got "
+                                                                   f"{max_tilt_deg:g}")
+    return ControllerOptions(kind=kind, tilt_max_rad=math.radians(max_tilt_deg))
+
+
+def warn_tilt(plan: Any, copts: Any) -> None:
+    """Log a warning when a stored plan tilts beyond the controller's bound."""
+    import logging
+
+    import numpy as np
+
+    from morphquad.flatness.map import flat_state
+
+    t = np.linspace(0.0, plan.lap_time_s, 2000)
+    tilt = float(np.degrees(flat_state(plan.vehicle, plan.trajectory.sample(t), plan.flatness).tilt_rad.max()))
+    bound = math.degrees(copts.tilt_max_rad)
+    if tilt > bound + 0.5:
+        logging.getLogger("morphquad").warning("the plan tilts to %.0f deg, beyond the controller's %.0f deg bound: "
+                                               "pass --max-tilt (and plan with --for-tracking --max-tilt)", tilt, bound)
 
 
 def _check_flight_flags(seed: int, disturbance: float) -> None:
@@ -91,8 +124,10 @@ def track(target: str = typer.Argument(..., metavar="PLAN_DIR|SCENARIO",
           seed: int = typer.Option(0, "--seed", help="flight seed (disturbance, sensor noise), >= 0"),
           disturbance: float = typer.Option(0.01, "--disturbance",
                                             help="uniform disturbance U[0, X] per axis, m/s^2 (the paper's 0.01)"),
+          max_tilt: float = typer.Option(None, "--max-tilt", help=MAX_TILT_HELP),
           clearance_margin: float = typer.Option(None, "--clearance-margin", help=CLEARANCE_HELP + "; scenario only"),
           fast: bool = typer.Option(False, "--fast", help=FAST_HELP + "; scenario only"),
+          rigid: bool = typer.Option(False, "--rigid", help="plan with the arm fixed at its maximum; scenario only"),
           calibrate: bool = typer.Option(True, "--calibrate/--no-calibrate",
                                          help="hover at the start first and plan with the steady push it measures "
                                               "(scenario only)"),
@@ -110,11 +145,10 @@ def track(target: str = typer.Argument(..., metavar="PLAN_DIR|SCENARIO",
         from morphquad.extras import require
 
         require("rotorpy")
-    from morphquad.control import ControllerOptions
     from morphquad.flight.run import FlightOptions
     from morphquad.model.vehicle_file import load_vehicle
 
-    copts = ControllerOptions(kind=controller.value)
+    copts = controller_options(controller.value, max_tilt)
     fopts = FlightOptions(controller=copts, sensors=sensors.value, seed=seed, disturbance_mps2=disturbance,
                           plant=plant.value)
     plant_v = load_vehicle(plant_vehicle) if plant_vehicle else None
@@ -126,9 +160,10 @@ def track(target: str = typer.Argument(..., metavar="PLAN_DIR|SCENARIO",
             from morphquad.flight.run import fly_plan
             from morphquad.report.plan_report import load_plan
 
-            check(clearance_margin is None and not fast, "--clearance-margin and --fast apply to a scenario, "
-                                                         "not to a stored plan")
+            check(clearance_margin is None and not fast and not rigid, "--clearance-margin, --fast and --rigid apply "
+                                                                       "to a scenario, not to a stored plan")
             plan = load_plan(p, load_vehicle(vehicle) if vehicle else None)
+            warn_tilt(plan, copts)
             result = fly_plan(plan, fopts, plant_vehicle=plant_v, on_progress=_fly_progress(progress, plan.scenario_name))
             scenario = None
         else:
@@ -138,7 +173,7 @@ def track(target: str = typer.Argument(..., metavar="PLAN_DIR|SCENARIO",
 
             scenario = load_scenario(target, vehicle=vehicle)
             model = load_vehicle(scenario.vehicle)
-            popts = PlannerOptions(two_stage=not fast)
+            popts = PlannerOptions(two_stage=not fast, rigid=rigid)
             if clearance_margin is not None:
                 import dataclasses
 
@@ -178,7 +213,7 @@ def _why(result: Any) -> str:
     m = result.metrics
     if m.aborted:
         return f"stopped when the position error passed {result.options.divergence_m:g} m"
-    missed = [g.index + 1 for g in m.gates if g.clearance_m <= 0]
+    missed = [f"{g.waypoint + 1}" + (f".{g.section + 1}" if g.section else "") for g in m.gates if g.clearance_m <= 0]
     return f"missed gate(s) {', '.join(map(str, missed))}"
 
 

@@ -127,9 +127,12 @@ def flat_forward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, elldd
 
 @numba.njit(cache=True, error_model="numpy")
 def flat_backward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, ellddd, c,
-                  g_thrust, g_om_in, g_omd_in, g_tau_in, g_f, g_cos, g_servo, g_rate,
+                  g_thrust, g_om_in, g_omd_in, g_tau_in, g_f, g_cos, g_zb, g_servo, g_rate,
                   o_vel, o_acc, o_jerk, o_snap, o_psi, o_psid, o_psidd, o_ell, o_elld, o_elldd, o_ellddd):
-    """Vector-Jacobian product of :func:`flat_forward`, written into the ``o_*`` arrays (overwritten)."""
+    """Vector-Jacobian product of :func:`flat_forward`, written into the ``o_*`` arrays (overwritten).
+
+    ``g_zb`` (N, 3) is a gradient with respect to the body z axis (the gate frame-fit constraint);
+    ``g_cos`` one with respect to its world-z component (the tilt)."""
     m, g, cd, kap = c[C_MASS], c[C_G], c[C_CD], c[C_KAPPA]
     for i in range(vel.shape[0]):
         (n, nd, ndd, a, b, cz, ad, bd, cdt, add, bdd, cdd, d0, d1, d2, e0, e1, e2) = _front(i, vel, acc, jerk, snap, cd, g, c)
@@ -183,9 +186,9 @@ def flat_backward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, elld
         gW2 = sp * go1 + cp * go2
         gW3 = go3
         # ---- Hopf tilt rates
-        gz0 = 2.0 * kl * gT * vz * vel[i, 0]
-        gz1 = 2.0 * kl * gT * vz * vel[i, 1]
-        gz2 = g_cos[i] + 2.0 * kl * gT * vz * vel[i, 2]
+        gz0 = g_zb[i, 0] + 2.0 * kl * gT * vz * vel[i, 0]
+        gz1 = g_zb[i, 1] + 2.0 * kl * gT * vz * vel[i, 1]
+        gz2 = g_zb[i, 2] + g_cos[i] + 2.0 * kl * gT * vz * vel[i, 2]
         gzd0 = 0.0
         gzd1 = 0.0
         gzd2 = 0.0

@@ -188,7 +188,7 @@ def flat_state_vjp(params: VehicleParams, state: FlatState, grad: FlatStateGrad,
                   pack_vehicle(params, (options or FlatnessOptions()).external_acceleration_mps2),
                   g(grad.thrust_n, n), g(grad.body_rate_radps, (n, 3)),
                   g(grad.body_acc_radps2, (n, 3)), g(grad.torque_nm, (n, 3)), g(grad.rotor_thrust_n, (n, 4)),
-                  g(grad.cos_tilt, n), g(grad.servo_angle_rad, n), g(grad.servo_rate_radps, n),
+                  g(grad.cos_tilt, n), np.zeros((n, 3)), g(grad.servo_angle_rad, n), g(grad.servo_rate_radps, n),
                   out.velocity_mps, out.acceleration_mps2, out.jerk_mps3, out.snap_mps4, out.yaw_rad,
                   out.yaw_rate_radps, out.yaw_acc_radps2, out.arm_length_m, out.arm_rate_mps, out.arm_acc_mps2,
                   out.arm_jerk_mps3)

@@ -17,15 +17,23 @@ from morphquad.sim.log import SimLog
 
 @dataclass(frozen=True)
 class GateFlyby:
-    """How the flown trajectory passed one waypoint.
+    """How the flown trajectory passed one crossing (a ball or a gate section).
 
     Attributes
     ----------
-    index : int
-    time_s : float           time of closest approach (within the plan's pass time +- 0.5 s)
+    index : int              the crossing (as in the plan's ``waypoints``)
+    time_s : float           ball: time of closest approach; gate: time the centre crossed the
+                             gate's plane (both within the plan's pass time +- 0.5 s)
     distance_m : float       |p - o| then
     arm_length_m : float     flown arm length then
-    clearance_m : float      delta - l - |p - o| (> 0: the frame passed inside the hole)
+    clearance_m : float      how far the flown frame stayed inside (> 0: it passed), measured
+                             like the plan's (:meth:`~morphquad.scenarios.crossings.Crossing.clearance_m`)
+                             with the flown attitude and arm length; a gate whose plane was not
+                             crossed in the window gets minus the closest distance to it
+    waypoint, section : int
+    shape : str
+    crossed : bool           a gate's plane was crossed in the window (always True for a ball)
+    tilt_to_normal_deg, bank_in_plane_deg : float   flown attitude at a gate (NaN for a ball)
     """
 
     index: int
@@ -33,6 +41,53 @@ class GateFlyby:
     distance_m: float
     arm_length_m: float
     clearance_m: float
+    waypoint: int = -1
+    section: int = 0
+    shape: str = "ball"
+    crossed: bool = True
+    tilt_to_normal_deg: float = float("nan")
+    bank_in_plane_deg: float = float("nan")
+
+
+def gate_flybys(log: SimLog, plan: PlanResult) -> tuple[GateFlyby, ...]:
+    """The flown frame at every crossing of ``plan`` (:class:`GateFlyby`)."""
+    from morphquad.scenarios.crossings import Crossing
+
+    t = log.time_s
+    z_all = quat_to_rotmat(log.quaternion_wxyz)[:, :, 2]
+    fm = float(plan.vehicle.frame_margin_m)
+    out = []
+    for w in plan.waypoints:
+        c = w.crossing if w.crossing is not None else Crossing(w.index, 0, "ball", w.center_m, w.radius_m)
+        win = np.flatnonzero(np.abs(t - w.time_s) <= 0.5)
+        if win.size == 0:  # the flight ended before this gate: judge it on the samples flown
+            win = np.arange(t.size)
+        if c.is_ball:
+            k = win[np.argmin(np.linalg.norm(log.position_m[win] - c.center_m, axis=1))]
+            p, z, ell, tk, crossed = log.position_m[k], z_all[k], float(log.arm_length_m[k]), float(t[k]), True
+        else:
+            s = c.plane_offset_m(log.position_m[win])
+            j = np.flatnonzero((s[:-1] * s[1:] <= 0) & (s[:-1] != s[1:]))
+            crossed = j.size > 0
+            if crossed:
+                j0 = j[np.argmin(np.abs(t[win[j]] - w.time_s))]
+                f = s[j0] / (s[j0] - s[j0 + 1])
+                a, b = win[j0], win[j0 + 1]
+                p = log.position_m[a] + f * (log.position_m[b] - log.position_m[a])
+                z = z_all[a] + f * (z_all[b] - z_all[a])
+                z = z / np.linalg.norm(z)
+                ell = float(log.arm_length_m[a] + f * (log.arm_length_m[b] - log.arm_length_m[a]))
+                tk = float(t[a] + f * (t[b] - t[a]))
+            else:
+                k = win[np.argmin(np.abs(s))]
+                p, z, ell, tk = log.position_m[k], z_all[k], float(log.arm_length_m[k]), float(t[k])
+        clear = float(c.clearance_m(p, z, [ell], fm)[0])
+        if not crossed:
+            clear = min(clear, 0.0) - float(np.abs(c.plane_offset_m(p))[0])
+        tilt, bank = (float(x[0]) for x in c.attitude_deg(z))
+        out.append(GateFlyby(w.index, tk, float(np.linalg.norm(p - c.center_m)), ell, clear, c.waypoint, c.section,
+                             c.shape, crossed, tilt, bank))
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -118,16 +173,7 @@ def flight_metrics(log: SimLog, plan: PlanResult, trace: ControllerTrace, sim_wa
     euler = quat_to_euler_zyx(log.quaternion_wxyz)
     q_fly = euler_zyx_to_quat(euler[:, 0], euler[:, 1], np.zeros_like(roll))
     att_err = attitude_error_rad(q_fly, q_ref)
-    gates = []
-    for w in plan.waypoints:
-        win = np.flatnonzero(np.abs(t - w.time_s) <= 0.5)
-        if win.size == 0:  # the flight ended before this gate: judge it on the closest sample flown
-            win = np.arange(t.size)
-        d = np.linalg.norm(log.position_m[win] - w.center_m, axis=1)
-        k = win[np.argmin(d)]
-        dist = float(np.linalg.norm(log.position_m[k] - w.center_m))
-        ell = float(log.arm_length_m[k])
-        gates.append(GateFlyby(w.index, float(t[k]), dist, ell, w.radius_m - ell - dist))
+    gates = gate_flybys(log, plan)
     arr = trace.arrays()
     outer_us, inner_us = arr["outer_us"], arr["inner_us"]
     ratio = max(1, int(round(len(inner_us) / max(len(outer_us), 1))))

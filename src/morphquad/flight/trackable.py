@@ -118,7 +118,7 @@ def trackable_planner_options(planner_options: PlannerOptions | None = None,
         base, constraint_margin=at_least(base.constraint_margin, m.other),
         rotor_floor_margin=at_least(base.rotor_floor_margin, floor),
         rotor_ceiling_margin=at_least(base.rotor_ceiling_margin, m.rotor_ceiling),
-        clearance_margin_m=max(base.clearance_margin_m, m.clearance_m), clip_clearance_margin=True)
+        clearance_margin_m=max(base.clearance_margin_m or 0.0, m.clearance_m), clip_clearance_margin=True)
 
 
 def plan_for_tracking(scenario: Scenario, vehicle: VehicleParams, controller: ControllerOptions | None = None,

@@ -144,4 +144,6 @@ def vehicle_toml(params: VehicleParams) -> str:
     """A complete vehicle TOML file for ``params``."""
     import tomli_w
 
-    return tomli_w.dumps(vehicle_to_mapping(params))
+    from morphquad.io_utils import compact_toml
+
+    return compact_toml(tomli_w.dumps(vehicle_to_mapping(params)))

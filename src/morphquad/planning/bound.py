@@ -111,13 +111,18 @@ def point_mass_bound(scenario: Scenario, vehicle: VehicleParams, limits: Limits 
         arm = opts.arm_length_m if opts.arm_length_m is not None else vehicle.arm_length_max_m
     else:
         arm = vehicle.arm_length_min_m
-    radius = np.maximum(holes - arm, 0.0)
+    # a planar gate relaxes to the ball around its opening (the centre anywhere within the
+    # circumradius): the bound stays a lower bound of the frame-in-gate problem
+    planar = np.array([w.gate is not None for w in scenario.waypoints], dtype=bool)
+    radius = np.where(planar, holes, np.maximum(holes - arm, 0.0))
     n_seg = centers.shape[0] + 1
     a_max = 4.0 * vehicle.rotor_thrust_max_n / vehicle.mass_kg
     if lim.max_total_thrust_n is not None:
         a_max = min(a_max, lim.max_total_thrust_n / vehicle.mass_kg)
     a_min = 4.0 * vehicle.rotor_thrust_min_n / vehicle.mass_kg if opts.use_thrust_floor else 0.0
     notes = [f"thrust/mass in [{a_min:.3f}, {a_max:.3f}] m/s^2", f"centre radius = hole - {arm:g} m"]
+    if planar.any():
+        notes.append(f"{int(planar.sum())} planar gates relaxed to the ball around their opening")
     opti = ca.Opti()
     nn = n_seg * k_int
     X = opti.variable(6, nn + 1)

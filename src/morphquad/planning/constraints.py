@@ -15,6 +15,9 @@ tilt                   cos(tilt_max) - cos(tilt)                  1            1
 body_rate              |w_k| - w_max,k  (per axis)                rad/s        w_max,k
 min_height             z_min - z                                  m            1
 total_thrust           T - T_max                                  N            T_max
+gate_frame             (p - c).u + (l + m_f) sqrt(1 - (u.z_b)^2)  m            0.05 m
+                       - d  (per edge of a planar gate, at its
+                       crossing; see planning.gates)
 =====================  =========================================  ===========  ====================
 
 Rotor thrusts come from the arm-length-dependent allocation and ``J(l)``, so a short arm (which
@@ -99,11 +102,16 @@ class ConstraintSet:
         Fractions of the rotor-thrust range kept free above the minimum and below the maximum
         rotor thrust (None: ``margin``); a trackable plan keeps more at the floor, where a lighter
         plant or an updraft needs it.
+    gate_frame : bool
+        Add the frame-fit row of planar gates (evaluated only at the crossings, by the kernel; its
+        verdict is the planner's gate-clearance check, not :meth:`check`).
     """
+
+    GATE_FRAME_SCALE_M = 0.05
 
     def __init__(self, vehicle: VehicleParams, limits: Limits, *, morphing: bool,
                  margin: float = 0.0, rotor_tolerance: float = 0.005, rotor_floor_margin: float | None = None,
-                 rotor_ceiling_margin: float | None = None):
+                 rotor_ceiling_margin: float | None = None, gate_frame: bool = False):
         v = vehicle
         self.vehicle = v
         self.morphing = morphing and v.arm is not None
@@ -149,6 +157,8 @@ class ConstraintSet:
         if limits.max_total_thrust_n is not None:
             specs.append(_Spec("total_thrust", "N", mg * limits.max_total_thrust_n, limits.max_total_thrust_n,
                                0.005 * limits.max_total_thrust_n, 1.0))
+        if gate_frame:
+            specs.append(_Spec("gate_frame", "m", 0.0, self.GATE_FRAME_SCALE_M, 1e-6, 1.0))
         self.specs = tuple(specs)
         self.names = tuple(s.name for s in specs)
 
@@ -180,6 +190,8 @@ class ConstraintSet:
         """Worst excess of every constraint over the given samples."""
         out = []
         for spec in self.specs:
+            if spec.name == "gate_frame":
+                continue
             qv = self._quantity(spec, flat, st)
             h = spec.sign * (qv - spec.limit)
             idx = np.unravel_index(np.argmax(h), h.shape)
@@ -215,6 +227,8 @@ class ConstraintSet:
                 kind = kn.K_RATE_X + "xyz".index(nm[-1])
             elif nm == "min_height":
                 kind = kn.K_HEIGHT
+            elif nm == "gate_frame":
+                kind = kn.K_GATE
             else:
                 kind = kn.K_THRUST
             rows.append((kind, lim, spec.scale, spec.sign, weights[nm]))

@@ -12,7 +12,7 @@ import numpy as np
 
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
 from morphquad.flatness.kernels import flat_backward, flat_forward
-from morphquad.planning.kernels import accumulate_piece, node_basis, penalty_kernel, sample_piece
+from morphquad.planning.kernels import K_GATE, accumulate_piece, gate_penalty, node_basis, penalty_kernel, sample_piece
 from morphquad.planning.minco import (
     minco_duration_gradient,
     minco_energy,
@@ -26,7 +26,7 @@ MAX_ORDER = 5
 
 @numba.njit(cache=True, error_model="numpy")
 def _thread_pieces(t, n_threads, coeffs, durations, nodes, gamma, basis, table, mu, lam, rho, viol, consts, min_n,
-                   min_opc, grad_c, grad_t, piece_pen, codes, bads):
+                   min_opc, grad_c, grad_t, piece_pen, codes, bads, piece_gate, gate_edges, frame_margin):
     """Pieces t, t + n_threads, ... of :func:`cost_kernel`: sample, flatness map, penalty, VJP and the
     chain to the piece's coefficients (``grad_c[i]``) and duration (``grad_t[i]``)."""
     m_pieces, _, dim = coeffs.shape
@@ -46,6 +46,11 @@ def _thread_pieces(t, n_threads, coeffs, durations, nodes, gamma, basis, table, 
     g_cos, g_servo, g_rate = np.empty(nj), np.empty(nj), np.empty(nj)
     g_om, g_v = np.empty((nj, 3)), np.empty((nj, 3))
     g_thrust, g_z, g_l = np.empty(nj), np.empty(nj), np.empty(nj)
+    g_pos, g_zb = np.zeros((nj, 3)), np.zeros((nj, 3))
+    gate_row = -1
+    for r in range(table.shape[0]):
+        if int(table[r, 0]) == K_GATE:
+            gate_row = r
     o_vel, o_acc, o_jerk, o_snap = np.empty((nj, 3)), np.empty((nj, 3)), np.empty((nj, 3)), np.empty((nj, 3))
     o_psi, o_psid, o_psidd = np.empty(nj), np.empty(nj), np.empty(nj)
     o_ell, o_elld, o_elldd, o_ellddd = np.empty(nj), np.empty(nj), np.empty(nj), np.empty(nj)
@@ -87,13 +92,22 @@ def _thread_pieces(t, n_threads, coeffs, durations, nodes, gamma, basis, table, 
         g_l[:] = 0.0
         penalty_kernel(table, mu, lam[i], rho, viol[i], sw, f, cos_t, servo, rate, om, thrust, pos, vel, ell,
                        total, g_f, g_cos, g_servo, g_rate, g_om, g_thrust, g_z, g_v, g_l)
+        g_pos[:, :] = 0.0
+        g_zb[:, :] = 0.0
+        gk = piece_gate[i]  # a point constraint at the crossing: unit weight, not a quadrature weight
+        gate_pen = 0.0  # (so it does not scale with the piece's duration like the quadrature does)
+        if gk >= 0 and gate_row >= 0:
+            gate_pen = gate_penalty(table, gate_row, mu, lam[i], rho, viol[i], nj - 1, 1.0, pos, quat, ell,
+                                    gate_edges[gk], frame_margin, g_pos, g_l, g_zb)
         flat_backward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, ellddd, consts, g_thrust, g_om,
-                      zero3, zero3, g_f, g_cos, g_servo, g_rate, o_vel, o_acc, o_jerk, o_snap, o_psi, o_psid,
+                      zero3, zero3, g_f, g_cos, g_zb, g_servo, g_rate, o_vel, o_acc, o_jerk, o_snap, o_psi, o_psid,
                       o_psidd, o_ell, o_elld, o_elldd, o_ellddd)
         pp = 0.0
         for j in range(nj):
             pp += total[j]
-            gp[0, 2, j] = g_z[j]
+            gp[0, 0, j] = g_pos[j, 0]
+            gp[0, 1, j] = g_pos[j, 1]
+            gp[0, 2, j] = g_z[j] + g_pos[j, 2]
             gp[0, 3, j] = g_l[j] + o_ell[j]
             for d in range(3):
                 gp[1, d, j] = g_v[j, d] + o_vel[j, d]
@@ -107,14 +121,15 @@ def _thread_pieces(t, n_threads, coeffs, durations, nodes, gamma, basis, table, 
                 gp[0, 4, j] = o_psi[j]
                 gp[1, 4, j] = o_psid[j]
                 gp[2, 4, j] = o_psidd[j]
-        piece_pen[i] = pp
+        piece_pen[i] = pp + gate_pen
         # 1 from T_sum, pp / T_i from the quadrature factor T_i / kappa, then the sample times
         grad_t[i] = 1.0 + pp / durations[i] + accumulate_piece(gp, dp, durations[i], nodes, basis, grad_c[i])
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def cost_kernel(s, durations, points, head, tail, dtab, nodes, gamma, table, mu, lam, rho, viol, consts,
-                energy_weight, min_n, min_opc, coeffs, grad_points, grad_t, grad_tail, n_threads):
+                energy_weight, min_n, min_opc, coeffs, grad_points, grad_t, grad_tail, n_threads, piece_gate,
+                gate_edges, frame_margin):
     """Evaluate ``T_sum + rho + w_E E`` and its gradient w.r.t. points, durations and tail.
 
     Parameters
@@ -167,7 +182,7 @@ def cost_kernel(s, durations, points, head, tail, dtab, nodes, gamma, table, mu,
     # one scratch set per thread, reused piece after piece (small enough to stay in cache)
     for t in numba.prange(n_threads):
         _thread_pieces(t, n_threads, coeffs, durations, nodes, gamma, basis, table, mu, lam, rho, viol, consts, min_n,
-                       min_opc, grad_c, grad_t, piece_pen, codes, bads)
+                       min_opc, grad_c, grad_t, piece_pen, codes, bads, piece_gate, gate_edges, frame_margin)
     for i in range(m_pieces):
         if codes[i] != 0:
             return codes[i], bads[i], 0.0, 0.0, 0.0

@@ -10,8 +10,8 @@ from morphquad.constants import GRAVITY_MPS2
 from morphquad.errors import MorphquadError
 from morphquad.flatness.map import FlatnessOptions, flat_state
 from morphquad.model.params import VehicleParams
-from morphquad.planning.gates import GateSet
-from morphquad.planning.maps import ball_inverse, tau_from_time
+from morphquad.planning.gates import BALL, GateSet
+from morphquad.planning.maps import ball_inverse, polygon_map, tau_from_time
 from morphquad.planning.options import PlannerOptions
 from morphquad.planning.polynomial import PolyTrajectory
 from morphquad.planning.problem import DIM, TrajectoryProblem
@@ -34,18 +34,29 @@ def initial_guess(problem: TrajectoryProblem, scenario: Scenario, gates: GateSet
             if np.linalg.norm(bis) > 1e-9:
                 u[i] = bis / np.linalg.norm(bis)
     frac = opts.corner_cut_fraction
-    q = ball_inverse(frac * u)
+    ball = gates.kinds == BALL
+    r0 = 0.5 * (gates.r_min + gates.r_max)
+    q_parts, passes = [], gates.centers.copy()
+    for i in range(n):
+        if ball[i]:  # pass points toward the inside of each corner
+            q_parts.append(ball_inverse(frac * u[i:i + 1])[0])
+            passes[i] = gates.centers[i] + frac * r0[i] * u[i]
+        else:  # a planar gate: near the vertices' centroid, the weights a little uneven so that a
+            # symmetric track does not start on a saddle (a level frame's roll gradient is 0)
+            m = int(gates.qsize[i])
+            xi = 1.0 + 0.05 * np.arange(m) / m
+            q_parts.append(xi)
+            passes[i] = polygon_map(xi, np.ascontiguousarray(gates.vertices[i, :m]))
+    q = np.concatenate(q_parts) if q_parts else np.zeros(0)
     s = np.zeros(n if lay.morphing else 0)
     # straight-line pass points (for the time allocation and free points)
-    r0 = 0.5 * (gates.r_min + gates.r_max)
-    passes = gates.centers + frac * r0[:, None] * u
     path = np.vstack([scenario.start.position_m, passes, scenario.end.position_m])
     dist = np.linalg.norm(np.diff(path, axis=0), axis=1)
     acc = opts.initial_accel_mps2 or 0.5 * GRAVITY_MPS2 * np.sqrt(max(vehicle.thrust_to_weight**2 - 1.0, 0.25))
     seg_t = np.maximum(2.0 * np.sqrt(dist / acc), 0.3)
     ks = problem.segment_pieces
     tau = tau_from_time(np.repeat(seg_t / ks, ks))
-    ell_wp = problem.radius - r0 if lay.morphing else np.full(n, problem.fixed_arm_m)
+    ell_wp = np.where(ball, problem.radius - r0, r0) if lay.morphing else np.full(n, problem.fixed_arm_m)
     ell_path = np.concatenate([[problem.head[0, 3]], ell_wp, [problem.tail[0, 3] if not lay.free_end_arm
                                                             else 0.5 * (vehicle.arm_length_min_m + vehicle.arm_length_max_m)]])
     xi = []
@@ -88,7 +99,8 @@ def pieces_by_rotation(traj: PolyTrajectory, vehicle: VehicleParams, per_piece_r
 
 def refined_guess(coarse: TrajectoryProblem, x_coarse: np.ndarray, fine: TrajectoryProblem) -> np.ndarray:
     """Split every coarse piece (one per segment) into the fine structure's equal-time pieces,
-    interior points from the coarse plan."""
+    interior points from the coarse plan (:func:`_detour_for_roll` moves those next to a gate
+    the coarse frame does not fit)."""
     c_ev = coarse.evaluate(x_coarse, need_grad=False)[2]
     traj = PolyTrajectory(c_ev.coefficients, c_ev.durations_s)
     _, q, s, _, e, _ = coarse.layout.split(x_coarse)
@@ -99,6 +111,61 @@ def refined_guess(coarse: TrajectoryProblem, x_coarse: np.ndarray, fine: Traject
     d = traj.derivatives(t_int, 0)[0]
     free = np.ones(fine.M - 1, dtype=bool)
     free[fine.waypoint_rows] = False
+    _detour_for_roll(coarse, traj, fine, d)
     xi = d[free, : fine.layout.free_dim]
     yaw = np.r_[d[:, DIM], traj.derivatives([traj.duration_s], 0)[0, 0, DIM]] if fine.layout.plan_yaw else ()
     return fine.layout.join(tau_from_time(durations), q, s, xi, e, yaw)
+
+
+DETOUR_FRACTION = 0.15
+"""Lateral detour of the refinement's guess next to a gate the coarse plan's frame misses, as a
+fraction of the segment's length (:func:`_detour_for_roll`)."""
+
+
+def _narrow_axis(vertices: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """The in-plane unit direction across which the opening (V, 3) is narrowest (world)."""
+    c = vertices.mean(axis=0)
+    a = vertices[1] - vertices[0]
+    a = a - (a @ normal) * normal
+    a /= np.linalg.norm(a)
+    b = np.cross(normal, a)
+    best, axis = np.inf, a
+    for ang in np.linspace(0.0, np.pi, 90, endpoint=False):
+        u = np.cos(ang) * a + np.sin(ang) * b
+        w = float(np.ptp((vertices - c) @ u))
+        if w < best:
+            best, axis = w, u
+    return axis
+
+
+def _detour_for_roll(coarse: TrajectoryProblem, traj: PolyTrajectory, fine: TrajectoryProblem,
+                     points: np.ndarray) -> None:
+    """Break the symmetry a gate the frame only passes banked would otherwise leave.
+
+    A level frame's clearance has zero gradient with respect to its bank, so from a straight
+    approach the optimiser cannot discover that rolling (which needs lateral acceleration at the
+    crossing) lets it pass.  Where the coarse plan's frame misses a planar gate, the interior
+    points of the two segments beside it are pushed sideways along the opening's narrow axis by
+    ``DETOUR_FRACTION`` of the segment's length (``sin`` profile, zero at the segment's ends): the
+    path then curves toward the gate and banks at the crossing.  ``points`` (M - 1, D) is edited.
+    """
+    from morphquad.planning.verdict import crossing_passes
+
+    g = coarse.gates
+    if not g.frame or not g.any_planar:
+        return
+    t_cross = np.cumsum(traj.durations_s)[coarse.waypoint_rows]
+    passes, _ = crossing_passes(traj, coarse.vehicle, coarse.flat_options, g.crossings, t_cross)
+    ks = fine.segment_pieces
+    first = np.concatenate([[0], np.cumsum(ks)])  # piece index where each segment starts
+    ends = np.vstack([coarse.head[0, :3], traj.derivatives(t_cross, 0)[0][:, :3], coarse.tail[0, :3]])
+    for k, wp in enumerate(passes):
+        c = g.crossings[k]
+        if c.is_ball or wp.clearance_m >= 0:
+            continue
+        axis = _narrow_axis(g.vertices[k, :g.nvert[k]], c.normal)
+        for j in (k, k + 1):  # the segments ending and starting at the crossing
+            length = float(np.linalg.norm(ends[j + 1] - ends[j]))
+            for m in range(1, ks[j]):
+                row = first[j] + m - 1  # interior point m of segment j among the M - 1
+                points[row, :3] += DETOUR_FRACTION * length * np.sin(np.pi * m / ks[j]) * axis

@@ -6,13 +6,15 @@ eq. (15) with its gradient.  The math is documented where the Python callers liv
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
 
 # penalty kinds (see constraints.ConstraintSet.kernel_table)
-K_ROTOR, K_ARM, K_SERVO, K_SERVO_RATE, K_SPEED, K_TILT, K_RATE_X, K_RATE_Y, K_RATE_Z, K_HEIGHT, K_THRUST = range(11)
+K_ROTOR, K_ARM, K_SERVO, K_SERVO_RATE, K_SPEED, K_TILT, K_RATE_X, K_RATE_Y, K_RATE_Z, K_HEIGHT, K_THRUST, K_GATE = range(12)
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -166,3 +168,43 @@ def penalty_kernel(table, mu, lam, rho, viol, sw, f, cos_tilt, servo, servo_rate
                 v, dv = _term(sign * (thrust[i] - lim) / scale, r, i, 0, mu, lam, rho, viol)
                 total[i] += ws * v
                 g_thrust[i] += ws * dv * sign / scale
+
+
+@numba.njit(cache=True, error_model="numpy")
+def gate_penalty(table, r, mu, lam, rho, viol, j, sw, pos, quat, ell, edges, frame_margin, g_pos, g_l, g_zb):
+    """The frame-fit constraint of a planar gate at sample ``j`` (the crossing), one term per edge:
+
+    ``h_k = (u_k . p - d'_k + (l + frame_margin) sqrt(1 - (u_k . z_b)^2) - lim) / scale``, with
+    ``d'_k = d_k + u_k . c`` folded into ``edges[k, 3]`` (world offsets), ``z_b`` the body z axis
+    from the quaternion and ``lim`` (the row's limit, <= 0) the tightening in metres.  Returns the
+    penalty; adds the gradients w.r.t. position, arm length and body z axis.  Edges with a zero
+    normal are unused rows.
+    """
+    lim, scale, w = table[r, 1], table[r, 2], table[r, 4]
+    qw, qx, qy, qz = quat[j, 0], quat[j, 1], quat[j, 2], quat[j, 3]
+    z0 = 2.0 * (qx * qz + qw * qy)
+    z1 = 2.0 * (qy * qz - qw * qx)
+    z2 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    le = ell[j] + frame_margin
+    ws = w * sw
+    total = 0.0
+    for k in range(edges.shape[0]):
+        u0, u1, u2, dk = edges[k, 0], edges[k, 1], edges[k, 2], edges[k, 3]
+        if u0 == 0.0 and u1 == 0.0 and u2 == 0.0:
+            continue
+        uz = u0 * z0 + u1 * z1 + u2 * z2
+        root = math.sqrt(max(1.0 - uz * uz, 1e-12))
+        h = (u0 * pos[j, 0] + u1 * pos[j, 1] + u2 * pos[j, 2] - dk + le * root - lim) / scale
+        v, dv = _term(h, r, j, k, mu, lam, rho, viol)
+        total += ws * v
+        gs = ws * dv / scale
+        g_pos[j, 0] += gs * u0
+        g_pos[j, 1] += gs * u1
+        g_pos[j, 2] += gs * u2
+        g_l[j] += gs * root
+        # d root / d z = -(u.z) u / root
+        c = -gs * le * uz / root
+        g_zb[j, 0] += c * u0
+        g_zb[j, 1] += c * u1
+        g_zb[j, 2] += c * u2
+    return total

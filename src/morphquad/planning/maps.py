@@ -135,3 +135,51 @@ def ball_inverse(direction_fraction: np.ndarray) -> np.ndarray:
         rho = a / (1.0 + np.sqrt(1.0 - a * a))
         unit = np.where(a > 0, v / np.maximum(a, 1e-300), 0.0)
     return unit * rho
+
+
+POLYGON_DELTA = 1e-6
+"""Keeps the polygon map's weights smooth at ``xi = 0`` (they then reach within ~1e-6 of an edge)."""
+
+
+@numba.njit(cache=True)
+def polygon_weights(xi):
+    """Convex weights ``lambda_k = (xi_k^2 + delta) / (sum_j xi_j^2 + n delta)`` of a vertex set:
+    every ``xi`` in R^n maps into the simplex, every point of the simplex's interior is reached."""
+    n = xi.size
+    s = 0.0
+    for k in range(n):
+        s += xi[k] * xi[k]
+    s += n * POLYGON_DELTA
+    lam = np.empty(n)
+    for k in range(n):
+        lam[k] = (xi[k] * xi[k] + POLYGON_DELTA) / s
+    return lam, s
+
+
+@numba.njit(cache=True)
+def polygon_map(xi, vertices):
+    """A point of a convex polygon from unconstrained ``xi`` (n,): ``p = sum_k lambda_k(xi) v_k``,
+    ``vertices`` (n, 3) in the world frame.  Returns p (3,)."""
+    lam, _ = polygon_weights(xi)
+    p = np.zeros(3)
+    for k in range(xi.size):
+        for d in range(3):
+            p[d] += lam[k] * vertices[k, d]
+    return p
+
+
+@numba.njit(cache=True)
+def polygon_map_vjp(xi, vertices, grad_p):
+    """``dK/dxi`` (n,) of a scalar through :func:`polygon_map` given ``dK/dp`` (3,):
+    ``dlambda_k/dxi_j = 2 xi_j (delta_kj - lambda_k) / S``."""
+    lam, s = polygon_weights(xi)
+    n = xi.size
+    g_lam = np.empty(n)
+    mean = 0.0
+    for k in range(n):
+        g_lam[k] = vertices[k, 0] * grad_p[0] + vertices[k, 1] * grad_p[1] + vertices[k, 2] * grad_p[2]
+        mean += g_lam[k] * lam[k]
+    out = np.empty(n)
+    for j in range(n):
+        out[j] = 2.0 * xi[j] / s * (g_lam[j] - mean)
+    return out

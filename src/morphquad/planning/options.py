@@ -61,8 +61,9 @@ class PlannerOptions:
         Samples per piece of the dense feasibility check (default 64, at least 64).
     r_floor_m : float
         Smallest centre radius a waypoint may have (SPEC-NOTES ``r_floor``, default 0.01 m).
-    clearance_margin_m : float
-        Kept between the frame and the hole at every waypoint (default 1 mm).
+    clearance_margin_m : float or None
+        Kept between the frame and the hole at every waypoint (None, default: the scenario's
+        ``[limits] clearance_margin_m``, else 1 mm).
     constraint_margin : float or None
         Fraction of each constraint's scale kept free while optimising, so that the residual
         violation (and the one between samples) stays inside the true limits.  None (default):
@@ -76,6 +77,11 @@ class PlannerOptions:
         False (default): a hole that cannot keep ``clearance_margin_m`` with the shortest arm is
         refused, naming it.  True: such a hole gets the largest margin it allows (a logged
         warning); used by trackable plans, whose margin is a wish, not a limit.
+    point_gates : bool
+        False (default): the whole frame must pass every gate (a ball: eq. 9; a planar gate: the
+        frame disc at the planned attitude and arm length).  True: TOGT-Planner's point model, the
+        centre inside each ball or inside each opening shrunk by its margins, for like-for-like
+        comparisons with TOGT (``--point-mass-gates``).
     external_acceleration_mps2 : tuple of 3 floats
         A steady acceleration the environment adds, world frame (a known updraft or wind, or the
         bias a hover calibration measured; default zero): the flatness map plans the thrust for
@@ -147,11 +153,12 @@ class PlannerOptions:
     samples_per_piece: int = 16
     check_samples_per_piece: int = 64
     r_floor_m: float = 0.01
-    clearance_margin_m: float = 1e-3
+    clearance_margin_m: float | None = None
     constraint_margin: float | None = None
     rotor_floor_margin: float | None = None
     rotor_ceiling_margin: float | None = None
     clip_clearance_margin: bool = False
+    point_gates: bool = False
     external_acceleration_mps2: tuple[float, float, float] = (0.0, 0.0, 0.0)
     penalty: str = "alm"
     alm_rho: float = 30.0
@@ -189,6 +196,8 @@ class PlannerOptions:
             raise OptionsError(f"refine_rotation_per_piece_rad must be > 0, got {self.refine_rotation_per_piece_rad}")
         for name in ("r_floor_m", "clearance_margin_m"):
             v = getattr(self, name)
+            if v is None and name == "clearance_margin_m":
+                continue
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v < 1.0):
                 raise OptionsError(f"{name} must be in [0, 1) m, got {v!r}")
         for name in ("constraint_margin", "rotor_floor_margin", "rotor_ceiling_margin"):

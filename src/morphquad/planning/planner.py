@@ -12,17 +12,21 @@ from morphquad.errors import InfeasibleProblemError
 from morphquad.flatness.map import FlatnessOptions, flat_state
 from morphquad.model.params import VehicleParams
 from morphquad.planning.constraints import ConstraintCheck, ConstraintSet
-from morphquad.planning.gates import GateSet, gate_set
+from morphquad.planning.gates import BALL, GateSet, gate_set
 from morphquad.planning.guess import initial_guess, pieces_by_rotation, refined_guess
 from morphquad.planning.lbfgs import minimize_lbfgs
 from morphquad.planning.options import PlannerOptions
 from morphquad.planning.polynomial import PolyTrajectory
 from morphquad.planning.problem import CostOptions, TrajectoryProblem, boundary_rows
-from morphquad.planning.result import PlanResult, PlanStatus, StageInfo, WaypointPass
+from morphquad.planning.result import PlanResult, PlanStatus, StageInfo
 from morphquad.planning.validate import validate_problem
+from morphquad.planning.verdict import crossing_passes
 from morphquad.scenarios.schema import Limits, Scenario
 
 log = logging.getLogger(__name__)
+
+DEFAULT_CLEARANCE_M = 1e-3
+"""Clearance kept at every hole when neither the options nor the scenario set one."""
 
 
 class Planner:
@@ -66,14 +70,19 @@ class Planner:
             raise InfeasibleProblemError(
                 f"--arm-length {fixed_arm:g} m is outside the vehicle's range "
                 f"[{vehicle.arm_length_min_m:g}, {vehicle.arm_length_max_m:g}] m")
-        gates = gate_set(scenario, vehicle, clearance_margin_m=opts.clearance_margin_m, r_floor_m=opts.r_floor_m,
-                         morphing=morphing, fixed_arm=fixed_arm, clip_margin=opts.clip_clearance_margin)
+        margin = opts.clearance_margin_m
+        if margin is None:
+            margin = scenario.clearance_margin_m if scenario.clearance_margin_m is not None else DEFAULT_CLEARANCE_M
+        gates = gate_set(scenario, vehicle, clearance_margin_m=margin, r_floor_m=opts.r_floor_m,
+                         morphing=morphing, fixed_arm=fixed_arm, clip_margin=opts.clip_clearance_margin,
+                         point_gates=opts.point_gates)
+        frame_fit = gates.frame and gates.any_planar
         final_k = opts.refine_max_pieces if opts.two_stage else opts.pieces_per_segment
         f_rng = vehicle.rotor_thrust_max_n - vehicle.rotor_thrust_min_n
         floor = opts.margin if opts.rotor_floor_margin is None else opts.rotor_floor_margin
         ceiling = opts.margin if opts.rotor_ceiling_margin is None else opts.rotor_ceiling_margin
-        validate_problem(scenario, vehicle, limits, max_center_offset_m=gates.r_max,
-                         pieces=final_k * (len(scenario.waypoints) + 1),
+        validate_problem(scenario, vehicle, limits, max_center_offset_m=_center_reach(scenario, gates),
+                         pieces=final_k * (gates.size + 1),
                          rotor_floor_n=vehicle.rotor_thrust_min_n + floor * f_rng,
                          rotor_ceiling_n=vehicle.rotor_thrust_max_n - ceiling * f_rng,
                          external_acceleration_mps2=opts.external_acceleration_mps2)
@@ -91,15 +100,14 @@ class Planner:
         plan_yaw = opts.plan_yaw if opts.plan_yaw is not None else vehicle.max_body_rate_radps is not None
         constraints = ConstraintSet(vehicle, limits, morphing=morphing, margin=opts.margin,
                                     rotor_floor_margin=opts.rotor_floor_margin,
-                                    rotor_ceiling_margin=opts.rotor_ceiling_margin)
+                                    rotor_ceiling_margin=opts.rotor_ceiling_margin, gate_frame=frame_fit)
         check_set = ConstraintSet(vehicle, limits, morphing=morphing, margin=0.0)
         cost_opts = CostOptions(samples_per_piece=opts.samples_per_piece, smoothing=opts.smoothing,
                                 energy_weight=opts.energy_weight)
         flat_opts = FlatnessOptions(external_acceleration_mps2=opts.external_acceleration_mps2)
 
         def make(k):
-            return TrajectoryProblem(vehicle, constraints, head, tail, gates.centers, gates.r_min, gates.r_max,
-                                     gates.radius, pieces_per_segment=k, morphing=morphing, fixed_arm_m=fixed_arm,
+            return TrajectoryProblem(vehicle, constraints, head, tail, gates, pieces_per_segment=k, morphing=morphing, fixed_arm_m=fixed_arm,
                                      s=s, options=cost_opts, free_end_arm=free_end, plan_yaw=plan_yaw,
                                      flat_options=flat_opts)
 
@@ -131,8 +139,8 @@ class Planner:
             else:
                 x, traj, checks, weight = self._solve_l1(problem, x, check_set, vehicle, stage_log, label,
                                                          on_progress, weight, opts.max_weight_rounds if last else 1)
-        wps, clearance = self._waypoint_passes(traj, gates, problem.waypoint_rows)
-        checks = checks + (clearance,)
+        wps, clearance = self._waypoint_passes(traj, gates, problem)
+        checks = tuple(c for c in checks if c.name != "gate_clearance") + (clearance,)
         status = PlanStatus.FEASIBLE if all(c.satisfied for c in checks) else PlanStatus.INFEASIBLE
         dense_t = np.linspace(0.0, traj.duration_s, max(2000, 64 * traj.num_pieces))
         d = traj.derivatives(dense_t, 1)
@@ -144,7 +152,8 @@ class Planner:
             arm_length_min_m=float(d[0, :, 3].min()), arm_length_max_m=float(d[0, :, 3].max()),
             waypoints=wps, checks=checks, status=status,
             iterations=sum(si.iterations for si in stage_log), evaluations=sum(si.evaluations for si in stage_log),
-            wall_time_s=time.perf_counter() - t_start, limits=limits, stages=tuple(stage_log), flatness=flat_opts)
+            wall_time_s=time.perf_counter() - t_start, limits=limits, stages=tuple(stage_log), flatness=flat_opts,
+            point_gates=opts.point_gates)
 
     def _solve_l1(self, problem, x, check_set, vehicle, stage_log, label, on_progress, weight, rounds):
         """Eq. (15) with a smoothed-L1 penalty; weight continuation while the dense check fails."""
@@ -216,7 +225,9 @@ class Planner:
                     problem.set_samples(min(2 * problem.kappa, opts.check_samples_per_piece))
                 else:
                     for c in violated:
-                        problem.tighten(c.name, opts.alm_tighten_factor * c.excess)
+                        name = "gate_frame" if c.name == "gate_clearance" else c.name
+                        if name in problem.constraints.names:
+                            problem.tighten(name, opts.alm_tighten_factor * c.excess)
                 continue
             if worst > opts.alm_progress * prev:
                 rho = min(rho * opts.alm_rho_growth, opts.alm_rho_max)
@@ -249,22 +260,21 @@ class Planner:
         t = (traj.start_times_s[:, None] + local[None, :] * traj.durations_s[:, None]).ravel()
         flat = traj.sample(t)
         st = flat_state(vehicle, flat, problem.flat_options)
-        return check_set.check(flat, st)
+        return check_set.check(flat, st) + (self._waypoint_passes(traj, problem.gates, problem)[1],)
 
-    def _waypoint_passes(self, traj: PolyTrajectory, gates: GateSet, rows: np.ndarray):
-        n = gates.centers.shape[0]
-        ends = np.cumsum(traj.durations_s)
-        t_wp = ends[rows]
-        d = traj.derivatives(t_wp, 0)[0]
-        out = []
-        worst = -np.inf
-        for i in range(n):
-            p, ell = d[i, :3], float(d[i, 3])
-            dist = float(np.linalg.norm(p - gates.centers[i]))
-            allowed = float(gates.hole[i] - ell)
-            clear = allowed - dist
-            worst = max(worst, -clear)
-            out.append(WaypointPass(i, float(t_wp[i]), p, ell, gates.centers[i], float(gates.hole[i]), dist, allowed,
-                                    clear, dist / allowed if allowed > 0 else float("inf")))
-        check = ConstraintCheck("gate_clearance", "m", 0.0, -worst, worst, worst, 1e-9)
-        return tuple(out), check
+    @staticmethod
+    def _waypoint_passes(traj: PolyTrajectory, gates: GateSet, problem: TrajectoryProblem):
+        t_wp = np.cumsum(traj.durations_s)[problem.waypoint_rows]
+        return crossing_passes(traj, problem.vehicle, problem.flat_options, gates.crossings, t_wp,
+                               point_model=not gates.frame)
+
+
+def _center_reach(scenario: Scenario, gates: GateSet) -> np.ndarray:
+    """Per scenario waypoint, the farthest the vehicle centre may be from its centre (m)."""
+    reach = np.zeros(len(scenario.waypoints))
+    for k in range(gates.size):
+        i = int(gates.waypoint[k])
+        r = gates.r_max[k] if gates.kinds[k] == BALL else float(np.max(np.linalg.norm(
+            gates.vertices[k, :gates.nvert[k]] - scenario.waypoints[i].center_m, axis=1)))
+        reach[i] = max(reach[i], float(r))
+    return reach

@@ -3,8 +3,9 @@
 Decision vector ``x`` (layout held by :class:`VariableLayout`):
 
 * ``tau`` (M,)            piece durations through the C^2 time map;
-* ``q`` (n, 3)            waypoint pass points through the ball map of eq. (11);
-* ``s`` (n,)              waypoint radius / arm length through the sigmoid of eq. (11) (morphing);
+* ``q`` (sum qsize,)      crossing points: 3 per ball (the ball map of eq. 11), one per vertex of
+                          a planar gate (the polygon map, :mod:`morphquad.planning.gates`);
+* ``s`` (n,)              ball radius / gate arm length through the sigmoid of eq. (11) (morphing);
 * ``xi`` (n + 1) (K - 1) x D   free interior points when a segment has K > 1 pieces;
 * ``e`` (1,)              end arm length through a sigmoid onto ``[l_min, l_max]`` (morphing, end
                           arm length free);
@@ -33,6 +34,7 @@ from morphquad.model.packing import pack_vehicle
 from morphquad.planning.assembly import assemble, problem_kernel
 from morphquad.planning.constraints import ConstraintSet
 from morphquad.planning.fused import MAX_ORDER
+from morphquad.planning.gates import PLANAR, GateSet
 from morphquad.planning.polynomial import derivative_table
 
 DIM = 4  # flat output (x, y, z, l); a planned yaw adds a fifth column
@@ -59,6 +61,7 @@ class VariableLayout:
     morphing: bool
     free_end_arm: bool
     plan_yaw: bool = False
+    point_vars: int = -1  # length of the q block (-1: 3 per waypoint, all balls)
 
     @property
     def free_dim(self) -> int:
@@ -74,7 +77,8 @@ class VariableLayout:
     def sizes(self) -> tuple[int, int, int, int, int, int]:
         """Sizes of (tau, q, s, xi, e, y)."""
         n = self.num_waypoints
-        return (self.num_pieces, 3 * n, n if self.morphing else 0, self.num_free_points * self.free_dim,
+        nq = 3 * n if self.point_vars < 0 else self.point_vars
+        return (self.num_pieces, nq, n if self.morphing else 0, self.num_free_points * self.free_dim,
                 1 if self.free_end_arm else 0, self.num_pieces if self.plan_yaw else 0)
 
     @property
@@ -83,9 +87,9 @@ class VariableLayout:
         return int(sum(self.sizes))
 
     def split(self, x: np.ndarray):
-        """(tau, q (n, 3), s (n,), xi (F, free_dim), e (0|1,), y (0|M,)) views of ``x``."""
+        """(tau, q (packed,), s (n,), xi (F, free_dim), e (0|1,), y (0|M,)) views of ``x``."""
         o = np.cumsum([0, *self.sizes])
-        return (x[o[0]:o[1]], x[o[1]:o[2]].reshape(-1, 3), x[o[2]:o[3]],
+        return (x[o[0]:o[1]], x[o[1]:o[2]], x[o[2]:o[3]],
                 x[o[3]:o[4]].reshape(-1, self.free_dim), x[o[4]:o[5]], x[o[5]:o[6]])
 
     def join(self, tau, q, s, xi, e, y=()) -> np.ndarray:
@@ -126,7 +130,7 @@ class TrajectoryProblem:
     vehicle, constraints : VehicleParams, ConstraintSet
     head, tail : (s, 4)     boundary derivatives of (x, y, z, l); the tail arm length is
                             overwritten by ``e`` when the end arm is free
-    centers : (n, 3), r_min, r_max, radius : (n,)   waypoint balls (centre radius range, hole radius)
+    gates : GateSet         the crossings (balls and planar gates), :func:`~morphquad.planning.gates.gate_set`
     pieces_per_segment : int or (n + 1,) ints   pieces of each segment (one number: all alike)
     morphing : bool
     fixed_arm_m : float     arm length of a rigid plan
@@ -136,7 +140,7 @@ class TrajectoryProblem:
     plan_yaw : bool         plan the yaw as a fifth flat output (start yaw 0, the rest free)
     """
 
-    def __init__(self, vehicle, constraints: ConstraintSet, head, tail, centers, r_min, r_max, radius, *,
+    def __init__(self, vehicle, constraints: ConstraintSet, head, tail, gates: GateSet, *,
                  pieces_per_segment: int, morphing: bool, fixed_arm_m: float, s: int, options: CostOptions,
                  free_end_arm: bool, plan_yaw: bool = False, flat_options: FlatnessOptions | None = None):
         self.vehicle = vehicle
@@ -146,10 +150,11 @@ class TrajectoryProblem:
         self.head[:, :DIM] = head
         self.tail = np.zeros((s, self.dim))
         self.tail[:, :DIM] = tail
-        self.centers = np.asarray(centers, dtype=float).reshape(-1, 3)
-        self.r_min, self.r_max = np.asarray(r_min, float), np.asarray(r_max, float)
-        self.radius = np.asarray(radius, float)
-        n = self.centers.shape[0]
+        self.gates = gates
+        self.centers = gates.centers
+        self.r_min, self.r_max = gates.r_min, gates.r_max
+        self.radius = gates.radius
+        n = gates.size
         self.num_waypoints = n
         self.segment_pieces = np.broadcast_to(np.asarray(pieces_per_segment, dtype=np.int64), (n + 1,)).copy()
         if self.segment_pieces.min() < 1:
@@ -160,7 +165,11 @@ class TrajectoryProblem:
         self.fixed_arm_m = float(fixed_arm_m)
         self.s = s
         self.options = options
-        self.layout = VariableLayout(self.M, n, morphing, free_end_arm and morphing, plan_yaw)
+        self.layout = VariableLayout(self.M, n, morphing, free_end_arm and morphing, plan_yaw,
+                                     int(gates.qsize.sum()))
+        # the frame-fit rows of planar gates need one multiplier slot per edge
+        self._frame_fit = gates.frame and gates.any_planar and "gate_frame" in constraints.names
+        self._slots = max(4, int(gates.nvert.max(initial=0))) if self._frame_fit else 4
         self.flat_options = flat_options or FlatnessOptions()
         self._consts = pack_vehicle(vehicle, self.flat_options.external_acceleration_mps2)
         self.rho = 0.0  # 0: smoothed-L1 penalty; > 0: augmented Lagrangian with this rho
@@ -193,7 +202,7 @@ class TrajectoryProblem:
         gam[0] = gam[-1] = 0.5
         self._gamma = gam
         rows = len(self.constraints.names)
-        shape = (self.M, rows, self.kappa + 1, 4)  # piece, constraint row, node, rotor
+        shape = (self.M, rows, self.kappa + 1, self._slots)  # piece, constraint row, node, rotor or edge
         lam = np.zeros(shape)
         if old_kappa is not None and self.kappa == 2 * old_kappa:
             old = self.multipliers
@@ -238,15 +247,26 @@ class TrajectoryProblem:
         offsets = np.cumsum([0, *lay.sizes]).astype(np.int64)
         lo = v.arm_length_min_m if v.arm is not None else self.fixed_arm_m
         hi = v.arm_length_max_m if v.arm is not None else self.fixed_arm_m
+        g = self.gates
+        piece_gate = np.full(self.M, -1, dtype=np.int64)
+        edges = np.ascontiguousarray(g.edges.copy())
+        # world offsets: d' = d + u . c (the kernel tests u . p - d')
+        edges[..., 3] += np.einsum("nvk,nk->nv", edges[..., :3], g.centers)
+        if self._frame_fit:
+            planar = np.flatnonzero(g.kinds == PLANAR)
+            piece_gate[self._wp_rows[planar]] = planar
+        self._piece_gate, self._gate_edges = piece_gate, edges
         return (offsets, lay.free_dim, self.centers, self.r_min, self.r_max, self.radius, self.morphing,
-                self.fixed_arm_m, lo, hi, self._wp_rows.astype(np.int64), self._free_rows.astype(np.int64))
+                self.fixed_arm_m, lo, hi, self._wp_rows.astype(np.int64), self._free_rows.astype(np.int64),
+                g.kinds, g.qoff, np.ascontiguousarray(g.vertices), g.nvert)
 
     def _run(self, x: np.ndarray, grad: np.ndarray):
         self.num_evaluations += 1
         fo = self.flat_options
         coeffs = np.empty((self.M, self._n, self.dim))
         code, bad, total_t, pen, energy = problem_kernel(
-            np.ascontiguousarray(x, dtype=float), *self._geo, self.s, self.head, self.tail, self._dtab, self._tau,
+            np.ascontiguousarray(x, dtype=float), *self._geo, self._piece_gate, self._gate_edges,
+            float(self.gates.frame_margin_m), self.s, self.head, self.tail, self._dtab, self._tau,
             self._gamma, self._table, self.options.smoothing, self.multipliers, self.rho, self.violations,
             self._consts, self.options.energy_weight, fo.min_specific_thrust_mps2, fo.min_one_plus_cos_tilt,
             coeffs, grad, numba.get_num_threads())

@@ -11,6 +11,7 @@ from morphquad.flatness.map import FlatnessOptions
 from morphquad.model.params import VehicleParams
 from morphquad.planning.constraints import ConstraintCheck
 from morphquad.planning.polynomial import PolyTrajectory
+from morphquad.scenarios.crossings import Crossing
 from morphquad.scenarios.schema import Limits
 
 
@@ -23,20 +24,30 @@ class PlanStatus(str, Enum):
 
 @dataclass(frozen=True)
 class WaypointPass:
-    """How the plan passes one waypoint ball.
+    """How the plan passes one crossing (a ball, or a section of a planar gate).
 
     Attributes
     ----------
-    index : int                    0-based waypoint index
+    index : int                    0-based crossing index (a tunnel has several per waypoint)
     time_s : float                 pass time t_i
     position_m : ndarray (3,)      p(t_i)
     arm_length_m : float           l(t_i)
-    center_m : ndarray (3,)
-    radius_m : float               hole radius delta_i
+    center_m : ndarray (3,)        the ball's or the section's centre
+    radius_m : float               ball: hole radius delta_i; gate: the opening's circumradius
     distance_m : float             |p(t_i) - o_i|
-    allowed_m : float              delta_i - l(t_i), the largest centre offset allowed
-    clearance_m : float            allowed - distance (>= 0: the frame is inside the hole)
-    radius_used_fraction : float   distance / allowed
+    allowed_m : float              ball: delta_i - l(t_i) - frame margin, the largest centre offset
+                                   allowed; NaN for a gate (the allowance depends on direction)
+    clearance_m : float            how far the frame stays inside (>= 0: it passes; a gate: the
+                                   frame disc at the planned attitude, against the opening shrunk
+                                   by the gate's own margin_m)
+    radius_used_fraction : float   distance / allowed (balls; NaN for gates)
+    waypoint : int                 the scenario waypoint (0-based)
+    section : int                  the tunnel section (0 otherwise)
+    shape : str                    ``"ball"`` or the gate's shape
+    tilt_to_normal_deg, bank_in_plane_deg : float
+        Body z axis against the gate's normal and its bank in the gate's plane (0: upright, +-90:
+        knife edge), :meth:`~morphquad.scenarios.crossings.Crossing.attitude_deg`; NaN for balls.
+    crossing : Crossing or None    the geometry checked
     """
 
     index: int
@@ -49,6 +60,18 @@ class WaypointPass:
     allowed_m: float
     clearance_m: float
     radius_used_fraction: float
+    waypoint: int = -1
+    section: int = 0
+    shape: str = "ball"
+    tilt_to_normal_deg: float = float("nan")
+    bank_in_plane_deg: float = float("nan")
+    crossing: Crossing | None = field(default=None, repr=False)
+
+    @property
+    def label(self) -> str:
+        """``"p3"`` or ``"p3.2"`` (1-based waypoint, and section of a tunnel)."""
+        w = self.waypoint if self.waypoint >= 0 else self.index
+        return f"p{w + 1}" + (f".{self.section + 1}" if self.section else "")
 
 
 @dataclass(frozen=True)
@@ -94,6 +117,8 @@ class PlanResult:
     stages : tuple of StageInfo
     flatness : FlatnessOptions              the flatness map the plan was made with (its
                                             external acceleration); use it to evaluate the plan
+    point_gates : bool                      planned with TOGT's point model of the gates
+                                            (``PlannerOptions.point_gates``)
     """
 
     scenario_name: str
@@ -113,6 +138,7 @@ class PlanResult:
     limits: Limits
     stages: tuple[StageInfo, ...] = field(default=())
     flatness: FlatnessOptions = field(default_factory=FlatnessOptions)
+    point_gates: bool = False
 
     @property
     def feasible(self) -> bool:

@@ -155,8 +155,14 @@ def plot_flight(result, out_dir: str | Path, prefix: str = "") -> list[Path]:
     a.plot(log.position_m[:, 0], log.position_m[:, 1], "k--", lw=1, label="flown")
     th = np.linspace(0, 2 * np.pi, 60)
     for w, g in zip(plan.waypoints, result.metrics.gates):
-        a.plot(w.center_m[0] + w.radius_m * np.cos(th), w.center_m[1] + w.radius_m * np.sin(th), color="tab:orange")
-        a.annotate(f"p{w.index + 1}: {1e3 * g.clearance_m:.1f} mm", w.center_m[:2], textcoords="offset points",
+        if w.crossing is not None and not w.crossing.is_ball:
+            ring = w.crossing.world_opening()
+            ring = np.vstack([ring, ring[:1]])
+            a.plot(ring[:, 0], ring[:, 1], color="tab:orange")
+        else:
+            a.plot(w.center_m[0] + w.radius_m * np.cos(th), w.center_m[1] + w.radius_m * np.sin(th),
+                   color="tab:orange")
+        a.annotate(f"{w.label}: {1e3 * g.clearance_m:.1f} mm", w.center_m[:2], textcoords="offset points",
                    xytext=(5, 5), fontsize=7)
     a.axis("equal"), a.set_xlabel("x [m]"), a.set_ylabel("y [m]"), a.legend(), a.set_title("flown clearance per gate")
     paths.append(save_figure(fig, out / f"{prefix}flight_top_view.png"))

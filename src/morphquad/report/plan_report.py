@@ -14,7 +14,7 @@ from morphquad.io_utils import atomic_write_text, to_json
 from morphquad.model.params import VehicleParams
 from morphquad.model.presets import RPM_TO_RADPS, get_preset
 from morphquad.planning.polynomial import PolyTrajectory, read_npz
-from morphquad.planning.result import PlanResult, PlanStatus, WaypointPass
+from morphquad.planning.result import PlanResult, PlanStatus
 from morphquad.report.figures import new_3d_figure, new_figure, save_figure, styled
 from morphquad.report.trajectory_csv import trajectory_table, write_trajectory_csv
 from morphquad.scenarios.schema import Limits
@@ -28,13 +28,15 @@ def plan_summary(result: PlanResult, *, scenario=None, options=None) -> dict:
         "scenario": result.scenario_name,
         "vehicle": result.vehicle.name,
         "mode": result.mode,
+        "gate_model": "point" if result.point_gates else "frame",
         "lap_time_s": result.lap_time_s,
         "path_length_m": result.path_length_m,
         "arm_length_m": {"min": result.arm_length_min_m, "max": result.arm_length_max_m},
         "waypoints": [
-            {"index": w.index, "time_s": w.time_s, "position_m": w.position_m, "arm_length_m": w.arm_length_m,
-             "clearance_m": w.clearance_m, "radius_used_fraction": w.radius_used_fraction,
-             "allowed_offset_m": w.allowed_m}
+            {"index": w.index, "waypoint": w.waypoint, "section": w.section, "shape": w.shape, "time_s": w.time_s,
+             "position_m": w.position_m, "arm_length_m": w.arm_length_m, "clearance_m": w.clearance_m,
+             "tilt_to_normal_deg": w.tilt_to_normal_deg, "bank_in_plane_deg": w.bank_in_plane_deg,
+             "radius_used_fraction": w.radius_used_fraction, "allowed_offset_m": w.allowed_m}
             for w in result.waypoints
         ],
         "max_excess": result.max_excess,
@@ -71,8 +73,11 @@ def save_plan_npz(result: PlanResult, path: str | Path, provenance: dict | None 
     """Exact coefficients and durations plus what a flight needs (waypoints, the full vehicle,
     limits) and the provenance; reload with :func:`load_plan_npz` or :func:`load_plan`."""
     from morphquad.model.vehicle_file import vehicle_to_mapping
+    from morphquad.scenarios.crossings import crossing_arrays
 
     w = result.waypoints
+    items = tuple(x.crossing for x in w if x.crossing is not None)
+    extra = crossing_arrays(items) if len(items) == len(w) else {}
     return result.trajectory.save_npz(
         path, scenario=np.array(result.scenario_name), vehicle=np.array(result.vehicle.name),
         vehicle_json=np.array(json.dumps(vehicle_to_mapping(result.vehicle))),
@@ -81,7 +86,8 @@ def save_plan_npz(result: PlanResult, path: str | Path, provenance: dict | None 
         waypoint_centers_m=np.array([x.center_m for x in w]).reshape(-1, 3),
         waypoint_radii_m=np.array([x.radius_m for x in w]), waypoint_times_s=np.array([x.time_s for x in w]),
         limits=np.array(to_json(dataclasses.asdict(result.limits))),
-        external_acceleration_mps2=np.asarray(result.flatness.external_acceleration_mps2, dtype=float))
+        external_acceleration_mps2=np.asarray(result.flatness.external_acceleration_mps2, dtype=float),
+        point_gates=np.array(bool(result.point_gates)), **extra)
 
 
 def load_plan_npz(path: str | Path) -> PolyTrajectory:
@@ -124,21 +130,25 @@ def load_plan(path: str | Path, vehicle: VehicleParams | None = None) -> PlanRes
             vehicle = get_preset(vname)
         except KeyError:
             raise InputFileError(f"{p}: vehicle {vname!r} is not a preset; pass --vehicle FILE") from None
-    d = traj.derivatives(times, 0)[0]
-    passes = []
-    for i in range(radii.size):
-        dist = float(np.linalg.norm(d[i, :3] - centers[i]))
-        allowed = float(radii[i] - d[i, 3])
-        passes.append(WaypointPass(i, float(times[i]), d[i, :3], float(d[i, 3]), centers[i], float(radii[i]), dist,
-                                   allowed, allowed - dist, dist / allowed if allowed > 0 else float("inf")))
+    from morphquad.planning.verdict import crossing_passes
+    from morphquad.scenarios.crossings import Crossing, crossings_from_arrays
+
+    point = bool(meta.get("point_gates", False))
+    flat_opts = FlatnessOptions(external_acceleration_mps2=tuple(
+        float(x) for x in meta.get("external_acceleration_mps2", np.zeros(3))))
+    try:
+        items = crossings_from_arrays(meta) if "crossing_radius_m" in meta else tuple(
+            Crossing(i, 0, "ball", np.asarray(centers[i], float), float(radii[i])) for i in range(radii.size))
+    except (KeyError, ValueError, IndexError) as exc:
+        raise InputFileError(f"{p}: the stored gate geometry is damaged ({exc})") from None
+    passes, _ = crossing_passes(traj, vehicle, flat_opts, items, times, point_model=point)
     dense = traj.derivatives(np.linspace(0, traj.duration_s, 4000), 1)
     length = float(np.trapezoid(np.linalg.norm(dense[1, :, :3], axis=1), np.linspace(0, traj.duration_s, 4000)))
     return PlanResult(scenario_name=name, vehicle=vehicle, mode=mode, trajectory=traj, lap_time_s=traj.duration_s,
                       path_length_m=length, arm_length_min_m=float(dense[0, :, 3].min()),
                       arm_length_max_m=float(dense[0, :, 3].max()), waypoints=tuple(passes), checks=(),
                       status=PlanStatus(status), iterations=0, evaluations=0, wall_time_s=0.0, limits=limits,
-                      flatness=FlatnessOptions(external_acceleration_mps2=tuple(
-                          float(x) for x in meta.get("external_acceleration_mps2", np.zeros(3)))))
+                      flatness=flat_opts, point_gates=point)
 
 
 def _frame_cross(ax, p, ell, yaw=0.0, **kw):
@@ -147,15 +157,58 @@ def _frame_cross(ax, p, ell, yaw=0.0, **kw):
         ax.plot([p[0] - d[0], p[0] + d[0]], [p[1] - d[1], p[1] + d[1]], [p[2] - d[2], p[2] + d[2]], **kw)
 
 
-def _circle(center, radius, normal, n=60):
-    normal = np.asarray(normal, float) / max(np.linalg.norm(normal), 1e-12)
-    a = np.cross(normal, [0, 0, 1.0])
-    if np.linalg.norm(a) < 1e-6:
-        a = np.array([1.0, 0, 0])
-    a /= np.linalg.norm(a)
-    b = np.cross(normal, a)
-    th = np.linspace(0, 2 * np.pi, n)
-    return center + radius * (np.outer(np.cos(th), a) + np.outer(np.sin(th), b))
+def _body_z(result: PlanResult, times) -> np.ndarray:
+    from morphquad.model.rotation import quat_to_rotmat
+
+    st = flat_state(result.vehicle, result.trajectory.sample(np.asarray(times, float)), result.flatness)
+    return quat_to_rotmat(st.quaternion_wxyz)[:, :, 2]
+
+
+@styled
+def plot_gate_crossings(result: PlanResult, out_path: str | Path) -> Path | None:
+    """One panel per planar-gate crossing, in the gate's own plane (local x up, local y across):
+    the opening, the opening shrunk by the gate's margin and the frame's footprint (the disc of
+    radius arm + frame margin at the planned attitude, projected on the plane).  None when the
+    plan has no planar gate."""
+    from morphquad.report.shapes import frame_disc
+
+    rows = [w for w in result.waypoints if w.crossing is not None and not w.crossing.is_ball]
+    if not rows:
+        return None
+    zb = _body_z(result, [w.time_s for w in rows])
+    reach = 0.0 if result.point_gates else result.vehicle.frame_margin_m
+    cols = min(4, len(rows))
+    nrows = (len(rows) + cols - 1) // cols
+    fig, ax = new_figure(nrows, cols, width_in=3.2 * cols, height_in=3.3 * nrows)
+    for k, w in enumerate(rows):
+        a = ax[k // cols, k % cols]
+        c = w.crossing
+        r = c.rotation
+
+        def local(pts, c=c, r=r):
+            d = np.atleast_2d(pts) - c.center_m
+            return d @ r[:, 1], d @ r[:, 0]  # (across, up) as the viewer sees the gate
+
+        ring = np.vstack([c.opening_m, c.opening_m[:1]])
+        a.plot(ring[:, 1], ring[:, 0], color="tab:orange", lw=2, label="opening (minus margin_m)")
+        if not result.point_gates:
+            disc = frame_disc(w.position_m, zb[k], w.arm_length_m + reach)
+            y, x = local(disc)
+            a.fill(y, x, color="#4fa3e0", alpha=0.45, lw=0)
+            a.plot(y, x, color="#1f6fb2", lw=2.0, label="frame footprint")
+        y, x = local(w.position_m)
+        a.plot(y, x, "k+", ms=8)
+        half = 0.6 * max(float(np.ptp(ring[:, 0])), float(np.ptp(ring[:, 1])))
+        a.set_xlim(-half, half), a.set_ylim(-half, half), a.set_aspect("equal")
+        a.set_title(f"{w.label} {w.shape}: arm {w.arm_length_m:.3f} m, bank {w.bank_in_plane_deg:.0f} deg\n"
+                    f"clearance {1e3 * w.clearance_m:.1f} mm", fontsize=8)
+        a.set_xlabel("across [m]", fontsize=7), a.set_ylabel("up [m]", fontsize=7)
+        if k == 0:
+            a.legend(fontsize=6, loc="lower left")
+    for k in range(len(rows), nrows * cols):
+        ax[k // cols, k % cols].set_visible(False)
+    fig.suptitle(f"{result.scenario_name} ({result.mode}): the frame at each gate, seen along the gate's normal")
+    return save_figure(fig, Path(out_path))
 
 
 @styled
@@ -168,19 +221,25 @@ def plot_plan(result: PlanResult, out_dir: str | Path, prefix: str = "") -> list
     st = flat_state(v, flat, result.flatness)
     pos = flat.position_m
     paths = []
-    title = f"{result.scenario_name} ({result.mode}, {v.name}): {result.lap_time_s:.3f} s, {result.path_length_m:.2f} m"
+    title = f"{result.scenario_name} ({result.mode}, vehicle {v.name!r}): {result.lap_time_s:.3f} s, {result.path_length_m:.2f} m"
     # 3-D with frame crosses and waypoint circles (paper Fig. 3a)
     fig, ax = new_3d_figure(width_in=8, height_in=6.5)
     ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], color="#4fa3e0", lw=1.5, label="trajectory")
     for tc in np.linspace(0.0, traj.duration_s, 45):
         d = traj.derivatives([tc], 0)[0, 0]
         _frame_cross(ax, d[:3], d[3] * 4.0, color="k", lw=0.8)
-    for w in result.waypoints:
+    from morphquad.report.shapes import circle, frame_disc, gate_outline
+
+    zb = _body_z(result, [w.time_s for w in result.waypoints]) if result.waypoints else np.zeros((0, 3))
+    for k, w in enumerate(result.waypoints):
         vel = traj.derivatives([w.time_s], 1)[1, 0, :3]
-        c = _circle(w.center_m, w.radius_m, vel)
-        ax.plot(c[:, 0], c[:, 1], c[:, 2], color="tab:orange", lw=2)
+        ring = gate_outline(w.crossing, vel) if w.crossing is not None else circle(w.center_m, w.radius_m, vel)
+        ax.plot(ring[:, 0], ring[:, 1], ring[:, 2], color="tab:orange", lw=2)
+        if w.crossing is not None and not w.crossing.is_ball and not result.point_gates:
+            disc = frame_disc(w.position_m, zb[k], w.arm_length_m + v.frame_margin_m)
+            ax.plot(disc[:, 0], disc[:, 1], disc[:, 2], color="tab:blue", lw=1.2)
     ax.plot([], [], "k-", lw=0.8, label="arm length (x4 scale)")
-    ax.plot([], [], color="tab:orange", lw=2, label="waypoints")
+    ax.plot([], [], color="tab:orange", lw=2, label="waypoints / gates")
     ax.set_xlabel("x [m]"), ax.set_ylabel("y [m]"), ax.set_zlabel("z [m]"), ax.legend(loc="upper left")
     ax.set_title(title)
     paths.append(save_figure(fig, out / f"{prefix}trajectory_3d.png"))
@@ -189,9 +248,14 @@ def plot_plan(result: PlanResult, out_dir: str | Path, prefix: str = "") -> list
     a = ax[0, 0]
     a.plot(pos[:, 0], pos[:, 1], color="#4fa3e0", lw=1.5, label="trajectory")
     for w in result.waypoints:
-        th = np.linspace(0, 2 * np.pi, 60)
-        a.plot(w.center_m[0] + w.radius_m * np.cos(th), w.center_m[1] + w.radius_m * np.sin(th), color="tab:orange")
-        a.annotate(f"p{w.index + 1}", w.center_m[:2], textcoords="offset points", xytext=(5, 5), fontsize=8)
+        if w.crossing is not None and not w.crossing.is_ball:
+            ring = gate_outline(w.crossing)
+            a.plot(ring[:, 0], ring[:, 1], color="tab:orange")
+        else:
+            th = np.linspace(0, 2 * np.pi, 60)
+            a.plot(w.center_m[0] + w.radius_m * np.cos(th), w.center_m[1] + w.radius_m * np.sin(th),
+                   color="tab:orange")
+        a.annotate(w.label, w.center_m[:2], textcoords="offset points", xytext=(5, 5), fontsize=8)
     a.set_xlabel("x [m]"), a.set_ylabel("y [m]"), a.axis("equal"), a.set_title("top view: " + title), a.legend()
     paths.append(save_figure(fig, out / f"{prefix}top_view.png"))
     # arm length (paper Fig. 3c)
@@ -202,8 +266,9 @@ def plot_plan(result: PlanResult, out_dir: str | Path, prefix: str = "") -> list
     a.axhline(v.arm_length_max_m, color="gray", ls="--", lw=1)
     for w in result.waypoints:
         a.plot(w.time_s, w.arm_length_m, "o", color="tab:orange", ms=4)
-        a.plot(w.time_s, w.radius_m, "v", color="tab:red", ms=4)
-    a.plot([], [], "v", color="tab:red", label="hole radius")
+        if w.shape == "ball":
+            a.plot(w.time_s, w.radius_m, "v", color="tab:red", ms=4)
+    a.plot([], [], "v", color="tab:red", label="hole radius (balls)")
     a.set_ylabel("arm length [m]"), a.legend(fontsize=7), a.set_title("arm length: " + title)
     a = ax[1, 0]
     if st.servo_angle_rad is not None:
@@ -233,6 +298,9 @@ def plot_plan(result: PlanResult, out_dir: str | Path, prefix: str = "") -> list
         ax[2, 0].axhline(y / RPM_TO_RADPS, color="r", ls="--", lw=1)
     ax[2, 0].set_ylabel("rotor speed [rpm]"), ax[2, 0].set_xlabel("t [s]"), ax[2, 0].legend(ncol=4, fontsize=7)
     paths.append(save_figure(fig, out / f"{prefix}dynamics.png"))
+    gates = plot_gate_crossings(result, out / f"{prefix}gates.png")
+    if gates is not None:
+        paths.append(gates)
     return paths
 
 

@@ -5,15 +5,20 @@ from __future__ import annotations
 import tomllib
 from importlib import resources
 from pathlib import Path
-
 from typing import TYPE_CHECKING
 
 from morphquad.errors import InputFileError
 
 if TYPE_CHECKING:  # pragma: no cover
-    from morphquad.scenarios.schema import Scenario, ScenarioFile
+    from morphquad.scenarios.file import ScenarioFile
+    from morphquad.scenarios.schema import Scenario
 
 _BUILTIN = resources.files("morphquad.scenarios") / "builtin"
+
+
+def is_togt_file(path: str | Path) -> bool:
+    """True for a ``.yaml`` / ``.yml`` path (a TOGT race file)."""
+    return Path(path).suffix.lower() in (".yaml", ".yml")
 
 
 def builtin_names() -> tuple[str, ...]:
@@ -22,16 +27,27 @@ def builtin_names() -> tuple[str, ...]:
 
 
 def _parse(text: str, source: str) -> ScenarioFile:
-    # the schema (pydantic, numpy) loads only once there is a file to validate
-    from pydantic import ValidationError
-
-    from morphquad.model.vehicle_file import format_validation_error
-    from morphquad.scenarios.schema import ScenarioFile
-
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputFileError(f"{source}: invalid TOML: {exc}") from None
+    return validate_mapping(data, source)
+
+
+def validate_mapping(data: dict, source: str) -> ScenarioFile:
+    """The validated file model of a scenario mapping (a parsed TOML file, or an imported track).
+
+    Raises
+    ------
+    InputFileError
+        A field fails validation (the waypoint and field named).
+    """
+    # the schema (pydantic, numpy) loads only once there is a file to validate
+    from pydantic import ValidationError
+
+    from morphquad.model.vehicle_file import format_validation_error
+    from morphquad.scenarios.file import ScenarioFile
+
     try:
         return ScenarioFile.model_validate(data)
     except ValidationError as err:
@@ -39,9 +55,10 @@ def _parse(text: str, source: str) -> ScenarioFile:
 
 
 def load_scenario(name_or_path: str | Path, vehicle: str | None = None) -> Scenario:
-    """A built-in scenario by name or a scenario TOML by path.
+    """A built-in scenario by name, a scenario TOML or a TOGT race file (``.yaml``) by path.
 
-    A relative vehicle path inside a file is resolved against the file's folder.
+    A TOGT file is converted as :mod:`morphquad.scenarios.togt` documents (vehicle ``cpc``
+    unless ``vehicle`` is given).  A relative vehicle path inside a file is resolved against the file's folder.
 
     Raises
     ------
@@ -59,7 +76,12 @@ def load_scenario(name_or_path: str | Path, vehicle: str | None = None) -> Scena
         raw = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise InputFileError(f"{path}: cannot read: {exc}") from None
-    sf = _parse(raw, str(path))
+    if is_togt_file(path):
+        from morphquad.scenarios.togt import togt_to_mapping
+
+        sf = validate_mapping(togt_to_mapping(raw, source=str(path)), str(path))
+    else:
+        sf = _parse(raw, str(path))
     v = sf.vehicle
     if vehicle is None and (v.endswith(".toml") and not Path(v).is_absolute()):
         v = str(path.parent / v)

@@ -1,6 +1,7 @@
-"""Scenario data: frozen types and the validated TOML file shape.
+"""Scenario data: the frozen types a plan is made from (the file shape is in
+:mod:`morphquad.scenarios.file`).
 
-File shape (see the planner issue; ``velocity``/``acceleration`` default to zero)::
+File shape (``velocity``/``acceleration`` default to zero)::
 
     name = "seven-stage"
     description = "..."            # optional, one line
@@ -13,7 +14,15 @@ File shape (see the planner issue; ``velocity``/``acceleration`` default to zero
     arm_length = 0.11              # optional, m (default: free, chosen by the planner)
     [[waypoints]]
     center = [-1.1, -1.6, 3.6]     # m
-    radius = 0.19                  # m, the hole the frame must pass
+    radius = 0.19                  # m, the hole the frame must pass (a ball, the paper's waypoint)
+    [[waypoints]]                  # a planar gate (geometry conventions: morphquad.scenarios.geometry)
+    shape = "rectangle"            # triangle | rectangle | pentagon | hexagon | polygon
+    position = [9.2, 6.6, 1.0]     # m, the centre of the opening
+    rpy_deg = [0.0, -90.0, -20.0]  # pose (or normal = [...] and angle_deg = ...)
+    width_m = 1.2
+    height_m = 0.25
+    margin_m = 0.0                 # kept from every edge
+    length_m = 0.0                 # > 0: a tunnel along the normal, with `midpoints` inner sections
     [limits]                       # optional: max_speed_mps, max_tilt_deg, max_body_rate_radps, min_height_m
     max_tilt_deg = 36.0
 """
@@ -21,14 +30,8 @@ File shape (see the planner issue; ``velocity``/``acceleration`` default to zero
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Annotated
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator
-
-Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
-"""A number (an int is accepted; a string or a boolean is refused), finite."""
-Vec3 = tuple[Finite, Finite, Finite]
 
 
 @dataclass(frozen=True)
@@ -49,11 +52,58 @@ class BoundaryState:
 
 
 @dataclass(frozen=True)
+class PlanarGate:
+    """A planar gate (geometry conventions in :mod:`morphquad.scenarios.geometry`).
+
+    Attributes
+    ----------
+    shape : str                       triangle, rectangle, pentagon, hexagon or polygon
+    rotation : ndarray (3, 3)         world from gate: columns local x, y (in the plane) and z (normal)
+    vertices_m : ndarray (n, 2)       the opening, local (x, y), counter-clockwise
+    margin_m : float                  kept from every edge
+    length_m : float                  > 0: a tunnel along the normal (its cross-section the polygon)
+    midpoints : int                   inner sections of a tunnel the frame is checked at
+    """
+
+    shape: str
+    rotation: np.ndarray
+    vertices_m: np.ndarray
+    margin_m: float = 0.0
+    length_m: float = 0.0
+    midpoints: int = 0
+
+    @property
+    def normal(self) -> np.ndarray:
+        """The gate's normal (world), (3,)."""
+        return self.rotation[:, 2]
+
+    def world_vertices(self, center_m: np.ndarray, offset_m: float = 0.0) -> np.ndarray:
+        """The vertices in the world frame, (n, 3), on the section ``offset_m`` along the normal."""
+        r = self.rotation
+        return center_m + self.vertices_m @ r[:, :2].T + offset_m * r[:, 2]
+
+
+@dataclass(frozen=True)
 class Waypoint:
-    """A ball of radius ``radius_m`` (the hole) around ``center_m`` that the whole frame must pass."""
+    """A waypoint the whole frame must pass.
+
+    Attributes
+    ----------
+    center_m : (3,)     the ball's centre or the gate's centre
+    radius_m : float    a ball's hole radius; a gate's circumradius (plots, the point-mass bound)
+    gate : PlanarGate or None   None: a ball (paper eqs. 9-11)
+    name : str
+    """
 
     center_m: np.ndarray
     radius_m: float
+    gate: PlanarGate | None = None
+    name: str = ""
+
+    @property
+    def kind(self) -> str:
+        """``"ball"`` or the gate's shape."""
+        return "ball" if self.gate is None else self.gate.shape
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -96,64 +146,5 @@ class Scenario:
     limits: Limits
     source: str = ""
     text: str = field(default="", repr=False, compare=False)
-
-
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class BoundaryFile(_Model):
-    """``[start]`` / ``[end]`` table."""
-
-    position: Vec3
-    velocity: Vec3 = (0.0, 0.0, 0.0)
-    acceleration: Vec3 = (0.0, 0.0, 0.0)
-    arm_length: Finite | None = Field(default=None, gt=0)
-
-
-class WaypointFile(_Model):
-    """One ``[[waypoints]]`` entry."""
-
-    center: Vec3
-    radius: Finite = Field(gt=0)
-
-
-class LimitsFile(_Model):
-    """``[limits]`` table."""
-
-    max_speed_mps: Finite | None = Field(default=None, gt=0)
-    max_tilt_deg: Finite | None = Field(default=None, gt=0, lt=180)
-    max_body_rate_radps: Finite | None = Field(default=None, gt=0)
-    min_height_m: Finite | None = None
-    max_total_thrust_n: Finite | None = Field(default=None, gt=0)
-
-
-class ScenarioFile(_Model):
-    """The whole scenario TOML file."""
-
-    name: str = Field(min_length=1, max_length=100, strict=True, pattern=r"^[^\x00-\x1f\x7f]+$")
-    description: str = Field(default="", max_length=500, strict=True)
-    vehicle: str = Field(default="morphing", min_length=1, max_length=1000, strict=True)
-    start: BoundaryFile
-    end: BoundaryFile
-    waypoints: list[WaypointFile] = Field(min_length=1)
-    limits: LimitsFile = LimitsFile()
-
-    @field_validator("waypoints")
-    @classmethod
-    def _not_too_many(cls, v):
-        if len(v) > 500:
-            raise ValueError(f"at most 500 waypoints, got {len(v)}")
-        return v
-
-    def to_scenario(self, vehicle: str | None = None, *, source: str = "", text: str = "") -> Scenario:
-        """Frozen :class:`Scenario` (``vehicle`` overrides the file's)."""
-
-        def boundary(b: BoundaryFile) -> BoundaryState:
-            return BoundaryState(np.array(b.position), np.array(b.velocity), np.array(b.acceleration), b.arm_length)
-
-        return Scenario(
-            name=self.name, description=self.description, vehicle=vehicle or self.vehicle,
-            start=boundary(self.start), end=boundary(self.end),
-            waypoints=tuple(Waypoint(np.array(w.center), float(w.radius)) for w in self.waypoints),
-            limits=Limits(**self.limits.model_dump()), source=source, text=text)
+    clearance_margin_m: float | None = None
+    """The file's ``[limits] clearance_margin_m`` (None: the planner's default)."""
