@@ -205,7 +205,9 @@ def _pct(rigid: float, morph: float) -> float:
 def _max_bank(result: Any) -> float:
     import math
 
-    banks = [abs(w.bank_in_plane_deg) for w in result.waypoints if not math.isnan(w.bank_in_plane_deg)]
+    # the bank means something where the body z axis lies near the gate's plane (tilt to normal >= 60)
+    banks = [abs(w.bank_in_plane_deg) for w in result.waypoints
+             if not math.isnan(w.bank_in_plane_deg) and w.tilt_to_normal_deg >= 60]
     return max(banks, default=float("nan"))
 
 
@@ -278,7 +280,8 @@ def compare(scenario: str = typer.Argument(..., help="built-in scenario name or 
             if any(w.shape != "ball" for w in morph.waypoints):
                 t.add_row("shortest arm at a gate (m)", f"{min(w.arm_length_m for w in morph.waypoints):.3f}",
                           f"{min(w.arm_length_m for w in rig.waypoints):.3f}", "", "")
-                t.add_row("largest |bank| in a gate (deg)", f"{_max_bank(morph):.0f}", f"{_max_bank(rig):.0f}", "", "")
+                t.add_row("largest |bank| in a standing gate (deg)", f"{_max_bank(morph):.0f}", f"{_max_bank(rig):.0f}",
+                          "", "")
         else:
             t.add_row("lap time (s)", f"{morph.lap_time_s:.3f}", "impassable", "", "")
         with console() as c:

@@ -117,7 +117,7 @@ def refined_guess(coarse: TrajectoryProblem, x_coarse: np.ndarray, fine: Traject
     return fine.layout.join(tau_from_time(durations), q, s, xi, e, yaw)
 
 
-DETOUR_FRACTION = 0.15
+DETOUR_FRACTION = 0.05
 """Lateral detour of the refinement's guess next to a gate the coarse plan's frame misses, as a
 fraction of the segment's length (:func:`_detour_for_roll`)."""
 
@@ -138,13 +138,21 @@ def _narrow_axis(vertices: np.ndarray, normal: np.ndarray) -> np.ndarray:
     return axis
 
 
+def _body_z_at(problem: TrajectoryProblem, traj: PolyTrajectory, t_s: float) -> np.ndarray:
+    from morphquad.model.rotation import quat_to_rotmat
+
+    st = flat_state(problem.vehicle, traj.sample([t_s]), problem.flat_options)
+    return quat_to_rotmat(st.quaternion_wxyz)[0, :, 2]
+
+
 def _detour_for_roll(coarse: TrajectoryProblem, traj: PolyTrajectory, fine: TrajectoryProblem,
                      points: np.ndarray) -> None:
     """Break the symmetry a gate the frame only passes banked would otherwise leave.
 
     A level frame's clearance has zero gradient with respect to its bank, so from a straight
     approach the optimiser cannot discover that rolling (which needs lateral acceleration at the
-    crossing) lets it pass.  Where the coarse plan's frame misses a planar gate, the interior
+    crossing) lets it pass.  Where the coarse plan's frame misses a planar gate even with the
+    shortest arm, the interior
     points of the two segments beside it are pushed sideways along the opening's narrow axis by
     ``DETOUR_FRACTION`` of the segment's length (``sin`` profile, zero at the segment's ends): the
     path then curves toward the gate and banks at the crossing.  ``points`` (M - 1, D) is edited.
@@ -163,6 +171,9 @@ def _detour_for_roll(coarse: TrajectoryProblem, traj: PolyTrajectory, fine: Traj
         c = g.crossings[k]
         if c.is_ball or wp.clearance_m >= 0:
             continue
+        zb = _body_z_at(coarse, traj, wp.time_s)
+        if c.clearance_m(wp.position_m, zb, [g.r_min[k]], g.frame_margin_m)[0] >= 0:
+            continue  # contracting the arms is enough: no need to bank
         axis = _narrow_axis(g.vertices[k, :g.nvert[k]], c.normal)
         for j in (k, k + 1):  # the segments ending and starting at the crossing
             length = float(np.linalg.norm(ends[j + 1] - ends[j]))

@@ -191,7 +191,12 @@ class Planner:
         over from round to round.
         """
         opts = self.options
-        problem.set_weights({nm: 1.0 for nm in problem.constraints.names})
+        weights = {nm: 1.0 for nm in problem.constraints.names}
+        if not final and "gate_frame" in weights:
+            # a coarse stage (one piece per segment) cannot bank into a gate; it only allocates time
+            # and seeds the refinement, which sees where the frame misses (guess._detour_for_roll)
+            weights["gate_frame"] = 0.0
+        problem.set_weights(weights)
         problem.set_samples(opts.samples_per_piece)  # same count: the multipliers start at 0
         rho, prev = opts.alm_rho, np.inf
         memory = None

@@ -1,0 +1,161 @@
+"""morphquad beside TOGT-Planner in the same run: interleaved planner timings, laps, and TOGT's
+own plan re-checked by our dense check.
+
+Run (after building the peer, ../shared/peers/togt/README.md)::
+
+    python benchmarks/peers.py [--pairs 5] [--cases multiprisma,split-s] [--threads 2] [--json OUT]
+
+For every case both planners stay alive (TOGT's driver in ``--step`` mode, morphquad in this
+process, warm numba cache) and run A B A B ``--pairs`` times; the table gives medians, the ratio
+ours / TOGT of the planner-call wall times, the laps and the feasibility.  TOGT's last plan
+(its 0.01 s CSV) is re-checked with our limits: worst rotor-thrust and body-rate excess, and the
+centre's clearance in every gate.  Machines differ 3-4x in speed: quote the ratios.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+PEER = HERE.parents[1] / "shared" / "peers" / "togt"
+TRACKS = PEER / "src" / "resources" / "racetrack"
+DRIVER = Path(os.environ.get("TOGT_MEASURE", Path.home() / ".cache/morphquad-peers/togt/bin/togt_measure"))
+
+# name: (our scenario, TOGT track, vehicle, our planner options, TOGT mode)
+CASES = {
+    "multiprisma-point": ("togt-7g-multiprisma", "race_uzh_7g_multiprisma.yaml", "cpc",
+                          dict(rigid=True, point_gates=True), "twostage"),
+    "multiprisma-point-oneshot": ("togt-7g-multiprisma", "race_uzh_7g_multiprisma.yaml", "cpc",
+                                  dict(rigid=True, point_gates=True, two_stage=False), "oneshot"),
+    "multiprisma-frame": ("togt-7g-multiprisma", "race_uzh_7g_multiprisma.yaml", "cpc", dict(rigid=True), "twostage"),
+    "split-s": ("split-s", "race_uzh_19wp.yaml", "cpc", dict(rigid=True), "twostage"),
+    "split-s-oneshot": ("split-s", "race_uzh_19wp.yaml", "cpc", dict(rigid=True, two_stage=False), "oneshot"),
+}
+
+
+class TogtDriver:
+    """TOGT's timing driver kept alive in ``--step`` mode: :meth:`run` plans once."""
+
+    def __init__(self, track: Path, mode: str, csv: Path):
+        params = PEER / "src" / "parameters" / "cpc"
+        self.proc = subprocess.Popen([str(DRIVER), "--params", str(params), "--track", str(track), "--mode", mode,
+                                      "--repeat", "1000", "--step", "--csv", str(csv)],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                                     text=True, bufsize=1)
+
+    def run(self) -> dict:
+        assert self.proc.stdin is not None and self.proc.stdout is not None
+        self.proc.stdin.write("\n")
+        self.proc.stdin.flush()
+        while True:
+            line = self.proc.stdout.readline()
+            if not line:
+                raise RuntimeError("TOGT's driver stopped")
+            if line.startswith("{"):
+                return json.loads(line)
+
+    def close(self) -> None:
+        if self.proc.stdin is not None:
+            self.proc.stdin.close()
+        self.proc.wait(timeout=30)
+
+
+def recheck_togt(csv: Path, scenario, vehicle) -> dict:
+    """TOGT's plan (its CSV) against our limits: rotor thrust and body-rate excess, and the
+    centre's clearance in every gate (TOGT's point model) where its path crosses the gate plane."""
+    from morphquad.scenarios.crossings import crossings
+
+    data = np.genfromtxt(csv, delimiter=",", names=True)
+    u = np.column_stack([data[f"u_{k}"] for k in range(1, 5)])
+    w = np.column_stack([data["w_x"], data["w_y"], data["w_z"]])
+    p = np.column_stack([data["p_x"], data["p_y"], data["p_z"]])
+    rates = np.asarray(vehicle.max_body_rate_radps, dtype=float)
+    out = {"rotor_thrust_max_excess_n": float(u.max() - vehicle.rotor_thrust_max_n),
+           "rotor_thrust_min_excess_n": float(vehicle.rotor_thrust_min_n - u.min()),
+           "body_rate_excess_radps": float(np.max(np.abs(w) - rates)),
+           "min_height_excess_m": float((scenario.limits.min_height_m or -np.inf) - p[:, 2].min())}
+    clear = []
+    for c in crossings(scenario):
+        if c.is_ball:
+            clear.append(float(np.max(c.radius_m - np.linalg.norm(p - c.center_m, axis=1))))
+            continue
+        s = c.plane_offset_m(p)
+        j = np.flatnonzero(s[:-1] * s[1:] <= 0)
+        if j.size == 0:
+            clear.append(float("-inf"))
+            continue
+        best = -np.inf
+        for k in j:
+            f = s[k] / (s[k] - s[k + 1]) if s[k] != s[k + 1] else 0.0
+            q = p[k] + f * (p[k + 1] - p[k])
+            best = max(best, float(c.clearance_m(q, np.array([0.0, 0.0, 1.0]), [0.0])[0]))
+        clear.append(best)
+    out["min_point_clearance_m"] = float(min(clear))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--pairs", type=int, default=5)
+    ap.add_argument("--cases", default="multiprisma-point,multiprisma-frame,multiprisma-point-oneshot")
+    ap.add_argument("--threads", type=int, default=None, help="numba threads (default: numba's)")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args()
+    if not DRIVER.is_file():
+        sys.exit(f"TOGT's driver not found at {DRIVER}: build it (../shared/peers/togt/README.md) or set TOGT_MEASURE")
+    import numba
+
+    from morphquad.model import get_preset
+    from morphquad.planning import Planner, PlannerOptions
+    from morphquad.scenarios import load_scenario
+
+    if args.threads:
+        numba.set_num_threads(args.threads)
+    rows = []
+    for name in args.cases.split(","):
+        scen, track, vname, popts, mode = CASES[name]
+        sc, v = load_scenario(scen), get_preset(vname)
+        planner = Planner(PlannerOptions(**popts))
+        planner.plan(sc, v)  # warm (numba cache load)
+        with tempfile.TemporaryDirectory() as tmp:
+            csv = Path(tmp) / "togt.csv"
+            togt = TogtDriver(TRACKS / track, mode, csv)
+            togt.run()  # warm-up, not counted
+            ours_ms, peer_ms, res, peer = [], [], None, None
+            for _ in range(args.pairs):
+                peer = togt.run()
+                peer_ms.append(peer["wall_ms"])
+                t0 = time.perf_counter()
+                res = planner.plan(sc, v)
+                ours_ms.append(1e3 * (time.perf_counter() - t0))
+            togt.close()
+            check = recheck_togt(csv, sc, v)
+        row = {"case": name, "mode": mode, "ours_ms": statistics.median(ours_ms), "togt_ms": statistics.median(peer_ms),
+               "ratio": statistics.median(ours_ms) / statistics.median(peer_ms), "ours_lap_s": res.lap_time_s,
+               "togt_lap_s": peer["lap_s"], "ours_feasible": res.feasible,
+               "ours_worst_excess": {c.name: c.excess for c in res.checks},
+               "ours_min_clearance_m": min(w.clearance_m for w in res.waypoints), "togt_recheck": check,
+               "threads": numba.get_num_threads(), "pairs": args.pairs}
+        rows.append(row)
+        print(f"{name:28s} {mode:9s} ours {row['ours_ms']:8.1f} ms  TOGT {row['togt_ms']:8.1f} ms  ratio "
+              f"{row['ratio']:.3f}  lap ours {row['ours_lap_s']:.4f} s ({'feasible' if res.feasible else 'INFEASIBLE'}, "
+              f"min clearance {1e3 * row['ours_min_clearance_m']:.1f} mm)  TOGT {row['togt_lap_s']:.4f} s  "
+              f"[TOGT re-checked: rotor max {check['rotor_thrust_max_excess_n']:+.4f} N, body rate "
+              f"{check['body_rate_excess_radps']:+.3f} rad/s, min height {check['min_height_excess_m']:+.3f} m, "
+              f"point clearance {1e3 * check['min_point_clearance_m']:.1f} mm]", flush=True)
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
