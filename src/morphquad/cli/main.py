@@ -12,6 +12,7 @@ import typer
 from morphquad._version import __version__
 from morphquad.cli import identify as identify_cmd
 from morphquad.cli import plan as plan_cmd
+from morphquad.cli import sweep as sweep_cmd
 from morphquad.cli import togt as togt_cmd
 from morphquad.cli import track as track_cmd
 from morphquad.cli import vehicle as vehicle_cmd
@@ -30,6 +31,7 @@ app.command("bound")(plan_cmd.bound)
 app.command("reproduce")(track_cmd.reproduce_cmd)
 app.command("identify")(identify_cmd.identify)
 app.command("import-togt")(togt_cmd.import_togt)
+app.command("sweep")(sweep_cmd.sweep)
 app.add_typer(vehicle_cmd.app, name="vehicle")
 
 

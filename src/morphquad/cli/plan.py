@@ -163,7 +163,8 @@ def plan(scenario: str = typer.Argument(..., help="built-in scenario name, scena
                 c.print(f"point-mass lower bound {summary['lower_bound_s']:.3f} s: gap "
                         f"{summary['optimality_gap_pct']:.1f} %")
             if out is not None:
-                c.print(f"outputs written to {out}/ (plan.json, trajectory.csv, plan.npz, figures)")
+                c.print(f"outputs written to {out}/ (plan.json, trajectory.csv, plan.npz, plan.mcap for Foxglove, "
+                        "interactive_3d.html, figures)")
     if not result.feasible:
         fail(f"plan infeasible: {', '.join(c.name for c in result.violated)} beyond tolerance", EXIT_FAILED)
 

@@ -204,7 +204,8 @@ def track(target: str = typer.Argument(..., metavar="PLAN_DIR|SCENARIO",
         print_flight(result)
         if out is not None:
             with console() as c:
-                c.print(f"outputs written to {out}/ (flight.json, flight.csv, flight.npz, figures)")
+                c.print(f"outputs written to {out}/ (flight.json, flight.csv, flight.npz, flight.mcap for Foxglove, "
+                        "interactive_3d.html, figures)")
     if not result.passed:
         fail(f"flight {result.status.value}: " + _why(result), EXIT_FAILED)
 

@@ -105,9 +105,10 @@ def identified_model(scenario, model: VehicleParams, plant_vehicle: VehicleParam
 
 
 def fly_condition(scenario, model: VehicleParams, cond: Condition, *, seed: int = 0, refined: bool = False,
-                  controller=None, identify_aero: bool = True):
+                  controller=None, identify_aero: bool = True, planner_options=None):
     """Fly ``scenario`` under ``cond`` the way the robustness study does: (for an aerodynamic plant)
     one identification flight first, then the hover calibration, the trackable plan and the lap.
+    ``planner_options`` sets the planner (its ``two_stage`` is replaced by the condition's choice).
 
     Returns :class:`~morphquad.flight.procedure.ScenarioFlight`.
     """
@@ -130,5 +131,6 @@ def fly_condition(scenario, model: VehicleParams, cond: Condition, *, seed: int 
     opts = FlightOptions(controller=controller or ControllerOptions(), sensors=cond.sensors, plant=cond.plant,
                          disturbance_mps2=cond.disturbance_mps2, seed=seed)
     use_refined = refined if cond.refined_plan is None else cond.refined_plan
-    return fly_scenario(scenario, flying_model, opts, planner_options=PlannerOptions(two_stage=use_refined),
+    base = planner_options if planner_options is not None else PlannerOptions()
+    return fly_scenario(scenario, flying_model, opts, planner_options=dataclasses.replace(base, two_stage=use_refined),
                         plant_vehicle=plant_v, calibration=CalibrationOptions())

@@ -28,6 +28,10 @@ class Document:
         """Add a table (cells are converted with ``str``)."""
         self.blocks.append(("table", [str(h) for h in header], [[str(c) for c in r] for r in rows]))
 
+    def link(self, text: str, href: str, label: str) -> None:
+        """Add a paragraph ``text`` followed by a link to ``href`` (relative) shown as ``label``."""
+        self.blocks.append(("a", text, href, label))
+
     def image(self, path: Path, caption: str) -> None:
         """Add a figure (PNG path, relative links in Markdown)."""
         self.blocks.append(("img", Path(path), caption))
@@ -40,6 +44,8 @@ class Document:
                 out += ["#" * b[1] + " " + b[2], ""]
             elif b[0] == "p":
                 out += [b[1], ""]
+            elif b[0] == "a":
+                out += [f"{b[1]} [{b[3]}]({b[2]})", ""]
             elif b[0] == "table":
                 out.append("| " + " | ".join(b[1]) + " |")
                 out.append("| " + " | ".join("---" for _ in b[1]) + " |")
@@ -63,6 +69,8 @@ class Document:
                 out.append(f"<h{b[1]}>{esc(b[2])}</h{b[1]}>")
             elif b[0] == "p":
                 out.append(f"<p>{esc(b[1])}</p>")
+            elif b[0] == "a":
+                out.append(f"<p>{esc(b[1])} <a href='{esc(b[2])}'>{esc(b[3])}</a></p>")
             elif b[0] == "table":
                 out.append("<table><tr>" + "".join(f"<th>{esc(h)}</th>" for h in b[1]) + "</tr>")
                 out += ["<tr>" + "".join(f"<td>{esc(c)}</td>" for c in r) + "</tr>" for r in b[2]]

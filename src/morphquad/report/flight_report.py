@@ -170,12 +170,19 @@ def plot_flight(result, out_dir: str | Path, prefix: str = "") -> list[Path]:
 
 
 def write_flight_outputs(result, out_dir: str | Path, *, figures: bool = True, summary: dict | None = None) -> list[Path]:
-    """Write ``flight.json``, ``flight.csv`` (trajectory format), ``flight.npz`` and the figures."""
+    """Write ``flight.json``, ``flight.csv`` (trajectory format), ``flight.npz``, ``flight.mcap``
+    (Foxglove), ``interactive_3d.html`` and the figures."""
+    from morphquad.report.interactive import write_interactive_html
+    from morphquad.report.mcap_export import write_flight_mcap
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths = [atomic_write_text(out / "flight.json", to_json(summary or flight_summary(result)) + "\n"),
+    summary = summary or flight_summary(result)
+    paths = [atomic_write_text(out / "flight.json", to_json(summary) + "\n"),
              write_trajectory_csv(out / "flight.csv", flight_table(result)),
-             result.log.save_npz(out / "flight.npz")]
+             result.log.save_npz(out / "flight.npz"),
+             write_flight_mcap(result, out / "flight.mcap", summary.get("provenance"))]
     if figures:
         paths += plot_flight(result, out)
+        paths.append(write_interactive_html(out / "interactive_3d.html", result.plan, result))
     return paths

@@ -306,13 +306,19 @@ def plot_plan(result: PlanResult, out_dir: str | Path, prefix: str = "") -> list
 
 def write_plan_outputs(result: PlanResult, out_dir: str | Path, *, rate_hz: float = 200.0, figures: bool = True,
                        summary: dict | None = None) -> list[Path]:
-    """Write ``plan.json``, ``trajectory.csv``, ``plan.npz`` and the figures into ``out_dir``."""
+    """Write ``plan.json``, ``trajectory.csv``, ``plan.npz``, ``plan.mcap`` (Foxglove),
+    ``interactive_3d.html`` and the figures into ``out_dir``."""
+    from morphquad.report.interactive import write_interactive_html
+    from morphquad.report.mcap_export import write_plan_mcap
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = summary or plan_summary(result)
     paths = [atomic_write_text(out / "plan.json", to_json(summary) + "\n"),
              write_trajectory_csv(out / "trajectory.csv", plan_table(result, rate_hz)),
-             save_plan_npz(result, out / "plan.npz", summary.get("provenance"))]
+             save_plan_npz(result, out / "plan.npz", summary.get("provenance")),
+             write_plan_mcap(result, out / "plan.mcap", summary.get("provenance"))]
     if figures:
         paths += plot_plan(result, out)
+        paths.append(write_interactive_html(out / "interactive_3d.html", result))
     return paths

@@ -187,6 +187,11 @@ def reproduce(out_dir: str | Path, options: ReproduceOptions | None = None, on_p
     best = flights[1][2]
     for pth in plot_flight(best, out, prefix="fig45_"):
         doc.image(pth, f"Figs. 4-5 ({pth.stem[6:]}): improved controller, our simulator")
+    from morphquad.report.interactive import write_interactive_html
+
+    write_interactive_html(out / "interactive_3d.html", best.plan, best)
+    doc.link("Interactive 3-D view of this flight (gates, plan coloured by arm length, flown path, the frame along "
+             "the flight; self-contained, works offline):", "interactive_3d.html", "interactive_3d.html")
     tick("flight figures")
     # ------------------------------------------------------------------ peers
     doc.heading("Peers: CPC Split-S track, rigid cpc vehicle")

@@ -1,0 +1,166 @@
+"""One sweep case, run anywhere (a Dask worker, or in process): parameters in, one flat row out.
+
+A row holds ``case_id``, ``vehicle_json`` (the full vehicle), ``scenario_source``, ``status`` (``feasible`` / ``infeasible`` for a plan, ``passed`` /
+``missed_gate`` / ``diverged`` for a flight, ``refused`` when the input is impossible -- a gate no
+arm can pass --, ``error`` for anything else, with ``error`` the message), ``wall_time_s``, the
+parameters as ``param.<field>`` and every number of ``plan --json`` (``plan.<key>``) and
+``track --json`` (``flight.<key>``), nested keys joined with dots, lists as JSON text.
+A failed case is a row, never an exception.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from typing import Any
+
+PLAN_STATUSES = ("feasible", "infeasible")
+FLIGHT_STATUSES = ("passed", "missed_gate", "diverged")
+
+
+def flatten(obj: Any, prefix: str, out: dict[str, Any]) -> dict[str, Any]:
+    """Nested dicts to dotted keys; lists (and lists of dicts) become JSON text."""
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            flatten(v, f"{prefix}.{k}" if prefix else str(k), out)
+    elif isinstance(obj, (list, tuple)):
+        out[prefix] = json.dumps(json.loads(_json(obj)))
+    elif obj is None or isinstance(obj, (bool, int, str)):
+        out[prefix] = obj
+    elif isinstance(obj, float):
+        out[prefix] = obj if math.isfinite(obj) else None
+    else:
+        try:
+            f = float(obj)
+            out[prefix] = f if math.isfinite(f) else None
+        except (TypeError, ValueError):
+            out[prefix] = str(obj)
+    return out
+
+
+def _json(obj: Any) -> str:
+    from morphquad.io_utils import to_json
+
+    return to_json(obj)
+
+
+def _scenario(name: str, vehicle: str | None):
+    from morphquad.scenarios import load_scenario
+
+    if name.startswith("random-") and name[7:].isdigit():
+        from morphquad.scenarios.random import random_track
+
+        sc = random_track(int(name[7:]))
+        return sc if vehicle is None else dataclasses.replace(sc, vehicle=vehicle)
+    return load_scenario(name, vehicle=vehicle)
+
+
+def build(params: dict[str, Any]):
+    """The objects of a case: ``(scenario, model vehicle, planner options, condition, controller
+    options, seed, task)``.  Raises the library's typed errors on a bad value (named)."""
+    from morphquad.control import ControllerOptions
+    from morphquad.errors import OptionsError
+    from morphquad.flight.conditions import Condition, condition
+    from morphquad.model.vehicle_file import load_vehicle
+    from morphquad.planning.options import PlannerOptions
+
+    sc = _scenario(str(params["scenario"]), params.get("vehicle"))
+    model = load_vehicle(sc.vehicle)
+    over = {k[8:]: v for k, v in params.items() if k.startswith("vehicle.")}
+    if over:
+        try:
+            model = dataclasses.replace(model, **{k: (tuple(v) if isinstance(v, list) else v) for k, v in over.items()})
+        except (TypeError, ValueError) as exc:
+            raise OptionsError(f"vehicle override {over}: {exc}") from None
+    popts = PlannerOptions(**{k[8:]: v for k, v in params.items() if k.startswith("planner.")})
+    cond = condition(str(params["condition"])) if "condition" in params else Condition(name="custom", description="")
+    cov: dict[str, Any] = {k[6:]: float(v) for k, v in params.items() if k.startswith("plant.")}
+    for k in ("sensors", "plant"):
+        if k in params:
+            cov[k] = str(params[k])
+    if "disturbance_mps2" in params:
+        cov["disturbance_mps2"] = float(params["disturbance_mps2"])
+    if cov:
+        cond = dataclasses.replace(cond, **cov)
+    ck: dict[str, Any] = {"kind": str(params.get("controller", "improved"))}
+    if "controller.tilt_max_deg" in params:
+        ck["tilt_max_rad"] = math.radians(float(params["controller.tilt_max_deg"]))
+    copts = ControllerOptions(**ck)
+    seed = int(params.get("seed", 0))
+    if seed < 0:
+        raise OptionsError(f"seed must be >= 0, got {seed}")
+    from morphquad.sim.sensors import sensor_preset
+
+    sensor_preset(cond.sensors)  # refuses an unknown preset by name
+    if cond.plant not in ("morphquad", "rotorpy", "rotorpy-aero"):
+        raise OptionsError(f"plant must be morphquad, rotorpy or rotorpy-aero, got {cond.plant!r}")
+    return sc, model, popts, cond, copts, seed, str(params.get("task", "plan+track"))
+
+
+def run_case(params: dict[str, Any]) -> dict[str, Any]:
+    """Run one case (module docstring); never raises for a failed case."""
+    from morphquad.errors import InfeasibleProblemError, InputError, MorphquadError
+    from morphquad.sweep.spec import Case
+
+    case = Case(tuple(sorted(params.items())))
+    row: dict[str, Any] = {"case_id": case.case_id, "status": "error", "error": ""}
+    for k, v in params.items():
+        row[f"param.{k}"] = v
+    t0 = time.perf_counter()
+    try:
+        sc, model, popts, cond, copts, seed, task = build(params)
+        from morphquad.model.vehicle_file import vehicle_to_mapping
+
+        # enough to rerun the case: the full vehicle and where the scenario came from
+        row["vehicle_json"] = json.dumps(json.loads(_json(vehicle_to_mapping(model))), sort_keys=True)
+        row["scenario_source"] = sc.source or sc.name
+        if task == "plan":
+            from morphquad.planning import Planner
+            from morphquad.report.plan_report import plan_summary
+
+            res = Planner(popts).plan(sc, model)
+            s = plan_summary(res)
+            s.pop("provenance", None)
+            flatten(s, "plan", row)
+            row["status"] = res.status.value
+        else:
+            from morphquad.flight.conditions import fly_condition
+            from morphquad.report.flight_report import flight_summary
+            from morphquad.report.plan_report import plan_summary
+
+            done = fly_condition(sc, model, cond, seed=seed, refined=popts.two_stage, controller=copts,
+                                 planner_options=popts)
+            if task == "plan+track":
+                s = plan_summary(done.plan)
+                s.pop("provenance", None)
+                flatten(s, "plan", row)
+            else:
+                row["plan.lap_time_s"] = done.plan.lap_time_s
+            f = flight_summary(done.flight)
+            f.pop("provenance", None)
+            f.pop("plan", None)
+            flatten(f, "flight", row)
+            row["status"] = done.flight.status.value
+    except InfeasibleProblemError as exc:
+        row["status"], row["error"] = "refused", str(exc)
+    except (InputError, MorphquadError) as exc:
+        row["status"], row["error"] = "error", f"{type(exc).__name__}: {exc}"
+    except Exception as exc:  # a failed case is a row, never a lost sweep
+        row["status"], row["error"] = "error", f"{type(exc).__name__}: {exc}"
+    row["wall_time_s"] = time.perf_counter() - t0
+    return row
+
+
+def warm_worker() -> str:
+    """Load the planner's and controller's compiled kernels in this process (a worker's first task
+    would otherwise pay it); returns the process id."""
+    import os
+
+    from morphquad.model import get_preset
+    from morphquad.planning import Planner, PlannerOptions
+    from morphquad.scenarios import load_scenario
+
+    Planner(PlannerOptions(two_stage=False)).plan(load_scenario("paper-fig2-a"), get_preset("morphing"))
+    return str(os.getpid())

@@ -1,0 +1,169 @@
+"""Run a sweep on Dask distributed: an embedded ``LocalCluster`` (one single-threaded process per
+worker, numba's threads pinned to 1 in each so workers do not fight over the cores, kernels
+loaded once per worker) or an existing cluster by address.  Each finished case is written as
+its part at once; a rerun into the same folder skips finished cases (resume).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from morphquad.errors import InputError
+from morphquad.sweep.spec import SweepSpec
+
+log = logging.getLogger(__name__)
+
+
+class SweepFolderError(InputError):
+    """The output folder holds a different sweep."""
+
+
+@dataclass(frozen=True)
+class SweepRun:
+    """What :func:`run_sweep` did.
+
+    Attributes
+    ----------
+    cases : int            cases in the sweep
+    skipped : int          finished before (resumed)
+    ran : int              run now
+    statuses : dict        case count per status, over the whole sweep
+    results_path : Path    ``results.parquet``
+    paths : list of Path   everything written (summary, figures)
+    wall_time_s : float
+    workers : int
+    """
+
+    cases: int
+    skipped: int
+    ran: int
+    statuses: dict[str, int]
+    results_path: Path
+    paths: list[Path] = field(default_factory=list)
+    wall_time_s: float = 0.0
+    workers: int = 0
+
+
+def _check_folder(out: Path, spec: SweepSpec) -> None:
+    marker = out / "sweep.toml"
+    if marker.is_file() and marker.read_text(encoding="utf-8") != spec.text:
+        raise SweepFolderError(f"{out} holds a different sweep ({marker} differs from {spec.source}): choose another "
+                               "--out, or delete the folder to start over")
+
+
+def validate_cases(spec: SweepSpec) -> list:
+    """Every case of ``spec``, each built once (scenarios cached) so that a bad value is refused,
+    named, before any work starts."""
+    from morphquad.sweep.cases import build
+
+    cases = spec.cases()
+    seen: dict[tuple, str] = {}
+    for c in cases:
+        m = c.mapping
+        key = tuple(sorted((k, v) for k, v in m.items() if k not in ("seed",)))
+        if key in seen:
+            continue
+        try:
+            build(m)
+        except InputError as exc:
+            raise type(exc)(f"case {c.case_id} ({', '.join(f'{k}={v}' for k, v in m.items())}): {exc}") from None
+        seen[key] = c.case_id
+    return cases
+
+
+def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = None, scheduler: str | None = None,
+              on_start: Callable[[int, int], None] | None = None,
+              on_case: Callable[[dict[str, Any]], None] | None = None) -> SweepRun:
+    """Run (or resume) ``spec`` into ``out_dir``.
+
+    Parameters
+    ----------
+    workers : int, optional
+        Worker processes of the embedded cluster (default: the CPU count).
+    scheduler : str, optional
+        Address of an existing Dask scheduler (``tcp://HOST:PORT``); its workers are used unchanged
+        (they need morphquad installed).
+    on_start : callable(total, to_run), optional
+    on_case : callable(row), optional
+        Called with each finished case's row, as it finishes.
+
+    Raises
+    ------
+    InputError
+        A bad case (before any work), or ``out_dir`` holds another sweep.
+    """
+    from morphquad.io_utils import atomic_write_text
+    from morphquad.provenance import provenance
+    from morphquad.sweep.results import finished_ids, read_parts, write_part, write_summary, write_table
+
+    t0 = time.perf_counter()
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} exists and is not a folder")
+    _check_folder(out, spec) if out.is_dir() else None
+    cases = validate_cases(spec)
+    parts = out / "parts"
+    parts.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "sweep.toml", spec.text)
+    done = finished_ids(parts)
+    todo = [c for c in cases if c.case_id not in done]
+    if on_start is not None:
+        on_start(len(cases), len(todo))
+    n_workers = 0
+    if todo:
+        n_workers = _run_on_dask(todo, parts, workers, scheduler, on_case, write_part)
+    rows = read_parts(parts, [c.case_id for c in cases])
+    statuses: dict[str, int] = {}
+    for r in rows:
+        statuses[r["status"]] = statuses.get(r["status"], 0) + 1
+    meta = {"sweep": spec.name, "source": spec.source, "sweep_toml": spec.text, "cases": len(cases),
+            "provenance": provenance()}
+    results = write_table(out / "results.parquet", rows, meta)
+    paths = write_summary(out, spec.name, rows, spec.varied)
+    return SweepRun(cases=len(cases), skipped=len(cases) - len(todo), ran=len(todo), statuses=statuses,
+                    results_path=results, paths=[results, *paths], wall_time_s=time.perf_counter() - t0,
+                    workers=n_workers)
+
+
+def _run_on_dask(todo, parts: Path, workers, scheduler, on_case, write_part) -> int:
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    from morphquad.sweep.cases import run_case, warm_worker
+
+    cluster = None
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError) as exc:
+            raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+    else:
+        n = max(1, int(workers or os.cpu_count() or 1))
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                               silence_logs=logging.ERROR, env={"NUMBA_NUM_THREADS": "1"})
+        client = Client(cluster)
+    try:
+        n_workers = len(client.scheduler_info().get("workers", {}))
+        client.run(warm_worker)
+        futures = {client.submit(run_case, c.mapping, key=f"morphquad-case-{c.case_id}", pure=False): c
+                   for c in todo}
+        for fut in as_completed(futures):
+            case = futures[fut]
+            try:
+                row = fut.result()
+            except Exception as exc:  # noqa: BLE001 - a lost worker: the case is a row with its error
+                row = {"case_id": case.case_id, "status": "error", "error": f"{type(exc).__name__}: {exc}",
+                       **{f"param.{k}": v for k, v in case.mapping.items()}}
+            write_part(parts, row)
+            if on_case is not None:
+                on_case(row)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return n_workers

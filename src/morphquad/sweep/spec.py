@@ -1,0 +1,254 @@
+"""Sweep files: a base case and the axes to vary, expanded into cases with deterministic ids.
+
+File shape (TOML)::
+
+    name = "arm-range"
+    description = "lap time against the shortest arm"
+    task = "plan"                       # plan | track | plan+track
+    seeds = [0]                         # flight seeds (default [0])
+    [base]                              # fields of every case (below)
+    scenario = "paper-fig3-seven-stage"
+    vehicle = "morphing"
+    "planner.two_stage" = true
+    [[axes]]                            # a grid axis: every value, crossed with the other axes
+    field = "vehicle.arm_length_min_m"
+    values = [0.11, 0.13, 0.15]
+    [random]                            # optional: seeded random samples, crossed with the grid
+    samples = 10
+    seed = 0
+    [[random.axes]]
+    field = "plant.mass_scale"
+    low = 0.9
+    high = 1.1                          # uniform in [low, high]; or choices = [...]
+
+Fields:
+
+=================================  ===============================================================
+``scenario``                       built-in name, scenario TOML, TOGT YAML, or ``random-N`` (the
+                                   seeded random track N of :mod:`morphquad.scenarios.random`)
+``vehicle``                        preset or vehicle TOML (default: the scenario's)
+``vehicle.<field>``                a :class:`~morphquad.model.params.VehicleParams` field of the
+                                   model (plan, controller and plant alike)
+``plant.<scale>``                  plant mismatch: ``mass_scale``, ``inertia_scale``,
+                                   ``motor_time_constant_scale``, ``thrust_coeff_scale``
+``condition``                      a robustness condition by name (:mod:`morphquad.flight.conditions`)
+``sensors`` / ``plant``            ``ideal|mocap|onboard`` / ``morphquad|rotorpy|rotorpy-aero``
+``disturbance_mps2``               uniform disturbance amplitude per axis
+``controller``                     ``improved`` or ``paper``
+``controller.tilt_max_deg``        the controller's tilt bound
+``planner.<field>``                a :class:`~morphquad.planning.options.PlannerOptions` field
+``seed``                           the flight seed (usually from ``seeds``)
+=================================  ===============================================================
+
+Explicit ``sensors``/``plant``/``disturbance_mps2``/``plant.*`` override a ``condition``'s.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+from dataclasses import dataclass
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+PLANT_SCALES = ("mass_scale", "inertia_scale", "motor_time_constant_scale", "thrust_coeff_scale")
+TOP_FIELDS = ("scenario", "vehicle", "condition", "sensors", "plant", "disturbance_mps2", "controller",
+              "controller.tilt_max_deg", "seed")
+MAX_CASES = 100_000
+Scalar = bool | int | float | str
+
+
+def vehicle_fields() -> tuple[str, ...]:
+    """The :class:`~morphquad.model.params.VehicleParams` fields a sweep may set (numbers and tuples)."""
+    import dataclasses
+
+    from morphquad.model.params import VehicleParams
+
+    return tuple(f.name for f in dataclasses.fields(VehicleParams) if f.name not in ("name", "arm", "assumptions"))
+
+
+def field_problem(name: str) -> str | None:
+    """Why ``name`` is not a sweep field, or None."""
+    if name in TOP_FIELDS:
+        return None
+    head, _, tail = name.partition(".")
+    if head == "plant" and tail in PLANT_SCALES:
+        return None
+    if head == "vehicle" and tail:
+        return None if tail in vehicle_fields() else f"'{tail}' is not a vehicle field (one of {', '.join(vehicle_fields())})"
+    if head == "planner" and tail:
+        import dataclasses
+
+        from morphquad.planning.options import PlannerOptions
+
+        names = {f.name for f in dataclasses.fields(PlannerOptions)}
+        return None if tail in names else f"'{tail}' is not a planner option"
+    return (f"unknown field {name!r} (known: {', '.join(TOP_FIELDS)}, vehicle.<field>, plant.<"
+            f"{'|'.join(PLANT_SCALES)}>, planner.<option>)")
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class AxisFile(_Model):
+    """A grid axis."""
+
+    field: str
+    values: list[Scalar] = Field(min_length=1, max_length=10_000)
+
+    @model_validator(mode="after")
+    def _known(self) -> AxisFile:
+        why = field_problem(self.field)
+        if why:
+            raise ValueError(why)
+        return self
+
+
+class RandomAxisFile(_Model):
+    """A random axis: uniform in ``[low, high]`` or one of ``choices``."""
+
+    field: str
+    low: Annotated[float, Field(allow_inf_nan=False)] | None = None
+    high: Annotated[float, Field(allow_inf_nan=False)] | None = None
+    choices: list[Scalar] | None = None
+
+    @model_validator(mode="after")
+    def _shape(self) -> RandomAxisFile:
+        why = field_problem(self.field)
+        if why:
+            raise ValueError(why)
+        if (self.choices is None) == (self.low is None or self.high is None):
+            raise ValueError("give 'low' and 'high', or 'choices'")
+        if self.low is not None and self.high is not None and not self.low <= self.high:
+            raise ValueError(f"low {self.low} > high {self.high}")
+        return self
+
+
+class RandomFile(_Model):
+    """``[random]``: seeded samples."""
+
+    samples: Annotated[int, Field(strict=True, ge=1, le=MAX_CASES)]
+    seed: Annotated[int, Field(strict=True, ge=0)] = 0
+    axes: list[RandomAxisFile] = Field(min_length=1)
+
+
+class SweepFile(_Model):
+    """The sweep TOML file (module docstring)."""
+
+    name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.+-]+$")
+    description: str = Field(default="", max_length=500)
+    task: Literal["plan", "track", "plan+track"] = "plan+track"
+    seeds: list[Annotated[int, Field(strict=True, ge=0)]] = Field(default=[0], min_length=1, max_length=1000)
+    base: dict[str, Scalar] = Field(default_factory=dict)
+    axes: list[AxisFile] = Field(default_factory=list)
+    random: RandomFile | None = None
+
+    @model_validator(mode="after")
+    def _fields(self) -> SweepFile:
+        for k in self.base:
+            why = field_problem(k)
+            if why:
+                raise ValueError(f"base: {why}")
+        names = [a.field for a in self.axes] + ([a.field for a in self.random.axes] if self.random else [])
+        dup = {n for n in names if names.count(n) > 1}
+        if dup:
+            raise ValueError(f"axes vary {', '.join(sorted(dup))} more than once")
+        if "scenario" not in self.base and "scenario" not in names:
+            raise ValueError("no scenario: set base.scenario or vary 'scenario'")
+        return self
+
+
+@dataclass(frozen=True)
+class Case:
+    """One case: its parameters (field -> value, the task included) and its id."""
+
+    params: tuple[tuple[str, Any], ...]
+
+    @property
+    def mapping(self) -> dict[str, Any]:
+        """The parameters as a dict."""
+        return dict(self.params)
+
+    @property
+    def case_id(self) -> str:
+        """16 hex digits of the SHA-256 of the canonical parameters: the same case, the same id."""
+        text = json.dumps(self.mapping, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A validated sweep: the file model, its text and where it came from."""
+
+    file: SweepFile
+    text: str
+    source: str
+
+    @property
+    def name(self) -> str:
+        """The sweep's name."""
+        return self.file.name
+
+    @property
+    def varied(self) -> tuple[str, ...]:
+        """The fields the axes vary (grid, then random), without the seed."""
+        f = self.file
+        return tuple(a.field for a in f.axes) + (tuple(a.field for a in f.random.axes) if f.random else ())
+
+    def cases(self) -> list[Case]:
+        """Every case: grid x random samples x seeds, in a fixed order."""
+        import numpy as np
+
+        f = self.file
+        grid = list(itertools.product(*[[(a.field, v) for v in a.values] for a in f.axes])) or [()]
+        draws: list[tuple[tuple[str, Any], ...]] = [()]
+        if f.random is not None:
+            rng = np.random.default_rng(f.random.seed)
+            draws = []
+            for _ in range(f.random.samples):
+                one = []
+                for a in f.random.axes:
+                    if a.choices is not None:
+                        one.append((a.field, a.choices[int(rng.integers(len(a.choices)))]))
+                    else:
+                        one.append((a.field, float(rng.uniform(a.low, a.high))))
+                draws.append(tuple(one))
+        n = len(grid) * len(draws) * len(f.seeds)
+        if n > MAX_CASES:
+            raise ValueError(f"the sweep has {n} cases, more than {MAX_CASES}")
+        out = []
+        for g in grid:
+            for d in draws:
+                for s in f.seeds:
+                    params = {**f.base, **dict(g), **dict(d), "task": f.task}
+                    params.setdefault("seed", s)
+                    out.append(Case(tuple(sorted(params.items()))))
+        return out
+
+
+def parse_sweep(text: str, source: str) -> SweepSpec:
+    """Validate a sweep file's text.
+
+    Raises
+    ------
+    InputFileError
+        Invalid TOML or a field that fails validation (named).
+    """
+    import tomllib
+
+    from pydantic import ValidationError
+
+    from morphquad.errors import InputFileError
+    from morphquad.model.vehicle_file import format_validation_error
+
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputFileError(f"{source}: invalid TOML: {exc}") from None
+    try:
+        return SweepSpec(SweepFile.model_validate(data), text, source)
+    except ValidationError as err:
+        raise InputFileError(format_validation_error(source, err)) from None

@@ -1,0 +1,94 @@
+"""MCAP recordings (read back with the mcap reader) and the interactive 3-D page."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from morphquad.flight import FlightOptions, fly_plan, plan_for_tracking
+from morphquad.model import get_preset
+from morphquad.planning import Planner, PlannerOptions
+from morphquad.report.interactive import interactive_html
+from morphquad.report.mcap_export import RATE_HZ, write_flight_mcap, write_plan_mcap
+from morphquad.scenarios import load_scenario
+
+
+def _read(path: Path):
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        counts = {c.topic: summary.statistics.channel_message_counts[cid] for cid, c in summary.channels.items()}
+        schemas = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+        times: dict[str, list[int]] = {}
+        for _schema, channel, message in reader.iter_messages():
+            times.setdefault(channel.topic, []).append(message.log_time)
+        fh.seek(0)
+        meta = {m.name: m.metadata for m in make_reader(fh).iter_metadata()}
+    return counts, schemas, times, meta
+
+
+@pytest.fixture(scope="module")
+def flight():
+    sc, v = load_scenario("slot"), get_preset("morphing")
+    return fly_plan(plan_for_tracking(sc, v, planner_options=PlannerOptions(two_stage=False)),
+                    FlightOptions(seed=0, sensors="mocap"))
+
+
+def test_plan_mcap_reads_back(tmp_path):
+    plan = Planner(PlannerOptions(two_stage=False)).plan(load_scenario("togt-7g-multiprisma"), get_preset("cpc"))
+    path = write_plan_mcap(plan, tmp_path / "plan.mcap", {"morphquad_version": "x", "vehicle": {"name": "cpc"}})
+    counts, schemas, times, meta = _read(path)
+    n = int(np.floor(plan.lap_time_s * RATE_HZ + 1e-9)) + 1
+    assert counts["/scene"] == 1 and counts["/tf"] == counts["/frame"] == counts["/state"] == n
+    assert schemas["/scene"] == "foxglove.SceneUpdate" and schemas["/tf"] == "foxglove.FrameTransform"
+    t = np.array(times["/tf"])
+    assert t[0] == 0 and np.all(np.diff(t) > 0) and abs(t[-1] / 1e9 - (n - 1) / RATE_HZ) < 1e-6
+    assert meta["morphquad"]["morphquad_version"] == "x" and json.loads(meta["morphquad"]["vehicle"])["name"] == "cpc"
+
+
+def test_flight_mcap_reads_back(flight, tmp_path):
+    path = write_flight_mcap(flight, tmp_path / "flight.mcap", {"seed": 0})
+    counts, schemas, times, meta = _read(path)
+    assert {"/scene", "/tf", "/tf_plan", "/frame", "/state", "/controller"} <= set(counts)
+    assert counts["/controller"] > 10 and schemas["/state"] != "foxglove.SceneUpdate"
+    t_end = flight.log.time_s[-1]
+    assert abs(max(times["/state"]) / 1e9 - np.floor(t_end * RATE_HZ) / RATE_HZ) < 1e-6
+    assert meta["morphquad"]["seed"] == "0"
+
+
+def test_interactive_page_is_self_contained(flight):
+    html = interactive_html(flight.plan, flight)
+    import re
+
+    assert "<script" in html and len(html) > 1_000_000  # plotly.js embedded
+    assert not re.findall(r"<script[^>]*\bsrc=", html) and not re.findall(r"<link[^>]*\bhref=\"?https?:", html)
+    assert "morphquad-3d" in html and "flown" in html
+
+
+@pytest.mark.slow
+def test_interactive_page_draws_offline_in_chromium(flight, tmp_path):
+    """Debian's chromium, driven by playwright: the page loads from a file with no network and
+    plotly draws its WebGL scene with every trace."""
+    pw = pytest.importorskip("playwright.sync_api")
+    chromium = Path("/usr/bin/chromium")
+    if not chromium.exists():
+        pytest.skip("Debian's chromium is not installed (apt-get install chromium)")
+    page_file = tmp_path / "interactive_3d.html"
+    page_file.write_text(interactive_html(flight.plan, flight), encoding="utf-8")
+    with pw.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(chromium), args=["--no-sandbox"])
+        page = browser.new_page()
+        requests, errors = [], []
+        page.on("request", lambda r: requests.append(r.url))
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto(page_file.as_uri())
+        page.wait_for_selector("#morphquad-3d canvas", timeout=60_000)
+        traces = page.evaluate("document.getElementById('morphquad-3d').data.length")
+        shot = page.screenshot()
+        browser.close()
+    assert traces == 5 and not errors
+    assert all(u.startswith("file:") for u in requests), requests
+    assert len(shot) > 20_000  # a drawn scene, not a blank page

@@ -1,0 +1,110 @@
+"""``morphquad sweep``: expansion and ids, validation before work, Dask runs, Parquet rows,
+resume, failed cases as rows, the summary and figures."""
+
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from morphquad.cli.main import app
+from morphquad.errors import InputFileError
+from morphquad.sweep.loading import builtin_sweeps, load_sweep
+from morphquad.sweep.results import finished_ids, read_results
+from morphquad.sweep.spec import parse_sweep
+
+TINY = """
+name = "tiny"
+task = "plan"
+[base]
+scenario = "paper-fig2-a"
+"planner.two_stage" = false
+[[axes]]
+field = "vehicle.arm_length_min_m"
+values = [0.11, 0.15]
+[[axes]]
+field = "planner.rigid"
+values = [false, true]
+"""
+
+
+def test_cases_are_the_grid_with_stable_ids():
+    spec = parse_sweep(TINY, "t")
+    cases = spec.cases()
+    assert len(cases) == 4 and len({c.case_id for c in cases}) == 4
+    assert [c.case_id for c in cases] == [c.case_id for c in parse_sweep(TINY, "other").cases()]
+    m = cases[0].mapping
+    assert m["scenario"] == "paper-fig2-a" and m["task"] == "plan" and m["seed"] == 0
+    assert spec.varied == ("vehicle.arm_length_min_m", "planner.rigid")
+
+
+def test_random_axes_are_seeded():
+    text = TINY + '[random]\nsamples = 3\nseed = 4\n[[random.axes]]\nfield = "plant.mass_scale"\nlow = 0.9\nhigh = 1.1\n'
+    a, b = parse_sweep(text, "a").cases(), parse_sweep(text, "b").cases()
+    assert len(a) == 12 and [c.case_id for c in a] == [c.case_id for c in b]
+    masses = {c.mapping["plant.mass_scale"] for c in a}
+    assert len(masses) == 3 and all(0.9 <= x <= 1.1 for x in masses)
+
+
+@pytest.mark.parametrize("bad, needle", [
+    ('name = "x"\n[base]\nscenario = "paper-fig2-a"\n[[axes]]\nfield = "vehicle.wings"\nvalues = [1]', "wings"),
+    ('name = "x"\n[base]\nscenario = "paper-fig2-a"\n[[axes]]\nfield = "planner.fastest"\nvalues = [1]', "fastest"),
+    ('name = "x"\n[base]\nscenario = "paper-fig2-a"\ncolour = 3', "colour"),
+    ('name = "x"\ntask = "fly"\n[base]\nscenario = "paper-fig2-a"', "task"),
+    ('name = "x"\n[[axes]]\nfield = "seed"\nvalues = [1]', "scenario"),
+])
+def test_bad_sweep_files_name_the_field(bad, needle):
+    with pytest.raises(InputFileError, match=needle):
+        parse_sweep(bad, "bad.toml")
+
+
+def test_bad_values_are_refused_before_any_work(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text(TINY.replace("[0.11, 0.15]", "[0.11, -0.15]"))
+    r = CliRunner().invoke(app, ["sweep", str(f), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2 and "arm_length_min_m" in r.output, r.output
+    assert not (tmp_path / "o" / "parts").exists() or not list((tmp_path / "o" / "parts").iterdir())
+
+
+def test_builtin_sweeps_are_valid():
+    names = [n for n, _ in builtin_sweeps()]
+    assert {"robustness", "arm-range"} <= set(names)
+    assert len(load_sweep("robustness").cases()) == 7 * 12 * 3
+    r = CliRunner().invoke(app, ["sweep", "arm-range", "--dry-run", "--json"])
+    assert r.exit_code == 0 and json.loads(r.output)["cases"] == 14
+
+
+def test_sweep_runs_on_dask_resumes_and_keeps_failures_as_rows(tmp_path):
+    f = tmp_path / "s.toml"
+    # the second scenario cannot be passed by the rigid 0.2 m frame: a 'refused' row, not a lost sweep
+    f.write_text(TINY.replace('scenario = "paper-fig2-a"\n', "").replace(
+        "[[axes]]\nfield = \"vehicle", "[[axes]]\nfield = \"scenario\"\nvalues = [\"paper-fig2-a\", "
+        "\"paper-fig3-seven-stage\"]\n[[axes]]\nfield = \"vehicle").replace("[0.11, 0.15]", "[0.11]"))
+    out = tmp_path / "o"
+    r = CliRunner().invoke(app, ["sweep", str(f), "--out", str(out), "--workers", "2", "--json"])
+    assert r.exit_code == 0, r.output
+    data = json.loads(r.output)
+    assert data["cases"] == 4 and data["ran"] == 4 and data["workers"] == 2
+    rows, meta = read_results(out / "results.parquet")
+    assert len(rows) == 4 and meta["sweep"] == "tiny" and "morphquad_version" in meta["provenance"]
+    by = {(x["param.scenario"], x["param.planner.rigid"]): x for x in rows}
+    assert by[("paper-fig2-a", False)]["status"] == "feasible"
+    assert by[("paper-fig2-a", False)]["plan.lap_time_s"] < by[("paper-fig2-a", True)]["plan.lap_time_s"]
+    refused = by[("paper-fig3-seven-stage", True)]
+    assert refused["status"] == "refused" and "impassable" in refused["error"]
+    assert json.loads(rows[0]["vehicle_json"])["mass_kg"] == pytest.approx(0.85)
+    assert (out / "summary.md").is_file() and list(out.glob("sweep_*.png"))
+    # a rerun resumes: nothing runs again, the results are the same rows
+    r = CliRunner().invoke(app, ["sweep", str(f), "--out", str(out), "--json"])
+    assert r.exit_code == 0 and json.loads(r.output)["ran"] == 0 and json.loads(r.output)["skipped"] == 4
+    # a torn part (a crash mid-write of an older version) is run again, nothing duplicated
+    part = next((out / "parts").glob("*.parquet"))
+    part.write_bytes(b"PAR1 torn")
+    assert part.stem not in finished_ids(out / "parts")
+    r = CliRunner().invoke(app, ["sweep", str(f), "--out", str(out), "--workers", "1", "--json"])
+    assert r.exit_code == 0 and json.loads(r.output)["ran"] == 1
+    assert len(read_results(out / "results.parquet")[0]) == 4
+    # another sweep into the same folder is refused
+    f2 = tmp_path / "s2.toml"
+    f2.write_text(TINY.replace("tiny", "other"))
+    r = CliRunner().invoke(app, ["sweep", str(f2), "--out", str(out)])
+    assert r.exit_code == 2 and "different sweep" in r.output
