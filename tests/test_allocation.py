@@ -85,7 +85,9 @@ def test_torque_bounds_shrink_with_arm(morphing):
     assert b_short[0] < b_long[0] and b_short[0] / b_long[0] == pytest.approx(0.11 / 0.20)
     # the bound is exactly achievable
     res = allocate(morphing, morphing.weight_n, np.array([b_short[0], 0, 0]), 0.11)
-    assert not res.saturated or res.roll_pitch_scale == pytest.approx(1.0)
+    thrust, torque = wrench_from_rotor_speeds(morphing, res.rotor_speed_radps, 0.11)
+    np.testing.assert_allclose(torque, [b_short[0], 0, 0], rtol=1e-6, atol=1e-9)  # delivered in full
+    assert float(thrust) == pytest.approx(morphing.weight_n, rel=1e-6)
     res = allocate(morphing, morphing.weight_n, np.array([1.01 * b_short[0], 0, 0]), 0.11)
     assert res.saturated
 

@@ -42,7 +42,8 @@ def test_continuity_at_every_joint(s, m, seed):
     rng = np.random.default_rng(seed)
     mc = Minco(s, m, 3)
     durations = rng.uniform(0.3, 2.0, m)
-    c = mc.solve(rng.normal(size=(s, 3)), rng.normal(size=(s, 3)), rng.normal(size=(m - 1, 3)), durations)
+    points = rng.normal(size=(m - 1, 3))
+    c = mc.solve(rng.normal(size=(s, 3)), rng.normal(size=(s, 3)), points, durations)
     tr = _traj(c, durations)
     ends = np.cumsum(durations)[:-1]
     for i, te in enumerate(ends):
@@ -51,7 +52,7 @@ def test_continuity_at_every_joint(s, m, seed):
         scale = 1 + np.abs(left).max()
         np.testing.assert_allclose(left, right, atol=1e-8 * scale)  # derivatives 0 .. 2s-2 continuous
     # passes the intermediate points
-    assert np.isfinite(tr.position_at(ends)).all()
+    np.testing.assert_allclose(tr.position_at(ends), points, atol=1e-9)
 
 
 def test_minco_gradient_matches_finite_differences():

@@ -113,6 +113,8 @@ def test_cost_does_not_depend_on_thread_count():
     """The fused kernel shares pieces over threads; each piece writes only its own rows."""
     import numba
 
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("numba has one thread here (NUMBA_NUM_THREADS=1): nothing to compare")
     sc, v, g, opts, pr = _problem("paper-fig3-seven-stage", "morphing", True, 2)
     x = _initial_guess(pr, sc, g, opts, v)
     pr.rho = 30.0
@@ -120,7 +122,8 @@ def test_cost_does_not_depend_on_thread_count():
     try:
         numba.set_num_threads(1)
         f1, g1 = pr.cost_and_gradient(x)
-        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+        numba.set_num_threads(2)
+        assert numba.get_num_threads() == 2
         f2, g2 = pr.cost_and_gradient(x)
     finally:
         numba.set_num_threads(saved)

@@ -92,14 +92,26 @@ def tracking_limits(vehicle: VehicleParams, controller: ControllerOptions, scena
         max_total_thrust_n=min(thrust, base.max_total_thrust_n or thrust))
 
 
+TRACKING_REFINEMENT = {"refine_pieces": 4, "refine_rotation_per_piece_rad": 0.3}
+"""The refinement of a trackable plan when the caller keeps the planner's defaults."""
+
+
 def trackable_planner_options(planner_options: PlannerOptions | None = None,
                               margins: TrackingMargins | None = None, vehicle: VehicleParams | None = None) -> PlannerOptions:
     """``planner_options`` (default: the planner's defaults) with the tracking margins applied:
     the margins are *raised* to the tracking ones, never lowered (a caller's larger margin stays),
     except that the floor margin keeps at most half the room hover leaves above the rotors'
-    minimum (``vehicle`` given), so a plan for a known updraft can still hover."""
+    minimum (``vehicle`` given), so a plan for a known updraft can still hover.
+
+    A refinement left at the planner's defaults becomes :data:`TRACKING_REFINEMENT` (finer pieces:
+    the margins cost lap time that more pieces win back; measured on the seven-stage corridor,
+    16.87 -> 16.70 s with the flown RMSE unchanged within 0.1 cm)."""
     m = margins or TrackingMargins()
     base = planner_options or PlannerOptions()
+    defaults = PlannerOptions()
+    if (base.refine_pieces, base.refine_rotation_per_piece_rad) == (defaults.refine_pieces,
+                                                                    defaults.refine_rotation_per_piece_rad):
+        base = dataclasses.replace(base, **TRACKING_REFINEMENT)
     floor = m.rotor_floor
     if vehicle is not None:
         import numpy as np

@@ -166,8 +166,9 @@ def write_summary(out_dir: Path, name: str, rows: list[dict[str, Any]], varied: 
 
 
 def plot_sweep(out_dir: Path, name: str, rows: list[dict[str, Any]], varied: tuple[str, ...]) -> list[Path]:
-    """Per varied field: pass rate and the key metrics against it (median and range over the other
-    fields and seeds; numbers on a line, categories as bars)."""
+    """Per varied field: pass rate and the key metrics against it, one line per combination of the
+    other varied fields when there are at most 8 (else their median and range); numbers on a line,
+    categories as points."""
     import numpy as np
 
     from morphquad.report.figures import new_figure, save_figure
@@ -176,33 +177,36 @@ def plot_sweep(out_dir: Path, name: str, rows: list[dict[str, Any]], varied: tup
     metrics = [m for m in ("plan.lap_time_s", "flight.position_rmse_settled_m", "flight.min_clearance_m")
                if any(isinstance(r.get(m), (int, float)) for r in rows)]
     for f in varied:
-        values = [r.get(f"param.{f}") for r in rows]
-        uniq = sorted({v for v in values if v is not None}, key=lambda v: (isinstance(v, str), v))
+        uniq = sorted({r.get(f"param.{f}") for r in rows if r.get(f"param.{f}") is not None},
+                      key=lambda v: (isinstance(v, str), v))
         if len(uniq) < 2:
             continue
         numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in uniq)
+        xs = np.array(uniq, dtype=float) if numeric else np.arange(len(uniq))
+        others = [g for g in varied if g != f]
+        combos = sorted({tuple(str(r.get(f"param.{g}")) for g in others) for r in rows})
+        series = combos if others and len(combos) <= 8 else [None]
         fig, ax = new_figure(1 + len(metrics), 1, width_in=7, height_in=2.4 * (1 + len(metrics)), sharex=True)
-        xs = np.arange(len(uniq)) if not numeric else np.array(uniq, dtype=float)
-        rate = [np.mean([r["status"] in PASS_STATUSES for r in rows if r.get(f"param.{f}") == u]) for u in uniq]
-        a = ax[0, 0]
-        if numeric:
-            a.plot(xs, 100 * np.array(rate), "o-", color="tab:green")
-        else:
-            a.bar(xs, 100 * np.array(rate), color="tab:green")
-        a.set_ylabel("pass rate [%]"), a.set_ylim(-5, 105)
-        a.set_title(f"sweep '{name}': against {f}")
+        for combo in series:
+            sub = rows if combo is None else [r for r in rows
+                                              if tuple(str(r.get(f"param.{g}")) for g in others) == combo]
+            label = "all" if combo is None else ", ".join(f"{g}={v}" for g, v in zip(others, combo, strict=True))
+            at = [[r for r in sub if r.get(f"param.{f}") == u] for u in uniq]
+            rate = np.array([np.mean([r["status"] in PASS_STATUSES for r in a]) if a else np.nan for a in at])
+            ax[0, 0].plot(xs, 100 * rate, "o-", label=label)
+            for k, m in enumerate(metrics, start=1):
+                vals = [[r[m] for r in a if isinstance(r.get(m), (int, float))] for a in at]
+                med = np.array([_median(v) for v in vals], dtype=float)
+                line = ax[k, 0].plot(xs, med, "o-", label=label)[0]
+                if combo is None:
+                    lo = np.array([min(v) if v else np.nan for v in vals], dtype=float)
+                    hi = np.array([max(v) if v else np.nan for v in vals], dtype=float)
+                    ax[k, 0].fill_between(xs, lo, hi, color=line.get_color(), alpha=0.2)
+        ax[0, 0].set_ylabel("pass rate [%]"), ax[0, 0].set_ylim(-5, 105)
+        ax[0, 0].set_title(f"sweep '{name}': against {f} (median over seeds)")
+        ax[0, 0].legend(fontsize=7)
         for k, m in enumerate(metrics, start=1):
-            a = ax[k, 0]
-            med, lo, hi = [], [], []
-            for u in uniq:
-                vals = [r[m] for r in rows if r.get(f"param.{f}") == u and isinstance(r.get(m), (int, float))]
-                med.append(_median(vals)), lo.append(min(vals) if vals else np.nan), hi.append(max(vals) if vals else np.nan)
-            med, lo, hi = (np.array(x, dtype=float) for x in (med, lo, hi))
-            a.plot(xs, med, "o-", color="tab:blue", label="median")
-            a.fill_between(xs, lo, hi, color="tab:blue", alpha=0.2, label="range")
-            a.set_ylabel(m.split(".", 1)[1])
-            if k == 1:
-                a.legend(fontsize=7)
+            ax[k, 0].set_ylabel(m.split(".", 1)[1])
         ax[-1, 0].set_xlabel(f)
         if not numeric:
             ax[-1, 0].set_xticks(xs, [str(u) for u in uniq], rotation=30, ha="right", fontsize=7)
