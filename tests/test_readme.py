@@ -1,12 +1,48 @@
-"""The README's Python example runs as written."""
+"""The README is true: its Python example prints what its comments say, and every command and
+flag of its synopsis exists."""
 
+import io
 import re
+from contextlib import redirect_stdout
 from pathlib import Path
 
+from typer.testing import CliRunner
 
-def test_readme_python_example_runs():
-    text = (Path(__file__).parent.parent / "README.md").read_text()
-    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+from morphquad.cli.main import app
+
+README = (Path(__file__).parent.parent / "README.md").read_text()
+
+
+def test_readme_python_example_prints_what_it_says():
+    blocks = re.findall(r"```python\n(.*?)```", README, re.S)
     assert blocks
     for block in blocks:
-        exec(compile(block, "README.md", "exec"), {})
+        expected = [m.group(1).strip() for m in re.finditer(r"^print\(.*#\s*->\s*(.*)$", block, re.M)]
+        assert expected, "the example documents its output with '# -> ...'"
+        buf = io.StringIO()
+        with redirect_stdout(buf):
+            exec(compile(block, "README.md", "exec"), {})
+        printed = [line.strip() for line in buf.getvalue().splitlines()]
+        assert printed == expected
+
+
+def test_readme_synopsis_matches_the_cli():
+    synopsis = re.search(r"## Command line.*?```\n(.*?)```", README, re.S).group(1)
+    commands: dict[str, set[str]] = {}
+    current = None
+    for line in synopsis.splitlines():
+        line = line.split("#")[0]
+        m = re.match(r"morphquad ([a-z-]+)(?: ([a-z-]+))?", line.strip())
+        if m:
+            current = m.group(1) + (f" {m.group(2)}" if m.group(1) == "vehicle" else "")
+            commands.setdefault(current, set())
+        if current:
+            commands[current] |= set(re.findall(r"(--[a-z][a-z-]*)", line)) | set(re.findall(r"\[(-o)\b", line))
+    runner = CliRunner()
+    top = runner.invoke(app, ["--help"]).output
+    for cmd, flags in commands.items():
+        assert cmd.split()[0] in top, cmd
+        help_text = runner.invoke(app, [*cmd.split(), "--help"], terminal_width=200).output
+        for flag in flags:
+            base = flag.split("/")[0]
+            assert base in help_text, f"README: 'morphquad {cmd}' has {flag}, its --help does not"

@@ -107,6 +107,8 @@ def fly_scenario(scenario: Scenario, vehicle: VehicleParams, options: FlightOpti
     ----------
     calibration : CalibrationOptions or None
         None (default): no hover, the lap is planned for the model as it is.
+    on_progress : callable(message, fraction=None), optional
+        Called at each stage (calibration, planner stages, the flight with its fraction flown).
     """
     opts = options or FlightOptions()
     base = planner_options or PlannerOptions()
@@ -122,5 +124,12 @@ def fly_scenario(scenario: Scenario, vehicle: VehicleParams, options: FlightOpti
             replanned = True
     plan = plan_for_tracking(scenario, vehicle, opts.controller, base, margins=margins,
                              on_progress=(lambda m: on_progress(m)) if on_progress is not None else None)
-    flight = fly_plan(plan, opts, plant_vehicle=plant_vehicle)
+    fly_progress = None
+    if on_progress is not None:
+        on_progress(f"flying {scenario.name} ({plan.lap_time_s:.1f} s lap)")
+
+        def fly_progress(fraction: float) -> None:
+            on_progress(f"flying {scenario.name} ({plan.lap_time_s:.1f} s lap)", fraction)
+
+    flight = fly_plan(plan, opts, plant_vehicle=plant_vehicle, on_progress=fly_progress)
     return ScenarioFlight(plan, flight, bias, replanned)

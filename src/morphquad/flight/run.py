@@ -7,6 +7,8 @@ rotor telemetry) and the error-state filter; ``sensors="ideal"`` flies on the tr
 
 from __future__ import annotations
 
+import logging
+
 import dataclasses
 import math
 import time
@@ -184,6 +186,11 @@ def fly_plan(plan: PlanResult, options: FlightOptions | None = None, plant_vehic
     wall = time.perf_counter() - t0
     est_log = autopilot.estimate_log()
     metrics = flight_metrics(log, plan, ctrl.trace, wall, est_log)
+    if metrics.qp_fallbacks:
+        logging.getLogger(__name__).warning(
+            "%s: %d QP fallbacks in flight (outer %d, inner %d, arm %d): the controller held its last safe "
+            "command there", plan.scenario_name, metrics.qp_fallbacks, ctrl.trace.fallbacks_outer,
+            ctrl.trace.fallbacks_inner, ctrl.trace.fallbacks_arm)
     if log.aborted:
         status = FlightStatus.DIVERGED
     elif not metrics.all_gates_passed:

@@ -128,7 +128,7 @@ def gate_set(scenario: Scenario, vehicle: VehicleParams, *, clearance_margin_m: 
             hole = c.radius_m - fm  # the frame reaches frame_margin beyond the arm
             margin = float(clearance_margin_m)
             room = max(hole - arm_min - r_floor_m - 1e-9, 0.0)
-            if clip_margin and room < margin - 1e-6:
+            if clip_margin and room < margin - 5e-5:
                 log.warning("waypoint %d (hole %.3f m) leaves %.1f mm of play: its clearance margin is %.1f mm instead "
                             "of %.1f mm", i, hole, 1e3 * room, 1e3 * room, 1e3 * margin)
                 margin = room

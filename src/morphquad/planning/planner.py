@@ -142,6 +142,10 @@ class Planner:
         wps, clearance = self._waypoint_passes(traj, gates, problem)
         checks = tuple(c for c in checks if c.name != "gate_clearance") + (clearance,)
         status = PlanStatus.FEASIBLE if all(c.satisfied for c in checks) else PlanStatus.INFEASIBLE
+        if status is PlanStatus.INFEASIBLE:
+            log.info("%s: the plan violates %s after the dense check", scenario.name,
+                        ", ".join(f"{c.name} (by {c.excess:.3g} {c.unit}, tolerance {c.tolerance:.3g})"
+                                  for c in checks if not c.satisfied))
         dense_t = np.linspace(0.0, traj.duration_s, max(2000, 64 * traj.num_pieces))
         d = traj.derivatives(dense_t, 1)
         speed = np.linalg.norm(d[1, :, :3], axis=1)
@@ -166,6 +170,7 @@ class Planner:
                 on_progress(f"{label}, weight {weight:.0e}")
             t0 = time.perf_counter()
             res = minimize_lbfgs(problem.cost_and_gradient, x, opts.lbfgs)
+            _log_optimizer(label, res)
             x = res.x
             traj, checks = self._verdict(problem, x, check_set, vehicle)
             stage_log.append(StageInfo(problem.K, weight, res.iterations, res.evaluations, traj.duration_s,
@@ -211,6 +216,7 @@ class Planner:
             inner = replace(opts.alm_lbfgs, relative_decrease=max(floor, decrease))
             decrease *= opts.alm_decrease_factor
             res = minimize_lbfgs(problem.cost_and_gradient, x, inner, memory)
+            _log_optimizer(label, res)
             x, memory = res.x, res.memory
             traj = self._trajectory(problem, x)  # also refreshes the sampled h_i
             iterates.append((traj.duration_s, x.copy()))
@@ -272,6 +278,16 @@ class Planner:
         t_wp = np.cumsum(traj.durations_s)[problem.waypoint_rows]
         return crossing_passes(traj, problem.vehicle, problem.flat_options, gates.crossings, t_wp,
                                point_model=not gates.frame)
+
+
+def _log_optimizer(label: str, res) -> None:
+    """One log line per inner solve: debug when it converged or its decrease stalled (the normal end
+    of an augmented-Lagrangian round), info when its line search failed or it ran out of iterations
+    (the dense verdict still decides the plan)."""
+    status = getattr(res.status, "value", str(res.status))
+    level = logging.DEBUG if status in ("converged", "stalled") else logging.INFO
+    log.log(level, "%s: L-BFGS %s after %d iterations, %d evaluations", label, status, res.iterations,
+            res.evaluations)
 
 
 def _center_reach(scenario: Scenario, gates: GateSet) -> np.ndarray:
