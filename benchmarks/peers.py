@@ -33,10 +33,20 @@ DRIVER = Path(os.environ.get("TOGT_MEASURE", Path.home() / ".cache/morphquad-pee
 
 # name: (our scenario, TOGT track, vehicle, our planner options, TOGT mode)
 CASES = {
-    "multiprisma-point": ("togt-7g-multiprisma", "race_uzh_7g_multiprisma.yaml", "cpc",
-                          dict(rigid=True, point_gates=True), "twostage"),
-    "multiprisma-point-oneshot": ("togt-7g-multiprisma", "race_uzh_7g_multiprisma.yaml", "cpc",
-                                  dict(rigid=True, point_gates=True, two_stage=False), "oneshot"),
+    "multiprisma-point": (
+        "togt-7g-multiprisma",
+        "race_uzh_7g_multiprisma.yaml",
+        "cpc",
+        dict(rigid=True, point_gates=True),
+        "twostage",
+    ),
+    "multiprisma-point-oneshot": (
+        "togt-7g-multiprisma",
+        "race_uzh_7g_multiprisma.yaml",
+        "cpc",
+        dict(rigid=True, point_gates=True, two_stage=False),
+        "oneshot",
+    ),
     "multiprisma-frame": ("togt-7g-multiprisma", "race_uzh_7g_multiprisma.yaml", "cpc", dict(rigid=True), "twostage"),
     "split-s": ("split-s", "race_uzh_19wp.yaml", "cpc", dict(rigid=True), "twostage"),
     "split-s-oneshot": ("split-s", "race_uzh_19wp.yaml", "cpc", dict(rigid=True, two_stage=False), "oneshot"),
@@ -48,10 +58,27 @@ class TogtDriver:
 
     def __init__(self, track: Path, mode: str, csv: Path):
         params = PEER / "src" / "parameters" / "cpc"
-        self.proc = subprocess.Popen([str(DRIVER), "--params", str(params), "--track", str(track), "--mode", mode,
-                                      "--repeat", "1000", "--step", "--csv", str(csv)],
-                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                                     text=True, bufsize=1)
+        self.proc = subprocess.Popen(
+            [
+                str(DRIVER),
+                "--params",
+                str(params),
+                "--track",
+                str(track),
+                "--mode",
+                mode,
+                "--repeat",
+                "1000",
+                "--step",
+                "--csv",
+                str(csv),
+            ],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+            bufsize=1,
+        )
 
     def run(self) -> dict:
         assert self.proc.stdin is not None and self.proc.stdout is not None
@@ -80,10 +107,12 @@ def recheck_togt(csv: Path, scenario, vehicle) -> dict:
     w = np.column_stack([data["w_x"], data["w_y"], data["w_z"]])
     p = np.column_stack([data["p_x"], data["p_y"], data["p_z"]])
     rates = np.asarray(vehicle.max_body_rate_radps, dtype=float)
-    out = {"rotor_thrust_max_excess_n": float(u.max() - vehicle.rotor_thrust_max_n),
-           "rotor_thrust_min_excess_n": float(vehicle.rotor_thrust_min_n - u.min()),
-           "body_rate_excess_radps": float(np.max(np.abs(w) - rates)),
-           "min_height_excess_m": float((scenario.limits.min_height_m or -np.inf) - p[:, 2].min())}
+    out = {
+        "rotor_thrust_max_excess_n": float(u.max() - vehicle.rotor_thrust_max_n),
+        "rotor_thrust_min_excess_n": float(vehicle.rotor_thrust_min_n - u.min()),
+        "body_rate_excess_radps": float(np.max(np.abs(w) - rates)),
+        "min_height_excess_m": float((scenario.limits.min_height_m or -np.inf) - p[:, 2].min()),
+    }
     clear = []
     for c in crossings(scenario):
         if c.is_ball:
@@ -140,19 +169,31 @@ def main() -> None:
                 ours_ms.append(1e3 * (time.perf_counter() - t0))
             togt.close()
             check = recheck_togt(csv, sc, v)
-        row = {"case": name, "mode": mode, "ours_ms": statistics.median(ours_ms), "togt_ms": statistics.median(peer_ms),
-               "ratio": statistics.median(ours_ms) / statistics.median(peer_ms), "ours_lap_s": res.lap_time_s,
-               "togt_lap_s": peer["lap_s"], "ours_feasible": res.feasible,
-               "ours_worst_excess": {c.name: c.excess for c in res.checks},
-               "ours_min_clearance_m": min(w.clearance_m for w in res.waypoints), "togt_recheck": check,
-               "threads": numba.get_num_threads(), "pairs": args.pairs}
+        row = {
+            "case": name,
+            "mode": mode,
+            "ours_ms": statistics.median(ours_ms),
+            "togt_ms": statistics.median(peer_ms),
+            "ratio": statistics.median(ours_ms) / statistics.median(peer_ms),
+            "ours_lap_s": res.lap_time_s,
+            "togt_lap_s": peer["lap_s"],
+            "ours_feasible": res.feasible,
+            "ours_worst_excess": {c.name: c.excess for c in res.checks},
+            "ours_min_clearance_m": min(w.clearance_m for w in res.waypoints),
+            "togt_recheck": check,
+            "threads": numba.get_num_threads(),
+            "pairs": args.pairs,
+        }
         rows.append(row)
-        print(f"{name:28s} {mode:9s} ours {row['ours_ms']:8.1f} ms  TOGT {row['togt_ms']:8.1f} ms  ratio "
-              f"{row['ratio']:.3f}  lap ours {row['ours_lap_s']:.4f} s ({'feasible' if res.feasible else 'INFEASIBLE'}, "
-              f"min clearance {1e3 * row['ours_min_clearance_m']:.1f} mm)  TOGT {row['togt_lap_s']:.4f} s  "
-              f"[TOGT re-checked: rotor max {check['rotor_thrust_max_excess_n']:+.4f} N, body rate "
-              f"{check['body_rate_excess_radps']:+.3f} rad/s, min height {check['min_height_excess_m']:+.3f} m, "
-              f"point clearance {1e3 * check['min_point_clearance_m']:.1f} mm]", flush=True)
+        print(
+            f"{name:28s} {mode:9s} ours {row['ours_ms']:8.1f} ms  TOGT {row['togt_ms']:8.1f} ms  ratio "
+            f"{row['ratio']:.3f}  lap ours {row['ours_lap_s']:.4f} s ({'feasible' if res.feasible else 'INFEASIBLE'}, "
+            f"min clearance {1e3 * row['ours_min_clearance_m']:.1f} mm)  TOGT {row['togt_lap_s']:.4f} s  "
+            f"[TOGT re-checked: rotor max {check['rotor_thrust_max_excess_n']:+.4f} N, body rate "
+            f"{check['body_rate_excess_radps']:+.3f} rad/s, min height {check['min_height_excess_m']:+.3f} m, "
+            f"point clearance {1e3 * check['min_point_clearance_m']:.1f} mm]",
+            flush=True,
+        )
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2) + "\n")
 

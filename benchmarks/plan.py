@@ -41,8 +41,21 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="one-shot cases only")
     args = ap.parse_args()
     table = Table(title=f"morphquad planner, median of {args.runs} runs")
-    for col in ("scenario", "mode", "stages", "wall (ms)", "iters", "lap (s)", "length (m)", "worst rel. excess",
-                "min ball use", "feasible", "bound (s)", "gap %", "peer / paper"):
+    for col in (
+        "scenario",
+        "mode",
+        "stages",
+        "wall (ms)",
+        "iters",
+        "lap (s)",
+        "length (m)",
+        "worst rel. excess",
+        "min ball use",
+        "feasible",
+        "bound (s)",
+        "gap %",
+        "peer / paper",
+    ):
         table.add_column(col, justify="right")
     timed = []
     for name, vname, rigid, two, note in CASES:
@@ -67,9 +80,21 @@ def main() -> None:
             b = point_mass_bound(sc, v, res.limits, BoundOptions(rigid=rigid))
             if b.success:
                 bound, gap = f"{b.lap_time_s:.3f}", f"{100 * (res.lap_time_s / b.lap_time_s - 1):.1f}"
-        table.add_row(sc.name, res.mode, "two" if two else "one", f"{1e3 * wall:.0f}",
-                      str(res.iterations), f"{res.lap_time_s:.3f}", f"{res.path_length_m:.2f}", f"{worst:+.4f}",
-                      f"{100 * use:.0f} %", str(res.feasible), bound, gap, note)
+        table.add_row(
+            sc.name,
+            res.mode,
+            "two" if two else "one",
+            f"{1e3 * wall:.0f}",
+            str(res.iterations),
+            f"{res.lap_time_s:.3f}",
+            f"{res.path_length_m:.2f}",
+            f"{worst:+.4f}",
+            f"{100 * use:.0f} %",
+            str(res.feasible),
+            bound,
+            gap,
+            note,
+        )
     Console(width=200).print(table)
 
 

@@ -24,8 +24,15 @@ import statistics
 import time
 from concurrent.futures import ProcessPoolExecutor
 
-SCENARIOS = ("paper-fig2-a", "paper-fig2-b", "paper-fig2-c", "paper-fig3-seven-stage", "random-1", "random-2",
-             "random-3")
+SCENARIOS = (
+    "paper-fig2-a",
+    "paper-fig2-b",
+    "paper-fig2-c",
+    "paper-fig3-seven-stage",
+    "random-1",
+    "random-2",
+    "random-3",
+)
 
 
 def _scenario(name: str):
@@ -46,17 +53,40 @@ def run_cell(args: tuple[str, str, int]) -> dict:
     try:
         done = fly_condition(sc, get_preset("morphing"), condition(cond_name), seed=seed)
     except Exception as exc:  # a failed case is a row, never a lost matrix
-        return {"scenario": name, "condition": cond_name, "seed": seed, "passed": False, "status": "error",
-                "error": f"{type(exc).__name__}: {exc}", "rmse_settled_m": float("nan"), "min_clearance_m": float("nan"),
-                "saturation": float("nan"), "fallbacks": 0, "aborted": False, "lap_s": float("nan"),
-                "replanned": False, "wall_s": time.perf_counter() - t0, "worst_gate": 0}
+        return {
+            "scenario": name,
+            "condition": cond_name,
+            "seed": seed,
+            "passed": False,
+            "status": "error",
+            "error": f"{type(exc).__name__}: {exc}",
+            "rmse_settled_m": float("nan"),
+            "min_clearance_m": float("nan"),
+            "saturation": float("nan"),
+            "fallbacks": 0,
+            "aborted": False,
+            "lap_s": float("nan"),
+            "replanned": False,
+            "wall_s": time.perf_counter() - t0,
+            "worst_gate": 0,
+        }
     m = done.flight.metrics
-    return {"scenario": name, "condition": cond_name, "seed": seed, "passed": done.flight.passed,
-            "status": done.flight.status.value, "rmse_settled_m": m.position_rmse_settled_m,
-            "min_clearance_m": min((g.clearance_m for g in m.gates), default=float("nan")),
-            "saturation": m.rotor_saturation_fraction, "fallbacks": m.qp_fallbacks, "aborted": m.aborted,
-            "lap_s": done.plan.lap_time_s, "replanned": done.replanned, "wall_s": time.perf_counter() - t0,
-            "worst_gate": min(m.gates, key=lambda g: g.clearance_m).index + 1 if m.gates else 0}
+    return {
+        "scenario": name,
+        "condition": cond_name,
+        "seed": seed,
+        "passed": done.flight.passed,
+        "status": done.flight.status.value,
+        "rmse_settled_m": m.position_rmse_settled_m,
+        "min_clearance_m": min((g.clearance_m for g in m.gates), default=float("nan")),
+        "saturation": m.rotor_saturation_fraction,
+        "fallbacks": m.qp_fallbacks,
+        "aborted": m.aborted,
+        "lap_s": done.plan.lap_time_s,
+        "replanned": done.replanned,
+        "wall_s": time.perf_counter() - t0,
+        "worst_gate": min(m.gates, key=lambda g: g.clearance_m).index + 1 if m.gates else 0,
+    }
 
 
 def main() -> None:
@@ -76,23 +106,41 @@ def main() -> None:
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title=f"robustness: improved dual-loop MPC, {args.seeds} seeds per cell "
-                        f"({len(rows)} flights, {time.perf_counter() - t0:.0f} s)")
-    for col in ("scenario", "condition", "gates passed", "RMSE >0.5 s cm (median / worst)", "min clearance mm",
-                "worst gate", "saturation %", "fallbacks", "diverged", "lap s", "replanned"):
+    table = Table(
+        title=f"robustness: improved dual-loop MPC, {args.seeds} seeds per cell "
+        f"({len(rows)} flights, {time.perf_counter() - t0:.0f} s)"
+    )
+    for col in (
+        "scenario",
+        "condition",
+        "gates passed",
+        "RMSE >0.5 s cm (median / worst)",
+        "min clearance mm",
+        "worst gate",
+        "saturation %",
+        "fallbacks",
+        "diverged",
+        "lap s",
+        "replanned",
+    ):
         table.add_column(col, justify="right")
     for s in args.scenarios:
         for c in args.conditions:
             cell = [r for r in rows if r["scenario"] == s and r["condition"] == c]
             rm = [r["rmse_settled_m"] for r in cell]
-            table.add_row(s, c, f"{sum(r['passed'] for r in cell)}/{len(cell)}",
-                          f"{100 * statistics.median(rm):.2f} / {100 * max(rm):.2f}",
-                          f"{1e3 * min(r['min_clearance_m'] for r in cell):.1f}",
-                          str(min(cell, key=lambda r: r["min_clearance_m"])["worst_gate"]),
-                          f"{100 * statistics.mean(r['saturation'] for r in cell):.1f}",
-                          str(sum(r["fallbacks"] for r in cell)), str(sum(r["aborted"] for r in cell)),
-                          f"{statistics.median(r['lap_s'] for r in cell):.2f}",
-                          str(sum(r["replanned"] for r in cell)))
+            table.add_row(
+                s,
+                c,
+                f"{sum(r['passed'] for r in cell)}/{len(cell)}",
+                f"{100 * statistics.median(rm):.2f} / {100 * max(rm):.2f}",
+                f"{1e3 * min(r['min_clearance_m'] for r in cell):.1f}",
+                str(min(cell, key=lambda r: r["min_clearance_m"])["worst_gate"]),
+                f"{100 * statistics.mean(r['saturation'] for r in cell):.1f}",
+                str(sum(r["fallbacks"] for r in cell)),
+                str(sum(r["aborted"] for r in cell)),
+                f"{statistics.median(r['lap_s'] for r in cell):.2f}",
+                str(sum(r["replanned"] for r in cell)),
+            )
     con = Console(width=220)
     con.print(table)
     for r in rows:

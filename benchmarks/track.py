@@ -29,25 +29,48 @@ def main() -> None:
     v = get_preset("morphing")
     plan = plan_for_tracking(load_scenario(args.scenario), v)
     con = Console(width=220)
-    con.print(f"plan: {plan.scenario_name}, lap {plan.lap_time_s:.3f} s, feasible {plan.feasible}, "
-              f"limits {plan.limits.describe()}")
+    con.print(
+        f"plan: {plan.scenario_name}, lap {plan.lap_time_s:.3f} s, feasible {plan.feasible}, "
+        f"limits {plan.limits.describe()}"
+    )
     fly_plan(plan, FlightOptions(), duration_s=0.5)  # warm the kernels
     table = Table(title=f"dual-loop MPC on '{plan.scenario_name}' (median over {args.runs} seeds; RotorPy: seed 0)")
-    for col in ("plant", "controller", "sensors", "outer us (med/p99)", "inner us (med/p99)", "outer+inner us (med/p99)",
-                "x real time", "RMSE cm", "RMSE >0.5 s cm", "max err cm", "est. err mm", "sat %", "fallbacks",
-                "max tilt deg", "min clearance mm", "gates"):
+    for col in (
+        "plant",
+        "controller",
+        "sensors",
+        "outer us (med/p99)",
+        "inner us (med/p99)",
+        "outer+inner us (med/p99)",
+        "x real time",
+        "RMSE cm",
+        "RMSE >0.5 s cm",
+        "max err cm",
+        "est. err mm",
+        "sat %",
+        "fallbacks",
+        "max tilt deg",
+        "min clearance mm",
+        "gates",
+    ):
         table.add_column(col, justify="right")
-    cases = [("morphquad", "improved", "ideal"), ("morphquad", "improved", "mocap"),
-             ("morphquad", "improved", "onboard"), ("morphquad", "paper", "ideal"),
-             ("morphquad", "paper+preview", "ideal")]
+    cases = [
+        ("morphquad", "improved", "ideal"),
+        ("morphquad", "improved", "mocap"),
+        ("morphquad", "improved", "onboard"),
+        ("morphquad", "paper", "ideal"),
+        ("morphquad", "paper+preview", "ideal"),
+    ]
     if rotorpy_available():
         cases += [("rotorpy", "improved", "mocap")]
     speed = {}
     for plant, kind, sensors in cases:
         runs = args.runs if plant == "morphquad" else 1
         copts = ControllerOptions(kind=kind.split("+")[0], preview=True if kind.endswith("+preview") else None)
-        rows = [fly_plan(plan, FlightOptions(controller=copts, seed=s, plant=plant, sensors=sensors)).metrics
-                for s in range(runs)]
+        rows = [
+            fly_plan(plan, FlightOptions(controller=copts, seed=s, plant=plant, sensors=sensors)).metrics
+            for s in range(runs)
+        ]
 
         def med(f, rows=rows):
             return statistics.median(f(m) for m in rows)
@@ -56,20 +79,30 @@ def main() -> None:
         rt = med(lambda m: m.flight_time_s / m.sim_wall_time_s)
         speed[(plant, kind, sensors)] = rt
         table.add_row(
-            plant, kind, sensors, f"{us('outer_median'):.0f}/{us('outer_p99'):.0f}",
-            f"{us('inner_median'):.0f}/{us('inner_p99'):.0f}", f"{us('median'):.0f}/{us('p99'):.0f}", f"{rt:.1f}",
-            f"{100 * med(lambda m: m.position_rmse_m):.2f}", f"{100 * med(lambda m: m.position_rmse_settled_m):.2f}",
+            plant,
+            kind,
+            sensors,
+            f"{us('outer_median'):.0f}/{us('outer_p99'):.0f}",
+            f"{us('inner_median'):.0f}/{us('inner_p99'):.0f}",
+            f"{us('median'):.0f}/{us('p99'):.0f}",
+            f"{rt:.1f}",
+            f"{100 * med(lambda m: m.position_rmse_m):.2f}",
+            f"{100 * med(lambda m: m.position_rmse_settled_m):.2f}",
             f"{100 * med(lambda m: m.position_max_error_m):.2f}",
             f"{1e3 * med(lambda m: m.estimation_position_rmse_m):.2f}",
-            f"{100 * med(lambda m: m.rotor_saturation_fraction):.1f}", f"{med(lambda m: m.qp_fallbacks):.0f}",
+            f"{100 * med(lambda m: m.rotor_saturation_fraction):.1f}",
+            f"{med(lambda m: m.qp_fallbacks):.0f}",
             f"{med(lambda m: math.degrees(m.max_tilt_rad)):.1f}",
             f"{1e3 * med(lambda m: min(g.clearance_m for g in m.gates)):.2f}",
-            f"{med(lambda m: sum(g.clearance_m > 0 for g in m.gates)):.0f}/{len(plan.waypoints)}")
+            f"{med(lambda m: sum(g.clearance_m > 0 for g in m.gates)):.0f}/{len(plan.waypoints)}",
+        )
     con.print(table)
     off = speed[("morphquad", "improved", "ideal")]
     for sens in ("mocap", "onboard"):
-        con.print(f"estimator on ({sens}) / off (ideal): {speed[('morphquad', 'improved', sens)]:.1f}x / {off:.1f}x "
-                  f"real time, ratio {speed[('morphquad', 'improved', sens)] / off:.2f}")
+        con.print(
+            f"estimator on ({sens}) / off (ideal): {speed[('morphquad', 'improved', sens)]:.1f}x / {off:.1f}x "
+            f"real time, ratio {speed[('morphquad', 'improved', sens)] / off:.2f}"
+        )
     con.print("peers (SPEC-NOTES): DAQP 5-9 us per outer QP; acados NMPC 240 us/step (C); CasADi+IPOPT 5 ms/step")
 
 

@@ -107,8 +107,9 @@ def test_rotor_thrusts_vjp_fd(morphing, rng):
     for k in range(3):
         e = np.zeros(3)
         e[k] = h
-        np.testing.assert_allclose((val(thrust, tau + e, ell) - val(thrust, tau - e, ell)) / (2 * h),
-                                   gtau[:, k], rtol=1e-6)
+        np.testing.assert_allclose(
+            (val(thrust, tau + e, ell) - val(thrust, tau - e, ell)) / (2 * h), gtau[:, k], rtol=1e-6
+        )
 
 
 def test_torque_priority_keeps_roll_pitch_at_the_rotor_floor(morphing):

@@ -130,8 +130,9 @@ def test_identification_rejects_bad_arrays():
 
 
 def test_from_second_order_round_trip():
-    dyn = ArmDynamics.from_second_order(natural_frequency_radps=10, damping_ratio=0.7,
-                                        arm_length_at_min_servo_m=0.2, arm_length_at_max_servo_m=0.1)
+    dyn = ArmDynamics.from_second_order(
+        natural_frequency_radps=10, damping_ratio=0.7, arm_length_at_min_servo_m=0.2, arm_length_at_max_servo_m=0.1
+    )
     assert dyn.natural_frequency_radps == pytest.approx(10)
     assert dyn.damping_ratio == pytest.approx(0.7)
     assert dyn.static_arm_length_m(math.pi) == pytest.approx(0.1)

@@ -15,14 +15,17 @@ pytestmark = pytest.mark.skipif(not reference_available(), reason="optional extr
 
 
 def test_seven_stage_bound_matches_spec_notes():
-    r = point_mass_bound(load_scenario("paper-fig3-seven-stage"), get_preset("morphing"),
-                         options=BoundOptions(use_thrust_floor=False))
+    r = point_mass_bound(
+        load_scenario("paper-fig3-seven-stage"), get_preset("morphing"), options=BoundOptions(use_thrust_floor=False)
+    )
     assert r.success
     assert r.lap_time_s == pytest.approx(10.04, abs=0.05)  # SPEC-NOTES: 10.04 s, 87.0 m at thrust-to-weight 2
     assert r.path_length_m == pytest.approx(87.0, abs=0.5)
 
 
-@pytest.mark.parametrize("name, rigid", [("paper-fig2-a", False), ("paper-fig2-a", True), ("paper-fig3-seven-stage", False)])
+@pytest.mark.parametrize(
+    "name, rigid", [("paper-fig2-a", False), ("paper-fig2-a", True), ("paper-fig3-seven-stage", False)]
+)
 def test_bound_is_below_the_planner(name, rigid):
     from morphquad.planning import PlannerOptions
 

@@ -16,13 +16,31 @@ def test_track_scenario_json_and_outputs(tmp_path):
     res = runner.invoke(app, ["track", "paper-fig2-a", "--json", "--out", str(out), "--seed", "2"])
     assert res.exit_code == 0, res.output
     d = json.loads(res.stdout)
-    for key in ("position_rmse_m", "position_max_error_m", "attitude_rmse_rad", "arm_length_rmse_m",
-                "rotor_saturation_fraction", "qp_fallbacks", "controller_step_us", "flight_time_s", "sim_wall_time_s"):
+    for key in (
+        "position_rmse_m",
+        "position_max_error_m",
+        "attitude_rmse_rad",
+        "arm_length_rmse_m",
+        "rotor_saturation_fraction",
+        "qp_fallbacks",
+        "controller_step_us",
+        "flight_time_s",
+        "sim_wall_time_s",
+    ):
         assert key in d
     assert set(d["controller_step_us"]) >= {"median", "p99"}
     assert d["position_rmse_m"] < 0.05 and d["qp_fallbacks"] == 0 and d["all_gates_passed"]
-    for name in ("flight.json", "flight.csv", "flight.npz", "position.png", "outer_outputs.png", "attitude.png",
-                 "torques.png", "arm_rotors.png", "flight_top_view.png"):
+    for name in (
+        "flight.json",
+        "flight.csv",
+        "flight.npz",
+        "position.png",
+        "outer_outputs.png",
+        "attitude.png",
+        "torques.png",
+        "arm_rotors.png",
+        "flight_top_view.png",
+    ):
         assert (out / name).is_file(), name
     assert (out / "flight.csv").read_text().splitlines()[0].split(",") == COLUMNS
     log = SimLog.load_npz(out / "flight.npz")
@@ -40,14 +58,17 @@ def test_track_a_saved_plan(tmp_path):
     assert d["all_gates_passed"] and d["provenance"]["vehicle"]["mass_kg"] == 0.85
 
 
-@pytest.mark.parametrize("args, message", [
-    (["paper-fig2-a", "--controller", "pid"], "'pid' is not one of"),
-    (["paper-fig2-a", "--disturbance", "-1"], "--disturbance must be in [0, 50]"),
-    (["paper-fig2-a", "--seed", "-1"], "--seed must be an integer >= 0"),
-    (["paper-fig2-a", "--sensors", "gps"], "'gps' is not one of"),
-    (["nothing-here"], "neither built in"),
-    (["paper-fig2-a", "--plant-vehicle", "nope.toml"], "neither a preset"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["paper-fig2-a", "--controller", "pid"], "'pid' is not one of"),
+        (["paper-fig2-a", "--disturbance", "-1"], "--disturbance must be in [0, 50]"),
+        (["paper-fig2-a", "--seed", "-1"], "--seed must be an integer >= 0"),
+        (["paper-fig2-a", "--sensors", "gps"], "'gps' is not one of"),
+        (["nothing-here"], "neither built in"),
+        (["paper-fig2-a", "--plant-vehicle", "nope.toml"], "neither a preset"),
+    ],
+)
 def test_track_bad_inputs_exit_2_naming_the_cause(args, message):
     res = runner.invoke(app, ["track", *args])
     assert res.exit_code == 2, res.output

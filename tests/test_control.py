@@ -17,9 +17,19 @@ from morphquad.scenarios import load_scenario
 
 def _spec(ny=8, nu=3, bound=1e3, dbound=1e3, rate=1e-2):
     a0, b0, c0 = double_integrator(np.array([1.0, 2.0, 0.5]), 0.05)
-    return MpcSpec(a0=a0, b0=b0, c0=c0, ny=ny, nu=nu, output_weight=np.ones(3), rate_weight=np.full(3, rate),
-                   u_min=np.full(3, -bound), u_max=np.full(3, bound), du_min=np.full(3, -dbound),
-                   du_max=np.full(3, dbound))
+    return MpcSpec(
+        a0=a0,
+        b0=b0,
+        c0=c0,
+        ny=ny,
+        nu=nu,
+        output_weight=np.ones(3),
+        rate_weight=np.full(3, rate),
+        u_min=np.full(3, -bound),
+        u_max=np.full(3, bound),
+        du_min=np.full(3, -dbound),
+        du_max=np.full(3, dbound),
+    )
 
 
 def test_augmented_model_structure():
@@ -109,8 +119,9 @@ def test_qp_failure_falls_back_within_bounds():
 
 def test_inner_torque_bounds_shrink_with_arm_length():
     v = get_preset("morphing")
-    inner = InnerLoop(v, dt_s=0.004, ny=10, nu=3, attitude_weight=np.ones(3), rate_weights=np.ones(3),
-                      change_fraction=0.6)
+    inner = InnerLoop(
+        v, dt_s=0.004, ny=10, nu=3, attitude_weight=np.ones(3), rate_weights=np.ones(3), change_fraction=0.6
+    )
     inner.reset(np.zeros(3), np.zeros(3), np.zeros(3), 0.2)
     bounds = []
     for ell in (0.20, 0.15, 0.11):
@@ -159,13 +170,24 @@ def _linear_rollout(preview):
     v = get_preset("morphing")
     plan = plan_for_tracking(load_scenario("paper-fig2-a"), v, planner_options=PlannerOptions(two_stage=False))
     ref = TrackingReference.from_trajectory(v, plan.trajectory, 0.02)
-    ol = OuterLoop(v, kind="paper", dt_s=0.02, ny=20, nu=3, tilt_max_rad=np.pi / 5, thrust_max_n=2 * v.weight_n,
-                   change_fraction=0.6, position_weight=1.0, velocity_weight=0.0,
-                   rate_weights=np.array([1e-2, 1e-2, 1e-4]), median_window=1)
+    ol = OuterLoop(
+        v,
+        kind="paper",
+        dt_s=0.02,
+        ny=20,
+        nu=3,
+        tilt_max_rad=np.pi / 5,
+        thrust_max_n=2 * v.weight_n,
+        change_fraction=0.6,
+        position_weight=1.0,
+        velocity_weight=0.0,
+        rate_weights=np.array([1e-2, 1e-2, 1e-4]),
+        median_window=1,
+    )
     x = np.r_[ref.position_m[0], ref.velocity_mps[0]]
     ol.reset(x[:3], x[3:], np.array([ref.attitude_rad[0, 0], ref.attitude_rad[0, 1], ref.thrust_n[0]]))
     a0, b0 = ol.mpc.spec.a0, ol.mpc.spec.b0
-    grav = np.r_[0, 0, -0.5 * 9.81 * 0.02 ** 2, 0, 0, -9.81 * 0.02]  # the constant the incremental form removes
+    grav = np.r_[0, 0, -0.5 * 9.81 * 0.02**2, 0, 0, -9.81 * 0.02]  # the constant the incremental form removes
     errs = []
     for k in range(ref.time_s.size - 21):
         r = ref.window(ref.position_m, k, 20, 1) if preview else ref.position_m[k]

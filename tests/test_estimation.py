@@ -88,8 +88,12 @@ def test_biases_converge():
 def test_latency_is_compensated():
     """20 ms pose latency at figure-eight speed: the re-propagating filter keeps the error near its
     noise floor; one that treats late measurements as current lags behind."""
-    suite = dataclasses.replace(sensor_preset("onboard"), pose=dataclasses.replace(
-        sensor_preset("onboard").pose, position_noise_m=0.002, attitude_noise_deg=0.1, latency_s=0.04))
+    suite = dataclasses.replace(
+        sensor_preset("onboard"),
+        pose=dataclasses.replace(
+            sensor_preset("onboard").pose, position_noise_m=0.002, attitude_noise_deg=0.1, latency_s=0.04
+        ),
+    )
     log, rec, _ = _fly(suite=suite, duration=2.0)
     log2, rec2, _ = _fly(suite=suite, duration=2.0, options=EstimatorOptions(compensate_latency=False))
     e1 = np.array([np.linalg.norm(e[:3]) for e, _ in _errors(log, rec)[20:]])

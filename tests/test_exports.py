@@ -33,8 +33,10 @@ def _read(path: Path):
 @pytest.fixture(scope="module")
 def flight():
     sc, v = load_scenario("slot"), get_preset("morphing")
-    return fly_plan(plan_for_tracking(sc, v, planner_options=PlannerOptions(two_stage=False)),
-                    FlightOptions(seed=0, sensors="mocap"))
+    return fly_plan(
+        plan_for_tracking(sc, v, planner_options=PlannerOptions(two_stage=False)),
+        FlightOptions(seed=0, sensors="mocap"),
+    )
 
 
 def test_plan_mcap_reads_back(tmp_path):

@@ -9,19 +9,47 @@ from morphquad.flatness import FigureEight, FlatnessOptions, FlatOutputs, FlatSt
 from morphquad.model.allocation import wrench_from_rotor_thrusts
 from morphquad.model.rotation import quat_to_rotmat
 
-INPUTS = ["velocity_mps", "acceleration_mps2", "jerk_mps3", "snap_mps4", "yaw_rad", "yaw_rate_radps",
-          "yaw_acc_radps2", "arm_length_m", "arm_rate_mps", "arm_acc_mps2", "arm_jerk_mps3"]
-OUTPUTS = ["thrust_n", "body_rate_radps", "body_acc_radps2", "torque_nm", "rotor_thrust_n", "cos_tilt",
-           "servo_angle_rad", "servo_rate_radps"]
+INPUTS = [
+    "velocity_mps",
+    "acceleration_mps2",
+    "jerk_mps3",
+    "snap_mps4",
+    "yaw_rad",
+    "yaw_rate_radps",
+    "yaw_acc_radps2",
+    "arm_length_m",
+    "arm_rate_mps",
+    "arm_acc_mps2",
+    "arm_jerk_mps3",
+]
+OUTPUTS = [
+    "thrust_n",
+    "body_rate_radps",
+    "body_acc_radps2",
+    "torque_nm",
+    "rotor_thrust_n",
+    "cos_tilt",
+    "servo_angle_rad",
+    "servo_rate_radps",
+]
 
 
 def _random_flat(rng, n):
     return FlatOutputs.from_position(
-        np.arange(n) * 0.1, rng.normal(size=(n, 3)), rng.normal(0, 2, (n, 3)), rng.normal(0, 4, (n, 3)),
-        rng.normal(0, 10, (n, 3)), rng.normal(0, 40, (n, 3)),
-        arm_length_m=rng.uniform(0.11, 0.2, n), arm_rate_mps=rng.normal(0, 0.1, n),
-        arm_acc_mps2=rng.normal(0, 0.5, n), arm_jerk_mps3=rng.normal(0, 2, n),
-        yaw_rad=rng.uniform(-3, 3, n), yaw_rate_radps=rng.normal(0, 1, n), yaw_acc_radps2=rng.normal(0, 2, n))
+        np.arange(n) * 0.1,
+        rng.normal(size=(n, 3)),
+        rng.normal(0, 2, (n, 3)),
+        rng.normal(0, 4, (n, 3)),
+        rng.normal(0, 10, (n, 3)),
+        rng.normal(0, 40, (n, 3)),
+        arm_length_m=rng.uniform(0.11, 0.2, n),
+        arm_rate_mps=rng.normal(0, 0.1, n),
+        arm_acc_mps2=rng.normal(0, 0.5, n),
+        arm_jerk_mps3=rng.normal(0, 2, n),
+        yaw_rad=rng.uniform(-3, 3, n),
+        yaw_rate_radps=rng.normal(0, 1, n),
+        yaw_acc_radps2=rng.normal(0, 2, n),
+    )
 
 
 def test_hover_is_equilibrium(morphing):
@@ -58,13 +86,18 @@ def test_yaw_enters_as_expected(morphing, rng):
     st = flat_state(morphing, flat)
     st0 = flat_state(morphing, dataclasses.replace(flat, yaw_rad=np.zeros(4)))
     # same thrust direction and magnitude, rates rotated about body z
-    np.testing.assert_allclose(quat_to_rotmat(st.quaternion_wxyz)[:, :, 2], quat_to_rotmat(st0.quaternion_wxyz)[:, :, 2])
-    np.testing.assert_allclose(np.linalg.norm(st.body_rate_radps[:, :2], axis=1),
-                               np.linalg.norm(st0.body_rate_radps[:, :2], axis=1))
+    np.testing.assert_allclose(
+        quat_to_rotmat(st.quaternion_wxyz)[:, :, 2], quat_to_rotmat(st0.quaternion_wxyz)[:, :, 2]
+    )
+    np.testing.assert_allclose(
+        np.linalg.norm(st.body_rate_radps[:, :2], axis=1), np.linalg.norm(st0.body_rate_radps[:, :2], axis=1)
+    )
 
 
-@pytest.mark.parametrize("seed, lift, ext", [(1, 0.0, (0, 0, 0)), (2, 0.0, (0, 0, 0)), (3, 0.0, (0, 0, 0)),
-                                             (4, 0.05, (0.7, -0.4, 1.1)), (5, 0.2, (0, 0, 0))])
+@pytest.mark.parametrize(
+    "seed, lift, ext",
+    [(1, 0.0, (0, 0, 0)), (2, 0.0, (0, 0, 0)), (3, 0.0, (0, 0, 0)), (4, 0.05, (0.7, -0.4, 1.1)), (5, 0.2, (0, 0, 0))],
+)
 def test_vjp_matches_central_differences(morphing, seed, lift, ext):
     """Seeded finite-difference check of the hand-written VJP, with drag, translational lift and
     an external acceleration (which shifts the thrust direction but carries no gradient)."""
@@ -91,19 +124,22 @@ def test_vjp_matches_central_differences(morphing, seed, lift, ext):
             plus[idx] += h * max(1.0, abs(base[idx]))
             minus[idx] -= h * max(1.0, abs(base[idx]))
             step = plus[idx] - minus[idx]
-            fd[idx] = (scalar(dataclasses.replace(flat, **{name: plus}))
-                       - scalar(dataclasses.replace(flat, **{name: minus}))) / step
+            fd[idx] = (
+                scalar(dataclasses.replace(flat, **{name: plus})) - scalar(dataclasses.replace(flat, **{name: minus}))
+            ) / step
         np.testing.assert_allclose(g, fd, rtol=2e-5, atol=2e-6 * (1 + np.abs(fd).max()), err_msg=name)
 
 
 def test_singularities_raise_clear_errors(morphing):
-    free_fall = FlatOutputs.from_position([0.0, 0.1], np.zeros((2, 3)), 0, [[0, 0, 0], [0, 0, -GRAVITY_MPS2]], 0, 0,
-                                          arm_length_m=0.15)
+    free_fall = FlatOutputs.from_position(
+        [0.0, 0.1], np.zeros((2, 3)), 0, [[0, 0, 0], [0, 0, -GRAVITY_MPS2]], 0, 0, arm_length_m=0.15
+    )
     with pytest.raises(FlatnessSingularityError, match="free fall") as exc:
         flat_state(morphing, free_fall)
     assert exc.value.sample_index == 1
-    inverted = FlatOutputs.from_position([0.0], np.zeros((1, 3)), 0, [[0, 0, -2 * GRAVITY_MPS2]], 0, 0,
-                                         arm_length_m=0.15)
+    inverted = FlatOutputs.from_position(
+        [0.0], np.zeros((1, 3)), 0, [[0, 0, -2 * GRAVITY_MPS2]], 0, 0, arm_length_m=0.15
+    )
     with pytest.raises(FlatnessSingularityError, match="inverted"):
         flat_state(morphing, inverted)
 
@@ -121,6 +157,9 @@ def test_lift_and_external_acceleration_in_hover(morphing):
     fwd = FlatOutputs.from_position([0.0], [[0, 0, 1]], [[5.0, 0, 0]], 0, 0, 0, arm_length_m=0.15)
     st = flat_state(v, fwd)
     assert st.thrust_n[0] == pytest.approx(morphing.weight_n - 0.01 * 25.0)
-    up = flat_state(morphing, FlatOutputs.from_position([0.0], [[0, 0, 1]], 0, 0, 0, 0, arm_length_m=0.15),
-                    FlatnessOptions(external_acceleration_mps2=(0.0, 0.0, 1.0)))
+    up = flat_state(
+        morphing,
+        FlatOutputs.from_position([0.0], [[0, 0, 1]], 0, 0, 0, 0, arm_length_m=0.15),
+        FlatnessOptions(external_acceleration_mps2=(0.0, 0.0, 1.0)),
+    )
     assert up.thrust_n[0] == pytest.approx(morphing.mass_kg * (9.81 - 1.0))

@@ -84,18 +84,26 @@ def test_rotation_convention_matches_togt():
     np.testing.assert_allclose(rotation_from_normal([-1, 0, 0]), r, atol=1e-12)
 
 
-@pytest.mark.parametrize("kind, g", [
-    ("RectanglePrisma", {"width": 2.4, "height": 1.6, "marginW": 0.8, "marginH": 0.2}),
-    ("TrianglePrisma", {"width": 2.4, "height": 2.0, "margin": 0.1}),
-    ("PentagonPrisma", {"radius": 2.0, "margin": 0.3}),
-    ("HexagonPrisma", {"side": 1.5, "margin": 0.2}),
-])
+@pytest.mark.parametrize(
+    "kind, g",
+    [
+        ("RectanglePrisma", {"width": 2.4, "height": 1.6, "marginW": 0.8, "marginH": 0.2}),
+        ("TrianglePrisma", {"width": 2.4, "height": 2.0, "margin": 0.1}),
+        ("PentagonPrisma", {"radius": 2.0, "margin": 0.3}),
+        ("HexagonPrisma", {"side": 1.5, "margin": 0.2}),
+    ],
+)
 def test_shapes_match_togt_vertex_formulas(kind, g):
     from morphquad.scenarios.togt import _gate
 
     w = _gate("t", "G", {"type": kind, "position": [1.0, 2.0, 3.0], "rpy": [10.0, -80.0, 35.0], **g})
-    local = shape_vertices(w["shape"], width_m=w.get("width_m"), height_m=w.get("height_m"),
-                           radius_m=w.get("radius_m"), side_m=w.get("side_m"))
+    local = shape_vertices(
+        w["shape"],
+        width_m=w.get("width_m"),
+        height_m=w.get("height_m"),
+        radius_m=w.get("radius_m"),
+        side_m=w.get("side_m"),
+    )
     _same_polygon(local, _togt_local(kind, g))
 
 
@@ -127,17 +135,20 @@ def test_crossing_points_vjp_mixed_balls_and_gates():
     gp, gl = rng.normal(size=(gs.size, 3)), rng.normal(size=gs.size)
 
     def f(q, sv):
-        p, ell = crossing_points(q, gs.qoff, sv, gs.kinds, gs.centers, gs.r_min, gs.r_max, gs.radius, gs.vertices,
-                                 gs.nvert, True, 0.2)
+        p, ell = crossing_points(
+            q, gs.qoff, sv, gs.kinds, gs.centers, gs.r_min, gs.r_max, gs.radius, gs.vertices, gs.nvert, True, 0.2
+        )
         return float(np.sum(gp * p) + gl @ ell)
 
     g_q, g_s = np.zeros(q.size), np.zeros(gs.size)
     crossing_points_vjp(q, gs.qoff, sv, gs.kinds, gs.r_min, gs.r_max, gs.vertices, gs.nvert, True, gp, gl, g_q, g_s)
     h = 1e-6
-    np.testing.assert_allclose(g_q, [(f(q + h * e, sv) - f(q - h * e, sv)) / (2 * h) for e in np.eye(q.size)],
-                               rtol=1e-5, atol=1e-8)
-    np.testing.assert_allclose(g_s, [(f(q, sv + h * e) - f(q, sv - h * e)) / (2 * h) for e in np.eye(gs.size)],
-                               rtol=1e-5, atol=1e-8)
+    np.testing.assert_allclose(
+        g_q, [(f(q + h * e, sv) - f(q - h * e, sv)) / (2 * h) for e in np.eye(q.size)], rtol=1e-5, atol=1e-8
+    )
+    np.testing.assert_allclose(
+        g_s, [(f(q, sv + h * e) - f(q, sv - h * e)) / (2 * h) for e in np.eye(gs.size)], rtol=1e-5, atol=1e-8
+    )
 
 
 @pytest.mark.parametrize("name, rigid", [("slot", False), ("narrow-multigate", True), ("togt-7g-multiprisma", False)])
@@ -148,17 +159,28 @@ def test_frame_fit_cost_gradient_matches_finite_differences(name, rigid):
     morphing, arm = not rigid, v.arm_length_max_m
     gs = gate_set(sc, v, clearance_margin_m=1e-3, r_floor_m=0.01, morphing=morphing, fixed_arm=arm)
     cs = ConstraintSet(v, Limits(), morphing=morphing, margin=0.003, gate_frame=True)
-    pr = TrajectoryProblem(v, cs, boundary_rows(sc.start, arm, 4), boundary_rows(sc.end, arm, 4), gs,
-                           pieces_per_segment=2, morphing=morphing, fixed_arm_m=arm, s=4,
-                           options=CostOptions(samples_per_piece=6), free_end_arm=morphing)
+    pr = TrajectoryProblem(
+        v,
+        cs,
+        boundary_rows(sc.start, arm, 4),
+        boundary_rows(sc.end, arm, 4),
+        gs,
+        pieces_per_segment=2,
+        morphing=morphing,
+        fixed_arm_m=arm,
+        s=4,
+        options=CostOptions(samples_per_piece=6),
+        free_end_arm=morphing,
+    )
     rng = np.random.default_rng(7)
     pr.rho = 40.0
     pr.multipliers[...] = rng.uniform(0.0, 2.0, size=pr.multipliers.shape)
     x = initial_guess(pr, sc, gs, PlannerOptions(), v) + 0.05 * rng.normal(size=pr.layout.size)
     _, grad = pr.cost_and_gradient(x)
     h = 1e-6
-    fd = np.array([(pr.cost_and_gradient(x + h * e)[0] - pr.cost_and_gradient(x - h * e)[0]) / (2 * h)
-                   for e in np.eye(x.size)])
+    fd = np.array(
+        [(pr.cost_and_gradient(x + h * e)[0] - pr.cost_and_gradient(x - h * e)[0]) / (2 * h) for e in np.eye(x.size)]
+    )
     np.testing.assert_allclose(grad, fd, rtol=1e-4, atol=1e-6 * (1 + np.abs(fd).max()))
     assert np.any(pr.violations[:, cs.names.index("gate_frame")] != 0)  # the rows were evaluated
 
@@ -177,8 +199,15 @@ def _brute_clearance(verts2d, rot, center, p, z, reach, n=2000):
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.floats(-0.1, 0.1), st.floats(-0.1, 0.1), st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1),
-       st.floats(0.05, 0.3), st.sampled_from(["rectangle", "hexagon", "triangle"]))
+@given(
+    st.floats(-0.1, 0.1),
+    st.floats(-0.1, 0.1),
+    st.floats(-1, 1),
+    st.floats(-1, 1),
+    st.floats(-1, 1),
+    st.floats(0.05, 0.3),
+    st.sampled_from(["rectangle", "hexagon", "triangle"]),
+)
 def test_frame_clearance_equals_brute_force(dx, dy, zx, zy, zz, reach, shape):
     z = np.array([zx, zy, zz])
     if np.linalg.norm(z) < 0.1:
@@ -227,25 +256,34 @@ def test_togt_import_round_trip(track, tmp_path):
         assert [round(float((c.center_m - via_toml.waypoints[2].center_m) @ n), 6) for c in tun] == [8.0, 0.0, -8.0]
 
 
-@pytest.mark.parametrize("body, needle", [
-    ('shape = "polygon"\nposition = [0, 0, 1]\nrpy_deg = [0, -90, 0]\nvertices_m = [[0, 0], [1, 0], [0.2, 0.2], [0, 1]]',
-     "not strictly convex"),
-    ('shape = "rectangle"\nposition = [0, 0, 1]\nrpy_deg = [0, -90, 0]\nwidth_m = 0\nheight_m = 1', "width_m"),
-    ('shape = "rectangle"\nposition = [0, 0, 1]\nrpy_deg = [0, -90, 0]\nwidth_m = nan\nheight_m = 1', "width_m"),
-    ('shape = "hexagon"\nposition = [0, 0, 1]\nrpy_deg = [0, -90, 0]\nside_m = 0.5\ncolour = "red"', "colour"),
-    ('shape = "pentagon"\nposition = [0, 0, 1]\nradius_m = 0.5', "pose"),
-    ('shape = "square"\nposition = [0, 0, 1]\nrpy_deg = [0, 0, 0]', "shape"),
-    ('shape = "rectangle"\nposition = [0, 0, 1]\nrpy_deg = [0, -90, 0]\nwidth_m = 0.4\nheight_m = 0.4\nmargin_m = 0.3',
-     "margin_m"),
-])
+@pytest.mark.parametrize(
+    "body, needle",
+    [
+        (
+            'shape = "polygon"\nposition = [0, 0, 1]\nrpy_deg = [0, -90, 0]\nvertices_m = [[0, 0], [1, 0], [0.2, 0.2], [0, 1]]',
+            "not strictly convex",
+        ),
+        ('shape = "rectangle"\nposition = [0, 0, 1]\nrpy_deg = [0, -90, 0]\nwidth_m = 0\nheight_m = 1', "width_m"),
+        ('shape = "rectangle"\nposition = [0, 0, 1]\nrpy_deg = [0, -90, 0]\nwidth_m = nan\nheight_m = 1', "width_m"),
+        ('shape = "hexagon"\nposition = [0, 0, 1]\nrpy_deg = [0, -90, 0]\nside_m = 0.5\ncolour = "red"', "colour"),
+        ('shape = "pentagon"\nposition = [0, 0, 1]\nradius_m = 0.5', "pose"),
+        ('shape = "square"\nposition = [0, 0, 1]\nrpy_deg = [0, 0, 0]', "shape"),
+        (
+            'shape = "rectangle"\nposition = [0, 0, 1]\nrpy_deg = [0, -90, 0]\nwidth_m = 0.4\nheight_m = 0.4\nmargin_m = 0.3',
+            "margin_m",
+        ),
+    ],
+)
 def test_bad_gates_exit_2_naming_gate_and_field(tmp_path, body, needle):
     from typer.testing import CliRunner
 
     from morphquad.cli.main import app
 
     f = tmp_path / "bad.toml"
-    f.write_text('name = "bad"\n[start]\nposition = [-2, 0, 1]\n[end]\nposition = [2, 0, 1]\n'
-                 '[[waypoints]]\ncenter = [-1, 0, 1]\nradius = 0.5\n[[waypoints]]\n' + body + "\n")
+    f.write_text(
+        'name = "bad"\n[start]\nposition = [-2, 0, 1]\n[end]\nposition = [2, 0, 1]\n'
+        "[[waypoints]]\ncenter = [-1, 0, 1]\nradius = 0.5\n[[waypoints]]\n" + body + "\n"
+    )
     r = CliRunner().invoke(app, ["plan", str(f)])
     assert r.exit_code == 2, r.output
     assert "waypoints.1" in r.output and needle in r.output, r.output

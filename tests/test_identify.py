@@ -20,14 +20,29 @@ runner = CliRunner()
 def aero_log(tmp_path_factory):
     """A flight of the Fig. 2 (c) hop in a plant with known drag and lift (ideal sensors), logged."""
     out = tmp_path_factory.mktemp("aero")
-    plant = dataclasses.replace(get_preset("morphing"), drag_coeff_per_s=0.25, drag_quadratic_per_m=0.02,
-                                translational_lift_n_per_mps2=0.012)
+    plant = dataclasses.replace(
+        get_preset("morphing"), drag_coeff_per_s=0.25, drag_quadratic_per_m=0.02, translational_lift_n_per_mps2=0.012
+    )
     pf = out / "plant.toml"
     from morphquad.model.vehicle_file import vehicle_toml
 
     pf.write_text(vehicle_toml(plant))
-    res = runner.invoke(app, ["track", "paper-fig3-seven-stage", "--fast", "--no-calibrate", "--sensors", "ideal",
-                              "--plant-vehicle", str(pf), "--out", str(out / "f"), "--json"])
+    res = runner.invoke(
+        app,
+        [
+            "track",
+            "paper-fig3-seven-stage",
+            "--fast",
+            "--no-calibrate",
+            "--sensors",
+            "ideal",
+            "--plant-vehicle",
+            str(pf),
+            "--out",
+            str(out / "f"),
+            "--json",
+        ],
+    )
     assert res.exit_code in (0, 3), res.output
     return out / "f" / "flight.csv", plant
 
@@ -59,11 +74,14 @@ def test_identify_cli_writes_a_vehicle_file(aero_log, tmp_path):
     assert fitted["b_per_s2"] == pytest.approx(truth.b_per_s2, rel=0.05)
 
 
-@pytest.mark.parametrize("content, message", [
-    ("t,v_x\n0,1\n", "missing column"),
-    ("", "empty file"),
-    ("t,v_x,v_y,v_z,q_w,q_x,q_y,q_z,u_1,u_2,u_3,u_4\n0,a,0,0,1,0,0,0,1,1,1,1\n", "line 2"),
-])
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        ("t,v_x\n0,1\n", "missing column"),
+        ("", "empty file"),
+        ("t,v_x,v_y,v_z,q_w,q_x,q_y,q_z,u_1,u_2,u_3,u_4\n0,a,0,0,1,0,0,0,1,1,1,1\n", "line 2"),
+    ],
+)
 def test_bad_logs_are_refused(tmp_path, content, message):
     f = tmp_path / "log.csv"
     f.write_text(content)

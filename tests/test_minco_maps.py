@@ -22,8 +22,10 @@ def _traj(c, t):
     return PolyTrajectory(np.concatenate([c, np.zeros((m, n, 4 - d))], axis=2), t)
 
 
-@pytest.mark.parametrize("s, shape", [(3, lambda u: 10 * u**3 - 15 * u**4 + 6 * u**5),
-                                      (4, lambda u: 35 * u**4 - 84 * u**5 + 70 * u**6 - 20 * u**7)])
+@pytest.mark.parametrize(
+    "s, shape",
+    [(3, lambda u: 10 * u**3 - 15 * u**4 + 6 * u**5), (4, lambda u: 35 * u**4 - 84 * u**5 + 70 * u**6 - 20 * u**7)],
+)
 def test_one_piece_equals_closed_form_rest_to_rest(s, shape):
     """One MINCO piece between rests is the closed-form minimum-jerk / minimum-snap polynomial."""
     x0, x1, dur = np.array([1.0, -2.0]), np.array([4.0, 3.0]), 2.5
@@ -59,7 +61,12 @@ def test_minco_gradient_matches_finite_differences():
     rng = np.random.default_rng(4)
     s, m, d = 4, 4, 2
     mc = Minco(s, m, d)
-    head, tail, pts, dur = rng.normal(size=(s, d)), rng.normal(size=(s, d)), rng.normal(size=(m - 1, d)), rng.uniform(0.5, 1.5, m)
+    head, tail, pts, dur = (
+        rng.normal(size=(s, d)),
+        rng.normal(size=(s, d)),
+        rng.normal(size=(m - 1, d)),
+        rng.uniform(0.5, 1.5, m),
+    )
     w = rng.normal(size=(m, 2 * s, d))
 
     def cost(pts_, dur_, head_=head, tail_=tail):
@@ -88,8 +95,9 @@ def test_minco_gradient_matches_finite_differences():
 
 
 @settings(max_examples=100, deadline=None)
-@given(st.lists(st.floats(-50, 50), min_size=3, max_size=3), st.floats(-30, 30), st.floats(0.01, 0.2),
-       st.floats(0.0, 0.3))
+@given(
+    st.lists(st.floats(-50, 50), min_size=3, max_size=3), st.floats(-30, 30), st.floats(0.01, 0.2), st.floats(0.0, 0.3)
+)
 def test_ball_map_always_inside(q, s, r_min, extra):
     q = np.array([q])
     center = np.array([[1.0, 2.0, 3.0]])
@@ -163,7 +171,8 @@ def test_smoothed_l1():
 def test_lbfgs_rosenbrock():
     def f(x):
         return (1 - x[0]) ** 2 + 100 * (x[1] - x[0] ** 2) ** 2, np.array(
-            [-2 * (1 - x[0]) - 400 * x[0] * (x[1] - x[0] ** 2), 200 * (x[1] - x[0] ** 2)])
+            [-2 * (1 - x[0]) - 400 * x[0] * (x[1] - x[0] ** 2), 200 * (x[1] - x[0] ** 2)]
+        )
 
     res = minimize_lbfgs(f, np.array([-1.2, 1.0]), LbfgsOptions(gradient_tolerance=1e-10, relative_decrease=0))
     assert res.status is LbfgsStatus.CONVERGED

@@ -32,8 +32,11 @@ def test_importing_kernels_leaves_numba_config_alone():
 
 
 def test_source_key_covers_every_numba_module(tmp_path, monkeypatch):
-    for name, body in (("caller.py", "import numba\n"), ("callee.py", "import numba\nX = 1\n"),
-                       ("plain.py", "Y = 1\n")):
+    for name, body in (
+        ("caller.py", "import numba\n"),
+        ("callee.py", "import numba\nX = 1\n"),
+        ("plain.py", "Y = 1\n"),
+    ):
         (tmp_path / name).write_text(body)
     monkeypatch.setattr(_numba_cache, "_PACKAGE", tmp_path)
     _numba_cache.source_key.cache_clear()
@@ -51,10 +54,15 @@ def test_source_key_covers_every_numba_module(tmp_path, monkeypatch):
 
 def _run(script: str, cache: str, key: str | None = None) -> dict:
     env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-    pre = "" if key is None else (
-        "import morphquad._numba_cache as c\nc.source_key = lambda: %r\n" % key)
-    out = subprocess.run([sys.executable, "-c", pre + textwrap.dedent(script)], env=env, capture_output=True,
-                         text=True, check=True, timeout=300)
+    pre = "" if key is None else f"import morphquad._numba_cache as c\nc.source_key = lambda: {key!r}\n"
+    out = subprocess.run(
+        [sys.executable, "-c", pre + textwrap.dedent(script)],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=300,
+    )
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 

@@ -15,9 +15,12 @@ from morphquad.scenarios.schema import Limits
 # golden lap times measured with the default options (one piece per segment, s = 4, augmented
 # Lagrangian)
 GOLDEN = {
-    ("paper-fig2-a", False): 1.229, ("paper-fig2-a", True): 1.452,
-    ("paper-fig2-b", False): 1.767, ("paper-fig2-b", True): 1.878,
-    ("paper-fig2-c", False): 2.082, ("paper-fig2-c", True): 2.156,
+    ("paper-fig2-a", False): 1.229,
+    ("paper-fig2-a", True): 1.452,
+    ("paper-fig2-b", False): 1.767,
+    ("paper-fig2-b", True): 1.878,
+    ("paper-fig2-c", False): 2.082,
+    ("paper-fig2-c", True): 2.156,
     ("paper-fig3-seven-stage", False): 14.71,
     ("split-s", True): 20.97,
 }
@@ -26,7 +29,7 @@ GOLDEN = {
 @pytest.fixture(scope="module")
 def plans():
     out = {}
-    for (name, rigid) in GOLDEN:
+    for name, rigid in GOLDEN:
         sc = load_scenario(name)
         out[(name, rigid)] = Planner(PlannerOptions(rigid=rigid, two_stage=False)).plan(sc, get_preset(sc.vehicle))
     return out
@@ -74,14 +77,16 @@ def test_seven_stage_passes_every_gate_and_ends_contracted(plans):
 
 def test_rigid_seven_stage_is_refused():
     sc = load_scenario("paper-fig3-seven-stage")
-    with pytest.raises(InfeasibleProblemError, match="waypoint 0 .*impassable.*7 of 7"):
+    with pytest.raises(InfeasibleProblemError, match=r"waypoint 0 .*impassable.*7 of 7"):
         Planner(PlannerOptions(rigid=True)).plan(sc, get_preset("morphing"))
 
 
 def test_morphing_gate_too_small_is_refused(tmp_path):
     f = tmp_path / "s.toml"
-    f.write_text('name = "tiny"\n[start]\nposition = [0, 0, 1]\n[end]\nposition = [2, 0, 1]\n'
-                 '[[waypoints]]\ncenter = [1, 0, 1]\nradius = 0.115\n')
+    f.write_text(
+        'name = "tiny"\n[start]\nposition = [0, 0, 1]\n[end]\nposition = [2, 0, 1]\n'
+        "[[waypoints]]\ncenter = [1, 0, 1]\nradius = 0.115\n"
+    )
     with pytest.raises(InfeasibleProblemError, match="waypoint 0"):
         Planner().plan(load_scenario(f), get_preset("morphing"))
 
@@ -108,51 +113,102 @@ def test_two_stage_refines(plans):
     assert res.lap_time_s <= plans[("paper-fig2-a", False)].lap_time_s + 1e-3
 
 
-@pytest.mark.parametrize("name, vehicle, morphing, k, limits, yaw", [
-    ("paper-fig2-b", "morphing", True, 2, Limits(max_speed_mps=1.0, max_tilt_deg=10, max_body_rate_radps=1.0,
-                                                 min_height_m=1.19, max_total_thrust_n=9.0), False),
-    ("paper-fig3-seven-stage", "morphing", True, 1, Limits(), False),
-    ("paper-fig2-a", "cpc", False, 2, Limits(), False),
-    ("paper-fig2-a", "cpc", False, 2, Limits(max_body_rate_radps=2.0), True),
-    ("paper-fig2-c", "morphing", True, 2, Limits(max_body_rate_radps=1.0), True),
-])
+@pytest.mark.parametrize(
+    "name, vehicle, morphing, k, limits, yaw",
+    [
+        (
+            "paper-fig2-b",
+            "morphing",
+            True,
+            2,
+            Limits(
+                max_speed_mps=1.0, max_tilt_deg=10, max_body_rate_radps=1.0, min_height_m=1.19, max_total_thrust_n=9.0
+            ),
+            False,
+        ),
+        ("paper-fig3-seven-stage", "morphing", True, 1, Limits(), False),
+        ("paper-fig2-a", "cpc", False, 2, Limits(), False),
+        ("paper-fig2-a", "cpc", False, 2, Limits(max_body_rate_radps=2.0), True),
+        ("paper-fig2-c", "morphing", True, 2, Limits(max_body_rate_radps=1.0), True),
+    ],
+)
 def test_whole_cost_gradient_matches_finite_differences(name, vehicle, morphing, k, limits, yaw):
     sc, v = load_scenario(name), get_preset(vehicle)
     opts = PlannerOptions()
-    arm = v.arm_length_max_m if not morphing else v.arm_length_max_m
-    g = gate_set(sc, v, clearance_margin_m=1e-3, r_floor_m=opts.r_floor_m, morphing=morphing,
-                 fixed_arm=arm)
+    arm = v.arm_length_max_m
+    g = gate_set(sc, v, clearance_margin_m=1e-3, r_floor_m=opts.r_floor_m, morphing=morphing, fixed_arm=arm)
     cs = ConstraintSet(v, limits, morphing=morphing, margin=0.01)
-    pr = TrajectoryProblem(v, cs, boundary_rows(sc.start, arm, 4), boundary_rows(sc.end, arm, 4), g, pieces_per_segment=k, morphing=morphing, fixed_arm_m=arm, s=4,
-                           options=CostOptions(samples_per_piece=8, energy_weight=1e-3), free_end_arm=morphing,
-                           plan_yaw=yaw)
+    pr = TrajectoryProblem(
+        v,
+        cs,
+        boundary_rows(sc.start, arm, 4),
+        boundary_rows(sc.end, arm, 4),
+        g,
+        pieces_per_segment=k,
+        morphing=morphing,
+        fixed_arm_m=arm,
+        s=4,
+        options=CostOptions(samples_per_piece=8, energy_weight=1e-3),
+        free_end_arm=morphing,
+        plan_yaw=yaw,
+    )
     pr.set_weights({n: 1e3 for n in cs.names})
     rng = np.random.default_rng(11)
     x = _initial_guess(pr, sc, g, opts, v) + 0.2 * rng.normal(size=pr.layout.size)
     f, grad, ev = pr.evaluate(x)
     h = 1e-6
-    fd = np.array([(pr.evaluate(x + h * e, need_grad=False)[0] - pr.evaluate(x - h * e, need_grad=False)[0]) / (2 * h)
-                   for e in np.eye(x.size)])
+    fd = np.array(
+        [
+            (pr.evaluate(x + h * e, need_grad=False)[0] - pr.evaluate(x - h * e, need_grad=False)[0]) / (2 * h)
+            for e in np.eye(x.size)
+        ]
+    )
     np.testing.assert_allclose(grad, fd, rtol=1e-4, atol=1e-6 * (1 + np.abs(fd).max()))
 
 
 def test_builtins_listed():
-    assert set(builtin_names()) == {"paper-fig2-a", "paper-fig2-b", "paper-fig2-c", "paper-fig3-seven-stage", "split-s",
-                                    "togt-7g-multiprisma", "narrow-multigate", "slot"}
+    assert set(builtin_names()) == {
+        "paper-fig2-a",
+        "paper-fig2-b",
+        "paper-fig2-c",
+        "paper-fig3-seven-stage",
+        "split-s",
+        "togt-7g-multiprisma",
+        "narrow-multigate",
+        "slot",
+    }
     sc = load_scenario("split-s")
     assert len(sc.waypoints) == 19 and sc.vehicle == "cpc"
 
 
-@pytest.mark.parametrize("text, needle", [
-    ('name = "x"\n[start]\nposition = [0, 0, 1]\n[end]\nposition = [1, 0, 1]\n[[waypoints]]\ncentre = [1, 1, 1]\nradius = 0.3\n', "centre"),
-    ('name = "x"\n[end]\nposition = [1, 0, 1]\n[[waypoints]]\ncenter = [1, 1, 1]\nradius = 0.3\n', "start"),
-    ('name = "x"\n[start]\nposition = [0, 0, 1]\n[end]\nposition = [1, 0, 1]\n[[waypoints]]\ncenter = [1, 1, 1]\nradius = -0.3\n', "radius"),
-    ('name = "x"\n[start]\nposition = [0, nan, 1]\n[end]\nposition = [1, 0, 1]\n[[waypoints]]\ncenter = [1, 1, 1]\nradius = 0.3\n', "start.position"),
-    ('name = "x"\n[start]\nposition = [0, 0]\n[end]\nposition = [1, 0, 1]\n[[waypoints]]\ncenter = [1, 1, 1]\nradius = 0.3\n', "start.position"),
-    ('name = "x"\n[start]\nposition = [0, 0, 1]\n[end]\nposition = [1, 0, 1]\nwaypoints = []\n', "waypoints"),
-    ('name = "x"\n[start]\nposition = [0, 0, 1]\n[end]\nposition = [1, 0, 1]\n[[waypoints]]\ncenter = [1, 1, 1]\nradius = 0.3\n[limits]\nmax_tilt = 30\n', "max_tilt"),
-    ('name = "x"\n[start\n', "invalid TOML"),
-])
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        (
+            'name = "x"\n[start]\nposition = [0, 0, 1]\n[end]\nposition = [1, 0, 1]\n[[waypoints]]\ncentre = [1, 1, 1]\nradius = 0.3\n',
+            "centre",
+        ),
+        ('name = "x"\n[end]\nposition = [1, 0, 1]\n[[waypoints]]\ncenter = [1, 1, 1]\nradius = 0.3\n', "start"),
+        (
+            'name = "x"\n[start]\nposition = [0, 0, 1]\n[end]\nposition = [1, 0, 1]\n[[waypoints]]\ncenter = [1, 1, 1]\nradius = -0.3\n',
+            "radius",
+        ),
+        (
+            'name = "x"\n[start]\nposition = [0, nan, 1]\n[end]\nposition = [1, 0, 1]\n[[waypoints]]\ncenter = [1, 1, 1]\nradius = 0.3\n',
+            "start.position",
+        ),
+        (
+            'name = "x"\n[start]\nposition = [0, 0]\n[end]\nposition = [1, 0, 1]\n[[waypoints]]\ncenter = [1, 1, 1]\nradius = 0.3\n',
+            "start.position",
+        ),
+        ('name = "x"\n[start]\nposition = [0, 0, 1]\n[end]\nposition = [1, 0, 1]\nwaypoints = []\n', "waypoints"),
+        (
+            'name = "x"\n[start]\nposition = [0, 0, 1]\n[end]\nposition = [1, 0, 1]\n[[waypoints]]\ncenter = [1, 1, 1]\nradius = 0.3\n[limits]\nmax_tilt = 30\n',
+            "max_tilt",
+        ),
+        ('name = "x"\n[start\n', "invalid TOML"),
+    ],
+)
 def test_bad_scenario_files(tmp_path, text, needle):
     f = tmp_path / "bad.toml"
     f.write_text(text)

@@ -19,31 +19,47 @@ def _problem(name, vehicle, morphing, pieces, limits=Limits(), yaw=False, kappa=
     sc, v = load_scenario(name), get_preset(vehicle)
     opts = PlannerOptions()
     arm = v.arm_length_max_m
-    g = gate_set(sc, v, clearance_margin_m=1e-3, r_floor_m=opts.r_floor_m, morphing=morphing,
-                 fixed_arm=arm)
+    g = gate_set(sc, v, clearance_margin_m=1e-3, r_floor_m=opts.r_floor_m, morphing=morphing, fixed_arm=arm)
     cs = ConstraintSet(v, limits, morphing=morphing, margin=0.003)
-    pr = TrajectoryProblem(v, cs, boundary_rows(sc.start, arm, 4), boundary_rows(sc.end, arm, 4), g, pieces_per_segment=pieces, morphing=morphing, fixed_arm_m=arm, s=4,
-                           options=CostOptions(samples_per_piece=kappa), free_end_arm=morphing, plan_yaw=yaw)
+    pr = TrajectoryProblem(
+        v,
+        cs,
+        boundary_rows(sc.start, arm, 4),
+        boundary_rows(sc.end, arm, 4),
+        g,
+        pieces_per_segment=pieces,
+        morphing=morphing,
+        fixed_arm_m=arm,
+        s=4,
+        options=CostOptions(samples_per_piece=kappa),
+        free_end_arm=morphing,
+        plan_yaw=yaw,
+    )
     return sc, v, g, opts, pr
 
 
-@pytest.mark.parametrize("name, vehicle, morphing, pieces, yaw", [
-    ("paper-fig2-b", "morphing", True, [1, 3], False),
-    ("paper-fig3-seven-stage", "morphing", True, [1, 2, 1, 3, 1, 1, 2, 1], False),
-    ("paper-fig2-a", "cpc", False, [2, 1], True),
-])
+@pytest.mark.parametrize(
+    "name, vehicle, morphing, pieces, yaw",
+    [
+        ("paper-fig2-b", "morphing", True, [1, 3], False),
+        ("paper-fig3-seven-stage", "morphing", True, [1, 2, 1, 3, 1, 1, 2, 1], False),
+        ("paper-fig2-a", "cpc", False, [2, 1], True),
+    ],
+)
 def test_alm_cost_gradient_matches_finite_differences(name, vehicle, morphing, pieces, yaw):
     """The PHR terms (rho > 0, multipliers > 0) and uneven pieces per segment keep an exact gradient."""
-    sc, v, g, opts, pr = _problem(name, vehicle, morphing, pieces, Limits(max_body_rate_radps=1.5) if yaw else Limits(),
-                                  yaw)
+    sc, v, g, opts, pr = _problem(
+        name, vehicle, morphing, pieces, Limits(max_body_rate_radps=1.5) if yaw else Limits(), yaw
+    )
     rng = np.random.default_rng(5)
     pr.rho = 50.0
     pr.multipliers[...] = rng.uniform(0.0, 2.0, size=pr.multipliers.shape)
     x = _initial_guess(pr, sc, g, opts, v) + 0.1 * rng.normal(size=pr.layout.size)
     f, grad = pr.cost_and_gradient(x)
     h = 1e-6
-    fd = np.array([(pr.cost_and_gradient(x + h * e)[0] - pr.cost_and_gradient(x - h * e)[0]) / (2 * h)
-                   for e in np.eye(x.size)])
+    fd = np.array(
+        [(pr.cost_and_gradient(x + h * e)[0] - pr.cost_and_gradient(x - h * e)[0]) / (2 * h) for e in np.eye(x.size)]
+    )
     np.testing.assert_allclose(grad, fd, rtol=1e-4, atol=1e-6 * (1 + np.abs(fd).max()))
 
 
@@ -92,8 +108,10 @@ def test_smoothed_l1_penalty_still_plans():
     assert res.feasible and res.lap_time_s == pytest.approx(1.218, rel=0.02)
 
 
-@pytest.mark.parametrize("bad", [dict(penalty="l2"), dict(refine_allocation="random"), dict(alm_rho=0.0),
-                                 dict(refine_rotation_per_piece_rad=-1.0)])
+@pytest.mark.parametrize(
+    "bad",
+    [dict(penalty="l2"), dict(refine_allocation="random"), dict(alm_rho=0.0), dict(refine_rotation_per_piece_rad=-1.0)],
+)
 def test_bad_planner_options(bad):
     with pytest.raises(ValueError):
         PlannerOptions(**bad)

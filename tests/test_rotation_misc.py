@@ -37,8 +37,9 @@ def test_rotmat_to_quat_inverts_quat_to_rotmat_up_to_sign():
 
 def test_euler_zyx_to_quat_known_cases():
     # yaw 90 deg about z: q = (cos 45, 0, 0, sin 45), scalar first
-    np.testing.assert_allclose(euler_zyx_to_quat(0.0, 0.0, np.pi / 2), [np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)],
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        euler_zyx_to_quat(0.0, 0.0, np.pi / 2), [np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)], atol=1e-12
+    )
     # roll 90 deg: body y goes to world z
     r = quat_to_rotmat(euler_zyx_to_quat(np.pi / 2, 0.0, 0.0))
     np.testing.assert_allclose(r @ [0, 1, 0], [0, 0, 1], atol=1e-12)

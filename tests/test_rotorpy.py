@@ -7,8 +7,9 @@ import pytest
 
 from morphquad.sim.rotorpy_plant import rotorpy_available
 
-pytestmark = pytest.mark.skipif(not rotorpy_available(), reason="optional extra 'rotorpy' not installed "
-                                                                "(pip install 'morphquad[rotorpy]')")
+pytestmark = pytest.mark.skipif(
+    not rotorpy_available(), reason="optional extra 'rotorpy' not installed (pip install 'morphquad[rotorpy]')"
+)
 
 
 def test_hover_holds_in_rotorpy(morphing):

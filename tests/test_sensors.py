@@ -15,9 +15,19 @@ from morphquad.sim.sensors import SENSOR_PRESETS, PoseSensorSpec, SensorStream, 
 
 def test_presets_hold_the_documented_values():
     m, o = sensor_preset("mocap"), sensor_preset("onboard")
-    assert (m.pose.position_noise_m, m.pose.attitude_noise_deg, m.pose.rate_hz, m.pose.latency_s) == (0.001, 0.1, 200, 0.005)
+    assert (m.pose.position_noise_m, m.pose.attitude_noise_deg, m.pose.rate_hz, m.pose.latency_s) == (
+        0.001,
+        0.1,
+        200,
+        0.005,
+    )
     assert m.imu.gyro_noise_radps == 0.005
-    assert (o.pose.position_noise_m, o.pose.attitude_noise_deg, o.pose.rate_hz, o.pose.latency_s) == (0.01, 0.5, 100, 0.02)
+    assert (o.pose.position_noise_m, o.pose.attitude_noise_deg, o.pose.rate_hz, o.pose.latency_s) == (
+        0.01,
+        0.5,
+        100,
+        0.02,
+    )
     assert (o.imu.gyro_noise_radps, o.imu.accel_noise_mps2) == (0.02, 0.1)
     assert o.imu.gyro_bias_init_radps > 0 and o.imu.accel_bias_init_mps2 > 0
     assert sensor_preset("ideal").ideal and set(SENSOR_PRESETS) == {"ideal", "mocap", "onboard"}
@@ -26,7 +36,7 @@ def test_presets_hold_the_documented_values():
 
 
 def test_bad_sensor_values_are_refused():
-    with pytest.raises(OptionsError, match="pose.rate_hz"):
+    with pytest.raises(OptionsError, match=r"pose\.rate_hz"):
         SensorSuite(pose=PoseSensorSpec(rate_hz=0.0))
     with pytest.raises(OptionsError, match="position_noise_m"):
         SensorSuite(pose=PoseSensorSpec(position_noise_m=-1.0))

@@ -46,13 +46,17 @@ def test_free_fall_and_constant_disturbance(morphing):
     # it sinks with the net acceleration of the floor thrust: z = -(g - 4 k_T w_min^2 / m) t^2 / 2, less
     # what the 20 ms motor lag adds on the way down from hover (tau * dw * t to first order)
     k, m, tau = morphing.thrust_coeff_n_per_radps2, morphing.mass_kg, morphing.motor_time_constant_s
-    a_net = 9.81 - 4 * k * lo ** 2 / m
+    a_net = 9.81 - 4 * k * lo**2 / m
     w_h = morphing.hover_rotor_speed_radps
-    lag = 4 * k * (w_h ** 2 - lo ** 2) / m * tau * (1.0 - tau)  # extra thrust impulse while the rotors slow down
+    lag = 4 * k * (w_h**2 - lo**2) / m * tau * (1.0 - tau)  # extra thrust impulse while the rotors slow down
     assert log.position_m[-1, 2] - s.position_m[2] == pytest.approx(-0.5 * a_net + lag, rel=0.03)
     assert np.abs(log.position_m[-1, :2] - s.position_m[:2]).max() < 1e-9
-    log = Simulator(morphing).run(Hold(morphing.hover_rotor_speed_radps, s.servo_angle_rad), 1.0, s,
-                                  disturbance=ConstantDisturbance(acceleration_mps2=(0.2, 0, 0)))
+    log = Simulator(morphing).run(
+        Hold(morphing.hover_rotor_speed_radps, s.servo_angle_rad),
+        1.0,
+        s,
+        disturbance=ConstantDisturbance(acceleration_mps2=(0.2, 0, 0)),
+    )
     assert log.position_m[-1, 0] == pytest.approx(0.1, rel=1e-6)  # x = a t^2 / 2
 
 

@@ -7,8 +7,20 @@ import sys
 
 import pytest
 
-HEAVY = ("numba", "scipy", "matplotlib", "casadi", "rotorpy", "dask", "distributed", "pyarrow", "plotly",
-         "foxglove", "mcap", "daqp")
+HEAVY = (
+    "numba",
+    "scipy",
+    "matplotlib",
+    "casadi",
+    "rotorpy",
+    "dask",
+    "distributed",
+    "pyarrow",
+    "plotly",
+    "foxglove",
+    "mcap",
+    "daqp",
+)
 
 PROBE = """
 import atexit, json, sys
@@ -27,21 +39,27 @@ def _modules(body: str) -> set[str]:
 
 
 def _cli(*args: str) -> str:
-    return ("import sys\nfrom morphquad.cli.main import main\nsys.argv = ['morphquad', " +
-            ", ".join(repr(a) for a in args) + "]\ntry:\n    main()\nexcept SystemExit:\n    pass\n")
+    return (
+        "import sys\nfrom morphquad.cli.main import main\nsys.argv = ['morphquad', "
+        + ", ".join(repr(a) for a in args)
+        + "]\ntry:\n    main()\nexcept SystemExit:\n    pass\n"
+    )
 
 
-@pytest.mark.parametrize("body", [
-    "import morphquad",
-    "import morphquad.planning, morphquad.flight, morphquad.sweep, morphquad.report, morphquad.scenarios",
-    _cli("--version"),
-    _cli("--help"),
-    _cli("plan", "--help"),
-    _cli("scenarios"),
-    _cli("sweep", "--list"),
-    _cli("plan", "no-such-scenario"),
-    _cli("track", "x", "--seed", "-1"),
-])
+@pytest.mark.parametrize(
+    "body",
+    [
+        "import morphquad",
+        "import morphquad.planning, morphquad.flight, morphquad.sweep, morphquad.report, morphquad.scenarios",
+        _cli("--version"),
+        _cli("--help"),
+        _cli("plan", "--help"),
+        _cli("scenarios"),
+        _cli("sweep", "--list"),
+        _cli("plan", "no-such-scenario"),
+        _cli("track", "x", "--seed", "-1"),
+    ],
+)
 def test_light_start(body):
     loaded = _modules(body)
     heavy = sorted(m for m in loaded if m.split(".")[0] in HEAVY)

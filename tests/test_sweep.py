@@ -38,20 +38,25 @@ def test_cases_are_the_grid_with_stable_ids():
 
 
 def test_random_axes_are_seeded():
-    text = TINY + '[random]\nsamples = 3\nseed = 4\n[[random.axes]]\nfield = "plant.mass_scale"\nlow = 0.9\nhigh = 1.1\n'
+    text = (
+        TINY + '[random]\nsamples = 3\nseed = 4\n[[random.axes]]\nfield = "plant.mass_scale"\nlow = 0.9\nhigh = 1.1\n'
+    )
     a, b = parse_sweep(text, "a").cases(), parse_sweep(text, "b").cases()
     assert len(a) == 12 and [c.case_id for c in a] == [c.case_id for c in b]
     masses = {c.mapping["plant.mass_scale"] for c in a}
     assert len(masses) == 3 and all(0.9 <= x <= 1.1 for x in masses)
 
 
-@pytest.mark.parametrize("bad, needle", [
-    ('name = "x"\n[base]\nscenario = "paper-fig2-a"\n[[axes]]\nfield = "vehicle.wings"\nvalues = [1]', "wings"),
-    ('name = "x"\n[base]\nscenario = "paper-fig2-a"\n[[axes]]\nfield = "planner.fastest"\nvalues = [1]', "fastest"),
-    ('name = "x"\n[base]\nscenario = "paper-fig2-a"\ncolour = 3', "colour"),
-    ('name = "x"\ntask = "fly"\n[base]\nscenario = "paper-fig2-a"', "task"),
-    ('name = "x"\n[[axes]]\nfield = "seed"\nvalues = [1]', "scenario"),
-])
+@pytest.mark.parametrize(
+    "bad, needle",
+    [
+        ('name = "x"\n[base]\nscenario = "paper-fig2-a"\n[[axes]]\nfield = "vehicle.wings"\nvalues = [1]', "wings"),
+        ('name = "x"\n[base]\nscenario = "paper-fig2-a"\n[[axes]]\nfield = "planner.fastest"\nvalues = [1]', "fastest"),
+        ('name = "x"\n[base]\nscenario = "paper-fig2-a"\ncolour = 3', "colour"),
+        ('name = "x"\ntask = "fly"\n[base]\nscenario = "paper-fig2-a"', "task"),
+        ('name = "x"\n[[axes]]\nfield = "seed"\nvalues = [1]', "scenario"),
+    ],
+)
 def test_bad_sweep_files_name_the_field(bad, needle):
     with pytest.raises(InputFileError, match=needle):
         parse_sweep(bad, "bad.toml")
@@ -76,9 +81,15 @@ def test_builtin_sweeps_are_valid():
 def test_sweep_runs_on_dask_resumes_and_keeps_failures_as_rows(tmp_path):
     f = tmp_path / "s.toml"
     # the second scenario cannot be passed by the rigid 0.2 m frame: a 'refused' row, not a lost sweep
-    f.write_text(TINY.replace('scenario = "paper-fig2-a"\n', "").replace(
-        "[[axes]]\nfield = \"vehicle", "[[axes]]\nfield = \"scenario\"\nvalues = [\"paper-fig2-a\", "
-        "\"paper-fig3-seven-stage\"]\n[[axes]]\nfield = \"vehicle").replace("[0.11, 0.15]", "[0.11]"))
+    f.write_text(
+        TINY.replace('scenario = "paper-fig2-a"\n', "")
+        .replace(
+            '[[axes]]\nfield = "vehicle',
+            '[[axes]]\nfield = "scenario"\nvalues = ["paper-fig2-a", '
+            '"paper-fig3-seven-stage"]\n[[axes]]\nfield = "vehicle',
+        )
+        .replace("[0.11, 0.15]", "[0.11]")
+    )
     out = tmp_path / "o"
     r = CliRunner().invoke(app, ["sweep", str(f), "--out", str(out), "--workers", "2", "--json"])
     assert r.exit_code == 0, r.output

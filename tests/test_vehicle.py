@@ -59,7 +59,7 @@ def test_vehicle_file_overrides_preset(tmp_path):
         ('base = "morphing"\nmass_kg = nan\n', "mass_kg"),
         ('base = "morphing"\n[arm.geometry]\nlx_m = inf\n', "arm.geometry.lx_m"),
         ('base = "nope"\n', "base"),
-        ('mass_kg = 0.9\n', "missing field"),
+        ("mass_kg = 0.9\n", "missing field"),
         ('base = "morphing"\nmass_kg = "heavy"\n', "mass_kg"),
         ('base = "morphing"\n[arm.dynamics]\na_per_s = 3.0\n', "a_per_s"),
     ],
@@ -89,10 +89,16 @@ def test_params_validation_direct(morphing):
 
 def test_full_vehicle_file_without_base(cpc):
     data = {
-        "name": "mine", "mass_kg": 1.0, "arm_length_min_m": 0.2, "arm_length_max_m": 0.2,
-        "inertia_base_kgm2": [0.01, 0.01, 0.02], "inertia_arm_kg": [0, 0, 0],
-        "thrust_coeff_n_per_radps2": 1e-5, "moment_coeff_nm_per_radps2": 1e-7,
-        "rotor_speed_min_radps": 100.0, "rotor_speed_max_radps": 1000.0,
+        "name": "mine",
+        "mass_kg": 1.0,
+        "arm_length_min_m": 0.2,
+        "arm_length_max_m": 0.2,
+        "inertia_base_kgm2": [0.01, 0.01, 0.02],
+        "inertia_arm_kg": [0, 0, 0],
+        "thrust_coeff_n_per_radps2": 1e-5,
+        "moment_coeff_nm_per_radps2": 1e-7,
+        "rotor_speed_min_radps": 100.0,
+        "rotor_speed_max_radps": 1000.0,
     }
     v = vehicle_from_mapping(data, "mine.toml")
     assert v.is_rigid and v.hover_rotor_speed_radps == pytest.approx(np.sqrt(9.81 / 4e-5))

@@ -83,7 +83,7 @@ class MorphquadCacheLocator(caching._CacheLocator):
 
 def register() -> None:
     """Put :class:`MorphquadCacheLocator` first among numba's locators (idempotent)."""
-    impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # numba >= 0.61 / 0.60
+    impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # type: ignore[attr-defined]  # numba 0.60
     classes = impl._locator_classes
     if MorphquadCacheLocator not in classes:
         classes.insert(0, MorphquadCacheLocator)

@@ -38,5 +38,6 @@ def available(extra: str) -> bool:
 def require(extra: str) -> None:
     """Raise :class:`ExtraNotInstalledError` with the install command unless ``extra`` is installed."""
     if not available(extra):
-        raise ExtraNotInstalledError(f"this needs the optional extra '{extra}' ({EXTRAS[extra][1]}): "
-                                     f"python -m pip install 'morphquad[{extra}]'")
+        raise ExtraNotInstalledError(
+            f"this needs the optional extra '{extra}' ({EXTRAS[extra][1]}): python -m pip install 'morphquad[{extra}]'"
+        )

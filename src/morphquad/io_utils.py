@@ -44,7 +44,7 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
-def atomic_write(path: str | Path, write: Callable[[IO[bytes]], None]) -> Path:
+def atomic_write(path: str | Path, write: Callable[[IO[bytes]], object]) -> Path:
     """Call ``write(fh)`` on a temporary binary file, flush it to disk and rename it onto ``path``.
 
     A failure never leaves a partial file at ``path``; the file gets ``0666 & ~umask``.
@@ -100,8 +100,10 @@ def check_output_dir(path: str | Path, *, option: str = "--out") -> Path:
             raise OutputError(f"{option} {p}: exists and is not a folder")
         entries = [e.name for e in p.iterdir()]
         if entries and MARKER not in entries:
-            raise OutputError(f"{option} {p}: the folder holds other files ({', '.join(sorted(entries)[:3])}"
-                              f"{', ...' if len(entries) > 3 else ''}); choose a new or empty folder")
+            raise OutputError(
+                f"{option} {p}: the folder holds other files ({', '.join(sorted(entries)[:3])}"
+                f"{', ...' if len(entries) > 3 else ''}); choose a new or empty folder"
+            )
         parent = p.resolve().parent
     else:
         parent = p.absolute().parent
@@ -157,8 +159,9 @@ class OutputDir:
         (self.staging / MARKER).write_text("written by morphquad; a rerun may replace this folder\n")
         return self.staging
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
         staging = self.staging
         assert staging is not None
         if exc_type is not None:

@@ -27,9 +27,13 @@ def options_mapping(options: Any) -> Any:
 def scenario_record(scenario: Any) -> dict[str, Any]:
     """Name, source, SHA-256 and text of a :class:`~morphquad.scenarios.schema.Scenario`."""
     text = getattr(scenario, "text", "") or ""
-    return {"name": scenario.name, "source": getattr(scenario, "source", ""),
-            "sha256": hashlib.sha256(text.encode("utf-8")).hexdigest() if text else None,
-            "vehicle": scenario.vehicle, "text": text or None}
+    return {
+        "name": scenario.name,
+        "source": getattr(scenario, "source", ""),
+        "sha256": hashlib.sha256(text.encode("utf-8")).hexdigest() if text else None,
+        "vehicle": scenario.vehicle,
+        "text": text or None,
+    }
 
 
 def provenance(*, vehicle: Any = None, scenario: Any = None, **options: Any) -> dict[str, Any]:

@@ -101,8 +101,8 @@ class Progress:
         self.tty = sys.stderr.isatty()
         self.t0 = time.perf_counter()
         self._last = ""
-        self._live = None
-        self._task = None
+        self._live: Any = None
+        self._task: Any = None
 
     def __call__(self, message: str, fraction: float | None = None) -> None:
         if not self.enabled:
@@ -117,8 +117,13 @@ class Progress:
             from rich.progress import BarColumn, TextColumn, TimeElapsedColumn
             from rich.progress import Progress as RichProgress
 
-            self._live = RichProgress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(),
-                                      console=Console(stderr=True), transient=True)
+            self._live = RichProgress(
+                TextColumn("{task.description}"),
+                BarColumn(),
+                TimeElapsedColumn(),
+                console=Console(stderr=True),
+                transient=True,
+            )
             self._live.start()
             self._task = self._live.add_task(message, total=1.0)
         self._live.update(self._task, description=message, completed=fraction or 0.0)
@@ -141,8 +146,10 @@ def first_run_notice(progress: Progress) -> None:
 
     marker = _numba_cache.cache_root() / f".warm-{_numba_cache.source_key()}"
     if not marker.exists():
-        progress("first run of this version: numba compiles the kernels once and caches them "
-                 f"in {_numba_cache.cache_root()} (about a minute on 2 cores)")
+        progress(
+            "first run of this version: numba compiles the kernels once and caches them "
+            f"in {_numba_cache.cache_root()} (about a minute on 2 cores)"
+        )
 
 
 def mark_warm() -> None:

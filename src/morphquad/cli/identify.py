@@ -28,11 +28,13 @@ class What(str, Enum):
 
 
 @handle_errors
-def identify(what: What = typer.Argument(..., help="arm (eq. 4 dynamics) or drag (linear and quadratic drag, lift)"),
-             log: Path = typer.Argument(..., help="the flight log CSV (flight.csv of 'track --out', or your own)"),
-             vehicle: str = typer.Option("morphing", "--vehicle", help="the vehicle the fit starts from (preset or file)"),
-             output: Path = typer.Option(None, "-o", "--output", help="write the vehicle file with the fitted values (TOML)"),
-             json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object")) -> None:
+def identify(
+    what: What = typer.Argument(..., help="arm (eq. 4 dynamics) or drag (linear and quadratic drag, lift)"),
+    log: Path = typer.Argument(..., help="the flight log CSV (flight.csv of 'track --out', or your own)"),
+    vehicle: str = typer.Option("morphing", "--vehicle", help="the vehicle the fit starts from (preset or file)"),
+    output: Path = typer.Option(None, "-o", "--output", help="write the vehicle file with the fitted values (TOML)"),
+    json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object"),
+) -> None:
     """Fit the arm dynamics (eq. 4) or the aerodynamic terms from a flight log; report the fit quality."""
     from morphquad.errors import InputFileError
     from morphquad.io_utils import atomic_write_text, check_output_file
@@ -52,25 +54,50 @@ def identify(what: What = typer.Argument(..., help="arm (eq. 4 dynamics) or drag
             raise InputFileError(f"vehicle '{base.name}' is rigid: it has no arm to identify")
         fit = identify_arm_dynamics_csv(log)
         d = fit.dynamics
-        fitted = dataclasses.replace(base, arm=dataclasses.replace(base.arm, dynamics=d),
-                                     assumptions=tuple(base.assumptions) + (
-                                         f"arm dynamics identified from {log.name}: a={d.a_per_s:.4g}, b={d.b_per_s2:.4g}, "
-                                         f"c={d.c_m_per_rad_s2:.4g}, d={d.d_m_per_s2:.4g} (R^2 {fit.r_squared:.4f})",))
-        result = {"what": "arm", "log": str(log), "samples": fit.num_samples, "r_squared": fit.r_squared,
-                  "residual_rms_m": fit.residual_rms_m,
-                  "fitted": {"a_per_s": d.a_per_s, "b_per_s2": d.b_per_s2, "c_m_per_rad_s2": d.c_m_per_rad_s2,
-                             "d_m_per_s2": d.d_m_per_s2, "natural_frequency_radps": d.natural_frequency_radps,
-                             "damping_ratio": d.damping_ratio}}
+        fitted = dataclasses.replace(
+            base,
+            arm=dataclasses.replace(base.arm, dynamics=d),
+            assumptions=tuple(base.assumptions)
+            + (
+                f"arm dynamics identified from {log.name}: a={d.a_per_s:.4g}, b={d.b_per_s2:.4g}, "
+                f"c={d.c_m_per_rad_s2:.4g}, d={d.d_m_per_s2:.4g} (R^2 {fit.r_squared:.4f})",
+            ),
+        )
+        result = {
+            "what": "arm",
+            "log": str(log),
+            "samples": fit.num_samples,
+            "r_squared": fit.r_squared,
+            "residual_rms_m": fit.residual_rms_m,
+            "fitted": {
+                "a_per_s": d.a_per_s,
+                "b_per_s2": d.b_per_s2,
+                "c_m_per_rad_s2": d.c_m_per_rad_s2,
+                "d_m_per_s2": d.d_m_per_s2,
+                "natural_frequency_radps": d.natural_frequency_radps,
+                "damping_ratio": d.damping_ratio,
+            },
+        }
     else:
         from morphquad.model.aero_identification import identify_aero_csv
 
         aero = identify_aero_csv(log, base)
         fitted = aero.apply(base)
-        result = {"what": "drag", "log": str(log), "samples": aero.num_samples, "r_squared": aero.r_squared,
-                  "residual_rms_mps2": aero.residual_rms_mps2, "max_speed_mps": aero.max_speed_mps,
-                  "fitted": {"drag_coeff_per_s": aero.drag_coeff_per_s, "drag_quadratic_per_m": aero.drag_quadratic_per_m,
-                             "translational_lift_n_per_mps2": aero.translational_lift_n_per_mps2},
-                  "std_errors": aero.std_errors.tolist(), "bias_mps2": aero.bias_mps2.tolist()}
+        result = {
+            "what": "drag",
+            "log": str(log),
+            "samples": aero.num_samples,
+            "r_squared": aero.r_squared,
+            "residual_rms_mps2": aero.residual_rms_mps2,
+            "max_speed_mps": aero.max_speed_mps,
+            "fitted": {
+                "drag_coeff_per_s": aero.drag_coeff_per_s,
+                "drag_quadratic_per_m": aero.drag_quadratic_per_m,
+                "translational_lift_n_per_mps2": aero.translational_lift_n_per_mps2,
+            },
+            "std_errors": aero.std_errors.tolist(),
+            "bias_mps2": aero.bias_mps2.tolist(),
+        }
     if output is not None:
         atomic_write_text(output, vehicle_toml(fitted))
         result["vehicle_file"] = str(output)
@@ -80,8 +107,10 @@ def identify(what: What = typer.Argument(..., help="arm (eq. 4 dynamics) or drag
     from rich.table import Table
 
     t = Table(title=f"identified {what.value} from {log.name} ({result['samples']} samples)")
-    t.add_column("quantity"), t.add_column("value", justify="right")
-    for k, v in result["fitted"].items():
+    t.add_column("quantity")
+    t.add_column("value", justify="right")
+    values: dict[str, float] = result["fitted"]  # type: ignore[assignment]
+    for k, v in values.items():
         t.add_row(k, f"{v:.6g}")
     t.add_row("R^2", f"{result['r_squared']:.4f}")
     for k in ("residual_rms_m", "residual_rms_mps2", "max_speed_mps"):

@@ -18,10 +18,15 @@ from morphquad.cli import track as track_cmd
 from morphquad.cli import vehicle as vehicle_cmd
 from morphquad.cli.common import configure_logging
 
-app = typer.Typer(name="morphquad", add_completion=False, no_args_is_help=True, rich_markup_mode=None,
-                  pretty_exceptions_enable=False,
-                  help="Time-optimal planning and dual-loop MPC for morphing quadrotors.\n\n"
-                       "Exit codes: 0 success, 2 bad input, 3 infeasible plan or failed flight, 130 interrupted.")
+app = typer.Typer(
+    name="morphquad",
+    add_completion=False,
+    no_args_is_help=True,
+    rich_markup_mode=None,
+    pretty_exceptions_enable=False,
+    help="Time-optimal planning and dual-loop MPC for morphing quadrotors.\n\n"
+    "Exit codes: 0 success, 2 bad input, 3 infeasible plan or failed flight, 130 interrupted.",
+)
 app.command("demo")(track_cmd.demo)
 app.command("plan")(plan_cmd.plan)
 app.command("track")(track_cmd.track)
@@ -42,11 +47,15 @@ def _version(value: bool) -> None:
 
 
 @app.callback()
-def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
-                                       help="print the version and exit"),
-          verbose: int = typer.Option(0, "--verbose", "-v", count=True,
-                                      help="more log output on stderr (-v info, -vv debug and tracebacks)"),
-          quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress or warnings on stderr, errors only")) -> None:
+def _root(
+    version: bool = typer.Option(
+        False, "--version", callback=_version, is_eager=True, help="print the version and exit"
+    ),
+    verbose: int = typer.Option(
+        0, "--verbose", "-v", count=True, help="more log output on stderr (-v info, -vv debug and tracebacks)"
+    ),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress or warnings on stderr, errors only"),
+) -> None:
     """Time-optimal planning and dual-loop MPC for morphing quadrotors."""
     configure_logging(verbose, quiet)
 

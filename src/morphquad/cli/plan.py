@@ -32,19 +32,36 @@ REFINE_HELP = "least pieces per segment of the refinement (1-16)"
 PENALTY_HELP = "constraint handling: alm (augmented Lagrangian) or smoothed-l1 (eq. 15 literally)"
 FAST_HELP = "one-shot plan (one piece per segment), no refinement: quicker, slower laps"
 CLEARANCE_HELP = "kept between the frame and every hole, m (default: 0.001, or the scenario's [limits])"
-POINT_GATES_HELP = ("TOGT's point model: only the centre must pass each ball or gate opening (for like-for-like "
-                    "comparisons with TOGT-Planner); default: the whole frame at the planned attitude")
+POINT_GATES_HELP = (
+    "TOGT's point model: only the centre must pass each ball or gate opening (for like-for-like "
+    "comparisons with TOGT-Planner); default: the whole frame at the planned attitude"
+)
 
 
-def planner_options(*, rigid: bool = False, arm_length: float | None = None, fast: bool = False,
-                    refine_pieces: int = 3, penalty: str = "alm", minco_order: int = 4,
-                    clearance_margin: float | None = None, point_gates: bool = False) -> Any:
+def planner_options(
+    *,
+    rigid: bool = False,
+    arm_length: float | None = None,
+    fast: bool = False,
+    refine_pieces: int = 3,
+    penalty: str = "alm",
+    minco_order: int = 4,
+    clearance_margin: float | None = None,
+    point_gates: bool = False,
+) -> Any:
     """The :class:`~morphquad.planning.options.PlannerOptions` of the CLI flags (validated)."""
     from morphquad.planning.options import PlannerOptions
 
     check(arm_length is None or rigid, "--arm-length only applies to a rigid plan (add --rigid)")
-    kw: dict[str, Any] = dict(rigid=rigid, arm_length_m=arm_length, two_stage=not fast, minco_order=minco_order,
-                              penalty=penalty, refine_pieces=refine_pieces, point_gates=point_gates)
+    kw: dict[str, Any] = dict(
+        rigid=rigid,
+        arm_length_m=arm_length,
+        two_stage=not fast,
+        minco_order=minco_order,
+        penalty=penalty,
+        refine_pieces=refine_pieces,
+        point_gates=point_gates,
+    )
     if clearance_margin is not None:
         kw["clearance_margin_m"] = clearance_margin
     try:
@@ -53,8 +70,11 @@ def planner_options(*, rigid: bool = False, arm_length: float | None = None, fas
         from morphquad.errors import OptionsError
 
         if isinstance(exc, OptionsError):
-            flag = {"refine_pieces": "--refine-pieces", "clearance_margin_m": "--clearance-margin",
-                    "arm_length_m": "--arm-length"}
+            flag = {
+                "refine_pieces": "--refine-pieces",
+                "clearance_margin_m": "--clearance-margin",
+                "arm_length_m": "--arm-length",
+            }
             msg = str(exc)
             for k, v in flag.items():
                 msg = msg.replace(k, v)
@@ -67,12 +87,17 @@ def print_plan(result: Any) -> None:
     from rich.table import Table
 
     t = Table(title=f"plan '{result.scenario_name}' - {result.mode}, vehicle '{result.vehicle.name}'")
-    t.add_column("quantity"), t.add_column("value", justify="right")
+    t.add_column("quantity")
+    t.add_column("value", justify="right")
     t.add_row("lap time", f"{result.lap_time_s:.3f} s")
     t.add_row("path length", f"{result.path_length_m:.2f} m")
     t.add_row("arm length", f"{result.arm_length_min_m:.3f} .. {result.arm_length_max_m:.3f} m")
-    t.add_row("verdict", "[green]feasible[/]" if result.feasible else
-              "[red]infeasible: " + ", ".join(c.name for c in result.violated) + "[/]")
+    t.add_row(
+        "verdict",
+        "[green]feasible[/]"
+        if result.feasible
+        else "[red]infeasible: " + ", ".join(c.name for c in result.violated) + "[/]",
+    )
     t.add_row("pieces", str(result.trajectory.num_pieces))
     t.add_row("iterations / evaluations", f"{result.iterations} / {result.evaluations}")
     t.add_row("wall time", f"{result.wall_time_s * 1e3:.0f} ms")
@@ -80,8 +105,10 @@ def print_plan(result: Any) -> None:
     import math
 
     model = "centre only (TOGT's point model)" if result.point_gates else "the whole frame"
-    w = Table(title=f"waypoints and gates ({model}; clearance > 0: passes; tilt of the body z axis to the "
-                    "gate's normal, bank in the gate's plane)")
+    w = Table(
+        title=f"waypoints and gates ({model}; clearance > 0: passes; tilt of the body z axis to the "
+        "gate's normal, bank in the gate's plane)"
+    )
     for col in ("#", "shape", "t (s)", "arm (m)", "offset (m)", "tilt (deg)", "bank (deg)", "clearance (mm)"):
         w.add_column(col, justify="right")
 
@@ -89,14 +116,28 @@ def print_plan(result: Any) -> None:
         return "" if math.isnan(x) else f"{x:.1f}"
 
     for p in result.waypoints:
-        w.add_row(p.label[1:], p.shape, f"{p.time_s:.3f}", f"{p.arm_length_m:.4f}", f"{p.distance_m:.4f}", deg(p.tilt_to_normal_deg), deg(p.bank_in_plane_deg),
-                  f"{p.clearance_m * 1e3:.2f}")
+        w.add_row(
+            p.label[1:],
+            p.shape,
+            f"{p.time_s:.3f}",
+            f"{p.arm_length_m:.4f}",
+            f"{p.distance_m:.4f}",
+            deg(p.tilt_to_normal_deg),
+            deg(p.bank_in_plane_deg),
+            f"{p.clearance_m * 1e3:.2f}",
+        )
     c = Table(title="dense constraint check (violated when excess > tolerance)")
     for col in ("constraint", "limit", "worst", "excess", "tolerance", "ok"):
         c.add_column(col, justify="right")
     for ch in result.checks:
-        c.add_row(ch.name, f"{ch.limit:.4g} {ch.unit}", f"{ch.worst:.4g}", f"{ch.excess:+.4g}", f"{ch.tolerance:.3g}",
-                  "[green]yes[/]" if ch.satisfied else "[red]NO[/]")
+        c.add_row(
+            ch.name,
+            f"{ch.limit:.4g} {ch.unit}",
+            f"{ch.worst:.4g}",
+            f"{ch.excess:+.4g}",
+            f"{ch.tolerance:.3g}",
+            "[green]yes[/]" if ch.satisfied else "[red]NO[/]",
+        )
     with console() as out:
         out.print(t)
         out.print(w)
@@ -104,35 +145,48 @@ def print_plan(result: Any) -> None:
 
 
 @handle_errors
-def plan(scenario: str = typer.Argument(..., help="built-in scenario name, scenario TOML or TOGT race YAML"),
-         vehicle: str = typer.Option(None, "--vehicle", help="preset name or vehicle file (overrides the scenario's)"),
-         rigid: bool = typer.Option(False, "--rigid", help="fixed arm (the TOGT baseline)"),
-         arm_length: float = typer.Option(None, "--arm-length", help="fixed arm length of --rigid, m (default: max)"),
-         fast: bool = typer.Option(False, "--fast", help=FAST_HELP),
-         refine_pieces: int = typer.Option(3, "--refine-pieces", help=REFINE_HELP),
-         penalty: Penalty = typer.Option(Penalty.alm, "--penalty", help=PENALTY_HELP),
-         clearance_margin: float = typer.Option(None, "--clearance-margin", help=CLEARANCE_HELP),
-         point_gates: bool = typer.Option(False, "--point-mass-gates", help=POINT_GATES_HELP),
-         minco_order: MincoOrder = typer.Option(MincoOrder.snap, "--minco-order",
-                                                help="MINCO order s: 4 (minimum snap) or 3 (minimum jerk)"),
-         bound: bool = typer.Option(False, "--bound", help="also solve the point-mass lower bound ('reference' extra)"),
-         for_tracking: bool = typer.Option(False, "--for-tracking",
-                                           help="plan with the controller's limits and the tracking margins (a plan "
-                                                "'track PLAN_DIR' can fly)"),
-         max_tilt: float = typer.Option(None, "--max-tilt", help="with --for-tracking: the controller's tilt bound, "
-                                                                 "deg (default 36, the paper's pi/5)"),
-         out: Path = typer.Option(None, "--out", help="write plan.json, trajectory.csv, plan.npz and figures here"),
-         rate: float = typer.Option(200.0, "--rate", help=f"trajectory.csv sample rate, Hz (at most {MAX_RATE_HZ:g})"),
-         json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object")) -> None:
+def plan(
+    scenario: str = typer.Argument(..., help="built-in scenario name, scenario TOML or TOGT race YAML"),
+    vehicle: str = typer.Option(None, "--vehicle", help="preset name or vehicle file (overrides the scenario's)"),
+    rigid: bool = typer.Option(False, "--rigid", help="fixed arm (the TOGT baseline)"),
+    arm_length: float = typer.Option(None, "--arm-length", help="fixed arm length of --rigid, m (default: max)"),
+    fast: bool = typer.Option(False, "--fast", help=FAST_HELP),
+    refine_pieces: int = typer.Option(3, "--refine-pieces", help=REFINE_HELP),
+    penalty: Penalty = typer.Option(Penalty.alm, "--penalty", help=PENALTY_HELP),
+    clearance_margin: float = typer.Option(None, "--clearance-margin", help=CLEARANCE_HELP),
+    point_gates: bool = typer.Option(False, "--point-mass-gates", help=POINT_GATES_HELP),
+    minco_order: MincoOrder = typer.Option(
+        MincoOrder.snap, "--minco-order", help="MINCO order s: 4 (minimum snap) or 3 (minimum jerk)"
+    ),
+    bound: bool = typer.Option(False, "--bound", help="also solve the point-mass lower bound ('reference' extra)"),
+    for_tracking: bool = typer.Option(
+        False,
+        "--for-tracking",
+        help="plan with the controller's limits and the tracking margins (a plan 'track PLAN_DIR' can fly)",
+    ),
+    max_tilt: float = typer.Option(
+        None, "--max-tilt", help="with --for-tracking: the controller's tilt bound, deg (default 36, the paper's pi/5)"
+    ),
+    out: Path = typer.Option(None, "--out", help="write plan.json, trajectory.csv, plan.npz and figures here"),
+    rate: float = typer.Option(200.0, "--rate", help=f"trajectory.csv sample rate, Hz (at most {MAX_RATE_HZ:g})"),
+    json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object"),
+) -> None:
     """Plan a time-optimal trajectory (refined by default). Exit 0 feasible, 3 infeasible, 2 bad input.
 
     SCENARIO is a built-in name, a scenario TOML or a TOGT-Planner race file (.yaml)."""
     from morphquad.io_utils import OutputDir
 
     check(0 < rate <= MAX_RATE_HZ, f"--rate must be in (0, {MAX_RATE_HZ:g}] Hz, got {rate:g}")
-    opts = planner_options(rigid=rigid, arm_length=arm_length, fast=fast, refine_pieces=refine_pieces,
-                           penalty=penalty.value, minco_order=int(minco_order.value), clearance_margin=clearance_margin,
-                           point_gates=point_gates)
+    opts = planner_options(
+        rigid=rigid,
+        arm_length=arm_length,
+        fast=fast,
+        refine_pieces=refine_pieces,
+        penalty=penalty.value,
+        minco_order=int(minco_order.value),
+        clearance_margin=clearance_margin,
+        point_gates=point_gates,
+    )
     check(max_tilt is None or for_tracking, "--max-tilt applies to a plan made --for-tracking")
     controller = None
     if max_tilt is not None:
@@ -147,8 +201,9 @@ def plan(scenario: str = typer.Argument(..., help="built-in scenario name, scena
     from morphquad.scenarios import load_scenario
 
     sc = load_scenario(scenario, vehicle=vehicle)
-    result, summary = run_plan(sc, opts, bound=bound, progress=not json_out, for_tracking=for_tracking,
-                               controller=controller)
+    result, summary = run_plan(
+        sc, opts, bound=bound, progress=not json_out, for_tracking=for_tracking, controller=controller
+    )
     if target is not None:
         from morphquad.report.plan_report import write_plan_outputs
 
@@ -160,17 +215,28 @@ def plan(scenario: str = typer.Argument(..., help="built-in scenario name, scena
         print_plan(result)
         with console() as c:
             if "lower_bound_s" in summary:
-                c.print(f"point-mass lower bound {summary['lower_bound_s']:.3f} s: gap "
-                        f"{summary['optimality_gap_pct']:.1f} %")
+                c.print(
+                    f"point-mass lower bound {summary['lower_bound_s']:.3f} s: gap "
+                    f"{summary['optimality_gap_pct']:.1f} %"
+                )
             if out is not None:
-                c.print(f"outputs written to {out}/ (plan.json, trajectory.csv, plan.npz, plan.mcap for Foxglove, "
-                        "interactive_3d.html, figures)")
+                c.print(
+                    f"outputs written to {out}/ (plan.json, trajectory.csv, plan.npz, plan.mcap for Foxglove, "
+                    "interactive_3d.html, figures)"
+                )
     if not result.feasible:
         fail(f"plan infeasible: {', '.join(c.name for c in result.violated)} beyond tolerance", EXIT_FAILED)
 
 
-def run_plan(scenario: Any, opts: Any, *, bound: bool = False, progress: bool = True,
-             for_tracking: bool = False, controller: Any = None) -> tuple[Any, dict]:
+def run_plan(
+    scenario: Any,
+    opts: Any,
+    *,
+    bound: bool = False,
+    progress: bool = True,
+    for_tracking: bool = False,
+    controller: Any = None,
+) -> tuple[Any, dict]:
     """Plan ``scenario`` with its vehicle; the ``plan --json`` summary (with the bound if asked)."""
     from morphquad.model.vehicle_file import load_vehicle
     from morphquad.planning import Planner
@@ -191,8 +257,9 @@ def run_plan(scenario: Any, opts: Any, *, bound: bool = False, progress: bool = 
             from morphquad.planning.bound import BoundOptions, point_mass_bound
 
             prog("point-mass lower bound (IPOPT)")
-            b = point_mass_bound(scenario, result.vehicle, result.limits,
-                                 BoundOptions(rigid=opts.rigid, arm_length_m=opts.arm_length_m))
+            b = point_mass_bound(
+                scenario, result.vehicle, result.limits, BoundOptions(rigid=opts.rigid, arm_length_m=opts.arm_length_m)
+            )
             if b.success:
                 summary["lower_bound_s"] = b.lap_time_s
                 summary["optimality_gap_pct"] = 100.0 * (result.lap_time_s - b.lap_time_s) / b.lap_time_s
@@ -207,8 +274,11 @@ def _max_bank(result: Any) -> float:
     import math
 
     # the bank means something where the body z axis lies near the gate's plane (tilt to normal >= 60)
-    banks = [abs(w.bank_in_plane_deg) for w in result.waypoints
-             if not math.isnan(w.bank_in_plane_deg) and w.tilt_to_normal_deg >= 60]
+    banks = [
+        abs(w.bank_in_plane_deg)
+        for w in result.waypoints
+        if not math.isnan(w.bank_in_plane_deg) and w.tilt_to_normal_deg >= 60
+    ]
     return max(banks, default=float("nan"))
 
 
@@ -222,8 +292,10 @@ def _level_misfits(scenario: Any, reach_m: float) -> list[str]:
             continue
         chord = c.level_chord_m()
         if 2.0 * reach_m > chord:
-            out.append(f"{c.label} ({c.shape}): the full-arm frame level spans {2 * reach_m:.3f} m, more than the "
-                       f"opening's widest level chord {chord:.3f} m: it must bank (or contract) there")
+            out.append(
+                f"{c.label} ({c.shape}): the full-arm frame level spans {2 * reach_m:.3f} m, more than the "
+                f"opening's widest level chord {chord:.3f} m: it must bank (or contract) there"
+            )
     return out
 
 
@@ -231,12 +303,14 @@ PAPER_FIG2 = {"paper-fig2-a": (14.39, 19.77), "paper-fig2-b": (5.08, 2.23), "pap
 
 
 @handle_errors
-def compare(scenario: str = typer.Argument(..., help="built-in scenario name or scenario TOML path"),
-            vehicle: str = typer.Option(None, "--vehicle", help="preset name or vehicle file"),
-            fast: bool = typer.Option(False, "--fast", help=FAST_HELP),
-            refine_pieces: int = typer.Option(3, "--refine-pieces", help=REFINE_HELP),
-            penalty: Penalty = typer.Option(Penalty.alm, "--penalty", help=PENALTY_HELP),
-            json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object")) -> None:
+def compare(
+    scenario: str = typer.Argument(..., help="built-in scenario name or scenario TOML path"),
+    vehicle: str = typer.Option(None, "--vehicle", help="preset name or vehicle file"),
+    fast: bool = typer.Option(False, "--fast", help=FAST_HELP),
+    refine_pieces: int = typer.Option(3, "--refine-pieces", help=REFINE_HELP),
+    penalty: Penalty = typer.Option(Penalty.alm, "--penalty", help=PENALTY_HELP),
+    json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object"),
+) -> None:
     """Plan morphing and rigid (arm fixed at its maximum) and compare them (paper Fig. 2)."""
     from morphquad.errors import InputFileError
     from morphquad.scenarios import load_scenario
@@ -268,21 +342,43 @@ def compare(scenario: str = typer.Argument(..., help="built-in scenario name or 
     else:
         from rich.table import Table
 
-        t = Table(title=f"'{morph.scenario_name}': morphing vs rigid"
-                        + (f" (arm {rig.arm_length_max_m:.3f} m)" if rig is not None else ""))
+        t = Table(
+            title=f"'{morph.scenario_name}': morphing vs rigid"
+            + (f" (arm {rig.arm_length_max_m:.3f} m)" if rig is not None else "")
+        )
         for col in ("", "morphing", "rigid", "reduction", "paper"):
             t.add_column(col, justify="right")
         if rig is not None:
-            t.add_row("lap time (s)", f"{morph.lap_time_s:.3f}", f"{rig.lap_time_s:.3f}",
-                      f"{data['lap_time_reduction_pct']:.2f} %", f"{paper[1]:.2f} %" if paper else "-")
-            t.add_row("path length (m)", f"{morph.path_length_m:.3f}", f"{rig.path_length_m:.3f}",
-                      f"{data['path_length_reduction_pct']:.2f} %", f"{paper[0]:.2f} %" if paper else "-")
+            t.add_row(
+                "lap time (s)",
+                f"{morph.lap_time_s:.3f}",
+                f"{rig.lap_time_s:.3f}",
+                f"{data['lap_time_reduction_pct']:.2f} %",
+                f"{paper[1]:.2f} %" if paper else "-",
+            )
+            t.add_row(
+                "path length (m)",
+                f"{morph.path_length_m:.3f}",
+                f"{rig.path_length_m:.3f}",
+                f"{data['path_length_reduction_pct']:.2f} %",
+                f"{paper[0]:.2f} %" if paper else "-",
+            )
             t.add_row("feasible", str(morph.feasible), str(rig.feasible), "", "")
             if any(w.shape != "ball" for w in morph.waypoints):
-                t.add_row("shortest arm at a gate (m)", f"{min(w.arm_length_m for w in morph.waypoints):.3f}",
-                          f"{min(w.arm_length_m for w in rig.waypoints):.3f}", "", "")
-                t.add_row("largest |bank| in a standing gate (deg)", f"{_max_bank(morph):.0f}", f"{_max_bank(rig):.0f}",
-                          "", "")
+                t.add_row(
+                    "shortest arm at a gate (m)",
+                    f"{min(w.arm_length_m for w in morph.waypoints):.3f}",
+                    f"{min(w.arm_length_m for w in rig.waypoints):.3f}",
+                    "",
+                    "",
+                )
+                t.add_row(
+                    "largest |bank| in a standing gate (deg)",
+                    f"{_max_bank(morph):.0f}",
+                    f"{_max_bank(rig):.0f}",
+                    "",
+                    "",
+                )
         else:
             t.add_row("lap time (s)", f"{morph.lap_time_s:.3f}", "impassable", "", "")
         with console() as c:
@@ -296,11 +392,13 @@ def compare(scenario: str = typer.Argument(..., help="built-in scenario name or 
 
 
 @handle_errors
-def bound(scenario: str = typer.Argument(..., help="built-in scenario name or scenario TOML path"),
-          vehicle: str = typer.Option(None, "--vehicle", help="preset name or vehicle file"),
-          rigid: bool = typer.Option(False, "--rigid", help="centre radius with the fixed (maximum) arm"),
-          no_thrust_floor: bool = typer.Option(False, "--no-thrust-floor", help="ignore the rotors' minimum thrust"),
-          json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object")) -> None:
+def bound(
+    scenario: str = typer.Argument(..., help="built-in scenario name or scenario TOML path"),
+    vehicle: str = typer.Option(None, "--vehicle", help="preset name or vehicle file"),
+    rigid: bool = typer.Option(False, "--rigid", help="centre radius with the fixed (maximum) arm"),
+    no_thrust_floor: bool = typer.Option(False, "--no-thrust-floor", help="ignore the rotors' minimum thrust"),
+    json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object"),
+) -> None:
     """Point-mass minimum time through the same holes: a lower bound (needs the 'reference' extra)."""
     from morphquad.planning.bound import require_reference
 
@@ -314,15 +412,25 @@ def bound(scenario: str = typer.Argument(..., help="built-in scenario name or sc
     with Progress(enabled=not json_out) as prog:
         prog("point-mass minimum time (IPOPT)")
         b = point_mass_bound(sc, v, sc.limits, BoundOptions(rigid=rigid, use_thrust_floor=not no_thrust_floor))
-    data = {"scenario": sc.name, "vehicle": v.name, "lower_bound_s": b.lap_time_s, "path_length_m": b.path_length_m,
-            "segment_times_s": b.segment_times_s, "status": b.status, "success": b.success,
-            "wall_time_s": b.wall_time_s, "assumptions": list(b.assumptions)}
+    data = {
+        "scenario": sc.name,
+        "vehicle": v.name,
+        "lower_bound_s": b.lap_time_s,
+        "path_length_m": b.path_length_m,
+        "segment_times_s": b.segment_times_s,
+        "status": b.status,
+        "success": b.success,
+        "wall_time_s": b.wall_time_s,
+        "assumptions": list(b.assumptions),
+    }
     if json_out:
         print_json(data)
     else:
         with console() as c:
-            c.print(f"point-mass minimum time for '{sc.name}' ({v.name}): [bold]{b.lap_time_s:.3f} s[/], "
-                    f"{b.path_length_m:.2f} m, IPOPT: {b.status}, {b.wall_time_s:.2f} s\n  " + "; ".join(b.assumptions))
+            c.print(
+                f"point-mass minimum time for '{sc.name}' ({v.name}): [bold]{b.lap_time_s:.3f} s[/], "
+                f"{b.path_length_m:.2f} m, IPOPT: {b.status}, {b.wall_time_s:.2f} s\n  " + "; ".join(b.assumptions)
+            )
     if not b.success:
         fail(f"IPOPT did not converge: {b.status}", EXIT_FAILED)
 
@@ -335,7 +443,8 @@ def scenarios() -> None:
     from morphquad.scenarios import describe_builtins
 
     t = Table(title="built-in scenarios")
-    t.add_column("name"), t.add_column("description")
+    t.add_column("name")
+    t.add_column("description")
     for name, desc in describe_builtins():
         t.add_row(name, desc)
     with console() as c:

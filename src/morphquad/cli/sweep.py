@@ -6,6 +6,7 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import typer
 
@@ -13,14 +14,17 @@ from morphquad.cli.common import EXIT_FAILED, Settings, check, console, fail, ha
 
 
 @handle_errors
-def sweep(target: str = typer.Argument(None, metavar="SWEEP", help="built-in sweep name or sweep TOML"),
-          out: Path = typer.Option(None, "--out", help="results folder (a rerun into it resumes)"),
-          workers: int = typer.Option(None, "--workers", help="worker processes of the embedded Dask cluster "
-                                                              "(default: one per core)"),
-          scheduler: str = typer.Option(None, "--scheduler", help="use an existing Dask scheduler, tcp://HOST:PORT"),
-          list_: bool = typer.Option(False, "--list", help="list the built-in sweeps and exit"),
-          dry_run: bool = typer.Option(False, "--dry-run", help="validate and count the cases, run nothing"),
-          json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object")) -> None:
+def sweep(
+    target: str = typer.Argument(None, metavar="SWEEP", help="built-in sweep name or sweep TOML"),
+    out: Path = typer.Option(None, "--out", help="results folder (a rerun into it resumes)"),
+    workers: int = typer.Option(
+        None, "--workers", help="worker processes of the embedded Dask cluster (default: one per core)"
+    ),
+    scheduler: str = typer.Option(None, "--scheduler", help="use an existing Dask scheduler, tcp://HOST:PORT"),
+    list_: bool = typer.Option(False, "--list", help="list the built-in sweeps and exit"),
+    dry_run: bool = typer.Option(False, "--dry-run", help="validate and count the cases, run nothing"),
+    json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object"),
+) -> None:
     """Run a sweep (or resume it): one Parquet row per case, a summary and figures. Exit 0 when every
     case has a row (a failed case is a row with its status), 3 when a case raised an error, 2 bad input."""
     from morphquad.sweep.loading import builtin_sweeps, load_sweep
@@ -33,7 +37,8 @@ def sweep(target: str = typer.Argument(None, metavar="SWEEP", help="built-in swe
         from rich.table import Table
 
         t = Table(title="built-in sweeps")
-        t.add_column("name"), t.add_column("description")
+        t.add_column("name")
+        t.add_column("description")
         for n, d in items:
             t.add_row(n, d)
         with console() as c:
@@ -42,7 +47,10 @@ def sweep(target: str = typer.Argument(None, metavar="SWEEP", help="built-in swe
     check(target is not None, "name a sweep (a built-in, see --list, or a sweep TOML)")
     check(workers is None or 1 <= workers <= 512, f"--workers must be in [1, 512], got {workers}")
     check(workers is None or scheduler is None, "--workers is for the embedded cluster; not with --scheduler")
-    check(scheduler is None or "://" in scheduler, f"--scheduler must be an address like tcp://HOST:PORT, got {scheduler!r}")
+    check(
+        scheduler is None or "://" in scheduler,
+        f"--scheduler must be an address like tcp://HOST:PORT, got {scheduler!r}",
+    )
     spec = load_sweep(target)
     if dry_run:
         from morphquad.sweep.runner import validate_cases
@@ -53,33 +61,44 @@ def sweep(target: str = typer.Argument(None, metavar="SWEEP", help="built-in swe
             print_json(data)
         else:
             with console() as c:
-                c.print(f"sweep '{spec.name}' ({spec.file.task}): {len(cases)} cases, varying "
-                        f"{', '.join(spec.varied) or 'nothing'}; all valid")
+                c.print(
+                    f"sweep '{spec.name}' ({spec.file.task}): {len(cases)} cases, varying "
+                    f"{', '.join(spec.varied) or 'nothing'}; all valid"
+                )
         return
     check(out is not None, "--out DIR is required (the results folder; a rerun into it resumes)")
     from morphquad.sweep.runner import run_sweep
 
     progress = _SweepProgress(enabled=not json_out and not Settings.quiet)
     try:
-        run = run_sweep(spec, out, workers=workers, scheduler=scheduler, on_start=progress.start,
-                        on_case=progress.case)
+        run = run_sweep(spec, out, workers=workers, scheduler=scheduler, on_start=progress.start, on_case=progress.case)
     except KeyboardInterrupt:
         progress.close()
-        sys.stderr.write(f"interrupted: the finished cases are kept in {out}/parts; rerun the same command to "
-                         "resume\n")
+        sys.stderr.write(f"interrupted: the finished cases are kept in {out}/parts; rerun the same command to resume\n")
         raise typer.Exit(130) from None
     finally:
         progress.close()
-    data = {"sweep": spec.name, "out": str(out), "cases": run.cases, "ran": run.ran, "skipped": run.skipped,
-            "statuses": run.statuses, "workers": run.workers, "wall_time_s": run.wall_time_s,
-            "results": str(run.results_path), "files": [str(p) for p in run.paths]}
+    data = {
+        "sweep": spec.name,
+        "out": str(out),
+        "cases": run.cases,
+        "ran": run.ran,
+        "skipped": run.skipped,
+        "statuses": run.statuses,
+        "workers": run.workers,
+        "wall_time_s": run.wall_time_s,
+        "results": str(run.results_path),
+        "files": [str(p) for p in run.paths],
+    }
     if json_out:
         print_json(data)
     else:
         _print_summary(out)
         with console() as c:
-            c.print(f"{run.cases} cases ({run.ran} run now on {run.workers} workers, {run.skipped} resumed) in "
-                    f"{run.wall_time_s:.1f} s: " + ", ".join(f"{k} {v}" for k, v in sorted(run.statuses.items())))
+            c.print(
+                f"{run.cases} cases ({run.ran} run now on {run.workers} workers, {run.skipped} resumed) in "
+                f"{run.wall_time_s:.1f} s: " + ", ".join(f"{k} {v}" for k, v in sorted(run.statuses.items()))
+            )
             c.print(f"results: {run.results_path}; summary.md, summary.json and figures in {out}/")
     if run.statuses.get("error"):
         fail(f"{run.statuses['error']} case(s) raised an error (their rows hold the message)", EXIT_FAILED)
@@ -99,8 +118,8 @@ class _SweepProgress:
     def __init__(self, enabled: bool):
         self.enabled = enabled
         self.tty = sys.stderr.isatty()
-        self.bar = None
-        self.task = None
+        self.bar: Any = None
+        self.task: Any = None
         self.done = 0
         self.total = 0
         self.t0 = time.perf_counter()
@@ -114,8 +133,15 @@ class _SweepProgress:
             from rich.console import Console
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-            self.bar = Progress(TextColumn("sweep"), BarColumn(), MofNCompleteColumn(), TextColumn("ETA"),
-                                TimeRemainingColumn(), console=Console(stderr=True), transient=True)
+            self.bar = Progress(
+                TextColumn("sweep"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("ETA"),
+                TimeRemainingColumn(),
+                console=Console(stderr=True),
+                transient=True,
+            )
             self.bar.start()
             self.task = self.bar.add_task("sweep", total=to_run)
 
@@ -126,8 +152,9 @@ class _SweepProgress:
         if self.bar is not None:
             self.bar.update(self.task, advance=1)
         else:
-            sys.stderr.write(f"[{time.perf_counter() - self.t0:7.1f} s] {self.done}/{self.total} {row['case_id']} "
-                             f"{row['status']}\n")
+            sys.stderr.write(
+                f"[{time.perf_counter() - self.t0:7.1f} s] {self.done}/{self.total} {row['case_id']} {row['status']}\n"
+            )
 
     def close(self) -> None:
         if self.bar is not None:

@@ -47,10 +47,12 @@ def _fmt(x: Any) -> str:
 
 @app.command("show")
 @handle_errors
-def show(name_or_file: str = typer.Argument(..., metavar="NAME|FILE", help="preset name or vehicle file (.toml/.json)"),
-         json_out: bool = typer.Option(False, "--json", help="print the complete vehicle file as JSON (loads back)"),
-         toml_out: bool = typer.Option(False, "--toml", help="print the complete vehicle file as TOML (loads back)"),
-         derived: bool = typer.Option(False, "--derived", help="with --json: wrap as {vehicle, derived}")) -> None:
+def show(
+    name_or_file: str = typer.Argument(..., metavar="NAME|FILE", help="preset name or vehicle file (.toml/.json)"),
+    json_out: bool = typer.Option(False, "--json", help="print the complete vehicle file as JSON (loads back)"),
+    toml_out: bool = typer.Option(False, "--toml", help="print the complete vehicle file as TOML (loads back)"),
+    derived: bool = typer.Option(False, "--derived", help="with --json: wrap as {vehicle, derived}"),
+) -> None:
     """Print a vehicle's parameters with units, derived figures and assumptions.
 
     --json and --toml print a complete vehicle file (field names as a vehicle file uses them):
@@ -70,13 +72,17 @@ def show(name_or_file: str = typer.Argument(..., metavar="NAME|FILE", help="pres
         print_json({"vehicle": mapping, "derived": vehicle_derived(v)} if derived else mapping)
         return
     t = Table(title=f"vehicle '{v.name}' ({'rigid' if v.is_rigid else 'morphing'})")
-    t.add_column("field"), t.add_column("value", justify="right"), t.add_column("unit"), t.add_column("meaning")
+    t.add_column("field")
+    t.add_column("value", justify="right")
+    t.add_column("unit")
+    t.add_column("meaning")
     for n, val, unit, doc in rows(v):
         if n in ("name", "assumptions"):
             continue
         t.add_row(n, _fmt(val), unit, doc)
     d = Table(title="derived")
-    d.add_column("figure"), d.add_column("value", justify="right")
+    d.add_column("figure")
+    d.add_column("value", justify="right")
     for k, val in vehicle_derived(v).items():
         d.add_row(k, _fmt(val))
     with console() as c:

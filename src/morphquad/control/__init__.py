@@ -2,12 +2,15 @@
 
 from morphquad._lazy import attach
 
-__getattr__, __dir__, __all__ = attach(__name__, {
-    "AugmentedMpc": "morphquad.control.mpc",
-    "ControllerOptions": "morphquad.control.dual_loop",
-    "ControllerTrace": "morphquad.control.dual_loop",
-    "DualLoopController": "morphquad.control.dual_loop",
-    "MpcSpec": "morphquad.control.mpc",
-    "MpcStep": "morphquad.control.mpc",
-    "TrackingReference": "morphquad.control.reference",
-})
+__getattr__, __dir__, __all__ = attach(
+    __name__,
+    {
+        "AugmentedMpc": "morphquad.control.mpc",
+        "ControllerOptions": "morphquad.control.dual_loop",
+        "ControllerTrace": "morphquad.control.dual_loop",
+        "DualLoopController": "morphquad.control.dual_loop",
+        "MpcSpec": "morphquad.control.mpc",
+        "MpcStep": "morphquad.control.mpc",
+        "TrackingReference": "morphquad.control.reference",
+    },
+)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -134,15 +135,17 @@ class ControllerOptions:
         if self.kind not in KINDS:
             raise OptionsError(f"controller kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
         if not (self.inner_rate_hz >= self.outer_rate_hz > 0):
-            raise OptionsError(f"need inner_rate_hz >= outer_rate_hz > 0, got {self.inner_rate_hz}, "
-                               f"{self.outer_rate_hz}")
+            raise OptionsError(
+                f"need inner_rate_hz >= outer_rate_hz > 0, got {self.inner_rate_hz}, {self.outer_rate_hz}"
+            )
         if self.allocation_priority not in (None, "thrust", "torque"):
             raise OptionsError(f"allocation_priority must be 'thrust' or 'torque', got {self.allocation_priority!r}")
         if not 0 <= self.torque_reserve < 0.5:
             raise OptionsError(f"torque_reserve must be in [0, 0.5), got {self.torque_reserve}")
         if not (self.gate_weight >= 1 and self.gate_window_s > 0):
-            raise OptionsError(f"need gate_weight >= 1 and gate_window_s > 0, got {self.gate_weight}, "
-                               f"{self.gate_window_s}")
+            raise OptionsError(
+                f"need gate_weight >= 1 and gate_window_s > 0, got {self.gate_weight}, {self.gate_window_s}"
+            )
 
     def _default(self, value, improved_value, paper_value):
         if value is not None:
@@ -180,8 +183,8 @@ class ControllerTrace:
     """What the controller did (appended during flight; arrays via :meth:`arrays`)."""
 
     outer_time_s: list = field(default_factory=list)
-    outer_raw: list = field(default_factory=list)        # roll, pitch, thrust before the filter
-    outer_filtered: list = field(default_factory=list)   # after the median filter
+    outer_raw: list = field(default_factory=list)  # roll, pitch, thrust before the filter
+    outer_filtered: list = field(default_factory=list)  # after the median filter
     outer_us: list = field(default_factory=list)
     inner_time_s: list = field(default_factory=list)
     torque_nm: list = field(default_factory=list)
@@ -220,8 +223,14 @@ class DualLoopController:
     period); it returns the actuator command to hold until the next call.
     """
 
-    def __init__(self, params: VehicleParams, trajectory, options: ControllerOptions | None = None,
-                 flatness: FlatnessOptions | None = None, gate_times_s=()):
+    def __init__(
+        self,
+        params: VehicleParams,
+        trajectory,
+        options: ControllerOptions | None = None,
+        flatness: FlatnessOptions | None = None,
+        gate_times_s=(),
+    ):
         self.params = params
         self.options = opts = options or ControllerOptions()
         self.dt_in = 1.0 / opts.inner_rate_hz
@@ -236,24 +245,51 @@ class DualLoopController:
         reserve = opts.torque_reserve * (params.rotor_thrust_max_n - params.rotor_thrust_min_n)
         self._thrust_lo = 4.0 * (params.rotor_thrust_min_n + reserve)
         self._thrust_hi = 4.0 * (params.rotor_thrust_max_n - reserve)
-        self.outer = OuterLoop(params, kind=opts.kind, dt_s=self.dt_out, ny=opts.outer_ny, nu=opts.outer_nu,
-                               tilt_max_rad=opts.tilt_max_rad, thrust_max_n=min(thrust_max, self._thrust_hi),
-                               thrust_min_n=self._thrust_lo if improved else 0.0,
-                               change_fraction=opts.change_fraction,
-                               position_weight=opts._default(opts.outer_position_weight, 2.0, 1.0),
-                               velocity_weight=opts.outer_velocity_weight, rate_weights=np.asarray(rate_w),
-                               median_window=opts.effective_median_window)
+        self.outer = OuterLoop(
+            params,
+            kind=opts.kind,
+            dt_s=self.dt_out,
+            ny=opts.outer_ny,
+            nu=opts.outer_nu,
+            tilt_max_rad=opts.tilt_max_rad,
+            thrust_max_n=min(thrust_max, self._thrust_hi),
+            thrust_min_n=self._thrust_lo if improved else 0.0,
+            change_fraction=opts.change_fraction,
+            position_weight=opts._default(opts.outer_position_weight, 2.0, 1.0),
+            velocity_weight=opts.outer_velocity_weight,
+            rate_weights=np.asarray(rate_w),
+            median_window=opts.effective_median_window,
+        )
         lag = improved if opts.inner_motor_lag is None else opts.inner_motor_lag
         in_w = opts.inner_rate_weights or ((1e-2,) * 3 if improved else (1.0,) * 3)
-        self.inner = InnerLoop(params, dt_s=self.dt_in, ny=opts.inner_ny, nu=opts.inner_nu,
-                               attitude_weight=np.full(3, opts.inner_attitude_weight), rate_weights=np.asarray(in_w),
-                               change_fraction=opts.change_fraction,
-                               motor_lag_s=params.motor_time_constant_s if lag else 0.0, incremental=not improved,
-                               collective_shift_n=(opts.collective_shift * (params.rotor_thrust_max_n
-                                                                            - params.rotor_thrust_min_n)
-                                                   if self._priority_torque(opts) else 0.0))
-        self.arm = None if params.arm is None else ArmLoop(params, dt_s=self.dt_in, ny=opts.arm_ny, nu=opts.arm_nu,
-                                                           weight=opts.arm_weight, rate_weight=opts.arm_rate_weight)
+        self.inner = InnerLoop(
+            params,
+            dt_s=self.dt_in,
+            ny=opts.inner_ny,
+            nu=opts.inner_nu,
+            attitude_weight=np.full(3, opts.inner_attitude_weight),
+            rate_weights=np.asarray(in_w),
+            change_fraction=opts.change_fraction,
+            motor_lag_s=params.motor_time_constant_s if lag else 0.0,
+            incremental=not improved,
+            collective_shift_n=(
+                opts.collective_shift * (params.rotor_thrust_max_n - params.rotor_thrust_min_n)
+                if self._priority_torque(opts)
+                else 0.0
+            ),
+        )
+        self.arm = (
+            None
+            if params.arm is None
+            else ArmLoop(
+                params,
+                dt_s=self.dt_in,
+                ny=opts.arm_ny,
+                nu=opts.arm_nu,
+                weight=opts.arm_weight,
+                rate_weight=opts.arm_rate_weight,
+            )
+        )
         self._zero6 = np.zeros(6)
         self._zero3 = np.zeros(3)
         self._lead = int(round(params.motor_time_constant_s / self.dt_in)) if lag else 0
@@ -272,7 +308,7 @@ class DualLoopController:
         self._next_inner = 0.0
         self._inner_count = 0
         self._cmd: ActuatorCommand | None = None
-        self._outer_cmd = None
+        self._outer_cmd: Any = None
 
     # ------------------------------------------------------------------ helpers
     def _start(self, est: StateEstimate) -> None:
@@ -282,8 +318,12 @@ class DualLoopController:
             u0 = np.array([r.attitude_rad[k, 0], r.attitude_rad[k, 1], r.thrust_n[k]])
             self.outer.reset(est.position_m, est.velocity_mps, u0)
         else:
-            self.outer.reset(est.position_m - r.position_m[k], est.velocity_mps - r.velocity_mps[k], np.zeros(3),
-                             r.acceleration_mps2[k])
+            self.outer.reset(
+                est.position_m - r.position_m[k],
+                est.velocity_mps - r.velocity_mps[k],
+                np.zeros(3),
+                r.acceleration_mps2[k],
+            )
         euler = quat_to_euler_zyx(est.quaternion_wxyz)
         self.inner.reset(euler, est.body_rate_radps, r.torque_nm[k], est.arm_length_m)
         if self.arm is not None:
@@ -311,14 +351,20 @@ class DualLoopController:
             if self._drag1 > 0.0 or self._drag2 > 0.0:  # the modelled drag the thrust must overcome
                 v = est.velocity_mps
                 ff += (self._drag1 + self._drag2 * float(np.sqrt(v @ v))) * v
-            cmd = self.outer.step(est.position_m - r.position_m[k], est.velocity_mps - r.velocity_mps[k],
-                                  self._zero6, ff)
+            cmd = self.outer.step(
+                est.position_m - r.position_m[k], est.velocity_mps - r.velocity_mps[k], self._zero6, ff
+            )
         self._outer_cmd = cmd
         self._thrust = cmd.thrust_n
         if self._lift > 0.0:  # the rotors give the thrust less the translational lift
             q = est.quaternion_wxyz
-            z = np.array([2.0 * (q[1] * q[3] + q[0] * q[2]), 2.0 * (q[2] * q[3] - q[0] * q[1]),
-                          1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2])])
+            z = np.array(
+                [
+                    2.0 * (q[1] * q[3] + q[0] * q[2]),
+                    2.0 * (q[2] * q[3] - q[0] * q[1]),
+                    1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]),
+                ]
+            )
             v = est.velocity_mps
             self._thrust -= self._lift * max(float(v @ v) - float(v @ z) ** 2, 0.0)
         self._att_des = np.array([cmd.roll_rad, cmd.pitch_rad, 0.0])
@@ -342,7 +388,7 @@ class DualLoopController:
             ratio = min(max((need - p.rotor_thrust_min_n) / self._room0, 0.25), 1.0)
             if abs(ratio - self._authority) > 0.05:  # rebuild the Hessian only on a real change
                 self._authority = ratio
-            scale = self._authority ** 2
+            scale = self._authority**2
         bump = None
         if self._gates.size:
             ahead = t + self._horizon
@@ -370,11 +416,21 @@ class DualLoopController:
         else:
             ref = self._att_des
         # the torque the rotors give now: the motor-lag model's state (unused by the paper's model)
-        torque_now = (wrench_from_rotor_speeds(self.params, est.rotor_speed_radps, est.arm_length_m)[1]
-                      if self.inner.lag else self._zero3)
+        torque_now = (
+            wrench_from_rotor_speeds(self.params, est.rotor_speed_radps, est.arm_length_m)[1]
+            if self.inner.lag
+            else self._zero3
+        )
         thrust = min(max(self._thrust, self._thrust_lo), self._thrust_hi)
-        st = self.inner.step(euler, est.body_rate_radps, torque_now, est.arm_length_m, thrust, ref,
-                             est.torque_disturbance_nm if self._reject else None)
+        st = self.inner.step(
+            euler,
+            est.body_rate_radps,
+            torque_now,
+            est.arm_length_m,
+            thrust,
+            ref,
+            est.torque_disturbance_nm if self._reject else None,
+        )
         tau = st.u
         if self.arm is not None:
             arm_ref = r.window(r.arm_length_m, k, opts.arm_ny, 1)[:, None]

@@ -48,9 +48,23 @@ class OuterLoop:
     time-varying bounds on ``u``.
     """
 
-    def __init__(self, params: VehicleParams, *, kind: str, dt_s: float, ny: int, nu: int, tilt_max_rad: float,
-                 thrust_max_n: float, change_fraction: float, position_weight: float, velocity_weight: float,
-                 rate_weights: np.ndarray, median_window: int, thrust_min_n: float = 0.0):
+    def __init__(
+        self,
+        params: VehicleParams,
+        *,
+        kind: str,
+        dt_s: float,
+        ny: int,
+        nu: int,
+        tilt_max_rad: float,
+        thrust_max_n: float,
+        change_fraction: float,
+        position_weight: float,
+        velocity_weight: float,
+        rate_weights: np.ndarray,
+        median_window: int,
+        thrust_min_n: float = 0.0,
+    ):
         self.params, self.kind, self.dt_s = params, kind, dt_s
         self.tilt_max, self.thrust_max, self.thrust_min = tilt_max_rad, thrust_max_n, thrust_min_n
         m = params.mass_kg
@@ -72,9 +86,22 @@ class OuterLoop:
         else:
             raise OptionsError(f"controller kind must be 'paper' or 'improved', got {kind!r}")
         span = change_fraction * np.maximum(np.abs(u_max), np.abs(u_min))
-        self.mpc = AugmentedMpc(MpcSpec(a0=a0, b0=b0, c0=c0, ny=ny, nu=nu, output_weight=q,
-                                        rate_weight=np.asarray(rate_weights, float), u_min=u_min, u_max=u_max,
-                                        du_min=-span, du_max=span, incremental=kind == "paper"))
+        self.mpc = AugmentedMpc(
+            MpcSpec(
+                a0=a0,
+                b0=b0,
+                c0=c0,
+                ny=ny,
+                nu=nu,
+                output_weight=q,
+                rate_weight=np.asarray(rate_weights, float),
+                u_min=u_min,
+                u_max=u_max,
+                du_min=-span,
+                du_max=span,
+                incremental=kind == "paper",
+            )
+        )
         self._a_bounds = (u_min.copy(), u_max.copy())
         self.median_window = max(1, int(median_window))
         self._history: list[np.ndarray] = []
@@ -95,8 +122,13 @@ class OuterLoop:
         n = math.sqrt(tx * tx + ty * ty + tz * tz)
         roll, pitch = tilt_angles_from_z(np.array([tx / n, ty / n, tz / n]))
         lim = self.tilt_max
-        return np.array([min(max(float(roll), -lim), lim), min(max(float(pitch), -lim), lim),
-                         min(max(self.params.mass_kg * n, self.thrust_min), self.thrust_max)])
+        return np.array(
+            [
+                min(max(float(roll), -lim), lim),
+                min(max(float(pitch), -lim), lim),
+                min(max(self.params.mass_kg * n, self.thrust_min), self.thrust_max),
+            ]
+        )
 
     def step(self, position, velocity, reference: np.ndarray, feed_forward=None) -> OuterCommand:
         """One outer step.
@@ -124,7 +156,7 @@ class OuterLoop:
         st = self.mpc.step(np.r_[position, velocity], reference)
         raw = self._to_attitude(st.u if feed_forward is None else feed_forward + st.u)
         self._history.append(raw)
-        self._history = self._history[-self.median_window:]
+        self._history = self._history[-self.median_window :]
         filt = np.median(np.array(self._history), axis=0) if self.median_window > 1 else raw
         return OuterCommand(float(filt[0]), float(filt[1]), float(filt[2]), raw, st)
 
@@ -142,9 +174,20 @@ class InnerLoop:
     (the estimator's) then adds to the torque state and is subtracted from the command, so that
     the loop acts on the attitude dynamics its model describes."""
 
-    def __init__(self, params: VehicleParams, *, dt_s: float, ny: int, nu: int, attitude_weight: np.ndarray,
-                 rate_weights: np.ndarray, change_fraction: float, motor_lag_s: float = 0.0,
-                 incremental: bool = True, collective_shift_n: float = 0.0):
+    def __init__(
+        self,
+        params: VehicleParams,
+        *,
+        dt_s: float,
+        ny: int,
+        nu: int,
+        attitude_weight: np.ndarray,
+        rate_weights: np.ndarray,
+        change_fraction: float,
+        motor_lag_s: float = 0.0,
+        incremental: bool = True,
+        collective_shift_n: float = 0.0,
+    ):
         self.params = params
         self.collective_shift_n = collective_shift_n
         self.lag = motor_lag_s > 0
@@ -154,10 +197,22 @@ class InnerLoop:
             a0, b0, c0 = double_integrator(np.ones(3), dt_s)
         big = np.full(3, 1e3)
         self.change_fraction = change_fraction
-        self.mpc = AugmentedMpc(MpcSpec(a0=a0, b0=b0, c0=c0, ny=ny, nu=nu,
-                                        output_weight=np.asarray(attitude_weight, float),
-                                        rate_weight=np.asarray(rate_weights, float), u_min=-big, u_max=big,
-                                        du_min=-big, du_max=big, incremental=incremental))
+        self.mpc = AugmentedMpc(
+            MpcSpec(
+                a0=a0,
+                b0=b0,
+                c0=c0,
+                ny=ny,
+                nu=nu,
+                output_weight=np.asarray(attitude_weight, float),
+                rate_weight=np.asarray(rate_weights, float),
+                u_min=-big,
+                u_max=big,
+                du_min=-big,
+                du_max=big,
+                incremental=incremental,
+            )
+        )
         self.torque_bound = np.zeros(3)
         self._jb = np.asarray(params.inertia_base_kgm2, dtype=float)
         self._ja = np.asarray(params.inertia_arm_kg, dtype=float)
@@ -172,8 +227,16 @@ class InnerLoop:
         """Initial Euler angles, rates and previous (and current) torque."""
         self.mpc.reset(self._state(attitude, rates, torque0, self.params.inertia_diag_kgm2(arm_length_m)), torque0)
 
-    def step(self, attitude, rates, torque, arm_length_m: float, thrust_n: float, reference: np.ndarray,
-             torque_disturbance=None) -> MpcStep:
+    def step(
+        self,
+        attitude,
+        rates,
+        torque,
+        arm_length_m: float,
+        thrust_n: float,
+        reference: np.ndarray,
+        torque_disturbance=None,
+    ) -> MpcStep:
         """One inner step at the measured arm length; ``torque`` is the torque the rotors give now
         (used by the motor-lag model); ``reference`` (3,) or (ny, 3).  The returned ``u`` is the
         rotor torque to command (the disturbance estimate already taken off)."""
@@ -205,11 +268,21 @@ class ArmLoop:
         d = arm.dynamics
         a0, b0, c0 = arm_model(d.a_per_s, d.b_per_s2, d.c_m_per_rad_s2, dt_s)
         step = arm.servo_rate_max_radps * dt_s
-        self.mpc = AugmentedMpc(MpcSpec(a0=a0, b0=b0, c0=c0, ny=ny, nu=nu, output_weight=np.array([weight]),
-                                        rate_weight=np.array([rate_weight]),
-                                        u_min=np.array([arm.servo_angle_min_rad]),
-                                        u_max=np.array([arm.servo_angle_max_rad]),
-                                        du_min=np.array([-step]), du_max=np.array([step])))
+        self.mpc = AugmentedMpc(
+            MpcSpec(
+                a0=a0,
+                b0=b0,
+                c0=c0,
+                ny=ny,
+                nu=nu,
+                output_weight=np.array([weight]),
+                rate_weight=np.array([rate_weight]),
+                u_min=np.array([arm.servo_angle_min_rad]),
+                u_max=np.array([arm.servo_angle_max_rad]),
+                du_min=np.array([-step]),
+                du_max=np.array([step]),
+            )
+        )
 
     def reset(self, arm_length_m: float, arm_rate_mps: float, servo_angle_rad: float) -> None:
         """Initial arm state and servo angle."""

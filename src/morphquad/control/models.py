@@ -66,9 +66,9 @@ def outer_paper_model(mass_kg: float, dt: float):
     a = np.zeros((6, 6))
     a[:3, 3:] = np.eye(3)
     b = np.zeros((6, 3))
-    b[3, 1] = GRAVITY_MPS2       # x'' = g theta
-    b[4, 0] = -GRAVITY_MPS2      # y'' = -g phi
-    b[5, 2] = 1.0 / mass_kg      # z'' = T / m (- g, removed by the incremental form)
+    b[3, 1] = GRAVITY_MPS2  # x'' = g theta
+    b[4, 0] = -GRAVITY_MPS2  # y'' = -g phi
+    b[5, 2] = 1.0 / mass_kg  # z'' = T / m (- g, removed by the incremental form)
     a0, b0 = zoh(a, b, dt)
     return a0, b0, np.hstack([np.eye(3), np.zeros((3, 3))])
 

@@ -137,10 +137,10 @@ def prediction_matrices(a, b, c, ny: int, nu: int):
     for i in range(ny):
         markov.append(c @ ak @ b)  # C A^i B
         ak = a @ ak
-        pm[i * p:(i + 1) * p] = c @ ak
+        pm[i * p : (i + 1) * p] = c @ ak
     for i in range(ny):
         for j in range(min(i + 1, nu)):
-            hm[i * p:(i + 1) * p, j * m:(j + 1) * m] = markov[i - j]
+            hm[i * p : (i + 1) * p, j * m : (j + 1) * m] = markov[i - j]
     return pm, hm
 
 
@@ -188,7 +188,7 @@ class AugmentedMpc:
         s = np.tile(self._gain, self.spec.nu)
         if not self.incremental:  # u(k-1) in the state enters through B0 too
             self.P = self._p_unit.copy()
-            self.P[:, self.nx:] *= self._gain[None, :]
+            self.P[:, self.nx :] *= self._gain[None, :]
         self.H = self._h_unit * s[None, :]
         self.M = 2.0 * (self._htqh_unit * np.outer(s, s) + np.diag(self._k))
         self._htq = self._htq_unit * s[:, None]

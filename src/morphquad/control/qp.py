@@ -11,6 +11,8 @@ from dataclasses import dataclass
 import daqp
 import numpy as np
 
+from morphquad.errors import SolveError
+
 
 @dataclass(frozen=True)
 class QpSolution:
@@ -47,14 +49,20 @@ class DaqpBackend:
         self.m = constraint_matrix.shape[0]
         self._model = daqp.Model()
         big = np.full(self.n + self.m, 1e9)
-        flag = self._model.setup(np.ascontiguousarray(hessian, dtype=float), np.zeros(self.n),
-                                 np.ascontiguousarray(constraint_matrix, dtype=float), big, -big)
+        flag = self._model.setup(
+            np.ascontiguousarray(hessian, dtype=float),
+            np.zeros(self.n),
+            np.ascontiguousarray(constraint_matrix, dtype=float),
+            big,
+            -big,
+        )
         flag = flag[0] if isinstance(flag, tuple) else flag
         if flag < 0:
-            raise ValueError(f"DAQP setup failed (exit flag {flag}); is the Hessian positive definite?")
+            raise SolveError(f"DAQP setup failed (exit flag {flag}); is the Hessian positive definite?")
 
-    def solve(self, gradient: np.ndarray, upper: np.ndarray, lower: np.ndarray,
-              hessian: np.ndarray | None = None) -> QpSolution:
+    def solve(
+        self, gradient: np.ndarray, upper: np.ndarray, lower: np.ndarray, hessian: np.ndarray | None = None
+    ) -> QpSolution:
         """Solve with new linear term and bounds (and optionally a new Hessian).
 
         ``upper``/``lower`` hold the n simple bounds first, then the m constraint bounds.

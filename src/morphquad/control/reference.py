@@ -54,8 +54,14 @@ class TrackingReference:
     servo_angle_rad: np.ndarray
 
     @classmethod
-    def from_trajectory(cls, params: VehicleParams, trajectory, dt_s: float, tail_s: float = 1.0,
-                        flatness: FlatnessOptions | None = None) -> TrackingReference:
+    def from_trajectory(
+        cls,
+        params: VehicleParams,
+        trajectory,
+        dt_s: float,
+        tail_s: float = 1.0,
+        flatness: FlatnessOptions | None = None,
+    ) -> TrackingReference:
         """Sample ``trajectory.sample(t)`` every ``dt_s`` up to its end plus ``tail_s`` (held);
         ``flatness`` is the map the plan was made with (its external acceleration)."""
         n = int(np.ceil((trajectory.duration_s + tail_s) / dt_s)) + 1
@@ -72,8 +78,20 @@ class TrackingReference:
         roll, pitch = tilt_angles_from_z(z)
         att = np.stack([roll, pitch, np.zeros(n)], axis=1)
         servo = st.servo_angle_rad if st.servo_angle_rad is not None else np.zeros(n)
-        return cls(dt_s, t, flat.position_m, flat.velocity_mps, flat.acceleration_mps2, att, st.body_rate_radps,
-                   st.torque_nm, st.thrust_n, flat.arm_length_m, flat.arm_rate_mps, servo)
+        return cls(
+            dt_s,
+            t,
+            flat.position_m,
+            flat.velocity_mps,
+            flat.acceleration_mps2,
+            att,
+            st.body_rate_radps,
+            st.torque_nm,
+            st.thrust_n,
+            flat.arm_length_m,
+            flat.arm_rate_mps,
+            servo,
+        )
 
     def index(self, time_s: float) -> int:
         """Sample index at (or just before) ``time_s``, clamped."""
@@ -83,6 +101,6 @@ class TrackingReference:
         """``array[start + stride, start + 2 stride, ...]`` (count rows), clamped at the end."""
         last = start + stride * count
         if last < self.time_s.size:
-            return array[start + stride:last + 1:stride]
+            return array[start + stride : last + 1 : stride]
         idx = np.minimum(start + stride * np.arange(1, count + 1), self.time_s.size - 1)
         return array[idx]

@@ -73,8 +73,14 @@ class EstimatorOptions:
     compensate_latency: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("gate_nis", "accel_disturbance_tau_s", "torque_filter_hz", "torque_disturbance_tau_s",
-                     "initial_velocity_std_mps", "arm_accel_std_mps2"):
+        for name in (
+            "gate_nis",
+            "accel_disturbance_tau_s",
+            "torque_filter_hz",
+            "torque_disturbance_tau_s",
+            "initial_velocity_std_mps",
+            "arm_accel_std_mps2",
+        ):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise OptionsError(f"estimator.{name} must be finite and > 0, got {v!r}")
@@ -114,9 +120,19 @@ class StateEstimate:
     @classmethod
     def from_state(cls, time_s: float, state: PlantState) -> StateEstimate:
         """The true state as an estimate, with no disturbance estimate."""
-        return cls(time_s, state.position_m, state.velocity_mps, state.quaternion_wxyz, state.body_rate_radps,
-                   state.arm_length_m, state.arm_rate_mps, state.servo_angle_rad, state.rotor_speed_radps,
-                   np.zeros(3), np.zeros(3))
+        return cls(
+            time_s,
+            state.position_m,
+            state.velocity_mps,
+            state.quaternion_wxyz,
+            state.body_rate_radps,
+            state.arm_length_m,
+            state.arm_rate_mps,
+            state.servo_angle_rad,
+            state.rotor_speed_radps,
+            np.zeros(3),
+            np.zeros(3),
+        )
 
 
 class _Observers:
@@ -137,14 +153,34 @@ class _Observers:
     def d_tau(self) -> np.ndarray:
         return self.state[3:6]
 
-    def update(self, dt: float, q: np.ndarray, vel: np.ndarray, accel_b: np.ndarray, rate_b: np.ndarray,
-               rotors: np.ndarray, ell: float) -> None:
+    def update(
+        self,
+        dt: float,
+        q: np.ndarray,
+        vel: np.ndarray,
+        accel_b: np.ndarray,
+        rate_b: np.ndarray,
+        rotors: np.ndarray,
+        ell: float,
+    ) -> None:
         if not self._started:
             eskf.observer_init(self.state, rate_b, rotors, ell, self.c)
             self._started = True
         o = self.o
-        eskf.observer_update(self.state, dt, q, vel, accel_b, rate_b, rotors, ell, self.c, o.accel_disturbance_tau_s,
-                             self._wn, o.torque_disturbance_tau_s)
+        eskf.observer_update(
+            self.state,
+            dt,
+            q,
+            vel,
+            accel_b,
+            rate_b,
+            rotors,
+            ell,
+            self.c,
+            o.accel_disturbance_tau_s,
+            self._wn,
+            o.torque_disturbance_tau_s,
+        )
 
 
 class TruthEstimator:
@@ -160,8 +196,16 @@ class TruthEstimator:
         self._last_t: float | None = None
         self.nis: list[float] = []
 
-    def push(self, time_s: float, imu: np.ndarray | None, poses: list[PoseMeasurement], arm_length_m: float,
-             servo_angle_rad: float, rotor_speed_radps: np.ndarray, truth: PlantState | None) -> None:
+    def push(
+        self,
+        time_s: float,
+        imu: np.ndarray | None,
+        poses: list[PoseMeasurement],
+        arm_length_m: float,
+        servo_angle_rad: float,
+        rotor_speed_radps: np.ndarray,
+        truth: PlantState | None,
+    ) -> None:
         """One simulator step of measurements (``truth`` is what the ideal sensor reads)."""
         self._state = truth
         if imu is not None:
@@ -175,15 +219,32 @@ class TruthEstimator:
         assert s is not None
         if self._n:
             dt = time_s - self._last_t if self._last_t is not None else self._n * 1e-3
-            self._obs.update(max(dt, 1e-4), s.quaternion_wxyz, s.velocity_mps,
-                             self._acc / self._n, self._rate / self._n, s.rotor_speed_radps, s.arm_length_m)
+            self._obs.update(
+                max(dt, 1e-4),
+                s.quaternion_wxyz,
+                s.velocity_mps,
+                self._acc / self._n,
+                self._rate / self._n,
+                s.rotor_speed_radps,
+                s.arm_length_m,
+            )
             self._acc[:] = 0.0
             self._rate[:] = 0.0
             self._n = 0
         self._last_t = time_s
-        return StateEstimate(time_s, s.position_m, s.velocity_mps, s.quaternion_wxyz, s.body_rate_radps,
-                             s.arm_length_m, s.arm_rate_mps, s.servo_angle_rad, s.rotor_speed_radps,
-                             self._obs.d_acc.copy(), self._obs.d_tau.copy())
+        return StateEstimate(
+            time_s,
+            s.position_m,
+            s.velocity_mps,
+            s.quaternion_wxyz,
+            s.body_rate_radps,
+            s.arm_length_m,
+            s.arm_rate_mps,
+            s.servo_angle_rad,
+            s.rotor_speed_radps,
+            self._obs.d_acc.copy(),
+            self._obs.d_tau.copy(),
+        )
 
 
 class StateEstimator:
@@ -205,22 +266,34 @@ class StateEstimator:
     options : EstimatorOptions, optional
     """
 
-    def __init__(self, vehicle: VehicleParams, suite: SensorSuite, dt_s: float, initial: PlantState,
-                 rng: np.random.Generator, options: EstimatorOptions | None = None):
+    def __init__(
+        self,
+        vehicle: VehicleParams,
+        suite: SensorSuite,
+        dt_s: float,
+        initial: PlantState,
+        rng: np.random.Generator,
+        options: EstimatorOptions | None = None,
+    ):
         self.v = vehicle
         self.o = o = options or EstimatorOptions()
         self.dt = float(dt_s)
         imu, pose = suite.imu, suite.pose
-        self.noise = np.array([max(imu.gyro_noise_radps, 1e-5), max(imu.accel_noise_mps2, 1e-4),
-                               max(imu.gyro_bias_walk_radps_per_sqrt_s, 1e-7),
-                               max(imu.accel_bias_walk_mps2_per_sqrt_s, 1e-6)])
+        self.noise = np.array(
+            [
+                max(imu.gyro_noise_radps, 1e-5),
+                max(imu.accel_noise_mps2, 1e-4),
+                max(imu.gyro_bias_walk_radps_per_sqrt_s, 1e-7),
+                max(imu.accel_bias_walk_mps2_per_sqrt_s, 1e-6),
+            ]
+        )
         sp, sa = max(pose.position_noise_m, 1e-4), max(math.radians(pose.attitude_noise_deg), 1e-4)
         self.r_diag = np.array([sp * sp] * 3 + [sa * sa] * 3)
         size = int(round(pose.latency_s / dt_s)) + int(round(1.0 / (pose.rate_hz * dt_s))) + o.history
         self.hx = np.zeros((size, eskf.NX))
         self.hp = np.zeros((size, eskf.NE, eskf.NE))
         self.himu = np.zeros((size, 6))
-        self.hstep = np.full(size, -10**9, dtype=np.int64)
+        self.hstep = np.full(size, -(10**9), dtype=np.int64)
         x0 = np.zeros(eskf.NX)
         x0[0:3] = initial.position_m + rng.normal(0.0, sp, 3)
         x0[3:6] = initial.velocity_mps
@@ -230,7 +303,7 @@ class StateEstimator:
         x0[6:10] = q
         p0 = np.zeros(eskf.NE)
         p0[0:3] = sp * sp
-        p0[3:6] = o.initial_velocity_std_mps ** 2
+        p0[3:6] = o.initial_velocity_std_mps**2
         p0[6:9] = sa * sa
         p0[9:12] = max(imu.accel_bias_init_mps2, 1e-3) ** 2
         p0[12:15] = max(imu.gyro_bias_init_radps, 1e-4) ** 2
@@ -252,7 +325,7 @@ class StateEstimator:
         # arm filter: x = [l, l'] with eq. (4) discretised exactly (servo angle held over a step)
         self._arm = vehicle.arm
         self._arm_x = np.array([initial.arm_length_m, initial.arm_rate_mps])
-        self._arm_p = np.diag([suite.arm_length_noise_m ** 2 + 1e-8, 1e-4])
+        self._arm_p = np.diag([suite.arm_length_noise_m**2 + 1e-8, 1e-4])
         self._arm_r = max(suite.arm_length_noise_m, 1e-5) ** 2
         if self._arm is not None:
             from scipy.linalg import expm
@@ -264,7 +337,7 @@ class StateEstimator:
             e4 = expm(m * dt_s)
             self._arm_phi, self._arm_u = e4[:2, :2], e4[:2, 2:]
             g = np.array([0.5 * dt_s * dt_s, dt_s])
-            self._arm_q = np.outer(g, g) * o.arm_accel_std_mps2 ** 2
+            self._arm_q = np.outer(g, g) * o.arm_accel_std_mps2**2
         else:
             self._arm_phi = self._arm_u = self._arm_q = np.zeros((2, 2))
         self._servo = float(initial.servo_angle_rad)
@@ -276,8 +349,16 @@ class StateEstimator:
         self._last_t: float | None = None
 
     # ------------------------------------------------------------------ input
-    def push(self, time_s: float, imu: np.ndarray | None, poses: list[PoseMeasurement], arm_length_m: float,
-             servo_angle_rad: float, rotor_speed_radps: np.ndarray, truth: PlantState | None = None) -> None:
+    def push(
+        self,
+        time_s: float,
+        imu: np.ndarray | None,
+        poses: list[PoseMeasurement],
+        arm_length_m: float,
+        servo_angle_rad: float,
+        rotor_speed_radps: np.ndarray,
+        truth: PlantState | None = None,
+    ) -> None:
         """One simulator step of measurements (``truth`` is ignored: the filter never reads it)."""
         n = self._n
         if n == self._imu.shape[0]:
@@ -301,25 +382,39 @@ class StateEstimator:
             sel = self._has_imu[:n]
             imu, steps = self._imu[:n][sel], self._steps[:n][sel]
             if imu.shape[0]:
-                self.head = eskf.run_batch(self.hx, self.hp, self.himu, self.hstep, self.head, imu, steps, self.dt,
-                                           GRAVITY_MPS2, self.noise)
+                self.head = eskf.run_batch(
+                    self.hx, self.hp, self.himu, self.hstep, self.head, imu, steps, self.dt, GRAVITY_MPS2, self.noise
+                )
                 self._acc_sum += imu[:, 3:].sum(axis=0)
                 self._rate_sum += imu[:, :3].sum(axis=0)
                 self._nsum += imu.shape[0]
             self._rot_sum += self._rot[:n].sum(axis=0)
             self._rotors_n += n
             if self._arm is not None:
-                eskf.arm_filter(self._arm_x, self._arm_p, self._enc[:n], self._arm_phi, self._arm_u,
-                                self._arm_q, self._arm_r)
+                eskf.arm_filter(
+                    self._arm_x, self._arm_p, self._enc[:n], self._arm_phi, self._arm_u, self._arm_q, self._arm_r
+                )
             else:
                 self._arm_x[0], self._arm_x[1] = self._enc[n - 1, 0], 0.0
             self._servo = float(self._enc[n - 1, 1])
             self._n = 0
         for m in self._poses:
             stamp = int(round(m.stamp_s / self.dt)) if self.o.compensate_latency else self._step
-            nis = eskf.delayed_update(self.hx, self.hp, self.himu, self.hstep, self.head, stamp,
-                                      np.asarray(m.position_m, float), np.asarray(m.quaternion_wxyz, float),
-                                      self.r_diag, self.o.gate_nis, self.dt, GRAVITY_MPS2, self.noise)
+            nis = eskf.delayed_update(
+                self.hx,
+                self.hp,
+                self.himu,
+                self.hstep,
+                self.head,
+                stamp,
+                np.asarray(m.position_m, float),
+                np.asarray(m.quaternion_wxyz, float),
+                self.r_diag,
+                self.o.gate_nis,
+                self.dt,
+                GRAVITY_MPS2,
+                self.noise,
+            )
             if nis < 0:
                 self.rejected += 1
             if np.isfinite(nis):
@@ -346,9 +441,20 @@ class StateEstimator:
         self._rot_sum[:] = 0.0
         self._nsum = 0
         self._rotors_n = 0
-        return StateEstimate(time_s, x[0:3].copy(), x[3:6].copy(), q, rate, float(self._arm_x[0]),
-                             float(self._arm_x[1]), self._servo, rotors, self._obs.d_acc.copy(),
-                             self._obs.d_tau.copy(), np.sqrt(np.maximum(np.diag(self.hp[self.head]), 0.0)))
+        return StateEstimate(
+            time_s,
+            x[0:3].copy(),
+            x[3:6].copy(),
+            q,
+            rate,
+            float(self._arm_x[0]),
+            float(self._arm_x[1]),
+            self._servo,
+            rotors,
+            self._obs.d_acc.copy(),
+            self._obs.d_tau.copy(),
+            np.sqrt(np.maximum(np.diag(self.hp[self.head]), 0.0)),
+        )
 
     def covariance(self) -> np.ndarray:
         """The error-state covariance now (15, 15)."""

@@ -61,6 +61,14 @@ class FigureEight:
         mid = 0.5 * (self.arm_length_max_m + self.arm_length_min_m)
         la = 0.5 * (self.arm_length_max_m - self.arm_length_min_m)
         return FlatOutputs.from_position(
-            t, pos, vel, acc, jerk, snap,
-            arm_length_m=mid + la * cx, arm_rate_mps=-la * w * sx,
-            arm_acc_mps2=-la * w**2 * cx, arm_jerk_mps3=la * w**3 * sx)
+            t,
+            pos,
+            vel,
+            acc,
+            jerk,
+            snap,
+            arm_length_m=mid + la * cx,
+            arm_rate_mps=-la * w * sx,
+            arm_acc_mps2=-la * w**2 * cx,
+            arm_jerk_mps3=la * w**3 * sx,
+        )

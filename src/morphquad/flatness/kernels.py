@@ -83,19 +83,45 @@ def _lift(i, vel, a, b, cz, c):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def flat_forward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, ellddd, c, min_n, min_opc,
-                 quat, omega, omegad, thrust, torque, f, cos_tilt, servo, servo_rate):
+def flat_forward(
+    vel,
+    acc,
+    jerk,
+    snap,
+    psi,
+    psid,
+    psidd,
+    ell,
+    elld,
+    elldd,
+    ellddd,
+    c,
+    min_n,
+    min_opc,
+    quat,
+    omega,
+    omegad,
+    thrust,
+    torque,
+    f,
+    cos_tilt,
+    servo,
+    servo_rate,
+):
     """Forward map for every sample; returns (bad_index, code): code 1 free fall, 2 inverted, 0 ok."""
     m, g, cd, kap = c[C_MASS], c[C_G], c[C_CD], c[C_KAPPA]
     for i in range(vel.shape[0]):
-        (n, nd, ndd, a, b, cz, ad, bd, cdt, add, bdd, cdd, d0, d1, d2, e0, e1, e2) = _front(i, vel, acc, jerk, snap, cd, g, c)
+        (n, nd, ndd, a, b, cz, ad, bd, cdt, add, bdd, cdd, d0, d1, d2, e0, e1, e2) = _front(
+            i, vel, acc, jerk, snap, cd, g, c
+        )
         if not n >= min_n:
             return i, 1
         opc = 1.0 + cz
         if not opc >= min_opc:
             return i, 2
-        (k, u, w, W3, cp, sp, o1, o2, o3, r1, r2, od1, od2, od3, jx, jy, jz, djx, djy, djz, t1, t2,
-         t3) = _rates_torque(i, a, b, cz, ad, bd, cdt, add, bdd, cdd, psi, psid, psidd, ell, elld, c)
+        (k, u, w, W3, cp, sp, o1, o2, o3, r1, r2, od1, od2, od3, jx, jy, jz, djx, djy, djz, t1, t2, t3) = _rates_torque(
+            i, a, b, cz, ad, bd, cdt, add, bdd, cdd, psi, psid, psidd, ell, elld, c
+        )
         l = ell[i]
         T = m * n - _lift(i, vel, a, b, cz, c)
         q4 = 0.25 * T
@@ -126,18 +152,52 @@ def flat_forward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, elldd
 
 
 @numba.njit(cache=True, error_model="numpy")
-def flat_backward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, ellddd, c,
-                  g_thrust, g_om_in, g_omd_in, g_tau_in, g_f, g_cos, g_zb, g_servo, g_rate,
-                  o_vel, o_acc, o_jerk, o_snap, o_psi, o_psid, o_psidd, o_ell, o_elld, o_elldd, o_ellddd):
+def flat_backward(
+    vel,
+    acc,
+    jerk,
+    snap,
+    psi,
+    psid,
+    psidd,
+    ell,
+    elld,
+    elldd,
+    ellddd,
+    c,
+    g_thrust,
+    g_om_in,
+    g_omd_in,
+    g_tau_in,
+    g_f,
+    g_cos,
+    g_zb,
+    g_servo,
+    g_rate,
+    o_vel,
+    o_acc,
+    o_jerk,
+    o_snap,
+    o_psi,
+    o_psid,
+    o_psidd,
+    o_ell,
+    o_elld,
+    o_elldd,
+    o_ellddd,
+):
     """Vector-Jacobian product of :func:`flat_forward`, written into the ``o_*`` arrays (overwritten).
 
     ``g_zb`` (N, 3) is a gradient with respect to the body z axis (the gate frame-fit constraint);
     ``g_cos`` one with respect to its world-z component (the tilt)."""
     m, g, cd, kap = c[C_MASS], c[C_G], c[C_CD], c[C_KAPPA]
     for i in range(vel.shape[0]):
-        (n, nd, ndd, a, b, cz, ad, bd, cdt, add, bdd, cdd, d0, d1, d2, e0, e1, e2) = _front(i, vel, acc, jerk, snap, cd, g, c)
-        (k, u, w, W3, cp, sp, o1, o2, o3, r1, r2, od1, od2, od3, jx, jy, jz, djx, djy, djz, t1, t2,
-         t3) = _rates_torque(i, a, b, cz, ad, bd, cdt, add, bdd, cdd, psi, psid, psidd, ell, elld, c)
+        (n, nd, ndd, a, b, cz, ad, bd, cdt, add, bdd, cdd, d0, d1, d2, e0, e1, e2) = _front(
+            i, vel, acc, jerk, snap, cd, g, c
+        )
+        (k, u, w, W3, cp, sp, o1, o2, o3, r1, r2, od1, od2, od3, jx, jy, jz, djx, djy, djz, t1, t2, t3) = _rates_torque(
+            i, a, b, cz, ad, bd, cdt, add, bdd, cdd, psi, psid, psidd, ell, elld, c
+        )
         l = ell[i]
         # ---- allocation inverse
         gf0, gf1, gf2, gf3 = g_f[i, 0], g_f[i, 1], g_f[i, 2], g_f[i, 3]

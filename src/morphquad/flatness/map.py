@@ -103,10 +103,16 @@ class FlatState:
 
         f = self.flat
         servo = 0.0 if self.servo_angle_rad is None else float(self.servo_angle_rad[index])
-        return PlantState(f.position_m[index].copy(), f.velocity_mps[index].copy(),
-                          self.quaternion_wxyz[index].copy(), self.body_rate_radps[index].copy(),
-                          self.rotor_speed_radps[index].copy(), float(f.arm_length_m[index]),
-                          float(f.arm_rate_mps[index]), servo)
+        return PlantState(
+            f.position_m[index].copy(),
+            f.velocity_mps[index].copy(),
+            self.quaternion_wxyz[index].copy(),
+            self.body_rate_radps[index].copy(),
+            self.rotor_speed_radps[index].copy(),
+            float(f.arm_length_m[index]),
+            float(f.arm_rate_mps[index]),
+            servo,
+        )
 
 
 @dataclass(frozen=True)
@@ -124,8 +130,17 @@ class FlatStateGrad:
 
 
 def _alloc(n: int):
-    return (np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty((n, 3)),
-            np.empty((n, 4)), np.empty(n), np.zeros(n), np.zeros(n))
+    return (
+        np.empty((n, 4)),
+        np.empty((n, 3)),
+        np.empty((n, 3)),
+        np.empty(n),
+        np.empty((n, 3)),
+        np.empty((n, 4)),
+        np.empty(n),
+        np.zeros(n),
+        np.zeros(n),
+    )
 
 
 def flat_state(params: VehicleParams, flat: FlatOutputs, options: FlatnessOptions | None = None) -> FlatState:
@@ -139,29 +154,59 @@ def flat_state(params: VehicleParams, flat: FlatOutputs, options: FlatnessOption
     opts = options or FlatnessOptions()
     f = flat
     quat, om, omd, thrust, torque, rf, cos_tilt, servo, rate = _alloc(f.num_samples)
-    bad, code = flat_forward(f.velocity_mps, f.acceleration_mps2, f.jerk_mps3, f.snap_mps4, f.yaw_rad,
-                             f.yaw_rate_radps, f.yaw_acc_radps2, f.arm_length_m, f.arm_rate_mps, f.arm_acc_mps2,
-                             f.arm_jerk_mps3, pack_vehicle(params, opts.external_acceleration_mps2),
-                             opts.min_specific_thrust_mps2,
-                             opts.min_one_plus_cos_tilt, quat, om, omd, thrust, torque, rf, cos_tilt, servo, rate)
+    bad, code = flat_forward(
+        f.velocity_mps,
+        f.acceleration_mps2,
+        f.jerk_mps3,
+        f.snap_mps4,
+        f.yaw_rad,
+        f.yaw_rate_radps,
+        f.yaw_acc_radps2,
+        f.arm_length_m,
+        f.arm_rate_mps,
+        f.arm_acc_mps2,
+        f.arm_jerk_mps3,
+        pack_vehicle(params, opts.external_acceleration_mps2),
+        opts.min_specific_thrust_mps2,
+        opts.min_one_plus_cos_tilt,
+        quat,
+        om,
+        omd,
+        thrust,
+        torque,
+        rf,
+        cos_tilt,
+        servo,
+        rate,
+    )
     if code == 1:
-        t = (f.acceleration_mps2[bad] + params.drag_coeff_per_s * f.velocity_mps[bad] + [0.0, 0.0, GRAVITY_MPS2]
-             - np.asarray(opts.external_acceleration_mps2))
+        t = (
+            f.acceleration_mps2[bad]
+            + params.drag_coeff_per_s * f.velocity_mps[bad]
+            + [0.0, 0.0, GRAVITY_MPS2]
+            - np.asarray(opts.external_acceleration_mps2)
+        )
         raise FlatnessSingularityError(
-            bad, f"flatness map undefined at sample {bad} (t = {f.time_s[bad]:.4f} s): specific thrust "
-                 f"|a + g e3| = {np.linalg.norm(t):.2e} m/s^2 < {opts.min_specific_thrust_mps2:g} (free fall)")
+            bad,
+            f"flatness map undefined at sample {bad} (t = {f.time_s[bad]:.4f} s): specific thrust "
+            f"|a + g e3| = {np.linalg.norm(t):.2e} m/s^2 < {opts.min_specific_thrust_mps2:g} (free fall)",
+        )
     if code == 2:
         raise FlatnessSingularityError(
-            bad, f"flatness map singular at sample {bad} (t = {f.time_s[bad]:.4f} s): vehicle inverted "
-                 f"(tilt within {np.degrees(np.sqrt(2 * opts.min_one_plus_cos_tilt)):.2f} deg of 180 deg)")
+            bad,
+            f"flatness map singular at sample {bad} (t = {f.time_s[bad]:.4f} s): vehicle inverted "
+            f"(tilt within {np.degrees(np.sqrt(2 * opts.min_one_plus_cos_tilt)):.2f} deg of 180 deg)",
+        )
     speed = np.sqrt(np.maximum(rf, 0.0) / params.thrust_coeff_n_per_radps2)
     has_arm = params.arm is not None
-    return FlatState(quat, om, omd, thrust, torque, rf, speed, cos_tilt, servo if has_arm else None,
-                     rate if has_arm else None, flat)
+    return FlatState(
+        quat, om, omd, thrust, torque, rf, speed, cos_tilt, servo if has_arm else None, rate if has_arm else None, flat
+    )
 
 
-def flat_state_vjp(params: VehicleParams, state: FlatState, grad: FlatStateGrad,
-                   options: FlatnessOptions | None = None) -> FlatOutputsGrad:
+def flat_state_vjp(
+    params: VehicleParams, state: FlatState, grad: FlatStateGrad, options: FlatnessOptions | None = None
+) -> FlatOutputsGrad:
     """Vector-Jacobian product of :func:`flat_state` (reverse mode, hand-written, compiled).
 
     Parameters
@@ -183,13 +228,38 @@ def flat_state_vjp(params: VehicleParams, state: FlatState, grad: FlatStateGrad,
         return np.zeros(shape) if x is None else np.ascontiguousarray(x, dtype=float)
 
     out = FlatOutputsGrad(*(np.empty((n, 3)) for _ in range(4)), *(np.empty(n) for _ in range(7)))
-    flat_backward(f.velocity_mps, f.acceleration_mps2, f.jerk_mps3, f.snap_mps4, f.yaw_rad, f.yaw_rate_radps,
-                  f.yaw_acc_radps2, f.arm_length_m, f.arm_rate_mps, f.arm_acc_mps2, f.arm_jerk_mps3,
-                  pack_vehicle(params, (options or FlatnessOptions()).external_acceleration_mps2),
-                  g(grad.thrust_n, n), g(grad.body_rate_radps, (n, 3)),
-                  g(grad.body_acc_radps2, (n, 3)), g(grad.torque_nm, (n, 3)), g(grad.rotor_thrust_n, (n, 4)),
-                  g(grad.cos_tilt, n), np.zeros((n, 3)), g(grad.servo_angle_rad, n), g(grad.servo_rate_radps, n),
-                  out.velocity_mps, out.acceleration_mps2, out.jerk_mps3, out.snap_mps4, out.yaw_rad,
-                  out.yaw_rate_radps, out.yaw_acc_radps2, out.arm_length_m, out.arm_rate_mps, out.arm_acc_mps2,
-                  out.arm_jerk_mps3)
+    flat_backward(
+        f.velocity_mps,
+        f.acceleration_mps2,
+        f.jerk_mps3,
+        f.snap_mps4,
+        f.yaw_rad,
+        f.yaw_rate_radps,
+        f.yaw_acc_radps2,
+        f.arm_length_m,
+        f.arm_rate_mps,
+        f.arm_acc_mps2,
+        f.arm_jerk_mps3,
+        pack_vehicle(params, (options or FlatnessOptions()).external_acceleration_mps2),
+        g(grad.thrust_n, n),
+        g(grad.body_rate_radps, (n, 3)),
+        g(grad.body_acc_radps2, (n, 3)),
+        g(grad.torque_nm, (n, 3)),
+        g(grad.rotor_thrust_n, (n, 4)),
+        g(grad.cos_tilt, n),
+        np.zeros((n, 3)),
+        g(grad.servo_angle_rad, n),
+        g(grad.servo_rate_radps, n),
+        out.velocity_mps,
+        out.acceleration_mps2,
+        out.jerk_mps3,
+        out.snap_mps4,
+        out.yaw_rad,
+        out.yaw_rate_radps,
+        out.yaw_acc_radps2,
+        out.arm_length_m,
+        out.arm_rate_mps,
+        out.arm_acc_mps2,
+        out.arm_jerk_mps3,
+    )
     return out

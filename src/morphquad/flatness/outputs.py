@@ -54,17 +54,42 @@ class FlatOutputs:
         return int(self.time_s.size)
 
     @classmethod
-    def from_position(cls, time_s, position_m, velocity_mps, acceleration_mps2, jerk_mps3, snap_mps4,
-                      arm_length_m, arm_rate_mps=0.0, arm_acc_mps2=0.0, arm_jerk_mps3=0.0,
-                      yaw_rad=0.0, yaw_rate_radps=0.0, yaw_acc_radps2=0.0) -> FlatOutputs:
+    def from_position(
+        cls,
+        time_s,
+        position_m,
+        velocity_mps,
+        acceleration_mps2,
+        jerk_mps3,
+        snap_mps4,
+        arm_length_m,
+        arm_rate_mps=0.0,
+        arm_acc_mps2=0.0,
+        arm_jerk_mps3=0.0,
+        yaw_rad=0.0,
+        yaw_rate_radps=0.0,
+        yaw_acc_radps2=0.0,
+    ) -> FlatOutputs:
         """Keyword-friendly constructor; scalars broadcast over samples."""
-        return cls(time_s, position_m, velocity_mps, acceleration_mps2, jerk_mps3, snap_mps4,
-                   yaw_rad, yaw_rate_radps, yaw_acc_radps2, arm_length_m, arm_rate_mps, arm_acc_mps2,
-                   arm_jerk_mps3)
+        return cls(
+            time_s,
+            position_m,
+            velocity_mps,
+            acceleration_mps2,
+            jerk_mps3,
+            snap_mps4,
+            yaw_rad,
+            yaw_rate_radps,
+            yaw_acc_radps2,
+            arm_length_m,
+            arm_rate_mps,
+            arm_acc_mps2,
+            arm_jerk_mps3,
+        )
 
     def at(self, index: int) -> FlatOutputs:
         """A one-sample view."""
-        return FlatOutputs(*(getattr(self, f.name)[index:index + 1] for f in fields(self)))
+        return FlatOutputs(*(getattr(self, f.name)[index : index + 1] for f in fields(self)))
 
 
 _VECTOR_FIELDS = {"position_m", "velocity_mps", "acceleration_mps2", "jerk_mps3", "snap_mps4"}

@@ -62,8 +62,15 @@ class Autopilot:
         self._log: list[StateEstimate] = []
 
     def __call__(self, time_s: float, frame: SensorFrame) -> ActuatorCommand:
-        self.estimator.push(time_s, frame.imu, frame.poses, frame.arm_length_m, frame.servo_angle_rad,
-                            frame.rotor_speed_radps, frame.truth)
+        self.estimator.push(
+            time_s,
+            frame.imu,
+            frame.poses,
+            frame.arm_length_m,
+            frame.servo_angle_rad,
+            frame.rotor_speed_radps,
+            frame.truth,
+        )
         if self.controller.due(time_s):
             est = self.estimator.estimate(time_s)
             self._log.append(est)
@@ -76,11 +83,14 @@ class Autopilot:
         log = self._log
         std = None if not log or log[0].error_std is None else np.array([e.error_std for e in log])
         return EstimateLog(
-            time_s=np.array([e.time_s for e in log]), position_m=np.array([e.position_m for e in log]).reshape(-1, 3),
+            time_s=np.array([e.time_s for e in log]),
+            position_m=np.array([e.position_m for e in log]).reshape(-1, 3),
             velocity_mps=np.array([e.velocity_mps for e in log]).reshape(-1, 3),
             quaternion_wxyz=np.array([e.quaternion_wxyz for e in log]).reshape(-1, 4),
             arm_length_m=np.array([e.arm_length_m for e in log]),
             accel_disturbance_mps2=np.array([e.accel_disturbance_mps2 for e in log]).reshape(-1, 3),
             torque_disturbance_nm=np.array([e.torque_disturbance_nm for e in log]).reshape(-1, 3),
-            error_std=std, nis=np.asarray(self.estimator.nis, dtype=float),
-            rejected=int(getattr(self.estimator, "rejected", 0)))
+            error_std=std,
+            nis=np.asarray(self.estimator.nis, dtype=float),
+            rejected=int(getattr(self.estimator, "rejected", 0)),
+        )

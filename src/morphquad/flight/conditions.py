@@ -15,6 +15,10 @@ from morphquad.errors import UnknownNameError
 from morphquad.model.params import VehicleParams
 
 
+def _scaled3(v: tuple[float, float, float], k: float) -> tuple[float, float, float]:
+    return (v[0] * k, v[1] * k, v[2] * k)
+
+
 @dataclass(frozen=True, kw_only=True)
 class Condition:
     """One flight condition.
@@ -43,14 +47,22 @@ class Condition:
 
     def plant_vehicle(self, model: VehicleParams) -> VehicleParams:
         """The simulated vehicle under this condition."""
-        if (self.mass_scale, self.inertia_scale, self.motor_time_constant_scale, self.thrust_coeff_scale) == (1, 1, 1, 1):
+        if (self.mass_scale, self.inertia_scale, self.motor_time_constant_scale, self.thrust_coeff_scale) == (
+            1,
+            1,
+            1,
+            1,
+        ):
             return model
         return dataclasses.replace(
-            model, name=f"{model.name}@{self.name}", mass_kg=model.mass_kg * self.mass_scale,
-            inertia_base_kgm2=tuple(x * self.inertia_scale for x in model.inertia_base_kgm2),
-            inertia_arm_kg=tuple(x * self.inertia_scale for x in model.inertia_arm_kg),
+            model,
+            name=f"{model.name}@{self.name}",
+            mass_kg=model.mass_kg * self.mass_scale,
+            inertia_base_kgm2=_scaled3(model.inertia_base_kgm2, self.inertia_scale),
+            inertia_arm_kg=_scaled3(model.inertia_arm_kg, self.inertia_scale),
             motor_time_constant_s=model.motor_time_constant_s * self.motor_time_constant_scale,
-            thrust_coeff_n_per_radps2=model.thrust_coeff_n_per_radps2 * self.thrust_coeff_scale)
+            thrust_coeff_n_per_radps2=model.thrust_coeff_n_per_radps2 * self.thrust_coeff_scale,
+        )
 
 
 CONDITIONS: tuple[Condition, ...] = (
@@ -63,11 +75,17 @@ CONDITIONS: tuple[Condition, ...] = (
     Condition(name="inertia x1.3", description="plant inertia 1.3x the model's", inertia_scale=1.3),
     Condition(name="motor tau x2", description="plant motor lag twice the model's", motor_time_constant_scale=2.0),
     Condition(name="k_T -5%", description="plant thrust coefficient 5 % below the model's", thrust_coeff_scale=0.95),
-    Condition(name="updraft", description="disturbance U[0, 2] m/s^2 per axis: mean 1 m/s^2 upward",
-              disturbance_mps2=2.0),
+    Condition(
+        name="updraft", description="disturbance U[0, 2] m/s^2 per axis: mean 1 m/s^2 upward", disturbance_mps2=2.0
+    ),
     Condition(name="two-stage plan", description="the refined (two-stage) trackable plan", refined_plan=True),
-    Condition(name="all at once", description="mocap + RotorPy aerodynamics + plant 10 % lighter", sensors="mocap",
-              plant="rotorpy-aero", mass_scale=0.9),
+    Condition(
+        name="all at once",
+        description="mocap + RotorPy aerodynamics + plant 10 % lighter",
+        sensors="mocap",
+        plant="rotorpy-aero",
+        mass_scale=0.9,
+    ),
 )
 """The conditions of ``benchmarks/robustness.py`` (single changes use ideal sensors so each shows its own effect)."""
 
@@ -99,13 +117,22 @@ def identified_model(scenario, model: VehicleParams, plant_vehicle: VehicleParam
     plan = plan_for_tracking(scenario, model, planner_options=PlannerOptions(two_stage=False))
     res = fly_plan(plan, FlightOptions(sensors="ideal", plant=plant, seed=seed + 7919), plant_vehicle=plant_vehicle)
     log = res.log
-    thrust = model.thrust_coeff_n_per_radps2 * log.rotor_speed_radps ** 2  # what rotor telemetry gives
+    thrust = model.thrust_coeff_n_per_radps2 * log.rotor_speed_radps**2  # what rotor telemetry gives
     fit = identify_aero(model, log.time_s, log.velocity_mps, log.quaternion_wxyz, thrust)
     return fit.apply(model), fit
 
 
-def fly_condition(scenario, model: VehicleParams, cond: Condition, *, seed: int = 0, refined: bool = False,
-                  controller=None, identify_aero: bool = True, planner_options=None):
+def fly_condition(
+    scenario,
+    model: VehicleParams,
+    cond: Condition,
+    *,
+    seed: int = 0,
+    refined: bool = False,
+    controller=None,
+    identify_aero: bool = True,
+    planner_options=None,
+):
     """Fly ``scenario`` under ``cond`` the way the robustness study does: (for an aerodynamic plant)
     one identification flight first, then the hover calibration, the trackable plan and the lap.
     ``planner_options`` sets the planner (its ``two_stage`` is replaced by the condition's choice).
@@ -128,9 +155,20 @@ def fly_condition(scenario, model: VehicleParams, cond: Condition, *, seed: int 
             import logging
 
             logging.getLogger(__name__).info("no aerodynamic identification for %s: %s", scenario.name, exc)
-    opts = FlightOptions(controller=controller or ControllerOptions(), sensors=cond.sensors, plant=cond.plant,
-                         disturbance_mps2=cond.disturbance_mps2, seed=seed)
+    opts = FlightOptions(
+        controller=controller or ControllerOptions(),
+        sensors=cond.sensors,
+        plant=cond.plant,
+        disturbance_mps2=cond.disturbance_mps2,
+        seed=seed,
+    )
     use_refined = refined if cond.refined_plan is None else cond.refined_plan
     base = planner_options if planner_options is not None else PlannerOptions()
-    return fly_scenario(scenario, flying_model, opts, planner_options=dataclasses.replace(base, two_stage=use_refined),
-                        plant_vehicle=plant_v, calibration=CalibrationOptions())
+    return fly_scenario(
+        scenario,
+        flying_model,
+        opts,
+        planner_options=dataclasses.replace(base, two_stage=use_refined),
+        plant_vehicle=plant_v,
+        calibration=CalibrationOptions(),
+    )

@@ -85,8 +85,21 @@ def gate_flybys(log: SimLog, plan: PlanResult) -> tuple[GateFlyby, ...]:
         if not crossed:
             clear = min(clear, 0.0) - float(np.abs(c.plane_offset_m(p))[0])
         tilt, bank = (float(x[0]) for x in c.attitude_deg(z))
-        out.append(GateFlyby(w.index, tk, float(np.linalg.norm(p - c.center_m)), ell, clear, c.waypoint, c.section,
-                             c.shape, crossed, tilt, bank))
+        out.append(
+            GateFlyby(
+                w.index,
+                tk,
+                float(np.linalg.norm(p - c.center_m)),
+                ell,
+                clear,
+                c.waypoint,
+                c.section,
+                c.shape,
+                crossed,
+                tilt,
+                bank,
+            )
+        )
     return tuple(out)
 
 
@@ -157,11 +170,12 @@ def _estimation_errors(log: SimLog, est: EstimateLog) -> tuple[float, float, flo
     ep = np.linalg.norm(est.position_m - log.position_m[idx], axis=1)
     ev = np.linalg.norm(est.velocity_mps - log.velocity_mps[idx], axis=1)
     ea = attitude_error_rad(est.quaternion_wxyz, log.quaternion_wxyz[idx])
-    return tuple(float(np.sqrt(np.mean(e ** 2))) for e in (ep, ev, ea))  # type: ignore[return-value]
+    return tuple(float(np.sqrt(np.mean(e**2))) for e in (ep, ev, ea))  # type: ignore[return-value]
 
 
-def flight_metrics(log: SimLog, plan: PlanResult, trace: ControllerTrace, sim_wall_time_s: float,
-                   estimates: EstimateLog | None = None) -> FlightMetrics:
+def flight_metrics(
+    log: SimLog, plan: PlanResult, trace: ControllerTrace, sim_wall_time_s: float, estimates: EstimateLog | None = None
+) -> FlightMetrics:
     """Compare a flight with its plan (the reference is held at the end point after the lap)."""
     traj = plan.trajectory
     t = log.time_s
@@ -192,9 +206,12 @@ def flight_metrics(log: SimLog, plan: PlanResult, trace: ControllerTrace, sim_wa
         rotor_saturation_fraction=float(np.mean(arr["saturated"])) if arr["saturated"].size else 0.0,
         qp_fallbacks=int(trace.qp_fallbacks),
         controller_step_us={
-            "median": float(np.median(combined)), "p99": float(np.percentile(combined, 99)),
-            "outer_median": float(np.median(outer_us)), "outer_p99": float(np.percentile(outer_us, 99)),
-            "inner_median": float(np.median(inner_us)), "inner_p99": float(np.percentile(inner_us, 99)),
+            "median": float(np.median(combined)),
+            "p99": float(np.percentile(combined, 99)),
+            "outer_median": float(np.median(outer_us)),
+            "outer_p99": float(np.percentile(outer_us, 99)),
+            "inner_median": float(np.median(inner_us)),
+            "inner_p99": float(np.percentile(inner_us, 99)),
             "inner_steps_per_outer": ratio,
         },
         flight_time_s=float(t[-1]),
@@ -204,7 +221,10 @@ def flight_metrics(log: SimLog, plan: PlanResult, trace: ControllerTrace, sim_wa
         max_tilt_rad=float(np.arccos(np.clip(z[:, 2], -1, 1)).max()),
         max_servo_rate_radps=float(servo_rate.max()) if servo_rate.size else 0.0,
         gates=tuple(gates),
-        estimation_position_rmse_m=e_p, estimation_velocity_rmse_mps=e_v, estimation_attitude_rmse_rad=e_a,
+        estimation_position_rmse_m=e_p,
+        estimation_velocity_rmse_mps=e_v,
+        estimation_attitude_rmse_rad=e_a,
         nis_mean=float(np.mean(nis)) if nis.size else float("nan"),
         pose_updates_rejected=int(estimates.rejected) if estimates is not None else 0,
-        aborted=bool(log.aborted))
+        aborted=bool(log.aborted),
+    )

@@ -75,15 +75,32 @@ def hover_plan(scenario: Scenario, vehicle: VehicleParams, duration_s: float) ->
     c[0, 0, :3] = scenario.start.position_m
     c[0, 0, 3] = arm
     traj = PolyTrajectory(c, np.array([duration_s]))
-    return PlanResult(scenario_name=f"{scenario.name}:hover", vehicle=vehicle, mode="hover", trajectory=traj,
-                      lap_time_s=duration_s, path_length_m=0.0, arm_length_min_m=arm, arm_length_max_m=arm,
-                      waypoints=(), checks=(), status=PlanStatus.FEASIBLE, iterations=0, evaluations=0,
-                      wall_time_s=0.0, limits=Limits())
+    return PlanResult(
+        scenario_name=f"{scenario.name}:hover",
+        vehicle=vehicle,
+        mode="hover",
+        trajectory=traj,
+        lap_time_s=duration_s,
+        path_length_m=0.0,
+        arm_length_min_m=arm,
+        arm_length_max_m=arm,
+        waypoints=(),
+        checks=(),
+        status=PlanStatus.FEASIBLE,
+        iterations=0,
+        evaluations=0,
+        wall_time_s=0.0,
+        limits=Limits(),
+    )
 
 
-def measure_bias(scenario: Scenario, vehicle: VehicleParams, options: FlightOptions,
-                 plant_vehicle: VehicleParams | None = None,
-                 calibration: CalibrationOptions | None = None) -> np.ndarray:
+def measure_bias(
+    scenario: Scenario,
+    vehicle: VehicleParams,
+    options: FlightOptions,
+    plant_vehicle: VehicleParams | None = None,
+    calibration: CalibrationOptions | None = None,
+) -> np.ndarray:
     """Hover at the start and return the mean acceleration disturbance the estimator measured
     over the second half (world frame, m/s^2)."""
     cal = calibration or CalibrationOptions()
@@ -97,10 +114,17 @@ def measure_bias(scenario: Scenario, vehicle: VehicleParams, options: FlightOpti
     return est.accel_disturbance_mps2[late].mean(axis=0)
 
 
-def fly_scenario(scenario: Scenario, vehicle: VehicleParams, options: FlightOptions | None = None, *,
-                 planner_options: PlannerOptions | None = None, margins: TrackingMargins | None = None,
-                 plant_vehicle: VehicleParams | None = None, calibration: CalibrationOptions | None = None,
-                 on_progress=None) -> ScenarioFlight:
+def fly_scenario(
+    scenario: Scenario,
+    vehicle: VehicleParams,
+    options: FlightOptions | None = None,
+    *,
+    planner_options: PlannerOptions | None = None,
+    margins: TrackingMargins | None = None,
+    plant_vehicle: VehicleParams | None = None,
+    calibration: CalibrationOptions | None = None,
+    on_progress=None,
+) -> ScenarioFlight:
     """Plan a trackable lap of ``scenario`` and fly it (module docstring).
 
     Parameters
@@ -120,10 +144,18 @@ def fly_scenario(scenario: Scenario, vehicle: VehicleParams, options: FlightOpti
             on_progress("hover calibration")
         bias = measure_bias(scenario, vehicle, opts, plant_vehicle, calibration)
         if float(np.linalg.norm(bias)) >= calibration.min_bias_mps2:
-            base = dataclasses.replace(base, external_acceleration_mps2=tuple(float(x) for x in bias))
+            base = dataclasses.replace(
+                base, external_acceleration_mps2=(float(bias[0]), float(bias[1]), float(bias[2]))
+            )
             replanned = True
-    plan = plan_for_tracking(scenario, vehicle, opts.controller, base, margins=margins,
-                             on_progress=(lambda m: on_progress(m)) if on_progress is not None else None)
+    plan = plan_for_tracking(
+        scenario,
+        vehicle,
+        opts.controller,
+        base,
+        margins=margins,
+        on_progress=(lambda m: on_progress(m)) if on_progress is not None else None,
+    )
     fly_progress = None
     if on_progress is not None:
         on_progress(f"flying {scenario.name} ({plan.lap_time_s:.1f} s lap)")

@@ -7,9 +7,8 @@ rotor telemetry) and the error-state filter; ``sensors="ideal"`` flies on the tr
 
 from __future__ import annotations
 
-import logging
-
 import dataclasses
+import logging
 import math
 import time
 from dataclasses import dataclass, field
@@ -36,9 +35,9 @@ PLANTS = ("morphquad", "rotorpy", "rotorpy-aero")
 class FlightStatus(str, Enum):
     """Verdict of a flight."""
 
-    PASSED = "passed"          # every gate passed with positive flown clearance
+    PASSED = "passed"  # every gate passed with positive flown clearance
     MISSED_GATE = "missed_gate"
-    DIVERGED = "diverged"      # stopped: the position error exceeded ``divergence_m``
+    DIVERGED = "diverged"  # stopped: the position error exceeded ``divergence_m``
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -126,8 +125,13 @@ class FlightResult:
         return self.status is FlightStatus.PASSED
 
 
-def fly_plan(plan: PlanResult, options: FlightOptions | None = None, plant_vehicle: VehicleParams | None = None,
-             on_progress=None, duration_s: float | None = None) -> FlightResult:
+def fly_plan(
+    plan: PlanResult,
+    options: FlightOptions | None = None,
+    plant_vehicle: VehicleParams | None = None,
+    on_progress=None,
+    duration_s: float | None = None,
+) -> FlightResult:
     """Fly ``plan`` with the dual-loop MPC on the estimator, in the nonlinear simulator.
 
     Parameters
@@ -152,8 +156,9 @@ def fly_plan(plan: PlanResult, options: FlightOptions | None = None, plant_vehic
     suite = opts.sensor_suite
     seeds = np.random.SeedSequence(opts.seed).spawn(3)
     rng_dist, rng_sens, rng_est = (np.random.default_rng(s) for s in seeds)
-    ctrl = DualLoopController(model, plan.trajectory, opts.controller, plan.flatness,
-                              gate_times_s=[w.time_s for w in plan.waypoints])
+    ctrl = DualLoopController(
+        model, plan.trajectory, opts.controller, plan.flatness, gate_times_s=[w.time_s for w in plan.waypoints]
+    )
     s0 = flat_state(model, plan.trajectory.sample([0.0]), plan.flatness).plant_state(0)
     s0 = dataclasses.replace(s0, position_m=s0.position_m + np.asarray(opts.initial_offset_m, dtype=float))
     dt = opts.sim.dt_s
@@ -173,7 +178,7 @@ def fly_plan(plan: PlanResult, options: FlightOptions | None = None, plant_vehic
     def diverged(t: float, pos: np.ndarray) -> bool:
         ref = check_ref[min(int(round(t / (10 * dt))), check_ref.shape[0] - 1)]
         d = pos - ref
-        return bool(d @ d > opts.divergence_m ** 2)
+        return bool(d @ d > opts.divergence_m**2)
 
     t0 = time.perf_counter()
     if opts.plant == "morphquad":
@@ -189,8 +194,13 @@ def fly_plan(plan: PlanResult, options: FlightOptions | None = None, plant_vehic
     if metrics.qp_fallbacks:
         logging.getLogger(__name__).warning(
             "%s: %d QP fallbacks in flight (outer %d, inner %d, arm %d): the controller held its last safe "
-            "command there", plan.scenario_name, metrics.qp_fallbacks, ctrl.trace.fallbacks_outer,
-            ctrl.trace.fallbacks_inner, ctrl.trace.fallbacks_arm)
+            "command there",
+            plan.scenario_name,
+            metrics.qp_fallbacks,
+            ctrl.trace.fallbacks_outer,
+            ctrl.trace.fallbacks_inner,
+            ctrl.trace.fallbacks_arm,
+        )
     if log.aborted:
         status = FlightStatus.DIVERGED
     elif not metrics.all_gates_passed:

@@ -62,7 +62,8 @@ class TrackingMargins:
         preset; a custom suite gets 1 cm plus twice its position noise."""
         name = getattr(suite, "name", "")
         clearance = {"ideal": 0.01, "mocap": 0.01, "onboard": 0.02}.get(
-            name, 0.01 + 2.0 * float(getattr(getattr(suite, "pose", None), "position_noise_m", 0.0)))
+            name, 0.01 + 2.0 * float(getattr(getattr(suite, "pose", None), "position_noise_m", 0.0))
+        )
         return cls(clearance_m=clearance)
 
     def __post_init__(self) -> None:
@@ -71,16 +72,21 @@ class TrackingMargins:
             if not 0 <= v < 0.5:
                 raise OptionsError(f"tracking margin {name} must be in [0, 0.5), got {v!r}")
         if not (0 <= self.tilt_deg < 30 and 0.5 < self.thrust_fraction <= 1 and 0 <= self.clearance_m < 0.5):
-            raise OptionsError("tracking margins: need 0 <= tilt_deg < 30, 0.5 < thrust_fraction <= 1, "
-                               "0 <= clearance_m < 0.5")
+            raise OptionsError(
+                "tracking margins: need 0 <= tilt_deg < 30, 0.5 < thrust_fraction <= 1, 0 <= clearance_m < 0.5"
+            )
 
 
 TRACKING_ROTOR_MARGIN = TrackingMargins().other
 """The general constraint margin of a trackable plan (kept for scripts of earlier versions)."""
 
 
-def tracking_limits(vehicle: VehicleParams, controller: ControllerOptions, scenario_limits: Limits | None = None,
-                    margins: TrackingMargins | None = None) -> Limits:
+def tracking_limits(
+    vehicle: VehicleParams,
+    controller: ControllerOptions,
+    scenario_limits: Limits | None = None,
+    margins: TrackingMargins | None = None,
+) -> Limits:
     """The scenario's limits tightened to what the controller honours, less the margins: tilt
     below its bound (pi/5), total thrust below its bound (2 m g)."""
     m = margins or TrackingMargins()
@@ -88,16 +94,21 @@ def tracking_limits(vehicle: VehicleParams, controller: ControllerOptions, scena
     tilt = math.degrees(controller.tilt_max_rad) - m.tilt_deg
     thrust = m.thrust_fraction * controller.thrust_max_factor * vehicle.weight_n
     return dataclasses.replace(
-        base, max_tilt_deg=min(tilt, base.max_tilt_deg or tilt),
-        max_total_thrust_n=min(thrust, base.max_total_thrust_n or thrust))
+        base,
+        max_tilt_deg=min(tilt, base.max_tilt_deg or tilt),
+        max_total_thrust_n=min(thrust, base.max_total_thrust_n or thrust),
+    )
 
 
 TRACKING_REFINEMENT = {"refine_pieces": 4, "refine_rotation_per_piece_rad": 0.3}
 """The refinement of a trackable plan when the caller keeps the planner's defaults."""
 
 
-def trackable_planner_options(planner_options: PlannerOptions | None = None,
-                              margins: TrackingMargins | None = None, vehicle: VehicleParams | None = None) -> PlannerOptions:
+def trackable_planner_options(
+    planner_options: PlannerOptions | None = None,
+    margins: TrackingMargins | None = None,
+    vehicle: VehicleParams | None = None,
+) -> PlannerOptions:
     """``planner_options`` (default: the planner's defaults) with the tracking margins applied:
     the margins are *raised* to the tracking ones, never lowered (a caller's larger margin stays),
     except that the floor margin keeps at most half the room hover leaves above the rotors'
@@ -109,9 +120,15 @@ def trackable_planner_options(planner_options: PlannerOptions | None = None,
     m = margins or TrackingMargins()
     base = planner_options or PlannerOptions()
     defaults = PlannerOptions()
-    if (base.refine_pieces, base.refine_rotation_per_piece_rad) == (defaults.refine_pieces,
-                                                                    defaults.refine_rotation_per_piece_rad):
-        base = dataclasses.replace(base, **TRACKING_REFINEMENT)
+    if (base.refine_pieces, base.refine_rotation_per_piece_rad) == (
+        defaults.refine_pieces,
+        defaults.refine_rotation_per_piece_rad,
+    ):
+        base = dataclasses.replace(
+            base,
+            refine_pieces=int(TRACKING_REFINEMENT["refine_pieces"]),
+            refine_rotation_per_piece_rad=TRACKING_REFINEMENT["refine_rotation_per_piece_rad"],
+        )
     floor = m.rotor_floor
     if vehicle is not None:
         import numpy as np
@@ -127,15 +144,24 @@ def trackable_planner_options(planner_options: PlannerOptions | None = None,
         return floor if value is None else max(value, floor)
 
     return dataclasses.replace(
-        base, constraint_margin=at_least(base.constraint_margin, m.other),
+        base,
+        constraint_margin=at_least(base.constraint_margin, m.other),
         rotor_floor_margin=at_least(base.rotor_floor_margin, floor),
         rotor_ceiling_margin=at_least(base.rotor_ceiling_margin, m.rotor_ceiling),
-        clearance_margin_m=max(base.clearance_margin_m or 0.0, m.clearance_m), clip_clearance_margin=True)
+        clearance_margin_m=max(base.clearance_margin_m or 0.0, m.clearance_m),
+        clip_clearance_margin=True,
+    )
 
 
-def plan_for_tracking(scenario: Scenario, vehicle: VehicleParams, controller: ControllerOptions | None = None,
-                      planner_options: PlannerOptions | None = None, on_progress=None, *,
-                      margins: TrackingMargins | None = None) -> PlanResult:
+def plan_for_tracking(
+    scenario: Scenario,
+    vehicle: VehicleParams,
+    controller: ControllerOptions | None = None,
+    planner_options: PlannerOptions | None = None,
+    on_progress=None,
+    *,
+    margins: TrackingMargins | None = None,
+) -> PlanResult:
     """Plan with the controller's limits and the tracking margins (module docstring).
 
     ``planner_options`` sets everything else (refinement, penalty, ...); its margins are raised
@@ -143,5 +169,9 @@ def plan_for_tracking(scenario: Scenario, vehicle: VehicleParams, controller: Co
     """
     controller = controller or ControllerOptions()
     opts = trackable_planner_options(planner_options, margins, vehicle)
-    return Planner(opts).plan(scenario, vehicle, limits=tracking_limits(vehicle, controller, scenario.limits, margins),
-                              on_progress=on_progress)
+    return Planner(opts).plan(
+        scenario,
+        vehicle,
+        limits=tracking_limits(vehicle, controller, scenario.limits, margins),
+        on_progress=on_progress,
+    )

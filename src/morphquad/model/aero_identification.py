@@ -58,13 +58,18 @@ class AeroFit:
 
     def apply(self, vehicle: VehicleParams) -> VehicleParams:
         """``vehicle`` with the fitted aerodynamic coefficients (and an assumption saying so)."""
-        note = (f"identified from a flight log: drag {self.drag_coeff_per_s:.4g} 1/s + {self.drag_quadratic_per_m:.4g} "
-                f"|v| 1/m, lift {self.translational_lift_n_per_mps2:.4g} N/(m/s)^2 (R^2 {self.r_squared:.3f}, up to "
-                f"{self.max_speed_mps:.1f} m/s)")
-        return dataclasses.replace(vehicle, drag_coeff_per_s=self.drag_coeff_per_s,
-                                   drag_quadratic_per_m=self.drag_quadratic_per_m,
-                                   translational_lift_n_per_mps2=self.translational_lift_n_per_mps2,
-                                   assumptions=tuple(vehicle.assumptions) + (note,))
+        note = (
+            f"identified from a flight log: drag {self.drag_coeff_per_s:.4g} 1/s + {self.drag_quadratic_per_m:.4g} "
+            f"|v| 1/m, lift {self.translational_lift_n_per_mps2:.4g} N/(m/s)^2 (R^2 {self.r_squared:.3f}, up to "
+            f"{self.max_speed_mps:.1f} m/s)"
+        )
+        return dataclasses.replace(
+            vehicle,
+            drag_coeff_per_s=self.drag_coeff_per_s,
+            drag_quadratic_per_m=self.drag_quadratic_per_m,
+            translational_lift_n_per_mps2=self.translational_lift_n_per_mps2,
+            assumptions=tuple(vehicle.assumptions) + (note,),
+        )
 
 
 def _smooth(x: np.ndarray, window: int, deriv: int, dt: float) -> np.ndarray:
@@ -73,8 +78,17 @@ def _smooth(x: np.ndarray, window: int, deriv: int, dt: float) -> np.ndarray:
     return savgol_filter(x, window, 3, deriv=deriv, delta=dt, axis=0)
 
 
-def identify_aero(vehicle: VehicleParams, t_s, velocity_mps, quaternion_wxyz, rotor_thrust_n,
-                  acceleration_mps2=None, *, smoothing_window_s: float = 0.05, min_speed_mps: float = 0.0) -> AeroFit:
+def identify_aero(
+    vehicle: VehicleParams,
+    t_s,
+    velocity_mps,
+    quaternion_wxyz,
+    rotor_thrust_n,
+    acceleration_mps2=None,
+    *,
+    smoothing_window_s: float = 0.05,
+    min_speed_mps: float = 0.0,
+) -> AeroFit:
     """Fit drag and lift (module docstring) from time-major samples.
 
     Parameters
@@ -103,8 +117,10 @@ def identify_aero(vehicle: VehicleParams, t_s, velocity_mps, quaternion_wxyz, ro
     f = np.asarray(rotor_thrust_n, dtype=float)
     n = t.size
     if t.ndim != 1 or v.shape != (n, 3) or q.shape != (n, 4) or f.shape != (n, 4):
-        raise InputError(f"identify_aero: need t (N,), velocity (N, 3), quaternion (N, 4), rotor thrust (N, 4); "
-                         f"got {t.shape}, {v.shape}, {q.shape}, {f.shape}")
+        raise InputError(
+            f"identify_aero: need t (N,), velocity (N, 3), quaternion (N, 4), rotor thrust (N, 4); "
+            f"got {t.shape}, {v.shape}, {q.shape}, {f.shape}"
+        )
     for name, arr in (("t", t), ("velocity", v), ("quaternion", q), ("rotor thrust", f)):
         if not np.all(np.isfinite(arr)):
             raise InputError(f"identify_aero: {name} holds NaN or infinite values")
@@ -115,8 +131,11 @@ def identify_aero(vehicle: VehicleParams, t_s, velocity_mps, quaternion_wxyz, ro
     window = max(5, int(round(smoothing_window_s / h)) | 1)
     if 2 * window >= n:
         raise InputError(f"identify_aero: the log ({n} samples) is shorter than twice the smoothing window ({window})")
-    acc = (_smooth(v, window, 1, h) if acceleration_mps2 is None
-           else _smooth(np.asarray(acceleration_mps2, dtype=float), window, 0, h))
+    acc = (
+        _smooth(v, window, 1, h)
+        if acceleration_mps2 is None
+        else _smooth(np.asarray(acceleration_mps2, dtype=float), window, 0, h)
+    )
     z = quat_to_rotmat(q)[:, :, 2]
     thrust = _smooth(f.sum(axis=1), window, 0, h)
     vs = _smooth(v, window, 0, h)
@@ -125,9 +144,9 @@ def identify_aero(vehicle: VehicleParams, t_s, velocity_mps, quaternion_wxyz, ro
     m = vehicle.mass_kg
     lhs = acc + np.array([0.0, 0.0, GRAVITY_MPS2]) - (thrust / m)[:, None] * zs
     speed = np.linalg.norm(vs, axis=1)
-    vperp2 = np.maximum(speed ** 2 - np.sum(vs * zs, axis=1) ** 2, 0.0)
+    vperp2 = np.maximum(speed**2 - np.sum(vs * zs, axis=1) ** 2, 0.0)
     keep = np.zeros(n, dtype=bool)
-    keep[window:n - window] = True
+    keep[window : n - window] = True
     keep &= speed >= min_speed_mps
     if keep.sum() < 20:
         raise InputError(f"identify_aero: only {int(keep.sum())} usable samples (faster than {min_speed_mps} m/s)")
@@ -145,18 +164,25 @@ def identify_aero(vehicle: VehicleParams, t_s, velocity_mps, quaternion_wxyz, ro
     theta = sol.x / scale
     res = y - a_mat @ theta
     ss_tot = float(np.sum((y - y.mean()) ** 2))
-    r2 = 1.0 - float(np.sum(res ** 2)) / ss_tot if ss_tot > 0 else float("nan")
+    r2 = 1.0 - float(np.sum(res**2)) / ss_tot if ss_tot > 0 else float("nan")
     dof = max(3 * k - 6, 1)
-    sigma2 = float(np.sum(res ** 2)) / dof
+    sigma2 = float(np.sum(res**2)) / dof
     try:
         cov = sigma2 * np.linalg.inv(a_mat.T @ a_mat)
         std = np.sqrt(np.maximum(np.diag(cov)[:3], 0.0))
     except np.linalg.LinAlgError:
         std = np.full(3, np.nan)
-    return AeroFit(drag_coeff_per_s=float(theta[0]), drag_quadratic_per_m=float(theta[1]),
-                   translational_lift_n_per_mps2=float(theta[2]), bias_mps2=theta[3:].copy(), r_squared=r2,
-                   residual_rms_mps2=float(np.sqrt(np.mean(res ** 2))), std_errors=std, num_samples=k,
-                   max_speed_mps=float(speed[keep].max()))
+    return AeroFit(
+        drag_coeff_per_s=float(theta[0]),
+        drag_quadratic_per_m=float(theta[1]),
+        translational_lift_n_per_mps2=float(theta[2]),
+        bias_mps2=theta[3:].copy(),
+        r_squared=r2,
+        residual_rms_mps2=float(np.sqrt(np.mean(res**2))),
+        std_errors=std,
+        num_samples=k,
+        max_speed_mps=float(speed[keep].max()),
+    )
 
 
 def read_log_csv(path: str | Path, columns: tuple[str, ...]) -> dict[str, np.ndarray]:
@@ -177,7 +203,9 @@ def read_log_csv(path: str | Path, columns: tuple[str, ...]) -> dict[str, np.nda
             header = [h.strip() for h in header]
             missing = [c for c in columns if c not in header]
             if missing:
-                raise InputFileError(f"{p}: missing column(s) {', '.join(missing)} (header: {', '.join(header[:12])}...)")
+                raise InputFileError(
+                    f"{p}: missing column(s) {', '.join(missing)} (header: {', '.join(header[:12])}...)"
+                )
             idx = [header.index(c) for c in columns]
             rows = []
             for line_no, row in enumerate(reader, start=2):
@@ -206,8 +234,14 @@ def identify_aero_csv(path: str | Path, vehicle: VehicleParams, **kw) -> AeroFit
         cols = read_log_csv(path, LOG_COLUMNS)
         acc = None
     try:
-        return identify_aero(vehicle, cols["t"], np.column_stack([cols["v_x"], cols["v_y"], cols["v_z"]]),
-                             np.column_stack([cols[f"q_{c}"] for c in "wxyz"]),
-                             np.column_stack([cols[f"u_{j}"] for j in range(1, 5)]), acc, **kw)
+        return identify_aero(
+            vehicle,
+            cols["t"],
+            np.column_stack([cols["v_x"], cols["v_y"], cols["v_z"]]),
+            np.column_stack([cols[f"q_{c}"] for c in "wxyz"]),
+            np.column_stack([cols[f"u_{j}"] for j in range(1, 5)]),
+            acc,
+            **kw,
+        )
     except InputError as exc:
         raise InputFileError(f"{path}: {exc}") from None

@@ -47,9 +47,7 @@ def allocation_matrix(params: VehicleParams, arm_length_m: float) -> np.ndarray:
     """
     ell = float(arm_length_m)
     k = params.moment_to_thrust_m
-    return np.array(
-        [[1.0, 1.0, 1.0, 1.0], [0.0, ell, 0.0, -ell], [-ell, 0.0, ell, 0.0], [k, -k, k, -k]]
-    )
+    return np.array([[1.0, 1.0, 1.0, 1.0], [0.0, ell, 0.0, -ell], [-ell, 0.0, ell, 0.0], [k, -k, k, -k]])
 
 
 def wrench_from_rotor_thrusts(params: VehicleParams, rotor_thrust_n, arm_length_m):
@@ -59,8 +57,13 @@ def wrench_from_rotor_thrusts(params: VehicleParams, rotor_thrust_n, arm_length_
     k = params.moment_to_thrust_m
     thrust = f.sum(axis=-1)
     torque = np.stack(
-        [ell * (f[..., 1] - f[..., 3]), ell * (f[..., 2] - f[..., 0]),
-         k * (f[..., 0] - f[..., 1] + f[..., 2] - f[..., 3])], axis=-1)
+        [
+            ell * (f[..., 1] - f[..., 3]),
+            ell * (f[..., 2] - f[..., 0]),
+            k * (f[..., 0] - f[..., 1] + f[..., 2] - f[..., 3]),
+        ],
+        axis=-1,
+    )
     return thrust, torque
 
 
@@ -153,8 +156,9 @@ def _largest_scale(base, delta, lo, hi):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _allocate_kernel(thrust, torque, ell, kappa, lo, hi, k_t, torque_first, speed, thrust_out, torque_out, saturated,
-                     s_rp, s_y):
+def _allocate_kernel(
+    thrust, torque, ell, kappa, lo, hi, k_t, torque_first, speed, thrust_out, torque_out, saturated, s_rp, s_y
+):
     """Per-sample saturating allocation (see :func:`allocate`); all arrays 1-D/2-D over samples."""
     for i in range(thrust.size):
         inv2l = 0.5 / ell[i]
@@ -225,19 +229,52 @@ def allocate(params: VehicleParams, thrust_n, torque_nm, arm_length_m, priority:
     ell = np.ascontiguousarray(np.broadcast_to(np.asarray(arm_length_m, float), shape)).reshape(n)
     speed, torque = np.empty((n, 4)), np.empty((n, 3))
     thrust, sat, s_rp, s_y = np.empty(n), np.empty(n, dtype=np.bool_), np.empty(n), np.empty(n)
-    _allocate_kernel(t, tau, ell, params.moment_to_thrust_m, params.rotor_thrust_min_n, params.rotor_thrust_max_n,
-                     params.thrust_coeff_n_per_radps2, first, speed, thrust, torque, sat, s_rp, s_y)
-    return AllocationResult(speed.reshape(shape + (4,)), thrust.reshape(shape), torque.reshape(shape + (3,)),
-                            sat.reshape(shape), s_rp.reshape(shape), s_y.reshape(shape))
+    _allocate_kernel(
+        t,
+        tau,
+        ell,
+        params.moment_to_thrust_m,
+        params.rotor_thrust_min_n,
+        params.rotor_thrust_max_n,
+        params.thrust_coeff_n_per_radps2,
+        first,
+        speed,
+        thrust,
+        torque,
+        sat,
+        s_rp,
+        s_y,
+    )
+    return AllocationResult(
+        speed.reshape(shape + (4,)),
+        thrust.reshape(shape),
+        torque.reshape(shape + (3,)),
+        sat.reshape(shape),
+        s_rp.reshape(shape),
+        s_y.reshape(shape),
+    )
 
 
 def _allocate_one(params: VehicleParams, thrust: float, torque, ell: float, first: bool) -> AllocationResult:
     """:func:`allocate` for one sample (the controller's hot path), same kernel."""
     speed, torque_out = np.empty((1, 4)), np.empty((1, 3))
     thr, sat, s_rp, s_y = np.empty(1), np.empty(1, dtype=np.bool_), np.empty(1), np.empty(1)
-    _allocate_kernel(np.array([thrust]), np.asarray(torque, dtype=float).reshape(1, 3), np.array([ell]),
-                     params.moment_to_thrust_m, params.rotor_thrust_min_n, params.rotor_thrust_max_n,
-                     params.thrust_coeff_n_per_radps2, first, speed, thr, torque_out, sat, s_rp, s_y)
+    _allocate_kernel(
+        np.array([thrust]),
+        np.asarray(torque, dtype=float).reshape(1, 3),
+        np.array([ell]),
+        params.moment_to_thrust_m,
+        params.rotor_thrust_min_n,
+        params.rotor_thrust_max_n,
+        params.thrust_coeff_n_per_radps2,
+        first,
+        speed,
+        thr,
+        torque_out,
+        sat,
+        s_rp,
+        s_y,
+    )
     return AllocationResult(speed[0], thr[0], torque_out[0], sat[0], s_rp[0], s_y[0])
 
 

@@ -44,9 +44,7 @@ class ArmGeometry:
         validate_declared(self, f"{prefix}.")
 
     def _l1(self, alpha_rad: np.ndarray) -> np.ndarray:
-        return np.sqrt(
-            self.lx_m**2 + self.lf_m**2 - 2.0 * self.lx_m * self.lf_m * np.cos(alpha_rad)
-        )
+        return np.sqrt(self.lx_m**2 + self.lf_m**2 - 2.0 * self.lx_m * self.lf_m * np.cos(alpha_rad))
 
     def arm_length_m(self, servo_angle_rad: np.ndarray | float) -> np.ndarray:
         """Arm length ``l(alpha)`` in m; any shape, elementwise."""
@@ -114,9 +112,7 @@ class ArmDynamics:
         ``(alpha_min, l_at_min)`` and ``(alpha_max, l_at_max)`` (SPEC-NOTES).
         """
         wn2 = natural_frequency_radps**2
-        slope = (arm_length_at_max_servo_m - arm_length_at_min_servo_m) / (
-            servo_angle_max_rad - servo_angle_min_rad
-        )
+        slope = (arm_length_at_max_servo_m - arm_length_at_min_servo_m) / (servo_angle_max_rad - servo_angle_min_rad)
         intercept = arm_length_at_min_servo_m - slope * servo_angle_min_rad
         return cls(
             a_per_s=-2.0 * damping_ratio * natural_frequency_radps,

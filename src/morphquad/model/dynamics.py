@@ -94,12 +94,25 @@ class PlantState:
     def from_vector(cls, x: np.ndarray, servo_angle_rad: float) -> PlantState:
         """Unpack a (19,) kernel vector."""
         x = np.array(x, dtype=float)
-        return cls(x[SL_POS], x[SL_VEL], x[SL_QUAT], x[SL_RATE], x[SL_ROTOR],
-                   float(x[IDX_ARM]), float(x[IDX_ARM_RATE]), float(servo_angle_rad))
+        return cls(
+            x[SL_POS],
+            x[SL_VEL],
+            x[SL_QUAT],
+            x[SL_RATE],
+            x[SL_ROTOR],
+            float(x[IDX_ARM]),
+            float(x[IDX_ARM_RATE]),
+            float(servo_angle_rad),
+        )
 
     @classmethod
-    def hover(cls, params: VehicleParams, position_m=(0.0, 0.0, 1.0), arm_length_m: float | None = None,
-              servo_angle_rad: float | None = None) -> PlantState:
+    def hover(
+        cls,
+        params: VehicleParams,
+        position_m=(0.0, 0.0, 1.0),
+        arm_length_m: float | None = None,
+        servo_angle_rad: float | None = None,
+    ) -> PlantState:
         """Hover at rest at ``position_m`` with rotors at hover speed.
 
         A morphing vehicle's arm defaults to ``arm_length_max_m`` held by the servo angle
@@ -111,8 +124,16 @@ class PlantState:
             if params.arm is not None:
                 servo_angle_rad = float(params.arm.dynamics.servo_angle_for(ell, 0.0, 0.0))
         w = params.hover_rotor_speed_radps
-        return cls(np.asarray(position_m, float), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3),
-                   np.full(4, w), ell, 0.0, float(servo_angle_rad))
+        return cls(
+            np.asarray(position_m, float),
+            np.zeros(3),
+            np.array([1.0, 0, 0, 0]),
+            np.zeros(3),
+            np.full(4, w),
+            ell,
+            0.0,
+            float(servo_angle_rad),
+        )
 
 
 @numba.njit(cache=True)
@@ -196,8 +217,13 @@ def state_derivative(params: VehicleParams, state: PlantState, rotor_cmd_radps, 
     -------
     ndarray (19,)  in the layout of :meth:`PlantState.to_vector`
     """
-    return _derivative(state.to_vector(), np.asarray(rotor_cmd_radps, float), float(state.servo_angle_rad),
-                       np.asarray(disturbance_mps2, float), pack_vehicle(params))
+    return _derivative(
+        state.to_vector(),
+        np.asarray(rotor_cmd_radps, float),
+        float(state.servo_angle_rad),
+        np.asarray(disturbance_mps2, float),
+        pack_vehicle(params),
+    )
 
 
 @numba.njit(cache=True)

@@ -25,7 +25,7 @@ from scipy.optimize import least_squares
 from scipy.signal import savgol_filter
 
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
-from morphquad.errors import InputFileError
+from morphquad.errors import InputError, InputFileError
 from morphquad.model.arm import ArmDynamics
 
 
@@ -111,8 +111,7 @@ def _simulate(theta: np.ndarray, t: np.ndarray, alpha: np.ndarray, ell0: float, 
     return _recurrence(mats, alpha, float(ell0), float(rate0))
 
 
-def identify_arm_dynamics(t_s, servo_angle_rad, arm_length_m,
-                          options: IdentificationOptions | None = None) -> ArmFit:
+def identify_arm_dynamics(t_s, servo_angle_rad, arm_length_m, options: IdentificationOptions | None = None) -> ArmFit:
     """Fit ``(a, b, c, d)`` of ``l'' = a l' + b l + c alpha + d`` by least squares.
 
     Parameters
@@ -139,17 +138,18 @@ def identify_arm_dynamics(t_s, servo_angle_rad, arm_length_m,
     alpha = np.asarray(servo_angle_rad, dtype=float)
     ell = np.asarray(arm_length_m, dtype=float)
     if not (t.ndim == alpha.ndim == ell.ndim == 1 and t.size == alpha.size == ell.size):
-        raise ValueError(f"t, servo_angle and arm_length must be 1-D of equal length, got "
-                         f"{t.shape}, {alpha.shape}, {ell.shape}")
+        raise InputError(
+            f"t, servo_angle and arm_length must be 1-D of equal length, got {t.shape}, {alpha.shape}, {ell.shape}"
+        )
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(alpha)) and np.all(np.isfinite(ell))):
-        raise ValueError("identification data contain NaN or infinite values")
+        raise InputError("identification data contain NaN or infinite values")
     dt = np.diff(t)
     if np.any(dt <= 0):
-        raise ValueError("sample times must be strictly increasing")
+        raise InputError("sample times must be strictly increasing")
     h = float(np.median(dt))
     window = max(opts.smoothing_order + 2, int(round(opts.smoothing_window_s / h)) | 1)
     if t.size < max(20, 2 * window):
-        raise ValueError(f"need at least {max(20, 2 * window)} samples, got {t.size}")
+        raise InputError(f"need at least {max(20, 2 * window)} samples, got {t.size}")
     ell_s = savgol_filter(ell, window, opts.smoothing_order, deriv=0, delta=h)
     ell_d = savgol_filter(ell, window, opts.smoothing_order, deriv=1, delta=h)
     ell_dd = savgol_filter(ell, window, opts.smoothing_order, deriv=2, delta=h)
@@ -173,12 +173,20 @@ def identify_arm_dynamics(t_s, servo_angle_rad, arm_length_m,
     ss_tot = float(np.sum((ell - ell.mean()) ** 2))
     r2 = 1.0 - float(np.sum(res**2)) / ss_tot if ss_tot > 0 else float("nan")
     return ArmFit(
-        dynamics=ArmDynamics(a_per_s=float(theta[0]), b_per_s2=float(theta[1]),
-                             c_m_per_rad_s2=float(theta[2]), d_m_per_s2=float(theta[3])),
+        dynamics=ArmDynamics(
+            a_per_s=float(theta[0]),
+            b_per_s2=float(theta[1]),
+            c_m_per_rad_s2=float(theta[2]),
+            d_m_per_s2=float(theta[3]),
+        ),
         r_squared=r2,
         residual_rms_m=float(np.sqrt(np.mean(res**2))),
-        equation_error_dynamics=ArmDynamics(a_per_s=float(theta0[0]), b_per_s2=float(theta0[1]),
-                                            c_m_per_rad_s2=float(theta0[2]), d_m_per_s2=float(theta0[3])),
+        equation_error_dynamics=ArmDynamics(
+            a_per_s=float(theta0[0]),
+            b_per_s2=float(theta0[1]),
+            c_m_per_rad_s2=float(theta0[2]),
+            d_m_per_s2=float(theta0[3]),
+        ),
         simulated_arm_length_m=sim,
         num_samples=int(t.size),
     )

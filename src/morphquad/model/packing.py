@@ -45,15 +45,15 @@ def pack_vehicle(params: VehicleParams, external_acceleration_mps2=(0.0, 0.0, 0.
     """The packed constants of ``params`` (layout in the module docstring), shape (NUM_CONSTS,)."""
     c = np.zeros(NUM_CONSTS)
     c[C_MASS], c[C_G], c[C_CD] = params.mass_kg, GRAVITY_MPS2, params.drag_coeff_per_s
-    c[C_JB:C_JB + 3] = params.inertia_base_kgm2
-    c[C_JA:C_JA + 3] = params.inertia_arm_kg
+    c[C_JB : C_JB + 3] = params.inertia_base_kgm2
+    c[C_JA : C_JA + 3] = params.inertia_arm_kg
     c[C_KAPPA] = params.moment_to_thrust_m
     if params.arm is not None:
         d = params.arm.dynamics
         c[C_HAS_ARM] = 1.0
-        c[C_ARM:C_ARM + 4] = (d.a_per_s, d.b_per_s2, d.c_m_per_rad_s2, d.d_m_per_s2)
+        c[C_ARM : C_ARM + 4] = (d.a_per_s, d.b_per_s2, d.c_m_per_rad_s2, d.d_m_per_s2)
     c[C_KT], c[C_KM] = params.thrust_coeff_n_per_radps2, params.moment_coeff_nm_per_radps2
     c[C_TAU_M], c[C_JR], c[C_CD2] = params.motor_time_constant_s, params.rotor_inertia_kgm2, params.drag_quadratic_per_m
-    c[C_EXT:C_EXT + 3] = external_acceleration_mps2
+    c[C_EXT : C_EXT + 3] = external_acceleration_mps2
     c[C_LIFT] = params.translational_lift_n_per_mps2
     return c

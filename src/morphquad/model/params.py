@@ -52,8 +52,7 @@ class ArmMechanism:
         if self.servo_angle_min_rad >= self.servo_angle_max_rad:
             raise VehicleParamsError(
                 f"{prefix}.servo_angle_min_rad",
-                f"must be < servo_angle_max_rad ({self.servo_angle_max_rad}), "
-                f"got {self.servo_angle_min_rad}",
+                f"must be < servo_angle_max_rad ({self.servo_angle_max_rad}), got {self.servo_angle_min_rad}",
             )
 
 
@@ -124,11 +123,13 @@ class VehicleParams:
     rotor_inertia_kgm2: float = param("kg m^2", "rotor + propeller inertia (gyroscopic term)", default=0.0, ge=0)
     drag_coeff_per_s: float = param("1/s", "isotropic linear drag -c v", default=0.0, ge=0)
     drag_quadratic_per_m: float = param("1/m", "isotropic quadratic drag -c |v| v", default=0.0, ge=0)
-    translational_lift_n_per_mps2: float = param("N/(m/s)^2", "translational lift k |v_perp|^2 along body z",
-                                                 default=0.0, ge=0)
+    translational_lift_n_per_mps2: float = param(
+        "N/(m/s)^2", "translational lift k |v_perp|^2 along body z", default=0.0, ge=0
+    )
     frame_margin_m: float = param("m", "frame radius beyond the arm length (propellers, guards)", default=0.0, ge=0)
     max_body_rate_radps: tuple[float, float, float] | None = param(
-        "rad/s", "body-rate limits for the planner (none: unlimited)", default=None, gt=0)
+        "rad/s", "body-rate limits for the planner (none: unlimited)", default=None, gt=0
+    )
     arm: ArmMechanism | None = param("", "arm mechanism (none: rigid)", default=None)
     assumptions: tuple[str, ...] = param("", "statements of every assumed value", default=(), compare=False)
 
@@ -148,8 +149,7 @@ class VehicleParams:
         if self.rotor_speed_min_radps >= self.rotor_speed_max_radps:
             raise VehicleParamsError(
                 "rotor_speed_min_radps",
-                f"must be < rotor_speed_max_radps ({self.rotor_speed_max_radps}), "
-                f"got {self.rotor_speed_min_radps}",
+                f"must be < rotor_speed_max_radps ({self.rotor_speed_max_radps}), got {self.rotor_speed_min_radps}",
             )
         hover = self.hover_rotor_speed_radps
         if not (self.rotor_speed_min_radps <= hover <= self.rotor_speed_max_radps):

@@ -44,9 +44,19 @@ class ParamInfo:
     in_file: bool = True
 
 
-def param(unit: str, doc: str, *, default: Any = MISSING, gt: float | None = None, ge: float | None = None,
-          lt: float | None = None, le: float | None = None, label: str = "", in_file: bool = True,
-          compare: bool = True) -> Any:
+def param(
+    unit: str,
+    doc: str,
+    *,
+    default: Any = MISSING,
+    gt: float | None = None,
+    ge: float | None = None,
+    lt: float | None = None,
+    le: float | None = None,
+    label: str = "",
+    in_file: bool = True,
+    compare: bool = True,
+) -> Any:
     """A dataclass field carrying its :class:`ParamInfo` (use as ``x: float = param(...)``)."""
     info = ParamInfo(unit, doc, gt, ge, lt, le, label, in_file)
     if default is MISSING:
@@ -104,8 +114,12 @@ def _check_number(name: str, v: Any, pi: ParamInfo) -> None:
         raise VehicleParamsError(name, f"must be a number, got {v!r}")
     if not math.isfinite(v):
         raise VehicleParamsError(name, f"must be finite, got {v!r}")
-    for bound, ok, word in ((pi.gt, lambda b: v > b, ">"), (pi.ge, lambda b: v >= b, ">="),
-                            (pi.lt, lambda b: v < b, "<"), (pi.le, lambda b: v <= b, "<=")):
+    for bound, ok, word in (
+        (pi.gt, lambda b: v > b, ">"),
+        (pi.ge, lambda b: v >= b, ">="),
+        (pi.lt, lambda b: v < b, "<"),
+        (pi.le, lambda b: v <= b, "<="),
+    ):
         if bound is not None and not ok(bound):
             raise VehicleParamsError(name, f"must be {word} {bound:g}{(' ' + pi.unit) if pi.unit else ''}, got {v!r}")
 
@@ -194,8 +208,7 @@ def from_mapping(cls: type, data: dict[str, Any]) -> Any:
 
 def required_names(cls: type) -> list[str]:
     """Declared fields without a default."""
-    return [f.name for f, _, _ in declared_fields(cls)
-            if f.default is MISSING and f.default_factory is MISSING]
+    return [f.name for f, _, _ in declared_fields(cls) if f.default is MISSING and f.default_factory is MISSING]
 
 
 def rows(obj: Any, prefix: str = "") -> list[tuple[str, Any, str, str]]:

@@ -95,7 +95,8 @@ def vehicle_from_mapping(data: dict[str, Any], source: str = "vehicle") -> Vehic
             raise InputFileError(f"{source}: field 'base': {exc}") from None
         if "assumptions" not in update:
             base["assumptions"] = list(base.get("assumptions", [])) + [
-                f"{source} overrides: " + ", ".join(sorted(update))]
+                f"{source} overrides: " + ", ".join(sorted(update))
+            ]
     else:
         base = {"assumptions": [f"all values from {source}"]}
     update.setdefault("name", Path(source).stem if base_name is None else f"{base_name}+{Path(source).stem}")
@@ -103,12 +104,18 @@ def vehicle_from_mapping(data: dict[str, Any], source: str = "vehicle") -> Vehic
     missing = [k for k in required_names(VehicleParams) if k not in merged]
     if missing:
         raise InputFileError(
-            f"{source}: missing field(s) {', '.join(missing)} (or set base = one of {', '.join(preset_names())})")
+            f"{source}: missing field(s) {', '.join(missing)} (or set base = one of {', '.join(preset_names())})"
+        )
     arm = merged.get("arm")
     if isinstance(arm, dict):
         need = [f"arm.{k}" for k in required_names(ArmMechanism) if k not in arm]
-        need += [f"arm.{sub}.{k}" for sub, cls in (("geometry", ArmGeometry), ("dynamics", ArmDynamics))
-                 if isinstance(arm.get(sub), dict) for k in required_names(cls) if k not in arm[sub]]
+        need += [
+            f"arm.{sub}.{k}"
+            for sub, cls in (("geometry", ArmGeometry), ("dynamics", ArmDynamics))
+            if isinstance(arm.get(sub), dict)
+            for k in required_names(cls)
+            if k not in arm[sub]
+        ]
         if need:
             raise InputFileError(f"{source}: incomplete [arm] table: missing {', '.join(need)}")
     try:
@@ -130,8 +137,7 @@ def load_vehicle(name_or_path: str | Path) -> VehicleParams:
         return get_preset(text)
     path = Path(text)
     if not path.is_file():
-        raise InputFileError(
-            f"vehicle {text!r} is neither a preset ({', '.join(preset_names())}) nor a file")
+        raise InputFileError(f"vehicle {text!r} is neither a preset ({', '.join(preset_names())}) nor a file")
     try:
         raw = path.read_text(encoding="utf-8")
         data = json.loads(raw) if path.suffix.lower() == ".json" else tomllib.loads(raw)

@@ -28,7 +28,7 @@ def crossing_points(q, qoff, sv, kinds, centers, r_min, r_max, radius, verts, nv
     p = np.empty((n, 3))
     ell = np.empty(n)
     for i in range(n):
-        qi = q[qoff[i]:qoff[i + 1]]
+        qi = q[qoff[i] : qoff[i + 1]]
         sg = sigmoid(sv[i]) if morphing else 0.5
         if kinds[i] == 0:
             r = r_min[i] + (r_max[i] - r_min[i]) * sg
@@ -37,7 +37,7 @@ def crossing_points(q, qoff, sv, kinds, centers, r_min, r_max, radius, verts, nv
                 p[i, d] = centers[i, d] + k * qi[d]
             ell[i] = radius[i] - r if morphing else fixed_arm
         else:
-            pp = polygon_map(qi, verts[i, :nvert[i]])
+            pp = polygon_map(qi, verts[i, : nvert[i]])
             for d in range(3):
                 p[i, d] = pp[d]
             ell[i] = r_min[i] + (r_max[i] - r_min[i]) * sg if morphing else fixed_arm
@@ -50,7 +50,7 @@ def crossing_points_vjp(q, qoff, sv, kinds, r_min, r_max, verts, nvert, morphing
     ``g_q`` (packed) and ``g_s`` (n,) out (written)."""
     n = g_p.shape[0]
     for i in range(n):
-        qi = q[qoff[i]:qoff[i + 1]]
+        qi = q[qoff[i] : qoff[i + 1]]
         sg = sigmoid(sv[i]) if morphing else 0.5
         if kinds[i] == 0:
             r = r_min[i] + (r_max[i] - r_min[i]) * sg
@@ -63,22 +63,40 @@ def crossing_points_vjp(q, qoff, sv, kinds, r_min, r_max, verts, nvert, morphing
             # l = delta - r: dK/dr = ugp - g_ell
             g_s[i] = (ugp - g_ell[i]) * (r_max[i] - r_min[i]) * sg * (1.0 - sg) if morphing else 0.0
         else:
-            gq = polygon_map_vjp(qi, verts[i, :nvert[i]], g_p[i])
+            gq = polygon_map_vjp(qi, verts[i, : nvert[i]], g_p[i])
             for k in range(gq.size):
                 g_q[qoff[i] + k] = gq[k]
             g_s[i] = g_ell[i] * (r_max[i] - r_min[i]) * sg * (1.0 - sg) if morphing else 0.0
 
 
 @numba.njit(cache=True, error_model="numpy")
-def assemble(x, o, free_dim, centers, r_min, r_max, radius, morphing, fixed_arm, arm_lo, arm_hi, wp_rows,
-             free_rows, kinds, qoff, verts, nvert, tail_template):
+def assemble(
+    x,
+    o,
+    free_dim,
+    centers,
+    r_min,
+    r_max,
+    radius,
+    morphing,
+    fixed_arm,
+    arm_lo,
+    arm_hi,
+    wp_rows,
+    free_rows,
+    kinds,
+    qoff,
+    verts,
+    nvert,
+    tail_template,
+):
     """Durations (M,), interior points (M-1, D), tail (s, D), pass points (n, 3), arm lengths (n,)."""
     n = centers.shape[0]
     m_pieces = o[1] - o[0]
     dim = tail_template.shape[1]
-    durations = time_from_tau(x[o[0]:o[1]])
-    q = x[o[1]:o[2]]
-    sv = x[o[2]:o[3]] if morphing else np.zeros(n)
+    durations = time_from_tau(x[o[0] : o[1]])
+    q = x[o[1] : o[2]]
+    sv = x[o[2] : o[3]] if morphing else np.zeros(n)
     p, ell = crossing_points(q, qoff, sv, kinds, centers, r_min, r_max, radius, verts, nvert, morphing, fixed_arm)
     points = np.zeros((m_pieces - 1, dim))
     for i in range(n):
@@ -86,7 +104,7 @@ def assemble(x, o, free_dim, centers, r_min, r_max, radius, morphing, fixed_arm,
         for d in range(3):
             points[row, d] = p[i, d]
         points[row, ARM] = ell[i]
-    xi = x[o[3]:o[4]]
+    xi = x[o[3] : o[4]]
     for j in range(free_rows.size):
         row = free_rows[j]
         for d in range(free_dim):
@@ -104,10 +122,46 @@ def assemble(x, o, free_dim, centers, r_min, r_max, radius, morphing, fixed_arm,
 
 
 @numba.njit(cache=True, error_model="numpy")
-def problem_kernel(x, o, free_dim, centers, r_min, r_max, radius, morphing, fixed_arm, arm_lo, arm_hi, wp_rows,
-                   free_rows, kinds, qoff, verts, nvert, piece_gate, gate_edges, frame_margin, s, head, tail_template,
-                   dtab, nodes, gamma, table, mu, lam, rho, viol, consts, energy_weight, min_n, min_opc, coeffs, grad,
-                   n_threads):
+def problem_kernel(
+    x,
+    o,
+    free_dim,
+    centers,
+    r_min,
+    r_max,
+    radius,
+    morphing,
+    fixed_arm,
+    arm_lo,
+    arm_hi,
+    wp_rows,
+    free_rows,
+    kinds,
+    qoff,
+    verts,
+    nvert,
+    piece_gate,
+    gate_edges,
+    frame_margin,
+    s,
+    head,
+    tail_template,
+    dtab,
+    nodes,
+    gamma,
+    table,
+    mu,
+    lam,
+    rho,
+    viol,
+    consts,
+    energy_weight,
+    min_n,
+    min_opc,
+    coeffs,
+    grad,
+    n_threads,
+):
     """Cost of the decision vector ``x`` and its gradient, written into ``grad`` (same size).
 
     Returns ``(code, bad_sample, total_time, penalty, energy)`` as
@@ -117,18 +171,59 @@ def problem_kernel(x, o, free_dim, centers, r_min, r_max, radius, morphing, fixe
     n = centers.shape[0]
     m_pieces = o[1] - o[0]
     dim = tail_template.shape[1]
-    durations, points, tail, p, ell = assemble(x, o, free_dim, centers, r_min, r_max, radius, morphing, fixed_arm,
-                                               arm_lo, arm_hi, wp_rows, free_rows, kinds, qoff, verts, nvert,
-                                               tail_template)
+    durations, points, tail, p, ell = assemble(
+        x,
+        o,
+        free_dim,
+        centers,
+        r_min,
+        r_max,
+        radius,
+        morphing,
+        fixed_arm,
+        arm_lo,
+        arm_hi,
+        wp_rows,
+        free_rows,
+        kinds,
+        qoff,
+        verts,
+        nvert,
+        tail_template,
+    )
     g_pts = np.empty((m_pieces - 1, dim))
     g_t = np.empty(m_pieces)
     g_tail = np.empty((s, dim))
-    code, bad, total_t, pen, energy = cost_kernel(s, durations, points, head, tail, dtab, nodes, gamma, table, mu,
-                                                  lam, rho, viol, consts, energy_weight, min_n, min_opc, coeffs,
-                                                  g_pts, g_t, g_tail, n_threads, piece_gate, gate_edges, frame_margin)
+    code, bad, total_t, pen, energy = cost_kernel(
+        s,
+        durations,
+        points,
+        head,
+        tail,
+        dtab,
+        nodes,
+        gamma,
+        table,
+        mu,
+        lam,
+        rho,
+        viol,
+        consts,
+        energy_weight,
+        min_n,
+        min_opc,
+        coeffs,
+        g_pts,
+        g_t,
+        g_tail,
+        n_threads,
+        piece_gate,
+        gate_edges,
+        frame_margin,
+    )
     if code != 0:
         return code, bad, total_t, pen, energy
-    tg = time_gradient(x[o[0]:o[1]])
+    tg = time_gradient(x[o[0] : o[1]])
     for i in range(m_pieces):
         grad[o[0] + i] = g_t[i] * tg[i]
     g_p = np.empty((n, 3))
@@ -138,8 +233,8 @@ def problem_kernel(x, o, free_dim, centers, r_min, r_max, radius, morphing, fixe
         for d in range(3):
             g_p[i, d] = g_pts[row, d]
         g_ell[i] = g_pts[row, ARM] if morphing else 0.0
-    q = x[o[1]:o[2]]
-    sv = x[o[2]:o[3]] if morphing else np.zeros(n)
+    q = x[o[1] : o[2]]
+    sv = x[o[2] : o[3]] if morphing else np.zeros(n)
     g_q = np.zeros(q.size)
     g_s = np.zeros(n)
     crossing_points_vjp(q, qoff, sv, kinds, r_min, r_max, verts, nvert, morphing, g_p, g_ell, g_q, g_s)

@@ -89,8 +89,9 @@ class BoundResult:
     assumptions: tuple[str, ...]
 
 
-def point_mass_bound(scenario: Scenario, vehicle: VehicleParams, limits: Limits | None = None,
-                     options: BoundOptions | None = None) -> BoundResult:
+def point_mass_bound(
+    scenario: Scenario, vehicle: VehicleParams, limits: Limits | None = None, options: BoundOptions | None = None
+) -> BoundResult:
     """Solve the point-mass minimum-time problem (module docstring).
 
     Raises
@@ -175,8 +176,9 @@ def point_mass_bound(scenario: Scenario, vehicle: VehicleParams, limits: Limits 
     opti.set_initial(X, guess)
     opti.set_initial(U, np.tile(g[:, None], (1, nn)))
     opti.set_initial(T, t_guess)
-    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "max_iter": opts.max_iterations, "tol": 1e-8,
-                                                 "sb": "yes"})
+    opti.solver(
+        "ipopt", {"print_time": False}, {"print_level": 0, "max_iter": opts.max_iterations, "tol": 1e-8, "sb": "yes"}
+    )
     try:
         sol = opti.solve()
         status, ok = sol.stats()["return_status"], True
@@ -184,8 +186,15 @@ def point_mass_bound(scenario: Scenario, vehicle: VehicleParams, limits: Limits 
     except RuntimeError:
         status, ok = opti.stats()["return_status"], False
         xs, ts = opti.debug.value(X), opti.debug.value(T)
-    ts = np.atleast_1d(np.asarray(ts, dtype=float))
+    ts_arr = np.atleast_1d(np.asarray(ts, dtype=float))
     pos = np.asarray(xs, dtype=float)[0:3].T
-    return BoundResult(float(ts.sum()), ts, float(np.linalg.norm(np.diff(pos, axis=0), axis=1).sum()), pos,
-                       str(status), ok and status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"),
-                       time.perf_counter() - t0, tuple(notes))
+    return BoundResult(
+        float(ts_arr.sum()),
+        ts_arr,
+        float(np.linalg.norm(np.diff(pos, axis=0), axis=1).sum()),
+        pos,
+        str(status),
+        ok and status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"),
+        time.perf_counter() - t0,
+        tuple(notes),
+    )

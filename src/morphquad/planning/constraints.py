@@ -109,9 +109,18 @@ class ConstraintSet:
 
     GATE_FRAME_SCALE_M = 0.05
 
-    def __init__(self, vehicle: VehicleParams, limits: Limits, *, morphing: bool,
-                 margin: float = 0.0, rotor_tolerance: float = 0.005, rotor_floor_margin: float | None = None,
-                 rotor_ceiling_margin: float | None = None, gate_frame: bool = False):
+    def __init__(
+        self,
+        vehicle: VehicleParams,
+        limits: Limits,
+        *,
+        morphing: bool,
+        margin: float = 0.0,
+        rotor_tolerance: float = 0.005,
+        rotor_floor_margin: float | None = None,
+        rotor_ceiling_margin: float | None = None,
+        gate_frame: bool = False,
+    ):
         v = vehicle
         self.vehicle = v
         self.morphing = morphing and v.arm is not None
@@ -126,6 +135,7 @@ class ConstraintSet:
         ]
         if self.morphing:
             arm = v.arm
+            assert arm is not None  # morphing implies an arm mechanism
             l_rng = v.arm_length_max_m - v.arm_length_min_m
             a_rng = arm.servo_angle_max_rad - arm.servo_angle_min_rad
             specs += [
@@ -133,12 +143,21 @@ class ConstraintSet:
                 _Spec("arm_length_min", "m", v.arm_length_min_m, l_rng, 5e-4, -1.0),
                 _Spec("servo_angle_max", "rad", arm.servo_angle_max_rad, a_rng, 0.005 * a_rng, 1.0),
                 _Spec("servo_angle_min", "rad", arm.servo_angle_min_rad, a_rng, 0.005 * a_rng, -1.0),
-                _Spec("servo_rate", "rad/s", mg * arm.servo_rate_max_radps, arm.servo_rate_max_radps,
-                      0.005 * arm.servo_rate_max_radps, 1.0),
+                _Spec(
+                    "servo_rate",
+                    "rad/s",
+                    mg * arm.servo_rate_max_radps,
+                    arm.servo_rate_max_radps,
+                    0.005 * arm.servo_rate_max_radps,
+                    1.0,
+                ),
             ]
         if limits.max_speed_mps is not None:
-            specs.append(_Spec("speed", "m/s", mg * limits.max_speed_mps, limits.max_speed_mps,
-                               0.005 * limits.max_speed_mps, 1.0))
+            specs.append(
+                _Spec(
+                    "speed", "m/s", mg * limits.max_speed_mps, limits.max_speed_mps, 0.005 * limits.max_speed_mps, 1.0
+                )
+            )
         if limits.max_tilt_deg is not None:
             specs.append(_Spec("tilt", "deg", mg * limits.max_tilt_deg, 1.0, 0.005 * limits.max_tilt_deg, 1.0))
         rates = None
@@ -150,13 +169,24 @@ class ConstraintSet:
         self._rates = rates
         if rates is not None:
             for k, ax in enumerate("xyz"):
-                specs.append(_Spec(f"body_rate_{ax}", "rad/s", mg * float(rates[k]), float(rates[k]),
-                                   0.005 * float(rates[k]), 1.0))
+                specs.append(
+                    _Spec(
+                        f"body_rate_{ax}", "rad/s", mg * float(rates[k]), float(rates[k]), 0.005 * float(rates[k]), 1.0
+                    )
+                )
         if limits.min_height_m is not None:
             specs.append(_Spec("min_height", "m", limits.min_height_m, 1.0, 1e-3, -1.0))
         if limits.max_total_thrust_n is not None:
-            specs.append(_Spec("total_thrust", "N", mg * limits.max_total_thrust_n, limits.max_total_thrust_n,
-                               0.005 * limits.max_total_thrust_n, 1.0))
+            specs.append(
+                _Spec(
+                    "total_thrust",
+                    "N",
+                    mg * limits.max_total_thrust_n,
+                    limits.max_total_thrust_n,
+                    0.005 * limits.max_total_thrust_n,
+                    1.0,
+                )
+            )
         if gate_frame:
             specs.append(_Spec("gate_frame", "m", 0.0, self.GATE_FRAME_SCALE_M, 1e-6, 1.0))
         self.specs = tuple(specs)
@@ -171,8 +201,10 @@ class ConstraintSet:
         if n.startswith("arm_length"):
             return flat.arm_length_m[:, None]
         if n.startswith("servo_angle"):
+            assert st.servo_angle_rad is not None  # only in force for a morphing vehicle
             return st.servo_angle_rad[:, None]
         if n == "servo_rate":
+            assert st.servo_rate_radps is not None
             return np.abs(st.servo_rate_radps)[:, None]
         if n == "speed":
             return np.linalg.norm(flat.velocity_mps, axis=1)[:, None]
@@ -196,8 +228,9 @@ class ConstraintSet:
             h = spec.sign * (qv - spec.limit)
             idx = np.unravel_index(np.argmax(h), h.shape)
             ex = float(h[idx])
-            out.append(ConstraintCheck(spec.name, spec.unit, spec.limit, float(qv[idx]), ex, ex / spec.scale,
-                                       spec.tolerance))
+            out.append(
+                ConstraintCheck(spec.name, spec.unit, spec.limit, float(qv[idx]), ex, ex / spec.scale, spec.tolerance)
+            )
         return tuple(out)
 
     # ------------------------------------------------------------------ penalty

@@ -25,15 +25,43 @@ MAX_ORDER = 5
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _thread_pieces(t, n_threads, coeffs, durations, nodes, gamma, basis, table, mu, lam, rho, viol, consts, min_n,
-                   min_opc, grad_c, grad_t, piece_pen, codes, bads, piece_gate, gate_edges, frame_margin):
+def _thread_pieces(
+    t,
+    n_threads,
+    coeffs,
+    durations,
+    nodes,
+    gamma,
+    basis,
+    table,
+    mu,
+    lam,
+    rho,
+    viol,
+    consts,
+    min_n,
+    min_opc,
+    grad_c,
+    grad_t,
+    piece_pen,
+    codes,
+    bads,
+    piece_gate,
+    gate_edges,
+    frame_margin,
+):
     """Pieces t, t + n_threads, ... of :func:`cost_kernel`: sample, flatness map, penalty, VJP and the
     chain to the piece's coefficients (``grad_c[i]``) and duration (``grad_t[i]``)."""
     m_pieces, _, dim = coeffs.shape
     nj = nodes.size
     dp = np.empty((MAX_ORDER + 1, dim, nj))
-    pos, vel, acc, jerk, snap = (np.empty((nj, 3)), np.empty((nj, 3)), np.empty((nj, 3)), np.empty((nj, 3)),
-                                 np.empty((nj, 3)))
+    pos, vel, acc, jerk, snap = (
+        np.empty((nj, 3)),
+        np.empty((nj, 3)),
+        np.empty((nj, 3)),
+        np.empty((nj, 3)),
+        np.empty((nj, 3)),
+    )
     ell, elld, elldd, ellddd = np.empty(nj), np.empty(nj), np.empty(nj), np.empty(nj)
     psi, psid, psidd = np.zeros(nj), np.zeros(nj), np.zeros(nj)
     sw = np.empty(nj)
@@ -74,8 +102,31 @@ def _thread_pieces(t, n_threads, coeffs, durations, nodes, gamma, basis, table, 
                 psid[j] = dp[1, 4, j]
                 psidd[j] = dp[2, 4, j]
             sw[j] = durations[i] / (nj - 1) * gamma[j]
-        bad, code = flat_forward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, ellddd, consts, min_n,
-                                 min_opc, quat, om, omd, thrust, torque, f, cos_t, servo, rate)
+        bad, code = flat_forward(
+            vel,
+            acc,
+            jerk,
+            snap,
+            psi,
+            psid,
+            psidd,
+            ell,
+            elld,
+            elldd,
+            ellddd,
+            consts,
+            min_n,
+            min_opc,
+            quat,
+            om,
+            omd,
+            thrust,
+            torque,
+            f,
+            cos_t,
+            servo,
+            rate,
+        )
         if code != 0:
             codes[i] = code
             bads[i] = i * nj + bad
@@ -90,18 +141,90 @@ def _thread_pieces(t, n_threads, coeffs, durations, nodes, gamma, basis, table, 
         g_thrust[:] = 0.0
         g_z[:] = 0.0
         g_l[:] = 0.0
-        penalty_kernel(table, mu, lam[i], rho, viol[i], sw, f, cos_t, servo, rate, om, thrust, pos, vel, ell,
-                       total, g_f, g_cos, g_servo, g_rate, g_om, g_thrust, g_z, g_v, g_l)
+        penalty_kernel(
+            table,
+            mu,
+            lam[i],
+            rho,
+            viol[i],
+            sw,
+            f,
+            cos_t,
+            servo,
+            rate,
+            om,
+            thrust,
+            pos,
+            vel,
+            ell,
+            total,
+            g_f,
+            g_cos,
+            g_servo,
+            g_rate,
+            g_om,
+            g_thrust,
+            g_z,
+            g_v,
+            g_l,
+        )
         g_pos[:, :] = 0.0
         g_zb[:, :] = 0.0
         gk = piece_gate[i]  # a point constraint at the crossing: unit weight, not a quadrature weight
         gate_pen = 0.0  # (so it does not scale with the piece's duration like the quadrature does)
         if gk >= 0 and gate_row >= 0:
-            gate_pen = gate_penalty(table, gate_row, mu, lam[i], rho, viol[i], nj - 1, 1.0, pos, quat, ell,
-                                    gate_edges[gk], frame_margin, g_pos, g_l, g_zb)
-        flat_backward(vel, acc, jerk, snap, psi, psid, psidd, ell, elld, elldd, ellddd, consts, g_thrust, g_om,
-                      zero3, zero3, g_f, g_cos, g_zb, g_servo, g_rate, o_vel, o_acc, o_jerk, o_snap, o_psi, o_psid,
-                      o_psidd, o_ell, o_elld, o_elldd, o_ellddd)
+            gate_pen = gate_penalty(
+                table,
+                gate_row,
+                mu,
+                lam[i],
+                rho,
+                viol[i],
+                nj - 1,
+                1.0,
+                pos,
+                quat,
+                ell,
+                gate_edges[gk],
+                frame_margin,
+                g_pos,
+                g_l,
+                g_zb,
+            )
+        flat_backward(
+            vel,
+            acc,
+            jerk,
+            snap,
+            psi,
+            psid,
+            psidd,
+            ell,
+            elld,
+            elldd,
+            ellddd,
+            consts,
+            g_thrust,
+            g_om,
+            zero3,
+            zero3,
+            g_f,
+            g_cos,
+            g_zb,
+            g_servo,
+            g_rate,
+            o_vel,
+            o_acc,
+            o_jerk,
+            o_snap,
+            o_psi,
+            o_psid,
+            o_psidd,
+            o_ell,
+            o_elld,
+            o_elldd,
+            o_ellddd,
+        )
         pp = 0.0
         for j in range(nj):
             pp += total[j]
@@ -127,9 +250,33 @@ def _thread_pieces(t, n_threads, coeffs, durations, nodes, gamma, basis, table, 
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
-def cost_kernel(s, durations, points, head, tail, dtab, nodes, gamma, table, mu, lam, rho, viol, consts,
-                energy_weight, min_n, min_opc, coeffs, grad_points, grad_t, grad_tail, n_threads, piece_gate,
-                gate_edges, frame_margin):
+def cost_kernel(
+    s,
+    durations,
+    points,
+    head,
+    tail,
+    dtab,
+    nodes,
+    gamma,
+    table,
+    mu,
+    lam,
+    rho,
+    viol,
+    consts,
+    energy_weight,
+    min_n,
+    min_opc,
+    coeffs,
+    grad_points,
+    grad_t,
+    grad_tail,
+    n_threads,
+    piece_gate,
+    gate_edges,
+    frame_margin,
+):
     """Evaluate ``T_sum + rho + w_E E`` and its gradient w.r.t. points, durations and tail.
 
     Parameters
@@ -181,8 +328,31 @@ def cost_kernel(s, durations, points, head, tail, dtab, nodes, gamma, table, mu,
     n_threads = max(1, min(n_threads, m_pieces))
     # one scratch set per thread, reused piece after piece (small enough to stay in cache)
     for t in numba.prange(n_threads):
-        _thread_pieces(t, n_threads, coeffs, durations, nodes, gamma, basis, table, mu, lam, rho, viol, consts, min_n,
-                       min_opc, grad_c, grad_t, piece_pen, codes, bads, piece_gate, gate_edges, frame_margin)
+        _thread_pieces(
+            t,
+            n_threads,
+            coeffs,
+            durations,
+            nodes,
+            gamma,
+            basis,
+            table,
+            mu,
+            lam,
+            rho,
+            viol,
+            consts,
+            min_n,
+            min_opc,
+            grad_c,
+            grad_t,
+            piece_pen,
+            codes,
+            bads,
+            piece_gate,
+            gate_edges,
+            frame_margin,
+        )
     for i in range(m_pieces):
         if codes[i] != 0:
             return codes[i], bads[i], 0.0, 0.0, 0.0

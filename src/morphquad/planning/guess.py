@@ -18,8 +18,9 @@ from morphquad.planning.problem import DIM, TrajectoryProblem
 from morphquad.scenarios.schema import Scenario
 
 
-def initial_guess(problem: TrajectoryProblem, scenario: Scenario, gates: GateSet, opts: PlannerOptions,
-                   vehicle: VehicleParams) -> np.ndarray:
+def initial_guess(
+    problem: TrajectoryProblem, scenario: Scenario, gates: GateSet, opts: PlannerOptions, vehicle: VehicleParams
+) -> np.ndarray:
     lay = problem.layout
     n = gates.centers.shape[0]
     pts = np.vstack([scenario.start.position_m, gates.centers, scenario.end.position_m])
@@ -39,7 +40,7 @@ def initial_guess(problem: TrajectoryProblem, scenario: Scenario, gates: GateSet
     q_parts, passes = [], gates.centers.copy()
     for i in range(n):
         if ball[i]:  # pass points toward the inside of each corner
-            q_parts.append(ball_inverse(frac * u[i:i + 1])[0])
+            q_parts.append(ball_inverse(frac * u[i : i + 1])[0])
             passes[i] = gates.centers[i] + frac * r0[i] * u[i]
         else:  # a planar gate: near the vertices' centroid, the weights a little uneven so that a
             # symmetric track does not start on a saddle (a level frame's roll gradient is 0)
@@ -57,16 +58,25 @@ def initial_guess(problem: TrajectoryProblem, scenario: Scenario, gates: GateSet
     ks = problem.segment_pieces
     tau = tau_from_time(np.repeat(seg_t / ks, ks))
     ell_wp = np.where(ball, problem.radius - r0, r0) if lay.morphing else np.full(n, problem.fixed_arm_m)
-    ell_path = np.concatenate([[problem.head[0, 3]], ell_wp, [problem.tail[0, 3] if not lay.free_end_arm
-                                                            else 0.5 * (vehicle.arm_length_min_m + vehicle.arm_length_max_m)]])
-    xi = []
+    ell_path = np.concatenate(
+        [
+            [problem.head[0, 3]],
+            ell_wp,
+            [
+                problem.tail[0, 3]
+                if not lay.free_end_arm
+                else 0.5 * (vehicle.arm_length_min_m + vehicle.arm_length_max_m)
+            ],
+        ]
+    )
+    free_points: list[np.ndarray] = []
     for j in range(n + 1):
         for m in range(1, ks[j]):
             w = m / ks[j]
             p = (1 - w) * path[j] + w * path[j + 1]
             ell = (1 - w) * ell_path[j] + w * ell_path[j + 1]
-            xi.append(np.r_[p, ell][: lay.free_dim])
-    xi = np.array(xi).reshape(-1, lay.free_dim)
+            free_points.append(np.r_[p, ell][: lay.free_dim])
+    xi = np.array(free_points).reshape(-1, lay.free_dim)
     e = np.zeros(1 if lay.free_end_arm else 0)
     x0 = lay.join(tau, q, s, xi, e, np.zeros(lay.sizes[5]))
     if not lay.plan_yaw:
@@ -84,15 +94,20 @@ def initial_guess(problem: TrajectoryProblem, scenario: Scenario, gates: GateSet
     return lay.join(tau, q, s, xi, e, np.interp(knots, t, psi))
 
 
-def pieces_by_rotation(traj: PolyTrajectory, vehicle: VehicleParams, per_piece_rad: float, k_min: int,
-                        k_max: int, flat_options: FlatnessOptions | None = None) -> np.ndarray:
+def pieces_by_rotation(
+    traj: PolyTrajectory,
+    vehicle: VehicleParams,
+    per_piece_rad: float,
+    k_min: int,
+    k_max: int,
+    flat_options: FlatnessOptions | None = None,
+) -> np.ndarray:
     """Pieces per segment from how far the thrust axis turns in it (integral of the tilt rate
     ``|(w_x, w_y)|`` over the coarse piece): one piece per ``per_piece_rad``, k_min..k_max."""
     n = 64
     local = np.linspace(0.0, 1.0, n)
     t = (traj.start_times_s[:, None] + local[None, :] * traj.durations_s[:, None]).ravel()
-    w = np.linalg.norm(flat_state(vehicle, traj.sample(t), flat_options).body_rate_radps[:, :2],
-                       axis=1).reshape(-1, n)
+    w = np.linalg.norm(flat_state(vehicle, traj.sample(t), flat_options).body_rate_radps[:, :2], axis=1).reshape(-1, n)
     turn = np.trapezoid(w, dx=1.0 / (n - 1), axis=1) * traj.durations_s
     return np.clip(np.rint(turn / per_piece_rad), k_min, max(k_min, k_max)).astype(np.int64)
 
@@ -145,8 +160,9 @@ def _body_z_at(problem: TrajectoryProblem, traj: PolyTrajectory, t_s: float) -> 
     return quat_to_rotmat(st.quaternion_wxyz)[0, :, 2]
 
 
-def _detour_for_roll(coarse: TrajectoryProblem, traj: PolyTrajectory, fine: TrajectoryProblem,
-                     points: np.ndarray) -> None:
+def _detour_for_roll(
+    coarse: TrajectoryProblem, traj: PolyTrajectory, fine: TrajectoryProblem, points: np.ndarray
+) -> None:
     """Break the symmetry a gate the frame only passes banked would otherwise leave.
 
     A level frame's clearance has zero gradient with respect to its bank, so from a straight
@@ -174,7 +190,8 @@ def _detour_for_roll(coarse: TrajectoryProblem, traj: PolyTrajectory, fine: Traj
         zb = _body_z_at(coarse, traj, wp.time_s)
         if c.clearance_m(wp.position_m, zb, [g.r_min[k]], g.frame_margin_m)[0] >= 0:
             continue  # contracting the arms is enough: no need to bank
-        axis = _narrow_axis(g.vertices[k, :g.nvert[k]], c.normal)
+        assert c.normal is not None  # a planar crossing
+        axis = _narrow_axis(g.vertices[k, : g.nvert[k]], c.normal)
         for j in (k, k + 1):  # the segments ending and starting at the crossing
             length = float(np.linalg.norm(ends[j + 1] - ends[j]))
             for m in range(1, ks[j]):

@@ -14,7 +14,9 @@ import numpy as np
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
 
 # penalty kinds (see constraints.ConstraintSet.kernel_table)
-K_ROTOR, K_ARM, K_SERVO, K_SERVO_RATE, K_SPEED, K_TILT, K_RATE_X, K_RATE_Y, K_RATE_Z, K_HEIGHT, K_THRUST, K_GATE = range(12)
+K_ROTOR, K_ARM, K_SERVO, K_SERVO_RATE, K_SPEED, K_TILT, K_RATE_X, K_RATE_Y, K_RATE_Z, K_HEIGHT, K_THRUST, K_GATE = (
+    range(12)
+)
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -97,7 +99,9 @@ def smoothed_l1(x, mu):
         return 0.0, 0.0
     if x >= mu:
         return x - 0.5 * mu, 1.0
-    return x * x * x / (mu * mu) - x * x * x * x / (2.0 * mu * mu * mu), 3.0 * x * x / (mu * mu) - 2.0 * x * x * x / (mu * mu * mu)
+    return x * x * x / (mu * mu) - x * x * x * x / (2.0 * mu * mu * mu), 3.0 * x * x / (mu * mu) - 2.0 * x * x * x / (
+        mu * mu * mu
+    )
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -114,8 +118,33 @@ def _term(x, r, i, j, mu, lam, rho, viol):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def penalty_kernel(table, mu, lam, rho, viol, sw, f, cos_tilt, servo, servo_rate, omega, thrust, pos, vel, ell,
-                   total, g_f, g_cos, g_servo, g_rate, g_om, g_thrust, g_z, g_v, g_l):
+def penalty_kernel(
+    table,
+    mu,
+    lam,
+    rho,
+    viol,
+    sw,
+    f,
+    cos_tilt,
+    servo,
+    servo_rate,
+    omega,
+    thrust,
+    pos,
+    vel,
+    ell,
+    total,
+    g_f,
+    g_cos,
+    g_servo,
+    g_rate,
+    g_om,
+    g_thrust,
+    g_z,
+    g_v,
+    g_l,
+):
     """Evaluate every penalty row of ``table`` (kind, limit, scale, sign, weight) on every sample.
 
     Outputs (zeroed by the caller) receive per-sample penalty and gradients.

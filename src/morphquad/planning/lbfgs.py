@@ -80,8 +80,12 @@ class LbfgsResult:
     memory: LbfgsMemory | None = None
 
 
-def minimize_lbfgs(fun: Callable[[np.ndarray], tuple[float, np.ndarray]], x0: np.ndarray,
-                   options: LbfgsOptions | None = None, memory: LbfgsMemory | None = None) -> LbfgsResult:
+def minimize_lbfgs(
+    fun: Callable[[np.ndarray], tuple[float, np.ndarray]],
+    x0: np.ndarray,
+    options: LbfgsOptions | None = None,
+    memory: LbfgsMemory | None = None,
+) -> LbfgsResult:
     """Minimise ``fun(x) -> (f, g)`` from ``x0``.
 
     ``memory`` (from a previous result on the same variables) seeds the curvature pairs, so a
@@ -105,8 +109,9 @@ def minimize_lbfgs(fun: Callable[[np.ndarray], tuple[float, np.ndarray]], x0: np
     x = np.array(x0, dtype=float)
     f, g = call(x)
     if not np.isfinite(f):
-        raise PlanningFailedError("the cost is undefined at the initial guess "
-                                  "(a flatness singularity or a singular MINCO system)")
+        raise PlanningFailedError(
+            "the cost is undefined at the initial guess (a flatness singularity or a singular MINCO system)"
+        )
     s_mat = np.zeros((opts.memory, x.size))
     y_mat = np.zeros((opts.memory, x.size))
     count, newest = 0, -1
@@ -116,13 +121,13 @@ def minimize_lbfgs(fun: Callable[[np.ndarray], tuple[float, np.ndarray]], x0: np
     past = deque([f], maxlen=opts.past + 1)
     status = LbfgsStatus.MAX_ITERATIONS
     it = 0
-    for it in range(1, opts.max_iterations + 1):
+    for it in range(1, opts.max_iterations + 1):  # noqa: B007 - the count is reported after the loop
         d = _two_loop(s_mat, y_mat, count, newest, g)
         dg = float(np.dot(d, g))
         if dg >= 0:  # not a descent direction: restart
             count = 0
             d, dg = -g, -float(np.dot(g, g))
-        step = 1.0 if count else min(1.0, 1.0 / max(np.linalg.norm(g), 1e-300))
+        step = 1.0 if count else min(1.0, 1.0 / max(float(np.linalg.norm(g)), 1e-300))
         lo, hi = 0.0, np.inf
         accepted = False
         for _ in range(opts.max_line_search):

@@ -25,6 +25,7 @@ import numba
 import numpy as np
 
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
+from morphquad.errors import OptionsError
 from morphquad.planning.polynomial import derivative_table
 
 
@@ -162,7 +163,7 @@ def minco_energy(s, coeffs, durations, dtab, grad_c, grad_t, weight):
             for b in range(s, n):
                 p = a + b - 2 * s + 1
                 dd = dtab[s, a] * dtab[s, b]
-                tp = t ** p
+                tp = t**p
                 for d in range(dim):
                     cc = coeffs[i, a, d] * coeffs[i, b, d]
                     total += weight * dd / p * tp * cc
@@ -201,17 +202,17 @@ class Minco:
 
     def __init__(self, s: int, num_pieces: int, dim: int):
         if s not in (2, 3, 4):
-            raise ValueError(f"MINCO order s must be 2, 3 or 4, got {s}")
+            raise OptionsError(f"MINCO order s must be 2, 3 or 4, got {s}")
         if num_pieces < 1:
-            raise ValueError("need at least one piece")
+            raise OptionsError("MINCO needs at least one piece")
         self.s, self.num_pieces, self.dim = s, num_pieces, dim
         self.n = 2 * s
         self.size = self.n * num_pieces
         self.dtab = np.ascontiguousarray(derivative_table(self.n, self.n))
         self.point_rows = 2 * s - 1 + self.n * np.arange(num_pieces - 1)
         self._ab = np.zeros((4 * s + 1, self.size))
-        self.coefficients = None
-        self.durations = None
+        self.coefficients: np.ndarray | None = None
+        self.durations: np.ndarray | None = None
 
     def solve(self, head: np.ndarray, tail: np.ndarray, points: np.ndarray, durations: np.ndarray) -> np.ndarray:
         """Solve for the coefficients.
@@ -231,13 +232,13 @@ class Minco:
         b = np.zeros((self.size, self.dim))
         b[: self.s] = head
         b[self.point_rows] = points
-        b[self.size - self.s:] = tail
+        b[self.size - self.s :] = tail
         minco_solve(self.s, self._ab, b)
         if not np.all(np.isfinite(b)):
             raise np.linalg.LinAlgError(f"MINCO system singular for durations {durations}")
-        self.durations = durations
-        self.coefficients = b.reshape(self.num_pieces, self.n, self.dim)
-        return self.coefficients
+        coefficients = b.reshape(self.num_pieces, self.n, self.dim)
+        self.durations, self.coefficients = durations, coefficients
+        return coefficients
 
     def propagate_gradient(self, grad_coeffs: np.ndarray, grad_durations: np.ndarray) -> MincoGradient:
         """Adjoint of :meth:`solve`: from ``dK/dc`` (M, 2s, D) and explicit ``dK/dT`` (M,)."""
@@ -245,8 +246,12 @@ class Minco:
         minco_solve_transposed(self.s, self._ab, lam)
         g_t = np.array(grad_durations, dtype=float)
         minco_duration_gradient(self.s, self.coefficients, self.durations, self.dtab, lam, g_t)
-        return MincoGradient(points=lam[self.point_rows].copy(), durations=g_t,
-                             head=lam[: self.s].copy(), tail=lam[self.size - self.s:].copy())
+        return MincoGradient(
+            points=lam[self.point_rows].copy(),
+            durations=g_t,
+            head=lam[: self.s].copy(),
+            tail=lam[self.size - self.s :].copy(),
+        )
 
     def energy(self) -> tuple[float, np.ndarray, np.ndarray]:
         """Control effort ``sum_i int_0^T_i |x_i^(s)|^2 dt`` and its explicit gradients.

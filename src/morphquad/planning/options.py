@@ -183,10 +183,13 @@ class PlannerOptions:
     def __post_init__(self) -> None:
         if self.minco_order not in (3, 4):
             raise OptionsError(f"minco_order must be 3 or 4, got {self.minco_order}")
-        for name, lo, hi in (("pieces_per_segment", 1, MAX_PIECES_PER_SEGMENT), ("refine_pieces", 1, MAX_PIECES_PER_SEGMENT),
-                             ("refine_max_pieces", 1, MAX_PIECES_PER_SEGMENT),
-                             ("samples_per_piece", 2, MAX_SAMPLES_PER_PIECE),
-                             ("check_samples_per_piece", 64, 4 * MAX_SAMPLES_PER_PIECE)):
+        for name, lo, hi in (
+            ("pieces_per_segment", 1, MAX_PIECES_PER_SEGMENT),
+            ("refine_pieces", 1, MAX_PIECES_PER_SEGMENT),
+            ("refine_max_pieces", 1, MAX_PIECES_PER_SEGMENT),
+            ("samples_per_piece", 2, MAX_SAMPLES_PER_PIECE),
+            ("check_samples_per_piece", 64, 4 * MAX_SAMPLES_PER_PIECE),
+        ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
                 raise OptionsError(f"{name} must be an integer in [{lo}, {hi}], got {v!r}")
@@ -210,10 +213,18 @@ class PlannerOptions:
         object.__setattr__(self, "external_acceleration_mps2", tuple(float(x) for x in ext))
         if self.penalty not in PENALTIES:
             raise OptionsError(f"penalty must be one of {PENALTIES}, got {self.penalty!r}")
-        if not (self.alm_rho > 0 and self.alm_rho_growth >= 1 and self.alm_rho_max >= self.alm_rho
-                and self.alm_rounds >= 1 and self.alm_tolerance > 0 and 0 < self.alm_progress <= 1):
-            raise OptionsError("augmented-Lagrangian options: need alm_rho > 0, alm_rho_growth >= 1, "
-                             "alm_rho_max >= alm_rho, alm_rounds >= 1, alm_tolerance > 0, 0 < alm_progress <= 1")
+        if not (
+            self.alm_rho > 0
+            and self.alm_rho_growth >= 1
+            and self.alm_rho_max >= self.alm_rho
+            and self.alm_rounds >= 1
+            and self.alm_tolerance > 0
+            and 0 < self.alm_progress <= 1
+        ):
+            raise OptionsError(
+                "augmented-Lagrangian options: need alm_rho > 0, alm_rho_growth >= 1, "
+                "alm_rho_max >= alm_rho, alm_rounds >= 1, alm_tolerance > 0, 0 < alm_progress <= 1"
+            )
 
     @property
     def margin(self) -> float:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -40,8 +41,9 @@ class Planner:
     def __init__(self, options: PlannerOptions | None = None):
         self.options = options or PlannerOptions()
 
-    def plan(self, scenario: Scenario, vehicle: VehicleParams, *, limits: Limits | None = None,
-             on_progress=None) -> PlanResult:
+    def plan(
+        self, scenario: Scenario, vehicle: VehicleParams, *, limits: Limits | None = None, on_progress=None
+    ) -> PlanResult:
         """Plan ``scenario`` for ``vehicle``.
 
         Parameters
@@ -69,23 +71,36 @@ class Planner:
         if not morphing and not (vehicle.arm_length_min_m - 1e-12 <= fixed_arm <= vehicle.arm_length_max_m + 1e-12):
             raise InfeasibleProblemError(
                 f"--arm-length {fixed_arm:g} m is outside the vehicle's range "
-                f"[{vehicle.arm_length_min_m:g}, {vehicle.arm_length_max_m:g}] m")
+                f"[{vehicle.arm_length_min_m:g}, {vehicle.arm_length_max_m:g}] m"
+            )
         margin = opts.clearance_margin_m
         if margin is None:
             margin = scenario.clearance_margin_m if scenario.clearance_margin_m is not None else DEFAULT_CLEARANCE_M
-        gates = gate_set(scenario, vehicle, clearance_margin_m=margin, r_floor_m=opts.r_floor_m,
-                         morphing=morphing, fixed_arm=fixed_arm, clip_margin=opts.clip_clearance_margin,
-                         point_gates=opts.point_gates)
+        gates = gate_set(
+            scenario,
+            vehicle,
+            clearance_margin_m=margin,
+            r_floor_m=opts.r_floor_m,
+            morphing=morphing,
+            fixed_arm=fixed_arm,
+            clip_margin=opts.clip_clearance_margin,
+            point_gates=opts.point_gates,
+        )
         frame_fit = gates.frame and gates.any_planar
         final_k = opts.refine_max_pieces if opts.two_stage else opts.pieces_per_segment
         f_rng = vehicle.rotor_thrust_max_n - vehicle.rotor_thrust_min_n
         floor = opts.margin if opts.rotor_floor_margin is None else opts.rotor_floor_margin
         ceiling = opts.margin if opts.rotor_ceiling_margin is None else opts.rotor_ceiling_margin
-        validate_problem(scenario, vehicle, limits, max_center_offset_m=_center_reach(scenario, gates),
-                         pieces=final_k * (gates.size + 1),
-                         rotor_floor_n=vehicle.rotor_thrust_min_n + floor * f_rng,
-                         rotor_ceiling_n=vehicle.rotor_thrust_max_n - ceiling * f_rng,
-                         external_acceleration_mps2=opts.external_acceleration_mps2)
+        validate_problem(
+            scenario,
+            vehicle,
+            limits,
+            max_center_offset_m=_center_reach(scenario, gates),
+            pieces=final_k * (gates.size + 1),
+            rotor_floor_n=vehicle.rotor_thrust_min_n + floor * f_rng,
+            rotor_ceiling_n=vehicle.rotor_thrust_max_n - ceiling * f_rng,
+            external_acceleration_mps2=opts.external_acceleration_mps2,
+        )
         s = opts.minco_order
         start_arm = fixed_arm if not morphing else (scenario.start.arm_length_m or vehicle.arm_length_max_m)
         end_arm = fixed_arm if not morphing else (scenario.end.arm_length_m or vehicle.arm_length_max_m)
@@ -93,34 +108,63 @@ class Planner:
             if morphing and not (vehicle.arm_length_min_m <= arm <= vehicle.arm_length_max_m):
                 raise InfeasibleProblemError(
                     f"{label} arm_length {arm:g} m is outside the vehicle's range "
-                    f"[{vehicle.arm_length_min_m:g}, {vehicle.arm_length_max_m:g}] m")
+                    f"[{vehicle.arm_length_min_m:g}, {vehicle.arm_length_max_m:g}] m"
+                )
         head = boundary_rows(scenario.start, start_arm, s)
         tail = boundary_rows(scenario.end, end_arm, s)
         free_end = morphing and scenario.end.arm_length_m is None
         plan_yaw = opts.plan_yaw if opts.plan_yaw is not None else vehicle.max_body_rate_radps is not None
-        constraints = ConstraintSet(vehicle, limits, morphing=morphing, margin=opts.margin,
-                                    rotor_floor_margin=opts.rotor_floor_margin,
-                                    rotor_ceiling_margin=opts.rotor_ceiling_margin, gate_frame=frame_fit)
+        constraints = ConstraintSet(
+            vehicle,
+            limits,
+            morphing=morphing,
+            margin=opts.margin,
+            rotor_floor_margin=opts.rotor_floor_margin,
+            rotor_ceiling_margin=opts.rotor_ceiling_margin,
+            gate_frame=frame_fit,
+        )
         check_set = ConstraintSet(vehicle, limits, morphing=morphing, margin=0.0)
-        cost_opts = CostOptions(samples_per_piece=opts.samples_per_piece, smoothing=opts.smoothing,
-                                energy_weight=opts.energy_weight)
+        cost_opts = CostOptions(
+            samples_per_piece=opts.samples_per_piece, smoothing=opts.smoothing, energy_weight=opts.energy_weight
+        )
         flat_opts = FlatnessOptions(external_acceleration_mps2=opts.external_acceleration_mps2)
 
         def make(k):
-            return TrajectoryProblem(vehicle, constraints, head, tail, gates, pieces_per_segment=k, morphing=morphing, fixed_arm_m=fixed_arm,
-                                     s=s, options=cost_opts, free_end_arm=free_end, plan_yaw=plan_yaw,
-                                     flat_options=flat_opts)
+            return TrajectoryProblem(
+                vehicle,
+                constraints,
+                head,
+                tail,
+                gates,
+                pieces_per_segment=k,
+                morphing=morphing,
+                fixed_arm_m=fixed_arm,
+                s=s,
+                options=cost_opts,
+                free_end_arm=free_end,
+                plan_yaw=plan_yaw,
+                flat_options=flat_opts,
+            )
 
         stages_k = [1, opts.refine_pieces] if opts.two_stage else [opts.pieces_per_segment]
         stage_log: list[StageInfo] = []
-        problem = x = None
-        checks = ()
-        traj = None
+        problem: Any = None
+        x: Any = None
+        checks: tuple[ConstraintCheck, ...] = ()
+        traj: Any = None
         weight = opts.initial_weight
         for si, k in enumerate(stages_k):
             if si > 0 and opts.refine_allocation == "rotation":
-                new = make(pieces_by_rotation(traj, vehicle, opts.refine_rotation_per_piece_rad, opts.refine_pieces,
-                                               opts.refine_max_pieces, flat_opts))
+                new = make(
+                    pieces_by_rotation(
+                        traj,
+                        vehicle,
+                        opts.refine_rotation_per_piece_rad,
+                        opts.refine_pieces,
+                        opts.refine_max_pieces,
+                        flat_opts,
+                    )
+                )
             else:
                 new = make(k)
             if problem is None:
@@ -134,30 +178,58 @@ class Planner:
             per = f"{ks.min()}" if ks.min() == ks.max() else f"{ks.min()}-{ks.max()}"
             label = f"stage {si + 1}/{len(stages_k)}: {problem.M} pieces ({per}/segment)"
             if opts.penalty == "alm":
-                x, traj, checks = self._solve_alm(problem, x, check_set, vehicle, stage_log, label, on_progress,
-                                                  final=last, refine=si > 0)
+                x, traj, checks = self._solve_alm(
+                    problem, x, check_set, vehicle, stage_log, label, on_progress, final=last, refine=si > 0
+                )
             else:
-                x, traj, checks, weight = self._solve_l1(problem, x, check_set, vehicle, stage_log, label,
-                                                         on_progress, weight, opts.max_weight_rounds if last else 1)
+                x, traj, checks, weight = self._solve_l1(
+                    problem,
+                    x,
+                    check_set,
+                    vehicle,
+                    stage_log,
+                    label,
+                    on_progress,
+                    weight,
+                    opts.max_weight_rounds if last else 1,
+                )
         wps, clearance = self._waypoint_passes(traj, gates, problem)
         checks = tuple(c for c in checks if c.name != "gate_clearance") + (clearance,)
         status = PlanStatus.FEASIBLE if all(c.satisfied for c in checks) else PlanStatus.INFEASIBLE
         if status is PlanStatus.INFEASIBLE:
-            log.info("%s: the plan violates %s after the dense check", scenario.name,
-                        ", ".join(f"{c.name} (by {c.excess:.3g} {c.unit}, tolerance {c.tolerance:.3g})"
-                                  for c in checks if not c.satisfied))
+            log.info(
+                "%s: the plan violates %s after the dense check",
+                scenario.name,
+                ", ".join(
+                    f"{c.name} (by {c.excess:.3g} {c.unit}, tolerance {c.tolerance:.3g})"
+                    for c in checks
+                    if not c.satisfied
+                ),
+            )
         dense_t = np.linspace(0.0, traj.duration_s, max(2000, 64 * traj.num_pieces))
         d = traj.derivatives(dense_t, 1)
         speed = np.linalg.norm(d[1, :, :3], axis=1)
         path_len = float(np.trapezoid(speed, dense_t))
         return PlanResult(
-            scenario_name=scenario.name, vehicle=vehicle, mode="morphing" if morphing else "rigid",
-            trajectory=traj, lap_time_s=traj.duration_s, path_length_m=path_len,
-            arm_length_min_m=float(d[0, :, 3].min()), arm_length_max_m=float(d[0, :, 3].max()),
-            waypoints=wps, checks=checks, status=status,
-            iterations=sum(si.iterations for si in stage_log), evaluations=sum(si.evaluations for si in stage_log),
-            wall_time_s=time.perf_counter() - t_start, limits=limits, stages=tuple(stage_log), flatness=flat_opts,
-            point_gates=opts.point_gates)
+            scenario_name=scenario.name,
+            vehicle=vehicle,
+            mode="morphing" if morphing else "rigid",
+            trajectory=traj,
+            lap_time_s=traj.duration_s,
+            path_length_m=path_len,
+            arm_length_min_m=float(d[0, :, 3].min()),
+            arm_length_max_m=float(d[0, :, 3].max()),
+            waypoints=wps,
+            checks=checks,
+            status=status,
+            iterations=sum(si.iterations for si in stage_log),
+            evaluations=sum(si.evaluations for si in stage_log),
+            wall_time_s=time.perf_counter() - t_start,
+            limits=limits,
+            stages=tuple(stage_log),
+            flatness=flat_opts,
+            point_gates=opts.point_gates,
+        )
 
     def _solve_l1(self, problem, x, check_set, vehicle, stage_log, label, on_progress, weight, rounds):
         """Eq. (15) with a smoothed-L1 penalty; weight continuation while the dense check fails."""
@@ -173,8 +245,18 @@ class Planner:
             _log_optimizer(label, res)
             x = res.x
             traj, checks = self._verdict(problem, x, check_set, vehicle)
-            stage_log.append(StageInfo(problem.K, weight, res.iterations, res.evaluations, traj.duration_s,
-                                       res.status.value, time.perf_counter() - t0, num_pieces=problem.M))
+            stage_log.append(
+                StageInfo(
+                    problem.K,
+                    weight,
+                    res.iterations,
+                    res.evaluations,
+                    traj.duration_s,
+                    res.status.value,
+                    time.perf_counter() - t0,
+                    num_pieces=problem.M,
+                )
+            )
             if all(c.satisfied for c in checks):
                 break
             if rnd < opts.max_weight_rounds - 1:
@@ -222,8 +304,19 @@ class Planner:
             iterates.append((traj.duration_s, x.copy()))
             worst = problem.update_multipliers()
             checks = None  # the dense check only where it decides something
-            stage_log.append(StageInfo(problem.K, rho, res.iterations, res.evaluations, traj.duration_s,
-                                       res.status.value, time.perf_counter() - t0, worst, problem.M))
+            stage_log.append(
+                StageInfo(
+                    problem.K,
+                    rho,
+                    res.iterations,
+                    res.evaluations,
+                    traj.duration_s,
+                    res.status.value,
+                    time.perf_counter() - t0,
+                    worst,
+                    problem.M,
+                )
+            )
             if worst <= opts.alm_tolerance:
                 if not final:  # a coarse stage only seeds the next one
                     break
@@ -250,9 +343,12 @@ class Planner:
             for _, xi in sorted(iterates, key=lambda it: it[0]):
                 ti, ci = self._verdict(problem, xi, check_set, vehicle)
                 if all(c.satisfied for c in ci):
-                    log.info("the last augmented-Lagrangian round violates %s; returning the fastest "
-                             "feasible earlier round (%.3f s)", ", ".join(c.name for c in checks if not c.satisfied),
-                             ti.duration_s)
+                    log.info(
+                        "the last augmented-Lagrangian round violates %s; returning the fastest "
+                        "feasible earlier round (%.3f s)",
+                        ", ".join(c.name for c in checks if not c.satisfied),
+                        ti.duration_s,
+                    )
                     return xi, ti, ci
         return x, traj, checks
 
@@ -264,8 +360,9 @@ class Planner:
         traj = self._trajectory(problem, x)
         return traj, self._dense_check(traj, check_set, vehicle, problem)
 
-    def _dense_check(self, traj: PolyTrajectory, check_set: ConstraintSet, vehicle: VehicleParams,
-                     problem: TrajectoryProblem) -> tuple[ConstraintCheck, ...]:
+    def _dense_check(
+        self, traj: PolyTrajectory, check_set: ConstraintSet, vehicle: VehicleParams, problem: TrajectoryProblem
+    ) -> tuple[ConstraintCheck, ...]:
         k = self.options.check_samples_per_piece
         local = np.linspace(0.0, 1.0, k)
         t = (traj.start_times_s[:, None] + local[None, :] * traj.durations_s[:, None]).ravel()
@@ -276,8 +373,9 @@ class Planner:
     @staticmethod
     def _waypoint_passes(traj: PolyTrajectory, gates: GateSet, problem: TrajectoryProblem):
         t_wp = np.cumsum(traj.durations_s)[problem.waypoint_rows]
-        return crossing_passes(traj, problem.vehicle, problem.flat_options, gates.crossings, t_wp,
-                               point_model=not gates.frame)
+        return crossing_passes(
+            traj, problem.vehicle, problem.flat_options, gates.crossings, t_wp, point_model=not gates.frame
+        )
 
 
 def _log_optimizer(label: str, res) -> None:
@@ -286,8 +384,7 @@ def _log_optimizer(label: str, res) -> None:
     (the dense verdict still decides the plan)."""
     status = getattr(res.status, "value", str(res.status))
     level = logging.DEBUG if status in ("converged", "stalled") else logging.INFO
-    log.log(level, "%s: L-BFGS %s after %d iterations, %d evaluations", label, status, res.iterations,
-            res.evaluations)
+    log.log(level, "%s: L-BFGS %s after %d iterations, %d evaluations", label, status, res.iterations, res.evaluations)
 
 
 def _center_reach(scenario: Scenario, gates: GateSet) -> np.ndarray:
@@ -295,7 +392,12 @@ def _center_reach(scenario: Scenario, gates: GateSet) -> np.ndarray:
     reach = np.zeros(len(scenario.waypoints))
     for k in range(gates.size):
         i = int(gates.waypoint[k])
-        r = gates.r_max[k] if gates.kinds[k] == BALL else float(np.max(np.linalg.norm(
-            gates.vertices[k, :gates.nvert[k]] - scenario.waypoints[i].center_m, axis=1)))
+        r = (
+            gates.r_max[k]
+            if gates.kinds[k] == BALL
+            else float(
+                np.max(np.linalg.norm(gates.vertices[k, : gates.nvert[k]] - scenario.waypoints[i].center_m, axis=1))
+            )
+        )
         reach[i] = max(reach[i], float(r))
     return reach

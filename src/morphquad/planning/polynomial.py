@@ -136,9 +136,20 @@ class PolyTrajectory:
         d = self.derivatives(t, 4)
         yaw = (d[0, :, 4], d[1, :, 4], d[2, :, 4]) if d.shape[2] > 4 else (0.0, 0.0, 0.0)
         return FlatOutputs.from_position(
-            t, d[0, :, :3], d[1, :, :3], d[2, :, :3], d[3, :, :3], d[4, :, :3],
-            arm_length_m=d[0, :, 3], arm_rate_mps=d[1, :, 3], arm_acc_mps2=d[2, :, 3], arm_jerk_mps3=d[3, :, 3],
-            yaw_rad=yaw[0], yaw_rate_radps=yaw[1], yaw_acc_radps2=yaw[2])
+            t,
+            d[0, :, :3],
+            d[1, :, :3],
+            d[2, :, :3],
+            d[3, :, :3],
+            d[4, :, :3],
+            arm_length_m=d[0, :, 3],
+            arm_rate_mps=d[1, :, 3],
+            arm_acc_mps2=d[2, :, 3],
+            arm_jerk_mps3=d[3, :, 3],
+            yaw_rad=yaw[0],
+            yaw_rate_radps=yaw[1],
+            yaw_acc_radps2=yaw[2],
+        )
 
     def position_at(self, time_s) -> np.ndarray:
         """Positions (N, 3) at global times."""
@@ -146,15 +157,24 @@ class PolyTrajectory:
 
     def save_npz(self, path: str | Path, **extra) -> Path:
         """Write the exact coefficients and durations (atomic); extra arrays are stored too."""
-        return atomic_write(path, lambda fh: np.savez(fh, coefficients=self.coefficients,
-                                                      durations_s=self.durations_s, **extra))
+        return atomic_write(
+            path, lambda fh: np.savez(fh, coefficients=self.coefficients, durations_s=self.durations_s, **extra)
+        )
 
     @classmethod
     def load_npz(cls, path: str | Path) -> PolyTrajectory:
         """Reload a trajectory written by :meth:`save_npz`."""
         data = read_npz(path, ("coefficients", "durations_s"))
         c, d = np.asarray(data["coefficients"]), np.asarray(data["durations_s"])
-        if (c.ndim != 3 or d.ndim != 1 or c.shape[0] != d.size or c.shape[2] not in (4, 5) or d.size == 0
-                or not np.all(np.isfinite(c)) or not np.all(np.isfinite(d)) or np.any(d <= 0)):
+        if (
+            c.ndim != 3
+            or d.ndim != 1
+            or c.shape[0] != d.size
+            or c.shape[2] not in (4, 5)
+            or d.size == 0
+            or not np.all(np.isfinite(c))
+            or not np.all(np.isfinite(d))
+            or np.any(d <= 0)
+        ):
             raise InputFileError(f"{path}: inconsistent plan arrays {c.shape}, {d.shape}")
         return cls(c, d)

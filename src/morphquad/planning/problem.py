@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from morphquad.errors import FlatnessSingularityError, MincoSingularError
+from morphquad.errors import FlatnessSingularityError, MincoSingularError, OptionsError
 from morphquad.flatness.map import FlatnessOptions
 from morphquad.model.packing import pack_vehicle
 from morphquad.planning.assembly import assemble, problem_kernel
@@ -78,8 +78,14 @@ class VariableLayout:
         """Sizes of (tau, q, s, xi, e, y)."""
         n = self.num_waypoints
         nq = 3 * n if self.point_vars < 0 else self.point_vars
-        return (self.num_pieces, nq, n if self.morphing else 0, self.num_free_points * self.free_dim,
-                1 if self.free_end_arm else 0, self.num_pieces if self.plan_yaw else 0)
+        return (
+            self.num_pieces,
+            nq,
+            n if self.morphing else 0,
+            self.num_free_points * self.free_dim,
+            1 if self.free_end_arm else 0,
+            self.num_pieces if self.plan_yaw else 0,
+        )
 
     @property
     def size(self) -> int:
@@ -89,8 +95,14 @@ class VariableLayout:
     def split(self, x: np.ndarray):
         """(tau, q (packed,), s (n,), xi (F, free_dim), e (0|1,), y (0|M,)) views of ``x``."""
         o = np.cumsum([0, *self.sizes])
-        return (x[o[0]:o[1]], x[o[1]:o[2]], x[o[2]:o[3]],
-                x[o[3]:o[4]].reshape(-1, self.free_dim), x[o[4]:o[5]], x[o[5]:o[6]])
+        return (
+            x[o[0] : o[1]],
+            x[o[1] : o[2]],
+            x[o[2] : o[3]],
+            x[o[3] : o[4]].reshape(-1, self.free_dim),
+            x[o[4] : o[5]],
+            x[o[5] : o[6]],
+        )
 
     def join(self, tau, q, s, xi, e, y=()) -> np.ndarray:
         """Inverse of :meth:`split`."""
@@ -140,9 +152,23 @@ class TrajectoryProblem:
     plan_yaw : bool         plan the yaw as a fifth flat output (start yaw 0, the rest free)
     """
 
-    def __init__(self, vehicle, constraints: ConstraintSet, head, tail, gates: GateSet, *,
-                 pieces_per_segment: int, morphing: bool, fixed_arm_m: float, s: int, options: CostOptions,
-                 free_end_arm: bool, plan_yaw: bool = False, flat_options: FlatnessOptions | None = None):
+    def __init__(
+        self,
+        vehicle,
+        constraints: ConstraintSet,
+        head,
+        tail,
+        gates: GateSet,
+        *,
+        pieces_per_segment: int,
+        morphing: bool,
+        fixed_arm_m: float,
+        s: int,
+        options: CostOptions,
+        free_end_arm: bool,
+        plan_yaw: bool = False,
+        flat_options: FlatnessOptions | None = None,
+    ):
         self.vehicle = vehicle
         self.constraints = constraints
         self.dim = DIM + 1 if plan_yaw else DIM
@@ -158,15 +184,14 @@ class TrajectoryProblem:
         self.num_waypoints = n
         self.segment_pieces = np.broadcast_to(np.asarray(pieces_per_segment, dtype=np.int64), (n + 1,)).copy()
         if self.segment_pieces.min() < 1:
-            raise ValueError(f"pieces_per_segment must be >= 1, got {pieces_per_segment}")
+            raise OptionsError(f"pieces_per_segment must be >= 1, got {pieces_per_segment}")
         self.K = int(round(float(self.segment_pieces.mean())))  # nominal, for reports
         self.M = int(self.segment_pieces.sum())
         self.morphing = morphing
         self.fixed_arm_m = float(fixed_arm_m)
         self.s = s
         self.options = options
-        self.layout = VariableLayout(self.M, n, morphing, free_end_arm and morphing, plan_yaw,
-                                     int(gates.qsize.sum()))
+        self.layout = VariableLayout(self.M, n, morphing, free_end_arm and morphing, plan_yaw, int(gates.qsize.sum()))
         # the frame-fit rows of planar gates need one multiplier slot per edge
         self._frame_fit = gates.frame and gates.any_planar and "gate_frame" in constraints.names
         self._slots = max(4, int(gates.nvert.max(initial=0))) if self._frame_fit else 4
@@ -205,11 +230,11 @@ class TrajectoryProblem:
         shape = (self.M, rows, self.kappa + 1, self._slots)  # piece, constraint row, node, rotor or edge
         lam = np.zeros(shape)
         if old_kappa is not None and self.kappa == 2 * old_kappa:
-            old = self.multipliers
+            old: np.ndarray = self.multipliers
             lam[:, :, ::2] = old
             lam[:, :, 1::2] = 0.5 * (old[:, :, :-1] + old[:, :, 1:])
-        self.multipliers = lam
-        self.violations = np.zeros(shape)
+        self.multipliers: np.ndarray = lam
+        self.violations: np.ndarray = np.zeros(shape)
 
     def update_multipliers(self) -> float:
         """PHR update ``lam <- max(0, lam + rho h)`` from the last evaluation; returns
@@ -256,25 +281,62 @@ class TrajectoryProblem:
             planar = np.flatnonzero(g.kinds == PLANAR)
             piece_gate[self._wp_rows[planar]] = planar
         self._piece_gate, self._gate_edges = piece_gate, edges
-        return (offsets, lay.free_dim, self.centers, self.r_min, self.r_max, self.radius, self.morphing,
-                self.fixed_arm_m, lo, hi, self._wp_rows.astype(np.int64), self._free_rows.astype(np.int64),
-                g.kinds, g.qoff, np.ascontiguousarray(g.vertices), g.nvert)
+        return (
+            offsets,
+            lay.free_dim,
+            self.centers,
+            self.r_min,
+            self.r_max,
+            self.radius,
+            self.morphing,
+            self.fixed_arm_m,
+            lo,
+            hi,
+            self._wp_rows.astype(np.int64),
+            self._free_rows.astype(np.int64),
+            g.kinds,
+            g.qoff,
+            np.ascontiguousarray(g.vertices),
+            g.nvert,
+        )
 
     def _run(self, x: np.ndarray, grad: np.ndarray):
         self.num_evaluations += 1
         fo = self.flat_options
         coeffs = np.empty((self.M, self._n, self.dim))
-        code, bad, total_t, pen, energy = problem_kernel(
-            np.ascontiguousarray(x, dtype=float), *self._geo, self._piece_gate, self._gate_edges,
-            float(self.gates.frame_margin_m), self.s, self.head, self.tail, self._dtab, self._tau,
-            self._gamma, self._table, self.options.smoothing, self.multipliers, self.rho, self.violations,
-            self._consts, self.options.energy_weight, fo.min_specific_thrust_mps2, fo.min_one_plus_cos_tilt,
-            coeffs, grad, numba.get_num_threads())
+        code, bad, total_t, pen, energy = problem_kernel(  # type: ignore[call-arg]  # numba dispatcher
+            np.ascontiguousarray(x, dtype=float),
+            *self._geo,
+            self._piece_gate,
+            self._gate_edges,
+            float(self.gates.frame_margin_m),
+            self.s,
+            self.head,
+            self.tail,
+            self._dtab,
+            self._tau,
+            self._gamma,
+            self._table,
+            self.options.smoothing,
+            self.multipliers,
+            self.rho,
+            self.violations,
+            self._consts,
+            self.options.energy_weight,
+            fo.min_specific_thrust_mps2,
+            fo.min_one_plus_cos_tilt,
+            coeffs,
+            grad,
+            numba.get_num_threads(),
+        )
         if code == 3:
             raise MincoSingularError("MINCO system singular (degenerate piece durations)")
         if code != 0:
-            raise FlatnessSingularityError(int(bad), "trajectory crosses a flatness singularity "
-                                                     f"({'zero thrust' if code == 1 else 'inverted'}) at sample {bad}")
+            raise FlatnessSingularityError(
+                int(bad),
+                "trajectory crosses a flatness singularity "
+                f"({'zero thrust' if code == 1 else 'inverted'}) at sample {bad}",
+            )
         return total_t, pen, energy, coeffs
 
     def cost_and_gradient(self, x: np.ndarray) -> tuple[float, np.ndarray]:
@@ -299,7 +361,9 @@ class TrajectoryProblem:
         """
         grad = np.empty(self.layout.size)
         total_t, pen, energy, coeffs = self._run(x, grad)
-        durations, _, tail, p, ell = assemble(np.ascontiguousarray(x, dtype=float), *self._geo, self.tail)
+        durations, _, tail, p, ell = assemble(  # type: ignore[call-arg]  # numba dispatcher
+            np.ascontiguousarray(x, dtype=float), *self._geo, self.tail
+        )
         cost = total_t + pen + energy
         ev = Evaluation(cost, total_t, pen, energy, durations, coeffs, p, ell, float(tail[0, 3]))
         return cost, (grad if need_grad else None), ev

@@ -21,9 +21,17 @@ def _fmt(v) -> str:
     return "(" + ", ".join(f"{x:g}" for x in np.asarray(v, dtype=float)) + ")"
 
 
-def validate_problem(scenario: Scenario, vehicle: VehicleParams, limits: Limits, *, max_center_offset_m: np.ndarray,
-                     pieces: int, rotor_floor_n: float | None = None, rotor_ceiling_n: float | None = None,
-                     external_acceleration_mps2=(0.0, 0.0, 0.0)) -> None:
+def validate_problem(
+    scenario: Scenario,
+    vehicle: VehicleParams,
+    limits: Limits,
+    *,
+    max_center_offset_m: np.ndarray,
+    pieces: int,
+    rotor_floor_n: float | None = None,
+    rotor_ceiling_n: float | None = None,
+    external_acceleration_mps2=(0.0, 0.0, 0.0),
+) -> None:
     """Refuse contradictions between the scenario, the vehicle and the limits.
 
     Parameters
@@ -48,24 +56,28 @@ def validate_problem(scenario: Scenario, vehicle: VehicleParams, limits: Limits,
         if limits.max_total_thrust_n <= weight:
             raise InfeasibleProblemError(
                 f"limits.max_total_thrust_n = {limits.max_total_thrust_n:g} N is not above the weight "
-                f"m g = {weight:.3f} N of vehicle '{vehicle.name}': it cannot climb or turn")
+                f"m g = {weight:.3f} N of vehicle '{vehicle.name}': it cannot climb or turn"
+            )
         floor = 4.0 * vehicle.rotor_thrust_min_n
         if limits.max_total_thrust_n <= floor:
             raise InfeasibleProblemError(
                 f"limits.max_total_thrust_n = {limits.max_total_thrust_n:g} N is below the rotors' minimum "
-                f"total thrust {floor:.3f} N")
+                f"total thrust {floor:.3f} N"
+            )
     if limits.min_height_m is not None:
         z0 = limits.min_height_m
         for label, b in (("start", scenario.start), ("end", scenario.end)):
             if b.position_m[2] < z0:
                 raise InfeasibleProblemError(
-                    f"{label} position {_fmt(b.position_m)} m is below limits.min_height_m = {z0:g} m")
+                    f"{label} position {_fmt(b.position_m)} m is below limits.min_height_m = {z0:g} m"
+                )
         for i, w in enumerate(scenario.waypoints):
             top = w.center_m[2] + float(max_center_offset_m[i])
             if top < z0:
                 raise InfeasibleProblemError(
                     f"waypoint {i} (centre {_fmt(w.center_m)} m) cannot be passed above limits.min_height_m = "
-                    f"{z0:g} m: the highest allowed centre position is z = {top:.3f} m")
+                    f"{z0:g} m: the highest allowed centre position is z = {top:.3f} m"
+                )
     ext = np.asarray(external_acceleration_mps2, dtype=float)
     for label, b in (("start", scenario.start), ("end", scenario.end)):
         need = vehicle.mass_kg * float(np.linalg.norm(b.acceleration_mps2 + [0.0, 0.0, 9.81] - ext)) / 4.0
@@ -73,17 +85,23 @@ def validate_problem(scenario: Scenario, vehicle: VehicleParams, limits: Limits,
             raise InfeasibleProblemError(
                 f"the {label} state needs {need:.3f} N per rotor, below the planning floor {rotor_floor_n:.3f} N "
                 f"(rotor minimum {vehicle.rotor_thrust_min_n:.3f} N plus the floor margin): lower the margin or the "
-                f"external acceleration")
+                f"external acceleration"
+            )
         if rotor_ceiling_n is not None and need > rotor_ceiling_n:
             raise InfeasibleProblemError(
-                f"the {label} state needs {need:.3f} N per rotor, above the planning ceiling {rotor_ceiling_n:.3f} N")
+                f"the {label} state needs {need:.3f} N per rotor, above the planning ceiling {rotor_ceiling_n:.3f} N"
+            )
     if limits.max_speed_mps is not None:
         for label, b in (("start", scenario.start), ("end", scenario.end)):
             s = float(np.linalg.norm(b.velocity_mps))
             if s > limits.max_speed_mps:
                 raise InfeasibleProblemError(
                     f"{label} velocity {_fmt(b.velocity_mps)} m/s ({s:.3f} m/s) exceeds "
-                    f"limits.max_speed_mps = {limits.max_speed_mps:g} m/s")
+                    f"limits.max_speed_mps = {limits.max_speed_mps:g} m/s"
+                )
     if pieces > LONG_PLAN_PIECES:
-        log.warning("this plan has %d polynomial pieces: expect it to take a while (about %.0f s or more)",
-                    pieces, 0.02 * pieces)
+        log.warning(
+            "this plan has %d polynomial pieces: expect it to take a while (about %.0f s or more)",
+            pieces,
+            0.02 * pieces,
+        )

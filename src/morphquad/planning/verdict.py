@@ -21,9 +21,15 @@ CLEARANCE_TOLERANCE_M = 1e-6
 held by the optimiser to its clearance margin, typically 1 mm, well inside this)."""
 
 
-def crossing_passes(traj: PolyTrajectory, vehicle: VehicleParams, flatness: FlatnessOptions | None,
-                    items: tuple[Crossing, ...], times_s: np.ndarray, *, point_model: bool = False,
-                    ) -> tuple[tuple[WaypointPass, ...], ConstraintCheck]:
+def crossing_passes(
+    traj: PolyTrajectory,
+    vehicle: VehicleParams,
+    flatness: FlatnessOptions | None,
+    items: tuple[Crossing, ...],
+    times_s: np.ndarray,
+    *,
+    point_model: bool = False,
+) -> tuple[tuple[WaypointPass, ...], ConstraintCheck]:
     """The :class:`WaypointPass` of every crossing at its planned time, and the ``gate_clearance``
     check (``excess`` = the worst negative clearance, m).
 
@@ -47,9 +53,26 @@ def crossing_passes(traj: PolyTrajectory, vehicle: VehicleParams, flatness: Flat
             allowed = used = float("nan")
         tilt, bank = (float(a[0]) for a in c.attitude_deg(z[k]))
         worst = max(worst, -clear)
-        out.append(WaypointPass(k, float(times_s[k]), p, ell, c.center_m, c.radius_m, dist, allowed, clear, used,
-                                waypoint=c.waypoint, section=c.section, shape=c.shape, tilt_to_normal_deg=tilt,
-                                bank_in_plane_deg=bank, crossing=c))
+        out.append(
+            WaypointPass(
+                k,
+                float(times_s[k]),
+                p,
+                ell,
+                c.center_m,
+                c.radius_m,
+                dist,
+                allowed,
+                clear,
+                used,
+                waypoint=c.waypoint,
+                section=c.section,
+                shape=c.shape,
+                tilt_to_normal_deg=tilt,
+                bank_in_plane_deg=bank,
+                crossing=c,
+            )
+        )
     if not items:
         worst = 0.0
     return tuple(out), ConstraintCheck("gate_clearance", "m", 0.0, -worst, worst, worst, CLEARANCE_TOLERANCE_M)

@@ -59,11 +59,15 @@ class Document:
     def html(self) -> str:
         """One self-contained HTML page."""
         esc = html.escape
-        out = ["<!DOCTYPE html><html><head><meta charset='utf-8'>", f"<title>{esc(self.title)}</title>",
-               "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;line-height:1.4}"
-               "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #999;padding:3px 8px;"
-               "text-align:right}th{background:#eee}img{max-width:100%}figcaption{font-style:italic}</style>",
-               "</head><body>", f"<h1>{esc(self.title)}</h1>"]
+        out = [
+            "<!DOCTYPE html><html><head><meta charset='utf-8'>",
+            f"<title>{esc(self.title)}</title>",
+            "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;line-height:1.4}"
+            "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #999;padding:3px 8px;"
+            "text-align:right}th{background:#eee}img{max-width:100%}figcaption{font-style:italic}</style>",
+            "</head><body>",
+            f"<h1>{esc(self.title)}</h1>",
+        ]
         for b in self.blocks:
             if b[0] == "h":
                 out.append(f"<h{b[1]}>{esc(b[2])}</h{b[1]}>")
@@ -77,7 +81,9 @@ class Document:
                 out.append("</table>")
             else:
                 data = base64.b64encode(b[1].read_bytes()).decode("ascii")
-                out.append(f"<figure><img src='data:image/png;base64,{data}' alt='{esc(b[2])}'>"
-                           f"<figcaption>{esc(b[2])}</figcaption></figure>")
+                out.append(
+                    f"<figure><img src='data:image/png;base64,{data}' alt='{esc(b[2])}'>"
+                    f"<figcaption>{esc(b[2])}</figcaption></figure>"
+                )
         out.append("</body></html>")
         return "\n".join(out)

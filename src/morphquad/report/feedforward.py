@@ -42,12 +42,14 @@ def summarize_feedforward(log: SimLog, ref: FlatOutputs) -> FeedForwardSummary:
     err = np.linalg.norm(log.position_m - ref.position_m, axis=1)
     first = log.time_s <= 1.0 + 1e-9
     return FeedForwardSummary(
-        duration_s=float(log.time_s[-1]), position_max_error_m=float(err.max()),
+        duration_s=float(log.time_s[-1]),
+        position_max_error_m=float(err.max()),
         position_max_error_1s_m=float(err[first].max()),
         arm_length_max_error_m=float(np.abs(log.arm_length_m - ref.arm_length_m).max()),
         rotor_speed_min_radps=float(log.rotor_speed_cmd_radps.min()),
         rotor_speed_max_radps=float(log.rotor_speed_cmd_radps.max()),
-        peak_speed_mps=float(np.linalg.norm(ref.velocity_mps, axis=1).max()))
+        peak_speed_mps=float(np.linalg.norm(ref.velocity_mps, axis=1).max()),
+    )
 
 
 @styled

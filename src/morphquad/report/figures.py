@@ -13,8 +13,14 @@ from typing import Any, TypeVar
 
 from morphquad.io_utils import atomic_write
 
-STYLE = {"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3, "font.size": 9,
-         "legend.fontsize": 8, "axes.titlesize": 10}
+STYLE = {
+    "figure.dpi": 110,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "font.size": 9,
+    "legend.fontsize": 8,
+    "axes.titlesize": 10,
+}
 """The rcParams the report's figures are drawn with (applied in a context, never globally)."""
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -28,7 +34,7 @@ def styled(fn: F) -> F:
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         import matplotlib
 
-        with matplotlib.rc_context(STYLE), warnings.catch_warnings():
+        with matplotlib.rc_context(STYLE), warnings.catch_warnings():  # type: ignore[arg-type]
             warnings.filterwarnings("ignore", message=".*[Gg]lyph.*missing.*")
             return fn(*args, **kwargs)
 

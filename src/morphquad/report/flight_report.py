@@ -29,16 +29,21 @@ def flight_summary(result, *, scenario=None) -> dict:
         "controller": opts.controller.kind,
         "plant": opts.plant,
         "sensors": suite.name,
-        "estimator": "truth (ideal sensors)" if suite.ideal else
-                     "error-state Kalman filter (IMU + delayed pose, re-propagated) + disturbance observers",
+        "estimator": "truth (ideal sensors)"
+        if suite.ideal
+        else "error-state Kalman filter (IMU + delayed pose, re-propagated) + disturbance observers",
         "status": result.status.value,
         "passed": result.passed,
         "position_rmse_m": m.position_rmse_m,
         "position_rmse_settled_m": m.position_rmse_settled_m,
         "position_max_error_m": m.position_max_error_m,
-        "estimation_rmse": {"position_m": m.estimation_position_rmse_m, "velocity_mps": m.estimation_velocity_rmse_mps,
-                            "attitude_rad": m.estimation_attitude_rmse_rad, "nis_mean": m.nis_mean,
-                            "pose_updates_rejected": m.pose_updates_rejected},
+        "estimation_rmse": {
+            "position_m": m.estimation_position_rmse_m,
+            "velocity_mps": m.estimation_velocity_rmse_mps,
+            "attitude_rad": m.estimation_attitude_rmse_rad,
+            "nis_mean": m.nis_mean,
+            "pose_updates_rejected": m.pose_updates_rejected,
+        },
         "attitude_rmse_rad": m.attitude_rmse_rad,
         "arm_length_rmse_m": m.arm_length_rmse_m,
         "rotor_saturation_fraction": m.rotor_saturation_fraction,
@@ -58,8 +63,12 @@ def flight_summary(result, *, scenario=None) -> dict:
         "seed": opts.seed,
         "initial_offset_m": list(opts.initial_offset_m),
         "plan_external_acceleration_mps2": list(result.plan.flatness.external_acceleration_mps2),
-        "provenance": provenance(vehicle=result.plan.vehicle, scenario=scenario, flight_options=opts,
-                                 plant_vehicle=vehicle_to_mapping(result.plant_vehicle)),
+        "provenance": provenance(
+            vehicle=result.plan.vehicle,
+            scenario=scenario,
+            flight_options=opts,
+            plant_vehicle=vehicle_to_mapping(result.plant_vehicle),
+        ),
     }
 
 
@@ -73,9 +82,22 @@ def flight_table(result) -> np.ndarray:
     rot_acc = np.gradient(log.body_rate_radps, t, axis=0)
     thrust = v.thrust_coeff_n_per_radps2 * log.rotor_speed_radps**2
     servo = log.servo_angle_rad if v.arm is not None else None
-    return trajectory_table(t, log.position_m, log.velocity_mps, log.quaternion_wxyz, log.body_rate_radps, acc,
-                            rot_acc, thrust, jerk, snap, log.arm_length_m, log.arm_rate_mps,
-                            np.gradient(log.arm_rate_mps, t), servo)
+    return trajectory_table(
+        t,
+        log.position_m,
+        log.velocity_mps,
+        log.quaternion_wxyz,
+        log.body_rate_radps,
+        acc,
+        rot_acc,
+        thrust,
+        jerk,
+        snap,
+        log.arm_length_m,
+        log.arm_rate_mps,
+        np.gradient(log.arm_rate_mps, t),
+        servo,
+    )
 
 
 @styled
@@ -104,8 +126,11 @@ def plot_flight(result, out_dir: str | Path, prefix: str = "") -> list[Path]:
     opts = result.options.controller
     fig, ax = new_figure(3, 1, width_in=8, height_in=7, sharex=True)
     labels = ("phi [rad]", "theta [rad]", "T [N]")
-    bounds = ((-opts.tilt_max_rad, opts.tilt_max_rad), (-opts.tilt_max_rad, opts.tilt_max_rad),
-              (0.0, opts.thrust_max_factor * v.weight_n))
+    bounds = (
+        (-opts.tilt_max_rad, opts.tilt_max_rad),
+        (-opts.tilt_max_rad, opts.tilt_max_rad),
+        (0.0, opts.thrust_max_factor * v.weight_n),
+    )
     for i in range(3):
         ax[i, 0].plot(to, raw[:, i], color="#8ecae6", lw=1, label="B-f (unfiltered)")
         ax[i, 0].plot(to, filt[:, i], color="#023e8a", lw=1.2, label="A-f (filtered)")
@@ -139,7 +164,10 @@ def plot_flight(result, out_dir: str | Path, prefix: str = "") -> list[Path]:
     fig, ax = new_figure(2, 1, width_in=8, height_in=6, sharex=True)
     ax[0, 0].plot(t, ref.arm_length_m, "r-", label="desired")
     ax[0, 0].plot(t, log.arm_length_m, "k--", label="actual")
-    ax[0, 0].axhline(v.arm_length_min_m, color="gray", ls=":"), ax[0, 0].axhline(v.arm_length_max_m, color="gray", ls=":")
+    (
+        ax[0, 0].axhline(v.arm_length_min_m, color="gray", ls=":"),
+        ax[0, 0].axhline(v.arm_length_max_m, color="gray", ls=":"),
+    )
     ax[0, 0].set_ylabel("arm length [m]"), ax[0, 0].legend(), ax[0, 0].set_title("arm length and rotor speeds")
     rpm = log.rotor_speed_radps / RPM_TO_RADPS
     for j in range(4):
@@ -154,22 +182,28 @@ def plot_flight(result, out_dir: str | Path, prefix: str = "") -> list[Path]:
     a.plot(ref.position_m[:, 0], ref.position_m[:, 1], "r-", lw=1.2, label="planned")
     a.plot(log.position_m[:, 0], log.position_m[:, 1], "k--", lw=1, label="flown")
     th = np.linspace(0, 2 * np.pi, 60)
-    for w, g in zip(plan.waypoints, result.metrics.gates):
+    for w, g in zip(plan.waypoints, result.metrics.gates, strict=True):
         if w.crossing is not None and not w.crossing.is_ball:
             ring = w.crossing.world_opening()
             ring = np.vstack([ring, ring[:1]])
             a.plot(ring[:, 0], ring[:, 1], color="tab:orange")
         else:
-            a.plot(w.center_m[0] + w.radius_m * np.cos(th), w.center_m[1] + w.radius_m * np.sin(th),
-                   color="tab:orange")
-        a.annotate(f"{w.label}: {1e3 * g.clearance_m:.1f} mm", w.center_m[:2], textcoords="offset points",
-                   xytext=(5, 5), fontsize=7)
+            a.plot(w.center_m[0] + w.radius_m * np.cos(th), w.center_m[1] + w.radius_m * np.sin(th), color="tab:orange")
+        a.annotate(
+            f"{w.label}: {1e3 * g.clearance_m:.1f} mm",
+            w.center_m[:2],
+            textcoords="offset points",
+            xytext=(5, 5),
+            fontsize=7,
+        )
     a.axis("equal"), a.set_xlabel("x [m]"), a.set_ylabel("y [m]"), a.legend(), a.set_title("flown clearance per gate")
     paths.append(save_figure(fig, out / f"{prefix}flight_top_view.png"))
     return paths
 
 
-def write_flight_outputs(result, out_dir: str | Path, *, figures: bool = True, summary: dict | None = None) -> list[Path]:
+def write_flight_outputs(
+    result, out_dir: str | Path, *, figures: bool = True, summary: dict | None = None
+) -> list[Path]:
     """Write ``flight.json``, ``flight.csv`` (trajectory format), ``flight.npz``, ``flight.mcap``
     (Foxglove), ``interactive_3d.html`` and the figures."""
     from morphquad.report.interactive import write_interactive_html
@@ -178,10 +212,12 @@ def write_flight_outputs(result, out_dir: str | Path, *, figures: bool = True, s
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = summary or flight_summary(result)
-    paths = [atomic_write_text(out / "flight.json", to_json(summary) + "\n"),
-             write_trajectory_csv(out / "flight.csv", flight_table(result)),
-             result.log.save_npz(out / "flight.npz"),
-             write_flight_mcap(result, out / "flight.mcap", summary.get("provenance"))]
+    paths = [
+        atomic_write_text(out / "flight.json", to_json(summary) + "\n"),
+        write_trajectory_csv(out / "flight.csv", flight_table(result)),
+        result.log.save_npz(out / "flight.npz"),
+        write_flight_mcap(result, out / "flight.mcap", summary.get("provenance")),
+    ]
     if figures:
         paths += plot_flight(result, out)
         paths.append(write_interactive_html(out / "interactive_3d.html", result.plan, result))

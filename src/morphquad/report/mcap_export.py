@@ -55,23 +55,32 @@ class _Scene:
 
     def pose(self, p=(0.0, 0.0, 0.0), q_wxyz=(1.0, 0.0, 0.0, 0.0)):
         m = self.m
-        return m.Pose(position=m.Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
-                      orientation=m.Quaternion(w=float(q_wxyz[0]), x=float(q_wxyz[1]), y=float(q_wxyz[2]),
-                                               z=float(q_wxyz[3])))
+        return m.Pose(
+            position=m.Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+            orientation=m.Quaternion(w=float(q_wxyz[0]), x=float(q_wxyz[1]), y=float(q_wxyz[2]), z=float(q_wxyz[3])),
+        )
 
     def line(self, points, rgba, thickness=0.02, loop=False):
         m = self.m
         kind = m.LinePrimitiveLineType.LineLoop if loop else m.LinePrimitiveLineType.LineStrip
-        return m.LinePrimitive(type=kind, pose=self.pose(), thickness=thickness, scale_invariant=False,
-                               points=[m.Point3(x=float(a), y=float(b), z=float(c)) for a, b, c in np.asarray(points)],
-                               color=m.Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3]))
+        return m.LinePrimitive(
+            type=kind,
+            pose=self.pose(),
+            thickness=thickness,
+            scale_invariant=False,
+            points=[m.Point3(x=float(a), y=float(b), z=float(c)) for a, b, c in np.asarray(points)],
+            color=m.Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3]),
+        )
 
     def transform(self, t, parent, child, p, q_wxyz):
         m = self.m
-        return m.FrameTransform(timestamp=self.ts(t), parent_frame_id=parent, child_frame_id=child,
-                                translation=m.Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
-                                rotation=m.Quaternion(w=float(q_wxyz[0]), x=float(q_wxyz[1]), y=float(q_wxyz[2]),
-                                                      z=float(q_wxyz[3])))
+        return m.FrameTransform(
+            timestamp=self.ts(t),
+            parent_frame_id=parent,
+            child_frame_id=child,
+            translation=m.Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+            rotation=m.Quaternion(w=float(q_wxyz[0]), x=float(q_wxyz[1]), y=float(q_wxyz[2]), z=float(q_wxyz[3])),
+        )
 
 
 ORANGE, BLUE, BLACK, RED = (1.0, 0.55, 0.1, 1.0), (0.2, 0.55, 0.9, 1.0), (0.1, 0.1, 0.1, 1.0), (0.85, 0.2, 0.2, 1.0)
@@ -91,18 +100,24 @@ def _static_scene(sc: _Scene, plan, flown_position_m=None):
     from morphquad.flatness.map import flat_state
 
     times = [w.time_s for w in plan.waypoints]
-    zb = quat_to_rotmat(flat_state(v, traj.sample(times), plan.flatness).quaternion_wxyz)[:, :, 2] if times else []
+    zb = (
+        quat_to_rotmat(flat_state(v, traj.sample(times), plan.flatness).quaternion_wxyz)[:, :, 2]
+        if times
+        else np.zeros((0, 3))
+    )
     for k, w in enumerate(plan.waypoints):
         vel = traj.derivatives([w.time_s], 1)[1, 0, :3]
         ring = gate_outline(w.crossing, vel) if w.crossing is not None else circle(w.center_m, w.radius_m, vel)
         gates.append(sc.line(ring, ORANGE, 0.04))
         discs.append(sc.line(frame_disc(w.position_m, zb[k], w.arm_length_m + v.frame_margin_m), RED, 0.01, loop=True))
     m = sc.m
-    return m.SceneUpdate(entities=[
-        m.SceneEntity(timestamp=sc.ts(0.0), frame_id="world", id="gates", lines=gates),
-        m.SceneEntity(timestamp=sc.ts(0.0), frame_id="world", id="paths", lines=lines),
-        m.SceneEntity(timestamp=sc.ts(0.0), frame_id="world", id="planned_frame_at_crossings", lines=discs),
-    ])
+    return m.SceneUpdate(
+        entities=[
+            m.SceneEntity(timestamp=sc.ts(0.0), frame_id="world", id="gates", lines=gates),
+            m.SceneEntity(timestamp=sc.ts(0.0), frame_id="world", id="paths", lines=lines),
+            m.SceneEntity(timestamp=sc.ts(0.0), frame_id="world", id="planned_frame_at_crossings", lines=discs),
+        ]
+    )
 
 
 def _frame_entity(sc: _Scene, t: float, arm_m: float, rotor_radius_m: float, frame_id: str = "base_link"):
@@ -114,8 +129,7 @@ def _frame_entity(sc: _Scene, t: float, arm_m: float, rotor_radius_m: float, fra
         tip = np.array([d[0] * arm_m, d[1] * arm_m, 0.0])
         lines.append(sc.line([[0.0, 0.0, 0.0], tip], BLACK, 0.015))
         lines.append(sc.line(circle(tip, rotor_radius_m, [0.0, 0.0, 1.0], 24), BLUE, 0.008, loop=True))
-    return sc.m.SceneUpdate(entities=[sc.m.SceneEntity(timestamp=sc.ts(t), frame_id=frame_id, id="frame",
-                                                       lines=lines)])
+    return sc.m.SceneUpdate(entities=[sc.m.SceneEntity(timestamp=sc.ts(t), frame_id=frame_id, id="frame", lines=lines)])
 
 
 def _state_schema(names: list[str]) -> dict:
@@ -144,8 +158,23 @@ def _write(path: Path, plan, provenance: dict | None, flight=None) -> Path:
         st = flat_state(v, ref, plan.flatness)
         q_plan = st.quaternion_wxyz
         scene.log(_static_scene(sc, plan, None if flight is None else flight.log.position_m), log_time=0)
-        names = ["t_s", "x_m", "y_m", "z_m", "vx_mps", "vy_mps", "vz_mps", "roll_deg", "pitch_deg", "yaw_deg",
-                 "arm_length_m", "rotor_1_radps", "rotor_2_radps", "rotor_3_radps", "rotor_4_radps"]
+        names = [
+            "t_s",
+            "x_m",
+            "y_m",
+            "z_m",
+            "vx_mps",
+            "vy_mps",
+            "vz_mps",
+            "roll_deg",
+            "pitch_deg",
+            "yaw_deg",
+            "arm_length_m",
+            "rotor_1_radps",
+            "rotor_2_radps",
+            "rotor_3_radps",
+            "rotor_4_radps",
+        ]
         if flight is not None:
             names += ["plan_x_m", "plan_y_m", "plan_z_m", "plan_arm_length_m", "position_error_m"]
         state = foxglove.Channel("/state", schema=_state_schema(names), context=ctx)
@@ -164,19 +193,40 @@ def _write(path: Path, plan, provenance: dict | None, flight=None) -> Path:
             tf.log(sc.transform(tk, "world", "base_link", pos[k], quat[k]), log_time=ns)
             tf_plan.log(sc.transform(tk, "world", "plan_link", ref.position_m[k], q_plan[k]), log_time=ns)
             frame.log(_frame_entity(sc, tk, float(arm[k]), rotor_r), log_time=ns)
-            row = {"t_s": float(tk), "x_m": pos[k, 0], "y_m": pos[k, 1], "z_m": pos[k, 2], "vx_mps": vel[k, 0],
-                   "vy_mps": vel[k, 1], "vz_mps": vel[k, 2], "roll_deg": euler[k, 0], "pitch_deg": euler[k, 1],
-                   "yaw_deg": euler[k, 2], "arm_length_m": arm[k], "rotor_1_radps": rotor[k, 0],
-                   "rotor_2_radps": rotor[k, 1], "rotor_3_radps": rotor[k, 2], "rotor_4_radps": rotor[k, 3]}
+            row = {
+                "t_s": float(tk),
+                "x_m": pos[k, 0],
+                "y_m": pos[k, 1],
+                "z_m": pos[k, 2],
+                "vx_mps": vel[k, 0],
+                "vy_mps": vel[k, 1],
+                "vz_mps": vel[k, 2],
+                "roll_deg": euler[k, 0],
+                "pitch_deg": euler[k, 1],
+                "yaw_deg": euler[k, 2],
+                "arm_length_m": arm[k],
+                "rotor_1_radps": rotor[k, 0],
+                "rotor_2_radps": rotor[k, 1],
+                "rotor_3_radps": rotor[k, 2],
+                "rotor_4_radps": rotor[k, 3],
+            }
             if flight is not None:
-                row.update({"plan_x_m": ref.position_m[k, 0], "plan_y_m": ref.position_m[k, 1],
-                            "plan_z_m": ref.position_m[k, 2], "plan_arm_length_m": ref.arm_length_m[k],
-                            "position_error_m": float(np.linalg.norm(pos[k] - ref.position_m[k]))})
+                row.update(
+                    {
+                        "plan_x_m": ref.position_m[k, 0],
+                        "plan_y_m": ref.position_m[k, 1],
+                        "plan_z_m": ref.position_m[k, 2],
+                        "plan_arm_length_m": ref.arm_length_m[k],
+                        "position_error_m": float(np.linalg.norm(pos[k] - ref.position_m[k])),
+                    }
+                )
             state.log({key: float(val) for key, val in row.items()}, log_time=ns)
         if flight is not None:
             _controller_channel(ctx, flight)
-        meta = {k: (val if isinstance(val, str) else json.dumps(json.loads(to_json(val))))
-                for k, val in (provenance or {}).items()}
+        meta = {
+            k: (val if isinstance(val, str) else json.dumps(json.loads(to_json(val))))
+            for k, val in (provenance or {}).items()
+        }
         writer.write_metadata("morphquad", meta)
     finally:
         writer.close()
@@ -202,9 +252,15 @@ def _controller_channel(ctx, flight) -> None:
         e = int(np.clip(np.searchsorted(est.time_s, tk), 0, max(est.time_s.size - 1, 0)))
         i = int(np.clip(np.rint(tk / dt), 0, log.time_s.size - 1))
         err = float(np.linalg.norm(est.position_m[e] - log.position_m[i])) if est.time_s.size else 0.0
-        ch.log({"t_s": tk, "saturated": float(sat[k]) if sat.size > k else 0.0,
-                "outer_us": float(outer_us[j]) if outer_us.size else 0.0, "estimation_position_error_m": err},
-               log_time=_ns(tk))
+        ch.log(
+            {
+                "t_s": tk,
+                "saturated": float(sat[k]) if sat.size > k else 0.0,
+                "outer_us": float(outer_us[j]) if outer_us.size else 0.0,
+                "estimation_position_error_m": err,
+            },
+            log_time=_ns(tk),
+        )
 
 
 def write_plan_mcap(plan, path: str | Path, provenance: dict | None = None) -> Path:

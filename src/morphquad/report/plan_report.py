@@ -33,15 +33,33 @@ def plan_summary(result: PlanResult, *, scenario=None, options=None) -> dict:
         "path_length_m": result.path_length_m,
         "arm_length_m": {"min": result.arm_length_min_m, "max": result.arm_length_max_m},
         "waypoints": [
-            {"index": w.index, "waypoint": w.waypoint, "section": w.section, "shape": w.shape, "time_s": w.time_s,
-             "position_m": w.position_m, "arm_length_m": w.arm_length_m, "clearance_m": w.clearance_m,
-             "tilt_to_normal_deg": w.tilt_to_normal_deg, "bank_in_plane_deg": w.bank_in_plane_deg,
-             "radius_used_fraction": w.radius_used_fraction, "allowed_offset_m": w.allowed_m}
+            {
+                "index": w.index,
+                "waypoint": w.waypoint,
+                "section": w.section,
+                "shape": w.shape,
+                "time_s": w.time_s,
+                "position_m": w.position_m,
+                "arm_length_m": w.arm_length_m,
+                "clearance_m": w.clearance_m,
+                "tilt_to_normal_deg": w.tilt_to_normal_deg,
+                "bank_in_plane_deg": w.bank_in_plane_deg,
+                "radius_used_fraction": w.radius_used_fraction,
+                "allowed_offset_m": w.allowed_m,
+            }
             for w in result.waypoints
         ],
         "max_excess": result.max_excess,
-        "limits": {c.name: {"limit": c.limit, "worst": c.worst, "unit": c.unit, "tolerance": c.tolerance,
-                            "satisfied": c.satisfied} for c in result.checks},
+        "limits": {
+            c.name: {
+                "limit": c.limit,
+                "worst": c.worst,
+                "unit": c.unit,
+                "tolerance": c.tolerance,
+                "satisfied": c.satisfied,
+            }
+            for c in result.checks
+        },
         "violated": [c.name for c in result.violated],
         "feasible": result.feasible,
         "status": result.status.value,
@@ -49,9 +67,18 @@ def plan_summary(result: PlanResult, *, scenario=None, options=None) -> dict:
         "evaluations": result.evaluations,
         "wall_time_s": result.wall_time_s,
         "extra_limits": result.limits.describe(),
-        "stages": [{"pieces_per_segment": s.pieces_per_segment, "weight": s.weight_scale, "iterations": s.iterations,
-                    "lap_time_s": s.lap_time_s, "optimizer_status": s.optimizer_status,
-                    "max_sampled_violation": s.max_sampled_violation, "num_pieces": s.num_pieces} for s in result.stages],
+        "stages": [
+            {
+                "pieces_per_segment": s.pieces_per_segment,
+                "weight": s.weight_scale,
+                "iterations": s.iterations,
+                "lap_time_s": s.lap_time_s,
+                "optimizer_status": s.optimizer_status,
+                "max_sampled_violation": s.max_sampled_violation,
+                "num_pieces": s.num_pieces,
+            }
+            for s in result.stages
+        ],
         "provenance": provenance(vehicle=result.vehicle, scenario=scenario, planner_options=options),
     }
 
@@ -63,10 +90,22 @@ def plan_table(result: PlanResult, rate_hz: float = 200.0) -> np.ndarray:
     t = np.append(t, traj.duration_s) if t[-1] < traj.duration_s - 1e-9 else t
     flat = traj.sample(t)
     st = flat_state(result.vehicle, flat, result.flatness)
-    return trajectory_table(t, flat.position_m, flat.velocity_mps, st.quaternion_wxyz, st.body_rate_radps,
-                            flat.acceleration_mps2, st.body_acc_radps2, st.rotor_thrust_n, flat.jerk_mps3,
-                            flat.snap_mps4, flat.arm_length_m, flat.arm_rate_mps, flat.arm_acc_mps2,
-                            st.servo_angle_rad)
+    return trajectory_table(
+        t,
+        flat.position_m,
+        flat.velocity_mps,
+        st.quaternion_wxyz,
+        st.body_rate_radps,
+        flat.acceleration_mps2,
+        st.body_acc_radps2,
+        st.rotor_thrust_n,
+        flat.jerk_mps3,
+        flat.snap_mps4,
+        flat.arm_length_m,
+        flat.arm_rate_mps,
+        flat.arm_acc_mps2,
+        st.servo_angle_rad,
+    )
 
 
 def save_plan_npz(result: PlanResult, path: str | Path, provenance: dict | None = None) -> Path:
@@ -79,20 +118,31 @@ def save_plan_npz(result: PlanResult, path: str | Path, provenance: dict | None 
     items = tuple(x.crossing for x in w if x.crossing is not None)
     extra = crossing_arrays(items) if len(items) == len(w) else {}
     return result.trajectory.save_npz(
-        path, scenario=np.array(result.scenario_name), vehicle=np.array(result.vehicle.name),
+        path,
+        scenario=np.array(result.scenario_name),
+        vehicle=np.array(result.vehicle.name),
         vehicle_json=np.array(json.dumps(vehicle_to_mapping(result.vehicle))),
         provenance_json=np.array(to_json(provenance or {})),
-        mode=np.array(result.mode), status=np.array(result.status.value),
+        mode=np.array(result.mode),
+        status=np.array(result.status.value),
         waypoint_centers_m=np.array([x.center_m for x in w]).reshape(-1, 3),
-        waypoint_radii_m=np.array([x.radius_m for x in w]), waypoint_times_s=np.array([x.time_s for x in w]),
+        waypoint_radii_m=np.array([x.radius_m for x in w]),
+        waypoint_times_s=np.array([x.time_s for x in w]),
         limits=np.array(to_json(dataclasses.asdict(result.limits))),
         external_acceleration_mps2=np.asarray(result.flatness.external_acceleration_mps2, dtype=float),
-        point_gates=np.array(bool(result.point_gates)), **extra)
+        point_gates=np.array(bool(result.point_gates)),
+        **extra,
+    )
 
 
 def load_plan_npz(path: str | Path) -> PolyTrajectory:
     """The trajectory of a ``plan.npz``."""
     return PolyTrajectory.load_npz(path)
+
+
+def _vec3(v) -> tuple[float, float, float]:
+    a = np.asarray(v, dtype=float).reshape(3)
+    return (float(a[0]), float(a[1]), float(a[2]))
 
 
 def load_plan(path: str | Path, vehicle: VehicleParams | None = None) -> PlanResult:
@@ -134,21 +184,39 @@ def load_plan(path: str | Path, vehicle: VehicleParams | None = None) -> PlanRes
     from morphquad.scenarios.crossings import Crossing, crossings_from_arrays
 
     point = bool(meta.get("point_gates", False))
-    flat_opts = FlatnessOptions(external_acceleration_mps2=tuple(
-        float(x) for x in meta.get("external_acceleration_mps2", np.zeros(3))))
+    flat_opts = FlatnessOptions(external_acceleration_mps2=_vec3(meta.get("external_acceleration_mps2", np.zeros(3))))
     try:
-        items = crossings_from_arrays(meta) if "crossing_radius_m" in meta else tuple(
-            Crossing(i, 0, "ball", np.asarray(centers[i], float), float(radii[i])) for i in range(radii.size))
+        items = (
+            crossings_from_arrays(meta)
+            if "crossing_radius_m" in meta
+            else tuple(
+                Crossing(i, 0, "ball", np.asarray(centers[i], float), float(radii[i])) for i in range(radii.size)
+            )
+        )
     except (KeyError, ValueError, IndexError) as exc:
         raise InputFileError(f"{p}: the stored gate geometry is damaged ({exc})") from None
     passes, _ = crossing_passes(traj, vehicle, flat_opts, items, times, point_model=point)
     dense = traj.derivatives(np.linspace(0, traj.duration_s, 4000), 1)
     length = float(np.trapezoid(np.linalg.norm(dense[1, :, :3], axis=1), np.linspace(0, traj.duration_s, 4000)))
-    return PlanResult(scenario_name=name, vehicle=vehicle, mode=mode, trajectory=traj, lap_time_s=traj.duration_s,
-                      path_length_m=length, arm_length_min_m=float(dense[0, :, 3].min()),
-                      arm_length_max_m=float(dense[0, :, 3].max()), waypoints=tuple(passes), checks=(),
-                      status=PlanStatus(status), iterations=0, evaluations=0, wall_time_s=0.0, limits=limits,
-                      flatness=flat_opts, point_gates=point)
+    return PlanResult(
+        scenario_name=name,
+        vehicle=vehicle,
+        mode=mode,
+        trajectory=traj,
+        lap_time_s=traj.duration_s,
+        path_length_m=length,
+        arm_length_min_m=float(dense[0, :, 3].min()),
+        arm_length_max_m=float(dense[0, :, 3].max()),
+        waypoints=tuple(passes),
+        checks=(),
+        status=PlanStatus(status),
+        iterations=0,
+        evaluations=0,
+        wall_time_s=0.0,
+        limits=limits,
+        flatness=flat_opts,
+        point_gates=point,
+    )
 
 
 def _frame_cross(ax, p, ell, yaw=0.0, **kw):
@@ -183,6 +251,7 @@ def plot_gate_crossings(result: PlanResult, out_path: str | Path) -> Path | None
     for k, w in enumerate(rows):
         a = ax[k // cols, k % cols]
         c = w.crossing
+        assert c is not None and c.rotation is not None and c.opening_m is not None  # planar rows only
         r = c.rotation
 
         def local(pts, c=c, r=r):
@@ -200,8 +269,11 @@ def plot_gate_crossings(result: PlanResult, out_path: str | Path) -> Path | None
         a.plot(y, x, "k+", ms=8)
         half = 0.6 * max(float(np.ptp(ring[:, 0])), float(np.ptp(ring[:, 1])))
         a.set_xlim(-half, half), a.set_ylim(-half, half), a.set_aspect("equal")
-        a.set_title(f"{w.label} {w.shape}: arm {w.arm_length_m:.3f} m, bank {w.bank_in_plane_deg:.0f} deg\n"
-                    f"clearance {1e3 * w.clearance_m:.1f} mm", fontsize=8)
+        a.set_title(
+            f"{w.label} {w.shape}: arm {w.arm_length_m:.3f} m, bank {w.bank_in_plane_deg:.0f} deg\n"
+            f"clearance {1e3 * w.clearance_m:.1f} mm",
+            fontsize=8,
+        )
         a.set_xlabel("across [m]", fontsize=7), a.set_ylabel("up [m]", fontsize=7)
         if k == 0:
             a.legend(fontsize=6, loc="lower left")
@@ -221,7 +293,10 @@ def plot_plan(result: PlanResult, out_dir: str | Path, prefix: str = "") -> list
     st = flat_state(v, flat, result.flatness)
     pos = flat.position_m
     paths = []
-    title = f"{result.scenario_name} ({result.mode}, vehicle {v.name!r}): {result.lap_time_s:.3f} s, {result.path_length_m:.2f} m"
+    title = (
+        f"{result.scenario_name} ({result.mode}, vehicle {v.name!r}): {result.lap_time_s:.3f} s, "
+        f"{result.path_length_m:.2f} m"
+    )
     # 3-D with frame crosses and waypoint circles (paper Fig. 3a)
     fig, ax = new_3d_figure(width_in=8, height_in=6.5)
     ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], color="#4fa3e0", lw=1.5, label="trajectory")
@@ -253,8 +328,7 @@ def plot_plan(result: PlanResult, out_dir: str | Path, prefix: str = "") -> list
             a.plot(ring[:, 0], ring[:, 1], color="tab:orange")
         else:
             th = np.linspace(0, 2 * np.pi, 60)
-            a.plot(w.center_m[0] + w.radius_m * np.cos(th), w.center_m[1] + w.radius_m * np.sin(th),
-                   color="tab:orange")
+            a.plot(w.center_m[0] + w.radius_m * np.cos(th), w.center_m[1] + w.radius_m * np.sin(th), color="tab:orange")
         a.annotate(w.label, w.center_m[:2], textcoords="offset points", xytext=(5, 5), fontsize=8)
     a.set_xlabel("x [m]"), a.set_ylabel("y [m]"), a.axis("equal"), a.set_title("top view: " + title), a.legend()
     paths.append(save_figure(fig, out / f"{prefix}top_view.png"))
@@ -275,7 +349,13 @@ def plot_plan(result: PlanResult, out_dir: str | Path, prefix: str = "") -> list
         a.plot(t, st.servo_angle_rad, label="servo angle [rad]")
         a.plot(t, st.servo_rate_radps, label="servo rate [rad/s]", lw=0.8)
         arm = v.arm
-        for y in (arm.servo_angle_min_rad, arm.servo_angle_max_rad, arm.servo_rate_max_radps, -arm.servo_rate_max_radps):
+        assert arm is not None  # a servo angle means an arm mechanism
+        for y in (
+            arm.servo_angle_min_rad,
+            arm.servo_angle_max_rad,
+            arm.servo_rate_max_radps,
+            -arm.servo_rate_max_radps,
+        ):
             a.axhline(y, color="gray", ls=":", lw=1)
         a.legend(fontsize=7)
     a.set_xlabel("t [s]"), a.set_ylabel("servo")
@@ -304,8 +384,14 @@ def plot_plan(result: PlanResult, out_dir: str | Path, prefix: str = "") -> list
     return paths
 
 
-def write_plan_outputs(result: PlanResult, out_dir: str | Path, *, rate_hz: float = 200.0, figures: bool = True,
-                       summary: dict | None = None) -> list[Path]:
+def write_plan_outputs(
+    result: PlanResult,
+    out_dir: str | Path,
+    *,
+    rate_hz: float = 200.0,
+    figures: bool = True,
+    summary: dict | None = None,
+) -> list[Path]:
     """Write ``plan.json``, ``trajectory.csv``, ``plan.npz``, ``plan.mcap`` (Foxglove),
     ``interactive_3d.html`` and the figures into ``out_dir``."""
     from morphquad.report.interactive import write_interactive_html
@@ -314,10 +400,12 @@ def write_plan_outputs(result: PlanResult, out_dir: str | Path, *, rate_hz: floa
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = summary or plan_summary(result)
-    paths = [atomic_write_text(out / "plan.json", to_json(summary) + "\n"),
-             write_trajectory_csv(out / "trajectory.csv", plan_table(result, rate_hz)),
-             save_plan_npz(result, out / "plan.npz", summary.get("provenance")),
-             write_plan_mcap(result, out / "plan.mcap", summary.get("provenance"))]
+    paths = [
+        atomic_write_text(out / "plan.json", to_json(summary) + "\n"),
+        write_trajectory_csv(out / "trajectory.csv", plan_table(result, rate_hz)),
+        save_plan_npz(result, out / "plan.npz", summary.get("provenance")),
+        write_plan_mcap(result, out / "plan.mcap", summary.get("provenance")),
+    ]
     if figures:
         paths += plot_plan(result, out)
         paths.append(write_interactive_html(out / "interactive_3d.html", result))

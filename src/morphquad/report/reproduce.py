@@ -29,8 +29,12 @@ from morphquad.sim.rotorpy_plant import rotorpy_available
 
 PAPER_FIG2 = {"paper-fig2-a": (14.39, 19.77), "paper-fig2-b": (5.08, 2.23), "paper-fig2-c": (0.2, 0.08)}
 PAPER_FIG3 = {"length_m": 92.2068, "time_s": 10.0168, "arm_min_m": 0.11, "arm_max_m": 0.20}
-PEERS = {"TOGT one-shot": (22.0, "97 ms, C++"), "TOGT two-stage": (17.92, "6-7 s, C++"),
-         "CPC": (17.56, "minutes, CasADi/IPOPT (reported)"), "GCOPTER-style MINCO": (20.5, "34-41 ms, C++")}
+PEERS = {
+    "TOGT one-shot": (22.0, "97 ms, C++"),
+    "TOGT two-stage": (17.92, "6-7 s, C++"),
+    "CPC": (17.56, "minutes, CasADi/IPOPT (reported)"),
+    "GCOPTER-style MINCO": (20.5, "34-41 ms, C++"),
+}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -87,11 +91,21 @@ def reproduce(out_dir: str | Path, options: ReproduceOptions | None = None, on_p
 
     morph = get_preset("morphing")
     doc = Document("morphquad: the paper's experiments reproduced")
-    doc.para("Every number below was computed by this run. The paper's values are quoted beside ours; "
-             f"plans are {'two-stage (coarse, then one piece per 0.5 rad of thrust-axis turn, 3-8 per segment)' if opts.two_stage else 'one-shot'}"
-             " unless marked; MINCO s = 4. Point-mass bounds: "
-             + ("CasADi + IPOPT collocation (a lower bound for any planner with the same limits)." if use_bound
-                else "not computed (install the 'reference' extra)."))
+    doc.para(
+        "Every number below was computed by this run. The paper's values are quoted beside ours; "
+        "plans are "
+        + (
+            "two-stage (coarse, then one piece per 0.5 rad of thrust-axis turn, 3-8 per segment)"
+            if opts.two_stage
+            else "one-shot"
+        )
+        + " unless marked; MINCO s = 4. Point-mass bounds: "
+        + (
+            "CasADi + IPOPT collocation (a lower bound for any planner with the same limits)."
+            if use_bound
+            else "not computed (install the 'reference' extra)."
+        )
+    )
     # ------------------------------------------------------------------ Fig. 2
     doc.heading("Fig. 2: single-stage radius transition, morphing vs rigid (TOGT-style)")
     rows = []
@@ -103,11 +117,22 @@ def reproduce(out_dir: str | Path, options: ReproduceOptions | None = None, on_p
         m1 = Planner(PlannerOptions()).plan(sc, morph)
         r1 = Planner(PlannerOptions(rigid=True)).plan(sc, morph)
         pl, pt = PAPER_FIG2[name]
-        rows.append([name, f"{m.lap_time_s:.3f}", f"{r.lap_time_s:.3f}", f"{_pct(r.lap_time_s, m.lap_time_s):.2f}",
-                     f"{pt:.2f}", f"{m.path_length_m:.3f}", f"{r.path_length_m:.3f}",
-                     f"{_pct(r.path_length_m, m.path_length_m):.2f}", f"{pl:.2f}",
-                     f"{_pct(r1.lap_time_s, m1.lap_time_s):.2f} / {_pct(r1.path_length_m, m1.path_length_m):.2f}",
-                     _fmt(bound_for(sc, morph)), str(m.feasible and r.feasible)])
+        rows.append(
+            [
+                name,
+                f"{m.lap_time_s:.3f}",
+                f"{r.lap_time_s:.3f}",
+                f"{_pct(r.lap_time_s, m.lap_time_s):.2f}",
+                f"{pt:.2f}",
+                f"{m.path_length_m:.3f}",
+                f"{r.path_length_m:.3f}",
+                f"{_pct(r.path_length_m, m.path_length_m):.2f}",
+                f"{pl:.2f}",
+                f"{_pct(r1.lap_time_s, m1.lap_time_s):.2f} / {_pct(r1.path_length_m, m1.path_length_m):.2f}",
+                _fmt(bound_for(sc, morph)),
+                str(m.feasible and r.feasible),
+            ]
+        )
         a = ax[0, col]
         for res, style, lab in ((m, "b-", "morphing (ours)"), (r, "g--", "rigid l = 0.2 m")):
             p = res.trajectory.position_at(np.linspace(0, res.lap_time_s, 400))
@@ -118,13 +143,29 @@ def reproduce(out_dir: str | Path, options: ReproduceOptions | None = None, on_p
         a.set_title(name), a.axis("equal"), a.set_xlabel("x [m]"), a.set_ylabel("y [m]"), a.legend(fontsize=7)
         tick(name)
     f2 = save_figure(fig, out / "fig2_top_views.png")
-    doc.table(["scenario", "lap morph (s)", "lap rigid (s)", "time red. (%)", "paper (%)", "length morph (m)",
-               "length rigid (m)", "length red. (%)", "paper (%)", "one-shot red. time/length (%)",
-               "point-mass bound morph (s)", "feasible"], rows)
+    doc.table(
+        [
+            "scenario",
+            "lap morph (s)",
+            "lap rigid (s)",
+            "time red. (%)",
+            "paper (%)",
+            "length morph (m)",
+            "length rigid (m)",
+            "length red. (%)",
+            "paper (%)",
+            "one-shot red. time/length (%)",
+            "point-mass bound morph (s)",
+            "feasible",
+        ],
+        rows,
+    )
     doc.image(f2, "Fig. 2: top views, morphing (blue) vs rigid (green), hole of radius 0.3 m (orange)")
-    doc.para("The gain shrinks from (a) to (c) as in the paper. These hops are short (0.4-1.5 m) and the "
-             "rotor floor (3093 rpm = 0.86 x hover thrust per rotor) makes them rotation-limited, so the "
-             "point-mass bound is far below any flyable plan.")
+    doc.para(
+        "The gain shrinks from (a) to (c) as in the paper. These hops are short (0.4-1.5 m) and the "
+        "rotor floor (3093 rpm = 0.86 x hover thrust per rotor) makes them rotation-limited, so the "
+        "point-mass bound is far below any flyable plan."
+    )
     # ------------------------------------------------------------------ Fig. 3
     doc.heading("Fig. 3: seven-stage radius transition")
     sc7 = load_scenario("paper-fig3-seven-stage")
@@ -135,31 +176,84 @@ def reproduce(out_dir: str | Path, options: ReproduceOptions | None = None, on_p
     tick("seven-stage, controller limits")
     b_paper = bound_for(sc7, morph)
     b_ctrl = bound_for(sc7, morph, p_ctrl.limits)
-    doc.table(["plan", "limits", "lap (s)", "length (m)", "arm range (m)", "point-mass bound (s)", "gap (%)",
-               "feasible", "wall (ms)"], [
-        ["paper", "vehicle (rotor range via J(l) and allocation, servo)", f"{PAPER_FIG3['time_s']:.4f}",
-         f"{PAPER_FIG3['length_m']:.4f}", "0.11-0.20", "-", "-", "-", "-"],
-        ["ours", p_paper.limits.describe(), f"{p_paper.lap_time_s:.3f}", f"{p_paper.path_length_m:.2f}",
-         f"{p_paper.arm_length_min_m:.3f}-{p_paper.arm_length_max_m:.3f}", _fmt(b_paper),
-         _fmt(None if b_paper is None else 100 * (p_paper.lap_time_s / b_paper - 1), 1), str(p_paper.feasible),
-         f"{1e3 * p_paper.wall_time_s:.0f}"],
-        ["ours, trackable", p_ctrl.limits.describe() + ", 5 % rotor margin", f"{p_ctrl.lap_time_s:.3f}",
-         f"{p_ctrl.path_length_m:.2f}", f"{p_ctrl.arm_length_min_m:.3f}-{p_ctrl.arm_length_max_m:.3f}", _fmt(b_ctrl),
-         _fmt(None if b_ctrl is None else 100 * (p_ctrl.lap_time_s / b_ctrl - 1), 1), str(p_ctrl.feasible),
-         f"{1e3 * p_ctrl.wall_time_s:.0f}"]])
+    doc.table(
+        [
+            "plan",
+            "limits",
+            "lap (s)",
+            "length (m)",
+            "arm range (m)",
+            "point-mass bound (s)",
+            "gap (%)",
+            "feasible",
+            "wall (ms)",
+        ],
+        [
+            [
+                "paper",
+                "vehicle (rotor range via J(l) and allocation, servo)",
+                f"{PAPER_FIG3['time_s']:.4f}",
+                f"{PAPER_FIG3['length_m']:.4f}",
+                "0.11-0.20",
+                "-",
+                "-",
+                "-",
+                "-",
+            ],
+            [
+                "ours",
+                p_paper.limits.describe(),
+                f"{p_paper.lap_time_s:.3f}",
+                f"{p_paper.path_length_m:.2f}",
+                f"{p_paper.arm_length_min_m:.3f}-{p_paper.arm_length_max_m:.3f}",
+                _fmt(b_paper),
+                _fmt(None if b_paper is None else 100 * (p_paper.lap_time_s / b_paper - 1), 1),
+                str(p_paper.feasible),
+                f"{1e3 * p_paper.wall_time_s:.0f}",
+            ],
+            [
+                "ours, trackable",
+                p_ctrl.limits.describe() + ", 5 % rotor margin",
+                f"{p_ctrl.lap_time_s:.3f}",
+                f"{p_ctrl.path_length_m:.2f}",
+                f"{p_ctrl.arm_length_min_m:.3f}-{p_ctrl.arm_length_max_m:.3f}",
+                _fmt(b_ctrl),
+                _fmt(None if b_ctrl is None else 100 * (p_ctrl.lap_time_s / b_ctrl - 1), 1),
+                str(p_ctrl.feasible),
+                f"{1e3 * p_ctrl.wall_time_s:.0f}",
+            ],
+        ],
+    )
     for pth in plot_plan(p_paper, out, prefix="fig3_"):
         doc.image(pth, f"Fig. 3 ({pth.stem[5:]}): seven-stage plan with the vehicle's limits")
-    doc.table(["gate", "hole (m)", "arm at gate (m)", "clearance (mm)", "ball radius used (%)"],
-              [[w.index + 1, f"{w.radius_m:.2f}", f"{w.arm_length_m:.4f}", f"{1e3 * w.clearance_m:.2f}",
-                f"{100 * w.radius_used_fraction:.0f}"] for w in p_paper.waypoints])
-    doc.para("The paper's 10.0168 s needs tilts far beyond the +-pi/5 its MPC allows (SPEC-NOTES): with the "
-             "controller's limits the corridor takes longer, and that is the plan we fly.")
+    doc.table(
+        ["gate", "hole (m)", "arm at gate (m)", "clearance (mm)", "ball radius used (%)"],
+        [
+            [
+                w.index + 1,
+                f"{w.radius_m:.2f}",
+                f"{w.arm_length_m:.4f}",
+                f"{1e3 * w.clearance_m:.2f}",
+                f"{100 * w.radius_used_fraction:.0f}",
+            ]
+            for w in p_paper.waypoints
+        ],
+    )
+    doc.para(
+        "The paper's 10.0168 s needs tilts far beyond the +-pi/5 its MPC allows (SPEC-NOTES): with the "
+        "controller's limits the corridor takes longer, and that is the plan we fly."
+    )
     # ------------------------------------------------------------------ Figs. 4-5
     doc.heading("Figs. 4-5: dual-loop MPC tracking the trackable seven-stage plan")
     flights = []
     for kind in ("paper", "improved"):
-        flights.append(("morphquad", kind, fly_plan(p_ctrl, FlightOptions(controller=ControllerOptions(kind=kind),
-                                                                         seed=opts.seed))))
+        flights.append(
+            (
+                "morphquad",
+                kind,
+                fly_plan(p_ctrl, FlightOptions(controller=ControllerOptions(kind=kind), seed=opts.seed)),
+            )
+        )
         tick(f"flight {kind}")
     if use_rotorpy:
         for plant in ("rotorpy", "rotorpy-aero"):
@@ -168,30 +262,59 @@ def reproduce(out_dir: str | Path, options: ReproduceOptions | None = None, on_p
     rows = []
     for plant, kind, res in flights:
         m = res.metrics
-        rows.append([plant, kind, f"{100 * m.position_rmse_m:.2f}", f"{100 * m.position_max_error_m:.2f}",
-                     f"{m.attitude_rmse_rad:.4f}", f"{1e3 * m.arm_length_rmse_m:.3f}",
-                     f"{100 * m.rotor_saturation_fraction:.1f}", str(m.qp_fallbacks),
-                     f"{sum(g.clearance_m > 0 for g in m.gates)}/{len(m.gates)}",
-                     f"{1e3 * min(g.clearance_m for g in m.gates):.2f}",
-                     f"{m.controller_step_us['median']:.0f} / {m.controller_step_us['p99']:.0f}",
-                     f"{m.flight_time_s / m.sim_wall_time_s:.1f}"])
-    doc.table(["plant", "controller", "pos RMSE (cm)", "max err (cm)", "att RMSE (rad)", "arm RMSE (mm)",
-               "rotor sat. (%)", "QP fallbacks", "gates passed", "min flown clearance (mm)",
-               "outer+inner step median/p99 (us)", "x real time"], rows)
+        rows.append(
+            [
+                plant,
+                kind,
+                f"{100 * m.position_rmse_m:.2f}",
+                f"{100 * m.position_max_error_m:.2f}",
+                f"{m.attitude_rmse_rad:.4f}",
+                f"{1e3 * m.arm_length_rmse_m:.3f}",
+                f"{100 * m.rotor_saturation_fraction:.1f}",
+                str(m.qp_fallbacks),
+                f"{sum(g.clearance_m > 0 for g in m.gates)}/{len(m.gates)}",
+                f"{1e3 * min(g.clearance_m for g in m.gates):.2f}",
+                f"{m.controller_step_us['median']:.0f} / {m.controller_step_us['p99']:.0f}",
+                f"{m.flight_time_s / m.sim_wall_time_s:.1f}",
+            ]
+        )
+    doc.table(
+        [
+            "plant",
+            "controller",
+            "pos RMSE (cm)",
+            "max err (cm)",
+            "att RMSE (rad)",
+            "arm RMSE (mm)",
+            "rotor sat. (%)",
+            "QP fallbacks",
+            "gates passed",
+            "min flown clearance (mm)",
+            "outer+inner step median/p99 (us)",
+            "x real time",
+        ],
+        rows,
+    )
     if not use_rotorpy:
         doc.para("RotorPy rows: not run (install the 'rotorpy' extra).")
-    doc.para("Paper controller: small-angle outer model with the constant reference r(k) over the horizon and "
-             "a median filter, as published. Improved: outer MPC on the acceleration deviation from the plan "
-             "(feed-forward) with exact thrust-vector inversion, attitude preview, and the motor lag in the "
-             "inner model. Initial deviation (5, -5, 5) cm; disturbance uniform on [0, 0.01] m/s^2 per axis.")
+    doc.para(
+        "Paper controller: small-angle outer model with the constant reference r(k) over the horizon and "
+        "a median filter, as published. Improved: outer MPC on the acceleration deviation from the plan "
+        "(feed-forward) with exact thrust-vector inversion, attitude preview, and the motor lag in the "
+        "inner model. Initial deviation (5, -5, 5) cm; disturbance uniform on [0, 0.01] m/s^2 per axis."
+    )
     best = flights[1][2]
     for pth in plot_flight(best, out, prefix="fig45_"):
         doc.image(pth, f"Figs. 4-5 ({pth.stem[6:]}): improved controller, our simulator")
     from morphquad.report.interactive import write_interactive_html
 
     write_interactive_html(out / "interactive_3d.html", best.plan, best)
-    doc.link("Interactive 3-D view of this flight (gates, plan coloured by arm length, flown path, the frame along "
-             "the flight; self-contained, works offline):", "interactive_3d.html", "interactive_3d.html")
+    doc.link(
+        "Interactive 3-D view of this flight (gates, plan coloured by arm length, flown path, the frame along "
+        "the flight; self-contained, works offline):",
+        "interactive_3d.html",
+        "interactive_3d.html",
+    )
     tick("flight figures")
     # ------------------------------------------------------------------ peers
     doc.heading("Peers: CPC Split-S track, rigid cpc vehicle")
@@ -201,30 +324,48 @@ def reproduce(out_dir: str | Path, options: ReproduceOptions | None = None, on_p
     two = Planner(PlannerOptions(rigid=True, two_stage=True)).plan(ss, cpc)
     b_ss = bound_for(ss, cpc, rigid=True)
     tick("split-s")
-    prow = [["morphquad one-shot", f"{one.lap_time_s:.3f}", f"{1e3 * one.wall_time_s:.0f} ms, Python",
-             str(one.feasible), f"{max(c.relative_excess for c in one.checks):+.4f}"],
-            ["morphquad two-stage", f"{two.lap_time_s:.3f}", f"{1e3 * two.wall_time_s:.0f} ms, Python",
-             str(two.feasible), f"{max(c.relative_excess for c in two.checks):+.4f}"]]
+    prow = [
+        [
+            "morphquad one-shot",
+            f"{one.lap_time_s:.3f}",
+            f"{1e3 * one.wall_time_s:.0f} ms, Python",
+            str(one.feasible),
+            f"{max(c.relative_excess for c in one.checks):+.4f}",
+        ],
+        [
+            "morphquad two-stage",
+            f"{two.lap_time_s:.3f}",
+            f"{1e3 * two.wall_time_s:.0f} ms, Python",
+            str(two.feasible),
+            f"{max(c.relative_excess for c in two.checks):+.4f}",
+        ],
+    ]
     prow += [[k, f"{v[0]:.2f}", v[1], "soft limits" if k.startswith("TOGT") else "-", "-"] for k, v in PEERS.items()]
     if b_ss is not None:
         prow.append(["point-mass bound (ours)", f"{b_ss:.3f}", "IPOPT", "-", "-"])
     doc.table(["planner", "lap (s)", "time", "feasible", "worst relative excess"], prow)
-    doc.para("TOGT treats limits softly: on Split-S its refined plan reaches 6.98 N against a 6.879 N rotor "
-             "limit and 16.6 rad/s against 15 (SPEC-NOTES). Ours re-checks every plan densely (>= 64 samples "
-             "per piece) and calls it feasible only within 0.5 % of every limit.")
+    doc.para(
+        "TOGT treats limits softly: on Split-S its refined plan reaches 6.98 N against a 6.879 N rotor "
+        "limit and 16.6 rad/s against 15 (SPEC-NOTES). Ours re-checks every plan densely (>= 64 samples "
+        "per piece) and calls it feasible only within 0.5 % of every limit."
+    )
     # ------------------------------------------------------------------ assumptions
     doc.heading("Limits and assumptions")
     for v in (morph, cpc):
         doc.para(f"Vehicle '{v.name}': " + "; ".join(v.assumptions))
-    doc.para("Planner: minimum time T subject to the dynamic constraints at the trapezoidal quadrature samples "
-             "of eq. (15), enforced by a PHR augmented Lagrangian (eq. 15's smoothed L1 is penalty='smoothed-l1'), "
-             "0.3 % constraint margin while optimising; waypoint balls of "
-             "radius hole - arm(t_i) with a 1 mm clearance margin and r_floor 0.01 m, rotor limits through the "
-             "arm-dependent allocation and J(l), servo angle/rate, arm range; yaw held at 0 for the morphing "
-             "vehicle, planned for cpc (its 3 rad/s yaw-rate limit).")
-    doc.para("Simulator: RK4 at 1 kHz with J(l), J'w, rotor gyroscopic term, 20 ms motor lag, rate-limited "
-             "servo. RotorPy: its own rigid body/motor model (solve_ivp) with our morphing wrapper; aero "
-             "coefficients are RotorPy's Hummingbird values (assumed).")
+    doc.para(
+        "Planner: minimum time T subject to the dynamic constraints at the trapezoidal quadrature samples "
+        "of eq. (15), enforced by a PHR augmented Lagrangian (eq. 15's smoothed L1 is penalty='smoothed-l1'), "
+        "0.3 % constraint margin while optimising; waypoint balls of "
+        "radius hole - arm(t_i) with a 1 mm clearance margin and r_floor 0.01 m, rotor limits through the "
+        "arm-dependent allocation and J(l), servo angle/rate, arm range; yaw held at 0 for the morphing "
+        "vehicle, planned for cpc (its 3 rad/s yaw-rate limit)."
+    )
+    doc.para(
+        "Simulator: RK4 at 1 kHz with J(l), J'w, rotor gyroscopic term, 20 ms motor lag, rate-limited "
+        "servo. RotorPy: its own rigid body/motor model (solve_ivp) with our morphing wrapper; aero "
+        "coefficients are RotorPy's Hummingbird values (assumed)."
+    )
     md = out / "report.md"
     atomic_write_text(md, doc.markdown(out))
     atomic_write_text(out / "report.html", doc.html())

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from morphquad.errors import OptionsError
 from morphquad.scenarios.geometry import frame_clearance_m, shrink, world_edges
 from morphquad.scenarios.geometry import local_edges as _local_edges
 from morphquad.scenarios.schema import Scenario
@@ -56,17 +57,27 @@ class Crossing:
         """``"waypoint 3"`` or ``"waypoint 3 section 1"`` (0-based, as in every error message)."""
         return f"waypoint {self.waypoint}" + (f" section {self.section}" if self.section else "")
 
+    def planar(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(rotation, opening_m)`` of a gate section.
+
+        Raises
+        ------
+        OptionsError
+            For a ball (it has neither).
+        """
+        if self.opening_m is None or self.rotation is None:
+            raise OptionsError(f"{self.label} is a ball: it has no opening polygon")
+        return self.rotation, self.opening_m
+
     def edges(self) -> np.ndarray:
         """World edges ``(u, d)`` of the opening, (V, 4) (:func:`~morphquad.scenarios.geometry.world_edges`)."""
-        if self.opening_m is None:
-            raise ValueError("a ball has no edges")
-        return world_edges(self.opening_m, self.rotation)
+        rot, opening = self.planar()
+        return world_edges(opening, rot)
 
     def world_opening(self) -> np.ndarray:
         """The opening's vertices in the world, (V, 3)."""
-        if self.opening_m is None:
-            raise ValueError("a ball has no opening polygon")
-        return self.center_m + self.opening_m @ self.rotation[:, :2].T
+        rot, opening = self.planar()
+        return self.center_m + opening @ rot[:, :2].T
 
     def clearance_m(self, position_m, body_z, arm_length_m, frame_margin_m: float = 0.0) -> np.ndarray:
         """How far the frame (a disc of radius ``arm + frame_margin`` in the body x-y plane) stays
@@ -85,17 +96,15 @@ class Crossing:
         """The longest chord of the opening along its level in-plane direction (normal x world up),
         m: the room a level frame (body z up) has, whose footprint in the plane is a segment
         along that direction.  A horizontal gate (normal vertical) gets its longest chord."""
-        if self.opening_m is None:
-            raise ValueError("a ball has no opening")
-        n = self.normal
+        rot, v = self.planar()
+        n = rot[:, 2]
         h = np.cross(n, [0.0, 0.0, 1.0])
         if np.linalg.norm(h) < 1e-9:
             dirs = [np.array([np.cos(a), np.sin(a)]) for a in np.linspace(0, np.pi, 90, endpoint=False)]
         else:
             h = h / np.linalg.norm(h)
-            d = np.array([h @ self.rotation[:, 0], h @ self.rotation[:, 1]])
+            d = np.array([h @ rot[:, 0], h @ rot[:, 1]])
             dirs = [d / np.linalg.norm(d)]
-        v = self.opening_m
         best = 0.0
         for d in dirs:
             perp = np.array([-d[1], d[0]])
@@ -128,14 +137,15 @@ class Crossing:
 
         ``tilt_to_normal`` is the angle between the body z axis and the gate's normal line, 0..90
         (0: the frame's disc lies in the gate's plane, its largest footprint; 90: the body z axis
-        lies in the plane, e.g. a level frame in a standing gate); ``bank_in_plane`` the angle of the body z axis' projection on the plane from the
+        lies in the plane, e.g. a level frame in a standing gate); ``bank_in_plane`` the angle of the
+        body z axis' projection on the plane from the
         gate's local x axis (0: upright in a standing gate, +-90: knife edge).  NaN for a ball.
         """
         z = np.atleast_2d(np.asarray(body_z, float))
         if self.is_ball:
             nan = np.full(z.shape[0], np.nan)
             return nan, nan
-        r = self.rotation
+        r, _ = self.planar()
         tilt = np.degrees(np.arccos(np.clip(np.abs(z @ r[:, 2]), 0.0, 1.0)))
         bank = np.degrees(np.arctan2(z @ r[:, 1], z @ r[:, 0]))
         return tilt, bank
@@ -165,8 +175,17 @@ def crossings(scenario: Scenario) -> tuple[Crossing, ...]:
             continue
         opening = shrink(g.vertices_m, g.margin_m)
         for j, off in enumerate(_section_offsets(scenario, i)):
-            out.append(Crossing(i, j, g.shape, np.asarray(w.center_m, float) + off * g.normal, float(w.radius_m),
-                                g.rotation, opening))
+            out.append(
+                Crossing(
+                    i,
+                    j,
+                    g.shape,
+                    np.asarray(w.center_m, float) + off * g.normal,
+                    float(w.radius_m),
+                    g.rotation,
+                    opening,
+                )
+            )
     return tuple(out)
 
 
@@ -182,12 +201,16 @@ def crossing_arrays(items: tuple[Crossing, ...]) -> dict[str, np.ndarray]:
             rot[k] = c.rotation
             opening[k, : c.opening_m.shape[0]] = c.opening_m
             nvert[k] = c.opening_m.shape[0]
-    return {"crossing_waypoint": np.array([c.waypoint for c in items], dtype=np.int64),
-            "crossing_section": np.array([c.section for c in items], dtype=np.int64),
-            "crossing_shape": np.array([c.shape for c in items]),
-            "crossing_center_m": np.array([c.center_m for c in items], dtype=float).reshape(-1, 3),
-            "crossing_radius_m": np.array([c.radius_m for c in items], dtype=float),
-            "crossing_rotation": rot, "crossing_opening_m": opening, "crossing_nvert": nvert}
+    return {
+        "crossing_waypoint": np.array([c.waypoint for c in items], dtype=np.int64),
+        "crossing_section": np.array([c.section for c in items], dtype=np.int64),
+        "crossing_shape": np.array([c.shape for c in items]),
+        "crossing_center_m": np.array([c.center_m for c in items], dtype=float).reshape(-1, 3),
+        "crossing_radius_m": np.array([c.radius_m for c in items], dtype=float),
+        "crossing_rotation": rot,
+        "crossing_opening_m": opening,
+        "crossing_nvert": nvert,
+    }
 
 
 def crossings_from_arrays(a) -> tuple[Crossing, ...]:
@@ -196,8 +219,15 @@ def crossings_from_arrays(a) -> tuple[Crossing, ...]:
     for k in range(len(a["crossing_radius_m"])):
         m = int(a["crossing_nvert"][k])
         ball = m == 0
-        out.append(Crossing(int(a["crossing_waypoint"][k]), int(a["crossing_section"][k]), str(a["crossing_shape"][k]),
-                            np.asarray(a["crossing_center_m"][k], float), float(a["crossing_radius_m"][k]),
-                            None if ball else np.asarray(a["crossing_rotation"][k], float),
-                            None if ball else np.asarray(a["crossing_opening_m"][k, :m], float)))
+        out.append(
+            Crossing(
+                int(a["crossing_waypoint"][k]),
+                int(a["crossing_section"][k]),
+                str(a["crossing_shape"][k]),
+                np.asarray(a["crossing_center_m"][k], float),
+                float(a["crossing_radius_m"][k]),
+                None if ball else np.asarray(a["crossing_rotation"][k], float),
+                None if ball else np.asarray(a["crossing_opening_m"][k, :m], float),
+            )
+        )
     return tuple(out)

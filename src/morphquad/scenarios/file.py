@@ -16,8 +16,13 @@ Vec3 = tuple[Finite, Finite, Finite]
 Positive = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0)]
 
 MAX_WAYPOINTS = 500
-SIZE_FIELDS = {"rectangle": ("width_m", "height_m"), "triangle": ("width_m", "height_m"),
-               "pentagon": ("radius_m",), "hexagon": ("side_m",), "polygon": ("vertices_m",)}
+SIZE_FIELDS = {
+    "rectangle": ("width_m", "height_m"),
+    "triangle": ("width_m", "height_m"),
+    "pentagon": ("radius_m",),
+    "hexagon": ("side_m",),
+    "polygon": ("vertices_m",),
+}
 
 
 class _Model(BaseModel):
@@ -61,8 +66,11 @@ class WaypointFile(_Model):
         if where is None:
             raise ValueError("needs a 'position' (or 'center' for a ball)")
         if self.shape == "ball":
-            extra = [k for k in ("rpy_deg", "normal", "angle_deg", "width_m", "height_m", "radius_m", "side_m",
-                                 "vertices_m") if getattr(self, k) is not None]
+            extra = [
+                k
+                for k in ("rpy_deg", "normal", "angle_deg", "width_m", "height_m", "radius_m", "side_m", "vertices_m")
+                if getattr(self, k) is not None
+            ]
             if extra or self.length_m or self.midpoints:
                 raise ValueError(f"a ball takes 'center' and 'radius' only, not {', '.join(extra) or 'a tunnel'}")
             if self.radius is None:
@@ -74,8 +82,11 @@ class WaypointFile(_Model):
         missing = [k for k in need if getattr(self, k) is None]
         if missing:
             raise ValueError(f"a {self.shape} needs {', '.join(missing)}")
-        other = [k for k in ("width_m", "height_m", "radius_m", "side_m", "vertices_m")
-                 if k not in need and getattr(self, k) is not None]
+        other = [
+            k
+            for k in ("width_m", "height_m", "radius_m", "side_m", "vertices_m")
+            if k not in need and getattr(self, k) is not None
+        ]
         if other:
             raise ValueError(f"a {self.shape} does not take {', '.join(other)}")
         if (self.rpy_deg is None) == (self.normal is None):
@@ -88,8 +99,14 @@ class WaypointFile(_Model):
             raise ValueError("'midpoints' needs a tunnel (length_m > 0)")
         from morphquad.scenarios.geometry import convexity_problem, inradius, shape_vertices, shrink_problem
 
-        v = shape_vertices(self.shape, width_m=self.width_m, height_m=self.height_m, radius_m=self.radius_m,
-                           side_m=self.side_m, vertices_m=self.vertices_m)
+        v = shape_vertices(
+            self.shape,
+            width_m=self.width_m,
+            height_m=self.height_m,
+            radius_m=self.radius_m,
+            side_m=self.side_m,
+            vertices_m=self.vertices_m,
+        )
         why = convexity_problem(v)
         if why:
             raise ValueError(f"the {self.shape} {why}")
@@ -149,18 +166,40 @@ class ScenarioFile(_Model):
             c = np.array(w.position if w.position is not None else w.center, dtype=float)
             if w.shape == "ball":
                 return Waypoint(c, float(w.radius), name=w.name)  # type: ignore[arg-type]
-            rot = (rotation_from_rpy_deg(w.rpy_deg) if w.rpy_deg is not None
-                   else rotation_from_normal(w.normal, w.angle_deg or 0.0))
-            v = shape_vertices(w.shape, width_m=w.width_m, height_m=w.height_m, radius_m=w.radius_m,
-                               side_m=w.side_m, vertices_m=w.vertices_m)
-            gate = PlanarGate(shape=w.shape, rotation=rot, vertices_m=v, margin_m=float(w.margin_m),
-                              length_m=float(w.length_m), midpoints=int(w.midpoints))
+            rot = (
+                rotation_from_rpy_deg(w.rpy_deg)
+                if w.rpy_deg is not None
+                else rotation_from_normal(w.normal, w.angle_deg or 0.0)
+            )
+            v = shape_vertices(
+                w.shape,
+                width_m=w.width_m,
+                height_m=w.height_m,
+                radius_m=w.radius_m,
+                side_m=w.side_m,
+                vertices_m=w.vertices_m,
+            )
+            gate = PlanarGate(
+                shape=w.shape,
+                rotation=rot,
+                vertices_m=v,
+                margin_m=float(w.margin_m),
+                length_m=float(w.length_m),
+                midpoints=int(w.midpoints),
+            )
             return Waypoint(c, circumradius(v), gate=gate, name=w.name)
 
         lim = self.limits.model_dump()
         lim.pop("clearance_margin_m")
         return Scenario(
-            name=self.name, description=self.description, vehicle=vehicle or self.vehicle,
-            start=boundary(self.start), end=boundary(self.end),
-            waypoints=tuple(waypoint(w) for w in self.waypoints), limits=Limits(**lim), source=source, text=text,
-            clearance_margin_m=self.limits.clearance_margin_m)
+            name=self.name,
+            description=self.description,
+            vehicle=vehicle or self.vehicle,
+            start=boundary(self.start),
+            end=boundary(self.end),
+            waypoints=tuple(waypoint(w) for w in self.waypoints),
+            limits=Limits(**lim),
+            source=source,
+            text=text,
+            clearance_margin_m=self.limits.clearance_margin_m,
+        )

@@ -36,9 +36,13 @@ def rotation_from_rpy_deg(rpy_deg) -> np.ndarray:
     """``Rz(yaw) Ry(pitch) Rx(roll)`` of ``(roll, pitch, yaw)`` in degrees, (3, 3)."""
     r, p, y = (math.radians(float(a)) for a in rpy_deg)
     cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    return np.array([[cp * cy, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [cp * sy, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, sr * cp, cr * cp]])
+    return np.array(
+        [
+            [cp * cy, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [cp * sy, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, sr * cp, cr * cp],
+        ]
+    )
 
 
 def rotation_from_normal(normal, angle_deg: float = 0.0) -> np.ndarray:
@@ -56,25 +60,56 @@ def rotation_from_normal(normal, angle_deg: float = 0.0) -> np.ndarray:
     return np.column_stack([x, y, n])
 
 
-def shape_vertices(shape: str, *, width_m: float | None = None, height_m: float | None = None,
-                   radius_m: float | None = None, side_m: float | None = None, vertices_m=None) -> np.ndarray:
-    """Local (x, y) vertices of a shape, counter-clockwise seen along the normal, (n, 2)."""
+def shape_vertices(
+    shape: str,
+    *,
+    width_m: float | None = None,
+    height_m: float | None = None,
+    radius_m: float | None = None,
+    side_m: float | None = None,
+    vertices_m=None,
+) -> np.ndarray:
+    """Local (x, y) vertices of a shape, counter-clockwise seen along the normal, (n, 2).
+
+    Raises
+    ------
+    OptionsError
+        An unknown shape, or a size the shape needs is missing.
+    """
+    from morphquad.errors import OptionsError
+
+    def need(name: str, value: float | None) -> float:
+        if value is None:
+            raise OptionsError(f"a {shape} needs {name}")
+        return float(value)
+
+    v: list[tuple[float, float]]
     if shape == "rectangle":
-        hw, hh = 0.5 * width_m, 0.5 * height_m
+        hw, hh = 0.5 * need("width_m", width_m), 0.5 * need("height_m", height_m)
         v = [(-hh, hw), (-hh, -hw), (hh, -hw), (hh, hw)]
     elif shape == "triangle":
-        hw, hh = 0.5 * width_m, 0.5 * height_m
+        hw, hh = 0.5 * need("width_m", width_m), 0.5 * need("height_m", height_m)
         v = [(-hh, hw), (-hh, -hw), (hh, 0.0)]
     elif shape == "pentagon":
-        v = [(radius_m * math.cos(2 * math.pi * k / 5), radius_m * math.sin(2 * math.pi * k / 5)) for k in range(5)]
+        r = need("radius_m", radius_m)
+        v = [(r * math.cos(2 * math.pi * k / 5), r * math.sin(2 * math.pi * k / 5)) for k in range(5)]
     elif shape == "hexagon":
-        h = side_m * math.sqrt(3.0) / 2.0
-        v = [(-h, 0.5 * side_m), (-h, -0.5 * side_m), (0.0, -side_m), (h, -0.5 * side_m), (h, 0.5 * side_m),
-             (0.0, side_m)]
+        side = need("side_m", side_m)
+        h = side * math.sqrt(3.0) / 2.0
+        v = [
+            (-h, 0.5 * side),
+            (-h, -0.5 * side),
+            (0.0, -side),
+            (h, -0.5 * side),
+            (h, 0.5 * side),
+            (0.0, side),
+        ]
     elif shape == "polygon":
-        v = [tuple(map(float, p)) for p in vertices_m]
+        if vertices_m is None:
+            raise OptionsError("a polygon needs vertices_m")
+        v = [(float(p[0]), float(p[1])) for p in vertices_m]
     else:
-        raise ValueError(f"unknown shape {shape!r}")
+        raise OptionsError(f"unknown shape {shape!r} (one of {', '.join(SHAPES)})")
     arr = np.asarray(v, dtype=float).reshape(-1, 2)
     return arr if signed_area(arr) > 0 else arr[::-1].copy()
 
@@ -167,8 +202,9 @@ def world_edges(opening_m: np.ndarray, rotation: np.ndarray) -> np.ndarray:
     return out
 
 
-def frame_clearance_m(edges: np.ndarray, center_m: np.ndarray, position_m: np.ndarray, body_z: np.ndarray,
-                      reach_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def frame_clearance_m(
+    edges: np.ndarray, center_m: np.ndarray, position_m: np.ndarray, body_z: np.ndarray, reach_m: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Clearance of a frame disc in a planar opening (issue 11's frame-fit test), vectorised.
 
     The frame is a disc of radius ``reach_m`` (arm length + frame margin) in the body x-y plane
@@ -191,7 +227,7 @@ def frame_clearance_m(edges: np.ndarray, center_m: np.ndarray, position_m: np.nd
     p = np.atleast_2d(position_m) - center_m
     z = np.atleast_2d(body_z)
     u = edges[:, :3]
-    uz = z @ u.T                                  # (N, V)
+    uz = z @ u.T  # (N, V)
     extent = np.asarray(reach_m, float).reshape(-1, 1) * np.sqrt(np.maximum(1.0 - uz * uz, 0.0))
     slack = edges[:, 3][None, :] - p @ u.T - extent
     k = np.argmin(slack, axis=1)

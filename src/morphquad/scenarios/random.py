@@ -58,18 +58,33 @@ def random_track(seed: int, options: RandomTrackOptions | None = None) -> Scenar
     radii = rng.uniform(opts.radius_m[0], opts.radius_m[1], n)
     zero = np.zeros(3)
     text = _toml(f"random-{seed}", opts.vehicle, pts, radii)
-    return Scenario(name=f"random-{seed}", description=f"seeded random track ({n} gates, seed {seed})",
-                    vehicle=opts.vehicle, start=BoundaryState(pts[0], zero, zero), end=BoundaryState(pts[-1], zero, zero),
-                    waypoints=tuple(Waypoint(pts[i + 1], float(radii[i])) for i in range(n)), limits=Limits(),
-                    source=f"random:{seed}", text=text)
+    return Scenario(
+        name=f"random-{seed}",
+        description=f"seeded random track ({n} gates, seed {seed})",
+        vehicle=opts.vehicle,
+        start=BoundaryState(pts[0], zero, zero),
+        end=BoundaryState(pts[-1], zero, zero),
+        waypoints=tuple(Waypoint(pts[i + 1], float(radii[i])) for i in range(n)),
+        limits=Limits(),
+        source=f"random:{seed}",
+        text=text,
+    )
 
 
 def _toml(name: str, vehicle: str, pts: list[np.ndarray], radii: np.ndarray) -> str:
     def vec(p: np.ndarray) -> str:
         return "[" + ", ".join(f"{x:.6f}" for x in p) + "]"
 
-    lines = [f'name = "{name}"', f'vehicle = "{vehicle}"', "", "[start]", f"position = {vec(pts[0])}", "",
-             "[end]", f"position = {vec(pts[-1])}"]
-    for p, r in zip(pts[1:-1], radii):
+    lines = [
+        f'name = "{name}"',
+        f'vehicle = "{vehicle}"',
+        "",
+        "[start]",
+        f"position = {vec(pts[0])}",
+        "",
+        "[end]",
+        f"position = {vec(pts[-1])}",
+    ]
+    for p, r in zip(pts[1:-1], radii, strict=True):
         lines += ["", "[[waypoints]]", f"center = {vec(p)}", f"radius = {r:.6f}"]
     return "\n".join(lines) + "\n"

@@ -32,11 +32,30 @@ from typing import Any
 
 from morphquad.errors import InputFileError
 
-TOGT_TYPES = {"SingleBall": "ball", "TrianglePrisma": "triangle", "RectanglePrisma": "rectangle",
-              "PentagonPrisma": "pentagon", "HexagonPrisma": "hexagon"}
+TOGT_TYPES = {
+    "SingleBall": "ball",
+    "TrianglePrisma": "triangle",
+    "RectanglePrisma": "rectangle",
+    "PentagonPrisma": "pentagon",
+    "HexagonPrisma": "hexagon",
+}
 _STATE_KEYS = {"pos", "vel", "acc", "jer", "rot", "cthrustmass", "euler", "omg", "bodyrate", "thrust"}
-_GATE_KEYS = {"type", "name", "position", "rpy", "width", "height", "radius", "side", "margin", "marginW",
-              "marginH", "length", "midpoints", "stationary"}
+_GATE_KEYS = {
+    "type",
+    "name",
+    "position",
+    "rpy",
+    "width",
+    "height",
+    "radius",
+    "side",
+    "margin",
+    "marginW",
+    "marginH",
+    "length",
+    "midpoints",
+    "stationary",
+}
 
 
 def _num(where: str, v: Any) -> float:
@@ -105,8 +124,9 @@ def _gate(src: str, order: str, g: Any) -> dict:
     return w
 
 
-def togt_to_mapping(text: str, *, source: str, name: str | None = None, vehicle: str = "cpc",
-                    min_height_m: float | None = 0.3) -> dict:
+def togt_to_mapping(
+    text: str, *, source: str, name: str | None = None, vehicle: str = "cpc", min_height_m: float | None = 0.3
+) -> dict:
     """The scenario mapping (the TOML file's content) of a TOGT race file's text.
 
     Parameters

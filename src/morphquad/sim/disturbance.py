@@ -72,5 +72,7 @@ class GustDisturbance:
         """Noise plus gust at ``time_s``, shape (3,)."""
         d = np.asarray(self.direction, dtype=float)
         d = d / np.linalg.norm(d)
-        return rng.uniform(0.0, self.noise_mps2, size=3) + self.gust_mps2 * np.sin(
-            2.0 * np.pi * time_s / self.period_s) * d
+        return (
+            rng.uniform(0.0, self.noise_mps2, size=3)
+            + self.gust_mps2 * np.sin(2.0 * np.pi * time_s / self.period_s) * d
+        )

@@ -45,8 +45,14 @@ class FeedForwardController:
         Fixed-point passes cancelling the rotor gyroscopic torque (default 3; 0 disables).
     """
 
-    def __init__(self, params: VehicleParams, trajectory: FlatTrajectory, dt_s: float = 0.001,
-                 motor_lead: bool = True, gyro_passes: int = 3):
+    def __init__(
+        self,
+        params: VehicleParams,
+        trajectory: FlatTrajectory,
+        dt_s: float = 0.001,
+        motor_lead: bool = True,
+        gyro_passes: int = 3,
+    ):
         self.params = params
         self.dt_s = float(dt_s)
         n = int(np.ceil(trajectory.duration_s / dt_s)) + 1

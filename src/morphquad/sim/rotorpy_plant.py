@@ -24,8 +24,15 @@ from morphquad.model.params import VehicleParams
 from morphquad.sim.simulator import SimOptions, Simulator
 
 # RotorPy's Hummingbird aerodynamic coefficients, used when aero is on (assumed for our vehicle)
-AERO_DEFAULTS = {"c_Dx": 0.5e-2, "c_Dy": 0.5e-2, "c_Dz": 1e-2, "k_d": 1.19e-4, "k_z": 2.32e-4, "k_h": 3.39e-3,
-                 "k_flap": 0.0}
+AERO_DEFAULTS = {
+    "c_Dx": 0.5e-2,
+    "c_Dy": 0.5e-2,
+    "c_Dz": 1e-2,
+    "k_d": 1.19e-4,
+    "k_z": 2.32e-4,
+    "k_h": 3.39e-3,
+    "k_flap": 0.0,
+}
 
 
 def rotorpy_available() -> bool:
@@ -38,15 +45,28 @@ def quad_params(params: VehicleParams, arm_length_m: float, aero: bool) -> dict:
     j = params.inertia_diag_kgm2(arm_length_m)
     ell = float(arm_length_m)
     d = {
-        "mass": params.mass_kg, "Ixx": j[0], "Iyy": j[1], "Izz": j[2], "Ixy": 0.0, "Iyz": 0.0, "Ixz": 0.0,
-        "num_rotors": 4, "rotor_radius": 0.1,
-        "rotor_pos": {"r1": np.array([ell, 0, 0.0]), "r2": np.array([0, ell, 0.0]), "r3": np.array([-ell, 0, 0.0]),
-                      "r4": np.array([0, -ell, 0.0])},
+        "mass": params.mass_kg,
+        "Ixx": j[0],
+        "Iyy": j[1],
+        "Izz": j[2],
+        "Ixy": 0.0,
+        "Iyz": 0.0,
+        "Ixz": 0.0,
+        "num_rotors": 4,
+        "rotor_radius": 0.1,
+        "rotor_pos": {
+            "r1": np.array([ell, 0, 0.0]),
+            "r2": np.array([0, ell, 0.0]),
+            "r3": np.array([-ell, 0, 0.0]),
+            "r4": np.array([0, -ell, 0.0]),
+        },
         "rotor_directions": np.array([1, -1, 1, -1]),  # eq. (2): +k_M for rotors 1 and 3
         "rI": np.zeros(3),
-        "k_eta": params.thrust_coeff_n_per_radps2, "k_m": params.moment_coeff_nm_per_radps2,
+        "k_eta": params.thrust_coeff_n_per_radps2,
+        "k_m": params.moment_coeff_nm_per_radps2,
         "tau_m": max(params.motor_time_constant_s, 1e-4),
-        "rotor_speed_min": params.rotor_speed_min_radps, "rotor_speed_max": params.rotor_speed_max_radps,
+        "rotor_speed_min": params.rotor_speed_min_radps,
+        "rotor_speed_max": params.rotor_speed_max_radps,
         "motor_noise_std": 0.0,
     }
     d.update(AERO_DEFAULTS if aero else {k: 0.0 for k in AERO_DEFAULTS})
@@ -76,9 +96,18 @@ def _morphing_class():
             self.inertia = np.diag([qp["Ixx"], qp["Iyy"], qp["Izz"]])
             self.inv_inertia = np.diag(1.0 / np.diag(self.inertia))
             k = self.k_m / self.k_eta
-            self.f_to_TM = np.vstack((np.ones((1, 4)), np.hstack(
-                [np.cross(self.rotor_pos[key], np.array([0, 0, 1])).reshape(-1, 1)[0:2] for key in self.rotor_pos]),
-                (k * self.rotor_dir).reshape(1, -1)))
+            self.f_to_TM = np.vstack(
+                (
+                    np.ones((1, 4)),
+                    np.hstack(
+                        [
+                            np.cross(self.rotor_pos[key], np.array([0, 0, 1])).reshape(-1, 1)[0:2]
+                            for key in self.rotor_pos
+                        ]
+                    ),
+                    (k * self.rotor_dir).reshape(1, -1),
+                )
+            )
             self.TM_to_f = np.linalg.inv(self.f_to_TM)
 
     return MorphingMultirotor
@@ -106,8 +135,12 @@ class RotorPySimulator(Simulator):
         cls = _morphing_class()
         self.aero = aero
         ell = params.arm_length_max_m
-        self.vehicle = cls(quad_params(params, ell, aero), control_abstraction="cmd_motor_speeds", aero=aero,
-                           integrator_kwargs={"method": "RK45", "rtol": 1e-7, "atol": 1e-9})
+        self.vehicle = cls(
+            quad_params(params, ell, aero),
+            control_abstraction="cmd_motor_speeds",
+            aero=aero,
+            integrator_kwargs={"method": "RK45", "rtol": 1e-7, "atol": 1e-9},
+        )
         self._arm_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
     def _arm_step(self, ell: float, rate: float, alpha: float, dt: float) -> tuple[float, float]:
@@ -129,8 +162,14 @@ class RotorPySimulator(Simulator):
         ell, rate = float(x[IDX_ARM]), float(x[IDX_ARM_RATE])
         veh.set_arm_length(self.params, ell, rate)
         q = x[SL_QUAT]
-        state = {"x": x[SL_POS].copy(), "v": x[SL_VEL].copy(), "q": np.array([q[1], q[2], q[3], q[0]]),
-                 "w": x[SL_RATE].copy(), "wind": np.zeros(3), "rotor_speeds": x[SL_ROTOR].copy()}
+        state = {
+            "x": x[SL_POS].copy(),
+            "v": x[SL_VEL].copy(),
+            "q": np.array([q[1], q[2], q[3], q[0]]),
+            "w": x[SL_RATE].copy(),
+            "wind": np.zeros(3),
+            "rotor_speeds": x[SL_ROTOR].copy(),
+        }
         new = veh.step(state, {"cmd_motor_speeds": np.asarray(rotor_cmd, dtype=float)}, dt)
         out = np.empty_like(x)
         out[SL_POS] = new["x"] + 0.5 * disturbance * dt * dt

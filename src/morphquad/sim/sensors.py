@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -106,16 +107,32 @@ SENSOR_PRESETS: dict[str, SensorSuite] = {
     "ideal": SensorSuite(name="ideal", ideal=True),
     "mocap": SensorSuite(
         name="mocap",
-        imu=ImuSpec(gyro_noise_radps=0.005, gyro_bias_init_radps=0.002, gyro_bias_walk_radps_per_sqrt_s=1e-4,
-                    accel_noise_mps2=0.05, accel_bias_init_mps2=0.02, accel_bias_walk_mps2_per_sqrt_s=1e-3),
+        imu=ImuSpec(
+            gyro_noise_radps=0.005,
+            gyro_bias_init_radps=0.002,
+            gyro_bias_walk_radps_per_sqrt_s=1e-4,
+            accel_noise_mps2=0.05,
+            accel_bias_init_mps2=0.02,
+            accel_bias_walk_mps2_per_sqrt_s=1e-3,
+        ),
         pose=PoseSensorSpec(rate_hz=200.0, position_noise_m=0.001, attitude_noise_deg=0.1, latency_s=0.005),
-        arm_length_noise_m=1e-4, rotor_speed_noise_radps=1.0),
+        arm_length_noise_m=1e-4,
+        rotor_speed_noise_radps=1.0,
+    ),
     "onboard": SensorSuite(
         name="onboard",
-        imu=ImuSpec(gyro_noise_radps=0.02, gyro_bias_init_radps=0.01, gyro_bias_walk_radps_per_sqrt_s=5e-4,
-                    accel_noise_mps2=0.1, accel_bias_init_mps2=0.1, accel_bias_walk_mps2_per_sqrt_s=5e-3),
+        imu=ImuSpec(
+            gyro_noise_radps=0.02,
+            gyro_bias_init_radps=0.01,
+            gyro_bias_walk_radps_per_sqrt_s=5e-4,
+            accel_noise_mps2=0.1,
+            accel_bias_init_mps2=0.1,
+            accel_bias_walk_mps2_per_sqrt_s=5e-3,
+        ),
         pose=PoseSensorSpec(rate_hz=100.0, position_noise_m=0.01, attitude_noise_deg=0.5, latency_s=0.020),
-        arm_length_noise_m=3e-4, rotor_speed_noise_radps=3.0),
+        arm_length_noise_m=3e-4,
+        rotor_speed_noise_radps=3.0,
+    ),
 }
 """The sensor presets (values with units in :class:`ImuSpec`, :class:`PoseSensorSpec`, :class:`SensorSuite`):
 
@@ -189,12 +206,12 @@ class SensorStream:
         self.dt = float(dt_s)
         n = steps + 1
         imu = suite.imu
-        self.gyro_bias = (rng.normal(0.0, imu.gyro_bias_init_radps, 3)
-                          + np.cumsum(rng.normal(0.0, imu.gyro_bias_walk_radps_per_sqrt_s * math.sqrt(dt_s), (n, 3)),
-                                      axis=0))
-        self.accel_bias = (rng.normal(0.0, imu.accel_bias_init_mps2, 3)
-                           + np.cumsum(rng.normal(0.0, imu.accel_bias_walk_mps2_per_sqrt_s * math.sqrt(dt_s),
-                                                  (n, 3)), axis=0))
+        self.gyro_bias = rng.normal(0.0, imu.gyro_bias_init_radps, 3) + np.cumsum(
+            rng.normal(0.0, imu.gyro_bias_walk_radps_per_sqrt_s * math.sqrt(dt_s), (n, 3)), axis=0
+        )
+        self.accel_bias = rng.normal(0.0, imu.accel_bias_init_mps2, 3) + np.cumsum(
+            rng.normal(0.0, imu.accel_bias_walk_mps2_per_sqrt_s * math.sqrt(dt_s), (n, 3)), axis=0
+        )
         self.gyro_noise = rng.normal(0.0, imu.gyro_noise_radps, (n, 3))
         self.accel_noise = rng.normal(0.0, imu.accel_noise_mps2, (n, 3))
         self.arm_noise = rng.normal(0.0, suite.arm_length_noise_m, n)
@@ -217,12 +234,15 @@ class SensorStream:
         q = quaternion_wxyz
         e = self.att_noise[j]
         # q_meas = q * exp(noise): the noise is a small body-frame rotation
-        qm = np.array([q[0] * e[0] - q[1] * e[1] - q[2] * e[2] - q[3] * e[3],
-                       q[0] * e[1] + q[1] * e[0] + q[2] * e[3] - q[3] * e[2],
-                       q[0] * e[2] - q[1] * e[3] + q[2] * e[0] + q[3] * e[1],
-                       q[0] * e[3] + q[1] * e[2] - q[2] * e[1] + q[3] * e[0]])
-        self._pending.append((k + self.latency_steps,
-                              PoseMeasurement(k * self.dt, position_m + self.pos_noise[j], qm)))
+        qm = np.array(
+            [
+                q[0] * e[0] - q[1] * e[1] - q[2] * e[2] - q[3] * e[3],
+                q[0] * e[1] + q[1] * e[0] + q[2] * e[3] - q[3] * e[2],
+                q[0] * e[2] - q[1] * e[3] + q[2] * e[0] + q[3] * e[1],
+                q[0] * e[3] + q[1] * e[2] - q[2] * e[1] + q[3] * e[0],
+            ]
+        )
+        self._pending.append((k + self.latency_steps, PoseMeasurement(k * self.dt, position_m + self.pos_noise[j], qm)))
 
     def delivered(self, k: int) -> list[PoseMeasurement]:
         """Pose measurements delivered at step ``k`` (oldest first)."""
@@ -236,4 +256,5 @@ class SensorStream:
 
 def with_overrides(suite: SensorSuite, **changes: float) -> SensorSuite:
     """A copy of ``suite`` with top-level fields replaced (e.g. ``rotor_speed_noise_radps``)."""
-    return replace(suite, **changes)
+    kw: dict[str, Any] = dict(changes)
+    return replace(suite, **kw)

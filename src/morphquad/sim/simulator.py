@@ -104,14 +104,23 @@ class Simulator:
         self.options = options or SimOptions()
         self._consts = pack_vehicle(params)
 
-    def _advance(self, x: np.ndarray, rotor_cmd: np.ndarray, servo_angle: float, disturbance: np.ndarray,
-                 dt: float) -> np.ndarray:
+    def _advance(
+        self, x: np.ndarray, rotor_cmd: np.ndarray, servo_angle: float, disturbance: np.ndarray, dt: float
+    ) -> np.ndarray:
         """One plant step of the packed state (inputs held); plants other than ours override this."""
         return rk4_step(x, rotor_cmd, servo_angle, disturbance, self._consts, dt)
 
-    def run(self, autopilot: Autopilot, duration_s: float, initial_state: PlantState,
-            disturbance: Disturbance | None = None, rng: np.random.Generator | None = None,
-            sensors: SensorStream | None = None, on_progress=None, stop=None) -> SimLog:
+    def run(
+        self,
+        autopilot: Autopilot,
+        duration_s: float,
+        initial_state: PlantState,
+        disturbance: Disturbance | None = None,
+        rng: np.random.Generator | None = None,
+        sensors: SensorStream | None = None,
+        on_progress=None,
+        stop=None,
+    ) -> SimLog:
         """Simulate ``duration_s`` seconds from ``initial_state``.
 
         Parameters
@@ -164,8 +173,9 @@ class Simulator:
             xs[k] = x
             servo[k] = alpha
             if sensors is None:
-                frame = SensorFrame(t, imu, no_poses, float(x[17]), alpha, x[13:17].copy(),
-                                    PlantState.from_vector(x, alpha))
+                frame = SensorFrame(
+                    t, imu, no_poses, float(x[17]), alpha, x[13:17].copy(), PlantState.from_vector(x, alpha)
+                )
             else:
                 if sensors.pose_due(k):
                     sensors.take_pose(k, x[0:3].copy(), x[6:10].copy())
@@ -174,8 +184,14 @@ class Simulator:
                     noisy = imu.copy()
                     noisy[:3] += sensors.gyro_bias[k] + sensors.gyro_noise[k]
                     noisy[3:] += sensors.accel_bias[k] + sensors.accel_noise[k]
-                frame = SensorFrame(t, noisy, sensors.delivered(k), float(x[17]) + sensors.arm_noise[k], alpha,
-                                    x[13:17] + sensors.rotor_noise[k])
+                frame = SensorFrame(
+                    t,
+                    noisy,
+                    sensors.delivered(k),
+                    float(x[17]) + sensors.arm_noise[k],
+                    alpha,
+                    x[13:17] + sensors.rotor_noise[k],
+                )
             cmd = autopilot(t, frame)
             w_cmd = np.minimum(np.maximum(cmd.rotor_speed_radps, lo), hi)
             rotor_cmd[k] = w_cmd
@@ -203,8 +219,18 @@ class Simulator:
             on_progress(1.0)
         xs, servo, rotor_cmd, servo_cmd, dist_log = xs[:n], servo[:n], rotor_cmd[:n], servo_cmd[:n], dist_log[:n]
         return SimLog(
-            time_s=np.arange(n) * dt, position_m=xs[:, 0:3], velocity_mps=xs[:, 3:6],
-            quaternion_wxyz=xs[:, 6:10], body_rate_radps=xs[:, 10:13], rotor_speed_radps=xs[:, 13:17],
-            arm_length_m=xs[:, 17], arm_rate_mps=xs[:, 18], servo_angle_rad=servo,
-            rotor_speed_cmd_radps=rotor_cmd, servo_angle_cmd_rad=servo_cmd, disturbance_mps2=dist_log,
-            vehicle_name=p.name, aborted=last < steps)
+            time_s=np.arange(n) * dt,
+            position_m=xs[:, 0:3],
+            velocity_mps=xs[:, 3:6],
+            quaternion_wxyz=xs[:, 6:10],
+            body_rate_radps=xs[:, 10:13],
+            rotor_speed_radps=xs[:, 13:17],
+            arm_length_m=xs[:, 17],
+            arm_rate_mps=xs[:, 18],
+            servo_angle_rad=servo,
+            rotor_speed_cmd_radps=rotor_cmd,
+            servo_angle_cmd_rad=servo_cmd,
+            disturbance_mps2=dist_log,
+            vehicle_name=p.name,
+            aborted=last < steps,
+        )

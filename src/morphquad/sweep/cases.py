@@ -1,6 +1,7 @@
 """One sweep case, run anywhere (a Dask worker, or in process): parameters in, one flat row out.
 
-A row holds ``case_id``, ``vehicle_json`` (the full vehicle), ``scenario_source``, ``status`` (``feasible`` / ``infeasible`` for a plan, ``passed`` /
+A row holds ``case_id``, ``vehicle_json`` (the full vehicle), ``scenario_source``, ``status``
+(``feasible`` / ``infeasible`` for a plan, ``passed`` /
 ``missed_gate`` / ``diverged`` for a flight, ``refused`` when the input is impossible -- a gate no
 arm can pass --, ``error`` for anything else, with ``error`` the message), ``wall_time_s``, the
 parameters as ``param.<field>`` and every number of ``plan --json`` (``plan.<key>``) and
@@ -71,7 +72,8 @@ def build(params: dict[str, Any]):
     over = {k[8:]: v for k, v in params.items() if k.startswith("vehicle.")}
     if over:
         try:
-            model = dataclasses.replace(model, **{k: (tuple(v) if isinstance(v, list) else v) for k, v in over.items()})
+            changes: dict[str, Any] = {k: (tuple(v) if isinstance(v, list) else v) for k, v in over.items()}
+            model = dataclasses.replace(model, **changes)
         except (TypeError, ValueError) as exc:
             raise OptionsError(f"vehicle override {over}: {exc}") from None
     popts = PlannerOptions(**{k[8:]: v for k, v in params.items() if k.startswith("planner.")})
@@ -130,8 +132,9 @@ def run_case(params: dict[str, Any]) -> dict[str, Any]:
             from morphquad.report.flight_report import flight_summary
             from morphquad.report.plan_report import plan_summary
 
-            done = fly_condition(sc, model, cond, seed=seed, refined=popts.two_stage, controller=copts,
-                                 planner_options=popts)
+            done = fly_condition(
+                sc, model, cond, seed=seed, refined=popts.two_stage, controller=copts, planner_options=popts
+            )
             if task == "plan+track":
                 s = plan_summary(done.plan)
                 s.pop("provenance", None)

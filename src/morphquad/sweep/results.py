@@ -79,7 +79,7 @@ def finished_ids(parts_dir: Path) -> set[str]:
     for p in parts_dir.glob("*.parquet"):
         try:
             pq.read_metadata(p)
-        except Exception:  # noqa: BLE001 - a torn or foreign file: run that case again
+        except Exception:
             continue
         out.add(p.stem)
     return out
@@ -114,8 +114,13 @@ def _median(xs: list[float]) -> float:
     return xs[n // 2] if n % 2 else 0.5 * (xs[n // 2 - 1] + xs[n // 2])
 
 
-KEY_METRICS = ("plan.lap_time_s", "flight.position_rmse_settled_m", "flight.min_clearance_m",
-               "flight.rotor_saturation_fraction", "wall_time_s")
+KEY_METRICS = (
+    "plan.lap_time_s",
+    "flight.position_rmse_settled_m",
+    "flight.min_clearance_m",
+    "flight.rotor_saturation_fraction",
+    "wall_time_s",
+)
 
 
 def summarise(rows: list[dict[str, Any]], varied: tuple[str, ...]) -> list[dict[str, Any]]:
@@ -135,7 +140,7 @@ def summarise(rows: list[dict[str, Any]], varied: tuple[str, ...]) -> list[dict[
         line["statuses"] = statuses
         line["pass_rate"] = sum(statuses.get(s, 0) for s in PASS_STATUSES) / len(rs)
         for m in KEY_METRICS:
-            vals = [r.get(m) for r in rs if isinstance(r.get(m), (int, float))]
+            vals = [float(r[m]) for r in rs if isinstance(r.get(m), (int, float))]
             if vals:
                 line[f"median {m}"] = _median(vals)
         out.append(line)
@@ -158,9 +163,12 @@ def summary_markdown(name: str, lines: list[dict[str, Any]], varied: tuple[str, 
 def write_summary(out_dir: Path, name: str, rows: list[dict[str, Any]], varied: tuple[str, ...]) -> list[Path]:
     """``summary.md``, ``summary.json`` and the figures (one per varied field)."""
     lines = summarise(rows, varied)
-    paths = [atomic_write_text(out_dir / "summary.md", summary_markdown(name, lines, varied)),
-             atomic_write_text(out_dir / "summary.json", to_json({"sweep": name, "varied": list(varied),
-                                                                   "groups": lines}) + "\n")]
+    paths = [
+        atomic_write_text(out_dir / "summary.md", summary_markdown(name, lines, varied)),
+        atomic_write_text(
+            out_dir / "summary.json", to_json({"sweep": name, "varied": list(varied), "groups": lines}) + "\n"
+        ),
+    ]
     paths += plot_sweep(out_dir, name, rows, varied)
     return paths
 
@@ -174,11 +182,16 @@ def plot_sweep(out_dir: Path, name: str, rows: list[dict[str, Any]], varied: tup
     from morphquad.report.figures import new_figure, save_figure
 
     paths = []
-    metrics = [m for m in ("plan.lap_time_s", "flight.position_rmse_settled_m", "flight.min_clearance_m")
-               if any(isinstance(r.get(m), (int, float)) for r in rows)]
+    metrics = [
+        m
+        for m in ("plan.lap_time_s", "flight.position_rmse_settled_m", "flight.min_clearance_m")
+        if any(isinstance(r.get(m), (int, float)) for r in rows)
+    ]
     for f in varied:
-        uniq = sorted({r.get(f"param.{f}") for r in rows if r.get(f"param.{f}") is not None},
-                      key=lambda v: (isinstance(v, str), v))
+        uniq = sorted(
+            {r.get(f"param.{f}") for r in rows if r.get(f"param.{f}") is not None},
+            key=lambda v: (isinstance(v, str), v),
+        )
         if len(uniq) < 2:
             continue
         numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in uniq)
@@ -188,8 +201,9 @@ def plot_sweep(out_dir: Path, name: str, rows: list[dict[str, Any]], varied: tup
         series = combos if others and len(combos) <= 8 else [None]
         fig, ax = new_figure(1 + len(metrics), 1, width_in=7, height_in=2.4 * (1 + len(metrics)), sharex=True)
         for combo in series:
-            sub = rows if combo is None else [r for r in rows
-                                              if tuple(str(r.get(f"param.{g}")) for g in others) == combo]
+            sub = (
+                rows if combo is None else [r for r in rows if tuple(str(r.get(f"param.{g}")) for g in others) == combo]
+            )
             label = "all" if combo is None else ", ".join(f"{g}={v}" for g, v in zip(others, combo, strict=True))
             at = [[r for r in sub if r.get(f"param.{f}") == u] for u in uniq]
             rate = np.array([np.mean([r["status"] in PASS_STATUSES for r in a]) if a else np.nan for a in at])

@@ -53,8 +53,10 @@ class SweepRun:
 def _check_folder(out: Path, spec: SweepSpec) -> None:
     marker = out / "sweep.toml"
     if marker.is_file() and marker.read_text(encoding="utf-8") != spec.text:
-        raise SweepFolderError(f"{out} holds a different sweep ({marker} differs from {spec.source}): choose another "
-                               "--out, or delete the folder to start over")
+        raise SweepFolderError(
+            f"{out} holds a different sweep ({marker} differs from {spec.source}): choose another "
+            "--out, or delete the folder to start over"
+        )
 
 
 def validate_cases(spec: SweepSpec) -> list:
@@ -77,9 +79,15 @@ def validate_cases(spec: SweepSpec) -> list:
     return cases
 
 
-def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = None, scheduler: str | None = None,
-              on_start: Callable[[int, int], None] | None = None,
-              on_case: Callable[[dict[str, Any]], None] | None = None) -> SweepRun:
+def run_sweep(
+    spec: SweepSpec,
+    out_dir: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    on_start: Callable[[int, int], None] | None = None,
+    on_case: Callable[[dict[str, Any]], None] | None = None,
+) -> SweepRun:
     """Run (or resume) ``spec`` into ``out_dir``.
 
     Parameters
@@ -122,13 +130,25 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = Non
     statuses: dict[str, int] = {}
     for r in rows:
         statuses[r["status"]] = statuses.get(r["status"], 0) + 1
-    meta = {"sweep": spec.name, "source": spec.source, "sweep_toml": spec.text, "cases": len(cases),
-            "provenance": provenance()}
+    meta = {
+        "sweep": spec.name,
+        "source": spec.source,
+        "sweep_toml": spec.text,
+        "cases": len(cases),
+        "provenance": provenance(),
+    }
     results = write_table(out / "results.parquet", rows, meta)
     paths = write_summary(out, spec.name, rows, spec.varied)
-    return SweepRun(cases=len(cases), skipped=len(cases) - len(todo), ran=len(todo), statuses=statuses,
-                    results_path=results, paths=[results, *paths], wall_time_s=time.perf_counter() - t0,
-                    workers=n_workers)
+    return SweepRun(
+        cases=len(cases),
+        skipped=len(cases) - len(todo),
+        ran=len(todo),
+        statuses=statuses,
+        results_path=results,
+        paths=[results, *paths],
+        wall_time_s=time.perf_counter() - t0,
+        workers=n_workers,
+    )
 
 
 def _run_on_dask(todo, parts: Path, workers, scheduler, on_case, write_part) -> int:
@@ -144,21 +164,30 @@ def _run_on_dask(todo, parts: Path, workers, scheduler, on_case, write_part) -> 
             raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
     else:
         n = max(1, int(workers or os.cpu_count() or 1))
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.ERROR, env={"NUMBA_NUM_THREADS": "1"})
+        cluster = LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+            env={"NUMBA_NUM_THREADS": "1"},
+        )
         client = Client(cluster)
     try:
         n_workers = len(client.scheduler_info().get("workers", {}))
         client.run(warm_worker)
-        futures = {client.submit(run_case, c.mapping, key=f"morphquad-case-{c.case_id}", pure=False): c
-                   for c in todo}
+        futures = {client.submit(run_case, c.mapping, key=f"morphquad-case-{c.case_id}", pure=False): c for c in todo}
         for fut in as_completed(futures):
             case = futures[fut]
             try:
                 row = fut.result()
-            except Exception as exc:  # noqa: BLE001 - a lost worker: the case is a row with its error
-                row = {"case_id": case.case_id, "status": "error", "error": f"{type(exc).__name__}: {exc}",
-                       **{f"param.{k}": v for k, v in case.mapping.items()}}
+            except Exception as exc:
+                row = {
+                    "case_id": case.case_id,
+                    "status": "error",
+                    "error": f"{type(exc).__name__}: {exc}",
+                    **{f"param.{k}": v for k, v in case.mapping.items()},
+                }
             write_part(parts, row)
             if on_case is not None:
                 on_case(row)

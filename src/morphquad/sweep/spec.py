@@ -54,8 +54,17 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 PLANT_SCALES = ("mass_scale", "inertia_scale", "motor_time_constant_scale", "thrust_coeff_scale")
-TOP_FIELDS = ("scenario", "vehicle", "condition", "sensors", "plant", "disturbance_mps2", "controller",
-              "controller.tilt_max_deg", "seed")
+TOP_FIELDS = (
+    "scenario",
+    "vehicle",
+    "condition",
+    "sensors",
+    "plant",
+    "disturbance_mps2",
+    "controller",
+    "controller.tilt_max_deg",
+    "seed",
+)
 MAX_CASES = 100_000
 Scalar = bool | int | float | str
 
@@ -77,7 +86,11 @@ def field_problem(name: str) -> str | None:
     if head == "plant" and tail in PLANT_SCALES:
         return None
     if head == "vehicle" and tail:
-        return None if tail in vehicle_fields() else f"'{tail}' is not a vehicle field (one of {', '.join(vehicle_fields())})"
+        return (
+            None
+            if tail in vehicle_fields()
+            else f"'{tail}' is not a vehicle field (one of {', '.join(vehicle_fields())})"
+        )
     if head == "planner" and tail:
         import dataclasses
 
@@ -85,8 +98,10 @@ def field_problem(name: str) -> str | None:
 
         names = {f.name for f in dataclasses.fields(PlannerOptions)}
         return None if tail in names else f"'{tail}' is not a planner option"
-    return (f"unknown field {name!r} (known: {', '.join(TOP_FIELDS)}, vehicle.<field>, plant.<"
-            f"{'|'.join(PLANT_SCALES)}>, planner.<option>)")
+    return (
+        f"unknown field {name!r} (known: {', '.join(TOP_FIELDS)}, vehicle.<field>, plant.<"
+        f"{'|'.join(PLANT_SCALES)}>, planner.<option>)"
+    )
 
 
 class _Model(BaseModel):
@@ -214,7 +229,8 @@ class SweepSpec:
                     if a.choices is not None:
                         one.append((a.field, a.choices[int(rng.integers(len(a.choices)))]))
                     else:
-                        one.append((a.field, float(rng.uniform(a.low, a.high))))
+                        lo, hi = float(a.low or 0.0), float(a.high or 0.0)  # both set (validated)
+                        one.append((a.field, float(rng.uniform(lo, hi))))
                 draws.append(tuple(one))
         n = len(grid) * len(draws) * len(f.seeds)
         if n > MAX_CASES:
