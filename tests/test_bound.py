@@ -46,3 +46,35 @@ def test_bound_cli_and_plan_gap():
     p = json.loads(res.stdout)
     assert p["lower_bound_s"] == pytest.approx(d["lower_bound_s"], rel=1e-6)
     assert p["optimality_gap_pct"] > 0
+
+
+def test_full_dynamics_optimum_between_bound_and_plan():
+    """The point-mass problem relaxes the full-dynamics one, and our plan is one of its feasible
+    points: bound <= full optimum <= plan, on a hop where rotation matters."""
+    from morphquad.planning import PlannerOptions
+    from morphquad.planning.full_bound import FullBoundOptions, full_dynamics_optimum
+
+    sc, v = load_scenario("paper-fig2-b"), get_preset("morphing")
+    plan = Planner(PlannerOptions(rigid=True)).plan(sc, v)
+    full = full_dynamics_optimum(sc, v, plan, options=FullBoundOptions(rigid=True, intervals_per_segment=10))
+    b = point_mass_bound(sc, v, options=BoundOptions(rigid=True))
+    assert full.success, full.status
+    assert b.lap_time_s < full.lap_time_s < plan.lap_time_s
+    assert full.segment_times_s.shape == (2,)
+    # the solution is a real flight: thrusts in range, ends at the goal
+    assert v.rotor_thrust_min_n - 1e-6 <= full.rotor_thrust_n.min()
+    assert full.rotor_thrust_n.max() <= v.rotor_thrust_max_n + 1e-6
+    assert full.positions_m[-1] == pytest.approx(sc.end.position_m, abs=1e-6)
+    wp = sc.waypoints[0]
+    k = full.rotor_thrust_n.shape[0] // 2
+    assert abs(float(((full.positions_m[k] - wp.center_m) ** 2).sum() ** 0.5)) <= wp.radius_m - v.arm_length_max_m + 1e-6
+
+
+def test_full_bound_refuses_planar_gates():
+    from morphquad.errors import OptionsError
+    from morphquad.planning.full_bound import full_dynamics_optimum
+
+    with pytest.raises(OptionsError, match="ball waypoints"):
+        full_dynamics_optimum(load_scenario("slot"), get_preset("morphing"))
+    res = CliRunner().invoke(app, ["plan", "slot", "--full-bound", "--json"])
+    assert res.exit_code == 2 and "planar gates" in res.output

@@ -156,9 +156,17 @@ def plan(
     clearance_margin: float = typer.Option(None, "--clearance-margin", help=CLEARANCE_HELP),
     point_gates: bool = typer.Option(False, "--point-mass-gates", help=POINT_GATES_HELP),
     minco_order: MincoOrder = typer.Option(
-        MincoOrder.snap, "--minco-order", help="MINCO order s: 4 (minimum snap) or 3 (minimum jerk)"
+        MincoOrder.snap,
+        "--minco-order",
+        help=(
+            "MINCO order s: 4 (minimum snap) or 3 (minimum jerk: the jerk, i.e. the body rate, is free at "
+            "both ends, so the plan starts and stops rotating with a step in body rate)"
+        ),
     ),
     bound: bool = typer.Option(False, "--bound", help="also solve the point-mass lower bound ('reference' extra)"),
+    full_bound: bool = typer.Option(
+        False, "--full-bound", help="also solve the full-dynamics optimum ('reference' extra; minutes): full_gap_pct"
+    ),
     for_tracking: bool = typer.Option(
         False,
         "--for-tracking",
@@ -194,16 +202,25 @@ def plan(
 
         controller = controller_options("improved", max_tilt)
     target = OutputDir(out) if out is not None else None
-    if bound:
+    if bound or full_bound:
         from morphquad.planning.bound import require_reference
 
         require_reference()
     from morphquad.scenarios import load_scenario
 
     sc = load_scenario(scenario, vehicle=vehicle)
+    if full_bound and any(w.gate is not None for w in sc.waypoints):
+        from morphquad.errors import OptionsError
+
+        raise OptionsError("--full-bound handles ball waypoints only; this scenario has planar gates")
     result, summary = run_plan(
         sc, opts, bound=bound, progress=not json_out, for_tracking=for_tracking, controller=controller
     )
+    if full_bound:
+        ref = full_reference(sc, result.vehicle, rigid=result.mode == "rigid", progress=not json_out, plan=result)
+        summary["full_optimum_s"] = ref["full_optimum_s"]
+        summary["full_gap_pct"] = ref["full_gap_pct"]
+        summary["full_optimum_status"] = ref["status"]
     if target is not None:
         from morphquad.report.plan_report import write_plan_outputs
 
@@ -214,6 +231,11 @@ def plan(
     else:
         print_plan(result)
         with console() as c:
+            if "full_optimum_s" in summary:
+                c.print(
+                    f"full-dynamics optimum {summary['full_optimum_s']:.3f} s ({summary['full_optimum_status']}): "
+                    f"gap {summary['full_gap_pct']:.2f} %"
+                )
             if "lower_bound_s" in summary:
                 c.print(
                     f"point-mass lower bound {summary['lower_bound_s']:.3f} s: gap "
@@ -391,24 +413,48 @@ def compare(
         fail("a plan is infeasible (see the table)", EXIT_FAILED)
 
 
+FULL_HELP = (
+    "the full-dynamics optimum instead (rigid body, single-rotor thrusts, arm states; CasADi/IPOPT "
+    "warm-started from our refined plan; minutes)"
+)
+
+
 @handle_errors
 def bound(
     scenario: str = typer.Argument(..., help="built-in scenario name or scenario TOML path"),
     vehicle: str = typer.Option(None, "--vehicle", help="preset name or vehicle file"),
     rigid: bool = typer.Option(False, "--rigid", help="centre radius with the fixed (maximum) arm"),
     no_thrust_floor: bool = typer.Option(False, "--no-thrust-floor", help="ignore the rotors' minimum thrust"),
+    full: bool = typer.Option(False, "--full", help=FULL_HELP),
     json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object"),
 ) -> None:
-    """Point-mass minimum time through the same holes: a lower bound (needs the 'reference' extra)."""
+    """Reference solutions through the same holes (the 'reference' extra): the point-mass lower
+    bound, or with --full the full-dynamics optimum (minutes), with our plan's gap to it."""
     from morphquad.planning.bound import require_reference
 
     require_reference()
+    check(not (full and no_thrust_floor), "--no-thrust-floor applies to the point-mass bound, not to --full")
     from morphquad.model.vehicle_file import load_vehicle
     from morphquad.planning.bound import BoundOptions, point_mass_bound
     from morphquad.scenarios import load_scenario
 
     sc = load_scenario(scenario, vehicle=vehicle)
     v = load_vehicle(sc.vehicle)
+    if full:
+        data = full_reference(sc, v, rigid=rigid, progress=not json_out)
+        if json_out:
+            print_json(data)
+        else:
+            with console() as c:
+                c.print(
+                    f"full-dynamics optimum for '{sc.name}' ({v.name}): [bold]{data['full_optimum_s']:.3f} s[/] "
+                    f"(IPOPT: {data['status']}, {data['iterations']} iterations, {data['wall_time_s']:.0f} s); "
+                    f"our plan {data['plan_lap_time_s']:.3f} s, gap {data['full_gap_pct']:.2f} %\n  "
+                    + "; ".join(data["assumptions"])
+                )
+        if not data["success"]:
+            fail(f"IPOPT did not converge: {data['status']}", EXIT_FAILED)
+        return
     with Progress(enabled=not json_out) as prog:
         prog("point-mass minimum time (IPOPT)")
         b = point_mass_bound(sc, v, sc.limits, BoundOptions(rigid=rigid, use_thrust_floor=not no_thrust_floor))
@@ -433,6 +479,34 @@ def bound(
             )
     if not b.success:
         fail(f"IPOPT did not converge: {b.status}", EXIT_FAILED)
+
+
+def full_reference(scenario: Any, vehicle: Any, *, rigid: bool, progress: bool, plan: Any = None) -> dict:
+    """The full-dynamics optimum of ``scenario`` warm-started from ``plan`` (planned here if None)."""
+    from morphquad.planning import Planner, PlannerOptions
+    from morphquad.planning.full_bound import FullBoundOptions, full_dynamics_optimum
+
+    with Progress(enabled=progress) as prog:
+        if plan is None:
+            prog("planning the warm start")
+            plan = Planner(PlannerOptions(rigid=rigid)).plan(scenario, vehicle)
+        prog("full-dynamics optimum (IPOPT, minutes)")
+        r = full_dynamics_optimum(
+            scenario, vehicle, plan, options=FullBoundOptions(rigid=rigid or plan.mode == "rigid")
+        )
+    return {
+        "scenario": scenario.name,
+        "vehicle": vehicle.name,
+        "full_optimum_s": r.lap_time_s,
+        "plan_lap_time_s": plan.lap_time_s,
+        "full_gap_pct": 100.0 * (plan.lap_time_s - r.lap_time_s) / r.lap_time_s,
+        "segment_times_s": r.segment_times_s,
+        "status": r.status,
+        "success": r.success,
+        "iterations": r.iterations,
+        "wall_time_s": r.wall_time_s,
+        "assumptions": list(r.assumptions),
+    }
 
 
 @handle_errors

@@ -1,0 +1,93 @@
+"""Planner time with one core held busy by another process.
+
+Run: ``python benchmarks/busy_core.py [--runs 5] [--scenario split-s]``.
+
+Each configuration runs in a fresh warm process (numba cache loaded, one warm-up plan) that
+times ``--runs`` refined plans; "busy" starts a pure-Python spinning process first and stops
+it after.  Configurations: the default, one thread, and numba's threading layers / OpenMP wait
+policies set through the environment.  The figure of merit is busy median / idle one-thread
+median (target <= 1.3).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+
+from rich.console import Console
+from rich.table import Table
+
+CHILD = r"""
+import json, statistics, sys, time
+import numba
+from morphquad.model import get_preset
+from morphquad.planning import Planner
+from morphquad.scenarios import load_scenario
+name, veh, runs = sys.argv[1], sys.argv[2], int(sys.argv[3])
+sc, v = load_scenario(name), get_preset(veh)
+Planner().plan(sc, v)
+ts = []
+for _ in range(runs):
+    t = time.perf_counter(); Planner().plan(sc, v); ts.append(time.perf_counter() - t)
+print(json.dumps({"median_s": statistics.median(ts), "all_s": ts, "layer": numba.threading_layer(),
+                  "threads": numba.get_num_threads()}))
+"""
+
+CONFIGS = {
+    "default": {},
+    "1 thread": {"NUMBA_NUM_THREADS": "1"},
+    "omp passive": {"OMP_WAIT_POLICY": "PASSIVE"},
+    "workqueue": {"NUMBA_THREADING_LAYER": "workqueue"},
+}
+
+
+def run(name: str, veh: str, runs: int, env: dict[str, str]) -> dict:
+    out = subprocess.run(
+        [sys.executable, "-c", CHILD, name, veh, str(runs)],
+        env={**os.environ, **env},
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--scenario", default="split-s")
+    ap.add_argument("--vehicle", default="cpc")
+    a = ap.parse_args()
+    rows = []
+    for busy in (False, True):
+        hog = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if busy else None
+        try:
+            for label, env in CONFIGS.items():
+                r = run(a.scenario, a.vehicle, a.runs, env)
+                rows.append((label, busy, r))
+                Console(stderr=True).print(f"{label} busy={busy}: {r['median_s']:.3f} s")
+        finally:
+            if hog is not None:
+                hog.kill()
+    base = next(r["median_s"] for lab, b, r in rows if lab == "1 thread" and not b)
+    t = Table(title=f"refined {a.scenario} plan, median of {a.runs} (ratio to idle one-thread {base:.3f} s)")
+    for c in ("configuration", "one core busy", "layer", "threads", "median s", "ratio", "all s"):
+        t.add_column(c)
+    for lab, b, r in rows:
+        t.add_row(
+            lab,
+            "yes" if b else "no",
+            r["layer"],
+            str(r["threads"]),
+            f"{r['median_s']:.3f}",
+            f"{r['median_s'] / base:.2f}",
+            " ".join(f"{x:.2f}" for x in r["all_s"]),
+        )
+    Console().print(t)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,78 @@
+"""Gap of our refined plans to the full-dynamics optimum (``morphquad bound --full``).
+
+Run: ``python benchmarks/full_gap.py [--cases fig2,seven-stage,split-s] [--intervals 16]``
+(needs the ``reference`` extra; minutes: IPOPT on the full rigid-body model).
+
+Per case: our default (refined) plan's lap time and wall time, the full-dynamics optimum
+warm-started from it, the gap ``(plan - full) / full``, IPOPT's status and time, and the
+point-mass bound for comparison.  The full optimum lets the four rotor thrusts step from
+RK4 interval to interval (no rotor dynamics, as CPC), which a smooth polynomial cannot.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from rich.console import Console
+from rich.table import Table
+
+from morphquad.model import get_preset
+from morphquad.planning import Planner, PlannerOptions
+from morphquad.planning.bound import BoundOptions, point_mass_bound
+from morphquad.planning.full_bound import FullBoundOptions, full_dynamics_optimum
+from morphquad.scenarios import load_scenario
+
+GROUPS = {
+    "fig2": [(f"paper-fig2-{c}", "morphing", rigid) for c in "abc" for rigid in (False, True)],
+    "seven-stage": [("paper-fig3-seven-stage", "morphing", False)],
+    "split-s": [("split-s", "cpc", True)],
+}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--cases", default="fig2,seven-stage,split-s", help=f"comma list of {sorted(GROUPS)}")
+    ap.add_argument("--intervals", type=int, default=16, help="RK4 intervals per segment")
+    a = ap.parse_args()
+    table = Table(title=f"gap to the full-dynamics optimum ({a.intervals} RK4 intervals per segment)")
+    for col in (
+        "scenario",
+        "mode",
+        "plan s",
+        "plan wall s",
+        "full optimum s",
+        "gap %",
+        "IPOPT",
+        "IPOPT s",
+        "point mass s",
+    ):
+        table.add_column(col)
+    for group in a.cases.split(","):
+        for name, veh, rigid in GROUPS[group]:
+            sc, v = load_scenario(name), get_preset(veh)
+            t0 = time.perf_counter()
+            plan = Planner(PlannerOptions(rigid=rigid)).plan(sc, v)
+            t_plan = time.perf_counter() - t0
+            full = full_dynamics_optimum(
+                sc, v, plan, options=FullBoundOptions(rigid=rigid, intervals_per_segment=a.intervals)
+            )
+            pm = point_mass_bound(sc, v, options=BoundOptions(rigid=rigid))
+            gap = 100.0 * (plan.lap_time_s - full.lap_time_s) / full.lap_time_s
+            table.add_row(
+                name,
+                "rigid" if rigid else "morphing",
+                f"{plan.lap_time_s:.3f}",
+                f"{t_plan:.2f}",
+                f"{full.lap_time_s:.3f}",
+                f"{gap:.1f}",
+                full.status,
+                f"{full.wall_time_s:.0f}",
+                f"{pm.lap_time_s:.3f}",
+            )
+            Console(stderr=True).print(f"{name} {'rigid' if rigid else 'morphing'}: gap {gap:.1f} %")
+    Console().print(table)
+
+
+if __name__ == "__main__":
+    main()
