@@ -60,12 +60,14 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--scenario", default="split-s")
     ap.add_argument("--vehicle", default="cpc")
+    ap.add_argument("--configs", default=",".join(CONFIGS), help="comma list of " + ", ".join(CONFIGS))
     a = ap.parse_args()
+    configs = {k: CONFIGS[k] for k in a.configs.split(",")}
     rows = []
     for busy in (False, True):
         hog = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if busy else None
         try:
-            for label, env in CONFIGS.items():
+            for label, env in configs.items():
                 r = run(a.scenario, a.vehicle, a.runs, env)
                 rows.append((label, busy, r))
                 Console(stderr=True).print(f"{label} busy={busy}: {r['median_s']:.3f} s")
@@ -86,7 +88,7 @@ def main() -> None:
             f"{r['median_s'] / base:.2f}",
             " ".join(f"{x:.2f}" for x in r["all_s"]),
         )
-    Console().print(t)
+    Console(width=200).print(t)
 
 
 if __name__ == "__main__":

@@ -71,7 +71,7 @@ def main() -> None:
                 f"{pm.lap_time_s:.3f}",
             )
             Console(stderr=True).print(f"{name} {'rigid' if rigid else 'morphing'}: gap {gap:.1f} %")
-    Console().print(table)
+    Console(width=200).print(table)
 
 
 if __name__ == "__main__":

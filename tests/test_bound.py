@@ -67,7 +67,9 @@ def test_full_dynamics_optimum_between_bound_and_plan():
     assert full.positions_m[-1] == pytest.approx(sc.end.position_m, abs=1e-6)
     wp = sc.waypoints[0]
     k = full.rotor_thrust_n.shape[0] // 2
-    assert abs(float(((full.positions_m[k] - wp.center_m) ** 2).sum() ** 0.5)) <= wp.radius_m - v.arm_length_max_m + 1e-6
+    assert (
+        abs(float(((full.positions_m[k] - wp.center_m) ** 2).sum() ** 0.5)) <= wp.radius_m - v.arm_length_max_m + 1e-6
+    )
 
 
 def test_full_bound_refuses_planar_gates():

@@ -136,13 +136,11 @@ def test_cost_does_not_depend_on_thread_count():
     sc, v, g, opts, pr = _problem("paper-fig3-seven-stage", "morphing", True, 2)
     x = _initial_guess(pr, sc, g, opts, v)
     pr.rho = 30.0
-    saved = numba.get_num_threads()
-    try:
-        numba.set_num_threads(1)
-        f1, g1 = pr.cost_and_gradient(x)
-        numba.set_num_threads(2)
-        assert numba.get_num_threads() == 2
-        f2, g2 = pr.cost_and_gradient(x)
-    finally:
-        numba.set_num_threads(saved)
+    from morphquad.planning.threads import ThreadTuner
+
+    pr.tuner = ThreadTuner(1)
+    f1, g1 = pr.cost_and_gradient(x)
+    pr.tuner = ThreadTuner(2)
+    assert pr.tuner.threads() == 2
+    f2, g2 = pr.cost_and_gradient(x)
     assert f1 == f2 and np.array_equal(g1, g2)

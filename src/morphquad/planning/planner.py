@@ -144,6 +144,7 @@ class Planner:
                 free_end_arm=free_end,
                 plan_yaw=plan_yaw,
                 flat_options=flat_opts,
+                tuner=problem.tuner if problem is not None else None,
             )
 
         stages_k = [1, opts.refine_pieces] if opts.two_stage else [opts.pieces_per_segment]

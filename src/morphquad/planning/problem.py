@@ -36,6 +36,7 @@ from morphquad.planning.constraints import ConstraintSet
 from morphquad.planning.fused import MAX_ORDER
 from morphquad.planning.gates import PLANAR, GateSet
 from morphquad.planning.polynomial import derivative_table
+from morphquad.planning.threads import ThreadTuner
 
 DIM = 4  # flat output (x, y, z, l); a planned yaw adds a fifth column
 
@@ -168,6 +169,7 @@ class TrajectoryProblem:
         free_end_arm: bool,
         plan_yaw: bool = False,
         flat_options: FlatnessOptions | None = None,
+        tuner: ThreadTuner | None = None,
     ):
         self.vehicle = vehicle
         self.constraints = constraints
@@ -212,6 +214,9 @@ class TrajectoryProblem:
         self.tightening: dict[str, float] = {}
         self._table = constraints.kernel_table(self._weights)
         self.num_evaluations = 0
+        # threads per kernel call (planning.threads); a refinement adopts its coarse stage's tuner
+        self.tuner = tuner if tuner is not None else ThreadTuner(numba.get_num_threads())
+        self.tuner.rebase()
         self._geo = self._geometry_args()
 
     def set_samples(self, kappa: int) -> None:
@@ -304,31 +309,35 @@ class TrajectoryProblem:
         self.num_evaluations += 1
         fo = self.flat_options
         coeffs = np.empty((self.M, self._n, self.dim))
-        code, bad, total_t, pen, energy = problem_kernel(  # type: ignore[call-arg]  # numba dispatcher
-            np.ascontiguousarray(x, dtype=float),
-            *self._geo,
-            self._piece_gate,
-            self._gate_edges,
-            float(self.gates.frame_margin_m),
-            self.s,
-            self.head,
-            self.tail,
-            self._dtab,
-            self._tau,
-            self._gamma,
-            self._table,
-            self.options.smoothing,
-            self.multipliers,
-            self.rho,
-            self.violations,
-            self._consts,
-            self.options.energy_weight,
-            fo.min_specific_thrust_mps2,
-            fo.min_one_plus_cos_tilt,
-            coeffs,
-            grad,
-            numba.get_num_threads(),
-        )
+
+        def kernel(n_threads: int):
+            return problem_kernel(  # type: ignore[call-arg]  # numba dispatcher
+                np.ascontiguousarray(x, dtype=float),
+                *self._geo,
+                self._piece_gate,
+                self._gate_edges,
+                float(self.gates.frame_margin_m),
+                self.s,
+                self.head,
+                self.tail,
+                self._dtab,
+                self._tau,
+                self._gamma,
+                self._table,
+                self.options.smoothing,
+                self.multipliers,
+                self.rho,
+                self.violations,
+                self._consts,
+                self.options.energy_weight,
+                fo.min_specific_thrust_mps2,
+                fo.min_one_plus_cos_tilt,
+                coeffs,
+                grad,
+                n_threads,
+            )
+
+        code, bad, total_t, pen, energy = self.tuner.call(kernel)
         if code == 3:
             raise MincoSingularError("MINCO system singular (degenerate piece durations)")
         if code != 0:

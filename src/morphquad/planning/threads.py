@@ -1,0 +1,135 @@
+"""Thread count of the fused cost kernel, chosen by timing it (robust to a busy machine).
+
+The fused kernel shares the pieces out over numba's threads with a static split, and numba's
+OpenMP layer spin-waits at the end of each parallel region.  When another process holds one of
+the cores, the thread that lands on it is descheduled for whole time slices while the other
+spins: measured on 2 cores, the refined Split-S plan went from 1.1 s to 5.9 s (median of 5;
+``benchmarks/busy_core.py``) although one thread alone needs 1.2 s under the same load.
+
+:class:`ThreadTuner` keeps the faster of "all threads" and "one thread" for each problem: it runs
+at the current choice, and every ``interval`` calls it probes the other for ``probe_calls`` calls
+and compares the mean periods of the adjacent calls (start to next start).  A probe that loses doubles the interval (up
+to ``max_interval``), so a steady machine pays at most a few slow calls per thousand; a probe
+that wins switches and resets the interval, so the planner follows the load as it changes.
+The tuner is owned by its problem (no global state); numba's thread count is set only around
+the kernel call and restored after it.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections import deque
+from collections.abc import Callable
+from typing import TypeVar
+
+import numpy as np
+
+R = TypeVar("R")
+
+
+class ThreadTuner:
+    """Chooses between ``max_threads`` and 1 thread by timing the calls (module docstring).
+
+    Parameters
+    ----------
+    max_threads : int
+        numba's thread count when the problem was made (``numba.get_num_threads()``).
+    probe_every : int
+        Calls between probes after a switch (default 64).
+    probe_calls : int
+        Calls per probe, and calls of the current choice it is compared with (default 6): their
+        mean periods are compared, since on a busy core the cost is a heavy tail of calls that
+        lose a whole time slice (median 0.9 ms, mean 3.1 ms per refined Split-S call).
+    max_interval : int
+        Longest interval between probes (default 4096).
+    win_ratio : float
+        The probed choice must be faster than this fraction of the current one (default 0.85).
+    clock : callable
+        Seconds (default :func:`time.perf_counter`; tests pass a fake).
+    """
+
+    def __init__(
+        self,
+        max_threads: int,
+        *,
+        probe_every: int = 64,
+        probe_calls: int = 6,
+        max_interval: int = 4096,
+        win_ratio: float = 0.85,
+        clock: Callable[[], float] = time.perf_counter,
+    ) -> None:
+        self.max_threads = max(1, int(max_threads))
+        self.current = self.max_threads
+        self.probe_every, self.probe_calls = int(probe_every), int(probe_calls)
+        self.max_interval, self.win_ratio = int(max_interval), float(win_ratio)
+        self._clock = clock
+        self._interval = self.probe_calls  # the first probe early: a busy core costs most at the start
+        self._since = 0
+        self._recent: deque[float] = deque(maxlen=self.probe_calls)
+        self._probe: list[float] = []
+        self.switches = 0
+        self._last: tuple[int, float] | None = None  # (threads, start) of the previous call
+
+    def rebase(self) -> None:
+        """Forget the timings, keep the choice (a new problem of another size adopts the tuner)."""
+        self._recent.clear()
+        self._probe, self._since, self._last = [], 0, None
+
+    def threads(self) -> int:
+        """The thread count of the next call."""
+        if self.max_threads == 1:
+            return 1
+        if self._since >= self._interval:  # probing the other choice
+            return 1 if self.current > 1 else self.max_threads
+        return self.current
+
+    def record(self, n_threads: int, seconds: float) -> None:
+        """Book ``seconds`` of one call made with ``n_threads`` (as :meth:`threads` chose)."""
+        if self.max_threads == 1:
+            return
+        if n_threads == self.current:
+            self._recent.append(seconds)
+            self._since += 1
+            return
+        if self._since < self._interval:  # the tail of a probe that already ended
+            return
+        self._probe.append(seconds)
+        base = statistics.fmean(self._recent) if self._recent else np.inf
+        # a call that lost a time slice (> 2x the current mean) ends the probe as lost at once:
+        # on a busy core such calls cost up to tens of ms, and a lucky run of short ones is no
+        # evidence
+        lost = seconds > 2.0 * base
+        if len(self._probe) < self.probe_calls and not lost:
+            return
+        if not lost and statistics.fmean(self._probe) < self.win_ratio * base:
+            self.current, self._interval = n_threads, self.probe_every
+            self.switches += 1
+        else:  # a probe lost to a time slice backs off faster: it is what costs on a busy core
+            self._interval = min((4 if lost else 2) * self._interval, self.max_interval)
+        self._probe, self._since = [], 0
+        self._recent.clear()
+
+    def call(self, fn: Callable[[int], R]) -> R:
+        """Run ``fn(n_threads)`` with numba's thread count set to the chosen ``n_threads``.
+
+        What is timed is the period from one call's start to the next one's: it includes the
+        caller's serial work, which OpenMP threads still spinning after a parallel region slow
+        down on a busy machine as much as they slow the region itself.
+        """
+        import numba
+
+        now = self._clock()
+        if self._last is not None:
+            last_n, last_t = self._last
+            self.record(last_n, now - last_t)
+        n = self.threads()
+        self._last = (n, now)
+        saved = numba.get_num_threads()
+        if n != saved:
+            numba.set_num_threads(n)
+        try:
+            return fn(n)
+        finally:
+            if n != saved:
+                numba.set_num_threads(saved)

@@ -1,0 +1,74 @@
+"""The thread tuner of the fused kernel (planning.threads): it keeps the faster choice, follows a
+change of load, probes rarely on a steady machine, and leaves numba's thread count as it was."""
+
+import numba
+import pytest
+
+from morphquad.planning.threads import ThreadTuner
+
+
+class FakeClock:
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        return self.t
+
+
+def drive(tuner, clock, cost_by_threads, calls):
+    """Run ``calls`` calls whose duration depends on the thread count; return the counts used."""
+    used = []
+
+    def fn(n):
+        used.append(n)
+        clock.t += cost_by_threads(n)
+        return n
+
+    for _ in range(calls):
+        tuner.call(fn)
+    return used
+
+
+def test_idle_machine_keeps_all_threads_and_probes_rarely():
+    clock = FakeClock()
+    tuner = ThreadTuner(2, clock=clock)
+    used = drive(tuner, clock, lambda n: 1.0 if n == 2 else 1.6, 5000)
+    assert tuner.current == 2 and tuner.switches == 0
+    # probes double their interval: 6, 12, ... 2048 -> only a handful of one-thread calls
+    assert used.count(1) <= 6 * 10
+    assert used[-2000:].count(1) <= 6
+
+
+def test_busy_core_switches_to_one_thread_and_back_when_it_frees():
+    clock = FakeClock()
+    tuner = ThreadTuner(2, clock=clock)
+    busy = {"on": True}
+    used = drive(tuner, clock, lambda n: (5.0 if busy["on"] else 1.0) if n == 2 else 1.6, 200)
+    assert tuner.current == 1 and tuner.switches == 1
+    assert used[:6].count(2) == 6 and used[-50:].count(2) <= 6  # slow until the first probe only
+    busy["on"] = False
+    drive(tuner, clock, lambda n: 1.0 if n == 2 else 1.6, 200)
+    assert tuner.current == 2 and tuner.switches == 2
+
+
+def test_single_thread_never_probes():
+    clock = FakeClock()
+    tuner = ThreadTuner(1, clock=clock)
+    assert set(drive(tuner, clock, lambda n: 1.0, 500)) == {1}
+
+
+def test_numba_thread_count_restored_even_on_error():
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("numba has one thread here (NUMBA_NUM_THREADS=1)")
+    saved = numba.get_num_threads()
+    tuner = ThreadTuner(2)
+    tuner.current = 1  # a call at one thread sets numba's count around the call only
+    seen = []
+
+    def boom(n):
+        seen.append(numba.get_num_threads())
+        raise RuntimeError("kernel failed")
+
+    with pytest.raises(RuntimeError):
+        tuner.call(boom)
+    assert seen == [1] and numba.get_num_threads() == saved
