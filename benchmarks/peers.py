@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -133,12 +134,59 @@ def recheck_togt(csv: Path, scenario, vehicle) -> dict:
     return out
 
 
+def whole_process(pairs: int) -> dict:
+    """Interleaved whole-process wall times: our CLI's one-shot Split-S plan vs TOGT's driver."""
+    exe = shutil.which("morphquad")
+    head = [exe] if exe else [sys.executable, "-m", "morphquad.cli.main"]
+    ours_cmd = [*head, "plan", "split-s", "--rigid", "--fast", "--json"]
+    peer_cmd = [
+        str(DRIVER),
+        "--params",
+        str(PEER / "src" / "parameters" / "cpc"),
+        "--track",
+        str(TRACKS / "race_uzh_19wp.yaml"),
+        "--mode",
+        "oneshot",
+        "--repeat",
+        "1",
+    ]
+
+    def wall(cmd: list[str]) -> float:
+        t0 = time.perf_counter()
+        subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False)
+        return time.perf_counter() - t0
+
+    wall(ours_cmd), wall(peer_cmd)  # warm caches, not counted
+    ours, peer = [], []
+    for _ in range(pairs):
+        peer.append(wall(peer_cmd))
+        ours.append(wall(ours_cmd))
+    row = {
+        "case": "whole-process split-s one-shot",
+        "ours_s": statistics.median(ours),
+        "togt_s": statistics.median(peer),
+        "ratio": statistics.median(ours) / statistics.median(peer),
+        "pair_ratios": [a / b for a, b in zip(ours, peer, strict=True)],
+    }
+    print(
+        f"{row['case']:28s} ours {row['ours_s']:.3f} s  TOGT driver {row['togt_s']:.3f} s  ratio {row['ratio']:.2f}  "
+        "per pair " + " ".join(f"{r:.2f}" for r in row["pair_ratios"]),
+        flush=True,
+    )
+    return row
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--pairs", type=int, default=5)
     ap.add_argument("--cases", default="multiprisma-point,multiprisma-frame,multiprisma-point-oneshot")
     ap.add_argument("--threads", type=int, default=None, help="numba threads (default: numba's)")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument(
+        "--whole-process",
+        action="store_true",
+        help="also time whole processes: `morphquad plan split-s --rigid --fast --json` vs TOGT's driver, one-shot",
+    )
     args = ap.parse_args()
     if not DRIVER.is_file():
         sys.exit(f"TOGT's driver not found at {DRIVER}: build it (../shared/peers/togt/README.md) or set TOGT_MEASURE")
@@ -160,7 +208,9 @@ def main() -> None:
             csv = Path(tmp) / "togt.csv"
             togt = TogtDriver(TRACKS / track, mode, csv)
             togt.run()  # warm-up, not counted
-            ours_ms, peer_ms, res, peer = [], [], None, None
+            ours_ms: list[float] = []
+            peer_ms: list[float] = []
+            res, peer = None, None
             for _ in range(args.pairs):
                 peer = togt.run()
                 peer_ms.append(peer["wall_ms"])
@@ -175,6 +225,7 @@ def main() -> None:
             "ours_ms": statistics.median(ours_ms),
             "togt_ms": statistics.median(peer_ms),
             "ratio": statistics.median(ours_ms) / statistics.median(peer_ms),
+            "pair_ratios": [a / b for a, b in zip(ours_ms, peer_ms, strict=True)],
             "ours_lap_s": res.lap_time_s,
             "togt_lap_s": peer["lap_s"],
             "ours_feasible": res.feasible,
@@ -194,6 +245,9 @@ def main() -> None:
             f"point clearance {1e3 * check['min_point_clearance_m']:.1f} mm]",
             flush=True,
         )
+        print(f"{'':28s} per-pair ratios " + " ".join(f"{r:.3f}" for r in row["pair_ratios"]), flush=True)
+    if args.whole_process:
+        rows.append(whole_process(args.pairs))
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2) + "\n")
 
