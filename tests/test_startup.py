@@ -58,6 +58,8 @@ def _cli(*args: str) -> str:
         _cli("sweep", "--list"),
         _cli("plan", "no-such-scenario"),
         _cli("track", "x", "--seed", "-1"),
+        _cli("track", "no-such-scenario"),
+        _cli("bound", "no-such-scenario"),
     ],
 )
 def test_light_start(body):

@@ -202,13 +202,13 @@ def plan(
 
         controller = controller_options("improved", max_tilt)
     target = OutputDir(out) if out is not None else None
+    from morphquad.scenarios import load_scenario
+
+    sc = load_scenario(scenario, vehicle=vehicle)
     if bound or full_bound:
         from morphquad.planning.bound import require_reference
 
         require_reference()
-    from morphquad.scenarios import load_scenario
-
-    sc = load_scenario(scenario, vehicle=vehicle)
     if full_bound and any(w.gate is not None for w in sc.waypoints):
         from morphquad.errors import OptionsError
 
@@ -430,15 +430,16 @@ def bound(
 ) -> None:
     """Reference solutions through the same holes (the 'reference' extra): the point-mass lower
     bound, or with --full the full-dynamics optimum (minutes), with our plan's gap to it."""
+    check(not (full and no_thrust_floor), "--no-thrust-floor applies to the point-mass bound, not to --full")
+    from morphquad.scenarios import load_scenario
+
+    sc = load_scenario(scenario, vehicle=vehicle)  # bad input answers before CasADi loads
     from morphquad.planning.bound import require_reference
 
     require_reference()
-    check(not (full and no_thrust_floor), "--no-thrust-floor applies to the point-mass bound, not to --full")
     from morphquad.model.vehicle_file import load_vehicle
     from morphquad.planning.bound import BoundOptions, point_mass_bound
-    from morphquad.scenarios import load_scenario
 
-    sc = load_scenario(scenario, vehicle=vehicle)
     v = load_vehicle(sc.vehicle)
     if full:
         data = full_reference(sc, v, rigid=rigid, progress=not json_out)

@@ -189,16 +189,22 @@ def track(
         from morphquad.extras import require
 
         require("rotorpy")
-    from morphquad.flight.run import FlightOptions
+    # the inputs are validated before numpy and the controller stack load (a bad name answers at once)
+    p = Path(target)
+    planned_here = not (p.is_dir() or p.suffix == ".npz")
+    if planned_here:
+        from morphquad.scenarios import load_scenario
+
+        scenario = load_scenario(target, vehicle=vehicle)
     from morphquad.model.vehicle_file import load_vehicle
+
+    plant_v = load_vehicle(plant_vehicle) if plant_vehicle else None
+    from morphquad.flight.run import FlightOptions
 
     copts = controller_options(controller.value, max_tilt)
     fopts = FlightOptions(
         controller=copts, sensors=sensors.value, seed=seed, disturbance_mps2=disturbance, plant=plant.value
     )
-    plant_v = load_vehicle(plant_vehicle) if plant_vehicle else None
-    p = Path(target)
-    planned_here = not (p.is_dir() or p.suffix == ".npz")
     with Progress(enabled=not json_out) as progress:
         first_run_notice(progress)
         if not planned_here:
@@ -218,9 +224,7 @@ def track(
         else:
             from morphquad.flight.procedure import CalibrationOptions, fly_scenario
             from morphquad.planning.options import PlannerOptions
-            from morphquad.scenarios import load_scenario
 
-            scenario = load_scenario(target, vehicle=vehicle)
             model = load_vehicle(scenario.vehicle)
             popts = PlannerOptions(two_stage=not fast, rigid=rigid)
             if clearance_margin is not None:
