@@ -1,6 +1,6 @@
 """Gap of our refined plans to the full-dynamics optimum (``morphquad bound --full``).
 
-Run: ``python benchmarks/full_gap.py [--cases fig2,seven-stage,split-s] [--intervals 16]``
+Run: ``python benchmarks/full_gap.py [--cases fig2,seven-stage,split-s,random] [--only NAMES] [--intervals 16]``
 (needs the ``reference`` extra; minutes: IPOPT on the full rigid-body model).
 
 Per case: our default (refined) plan's lap time and wall time, the full-dynamics optimum
@@ -27,13 +27,23 @@ GROUPS = {
     "fig2": [(f"paper-fig2-{c}", "morphing", rigid) for c in "abc" for rigid in (False, True)],
     "seven-stage": [("paper-fig3-seven-stage", "morphing", False)],
     "split-s": [("split-s", "cpc", True)],
+    "random": [(f"random-{seed}", "morphing", False) for seed in range(5)],
 }
+
+
+def _scenario(name: str):
+    if name.startswith("random-"):
+        from morphquad.scenarios.random import random_track
+
+        return random_track(int(name.split("-")[1]))
+    return load_scenario(name)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--cases", default="fig2,seven-stage,split-s", help=f"comma list of {sorted(GROUPS)}")
     ap.add_argument("--intervals", type=int, default=16, help="RK4 intervals per segment")
+    ap.add_argument("--only", default=None, help="comma list of scenario names within the groups")
     a = ap.parse_args()
     table = Table(title=f"gap to the full-dynamics optimum ({a.intervals} RK4 intervals per segment)")
     for col in (
@@ -50,7 +60,9 @@ def main() -> None:
         table.add_column(col)
     for group in a.cases.split(","):
         for name, veh, rigid in GROUPS[group]:
-            sc, v = load_scenario(name), get_preset(veh)
+            if a.only and name not in a.only.split(","):
+                continue
+            sc, v = _scenario(name), get_preset(veh)
             t0 = time.perf_counter()
             plan = Planner(PlannerOptions(rigid=rigid)).plan(sc, v)
             t_plan = time.perf_counter() - t0
@@ -65,7 +77,7 @@ def main() -> None:
                 f"{plan.lap_time_s:.3f}",
                 f"{t_plan:.2f}",
                 f"{full.lap_time_s:.3f}",
-                f"{gap:.1f}",
+                f"{gap:.1f}" if full.success else "- (not a reference)",
                 full.status,
                 f"{full.wall_time_s:.0f}",
                 f"{pm.lap_time_s:.3f}",

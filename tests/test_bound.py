@@ -72,6 +72,20 @@ def test_full_dynamics_optimum_between_bound_and_plan():
     )
 
 
+def test_full_optimum_slower_than_its_warm_start_is_no_reference():
+    """A local solution worse than the feasible plan it started from must not pass as the optimum."""
+    import dataclasses
+
+    from morphquad.planning import PlannerOptions
+    from morphquad.planning.full_bound import FullBoundOptions, full_dynamics_optimum
+
+    sc, v = load_scenario("paper-fig2-c"), get_preset("morphing")
+    plan = Planner(PlannerOptions(rigid=True, two_stage=False)).plan(sc, v)
+    claimed = dataclasses.replace(plan, lap_time_s=0.5 * plan.lap_time_s)  # as if the plan were twice as fast
+    full = full_dynamics_optimum(sc, v, claimed, options=FullBoundOptions(rigid=True, intervals_per_segment=8))
+    assert not full.success and "slower than the warm start" in full.status
+
+
 def test_full_bound_refuses_planar_gates():
     from morphquad.errors import OptionsError
     from morphquad.planning.full_bound import full_dynamics_optimum

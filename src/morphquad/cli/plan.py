@@ -232,9 +232,10 @@ def plan(
         print_plan(result)
         with console() as c:
             if "full_optimum_s" in summary:
+                gap = summary["full_gap_pct"]
                 c.print(
                     f"full-dynamics optimum {summary['full_optimum_s']:.3f} s ({summary['full_optimum_status']}): "
-                    f"gap {summary['full_gap_pct']:.2f} %"
+                    + (f"gap {gap:.2f} %" if gap is not None else "not a reference, no gap")
                 )
             if "lower_bound_s" in summary:
                 c.print(
@@ -450,7 +451,9 @@ def bound(
                 c.print(
                     f"full-dynamics optimum for '{sc.name}' ({v.name}): [bold]{data['full_optimum_s']:.3f} s[/] "
                     f"(IPOPT: {data['status']}, {data['iterations']} iterations, {data['wall_time_s']:.0f} s); "
-                    f"our plan {data['plan_lap_time_s']:.3f} s, gap {data['full_gap_pct']:.2f} %\n  "
+                    f"our plan {data['plan_lap_time_s']:.3f} s, "
+                    + (f"gap {data['full_gap_pct']:.2f} %" if data["full_gap_pct"] is not None else "no gap")
+                    + "\n  "
                     + "; ".join(data["assumptions"])
                 )
         if not data["success"]:
@@ -500,7 +503,8 @@ def full_reference(scenario: Any, vehicle: Any, *, rigid: bool, progress: bool, 
         "vehicle": vehicle.name,
         "full_optimum_s": r.lap_time_s,
         "plan_lap_time_s": plan.lap_time_s,
-        "full_gap_pct": 100.0 * (plan.lap_time_s - r.lap_time_s) / r.lap_time_s,
+        # no gap to a solve that is not a reference (IPOPT failed, or slower than our plan)
+        "full_gap_pct": 100.0 * (plan.lap_time_s - r.lap_time_s) / r.lap_time_s if r.success else None,
         "segment_times_s": r.segment_times_s,
         "status": r.status,
         "success": r.success,

@@ -29,6 +29,7 @@ the MINCO parametrisation and the penalty method leave on the table.
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass
 
@@ -39,6 +40,8 @@ from morphquad.errors import OptionsError
 from morphquad.extras import require
 from morphquad.model.params import VehicleParams
 from morphquad.scenarios.schema import Limits, Scenario
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -79,8 +82,8 @@ class FullBoundResult:
     positions_m : ndarray (K + 1, 3)      the nodes
     rotor_thrust_n : ndarray (K, 4)
     arm_length_m : ndarray (K + 1,)
-    status : str                          IPOPT's return status
-    success : bool
+    status : str                          IPOPT's return status (and why it is not a reference)
+    success : bool                        IPOPT converged, and not slower than the warm start
     iterations : int
     wall_time_s : float
     assumptions : tuple of str
@@ -329,6 +332,14 @@ def full_dynamics_optimum(
         iters = int(stats.get("iter_count", 0))
     ok = ok and status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
     ts_arr = np.atleast_1d(np.asarray(ts, dtype=float))
+    if ok and warm_start is not None and ts_arr.sum() > warm_start.lap_time_s * (1 + 1e-3):
+        # the warm start is (up to RK4 error) a feasible point: a slower "optimum" is a worse local
+        # solution, not a reference (seen with Solved_To_Acceptable_Level on a random track)
+        status, ok = (
+            f"{status}, but {ts_arr.sum():.3f} s is slower than the warm start's {warm_start.lap_time_s:.3f} s",
+            False,
+        )
+        log.warning("full-dynamics reference of %s: %s", scenario.name, status)
     x_arr = np.asarray(xs, dtype=float).reshape(nx, nk + 1)
     u_arr = np.asarray(us, dtype=float).reshape(nu, nk)
     return FullBoundResult(
