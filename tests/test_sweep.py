@@ -119,3 +119,17 @@ def test_sweep_runs_on_dask_resumes_and_keeps_failures_as_rows(tmp_path):
     f2.write_text(TINY.replace("tiny", "other"))
     r = CliRunner().invoke(app, ["sweep", str(f2), "--out", str(out)])
     assert r.exit_code == 2 and "different sweep" in r.output
+
+
+def test_cost_estimate_orders_long_flights_first():
+    """Longest-first scheduling: a flight costs more than its plan, a long track more than a hop,
+    RotorPy with aerodynamics (an identification lap too) more than our plant; a bad name is 0."""
+    from morphquad.sweep.cases import cost_estimate
+
+    hop_plan = cost_estimate({"scenario": "paper-fig2-a", "task": "plan"})
+    hop_flight = cost_estimate({"scenario": "paper-fig2-a", "task": "plan+track"})
+    track_flight = cost_estimate({"scenario": "paper-fig3-seven-stage", "task": "plan+track"})
+    aero = cost_estimate({"scenario": "paper-fig3-seven-stage", "task": "track", "condition": "rotorpy-aero"})
+    assert 0 < hop_plan < hop_flight < track_flight < aero
+    assert hop_flight == pytest.approx(4 * hop_plan)
+    assert cost_estimate({"scenario": "no-such-scenario"}) == 0.0

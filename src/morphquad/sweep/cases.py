@@ -156,6 +156,32 @@ def run_case(params: dict[str, Any]) -> dict[str, Any]:
     return row
 
 
+def cost_estimate(params: dict[str, Any]) -> float:
+    """A rough relative cost of a case, to start the longest first (a shorter sweep on several
+    workers: longest-processing-time-first scheduling).  The straight-line length in m from the
+    start through the waypoint centres to the end, times 4 for a flight, times 2 more for a
+    RotorPy plant (the aerodynamic condition also flies an identification lap).  0 when the
+    scenario does not load (the case will report why)."""
+    try:
+        import numpy as np
+
+        sc = _scenario(str(params["scenario"]), params.get("vehicle"))
+        pts = np.array([sc.start.position_m, *(w.center_m for w in sc.waypoints), sc.end.position_m], dtype=float)
+        cost = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+    except Exception:  # an estimate only
+        return 0.0
+    if str(params.get("task", "plan+track")) != "plan":
+        cost *= 4.0
+        plant = str(params.get("plant", ""))
+        if (
+            plant.startswith("rotorpy")
+            or "aero" in str(params.get("condition", ""))
+            or "all at once" in str(params.get("condition", ""))
+        ):
+            cost *= 2.0
+    return cost
+
+
 def warm_worker() -> str:
     """Load the planner's and controller's compiled kernels in this process (a worker's first task
     would otherwise pay it); returns the process id."""

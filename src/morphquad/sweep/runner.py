@@ -6,6 +6,7 @@ its part at once; a rerun into the same folder skips finished cases (resume).
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import time
@@ -151,10 +152,28 @@ def run_sweep(
     )
 
 
+@contextlib.contextmanager
+def _workers_ignore_sigint():
+    """Start worker processes with SIGINT ignored (the disposition is inherited through spawn):
+    Ctrl-C reaches the whole process group, and only this process should answer it -- by closing
+    the cluster and keeping the finished cases -- not every worker with a traceback."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 def _run_on_dask(todo, parts: Path, workers, scheduler, on_case, write_part) -> int:
     from dask.distributed import Client, LocalCluster, as_completed
 
-    from morphquad.sweep.cases import run_case, warm_worker
+    from morphquad.sweep.cases import cost_estimate, run_case, warm_worker
 
     cluster = None
     if scheduler:
@@ -164,19 +183,27 @@ def _run_on_dask(todo, parts: Path, workers, scheduler, on_case, write_part) -> 
             raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
     else:
         n = max(1, int(workers or os.cpu_count() or 1))
-        cluster = LocalCluster(
-            n_workers=n,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-            silence_logs=logging.ERROR,
-            env={"NUMBA_NUM_THREADS": "1"},
-        )
+        with _workers_ignore_sigint():
+            cluster = LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+                env={"NUMBA_NUM_THREADS": "1"},
+            )
         client = Client(cluster)
     try:
         n_workers = len(client.scheduler_info().get("workers", {}))
         client.run(warm_worker)
-        futures = {client.submit(run_case, c.mapping, key=f"morphquad-case-{c.case_id}", pure=False): c for c in todo}
+        # longest first (by a rough estimate): the last case to start is a short one
+        ranked = sorted(todo, key=lambda c: -cost_estimate(c.mapping))
+        futures = {
+            client.submit(
+                run_case, c.mapping, key=f"morphquad-case-{c.case_id}", pure=False, priority=len(ranked) - i
+            ): c
+            for i, c in enumerate(ranked)
+        }
         for fut in as_completed(futures):
             case = futures[fut]
             try:
@@ -192,7 +219,15 @@ def _run_on_dask(todo, parts: Path, workers, scheduler, on_case, write_part) -> 
             if on_case is not None:
                 on_case(row)
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        # shutting down (also after Ctrl-C): the scheduler's complaints about workers already gone
+        # are noise, not errors of the sweep
+        quiet = logging.getLogger("distributed")
+        level = quiet.level
+        quiet.setLevel(logging.CRITICAL)
+        try:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+        finally:
+            quiet.setLevel(level)
     return n_workers
