@@ -144,3 +144,41 @@ def test_cost_does_not_depend_on_thread_count():
     assert pr.tuner.threads() == 2
     f2, g2 = pr.cost_and_gradient(x)
     assert f1 == f2 and np.array_equal(g1, g2)
+
+
+@pytest.mark.parametrize("seed", [404, 951])
+def test_diverging_coarse_stage_still_gives_a_feasible_plan(seed):
+    """Found by the 1000-track sweep: the coarse stage (one piece per segment) cannot meet the rotor
+    limits on these tracks, its multipliers grow until a round leaves the trajectory space (lap
+    6e8 s on random-404, an undefined cost on random-951).  The stage keeps its last sane round and
+    the refinement makes the plan feasible."""
+    from morphquad.scenarios.random import random_track
+
+    res = Planner().plan(random_track(seed), get_preset("morphing"))
+    assert res.feasible, res.violated
+    assert res.lap_time_s < 20.0
+
+
+def test_initial_guess_stretches_the_times_until_the_cost_is_defined(monkeypatch):
+    """When the first allocation is undefined (a flatness singularity), the guess allocates more
+    time; the returned point is one where the cost is defined."""
+    from morphquad.errors import FlatnessSingularityError
+    from morphquad.planning.guess import INITIAL_SLOWDOWNS
+
+    sc, v, g, opts, pr = _problem("paper-fig2-b", "morphing", True, [1, 1])
+    base = _initial_guess(pr, sc, g, opts, v)
+    t_base = pr.evaluate(base, need_grad=False)[2].durations_s.sum()
+    real, calls = pr.evaluate, []
+
+    def evaluate(x, need_grad=True):
+        calls.append(x)
+        if len(calls) <= 2:  # the first two allocations are "singular"
+            raise FlatnessSingularityError(0, "inverted at sample 0")
+        return real(x, need_grad=need_grad)
+
+    monkeypatch.setattr(pr, "evaluate", evaluate)
+    x = _initial_guess(pr, sc, g, opts, v)
+    monkeypatch.setattr(pr, "evaluate", real)
+    t = pr.evaluate(x, need_grad=False)[2].durations_s.sum()
+    assert len(calls) == 3
+    assert t == pytest.approx(INITIAL_SLOWDOWNS[2] * t_base, rel=1e-6)

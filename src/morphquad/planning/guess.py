@@ -4,6 +4,8 @@ the split of a coarse plan into the refinement stage's pieces.
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from morphquad.constants import GRAVITY_MPS2
@@ -17,9 +19,39 @@ from morphquad.planning.polynomial import PolyTrajectory
 from morphquad.planning.problem import DIM, TrajectoryProblem
 from morphquad.scenarios.schema import Scenario
 
+log = logging.getLogger(__name__)
+
+
+INITIAL_SLOWDOWNS = (1.0, 1.5, 2.25, 3.4, 5.0)
+"""Time-allocation factors tried in turn until the initial guess is a defined trajectory."""
+
 
 def initial_guess(
     problem: TrajectoryProblem, scenario: Scenario, gates: GateSet, opts: PlannerOptions, vehicle: VehicleParams
+) -> np.ndarray:
+    """The first decision vector: pass points toward the inside of each corner, a time per segment
+    from a bang-bang estimate.  Where that allocation is so tight that the minimum-snap curve
+    needs more than free fall somewhere (a flatness singularity: no thrust direction exists),
+    the times are stretched (:data:`INITIAL_SLOWDOWNS`) until the cost is defined; the optimiser
+    then shortens them again."""
+    for slow in INITIAL_SLOWDOWNS[:-1]:
+        x = _initial_guess(problem, scenario, gates, opts, vehicle, slow)
+        try:
+            problem.evaluate(x, need_grad=False)
+        except MorphquadError as exc:
+            log.info("%s: initial guess at %.2fx the time allocation undefined (%s)", scenario.name, slow, exc)
+            continue
+        return x
+    return _initial_guess(problem, scenario, gates, opts, vehicle, INITIAL_SLOWDOWNS[-1])
+
+
+def _initial_guess(
+    problem: TrajectoryProblem,
+    scenario: Scenario,
+    gates: GateSet,
+    opts: PlannerOptions,
+    vehicle: VehicleParams,
+    slowdown: float,
 ) -> np.ndarray:
     lay = problem.layout
     n = gates.centers.shape[0]
@@ -54,7 +86,7 @@ def initial_guess(
     path = np.vstack([scenario.start.position_m, passes, scenario.end.position_m])
     dist = np.linalg.norm(np.diff(path, axis=0), axis=1)
     acc = opts.initial_accel_mps2 or 0.5 * GRAVITY_MPS2 * np.sqrt(max(vehicle.thrust_to_weight**2 - 1.0, 0.25))
-    seg_t = np.maximum(2.0 * np.sqrt(dist / acc), 0.3)
+    seg_t = slowdown * np.maximum(2.0 * np.sqrt(dist / acc), 0.3)
     ks = problem.segment_pieces
     tau = tau_from_time(np.repeat(seg_t / ks, ks))
     ell_wp = np.where(ball, problem.radius - r0, r0) if lay.morphing else np.full(n, problem.fixed_arm_m)

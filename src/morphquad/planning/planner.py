@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from morphquad.errors import InfeasibleProblemError
+from morphquad.errors import InfeasibleProblemError, MorphquadError
 from morphquad.flatness.map import FlatnessOptions, flat_state
 from morphquad.model.params import VehicleParams
 from morphquad.planning.constraints import ConstraintCheck, ConstraintSet
@@ -25,6 +25,9 @@ from morphquad.planning.verdict import crossing_passes
 from morphquad.scenarios.schema import Limits, Scenario
 
 log = logging.getLogger(__name__)
+
+BLOWUP_FACTOR = 5.0
+"""An augmented-Lagrangian round whose lap exceeds this many times the stage's best has diverged."""
 
 DEFAULT_CLEARANCE_M = 1e-3
 """Clearance kept at every hole when neither the options nor the scenario set one."""
@@ -298,10 +301,27 @@ class Planner:
             t0 = time.perf_counter()
             inner = replace(opts.alm_lbfgs, relative_decrease=max(floor, decrease))
             decrease *= opts.alm_decrease_factor
-            res = minimize_lbfgs(problem.cost_and_gradient, x, inner, memory)
-            _log_optimizer(label, res)
-            x, memory = res.x, res.memory
-            traj = self._trajectory(problem, x)  # also refreshes the sampled h_i
+            try:
+                res = minimize_lbfgs(problem.cost_and_gradient, x, inner, memory)
+                _log_optimizer(label, res)
+                blown = None
+                new_traj = self._trajectory(problem, res.x)  # also refreshes the sampled h_i
+                if iterates and not new_traj.duration_s <= BLOWUP_FACTOR * min(lap for lap, _ in iterates):
+                    blown = f"the lap jumped to {new_traj.duration_s:.3g} s"
+            except MorphquadError as exc:
+                if not iterates:
+                    raise
+                blown = str(exc)
+            if blown is not None:
+                # multipliers that grow round after round on a limit this stage cannot meet make the
+                # problem ill-conditioned until a step leaves the trajectory space: keep the last
+                # sane round (a coarse stage only seeds the refinement; a final one falls back below)
+                log.info("%s: augmented-Lagrangian round diverged (%s); keeping the previous round", label, blown)
+                x = iterates[-1][1]
+                traj = self._trajectory(problem, x)
+                checks = None
+                break
+            x, memory, traj = res.x, res.memory, new_traj
             iterates.append((traj.duration_s, x.copy()))
             worst = problem.update_multipliers()
             checks = None  # the dense check only where it decides something
