@@ -18,7 +18,7 @@ def test_locator_claims_only_morphquad_functions(tmp_path, monkeypatch):
     py = fused.cost_kernel.py_func
     loc = _numba_cache.MorphquadCacheLocator.from_function(py, py.__code__.co_filename)
     assert loc is not None
-    assert loc.get_cache_path().startswith(str(tmp_path / "morphquad"))
+    assert loc.get_cache_path().startswith(str(tmp_path / "morphquad" / f"numba-{numba.__version__}"))
     assert loc.get_source_stamp() == _numba_cache.source_key()
 
     def outsider():  # defined in the tests folder, not in the package

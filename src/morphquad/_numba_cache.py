@@ -12,8 +12,10 @@ functions keep numba's own locators, and ``numba.config`` is left untouched.  It
 when the first kernel module is imported (``import morphquad`` imports no kernel).
 
 The folder is ``$NUMBA_CACHE_DIR/morphquad`` when the user set that variable, else
-``$XDG_CACHE_HOME/morphquad/numba`` or ``~/.cache/morphquad/numba``; when it is not writable,
-numba's default locators (``__pycache__``) take over.
+``$XDG_CACHE_HOME/morphquad/numba`` or ``~/.cache/morphquad/numba``, with one subfolder per numba
+version (two environments with different numba versions would otherwise invalidate each other's
+index files and recompile on every switch); when it is not writable, numba's default locators
+(``__pycache__``) take over.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import os
 from functools import lru_cache
 from pathlib import Path
 
+import numba
 from numba.core import caching
 
 _PACKAGE = Path(__file__).resolve().parent
@@ -56,7 +59,9 @@ class MorphquadCacheLocator(caching._CacheLocator):
         self._py_file = py_file
         self._lineno = py_func.__code__.co_firstlineno
         rel = Path(py_file).resolve().relative_to(_PACKAGE).with_suffix("")
-        self._cache_path = str(cache_root() / "_".join(rel.parts))
+        # one folder per numba version: environments with different numba versions would
+        # otherwise overwrite each other's index files and recompile on every switch
+        self._cache_path = str(cache_root() / f"numba-{numba.__version__}" / "_".join(rel.parts))
 
     def get_cache_path(self) -> str:
         return self._cache_path
