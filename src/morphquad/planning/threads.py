@@ -6,13 +6,18 @@ the cores, the thread that lands on it is descheduled for whole time slices whil
 spins: measured on 2 cores, the refined Split-S plan went from 1.1 s to 5.9 s (median of 5;
 ``benchmarks/busy_core.py``) although one thread alone needs 1.2 s under the same load.
 
-:class:`ThreadTuner` keeps the faster of "all threads" and "one thread" for each problem: it runs
-at the current choice, and every ``interval`` calls it probes the other for ``probe_calls`` calls
-and compares the mean periods of the adjacent calls (start to next start).  A probe that loses doubles the interval (up
-to ``max_interval``), so a steady machine pays at most a few slow calls per thousand; a probe
-that wins switches and resets the interval, so the planner follows the load as it changes.
-The tuner is owned by its problem (no global state); numba's thread count is set only around
-the kernel call and restored after it.
+:class:`ThreadTuner` keeps the faster of "all threads" and "one thread": it runs at the current
+choice, and every ``interval`` calls it probes the other for ``probe_calls`` calls and compares
+the mean periods (start to next start) of the probe and of the calls just before it.  The first
+probe comes after ``probe_calls`` calls (a busy core costs most at the start).  A probe call that
+takes more than twice the current mean has lost a time slice: the probe ends at once as lost.
+A lost probe multiplies the interval by 4, one that was merely slower by 2 (up to
+``max_interval``), so a steady machine pays a few slow calls per thousand; a probe that wins
+switches and resets the interval to ``probe_every``, so the planner follows the load.  Measured
+(``benchmarks/busy_core.py``): with one core busy 1.47 s, 1.16x the idle one-thread time.
+The tuner belongs to the planning run (a refinement stage adopts its coarse stage's tuner, see
+:meth:`ThreadTuner.rebase`; no global state); numba's thread count is set only around the kernel
+call and restored after it, and the cost is bit-identical for any thread count.
 """
 
 from __future__ import annotations
