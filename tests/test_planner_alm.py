@@ -182,3 +182,21 @@ def test_initial_guess_stretches_the_times_until_the_cost_is_defined(monkeypatch
     t = pr.evaluate(x, need_grad=False)[2].durations_s.sum()
     assert len(calls) == 3
     assert t == pytest.approx(INITIAL_SLOWDOWNS[2] * t_base, rel=1e-6)
+
+
+def test_a_refinement_that_does_not_improve_is_announced(caplog):
+    """Many pieces per segment can stall the refinement at its start: the plan is the coarse one,
+    and the user is told so instead of silently getting a slower plan than the default."""
+    import logging
+
+    sc, v = load_scenario("paper-fig2-b"), get_preset("morphing")
+    with caplog.at_level(logging.WARNING, logger="morphquad.planning.planner"):
+        stalled = Planner(
+            PlannerOptions(rigid=True, refine_pieces=12, refine_max_pieces=12, refine_allocation="uniform")
+        ).plan(sc, v)
+    assert "did not shorten the coarse plan" in caplog.text
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="morphquad.planning.planner"):
+        default = Planner(PlannerOptions(rigid=True)).plan(sc, v)
+    assert "did not shorten" not in caplog.text
+    assert default.lap_time_s < stalled.lap_time_s

@@ -157,6 +157,7 @@ class Planner:
         checks: tuple[ConstraintCheck, ...] = ()
         traj: Any = None
         weight = opts.initial_weight
+        coarse_lap = np.inf
         for si, k in enumerate(stages_k):
             if si > 0 and opts.refine_allocation == "rotation":
                 new = make(
@@ -197,6 +198,17 @@ class Planner:
                     weight,
                     opts.max_weight_rounds if last else 1,
                 )
+            if si == 0:
+                coarse_lap = traj.duration_s
+        # (with gates that need the frame the coarse stage ignores the frame fit: slower is expected)
+        if len(stages_k) > 1 and not frame_fit and traj.duration_s >= coarse_lap * (1.0 - 1e-4):
+            log.warning(
+                "%s: the refinement (%d pieces) did not shorten the coarse plan (%.3f s); with many pieces "
+                "per segment the optimiser can stall at its start: fewer refine pieces may refine better",
+                scenario.name,
+                problem.M,
+                coarse_lap,
+            )
         wps, clearance = self._waypoint_passes(traj, gates, problem)
         checks = tuple(c for c in checks if c.name != "gate_clearance") + (clearance,)
         status = PlanStatus.FEASIBLE if all(c.satisfied for c in checks) else PlanStatus.INFEASIBLE
