@@ -21,7 +21,7 @@ from morphquad.model import get_preset
 from morphquad.planning import Planner, PlannerOptions
 from morphquad.planning.bound import BoundOptions, point_mass_bound
 from morphquad.planning.full_bound import FullBoundOptions, full_dynamics_optimum
-from morphquad.scenarios import load_scenario
+from morphquad.scenarios.random import scenario_or_random_track
 
 GROUPS = {
     "fig2": [(f"paper-fig2-{c}", "morphing", rigid) for c in "abc" for rigid in (False, True)],
@@ -29,14 +29,6 @@ GROUPS = {
     "split-s": [("split-s", "cpc", True)],
     "random": [(f"random-{seed}", "morphing", False) for seed in range(5)],
 }
-
-
-def _scenario(name: str):
-    if name.startswith("random-"):
-        from morphquad.scenarios.random import random_track
-
-        return random_track(int(name.split("-")[1]))
-    return load_scenario(name)
 
 
 def main() -> None:
@@ -62,7 +54,7 @@ def main() -> None:
         for name, veh, rigid in GROUPS[group]:
             if a.only and name not in a.only.split(","):
                 continue
-            sc, v = _scenario(name), get_preset(veh)
+            sc, v = scenario_or_random_track(name), get_preset(veh)
             t0 = time.perf_counter()
             plan = Planner(PlannerOptions(rigid=rigid)).plan(sc, v)
             t_plan = time.perf_counter() - t0

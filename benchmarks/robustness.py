@@ -35,21 +35,15 @@ SCENARIOS = (
 )
 
 
-def _scenario(name: str):
-    from morphquad.scenarios import load_scenario
-    from morphquad.scenarios.random import random_track
-
-    return random_track(int(name.split("-")[1])) if name.startswith("random-") else load_scenario(name)
-
-
 def run_cell(args: tuple[str, str, int]) -> dict:
     """One flight: (scenario, condition, seed) -> its numbers."""
     name, cond_name, seed = args
     from morphquad.flight.conditions import condition, fly_condition
     from morphquad.model import get_preset
+    from morphquad.scenarios.random import scenario_or_random_track
 
     t0 = time.perf_counter()
-    sc = _scenario(name)
+    sc = scenario_or_random_track(name)
     try:
         done = fly_condition(sc, get_preset("morphing"), condition(cond_name), seed=seed)
     except Exception as exc:  # a failed case is a row, never a lost matrix

@@ -133,3 +133,14 @@ def test_cost_estimate_orders_long_flights_first():
     assert 0 < hop_plan < hop_flight < track_flight < aero
     assert hop_flight == pytest.approx(4 * hop_plan)
     assert cost_estimate({"scenario": "no-such-scenario"}) == 0.0
+
+
+def test_random_track_names_resolve_to_the_seeded_track():
+    from morphquad.errors import InputFileError
+    from morphquad.scenarios.random import random_track, scenario_or_random_track
+
+    assert scenario_or_random_track("random-3").text == random_track(3).text
+    assert scenario_or_random_track("random-3", "cpc").vehicle == "cpc"
+    assert scenario_or_random_track("slot").name == "slot"
+    with pytest.raises(InputFileError, match="random-x"):
+        scenario_or_random_track("random-x")

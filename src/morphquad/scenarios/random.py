@@ -3,6 +3,7 @@ sweeps and property tests.  The same seed always gives the same track."""
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,6 +70,17 @@ def random_track(seed: int, options: RandomTrackOptions | None = None) -> Scenar
         source=f"random:{seed}",
         text=text,
     )
+
+
+def scenario_or_random_track(name: str, vehicle: str | None = None) -> Scenario:
+    """``random-N`` as the seeded random track N (its vehicle replaced by ``vehicle`` if given),
+    any other name as :func:`~morphquad.scenarios.load_scenario` reads it (built-in or file)."""
+    if name.startswith("random-") and name[7:].isdigit():
+        sc = random_track(int(name[7:]))
+        return sc if vehicle is None else dataclasses.replace(sc, vehicle=vehicle)
+    from morphquad.scenarios import load_scenario
+
+    return load_scenario(name, vehicle=vehicle)
 
 
 def _toml(name: str, vehicle: str, pts: list[np.ndarray], radii: np.ndarray) -> str:

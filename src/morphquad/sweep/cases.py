@@ -47,17 +47,6 @@ def _json(obj: Any) -> str:
     return to_json(obj)
 
 
-def _scenario(name: str, vehicle: str | None):
-    from morphquad.scenarios import load_scenario
-
-    if name.startswith("random-") and name[7:].isdigit():
-        from morphquad.scenarios.random import random_track
-
-        sc = random_track(int(name[7:]))
-        return sc if vehicle is None else dataclasses.replace(sc, vehicle=vehicle)
-    return load_scenario(name, vehicle=vehicle)
-
-
 def build(params: dict[str, Any]):
     """The objects of a case: ``(scenario, model vehicle, planner options, condition, controller
     options, seed, task)``.  Raises the library's typed errors on a bad value (named)."""
@@ -66,8 +55,9 @@ def build(params: dict[str, Any]):
     from morphquad.flight.conditions import Condition, condition
     from morphquad.model.vehicle_file import load_vehicle
     from morphquad.planning.options import PlannerOptions
+    from morphquad.scenarios.random import scenario_or_random_track
 
-    sc = _scenario(str(params["scenario"]), params.get("vehicle"))
+    sc = scenario_or_random_track(str(params["scenario"]), params.get("vehicle"))
     model = load_vehicle(sc.vehicle)
     over = {k[8:]: v for k, v in params.items() if k.startswith("vehicle.")}
     if over:
@@ -165,7 +155,9 @@ def cost_estimate(params: dict[str, Any]) -> float:
     try:
         import numpy as np
 
-        sc = _scenario(str(params["scenario"]), params.get("vehicle"))
+        from morphquad.scenarios.random import scenario_or_random_track
+
+        sc = scenario_or_random_track(str(params["scenario"]), params.get("vehicle"))
         pts = np.array([sc.start.position_m, *(w.center_m for w in sc.waypoints), sc.end.position_m], dtype=float)
         cost = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
     except Exception:  # an estimate only
