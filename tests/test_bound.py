@@ -72,6 +72,21 @@ def test_full_dynamics_optimum_between_bound_and_plan():
     )
 
 
+def test_full_optimum_of_the_morphing_vehicle_uses_the_arm():
+    """The morphing NLP (arm length, rate and servo angle as states, eq. 4): faster than the
+    one-shot plan it starts from, the arm within its range and contracted for the 0.3 m hole."""
+    from morphquad.planning import PlannerOptions
+    from morphquad.planning.full_bound import FullBoundOptions, full_dynamics_optimum
+
+    sc, v = load_scenario("paper-fig2-a"), get_preset("morphing")
+    plan = Planner(PlannerOptions(two_stage=False)).plan(sc, v)
+    full = full_dynamics_optimum(sc, v, plan, options=FullBoundOptions(intervals_per_segment=6))
+    assert full.success, full.status
+    assert full.lap_time_s < plan.lap_time_s
+    assert v.arm_length_min_m - 1e-6 <= full.arm_length_m.min() < v.arm_length_max_m - 0.02
+    assert full.arm_length_m.max() <= v.arm_length_max_m + 1e-6
+
+
 def test_full_optimum_slower_than_its_warm_start_is_no_reference():
     """A local solution worse than the feasible plan it started from must not pass as the optimum."""
     import dataclasses

@@ -147,8 +147,7 @@ def _dynamics(ca, v: VehicleParams, morphing: bool, fixed_arm: float):
     parts = [vel, acc, qd, wd]
     if morphing:
         assert v.arm is not None
-        d = v.arm.dynamics
-        parts += [x[14], d.a_per_s * x[14] + d.b_per_s2 * x[13] + d.c_m_per_rad_s2 * x[15] + d.d_m_per_s2, u[4]]
+        parts += [x[14], v.arm.dynamics.acceleration(x[13], x[14], x[15]), u[4]]  # eq. (4)
     return ca.Function("f", [x, u], [ca.vertcat(*parts)]), nx, nu
 
 
@@ -203,6 +202,7 @@ def full_dynamics_optimum(
     opti.minimize(ca.sum1(T))
     opti.subject_to(T >= 0.02)
     f_lo, f_hi = vehicle.rotor_thrust_min_n, vehicle.rotor_thrust_max_n
+    hover_each = vehicle.weight_n / 4.0  # N per rotor
     for j in range(n_seg):
         dt = T[j] / k_int
         for i in range(k_int):
@@ -256,7 +256,6 @@ def full_dynamics_optimum(
     opti.subject_to(X[10:13, nk] == 0)
     # and in hover there, as our plans (acceleration 0 at both ends): the first and last inputs
     # hold the weight with zero torque (thrust steps are free in between: no rotor dynamics)
-    hover_each = vehicle.mass_kg * GRAVITY_MPS2 / 4.0
     for col in (0, nk - 1):
         opti.subject_to(U[0:4, col] == hover_each)
     if morphing:
@@ -265,7 +264,7 @@ def full_dynamics_optimum(
         l0 = s.arm_length_m if s.arm_length_m is not None else vehicle.arm_length_max_m
         opti.subject_to(X[13, 0] == l0)
         opti.subject_to(X[14, 0] == 0)
-        a0 = -(d.b_per_s2 * l0 + d.d_m_per_s2) / d.c_m_per_rad_s2  # the static servo angle of l0
+        a0 = d.servo_angle_for(l0, 0.0, 0.0)  # the static servo angle of l0
         opti.subject_to(X[15, 0] == float(np.clip(a0, arm.servo_angle_min_rad, arm.servo_angle_max_rad)))
         opti.subject_to(X[14, nk] == 0)
         if e.arm_length_m is not None:
@@ -304,8 +303,7 @@ def full_dynamics_optimum(
         opti.set_initial(T, seg_t)
         notes.append(f"warm-started from the plan ({traj.duration_s:.3f} s)")
     else:
-        hover = vehicle.mass_kg * GRAVITY_MPS2 / 4.0
-        opti.set_initial(U[0:4, :], hover)
+        opti.set_initial(U[0:4, :], hover_each)
         opti.set_initial(X[6, :], 1.0)
         opti.set_initial(T, 1.0)
         path = np.vstack([s.position_m] + [w.center_m for w in scenario.waypoints] + [e.position_m])

@@ -22,13 +22,12 @@ call and restored after it, and the cost is bit-identical for any thread count.
 
 from __future__ import annotations
 
+import math
 import statistics
 import time
 from collections import deque
 from collections.abc import Callable
 from typing import TypeVar
-
-import numpy as np
 
 R = TypeVar("R")
 
@@ -100,7 +99,7 @@ class ThreadTuner:
         if self._since < self._interval:  # the tail of a probe that already ended
             return
         self._probe.append(seconds)
-        base = statistics.fmean(self._recent) if self._recent else np.inf
+        base = statistics.fmean(self._recent) if self._recent else math.inf
         # a call that lost a time slice (> 2x the current mean) ends the probe as lost at once:
         # on a busy core such calls cost up to tens of ms, and a lucky run of short ones is no
         # evidence
