@@ -117,8 +117,9 @@ class VehicleParams:
     inertia_arm_kg: tuple[float, float, float] = param("kg", "coefficients of l^2 in the diagonal inertia", ge=0)
     thrust_coeff_n_per_radps2: float = param("N/(rad/s)^2", "rotor thrust coefficient k_T", gt=0)
     moment_coeff_nm_per_radps2: float = param("N m/(rad/s)^2", "rotor drag-moment coefficient k_M", gt=0)
-    rotor_speed_min_radps: float = param("rad/s", "smallest rotor speed", ge=0)
-    rotor_speed_max_radps: float = param("rad/s", "largest rotor speed", gt=0)
+    # le: no motor comes near 1e5 rad/s (~1e6 rpm); beyond it k_T w^2 can overflow
+    rotor_speed_min_radps: float = param("rad/s", "smallest rotor speed", ge=0, le=1e5)
+    rotor_speed_max_radps: float = param("rad/s", "largest rotor speed", gt=0, le=1e5)
     motor_time_constant_s: float = param("s", "first-order motor lag (0: instantaneous)", default=0.02, ge=0)
     rotor_inertia_kgm2: float = param("kg m^2", "rotor + propeller inertia (gyroscopic term)", default=0.0, ge=0)
     drag_coeff_per_s: float = param("1/s", "isotropic linear drag -c v", default=0.0, ge=0)
