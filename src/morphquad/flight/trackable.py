@@ -108,11 +108,17 @@ def trackable_planner_options(
     planner_options: PlannerOptions | None = None,
     margins: TrackingMargins | None = None,
     vehicle: VehicleParams | None = None,
+    controller: ControllerOptions | None = None,
 ) -> PlannerOptions:
     """``planner_options`` (default: the planner's defaults) with the tracking margins applied:
     the margins are *raised* to the tracking ones, never lowered (a caller's larger margin stays),
-    except that the floor margin keeps at most half the room hover leaves above the rotors'
-    minimum (``vehicle`` given), so a plan for a known updraft can still hover.
+    except that the floor margin is capped by the room hover leaves above the rotors' minimum
+    (``vehicle`` given), so a plan for a known updraft can still hover.  The cap is the
+    controller's collective clip (``torque_reserve``, default 2 % of the range) plus half the room
+    left above it, or half the room when hover sits below the clip: a plan whose descents go
+    below the clip asks for a collective the controller will not command (measured: with a 10 %
+    lighter frame in RotorPy's air, the old cap of half the room, 1.7 % against the 2 % clip, left
+    the seven-stage and random-1 laps 14-46 cm above their plan on every descent).
 
     A refinement left at the planner's defaults becomes :data:`TRACKING_REFINEMENT` (finer pieces:
     the margins cost lap time that more pieces win back; measured on the seven-stage corridor,
@@ -138,7 +144,9 @@ def trackable_planner_options(
         ext = np.asarray(base.external_acceleration_mps2, dtype=float)
         hover = vehicle.mass_kg * float(np.linalg.norm(np.array([0.0, 0.0, GRAVITY_MPS2]) - ext)) / 4.0
         room = (hover - vehicle.rotor_thrust_min_n) / (vehicle.rotor_thrust_max_n - vehicle.rotor_thrust_min_n)
-        floor = min(floor, max(0.5 * room, 0.0))
+        clip = (controller or ControllerOptions()).torque_reserve
+        cap = clip + 0.5 * (room - clip) if room > clip else 0.5 * room
+        floor = min(floor, max(cap, 0.0))
 
     def at_least(value: float | None, floor: float) -> float:
         return floor if value is None else max(value, floor)
@@ -168,7 +176,7 @@ def plan_for_tracking(
     to the tracking margins, never dropped.
     """
     controller = controller or ControllerOptions()
-    opts = trackable_planner_options(planner_options, margins, vehicle)
+    opts = trackable_planner_options(planner_options, margins, vehicle, controller)
     return Planner(opts).plan(
         scenario,
         vehicle,
