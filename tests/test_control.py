@@ -2,15 +2,18 @@ import dataclasses
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as hst
 
 from morphquad.control import AugmentedMpc, ControllerOptions, MpcSpec
 from morphquad.control.loops import InnerLoop, OuterLoop
 from morphquad.control.models import double_integrator, outer_paper_model
 from morphquad.control.mpc import augment
-from morphquad.control.reference import TrackingReference
+from morphquad.control.reference import TrackingReference, tilt_angles_at_yaw
 from morphquad.errors import OptionsError
 from morphquad.flight import FlightOptions, fly_plan, plan_for_tracking
 from morphquad.model import get_preset
+from morphquad.model.rotation import euler_zyx_to_quat, quat_to_rotmat
 from morphquad.planning.options import PlannerOptions
 from morphquad.scenarios import load_scenario
 
@@ -231,3 +234,26 @@ def test_controller_options_validation():
         ControllerOptions(allocation_priority="yaw")
     with pytest.raises(TypeError):
         ControllerOptions(gain=3)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    roll=hst.floats(-1.2, 1.2),
+    pitch=hst.floats(-1.2, 1.2),
+    yaw=hst.floats(-np.pi, np.pi),
+)
+def test_tilt_angles_at_yaw_keep_the_thrust_axis(roll, pitch, yaw):
+    """The angles for the vehicle's heading give the same body z axis as the yaw-0 ones."""
+    r2, p2 = tilt_angles_at_yaw(np.array([roll]), np.array([pitch]), yaw)
+    z0 = quat_to_rotmat(euler_zyx_to_quat(np.array([roll]), np.array([pitch]), np.zeros(1)))[0, :, 2]
+    z1 = quat_to_rotmat(euler_zyx_to_quat(r2, p2, np.array([yaw])))[0, :, 2]
+    np.testing.assert_allclose(z1, z0, atol=1e-12)
+    if abs(yaw) < 1e-12:
+        np.testing.assert_allclose([r2[0], p2[0]], [roll, pitch], atol=1e-12)
+
+
+def test_yaw_error_does_not_tilt_the_thrust_sideways():
+    """Heading 90 deg off: a pure pitch (thrust toward +x) becomes a roll about the vehicle's axes."""
+    r2, p2 = tilt_angles_at_yaw(np.array([0.0]), np.array([0.5]), np.pi / 2)
+    assert abs(p2[0]) < 1e-12
+    assert r2[0] == pytest.approx(0.5)

@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 
 from morphquad.control.loops import ArmLoop, InnerLoop, OuterLoop
-from morphquad.control.reference import TrackingReference
+from morphquad.constants import GRAVITY_MPS2
+from morphquad.control.reference import TrackingReference, tilt_angles_at_yaw
 from morphquad.errors import OptionsError
 from morphquad.estimation.estimator import StateEstimate
 from morphquad.flatness.map import FlatnessOptions
@@ -301,6 +302,7 @@ class DualLoopController:
         self._gates = np.asarray(gate_times_s, dtype=float) if improved and opts.gate_weight > 1 else np.zeros(0)
         self._horizon = (np.arange(opts.outer_ny) + 1) * self.dt_out
         self._schedule = improved and opts.authority_schedule
+        self._yaw_aware = improved and opts.uses_preview
         self._room0 = params.weight_n / 4.0 - params.rotor_thrust_min_n  # per-rotor room above the floor at hover
         self._authority = 1.0
         self.trace = ControllerTrace()
@@ -384,7 +386,7 @@ class DualLoopController:
         scale = 1.0
         if self._schedule:
             p = self.params
-            need = p.mass_kg * float(np.linalg.norm(np.array([0.0, 0.0, 9.81]) - est.accel_disturbance_mps2)) / 4.0
+            need = p.mass_kg * float(np.linalg.norm(np.array([0.0, 0.0, GRAVITY_MPS2]) - est.accel_disturbance_mps2)) / 4.0
             ratio = min(max((need - p.rotor_thrust_min_n) / self._room0, 0.25), 1.0)
             if abs(ratio - self._authority) > 0.05:  # rebuild the Hessian only on a real change
                 self._authority = ratio
@@ -411,6 +413,9 @@ class DualLoopController:
         if opts.uses_preview:
             ref = r.window(r.attitude_rad, k, opts.inner_ny, 1) + self._att_offset
             ref[:, 2] = 0.0
+            if self._yaw_aware:
+                # the thrust axis the outer loop asked for, at the heading the vehicle has now
+                ref[:, 0], ref[:, 1] = tilt_angles_at_yaw(ref[:, 0], ref[:, 1], float(euler[2]))
             # the planned thrust one motor time constant ahead cancels the motor lag on T
             self._thrust = float(r.thrust_n[min(k + self._lead, r.thrust_n.size - 1)]) + self._thrust_offset
         else:

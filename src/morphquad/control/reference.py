@@ -23,6 +23,20 @@ def tilt_angles_from_z(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return -np.arcsin(np.clip(z[..., 1], -1.0, 1.0)), np.arctan2(z[..., 0], z[..., 2])
 
 
+def tilt_angles_at_yaw(roll: np.ndarray, pitch: np.ndarray, yaw: float) -> tuple[np.ndarray, np.ndarray]:
+    """Roll and pitch (ZYX) that, at heading ``yaw`` (rad), give the body z axis that ``roll``,
+    ``pitch`` (...,) give at heading 0: the axis ``z = (sin t cos f, -sin f, cos t cos f)`` is
+    rotated by ``-yaw`` about world z and decomposed again (:func:`tilt_angles_from_z`).  A
+    controller that holds the yaw-0 angles while its vehicle has turned by ``yaw`` tilts its
+    thrust the wrong way by that angle (at 35 deg of tilt, 14 deg of yaw error is 1.4 m/s^2 sideways)."""
+    roll = np.asarray(roll, dtype=float)
+    pitch = np.asarray(pitch, dtype=float)
+    cf = np.cos(roll)
+    zx, zy, zz = np.sin(pitch) * cf, -np.sin(roll), np.cos(pitch) * cf
+    c, s = np.cos(yaw), np.sin(yaw)
+    return tilt_angles_from_z(np.stack([c * zx + s * zy, -s * zx + c * zy, zz], axis=-1))
+
+
 @dataclass(frozen=True)
 class TrackingReference:
     """Reference samples at ``time_s = k * dt_s`` (K samples, time-major).
