@@ -44,7 +44,11 @@ class ControllerOptions:
     kind : str
         ``"paper"``: small-angle outer model, constant reference r(k) over the horizon (eq. 6's
         R_s), median filter on the outer outputs.  ``"improved"``: acceleration outer model with
-        exact thrust-vector inversion, planned reference over the horizon (preview) for all loops.
+        exact thrust-vector inversion, planned reference over the horizon (preview) for all loops,
+        its roll/pitch references decomposed at the measured heading
+        (:func:`~morphquad.control.reference.tilt_angles_at_yaw`; measured on the two-stage plans
+        of ``benchmarks/robustness.py``: 1.3-3.2 cm RMSE and two missed gates with the yaw-0
+        angles, 0.4-0.9 cm and none with these).
     outer_rate_hz, inner_rate_hz : float
         Loop rates (defaults 50 and 250 Hz; SPEC-NOTES: 50-100 and 200-500 Hz).
     outer_ny, outer_nu : int

@@ -1,0 +1,49 @@
+"""Whole-process wall time of the commands that do not plan or fly (issue target: <= 0.3 s each).
+
+Run: ``python benchmarks/startup.py [--runs 10]``.
+
+Each command runs ``--runs`` times, the commands interleaved (A B C ... A B C) so that a busy
+moment of the machine hits all of them alike; the table gives the median and the fastest run,
+beside the bare interpreter (``python -c pass``) measured in the same loop.  Machines differ
+3-4x in speed: compare the commands with the interpreter row.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import statistics
+import subprocess
+import sys
+import time
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--runs", type=int, default=10)
+    args = ap.parse_args()
+    exe = shutil.which("morphquad")
+    head = [exe] if exe else [sys.executable, "-m", "morphquad.cli.main"]
+    commands = {
+        "python -c pass": [sys.executable, "-c", "pass"],
+        "morphquad --version": [*head, "--version"],
+        "morphquad --help": [*head, "--help"],
+        "morphquad scenarios": [*head, "scenarios"],
+        "plan no-such-scenario (exit 2)": [*head, "plan", "no-such-scenario"],
+        "track split-s --rate -1 (exit 2)": [*head, "track", "split-s", "--rate", "-1"],
+    }
+    times: dict[str, list[float]] = {k: [] for k in commands}
+    for cmd in commands.values():  # warm the file cache, not counted
+        subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False)
+    for _ in range(args.runs):
+        for name, cmd in commands.items():
+            t0 = time.perf_counter()
+            subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False)
+            times[name].append(time.perf_counter() - t0)
+    print(f"{'command':34s} {'median s':>9s} {'fastest s':>10s}")
+    for name, xs in times.items():
+        print(f"{name:34s} {statistics.median(xs):9.3f} {min(xs):10.3f}")
+
+
+if __name__ == "__main__":
+    main()
