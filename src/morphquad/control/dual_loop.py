@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from morphquad.control.loops import ArmLoop, InnerLoop, OuterLoop
 from morphquad.constants import GRAVITY_MPS2
+from morphquad.control.loops import ArmLoop, InnerLoop, OuterLoop
 from morphquad.control.reference import TrackingReference, tilt_angles_at_yaw
 from morphquad.errors import OptionsError
 from morphquad.estimation.estimator import StateEstimate
@@ -390,7 +390,8 @@ class DualLoopController:
         scale = 1.0
         if self._schedule:
             p = self.params
-            need = p.mass_kg * float(np.linalg.norm(np.array([0.0, 0.0, GRAVITY_MPS2]) - est.accel_disturbance_mps2)) / 4.0
+            push = np.array([0.0, 0.0, GRAVITY_MPS2]) - est.accel_disturbance_mps2
+            need = p.mass_kg * float(np.linalg.norm(push)) / 4.0
             ratio = min(max((need - p.rotor_thrust_min_n) / self._room0, 0.25), 1.0)
             if abs(ratio - self._authority) > 0.05:  # rebuild the Hessian only on a real change
                 self._authority = ratio
