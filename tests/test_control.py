@@ -257,3 +257,19 @@ def test_yaw_error_does_not_tilt_the_thrust_sideways():
     r2, p2 = tilt_angles_at_yaw(np.array([0.0]), np.array([0.5]), np.pi / 2)
     assert abs(p2[0]) < 1e-12
     assert r2[0] == pytest.approx(0.5)
+
+
+def test_refined_plan_flown_at_the_measured_heading():
+    """A refined plan tilts 34-36 deg while the vehicle's heading drifts by up to 15 deg (the rotors
+    at the floor leave no yaw authority).  With yaw-0 roll/pitch references the thrust then points
+    sideways: random-3 missed gate 5 by 13.7 mm at 2.2 cm RMSE; decomposed at the measured heading
+    it passes every gate at 0.4 cm."""
+    from morphquad.scenarios.random import scenario_or_random_track
+
+    v = get_preset("morphing")
+    plan = plan_for_tracking(scenario_or_random_track("random-3"), v)
+    res = fly_plan(plan, FlightOptions(sensors="ideal", seed=0))
+    m = res.metrics
+    assert m.all_gates_passed and m.qp_fallbacks == 0
+    assert min(g.clearance_m for g in m.gates) > 0.005
+    assert m.position_rmse_settled_m < 0.01
