@@ -72,8 +72,11 @@ class ControllerOptions:
     torque_reserve : float
         Fraction of the per-rotor thrust range kept for the attitude loop: the total-thrust command
         is clipped to ``4 (f_min + r) .. 4 (f_max - r)``, ``r = torque_reserve (f_max - f_min)``
-        (default 0.02, below the 5 % rotor margin of a trackable plan), so that the torque bounds never
-        collapse to zero at the rotor floor or ceiling.
+        (default 0.01, below the 5 % rotor margin of a trackable plan), so that the torque bounds never
+        collapse to zero at the rotor floor or ceiling.  The clip also takes descent authority away
+        where there is least of it (a 1 % clip is 0.12 m/s^2 of the ~0.4 m/s^2 a lighter frame
+        leaves): measured on ``benchmarks/robustness.py --seeds 3``, 0.02 missed gates in 5 of the
+        252 flights (all with a 10 % lighter plant, worst -9 mm), 0.01 in none.
     inner_rate_weights : tuple or None
         Torque-increment weights (None: 1.0 for paper, 0.01 for improved).
     inner_motor_lag : bool or None
@@ -127,7 +130,7 @@ class ControllerOptions:
     arm_rate_weight: float = 1e-4
     median_window: int | None = None
     preview: bool | None = None
-    torque_reserve: float = 0.02
+    torque_reserve: float = 0.01
     disturbance_rejection: bool | None = None
     drag_feed_forward: bool | None = None
     allocation_priority: str | None = None
