@@ -8,6 +8,18 @@ from morphquad.model import load_vehicle, vehicle_from_mapping
 from morphquad.model.presets import RPM_TO_RADPS
 
 
+def test_hover_rotor_thrust(morphing):
+    """m |a + g e3 - push| / 4: the weight over four; an updraft of g/2 halves it; a push of
+    (3, 4, 0) m/s^2 against a vehicle holding still leaves |(-3, -4, g)| to the rotors."""
+    from morphquad.constants import GRAVITY_MPS2
+
+    m, g = morphing.mass_kg, GRAVITY_MPS2
+    assert morphing.hover_rotor_thrust_n() == pytest.approx(morphing.weight_n / 4)
+    assert morphing.hover_rotor_thrust_n((0.0, 0.0, g / 2)) == pytest.approx(m * g / 8)
+    assert morphing.hover_rotor_thrust_n(np.array([3.0, 4.0, 0.0])) == pytest.approx(m * math.sqrt(25 + g * g) / 4)
+    assert morphing.hover_rotor_thrust_n((0.0, 0.0, 1.0), (0.0, 0.0, 1.0)) == pytest.approx(morphing.weight_n / 4)
+
+
 def test_morphing_preset_matches_spec(morphing):
     assert morphing.mass_kg == 0.85
     assert (morphing.arm_length_min_m, morphing.arm_length_max_m) == (0.11, 0.20)

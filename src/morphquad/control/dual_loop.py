@@ -16,7 +16,6 @@ from typing import Any
 
 import numpy as np
 
-from morphquad.constants import GRAVITY_MPS2
 from morphquad.control.loops import ArmLoop, InnerLoop, OuterLoop
 from morphquad.control.reference import TrackingReference, tilt_angles_at_yaw
 from morphquad.errors import OptionsError
@@ -310,7 +309,8 @@ class DualLoopController:
         self._horizon = (np.arange(opts.outer_ny) + 1) * self.dt_out
         self._schedule = improved and opts.authority_schedule
         self._yaw_aware = improved and opts.uses_preview
-        self._room0 = params.weight_n / 4.0 - params.rotor_thrust_min_n  # per-rotor room above the floor at hover
+        # per-rotor room above the floor at hover
+        self._room0 = params.hover_rotor_thrust_n() - params.rotor_thrust_min_n
         self._authority = 1.0
         self.trace = ControllerTrace()
         self._started = False
@@ -393,8 +393,7 @@ class DualLoopController:
         scale = 1.0
         if self._schedule:
             p = self.params
-            push = np.array([0.0, 0.0, GRAVITY_MPS2]) - est.accel_disturbance_mps2
-            need = p.mass_kg * float(np.linalg.norm(push)) / 4.0
+            need = p.hover_rotor_thrust_n(est.accel_disturbance_mps2)
             ratio = min(max((need - p.rotor_thrust_min_n) / self._room0, 0.25), 1.0)
             if abs(ratio - self._authority) > 0.05:  # rebuild the Hessian only on a real change
                 self._authority = ratio

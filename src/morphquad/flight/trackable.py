@@ -141,12 +141,7 @@ def trackable_planner_options(
         )
     floor = m.rotor_floor
     if vehicle is not None:
-        import numpy as np
-
-        from morphquad.constants import GRAVITY_MPS2
-
-        ext = np.asarray(base.external_acceleration_mps2, dtype=float)
-        hover = vehicle.mass_kg * float(np.linalg.norm(np.array([0.0, 0.0, GRAVITY_MPS2]) - ext)) / 4.0
+        hover = vehicle.hover_rotor_thrust_n(base.external_acceleration_mps2)
         room = (hover - vehicle.rotor_thrust_min_n) / (vehicle.rotor_thrust_max_n - vehicle.rotor_thrust_min_n)
         clip = (controller or ControllerOptions()).torque_reserve
         cap = clip + 0.5 * (room - clip) if room > clip else 0.5 * room

@@ -196,6 +196,17 @@ class VehicleParams:
         """Rotor speed at which four rotors carry the weight, rad/s."""
         return math.sqrt(self.weight_n / (NUM_ROTORS * self.thrust_coeff_n_per_radps2))
 
+    def hover_rotor_thrust_n(
+        self,
+        push_mps2: tuple[float, float, float] | np.ndarray = (0.0, 0.0, 0.0),
+        acceleration_mps2: tuple[float, float, float] | np.ndarray = (0.0, 0.0, 0.0),
+    ) -> float:
+        """Per-rotor thrust (N) that gives the acceleration ``acceleration_mps2`` (world, z up)
+        while the environment adds the acceleration ``push_mps2`` (an updraft, a calibrated
+        bias): ``m |a + g e3 - push| / 4``.  With both zero: the weight over four."""
+        specific = np.asarray(acceleration_mps2, dtype=float) + [0.0, 0.0, GRAVITY_MPS2] - np.asarray(push_mps2)
+        return self.mass_kg * float(np.linalg.norm(specific)) / NUM_ROTORS
+
     @property
     def thrust_to_weight(self) -> float:
         """Maximum total thrust over weight."""

@@ -202,7 +202,7 @@ def full_dynamics_optimum(
     opti.minimize(ca.sum1(T))
     opti.subject_to(T >= 0.02)
     f_lo, f_hi = vehicle.rotor_thrust_min_n, vehicle.rotor_thrust_max_n
-    hover_each = vehicle.weight_n / 4.0  # N per rotor
+    hover_each = vehicle.hover_rotor_thrust_n()  # N per rotor
     for j in range(n_seg):
         dt = T[j] / k_int
         for i in range(k_int):

@@ -7,7 +7,6 @@ import logging
 
 import numpy as np
 
-from morphquad.constants import GRAVITY_MPS2
 from morphquad.errors import InfeasibleProblemError
 from morphquad.model.params import VehicleParams
 from morphquad.scenarios.schema import Limits, Scenario
@@ -81,7 +80,7 @@ def validate_problem(
                 )
     ext = np.asarray(external_acceleration_mps2, dtype=float)
     for label, b in (("start", scenario.start), ("end", scenario.end)):
-        need = vehicle.mass_kg * float(np.linalg.norm(b.acceleration_mps2 + [0.0, 0.0, GRAVITY_MPS2] - ext)) / 4.0
+        need = vehicle.hover_rotor_thrust_n(ext, b.acceleration_mps2)
         if rotor_floor_n is not None and need < rotor_floor_n:
             raise InfeasibleProblemError(
                 f"the {label} state needs {need:.3f} N per rotor, below the planning floor {rotor_floor_n:.3f} N "
