@@ -308,7 +308,7 @@ class DualLoopController:
         self._gates = np.asarray(gate_times_s, dtype=float) if improved and opts.gate_weight > 1 else np.zeros(0)
         self._horizon = (np.arange(opts.outer_ny) + 1) * self.dt_out
         self._schedule = improved and opts.authority_schedule
-        self._yaw_aware = improved and opts.uses_preview
+        self._yaw_aware = improved  # read only with preview: the paper's formulation keeps yaw-0 angles
         # per-rotor room above the floor at hover
         self._room0 = params.hover_rotor_thrust_n() - params.rotor_thrust_min_n
         self._authority = 1.0

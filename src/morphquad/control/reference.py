@@ -28,7 +28,8 @@ def tilt_angles_at_yaw(roll: np.ndarray, pitch: np.ndarray, yaw: float) -> tuple
     ``pitch`` (...,) give at heading 0: the axis ``z = (sin t cos f, -sin f, cos t cos f)`` is
     rotated by ``-yaw`` about world z and decomposed again (:func:`tilt_angles_from_z`).  A
     controller that holds the yaw-0 angles while its vehicle has turned by ``yaw`` tilts its
-    thrust the wrong way by that angle (at 35 deg of tilt, 14 deg of yaw error is 1.4 m/s^2 sideways)."""
+    thrust the wrong way by that angle (at 35 deg of tilt in level flight, 14 deg of yaw error
+    is 2 g tan(35 deg) sin(7 deg) = 1.7 m/s^2 sideways)."""
     roll = np.asarray(roll, dtype=float)
     pitch = np.asarray(pitch, dtype=float)
     cf = np.cos(roll)

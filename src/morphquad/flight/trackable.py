@@ -114,15 +114,13 @@ def trackable_planner_options(
     the margins are *raised* to the tracking ones, never lowered (a caller's larger margin stays),
     except that the floor margin is capped by the room hover leaves above the rotors' minimum
     (``vehicle`` given), so a plan for a known updraft can still hover.  The cap is the
-    controller's collective clip (``torque_reserve``, default 1 % of the range) plus half the
-    room left above it, or half the room when hover sits below the clip: a plan whose descents go
-    below the clip asks for a collective the controller will not command.  Measured
-    (``benchmarks/robustness.py``, a 10 % lighter frame in RotorPy's air): the old cap of half the
-    room (1.7 % against the then 2 % clip) left the seven-stage and random-1 laps 14-46 cm above their
-    plan on every descent; with this cap random-1 passes every gate (RMSE 12.5 -> 2.5 cm) and
-    the seven-stage corridor missed one by 4.7 mm until the clip went to 1 %.  Three quarters of the room above the clip
-    passed the seven-stage corridor but gave random-3 a 39 s lap (instead of 75 s) fast enough
-    for the unmodelled lift to lift it 23 cm over a gate, so half it is.
+    controller's collective clip (``torque_reserve``) plus half the room left above it, or half
+    the room when hover sits below the clip: a plan whose descents go below the clip asks for a
+    collective the controller will not command.  Measured with ``benchmarks/robustness.py`` (a
+    10 % lighter frame in RotorPy's air): a cap of half the room (1.7 % of the range, under the
+    then 2 % clip) left the seven-stage and random-1 laps 14-46 cm above their plan on every
+    descent; three quarters of the room above the clip gave random-3 a lap fast enough (39 s
+    instead of 75 s) for the unmodelled lift to carry it 23 cm over a gate.
 
     A refinement left at the planner's defaults becomes :data:`TRACKING_REFINEMENT` (finer pieces:
     the margins cost lap time that more pieces win back; measured on the seven-stage corridor,
