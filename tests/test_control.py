@@ -273,3 +273,20 @@ def test_refined_plan_flown_at_the_measured_heading():
     assert m.all_gates_passed and m.qp_fallbacks == 0
     assert min(g.clearance_m for g in m.gates) > 0.005
     assert m.position_rmse_settled_m < 0.01
+
+
+def test_updraft_hop_starts_from_the_measured_push():
+    """A 1 m/s^2 push on every axis (upward included) on the Fig. 2 (a) hop: the lap is planned for
+    the push the hover measured, and its estimator starts from that estimate.  Starting from zero
+    instead, the controller first asks for no tilt, the torque left at the rotor floor cannot
+    catch up, and the error grows from 8.7 to 12.7 cm (5.96 cm RMSE after 0.5 s; 3.48 cm now)."""
+    from morphquad.flight.conditions import condition, fly_condition
+    from morphquad.scenarios import load_scenario
+
+    done = fly_condition(load_scenario("paper-fig2-a"), get_preset("morphing"), condition("updraft"), seed=0)
+    assert done.replanned
+    np.testing.assert_allclose(done.flight.options.initial_disturbance_mps2, done.measured_bias_mps2)
+    m = done.flight.metrics
+    assert done.flight.passed and m.qp_fallbacks == 0
+    assert m.position_rmse_settled_m < 0.045
+    assert m.position_max_error_m < 0.1

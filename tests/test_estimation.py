@@ -121,3 +121,23 @@ def test_disturbance_observer_measures_a_steady_push():
     assert bias[2] == pytest.approx(9.81 * 0.1, abs=0.1) and np.abs(bias[:2]).max() < 0.1
     bias = measure_bias(sc, v, FlightOptions(sensors="onboard", disturbance_mps2=2.0))
     np.testing.assert_allclose(bias, [1.0, 1.0, 1.0], atol=0.15)
+
+
+def test_initial_disturbance_is_the_first_estimate():
+    """Both estimators start their acceleration-disturbance estimate where they are told to."""
+    from morphquad.estimation.estimator import TruthEstimator
+    from morphquad.flight.run import FlightOptions
+    from morphquad.errors import OptionsError
+
+    v = get_preset("morphing")
+    s0 = flat_state(v, FigureEight().sample([0.0])).plant_state(0)
+    push = np.array([0.3, -0.2, 1.0])
+    truth = TruthEstimator(v, initial_disturbance_mps2=push)
+    truth.push(0.0, None, [], s0.arm_length_m, s0.servo_angle_rad, s0.rotor_speed_radps, s0)
+    np.testing.assert_array_equal(truth.estimate(0.0).accel_disturbance_mps2, push)
+    est = StateEstimator(v, sensor_preset("mocap"), 0.001, s0, np.random.default_rng(0), initial_disturbance_mps2=push)
+    np.testing.assert_array_equal(est.estimate(0.0).accel_disturbance_mps2, push)
+    assert FlightOptions(initial_disturbance_mps2=push).initial_disturbance_mps2 == (0.3, -0.2, 1.0)
+    for bad in ((1.0, 2.0), (0.0, float("nan"), 0.0), 3.0):
+        with pytest.raises(OptionsError, match="initial_disturbance_mps2"):
+            FlightOptions(initial_disturbance_mps2=bad)

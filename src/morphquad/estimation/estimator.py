@@ -138,10 +138,12 @@ class StateEstimate:
 class _Observers:
     """The disturbance observers, run at every controller tick (module docstring, part 3)."""
 
-    def __init__(self, vehicle: VehicleParams, options: EstimatorOptions):
+    def __init__(self, vehicle: VehicleParams, options: EstimatorOptions, d_acc0=None):
         self.o = options
         self.c = pack_vehicle(vehicle)
         self.state = np.zeros(18)
+        if d_acc0 is not None:
+            self.state[0:3] = np.asarray(d_acc0, dtype=float).reshape(3)
         self._started = False
         self._wn = 2.0 * math.pi * options.torque_filter_hz
 
@@ -184,11 +186,17 @@ class _Observers:
 
 
 class TruthEstimator:
-    """``ideal`` sensors: the true state, and the disturbance observers on perfect measurements."""
+    """``ideal`` sensors: the true state, and the disturbance observers on perfect measurements.
 
-    def __init__(self, vehicle: VehicleParams, options: EstimatorOptions | None = None):
+    ``initial_disturbance_mps2`` (3,), optional: the acceleration-disturbance estimate at the
+    start (world frame; default zero), e.g. what a hover before the lap measured.
+    """
+
+    def __init__(
+        self, vehicle: VehicleParams, options: EstimatorOptions | None = None, *, initial_disturbance_mps2=None
+    ):
         self.options = options or EstimatorOptions()
-        self._obs = _Observers(vehicle, self.options)
+        self._obs = _Observers(vehicle, self.options, initial_disturbance_mps2)
         self._acc = np.zeros(3)
         self._rate = np.zeros(3)
         self._n = 0
@@ -264,6 +272,9 @@ class StateEstimator:
     rng : numpy.random.Generator
         Draws the initial estimation error (one pose fix).
     options : EstimatorOptions, optional
+    initial_disturbance_mps2 : (3,) array, optional
+        The acceleration-disturbance estimate at the start (world frame; default zero): a lap
+        that continues a hover starts from what the hover measured.
     """
 
     def __init__(
@@ -274,6 +285,8 @@ class StateEstimator:
         initial: PlantState,
         rng: np.random.Generator,
         options: EstimatorOptions | None = None,
+        *,
+        initial_disturbance_mps2=None,
     ):
         self.v = vehicle
         self.o = o = options or EstimatorOptions()
@@ -345,7 +358,7 @@ class StateEstimator:
         self._acc_sum = np.zeros(3)
         self._rate_sum = np.zeros(3)
         self._nsum = 0
-        self._obs = _Observers(vehicle, o)
+        self._obs = _Observers(vehicle, o, initial_disturbance_mps2)
         self._last_t: float | None = None
 
     # ------------------------------------------------------------------ input

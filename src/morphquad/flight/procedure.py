@@ -7,6 +7,11 @@ authority; a plan made without knowing it descends faster than the vehicle then 
 of hover lets the estimator's disturbance observer measure the push; when it exceeds
 ``min_bias_mps2`` the lap is planned with it as a steady external acceleration
 (:class:`~morphquad.flatness.map.FlatnessOptions`), and the controller rejects what remains.
+The lap continues the hover, so its estimator starts from the measured push
+(``FlightOptions.initial_disturbance_mps2``) instead of learning it again while the lap begins:
+starting from zero, the controller first asks for no tilt against a 1 m/s^2 sideways push, and
+at the rotor floor the torque left cannot make up the lag (Fig. 2 (a): 5.96 cm RMSE after 0.5 s,
+3.48 cm with the estimate carried over).
 """
 
 from __future__ import annotations
@@ -148,6 +153,8 @@ def fly_scenario(
                 base, external_acceleration_mps2=(float(bias[0]), float(bias[1]), float(bias[2]))
             )
             replanned = True
+        # the lap continues the hover: the estimator starts from what the hover measured
+        opts = dataclasses.replace(opts, initial_disturbance_mps2=(float(bias[0]), float(bias[1]), float(bias[2])))
     plan = plan_for_tracking(
         scenario,
         vehicle,

@@ -59,6 +59,10 @@ class FlightOptions:
     initial_offset_m : tuple of 3 floats
         Initial position deviation from the plan (default (0.05, -0.05, 0.05) m: "minor
         initial deviations").
+    initial_disturbance_mps2 : tuple of 3 floats
+        The estimator's acceleration-disturbance estimate at the start (world frame, default
+        zero). :func:`~morphquad.flight.procedure.fly_scenario` sets it to what the hover before
+        the lap measured: on a vehicle the lap continues that hover with the same estimator.
     tail_s : float
         Flight past the plan's end, hovering at the end point (default 0.5 s).
     plant : str
@@ -76,6 +80,7 @@ class FlightOptions:
     disturbance_mps2: float = 0.01
     seed: int = 0
     initial_offset_m: tuple[float, float, float] = (0.05, -0.05, 0.05)
+    initial_disturbance_mps2: tuple[float, float, float] = (0.0, 0.0, 0.0)
     tail_s: float = 0.5
     plant: str = "morphquad"
     divergence_m: float = 2.0
@@ -94,10 +99,15 @@ class FlightOptions:
             raise OptionsError(f"divergence_m must be > 0, got {self.divergence_m}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise OptionsError(f"seed must be an integer >= 0, got {self.seed!r}")
-        off = tuple(float(x) for x in self.initial_offset_m)
-        if len(off) != 3 or not all(math.isfinite(x) for x in off):
-            raise OptionsError(f"initial_offset_m must be 3 finite numbers, got {self.initial_offset_m!r}")
-        object.__setattr__(self, "initial_offset_m", off)
+        for name in ("initial_offset_m", "initial_disturbance_mps2"):
+            raw = getattr(self, name)
+            try:
+                vec = tuple(float(x) for x in raw)
+            except (TypeError, ValueError):
+                vec = ()
+            if len(vec) != 3 or not all(math.isfinite(x) for x in vec):
+                raise OptionsError(f"{name} must be 3 finite numbers, got {raw!r}")
+            object.__setattr__(self, name, vec)
 
     @property
     def sensor_suite(self) -> SensorSuite:
@@ -165,10 +175,14 @@ def fly_plan(
     duration = plan.lap_time_s + opts.tail_s if duration_s is None else duration_s
     steps = int(round(duration / dt))
     if suite.ideal:
-        estimator: StateEstimator | TruthEstimator = TruthEstimator(model, opts.estimator)
+        estimator: StateEstimator | TruthEstimator = TruthEstimator(
+            model, opts.estimator, initial_disturbance_mps2=opts.initial_disturbance_mps2
+        )
         stream = None
     else:
-        estimator = StateEstimator(model, suite, dt, s0, rng_est, opts.estimator)
+        estimator = StateEstimator(
+            model, suite, dt, s0, rng_est, opts.estimator, initial_disturbance_mps2=opts.initial_disturbance_mps2
+        )
         stream = SensorStream(suite, steps, dt, rng_sens)
     autopilot = Autopilot(ctrl, estimator)
     dist = UniformDisturbance(amplitude_mps2=opts.disturbance_mps2) if opts.disturbance_mps2 > 0 else None
