@@ -125,9 +125,9 @@ def test_disturbance_observer_measures_a_steady_push():
 
 def test_initial_disturbance_is_the_first_estimate():
     """Both estimators start their acceleration-disturbance estimate where they are told to."""
+    from morphquad.errors import OptionsError
     from morphquad.estimation.estimator import TruthEstimator
     from morphquad.flight.run import FlightOptions
-    from morphquad.errors import OptionsError
 
     v = get_preset("morphing")
     s0 = flat_state(v, FigureEight().sample([0.0])).plant_state(0)
