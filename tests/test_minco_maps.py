@@ -179,6 +179,36 @@ def test_lbfgs_rosenbrock():
     np.testing.assert_allclose(res.x, [1, 1], atol=1e-6)
 
 
+def test_lbfgs_interpolated_backtracking_lands_on_a_quadratic_minimum():
+    """Along a line a quadratic is its own interpolant: the first trial (a unit move, 10 times
+    the distance to the minimiser) is rejected and the interpolated backtrack lands on the
+    minimiser at the second trial; bisection needs a ladder of halvings."""
+    a = 25.0
+
+    def f(x):
+        return 0.5 * a * x[0] ** 2, np.array([a * x[0]])
+
+    runs = {}
+    for interp in (True, False):
+        runs[interp] = minimize_lbfgs(
+            f, np.array([0.1]), LbfgsOptions(max_iterations=1, interpolate=interp, relative_decrease=0)
+        )
+    # steepest descent from 0.1, first trial a unit move (step 1 / |g|) to -0.9
+    assert abs(runs[True].x[0]) < 1e-12 and runs[True].evaluations == 3
+    assert runs[False].evaluations == 5 and runs[False].x[0] == pytest.approx(-0.025)
+    for interp in (True, False):  # both still solve Rosenbrock
+        res = minimize_lbfgs(
+            lambda x: (
+                (1 - x[0]) ** 2 + 100 * (x[1] - x[0] ** 2) ** 2,
+                np.array([-2 * (1 - x[0]) - 400 * x[0] * (x[1] - x[0] ** 2), 200 * (x[1] - x[0] ** 2)]),
+            ),
+            np.array([-1.2, 1.0]),
+            LbfgsOptions(gradient_tolerance=1e-10, relative_decrease=0, interpolate=interp),
+        )
+        assert res.status is LbfgsStatus.CONVERGED
+        np.testing.assert_allclose(res.x, [1, 1], atol=1e-6)
+
+
 @pytest.mark.parametrize("s", [3, 4])
 def test_band_lu_matches_lapack(s):
     """The pivot-free band LU agrees with LAPACK's pivoted solve over a wide range of durations."""

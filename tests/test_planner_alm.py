@@ -192,7 +192,7 @@ def test_a_refinement_that_does_not_improve_is_announced(caplog):
     sc, v = load_scenario("paper-fig2-b"), get_preset("morphing")
     with caplog.at_level(logging.WARNING, logger="morphquad.planning.planner"):
         stalled = Planner(
-            PlannerOptions(rigid=True, refine_pieces=12, refine_max_pieces=12, refine_allocation="uniform")
+            PlannerOptions(rigid=True, refine_pieces=16, refine_max_pieces=16, refine_allocation="uniform")
         ).plan(sc, v)
     assert "did not shorten the coarse plan" in caplog.text
     caplog.clear()

@@ -135,6 +135,13 @@ def minimize_lbfgs(
             fn, gn = call(xn)
             if not (fn <= f + opts.c1 * step * dg):
                 hi = step
+                if opts.interpolate and lo == 0.0 and np.isfinite(fn):
+                    # minimiser of the quadratic through f, the slope dg at 0 and fn at step,
+                    # kept within [0.1, 0.5] of the step (safeguarded backtracking)
+                    curv = fn - f - dg * step
+                    trial = -dg * step * step / (2.0 * curv) if curv > 0 else 0.5 * step
+                    step = min(max(trial, 0.1 * step), 0.5 * step)
+                    continue
             elif float(np.dot(gn, d)) < opts.c2 * dg:
                 lo = step
             else:

@@ -25,6 +25,10 @@ class LbfgsOptions:
         Wolfe constants (defaults 1e-4 and 0.9).
     max_line_search : int
         Trial steps per iteration (default 60).
+    interpolate : bool
+        Backtrack to the minimiser of the quadratic through the cost and slope at the start and
+        the cost at the rejected step, kept in [0.1, 0.5] of it (default True); False halves the
+        step (Lewis-Overton's plain bisection).
     """
 
     memory: int = 32
@@ -35,3 +39,4 @@ class LbfgsOptions:
     c1: float = 1e-4
     c2: float = 0.9
     max_line_search: int = 60
+    interpolate: bool = True
