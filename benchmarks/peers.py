@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import statistics
 import subprocess
 import sys
@@ -26,6 +25,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _cli import morphquad_command
 
 HERE = Path(__file__).resolve().parent
 PEER = HERE.parents[1] / "shared" / "peers" / "togt"
@@ -136,8 +136,7 @@ def recheck_togt(csv: Path, scenario, vehicle) -> dict:
 
 def whole_process(pairs: int) -> dict:
     """Interleaved whole-process wall times: our CLI's one-shot Split-S plan vs TOGT's driver."""
-    exe = shutil.which("morphquad")
-    head = [exe] if exe else [sys.executable, "-m", "morphquad.cli.main"]
+    head = morphquad_command()
     ours_cmd = [*head, "plan", "split-s", "--rigid", "--fast", "--json"]
     peer_cmd = [
         str(DRIVER),

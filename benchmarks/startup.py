@@ -6,24 +6,28 @@ Each command runs ``--runs`` times, the commands interleaved (A B C ... A B C) s
 moment of the machine hits all of them alike; the table gives the median and the fastest run,
 beside the bare interpreter (``python -c pass``) measured in the same loop.  Machines differ
 3-4x in speed: compare the commands with the interpreter row.
+
+The command is the console script installed beside this interpreter (``_cli.morphquad_command``),
+not a pyenv shim in front of it.
 """
 
 from __future__ import annotations
 
 import argparse
-import shutil
 import statistics
 import subprocess
 import sys
 import time
+
+from _cli import morphquad_command
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", type=int, default=10)
     args = ap.parse_args()
-    exe = shutil.which("morphquad")
-    head = [exe] if exe else [sys.executable, "-m", "morphquad.cli.main"]
+    head = morphquad_command()
+    print(f"command: {' '.join(head)}")
     commands = {
         "python -c pass": [sys.executable, "-c", "pass"],
         "morphquad --version": [*head, "--version"],
