@@ -1,6 +1,7 @@
 """Robustness matrix: flight conditions x scenarios x seeds, the improved dual-loop MPC on the estimator.
 
-Run: ``python benchmarks/robustness.py [--seeds 3] [--jobs 2] [--scenarios ...] [--conditions ...]``.
+Run: ``python benchmarks/robustness.py [--seeds 3] [--jobs 2] [--scenarios ...] [--conditions ...]
+[--set OPTION=VALUE ...]`` (``--set`` overrides controller options for an A/B study).
 
 Every flight follows the same procedure (:func:`morphquad.flight.conditions.fly_condition`): for a
 RotorPy plant with aerodynamics, one identification flight first (drag and lift fitted from its log,
@@ -19,6 +20,7 @@ does not fly) and seeded random tracks (5-8 gates within +-8 m, holes 0.15-0.35 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import time
@@ -35,9 +37,10 @@ SCENARIOS = (
 )
 
 
-def run_cell(args: tuple[str, str, int]) -> dict:
-    """One flight: (scenario, condition, seed) -> its numbers."""
-    name, cond_name, seed = args
+def run_cell(args: tuple[str, str, int, dict]) -> dict:
+    """One flight: (scenario, condition, seed, controller option overrides) -> its numbers."""
+    name, cond_name, seed, overrides = args
+    from morphquad.control import ControllerOptions
     from morphquad.flight.conditions import condition, fly_condition
     from morphquad.model import get_preset
     from morphquad.scenarios.random import scenario_or_random_track
@@ -45,7 +48,9 @@ def run_cell(args: tuple[str, str, int]) -> dict:
     t0 = time.perf_counter()
     sc = scenario_or_random_track(name)
     try:
-        done = fly_condition(sc, get_preset("morphing"), condition(cond_name), seed=seed)
+        done = fly_condition(
+            sc, get_preset("morphing"), condition(cond_name), seed=seed, controller=ControllerOptions(**overrides)
+        )
     except Exception as exc:  # a failed case is a row, never a lost matrix
         return {
             "scenario": name,
@@ -91,8 +96,21 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--scenarios", nargs="*", default=list(SCENARIOS))
     ap.add_argument("--conditions", nargs="*", default=list(CONDITION_NAMES))
+    ap.add_argument(
+        "--set",
+        nargs="*",
+        default=[],
+        metavar="OPTION=VALUE",
+        help="controller option overrides for an A/B study, values as JSON (e.g. authority_schedule=false)",
+    )
     args = ap.parse_args()
-    cells = [(s, c, k) for s in args.scenarios for c in args.conditions for k in range(args.seeds)]
+    overrides = {}
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep:
+            ap.error(f"--set takes OPTION=VALUE, got {item!r}")
+        overrides[key] = json.loads(value)
+    cells = [(s, c, k, overrides) for s in args.scenarios for c in args.conditions for k in range(args.seeds)]
     t0 = time.perf_counter()
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")  # one thread per process (README: performance notes)
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
@@ -100,8 +118,9 @@ def main() -> None:
     from rich.console import Console
     from rich.table import Table
 
+    study = f" {overrides}" if overrides else ""
     table = Table(
-        title=f"robustness: improved dual-loop MPC, {args.seeds} seeds per cell "
+        title=f"robustness: improved dual-loop MPC{study}, {args.seeds} seeds per cell "
         f"({len(rows)} flights, {time.perf_counter() - t0:.0f} s)"
     )
     for col in (

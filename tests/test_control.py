@@ -290,3 +290,8 @@ def test_updraft_hop_starts_from_the_measured_push():
     assert done.flight.passed and m.qp_fallbacks == 0
     assert m.position_rmse_settled_m < 0.045
     assert m.position_max_error_m < 0.1
+    # fly_plan on its own starts from the push the plan was made for
+    short = fly_plan(done.plan, FlightOptions(sensors="ideal", disturbance_mps2=2.0), duration_s=0.05)
+    np.testing.assert_allclose(
+        short.estimates.accel_disturbance_mps2[0], done.plan.flatness.external_acceleration_mps2, atol=0.05
+    )

@@ -138,6 +138,7 @@ def test_initial_disturbance_is_the_first_estimate():
     est = StateEstimator(v, sensor_preset("mocap"), 0.001, s0, np.random.default_rng(0), initial_disturbance_mps2=push)
     np.testing.assert_array_equal(est.estimate(0.0).accel_disturbance_mps2, push)
     assert FlightOptions(initial_disturbance_mps2=push).initial_disturbance_mps2 == (0.3, -0.2, 1.0)
+    assert FlightOptions().initial_disturbance_mps2 is None  # fly_plan: the plan's planned push
     for bad in ((1.0, 2.0), (0.0, float("nan"), 0.0), 3.0):
         with pytest.raises(OptionsError, match="initial_disturbance_mps2"):
             FlightOptions(initial_disturbance_mps2=bad)

@@ -59,10 +59,12 @@ class FlightOptions:
     initial_offset_m : tuple of 3 floats
         Initial position deviation from the plan (default (0.05, -0.05, 0.05) m: "minor
         initial deviations").
-    initial_disturbance_mps2 : tuple of 3 floats
-        The estimator's acceleration-disturbance estimate at the start (world frame, default
-        zero). :func:`~morphquad.flight.procedure.fly_scenario` sets it to what the hover before
-        the lap measured: on a vehicle the lap continues that hover with the same estimator.
+    initial_disturbance_mps2 : tuple of 3 floats or None
+        The estimator's acceleration-disturbance estimate at the start (world frame). None
+        (default): the steady push the plan was made for (``plan.flatness``; zero unless the plan
+        was made for a measured push). :func:`~morphquad.flight.procedure.fly_scenario` sets it
+        to what the hover before the lap measured: on a vehicle the lap continues that hover with
+        the same estimator.
     tail_s : float
         Flight past the plan's end, hovering at the end point (default 0.5 s).
     plant : str
@@ -80,7 +82,7 @@ class FlightOptions:
     disturbance_mps2: float = 0.01
     seed: int = 0
     initial_offset_m: tuple[float, float, float] = (0.05, -0.05, 0.05)
-    initial_disturbance_mps2: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    initial_disturbance_mps2: tuple[float, float, float] | None = None
     tail_s: float = 0.5
     plant: str = "morphquad"
     divergence_m: float = 2.0
@@ -101,6 +103,8 @@ class FlightOptions:
             raise OptionsError(f"seed must be an integer >= 0, got {self.seed!r}")
         for name in ("initial_offset_m", "initial_disturbance_mps2"):
             raw = getattr(self, name)
+            if raw is None and name == "initial_disturbance_mps2":
+                continue
             try:
                 vec = tuple(float(x) for x in raw)
             except (TypeError, ValueError):
@@ -174,15 +178,14 @@ def fly_plan(
     dt = opts.sim.dt_s
     duration = plan.lap_time_s + opts.tail_s if duration_s is None else duration_s
     steps = int(round(duration / dt))
+    d0 = opts.initial_disturbance_mps2
+    if d0 is None:
+        d0 = plan.flatness.external_acceleration_mps2
     if suite.ideal:
-        estimator: StateEstimator | TruthEstimator = TruthEstimator(
-            model, opts.estimator, initial_disturbance_mps2=opts.initial_disturbance_mps2
-        )
+        estimator: StateEstimator | TruthEstimator = TruthEstimator(model, opts.estimator, initial_disturbance_mps2=d0)
         stream = None
     else:
-        estimator = StateEstimator(
-            model, suite, dt, s0, rng_est, opts.estimator, initial_disturbance_mps2=opts.initial_disturbance_mps2
-        )
+        estimator = StateEstimator(model, suite, dt, s0, rng_est, opts.estimator, initial_disturbance_mps2=d0)
         stream = SensorStream(suite, steps, dt, rng_sens)
     autopilot = Autopilot(ctrl, estimator)
     dist = UniformDisturbance(amplitude_mps2=opts.disturbance_mps2) if opts.disturbance_mps2 > 0 else None
