@@ -101,7 +101,7 @@ def main() -> None:
         nargs="*",
         default=[],
         metavar="OPTION=VALUE",
-        help="controller option overrides for an A/B study, values as JSON (e.g. authority_schedule=false)",
+        help="controller option overrides for an A/B study, values as JSON (e.g. gate_weight=1 torque_reserve=0.02)",
     )
     args = ap.parse_args()
     overrides = {}

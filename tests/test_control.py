@@ -279,7 +279,9 @@ def test_updraft_hop_starts_from_the_measured_push():
     """A 1 m/s^2 push on every axis (upward included) on the Fig. 2 (a) hop: the lap is planned for
     the push the hover measured, and its estimator starts from that estimate.  Starting from zero
     instead, the controller first asks for no tilt, the torque left at the rotor floor cannot
-    catch up, and the error grows from 8.7 to 12.7 cm (5.96 cm RMSE after 0.5 s; 3.48 cm now)."""
+    catch up, and the error grows from 8.7 to 12.7 cm (5.96 cm RMSE after 0.5 s).  With the
+    estimate carried over, softening the position weight at low authority (the schedule this
+    controller had) only slowed the recovery: 3.49 cm with it, 0.73 cm without."""
     from morphquad.flight.conditions import condition, fly_condition
     from morphquad.scenarios import load_scenario
 
@@ -288,7 +290,7 @@ def test_updraft_hop_starts_from_the_measured_push():
     np.testing.assert_allclose(done.flight.options.initial_disturbance_mps2, done.measured_bias_mps2)
     m = done.flight.metrics
     assert done.flight.passed and m.qp_fallbacks == 0
-    assert m.position_rmse_settled_m < 0.045
+    assert m.position_rmse_settled_m < 0.015
     assert m.position_max_error_m < 0.1
     # fly_plan on its own starts from the push the plan was made for
     short = fly_plan(done.plan, FlightOptions(sensors="ideal", disturbance_mps2=2.0), duration_s=0.05)

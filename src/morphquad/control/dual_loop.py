@@ -94,11 +94,6 @@ class ControllerOptions:
         With the torque-priority allocation, the inner loop's roll/pitch torque bound assumes the
         collective may move by this fraction of the rotor-thrust range to carry the torque
         (default 0: measured to destabilise the outer loop at the floor; kept as an option).
-    authority_schedule : bool
-        Improved controller: scale the outer position weight by the square of the share of the
-        rotors' downward room that the estimated steady push leaves at hover (the share floored at
-        a quarter): a 1 m/s^2 updraft or a 10 % lighter frame leave a third of it, and the full
-        gain then drives the vehicle into the floor and oscillates (default True).
     gate_weight : float
         Improved controller: the outer MPC weighs its predicted position error at each gate's
         pass time by up to this factor (a Gaussian in time of width ``gate_window_s``), so the
@@ -134,7 +129,6 @@ class ControllerOptions:
     drag_feed_forward: bool | None = None
     allocation_priority: str | None = None
     collective_shift: float = 0.0
-    authority_schedule: bool = True
     gate_weight: float = 10.0
     gate_window_s: float = 0.15
 
@@ -307,11 +301,7 @@ class DualLoopController:
         self._lift = params.translational_lift_n_per_mps2 if improved else 0.0
         self._gates = np.asarray(gate_times_s, dtype=float) if improved and opts.gate_weight > 1 else np.zeros(0)
         self._horizon = (np.arange(opts.outer_ny) + 1) * self.dt_out
-        self._schedule = improved and opts.authority_schedule
         self._yaw_aware = improved  # read only with preview: the paper's formulation keeps yaw-0 angles
-        # per-rotor room above the floor at hover
-        self._room0 = params.hover_rotor_thrust_n() - params.rotor_thrust_min_n
-        self._authority = 1.0
         self.trace = ControllerTrace()
         self._started = False
         self._next_inner = 0.0
@@ -352,8 +342,8 @@ class DualLoopController:
             ref = r.window(r.position_m, k, ny, self.ratio) if opts.uses_preview else r.position_m[k]
             cmd = self.outer.step(est.position_m, est.velocity_mps, ref)
         else:  # error to the plan, driven to zero; the plan's acceleration is the feed-forward
-            if self._gates.size or self._schedule:
-                self.outer.mpc.set_output_weights(self._weights(t, est))
+            if self._gates.size:
+                self.outer.mpc.set_output_weights(self._weights(t))
             ff = r.acceleration_mps2[k].copy()
             if self._reject:
                 ff -= est.accel_disturbance_mps2
@@ -387,30 +377,16 @@ class DualLoopController:
         tr.outer_filtered.append([cmd.roll_rad, cmd.pitch_rad, cmd.thrust_n])
         tr.fallbacks_outer += int(cmd.step.fallback)
 
-    def _weights(self, t: float, est: StateEstimate):
-        """Per-step output weight factors of the outer horizon: the gate emphasis times the
-        authority schedule (None when both are 1)."""
-        scale = 1.0
-        if self._schedule:
-            p = self.params
-            need = p.hover_rotor_thrust_n(est.accel_disturbance_mps2)
-            ratio = min(max((need - p.rotor_thrust_min_n) / self._room0, 0.25), 1.0)
-            if abs(ratio - self._authority) > 0.05:  # rebuild the Hessian only on a real change
-                self._authority = ratio
-            scale = self._authority**2
-        bump = None
-        if self._gates.size:
-            ahead = t + self._horizon
-            d = np.abs(ahead[:, None] - self._gates[None, :]).min(axis=1)
-            bump = np.exp(-0.5 * (d / self.options.gate_window_s) ** 2)
-            if bump.max() < 1e-3:
-                bump = None
-        if bump is None and scale == 1.0:
+    def _weights(self, t: float):
+        """Per-step output weight factors of the outer horizon, the gate emphasis (None when
+        no gate is near)."""
+        ahead = t + self._horizon
+        d = np.abs(ahead[:, None] - self._gates[None, :]).min(axis=1)
+        bump = np.exp(-0.5 * (d / self.options.gate_window_s) ** 2)
+        if bump.max() < 1e-3:
             return None
         f = np.full((self._horizon.size, 6), 1.0)
-        f[:, :3] = scale
-        if bump is not None:
-            f[:, :3] *= 1.0 + (self.options.gate_weight - 1.0) * bump[:, None]
+        f[:, :3] = 1.0 + (self.options.gate_weight - 1.0) * bump[:, None]
         return f
 
     def _inner_step(self, t: float, est: StateEstimate) -> None:
