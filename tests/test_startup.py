@@ -1,5 +1,6 @@
 """Start-up stays light: importing morphquad, --version, --help, listing and refusing bad input
-load no numba kernel, scipy, matplotlib, casadi, rotorpy, dask, pyarrow, plotly or foxglove."""
+load no numba kernel, scipy, matplotlib, casadi, rotorpy, dask, pyarrow, plotly, foxglove or
+pydantic."""
 
 import json
 import subprocess
@@ -20,6 +21,7 @@ HEAVY = (
     "foxglove",
     "mcap",
     "daqp",
+    "pydantic",  # file schemas only; typer 0.29 imports it to coerce every parameter (+0.15-0.2 s)
 )
 
 PROBE = """
@@ -55,14 +57,15 @@ def _cli(*args: str) -> str:
         _cli("--help"),
         _cli("plan", "--help"),
         _cli("scenarios"),
-        _cli("sweep", "--list"),
+        pytest.param(_cli("sweep", "--list"), id="sweep-list"),
         _cli("plan", "no-such-scenario"),
         _cli("track", "x", "--seed", "-1"),
         _cli("track", "no-such-scenario"),
         _cli("bound", "no-such-scenario"),
     ],
 )
-def test_light_start(body):
+def test_light_start(body, request):
     loaded = _modules(body)
-    heavy = sorted(m for m in loaded if m.split(".")[0] in HEAVY)
+    allowed = {"pydantic", "pydantic_core"} if request.node.callspec.id == "sweep-list" else set()  # reads files
+    heavy = sorted(m for m in loaded if m.split(".")[0] in HEAVY and m.split(".")[0] not in allowed)
     assert not heavy, heavy
