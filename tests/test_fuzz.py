@@ -173,3 +173,25 @@ def test_garbage_files_exit_2(tmp_path, blob):
         r = RUNNER.invoke(app, [*args, str(f)])
         _check(r)
         assert r.exit_code == 2, r.output
+
+
+def test_a_huge_gate_is_refused_naming_the_field(tmp_path):
+    """Found by the mutation fuzz above (lowest-dependency CI job): a pentagon of circumradius
+    1.5e308 m overflowed the gate geometry into a singular matrix and a traceback (exit 1).
+    Sizes are now at most 1 km and coordinates within 100 km."""
+    f = tmp_path / "huge.toml"
+    f.write_text(
+        'name = "fuzz"\nvehicle = "morphing"\n[start]\nposition = [-2.0, 0.0, 1.2]\n[end]\nposition = [2.0, 0.0, 1.2]\n'
+        '[[waypoints]]\nshape = "pentagon"\nposition = [0.0, 0.0, 1.0]\nrpy_deg = [0.0, -90.0, 0.0]\n'
+        "radius_m = 1.5292091183395417e+308\n"
+    )
+    r = RUNNER.invoke(app, ["plan", str(f), "--fast"])
+    assert r.exit_code == 2, (r.exit_code, r.output, r.exception)
+    assert "waypoints.0.radius_m" in r.output
+    f.write_text(
+        f.read_text()
+        .replace("radius_m = 1.5292091183395417e+308", "radius_m = 0.5")
+        .replace("position = [0.0, 0.0, 1.0]", "position = [1.0e6, 0.0, 1.0]")
+    )
+    r = RUNNER.invoke(app, ["plan", str(f), "--fast"])
+    assert r.exit_code == 2 and "waypoints.0.position" in r.output, r.output

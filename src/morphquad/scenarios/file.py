@@ -12,8 +12,12 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 """A number (an int is accepted; a string or a boolean is refused), finite."""
-Vec3 = tuple[Finite, Finite, Finite]
-Positive = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0)]
+Coordinate = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-1e5, le=1e5)]
+"""A finite number within +-100 km (positions, velocities, angles): beyond that the geometry
+overflows long before the planner could say anything useful."""
+Vec3 = tuple[Coordinate, Coordinate, Coordinate]
+Positive = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0, le=1000)]
+"""A size in metres, > 0 and at most 1 km (a hole, a window side)."""
 
 MAX_WAYPOINTS = 500
 SIZE_FIELDS = {
@@ -53,8 +57,8 @@ class WaypointFile(_Model):
     height_m: Positive | None = None
     radius_m: Positive | None = None
     side_m: Positive | None = None
-    vertices_m: list[tuple[Finite, Finite]] | None = None
-    margin_m: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0)] = 0.0
+    vertices_m: list[tuple[Coordinate, Coordinate]] | None = None
+    margin_m: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0, le=1000)] = 0.0
     length_m: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0, le=1000)] = 0.0
     midpoints: Annotated[int, Field(strict=True, ge=0, le=20)] = 0
 
