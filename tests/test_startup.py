@@ -48,24 +48,25 @@ def _cli(*args: str) -> str:
     )
 
 
+LIGHT = [
+    "import morphquad",
+    "import morphquad.planning, morphquad.flight, morphquad.sweep, morphquad.report, morphquad.scenarios",
+    _cli("--version"),
+    _cli("--help"),
+    _cli("plan", "--help"),
+    _cli("scenarios"),
+    _cli("plan", "no-such-scenario"),
+    _cli("track", "x", "--seed", "-1"),
+    _cli("track", "no-such-scenario"),
+    _cli("bound", "no-such-scenario"),
+]
+
+
 @pytest.mark.parametrize(
-    "body",
-    [
-        "import morphquad",
-        "import morphquad.planning, morphquad.flight, morphquad.sweep, morphquad.report, morphquad.scenarios",
-        _cli("--version"),
-        _cli("--help"),
-        _cli("plan", "--help"),
-        _cli("scenarios"),
-        pytest.param(_cli("sweep", "--list"), id="sweep-list"),
-        _cli("plan", "no-such-scenario"),
-        _cli("track", "x", "--seed", "-1"),
-        _cli("track", "no-such-scenario"),
-        _cli("bound", "no-such-scenario"),
-    ],
+    ("body", "allowed"),
+    [(b, ()) for b in LIGHT] + [(_cli("sweep", "--list"), ("pydantic",))],  # it reads the sweep files
 )
-def test_light_start(body, request):
+def test_light_start(body, allowed):
     loaded = _modules(body)
-    allowed = {"pydantic", "pydantic_core"} if request.node.callspec.id == "sweep-list" else set()  # reads files
     heavy = sorted(m for m in loaded if m.split(".")[0] in HEAVY and m.split(".")[0] not in allowed)
     assert not heavy, heavy

@@ -10,8 +10,8 @@ of hover lets the estimator's disturbance observer measure the push; when it exc
 The lap continues the hover, so its estimator starts from the measured push
 (``FlightOptions.initial_disturbance_mps2``) instead of learning it again while the lap begins:
 starting from zero, the controller first asks for no tilt against a 1 m/s^2 sideways push, and
-at the rotor floor the torque left cannot make up the lag (Fig. 2 (a): 5.96 cm RMSE after 0.5 s,
-3.48 cm with the estimate carried over).
+at the rotor floor the torque left cannot make up the lag (Fig. 2 (a), ideal sensors, seed 0:
+5.96 cm RMSE after 0.5 s; 0.73 cm with the estimate carried over).
 """
 
 from __future__ import annotations
@@ -148,13 +148,12 @@ def fly_scenario(
         if on_progress is not None:
             on_progress("hover calibration")
         bias = measure_bias(scenario, vehicle, opts, plant_vehicle, calibration)
+        push = (float(bias[0]), float(bias[1]), float(bias[2]))
         if float(np.linalg.norm(bias)) >= calibration.min_bias_mps2:
-            base = dataclasses.replace(
-                base, external_acceleration_mps2=(float(bias[0]), float(bias[1]), float(bias[2]))
-            )
+            base = dataclasses.replace(base, external_acceleration_mps2=push)
             replanned = True
         # the lap continues the hover: the estimator starts from what the hover measured
-        opts = dataclasses.replace(opts, initial_disturbance_mps2=(float(bias[0]), float(bias[1]), float(bias[2])))
+        opts = dataclasses.replace(opts, initial_disturbance_mps2=push)
     plan = plan_for_tracking(
         scenario,
         vehicle,

@@ -40,6 +40,17 @@ class FlightStatus(str, Enum):
     DIVERGED = "diverged"  # stopped: the position error exceeded ``divergence_m``
 
 
+def _vec3(name: str, raw) -> tuple[float, float, float]:
+    """``raw`` as 3 finite floats, or an :class:`OptionsError` naming ``name``."""
+    try:
+        vec = tuple(float(x) for x in raw)
+    except (TypeError, ValueError):
+        vec = ()
+    if len(vec) != 3 or not all(math.isfinite(x) for x in vec):
+        raise OptionsError(f"{name} must be 3 finite numbers, got {raw!r}")
+    return vec
+
+
 @dataclass(frozen=True, kw_only=True)
 class FlightOptions:
     """Closed-loop flight options (keyword-only, documented defaults, unknown keywords raise).
@@ -64,7 +75,7 @@ class FlightOptions:
         (default): the steady push the plan was made for (``plan.flatness``; zero unless the plan
         was made for a measured push). :func:`~morphquad.flight.procedure.fly_scenario` sets it
         to what the hover before the lap measured: on a vehicle the lap continues that hover with
-        the same estimator.
+        the same estimator.  ``FlightResult.options`` holds the value used.
     tail_s : float
         Flight past the plan's end, hovering at the end point (default 0.5 s).
     plant : str
@@ -101,17 +112,11 @@ class FlightOptions:
             raise OptionsError(f"divergence_m must be > 0, got {self.divergence_m}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise OptionsError(f"seed must be an integer >= 0, got {self.seed!r}")
-        for name in ("initial_offset_m", "initial_disturbance_mps2"):
-            raw = getattr(self, name)
-            if raw is None and name == "initial_disturbance_mps2":
-                continue
-            try:
-                vec = tuple(float(x) for x in raw)
-            except (TypeError, ValueError):
-                vec = ()
-            if len(vec) != 3 or not all(math.isfinite(x) for x in vec):
-                raise OptionsError(f"{name} must be 3 finite numbers, got {raw!r}")
-            object.__setattr__(self, name, vec)
+        object.__setattr__(self, "initial_offset_m", _vec3("initial_offset_m", self.initial_offset_m))
+        if self.initial_disturbance_mps2 is not None:
+            object.__setattr__(
+                self, "initial_disturbance_mps2", _vec3("initial_disturbance_mps2", self.initial_disturbance_mps2)
+            )
 
     @property
     def sensor_suite(self) -> SensorSuite:
@@ -178,9 +183,9 @@ def fly_plan(
     dt = opts.sim.dt_s
     duration = plan.lap_time_s + opts.tail_s if duration_s is None else duration_s
     steps = int(round(duration / dt))
+    if opts.initial_disturbance_mps2 is None:  # resolved here, so the result records what was used
+        opts = dataclasses.replace(opts, initial_disturbance_mps2=plan.flatness.external_acceleration_mps2)
     d0 = opts.initial_disturbance_mps2
-    if d0 is None:
-        d0 = plan.flatness.external_acceleration_mps2
     if suite.ideal:
         estimator: StateEstimator | TruthEstimator = TruthEstimator(model, opts.estimator, initial_disturbance_mps2=d0)
         stream = None

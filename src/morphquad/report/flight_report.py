@@ -63,11 +63,7 @@ def flight_summary(result, *, scenario=None) -> dict:
         "seed": opts.seed,
         "initial_offset_m": list(opts.initial_offset_m),
         "plan_external_acceleration_mps2": list(result.plan.flatness.external_acceleration_mps2),
-        "initial_disturbance_estimate_mps2": list(
-            opts.initial_disturbance_mps2
-            if opts.initial_disturbance_mps2 is not None
-            else result.plan.flatness.external_acceleration_mps2
-        ),
+        "initial_disturbance_estimate_mps2": list(opts.initial_disturbance_mps2),
         "provenance": provenance(
             vehicle=result.plan.vehicle,
             scenario=scenario,
