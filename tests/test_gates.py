@@ -151,9 +151,18 @@ def test_crossing_points_vjp_mixed_balls_and_gates():
     )
 
 
-@pytest.mark.parametrize("name, rigid", [("slot", False), ("narrow-multigate", True), ("togt-7g-multiprisma", False)])
-def test_frame_fit_cost_gradient_matches_finite_differences(name, rigid):
-    """The frame-fit rows (through the body z axis of the flatness map) keep an exact gradient."""
+@pytest.mark.parametrize(
+    "name, rigid, refined",
+    [
+        ("slot", False, False),
+        ("narrow-multigate", True, False),
+        ("togt-7g-multiprisma", False, False),
+        ("slot", False, True),
+    ],
+)
+def test_frame_fit_cost_gradient_matches_finite_differences(name, rigid, refined):
+    """The frame-fit rows (through the body z axis of the flatness map) keep an exact gradient, also
+    with pieces sampled on 2 and 4 sub-intervals (``refine_samples``; the gate row on the last)."""
     sc = load_scenario(name)
     v = get_preset("morphing")
     morphing, arm = not rigid, v.arm_length_max_m
@@ -173,6 +182,10 @@ def test_frame_fit_cost_gradient_matches_finite_differences(name, rigid):
         free_end_arm=morphing,
     )
     rng = np.random.default_rng(7)
+    if refined:
+        pr.refine_samples([0, 1, 3])
+        pr.refine_samples([1])
+        assert pr.samples_per_piece.tolist()[:4] == [12, 24, 6, 12]
     pr.rho = 40.0
     pr.multipliers[...] = rng.uniform(0.0, 2.0, size=pr.multipliers.shape)
     x = initial_guess(pr, sc, gs, PlannerOptions(), v) + 0.05 * rng.normal(size=pr.layout.size)
@@ -182,7 +195,7 @@ def test_frame_fit_cost_gradient_matches_finite_differences(name, rigid):
         [(pr.cost_and_gradient(x + h * e)[0] - pr.cost_and_gradient(x - h * e)[0]) / (2 * h) for e in np.eye(x.size)]
     )
     np.testing.assert_allclose(grad, fd, rtol=1e-4, atol=1e-6 * (1 + np.abs(fd).max()))
-    assert np.any(pr.violations[:, cs.names.index("gate_frame")] != 0)  # the rows were evaluated
+    assert np.any(pr.violations[:, :, cs.names.index("gate_frame")] != 0)  # the rows were evaluated
 
 
 # ---------------------------------------------------------------- the frame clearance, independently

@@ -67,16 +67,55 @@ def test_multiplier_update_and_resampling():
     _, _, _, _, pr = _problem("paper-fig2-a", "morphing", True, 1, kappa=4)
     pr.rho = 10.0
     pr.violations[...] = -1.0
-    pr.violations[0, 0, 2, 1] = 0.3
+    pr.violations[0, 0, 0, 2, 1] = 0.3  # piece 0, sub-interval 0, row 0, node 2, rotor 1
     worst = pr.update_multipliers()
     assert worst == pytest.approx(0.3) and pr.multipliers.max() == pytest.approx(3.0)
     assert np.count_nonzero(pr.multipliers) == 1
-    pr.multipliers[0, 0, 3, 1] = 1.0  # neighbours 3.0 at node 2 and 1.0 at node 3
+    pr.multipliers[0, 0, 0, 3, 1] = 1.0  # neighbours 3.0 at node 2 and 1.0 at node 3
     pr.set_samples(8)  # doubled: old nodes kept, the new ones in between take the mean
-    lam = pr.multipliers[0, 0, :, 1]
+    lam = pr.multipliers[0, 0, 0, :, 1]
     assert lam.shape == (9,) and lam[4] == 3.0 and lam[6] == 1.0 and lam[5] == 2.0 and lam[3] == 1.5
     pr.set_samples(5)  # not a refinement: restart at zero
     assert not pr.multipliers.any()
+
+
+@pytest.mark.parametrize("kappa", [4, 5])
+def test_refining_one_piece_splits_its_nodes_and_keeps_the_others(kappa):
+    """``refine_samples``: a multiplier field linear in the piece's time stays the same field on the
+    new sub-intervals (a node kept keeps its value, a new one the mean of its neighbours); the other
+    pieces are untouched; a piece refined twice has four sub-intervals."""
+    _, _, _, _, pr = _problem("paper-fig2-a", "morphing", True, 1, kappa=kappa)
+    tau = np.linspace(0.0, 1.0, kappa + 1)
+    pr.multipliers[0, 0] = 1.0 + 2.0 * tau[None, :, None]
+    pr.multipliers[1, 0] = 7.0
+    pr.refine_samples([0])
+    assert pr.samples_per_piece.tolist() == [2 * kappa, kappa]
+    assert pr.multipliers.shape[1] == 2 and not pr.multipliers[1, 1].any()
+    for q in range(2):
+        want = 1.0 + 2.0 * (q + tau) / 2  # the same line in the piece's time
+        np.testing.assert_allclose(
+            pr.multipliers[0, q], np.broadcast_to(want[None, :, None], pr.multipliers[0, q].shape)
+        )
+    assert np.all(pr.multipliers[1, 0] == 7.0)
+    pr.refine_samples([0])
+    assert pr.samples_per_piece.tolist() == [4 * kappa, kappa] and pr.multipliers.shape[1] == 4
+    for q in range(4):
+        want = 1.0 + 2.0 * (q + tau) / 4  # the same line in the piece's time
+        np.testing.assert_allclose(
+            pr.multipliers[0, q], np.broadcast_to(want[None, :, None], pr.multipliers[0, q].shape)
+        )
+
+
+def test_one_shot_split_s_refines_the_flips_before_the_constraints_converge():
+    """Split-S (one-shot, ``cpc``): the flips' body-rate peaks fall between 16 samples, so those
+    pieces get more samples early (``resolve_rounds``); the plan is feasible, and it needs fewer
+    iterations than without (measured 196 vs 305)."""
+    sc, v = load_scenario("split-s"), get_preset("cpc")
+    res = Planner(PlannerOptions(rigid=True, two_stage=False)).plan(sc, v)
+    late = Planner(PlannerOptions(rigid=True, two_stage=False, resolve_rounds=0)).plan(sc, v)
+    assert res.feasible and late.feasible, (res.violated, late.violated)
+    assert res.lap_time_s <= 20.95
+    assert res.iterations < 0.8 * late.iterations
 
 
 def test_lbfgs_memory_warm_start_saves_iterations():
@@ -110,7 +149,15 @@ def test_smoothed_l1_penalty_still_plans():
 
 @pytest.mark.parametrize(
     "bad",
-    [dict(penalty="l2"), dict(refine_allocation="random"), dict(alm_rho=0.0), dict(refine_rotation_per_piece_rad=-1.0)],
+    [
+        dict(penalty="l2"),
+        dict(refine_allocation="random"),
+        dict(alm_rho=0.0),
+        dict(refine_rotation_per_piece_rad=-1.0),
+        dict(resolve_rounds=-1),
+        dict(resolve_gap_factor=0.5),
+        dict(resolve_gap_factor=float("nan")),
+    ],
 )
 def test_bad_planner_options(bad):
     with pytest.raises(ValueError):

@@ -233,6 +233,15 @@ class ConstraintSet:
             )
         return tuple(out)
 
+    def excess(self, flat: FlatOutputs, st: FlatState) -> tuple[np.ndarray, np.ndarray]:
+        """Every constraint's excess ``h`` (N, C) at each sample (physical units, positive:
+        violated; the worst rotor) and their tolerances (C,), the frame fit aside as in :meth:`check`."""
+        specs = [spec for spec in self.specs if spec.name != "gate_frame"]
+        h = np.empty((flat.position_m.shape[0], len(specs)))
+        for c, spec in enumerate(specs):
+            h[:, c] = np.max(spec.sign * (self._quantity(spec, flat, st) - spec.limit), axis=1)
+        return h, np.array([spec.tolerance for spec in specs])
+
     # ------------------------------------------------------------------ penalty
     def kernel_table(self, weights: dict[str, float], tighten: dict[str, float] | None = None) -> np.ndarray:
         """Rows ``(kind, limit, scale, sign, weight)`` for :func:`~morphquad.planning.kernels.penalty_kernel`.

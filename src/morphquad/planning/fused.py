@@ -12,7 +12,7 @@ import numpy as np
 
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
 from morphquad.flatness.kernels import flat_backward, flat_forward
-from morphquad.planning.kernels import K_GATE, accumulate_piece, gate_penalty, node_basis, penalty_kernel, sample_piece
+from morphquad.planning.kernels import K_GATE, accumulate_piece, gate_penalty, penalty_kernel, sample_piece
 from morphquad.planning.minco import (
     minco_duration_gradient,
     minco_energy,
@@ -30,9 +30,10 @@ def _thread_pieces(
     n_threads,
     coeffs,
     durations,
-    nodes,
+    sub_nodes,
     gamma,
-    basis,
+    bases,
+    levels,
     table,
     mu,
     lam,
@@ -51,9 +52,13 @@ def _thread_pieces(
     frame_margin,
 ):
     """Pieces t, t + n_threads, ... of :func:`cost_kernel`: sample, flatness map, penalty, VJP and the
-    chain to the piece's coefficients (``grad_c[i]``) and duration (``grad_t[i]``)."""
+    chain to the piece's coefficients (``grad_c[i]``) and duration (``grad_t[i]``).
+
+    Piece i is sampled on ``2^levels[i]`` equal sub-intervals of ``J`` nodes each (sub-interval q of
+    level L uses row ``2^L - 1 + q`` of ``sub_nodes`` and ``bases``), with its own multipliers and
+    recorded values ``lam[i, q]``, ``viol[i, q]``."""
     m_pieces, _, dim = coeffs.shape
-    nj = nodes.size
+    nj = sub_nodes.shape[1]
     dp = np.empty((MAX_ORDER + 1, dim, nj))
     pos, vel, acc, jerk, snap = (
         np.empty((nj, 3)),
@@ -85,168 +90,179 @@ def _thread_pieces(
     zero3 = np.zeros((nj, 3))
     gp = np.zeros((MAX_ORDER, dim, nj))  # orders 0..4; entries never set stay 0
     for i in range(t, m_pieces, n_threads):
-        sample_piece(coeffs[i], durations[i], basis, dp)
-        for j in range(nj):
-            for d in range(3):
-                pos[j, d] = dp[0, d, j]
-                vel[j, d] = dp[1, d, j]
-                acc[j, d] = dp[2, d, j]
-                jerk[j, d] = dp[3, d, j]
-                snap[j, d] = dp[4, d, j]
-            ell[j] = dp[0, 3, j]
-            elld[j] = dp[1, 3, j]
-            elldd[j] = dp[2, 3, j]
-            ellddd[j] = dp[3, 3, j]
-            if dim > 4:
-                psi[j] = dp[0, 4, j]
-                psid[j] = dp[1, 4, j]
-                psidd[j] = dp[2, 4, j]
-            sw[j] = durations[i] / (nj - 1) * gamma[j]
-        bad, code = flat_forward(
-            vel,
-            acc,
-            jerk,
-            snap,
-            psi,
-            psid,
-            psidd,
-            ell,
-            elld,
-            elldd,
-            ellddd,
-            consts,
-            min_n,
-            min_opc,
-            quat,
-            om,
-            omd,
-            thrust,
-            torque,
-            f,
-            cos_t,
-            servo,
-            rate,
-        )
-        if code != 0:
-            codes[i] = code
-            bads[i] = i * nj + bad
-            continue
-        total[:] = 0.0
-        g_f[:, :] = 0.0
-        g_cos[:] = 0.0
-        g_servo[:] = 0.0
-        g_rate[:] = 0.0
-        g_om[:, :] = 0.0
-        g_v[:, :] = 0.0
-        g_thrust[:] = 0.0
-        g_z[:] = 0.0
-        g_l[:] = 0.0
-        penalty_kernel(
-            table,
-            mu,
-            lam[i],
-            rho,
-            viol[i],
-            sw,
-            f,
-            cos_t,
-            servo,
-            rate,
-            om,
-            thrust,
-            pos,
-            vel,
-            ell,
-            total,
-            g_f,
-            g_cos,
-            g_servo,
-            g_rate,
-            g_om,
-            g_thrust,
-            g_z,
-            g_v,
-            g_l,
-        )
-        g_pos[:, :] = 0.0
-        g_zb[:, :] = 0.0
-        gk = piece_gate[i]  # a point constraint at the crossing: unit weight, not a quadrature weight
-        gate_pen = 0.0  # (so it does not scale with the piece's duration like the quadrature does)
-        if gk >= 0 and gate_row >= 0:
-            gate_pen = gate_penalty(
-                table,
-                gate_row,
-                mu,
-                lam[i],
-                rho,
-                viol[i],
-                nj - 1,
-                1.0,
-                pos,
-                quat,
+        nsub = 1 << levels[i]
+        frac = 1.0 / nsub
+        pen_i = 0.0
+        gt_i = 1.0  # from T_sum
+        for q in range(nsub):
+            row = nsub - 1 + q
+            basis = bases[row]
+            nodes = sub_nodes[row]
+            lam_q, viol_q = lam[i, q], viol[i, q]
+            sample_piece(coeffs[i], durations[i], basis, dp)
+            for j in range(nj):
+                for d in range(3):
+                    pos[j, d] = dp[0, d, j]
+                    vel[j, d] = dp[1, d, j]
+                    acc[j, d] = dp[2, d, j]
+                    jerk[j, d] = dp[3, d, j]
+                    snap[j, d] = dp[4, d, j]
+                ell[j] = dp[0, 3, j]
+                elld[j] = dp[1, 3, j]
+                elldd[j] = dp[2, 3, j]
+                ellddd[j] = dp[3, 3, j]
+                if dim > 4:
+                    psi[j] = dp[0, 4, j]
+                    psid[j] = dp[1, 4, j]
+                    psidd[j] = dp[2, 4, j]
+                sw[j] = durations[i] * frac / (nj - 1) * gamma[j]
+            bad, code = flat_forward(
+                vel,
+                acc,
+                jerk,
+                snap,
+                psi,
+                psid,
+                psidd,
                 ell,
-                gate_edges[gk],
-                frame_margin,
-                g_pos,
-                g_l,
-                g_zb,
+                elld,
+                elldd,
+                ellddd,
+                consts,
+                min_n,
+                min_opc,
+                quat,
+                om,
+                omd,
+                thrust,
+                torque,
+                f,
+                cos_t,
+                servo,
+                rate,
             )
-        flat_backward(
-            vel,
-            acc,
-            jerk,
-            snap,
-            psi,
-            psid,
-            psidd,
-            ell,
-            elld,
-            elldd,
-            ellddd,
-            consts,
-            g_thrust,
-            g_om,
-            zero3,
-            zero3,
-            g_f,
-            g_cos,
-            g_zb,
-            g_servo,
-            g_rate,
-            o_vel,
-            o_acc,
-            o_jerk,
-            o_snap,
-            o_psi,
-            o_psid,
-            o_psidd,
-            o_ell,
-            o_elld,
-            o_elldd,
-            o_ellddd,
-        )
-        pp = 0.0
-        for j in range(nj):
-            pp += total[j]
-            gp[0, 0, j] = g_pos[j, 0]
-            gp[0, 1, j] = g_pos[j, 1]
-            gp[0, 2, j] = g_z[j] + g_pos[j, 2]
-            gp[0, 3, j] = g_l[j] + o_ell[j]
-            for d in range(3):
-                gp[1, d, j] = g_v[j, d] + o_vel[j, d]
-                gp[2, d, j] = o_acc[j, d]
-                gp[3, d, j] = o_jerk[j, d]
-                gp[4, d, j] = o_snap[j, d]
-            gp[1, 3, j] = o_elld[j]
-            gp[2, 3, j] = o_elldd[j]
-            gp[3, 3, j] = o_ellddd[j]
-            if dim > 4:
-                gp[0, 4, j] = o_psi[j]
-                gp[1, 4, j] = o_psid[j]
-                gp[2, 4, j] = o_psidd[j]
-        piece_pen[i] = pp + gate_pen
-        # 1 from T_sum, pp / T_i from the quadrature factor T_i / kappa, then the sample times
-        grad_t[i] = 1.0 + pp / durations[i] + accumulate_piece(gp, dp, durations[i], nodes, basis, grad_c[i])
+            if code != 0:
+                codes[i] = code
+                bads[i] = (i * nsub + q) * nj + bad
+                break
+            total[:] = 0.0
+            g_f[:, :] = 0.0
+            g_cos[:] = 0.0
+            g_servo[:] = 0.0
+            g_rate[:] = 0.0
+            g_om[:, :] = 0.0
+            g_v[:, :] = 0.0
+            g_thrust[:] = 0.0
+            g_z[:] = 0.0
+            g_l[:] = 0.0
+            penalty_kernel(
+                table,
+                mu,
+                lam_q,
+                rho,
+                viol_q,
+                sw,
+                f,
+                cos_t,
+                servo,
+                rate,
+                om,
+                thrust,
+                pos,
+                vel,
+                ell,
+                total,
+                g_f,
+                g_cos,
+                g_servo,
+                g_rate,
+                g_om,
+                g_thrust,
+                g_z,
+                g_v,
+                g_l,
+            )
+            g_pos[:, :] = 0.0
+            g_zb[:, :] = 0.0
+            gk = piece_gate[i]  # a point constraint at the crossing: unit weight, not a quadrature weight
+            gate_pen = 0.0  # (so it does not scale with the piece's duration like the quadrature does)
+            if gk >= 0 and gate_row >= 0 and q == nsub - 1:
+                gate_pen = gate_penalty(
+                    table,
+                    gate_row,
+                    mu,
+                    lam_q,
+                    rho,
+                    viol_q,
+                    nj - 1,
+                    1.0,
+                    pos,
+                    quat,
+                    ell,
+                    gate_edges[gk],
+                    frame_margin,
+                    g_pos,
+                    g_l,
+                    g_zb,
+                )
+            flat_backward(
+                vel,
+                acc,
+                jerk,
+                snap,
+                psi,
+                psid,
+                psidd,
+                ell,
+                elld,
+                elldd,
+                ellddd,
+                consts,
+                g_thrust,
+                g_om,
+                zero3,
+                zero3,
+                g_f,
+                g_cos,
+                g_zb,
+                g_servo,
+                g_rate,
+                o_vel,
+                o_acc,
+                o_jerk,
+                o_snap,
+                o_psi,
+                o_psid,
+                o_psidd,
+                o_ell,
+                o_elld,
+                o_elldd,
+                o_ellddd,
+            )
+            pp = 0.0
+            for j in range(nj):
+                pp += total[j]
+                gp[0, 0, j] = g_pos[j, 0]
+                gp[0, 1, j] = g_pos[j, 1]
+                gp[0, 2, j] = g_z[j] + g_pos[j, 2]
+                gp[0, 3, j] = g_l[j] + o_ell[j]
+                for d in range(3):
+                    gp[1, d, j] = g_v[j, d] + o_vel[j, d]
+                    gp[2, d, j] = o_acc[j, d]
+                    gp[3, d, j] = o_jerk[j, d]
+                    gp[4, d, j] = o_snap[j, d]
+                gp[1, 3, j] = o_elld[j]
+                gp[2, 3, j] = o_elldd[j]
+                gp[3, 3, j] = o_ellddd[j]
+                if dim > 4:
+                    gp[0, 4, j] = o_psi[j]
+                    gp[1, 4, j] = o_psid[j]
+                    gp[2, 4, j] = o_psidd[j]
+            pen_i += pp + gate_pen
+            # pp / T_i from the quadrature factor T_i / kappa, then the sample times
+            gt_i = gt_i + pp / durations[i] + accumulate_piece(gp, dp, durations[i], nodes, basis, grad_c[i])
+        piece_pen[i] = pen_i
+        grad_t[i] = gt_i
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
@@ -257,8 +273,10 @@ def cost_kernel(
     head,
     tail,
     dtab,
-    nodes,
+    sub_nodes,
     gamma,
+    bases,
+    levels,
     table,
     mu,
     lam,
@@ -282,9 +300,12 @@ def cost_kernel(
     Parameters
     ----------
     s : int; durations (M,); points (M-1, D); head, tail (s, D); dtab (>= 6, 2s);
-    nodes (J,) in [0, 1]; gamma (J,) trapezoid weights; table penalty rows; mu smoothing;
-    lam, viol (M, R, J, 4) augmented-Lagrangian multipliers and the recorded constraint values
-    (used when rho > 0, see :func:`~morphquad.planning.kernels.penalty_kernel`);
+    sub_nodes (2^(L+1) - 1, J) the nodes in [0, 1] of every sub-interval of levels 0..L (level l
+    splits a piece into 2^l; :func:`~morphquad.planning.kernels.level_bases`); gamma (J,) trapezoid weights; bases
+    (2^(L+1) - 1, 6, 2s, J) their :func:`~morphquad.planning.kernels.node_basis`; levels (M,) each
+    piece's level; table penalty rows; mu smoothing;
+    lam, viol (M, 2^L, R, J, slots) augmented-Lagrangian multipliers and the recorded constraint
+    values per sub-interval (used when rho > 0, see :func:`~morphquad.planning.kernels.penalty_kernel`);
     consts flatness constants; energy_weight; min_n, min_opc flatness guards.
     Outputs: coeffs (M, 2s, D); grad_points (M-1, D); grad_t (M,); grad_tail (s, D).
     n_threads : pieces are shared out over this many threads (pass ``numba.get_num_threads()``;
@@ -320,7 +341,6 @@ def cost_kernel(
                 if not np.isfinite(v):
                     return 3, -1, 0.0, 0.0, 0.0
                 coeffs[i, m, d] = v
-    basis = node_basis(nodes, dtab, MAX_ORDER + 1, n)
     grad_c = np.zeros((m_pieces, n, dim))
     piece_pen = np.zeros(m_pieces)
     codes = np.zeros(m_pieces, dtype=np.int64)
@@ -333,9 +353,10 @@ def cost_kernel(
             n_threads,
             coeffs,
             durations,
-            nodes,
+            sub_nodes,
             gamma,
-            basis,
+            bases,
+            levels,
             table,
             mu,
             lam,

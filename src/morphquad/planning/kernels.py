@@ -37,6 +37,29 @@ def node_basis(nodes, dtab, orders, n):
     return b
 
 
+@numba.njit(cache=True)
+def level_bases(kappa, max_level, dtab, orders, n):
+    """Nodes and bases of the sub-intervals of sampling levels ``0..max_level``.
+
+    Level ``l`` splits a piece into ``2^l`` equal sub-intervals of ``kappa + 1`` trapezoidal nodes;
+    sub-interval ``q`` of level ``l`` is row ``2^l - 1 + q``.  Returns ``sub_nodes``
+    (2^(L+1) - 1, kappa + 1), in [0, 1] of the piece, and their :func:`node_basis` rows
+    (2^(L+1) - 1, orders, n, kappa + 1).
+    """
+    rows = (1 << (max_level + 1)) - 1
+    nj = kappa + 1
+    sub_nodes = np.empty((rows, nj))
+    bases = np.empty((rows, orders, n, nj))
+    for lev in range(max_level + 1):
+        nsub = 1 << lev
+        for q in range(nsub):
+            r = nsub - 1 + q
+            for j in range(nj):
+                sub_nodes[r, j] = (q + j / kappa) / nsub
+            bases[r] = node_basis(sub_nodes[r], dtab, orders, n)
+    return sub_nodes, bases
+
+
 @numba.njit(cache=True, error_model="numpy")
 def sample_piece(c, duration, basis, out):
     """``out[k, d, j] = d^k/dt^k x_d(nodes_j T)`` of one piece, k < out.shape[0].
@@ -45,16 +68,18 @@ def sample_piece(c, duration, basis, out):
     """
     korders, dim, nj = out.shape
     n = c.shape[0]
+    # plain indexing, no row views: at 17 nodes a view per (order, dim, coefficient) cost a third
+    # of the time; the m = k term initialises the row (T^0), the others add T^(m-k) c_m B[k, m]
     for k in range(korders):
         for d in range(dim):
-            row = out[k, d]
-            row[:] = 0.0
-            p = 1.0  # T^(m-k), from m = k
-            for m in range(k, n):
+            w = c[k, d]
+            for j in range(nj):
+                out[k, d, j] = w * basis[k, k, j]
+            p = duration
+            for m in range(k + 1, n):
                 w = c[m, d] * p
-                bk = basis[k, m]
                 for j in range(nj):
-                    row[j] += w * bk[j]
+                    out[k, d, j] += w * basis[k, m, j]
                 p *= duration
 
 

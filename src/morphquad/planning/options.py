@@ -58,7 +58,17 @@ class PlannerOptions:
     samples_per_piece : int
         Quadrature samples per piece in the cost, eq. (15) (default 16).
     check_samples_per_piece : int
-        Samples per piece of the dense feasibility check (default 64, at least 64).
+        Samples per piece of the dense feasibility check (default 64, at least 64).  Where it finds a
+        limit exceeded between the quadrature samples of a piece that meet it, that piece's
+        samples double (up to this count; the other pieces keep theirs), then the limit tightens.
+    resolve_rounds : int
+        One-shot plans (one stage): after each of the first ``resolve_rounds`` augmented-Lagrangian
+        rounds (default 2) the pieces whose samples miss a peak get twice the samples before the
+        constraints converge, instead of after: a piece is refined when the dense grid exceeds a
+        limit by more than ``resolve_gap_factor`` (default 4) times its tolerance beyond the worst
+        of the piece's own samples.  Measured on Split-S (``cpc``, one-shot): 305 -> 198
+        iterations, 20.919 -> 20.899 s; 0 turns it off.
+    resolve_gap_factor : float
     r_floor_m : float
         Smallest centre radius a waypoint may have (SPEC-NOTES ``r_floor``, default 0.01 m).
     clearance_margin_m : float or None
@@ -152,6 +162,8 @@ class PlannerOptions:
     refine_max_pieces: int = 8
     samples_per_piece: int = 16
     check_samples_per_piece: int = 64
+    resolve_rounds: int = 2
+    resolve_gap_factor: float = 4.0
     r_floor_m: float = 0.01
     clearance_margin_m: float | None = None
     constraint_margin: float | None = None
@@ -189,6 +201,7 @@ class PlannerOptions:
             ("refine_max_pieces", 1, MAX_PIECES_PER_SEGMENT),
             ("samples_per_piece", 2, MAX_SAMPLES_PER_PIECE),
             ("check_samples_per_piece", 64, 4 * MAX_SAMPLES_PER_PIECE),
+            ("resolve_rounds", 0, 16),
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
@@ -197,6 +210,10 @@ class PlannerOptions:
             raise OptionsError(f"refine_allocation must be one of {ALLOCATIONS}, got {self.refine_allocation!r}")
         if not self.refine_rotation_per_piece_rad > 0:
             raise OptionsError(f"refine_rotation_per_piece_rad must be > 0, got {self.refine_rotation_per_piece_rad}")
+        if not (isinstance(self.resolve_gap_factor, int | float) and math.isfinite(self.resolve_gap_factor)) or not (
+            self.resolve_gap_factor >= 1.0
+        ):
+            raise OptionsError(f"resolve_gap_factor must be a finite number >= 1, got {self.resolve_gap_factor!r}")
         for name in ("r_floor_m", "clearance_margin_m"):
             v = getattr(self, name)
             if v is None and name == "clearance_margin_m":

@@ -289,9 +289,11 @@ class Planner:
         worst violation did not shrink enough.  It stops when the sampled constraints hold to
         ``alm_tolerance`` and the dense check passes (a coarse stage stops at the first).  A
         dense-check failure with the samples satisfied means a peak between samples: the samples
-        are doubled (multipliers interpolated) up to ``check_samples_per_piece``, after that the
-        violated limit is tightened (``alm_tighten_factor``).  The L-BFGS curvature pairs carry
-        over from round to round.
+        of the pieces that violate are doubled (multipliers interpolated) up to
+        ``check_samples_per_piece``, after that the violated limit is tightened
+        (``alm_tighten_factor``).  A one-shot plan refines the pieces whose samples miss a peak
+        already after its first ``resolve_rounds`` rounds.  The L-BFGS curvature pairs carry over
+        from round to round.
         """
         opts = self.options
         weights = {nm: 1.0 for nm in problem.constraints.names}
@@ -337,6 +339,8 @@ class Planner:
             iterates.append((traj.duration_s, x.copy()))
             worst = problem.update_multipliers()
             checks = None  # the dense check only where it decides something
+            if final and not refine and len(iterates) <= opts.resolve_rounds:
+                self._refine_samples(problem, self._underresolved(traj, check_set, problem))
             stage_log.append(
                 StageInfo(
                     problem.K,
@@ -357,10 +361,10 @@ class Planner:
                 violated = [c for c in checks if not c.satisfied]
                 if not violated:
                     break
-                # the samples hold but the dense grid does not: a peak between samples
-                if problem.kappa < opts.check_samples_per_piece:
-                    problem.set_samples(min(2 * problem.kappa, opts.check_samples_per_piece))
-                else:
+                # the samples hold but the dense grid does not: a peak between samples; the pieces
+                # where it lies get twice the nodes (up to check_samples_per_piece), the others keep theirs
+                dense, tol = self._piece_excess(traj, check_set, problem)
+                if not self._refine_samples(problem, (dense > tol).any(axis=1)):
                     for c in violated:
                         name = "gate_frame" if c.name == "gate_clearance" else c.name
                         if name in problem.constraints.names:
@@ -393,15 +397,46 @@ class Planner:
         traj = self._trajectory(problem, x)
         return traj, self._dense_check(traj, check_set, vehicle, problem)
 
-    def _dense_check(
-        self, traj: PolyTrajectory, check_set: ConstraintSet, vehicle: VehicleParams, problem: TrajectoryProblem
-    ) -> tuple[ConstraintCheck, ...]:
+    def _dense_samples(self, traj: PolyTrajectory, vehicle: VehicleParams, problem: TrajectoryProblem):
+        """Flat outputs and states on the dense grid, ``check_samples_per_piece`` per piece, piece-major."""
         k = self.options.check_samples_per_piece
         local = np.linspace(0.0, 1.0, k)
         t = (traj.start_times_s[:, None] + local[None, :] * traj.durations_s[:, None]).ravel()
         flat = traj.sample(t)
-        st = flat_state(vehicle, flat, problem.flat_options)
+        return flat, flat_state(vehicle, flat, problem.flat_options)
+
+    def _dense_check(
+        self, traj: PolyTrajectory, check_set: ConstraintSet, vehicle: VehicleParams, problem: TrajectoryProblem
+    ) -> tuple[ConstraintCheck, ...]:
+        flat, st = self._dense_samples(traj, vehicle, problem)
         return check_set.check(flat, st) + (self._waypoint_passes(traj, problem.gates, problem)[1],)
+
+    def _piece_excess(self, traj: PolyTrajectory, check_set: ConstraintSet, problem: TrajectoryProblem):
+        """Worst excess of every constraint per piece, (M, C), on the dense grid; their tolerances (C,)."""
+        flat, st = self._dense_samples(traj, problem.vehicle, problem)
+        h, tol = check_set.excess(flat, st)
+        return h.reshape(traj.num_pieces, -1, h.shape[1]).max(axis=1), tol
+
+    def _underresolved(self, traj: PolyTrajectory, check_set: ConstraintSet, problem: TrajectoryProblem) -> np.ndarray:
+        """Whether each piece's quadrature nodes miss a peak (M,): some limit is exceeded on the dense
+        grid, by more than ``resolve_gap_factor`` times its tolerance beyond the worst of the
+        piece's nodes."""
+        dense, tol = self._piece_excess(traj, check_set, problem)
+        counts = problem.samples_per_piece
+        local = np.concatenate([np.linspace(0.0, 1.0, k + 1) for k in counts])
+        owner = np.repeat(np.arange(traj.num_pieces), counts + 1)
+        flat = traj.sample(traj.start_times_s[owner] + local * traj.durations_s[owner])
+        h, _ = check_set.excess(flat, flat_state(problem.vehicle, flat, problem.flat_options))
+        nodes = np.zeros_like(dense)  # a node's excess below 0 counts as 0: only peaks above the limit
+        np.maximum.at(nodes, owner, h)
+        return ((dense > tol) & (dense - nodes > self.options.resolve_gap_factor * tol)).any(axis=1)
+
+    def _refine_samples(self, problem: TrajectoryProblem, mask: np.ndarray) -> bool:
+        """Double the samples of the pieces in ``mask`` that stay within ``check_samples_per_piece``;
+        False when none can."""
+        pieces = np.flatnonzero(mask & (2 * problem.samples_per_piece <= self.options.check_samples_per_piece))
+        problem.refine_samples(pieces)
+        return pieces.size > 0
 
     @staticmethod
     def _waypoint_passes(traj: PolyTrajectory, gates: GateSet, problem: TrajectoryProblem):

@@ -35,6 +35,7 @@ from morphquad.planning.assembly import assemble, problem_kernel
 from morphquad.planning.constraints import ConstraintSet
 from morphquad.planning.fused import MAX_ORDER
 from morphquad.planning.gates import PLANAR, GateSet
+from morphquad.planning.kernels import level_bases
 from morphquad.planning.polynomial import derivative_table
 from morphquad.planning.threads import ThreadTuner
 
@@ -200,9 +201,9 @@ class TrajectoryProblem:
         self.flat_options = flat_options or FlatnessOptions()
         self._consts = pack_vehicle(vehicle, self.flat_options.external_acceleration_mps2)
         self.rho = 0.0  # 0: smoothed-L1 penalty; > 0: augmented Lagrangian with this rho
-        self.set_samples(options.samples_per_piece)
         self._n = 2 * s
         self._dtab = np.ascontiguousarray(derivative_table(self._n, max(MAX_ORDER + 1, self._n)))
+        self.set_samples(options.samples_per_piece)
         # row index of each waypoint among the M - 1 interior points
         self._wp_rows = np.cumsum(self.segment_pieces)[:-1] - 1
         mask = np.ones(self.M - 1, dtype=bool)
@@ -220,26 +221,73 @@ class TrajectoryProblem:
         self._geo = self._geometry_args()
 
     def set_samples(self, kappa: int) -> None:
-        """Quadrature intervals per piece (``kappa + 1`` trapezoidal nodes), eq. (15).
+        """Quadrature intervals per piece (``kappa + 1`` trapezoidal nodes), eq. (15); every piece
+        back to one sub-interval (level 0, see :meth:`refine_samples`).
 
         Augmented-Lagrangian multipliers carry over: on a refinement of the nodes (``kappa``
-        doubled) the new nodes take the mean of their neighbours'; otherwise they restart at 0.
+        doubled from a problem at level 0) the new nodes take the mean of their neighbours';
+        otherwise they restart at 0.
         """
         old_kappa = getattr(self, "kappa", None)
+        old = getattr(self, "multipliers", None)
+        flat = old is not None and old.shape[1] == 1
         self.kappa = int(kappa)
-        self._tau = np.linspace(0.0, 1.0, self.kappa + 1)
         gam = np.ones(self.kappa + 1)
         gam[0] = gam[-1] = 0.5
         self._gamma = gam
-        rows = len(self.constraints.names)
-        shape = (self.M, rows, self.kappa + 1, self._slots)  # piece, constraint row, node, rotor or edge
-        lam = np.zeros(shape)
-        if old_kappa is not None and self.kappa == 2 * old_kappa:
-            old: np.ndarray = self.multipliers
-            lam[:, :, ::2] = old
-            lam[:, :, 1::2] = 0.5 * (old[:, :, :-1] + old[:, :, 1:])
+        self.levels = np.zeros(self.M, dtype=np.int64)
+        self._set_levels_table(0)
+        lam = np.zeros(self._sample_shape(1))
+        if old is not None and flat and old_kappa is not None and self.kappa == 2 * old_kappa:
+            lam[:, :, :, ::2] = old
+            lam[:, :, :, 1::2] = 0.5 * (old[:, :, :, :-1] + old[:, :, :, 1:])
         self.multipliers: np.ndarray = lam
-        self.violations: np.ndarray = np.zeros(shape)
+        self.violations: np.ndarray = np.zeros(lam.shape)
+
+    def _sample_shape(self, subs: int) -> tuple[int, int, int, int, int]:
+        # piece, sub-interval, constraint row, node, rotor or edge
+        return (self.M, subs, len(self.constraints.names), self.kappa + 1, self._slots)
+
+    def _set_levels_table(self, max_level: int) -> None:
+        self._sub_nodes, self._bases = level_bases(self.kappa, max_level, self._dtab, MAX_ORDER + 1, self._n)
+
+    @property
+    def samples_per_piece(self) -> np.ndarray:
+        """Quadrature intervals of every piece (M,): ``kappa 2^level``."""
+        return self.kappa << self.levels
+
+    def refine_samples(self, pieces) -> None:
+        """Double the quadrature nodes of ``pieces`` (indices): each of their sub-intervals splits in
+        two of ``kappa`` intervals (one level more).  Their multipliers are interpolated (a kept node
+        keeps its multiplier, a new one the mean of its neighbours'); the other pieces keep theirs.
+        """
+        pieces = np.unique(np.asarray(pieces, dtype=np.int64))
+        if pieces.size == 0:
+            return
+        new_levels = self.levels.copy()
+        new_levels[pieces] += 1
+        top = int(new_levels.max())
+        if top > int(self.levels.max()):
+            self._set_levels_table(top)
+        subs = 1 << top
+        lam = np.zeros(self._sample_shape(subs))
+        old = self.multipliers
+        lam[:, : old.shape[1]] = old
+        k = self.kappa
+        # new sub-interval 2q + half, node j sits at old node (half k + j) / 2 of sub-interval q
+        at = np.stack([(half * k + np.arange(k + 1)) / 2.0 for half in range(2)])  # (2, k + 1)
+        lo = np.floor(at).astype(np.int64)
+        hi = np.minimum(lo + 1, k)
+        wgt = (at - lo)[:, None, :, None]
+        for i in pieces:
+            n_old = 1 << int(self.levels[i])
+            src = old[i, :n_old]  # (subs, rows, nodes, slots)
+            for q in range(n_old):
+                for half in range(2):
+                    lam[i, 2 * q + half] = (1.0 - wgt[half]) * src[q][:, lo[half]] + wgt[half] * src[q][:, hi[half]]
+        self.levels = new_levels
+        self.multipliers = lam
+        self.violations = np.zeros(lam.shape)
 
     def update_multipliers(self) -> float:
         """PHR update ``lam <- max(0, lam + rho h)`` from the last evaluation; returns
@@ -321,8 +369,10 @@ class TrajectoryProblem:
                 self.head,
                 self.tail,
                 self._dtab,
-                self._tau,
+                self._sub_nodes,
                 self._gamma,
+                self._bases,
+                self.levels,
                 self._table,
                 self.options.smoothing,
                 self.multipliers,
