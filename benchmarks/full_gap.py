@@ -27,7 +27,7 @@ GROUPS = {
     "fig2": [(f"paper-fig2-{c}", "morphing", rigid) for c in "abc" for rigid in (False, True)],
     "seven-stage": [("paper-fig3-seven-stage", "morphing", False)],
     "split-s": [("split-s", "cpc", True)],
-    "random": [(f"random-{seed}", "morphing", False) for seed in range(5)],
+    "random": [(f"random-{seed}", "morphing", False) for seed in range(1, 9)],
 }
 
 

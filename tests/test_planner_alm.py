@@ -155,6 +155,9 @@ def test_smoothed_l1_penalty_still_plans():
         dict(alm_rho=0.0),
         dict(refine_rotation_per_piece_rad=-1.0),
         dict(resolve_rounds=-1),
+        dict(coarse_pieces=0),
+        dict(coarse_pieces=True),
+        dict(coarse_pieces=2.0),
         dict(resolve_gap_factor=0.5),
         dict(resolve_gap_factor=float("nan")),
     ],
@@ -247,3 +250,46 @@ def test_a_refinement_that_does_not_improve_is_announced(caplog):
         default = Planner(PlannerOptions(rigid=True)).plan(sc, v)
     assert "did not shorten" not in caplog.text
     assert default.lap_time_s < stalled.lap_time_s
+
+
+def test_a_stage_that_ignores_a_constraint_does_not_wait_for_it():
+    """A row with weight 0 (the frame fit in a coarse stage) gets no multipliers and does not count
+    toward the worst violation: the coarse stage of a frame-gate track converges instead of running
+    every round at growing rho."""
+    _, _, _, _, pr = _problem("paper-fig2-a", "morphing", True, 1, kappa=4)
+    names = pr.constraints.names
+    pr.rho = 10.0
+    pr.violations[...] = -1.0
+    pr.violations[0, 0, 0, 1, 0] = 0.2
+    pr.violations[1, 0, 1, 2, 0] = 5.0
+    pr.set_weights({names[1]: 0.0})
+    assert pr.update_multipliers() == pytest.approx(0.2)
+    assert pr.multipliers[0, 0, 0, 1, 0] == pytest.approx(2.0) and not pr.multipliers[:, :, 1].any()
+    pr.set_weights({names[1]: 1.0})
+    assert pr.update_multipliers() == pytest.approx(5.0)
+
+
+def test_a_hairpin_track_is_not_flown_as_a_wide_loop():
+    """random-5 turns back at its first gates.  A coarse stage of one polynomial per segment looped
+    wide there (13.12 s, 130 m); two pieces per segment (the default) let it turn back: measured
+    9.75 s, 77 m (the full-dynamics optimum is 9.49 s, the point-mass bound 9.13 s)."""
+    from morphquad.scenarios.random import scenario_or_random_track
+
+    sc, v = scenario_or_random_track("random-5"), get_preset("morphing")
+    res = Planner().plan(sc, v)
+    assert res.feasible, res.violated
+    assert res.lap_time_s < 10.2 and res.path_length_m < 90.0
+    assert {s.pieces_per_segment for s in res.stages} >= {2}
+    one = Planner(PlannerOptions(coarse_pieces=1)).plan(sc, v)
+    assert one.lap_time_s > 12.0  # the behaviour this guards against, still there with one piece
+
+
+def test_a_small_track_keeps_the_faster_of_both_coarse_structures():
+    """Fig. 2 (a) (one waypoint): refined from one and from two coarse pieces per segment, the
+    faster plan is returned and the work of both is counted."""
+    sc, v = load_scenario("paper-fig2-a"), get_preset("morphing")
+    both = Planner().plan(sc, v)
+    ones = [Planner(PlannerOptions(coarse_pieces=k)).plan(sc, v) for k in (1, 2)]
+    assert both.lap_time_s == pytest.approx(min(r.lap_time_s for r in ones), abs=1e-9)
+    assert both.iterations == sum(r.iterations for r in ones)
+    assert sum(s.iterations for s in both.stages) < both.iterations

@@ -133,26 +133,31 @@ def pieces_by_rotation(
     k_min: int,
     k_max: int,
     flat_options: FlatnessOptions | None = None,
+    segment_pieces: np.ndarray | None = None,
 ) -> np.ndarray:
     """Pieces per segment from how far the thrust axis turns in it (integral of the tilt rate
-    ``|(w_x, w_y)|`` over the coarse piece): one piece per ``per_piece_rad``, k_min..k_max."""
+    ``|(w_x, w_y)|`` over the coarse plan's pieces of the segment, ``segment_pieces`` of them,
+    default one each): one piece per ``per_piece_rad``, k_min..k_max."""
     n = 64
     local = np.linspace(0.0, 1.0, n)
     t = (traj.start_times_s[:, None] + local[None, :] * traj.durations_s[:, None]).ravel()
     w = np.linalg.norm(flat_state(vehicle, traj.sample(t), flat_options).body_rate_radps[:, :2], axis=1).reshape(-1, n)
     turn = np.trapezoid(w, dx=1.0 / (n - 1), axis=1) * traj.durations_s
+    if segment_pieces is not None:
+        turn = np.add.reduceat(turn, np.concatenate([[0], np.cumsum(segment_pieces)[:-1]]))
     return np.clip(np.rint(turn / per_piece_rad), k_min, max(k_min, k_max)).astype(np.int64)
 
 
 def refined_guess(coarse: TrajectoryProblem, x_coarse: np.ndarray, fine: TrajectoryProblem) -> np.ndarray:
-    """Split every coarse piece (one per segment) into the fine structure's equal-time pieces,
+    """Split every segment of the coarse plan into the fine structure's equal-time pieces,
     interior points from the coarse plan (:func:`_detour_for_roll` moves those next to a gate
     the coarse frame does not fit)."""
     c_ev = coarse.evaluate(x_coarse, need_grad=False)[2]
     traj = PolyTrajectory(c_ev.coefficients, c_ev.durations_s)
     _, q, s, _, e, _ = coarse.layout.split(x_coarse)
     ks = fine.segment_pieces
-    durations = np.repeat(c_ev.durations_s / ks, ks)
+    seg_t = np.add.reduceat(c_ev.durations_s, np.concatenate([[0], np.cumsum(coarse.segment_pieces)[:-1]]))
+    durations = np.repeat(seg_t / ks, ks)
     # every interior point of the fine structure, in time order, and the end
     t_int = np.cumsum(durations)[:-1]
     d = traj.derivatives(t_int, 0)[0]

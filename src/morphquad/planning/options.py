@@ -40,6 +40,14 @@ class PlannerOptions:
     two_stage : bool
         Solve with one piece per segment first, then refine (default True: the refined plan is
         the good plan; False gives the one-shot plan, ``plan --fast``).
+    coarse_pieces : int or None
+        Pieces per segment of the coarse stage of a two-stage plan.  None (default): 2, whose free
+        mid-segment points let the coarse plan turn back at a hairpin instead of looping wide (seeded
+        random tracks: 7.1 % mean gap to the point-mass bound instead of 14.4 %, random-5 9.75 s
+        instead of 13.12 s; Split-S 17.777 s instead of 17.798 s, seven-stage 10.613 instead of
+        10.718 s); 1 where the frame must fit planar gates (the coarse stage ignores the frame, and
+        the refinement's roll detour made for a one-piece coarse plan then fails: multiprisma,
+        whole frame); a track of at most two waypoints is refined from both and the faster plan kept.
     refine_allocation : str
         How the refinement stage splits the segments.  ``"rotation"`` (default): one piece per
         ``refine_rotation_per_piece_rad`` of thrust-axis turn in the coarse plan (the integral of
@@ -156,6 +164,7 @@ class PlannerOptions:
     minco_order: int = 4
     pieces_per_segment: int = 1
     two_stage: bool = True
+    coarse_pieces: int | None = None
     refine_pieces: int = 3
     refine_allocation: str = "rotation"
     refine_rotation_per_piece_rad: float = 0.5
@@ -206,6 +215,9 @@ class PlannerOptions:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
                 raise OptionsError(f"{name} must be an integer in [{lo}, {hi}], got {v!r}")
+        c = self.coarse_pieces
+        if c is not None and (isinstance(c, bool) or not isinstance(c, int) or not 1 <= c <= MAX_PIECES_PER_SEGMENT):
+            raise OptionsError(f"coarse_pieces must be None or an integer in [1, {MAX_PIECES_PER_SEGMENT}], got {c!r}")
         if self.refine_allocation not in ALLOCATIONS:
             raise OptionsError(f"refine_allocation must be one of {ALLOCATIONS}, got {self.refine_allocation!r}")
         if not self.refine_rotation_per_piece_rad > 0:

@@ -30,6 +30,11 @@ BLOWUP_FACTOR = 5.0
 """An augmented-Lagrangian round whose lap exceeds this many times the stage's best has diverged."""
 
 DEFAULT_CLEARANCE_M = 1e-3
+
+SMALL_TRACK_WAYPOINTS = 2
+"""A track with at most this many waypoints is refined from both coarse structures (1 and 2 pieces
+per segment; ``coarse_pieces=None``) and the faster plan kept: cheap there, and the hops differ
+(Fig. 2 (a): 0.987 s from one piece, 1.027 s from two; Fig. 2 (c): 1.385 / 1.361 s)."""
 """Clearance kept at every hole when neither the options nor the scenario set one."""
 
 
@@ -132,8 +137,10 @@ class Planner:
         )
         flat_opts = FlatnessOptions(external_acceleration_mps2=opts.external_acceleration_mps2)
 
+        tuner: list[Any] = [None]  # the thread tuner of the first problem, adopted by every later one
+
         def make(k):
-            return TrajectoryProblem(
+            made = TrajectoryProblem(
                 vehicle,
                 constraints,
                 head,
@@ -147,59 +154,22 @@ class Planner:
                 free_end_arm=free_end,
                 plan_yaw=plan_yaw,
                 flat_options=flat_opts,
-                tuner=problem.tuner if problem is not None else None,
+                tuner=tuner[0],
             )
+            tuner[0] = made.tuner
+            return made
 
-        stages_k = [1, opts.refine_pieces] if opts.two_stage else [opts.pieces_per_segment]
-        stage_log: list[StageInfo] = []
-        problem: Any = None
-        x: Any = None
-        checks: tuple[ConstraintCheck, ...] = ()
-        traj: Any = None
-        weight = opts.initial_weight
-        coarse_lap = np.inf
-        for si, k in enumerate(stages_k):
-            if si > 0 and opts.refine_allocation == "rotation":
-                new = make(
-                    pieces_by_rotation(
-                        traj,
-                        vehicle,
-                        opts.refine_rotation_per_piece_rad,
-                        opts.refine_pieces,
-                        opts.refine_max_pieces,
-                        flat_opts,
-                    )
-                )
-            else:
-                new = make(k)
-            if problem is None:
-                x = initial_guess(new, scenario, gates, opts, vehicle)
-            else:
-                x = refined_guess(problem, x, new)
-            problem = new
-            # only the final stage's verdict matters: a coarse stage is solved once (smoothed-L1)
-            last = si == len(stages_k) - 1
-            ks = problem.segment_pieces
-            per = f"{ks.min()}" if ks.min() == ks.max() else f"{ks.min()}-{ks.max()}"
-            label = f"stage {si + 1}/{len(stages_k)}: {problem.M} pieces ({per}/segment)"
-            if opts.penalty == "alm":
-                x, traj, checks = self._solve_alm(
-                    problem, x, check_set, vehicle, stage_log, label, on_progress, final=last, refine=si > 0
-                )
-            else:
-                x, traj, checks, weight = self._solve_l1(
-                    problem,
-                    x,
-                    check_set,
-                    vehicle,
-                    stage_log,
-                    label,
-                    on_progress,
-                    weight,
-                    opts.max_weight_rounds if last else 1,
-                )
-            if si == 0:
-                coarse_lap = traj.duration_s
+        runs = []
+        for coarse in self._coarse_structures(gates, frame_fit) if opts.two_stage else (None,):
+            stages_k = [coarse, opts.refine_pieces] if coarse is not None else [opts.pieces_per_segment]
+            log_k: list[StageInfo] = []
+            found = self._stages(stages_k, make, scenario, gates, vehicle, check_set, flat_opts, log_k, on_progress)
+            runs.append((stages_k, *found, log_k))
+        # several coarse structures (a small track): the fastest feasible refined plan, else the fastest
+        stages_k, problem, traj, checks, coarse_lap, stage_log = min(
+            runs, key=lambda r: (not all(c.satisfied for c in r[3]), r[2].duration_s)
+        )
+        work = [st for r in runs for st in r[5]]
         # (with gates that need the frame the coarse stage ignores the frame fit: slower is expected)
         if len(stages_k) > 1 and not frame_fit and traj.duration_s >= coarse_lap * (1.0 - 1e-4):
             log.warning(
@@ -238,14 +208,78 @@ class Planner:
             waypoints=wps,
             checks=checks,
             status=status,
-            iterations=sum(si.iterations for si in stage_log),
-            evaluations=sum(si.evaluations for si in stage_log),
+            iterations=sum(si.iterations for si in work),
+            evaluations=sum(si.evaluations for si in work),
             wall_time_s=time.perf_counter() - t_start,
             limits=limits,
             stages=tuple(stage_log),
             flatness=flat_opts,
             point_gates=opts.point_gates,
         )
+
+    def _coarse_structures(self, gates: GateSet, frame_fit: bool) -> tuple[int, ...]:
+        """Pieces per segment of the coarse stage, one refinement per entry (``coarse_pieces``)."""
+        opts = self.options
+        if opts.coarse_pieces is not None:
+            return (opts.coarse_pieces,)
+        if gates.size <= SMALL_TRACK_WAYPOINTS:
+            return (1, 2)
+        return (1,) if frame_fit else (2,)
+
+    def _stages(self, stages_k, make, scenario, gates, vehicle, check_set, flat_opts, stage_log, on_progress):
+        """Solve the stages ``stages_k`` (pieces per segment; the second, if any, allocated by rotation
+        or uniformly); returns (last problem, trajectory, checks, coarse lap)."""
+        opts = self.options
+        problem: Any = None
+        x: Any = None
+        checks: tuple[ConstraintCheck, ...] = ()
+        traj: Any = None
+        weight = opts.initial_weight
+        coarse_lap = np.inf
+        for si, k in enumerate(stages_k):
+            if si > 0 and opts.refine_allocation == "rotation":
+                new = make(
+                    pieces_by_rotation(
+                        traj,
+                        vehicle,
+                        opts.refine_rotation_per_piece_rad,
+                        opts.refine_pieces,
+                        opts.refine_max_pieces,
+                        flat_opts,
+                        problem.segment_pieces,
+                    )
+                )
+            else:
+                new = make(k)
+            if problem is None:
+                x = initial_guess(new, scenario, gates, opts, vehicle)
+            else:
+                x = refined_guess(problem, x, new)
+            problem = new
+            # only the final stage's verdict matters: a coarse stage is solved once (smoothed-L1)
+            last = si == len(stages_k) - 1
+            ks = problem.segment_pieces
+            per = f"{ks.min()}" if ks.min() == ks.max() else f"{ks.min()}-{ks.max()}"
+            label = f"stage {si + 1}/{len(stages_k)}: {problem.M} pieces ({per}/segment)"
+            if opts.penalty == "alm":
+                x, traj, checks = self._solve_alm(
+                    problem, x, check_set, vehicle, stage_log, label, on_progress, final=last, refine=si > 0
+                )
+            else:
+                x, traj, checks, weight = self._solve_l1(
+                    problem,
+                    x,
+                    check_set,
+                    vehicle,
+                    stage_log,
+                    label,
+                    on_progress,
+                    weight,
+                    opts.max_weight_rounds if last else 1,
+                )
+            if si == 0:
+                coarse_lap = traj.duration_s
+        return problem, traj, checks, coarse_lap
 
     def _solve_l1(self, problem, x, check_set, vehicle, stage_log, label, on_progress, weight, rounds):
         """Eq. (15) with a smoothed-L1 penalty; weight continuation while the dense check fails."""
@@ -378,7 +412,10 @@ class Planner:
         if final and not all(c.satisfied for c in checks):
             # the last round violates a limit: fall back to the fastest earlier round that holds
             for _, xi in sorted(iterates, key=lambda it: it[0]):
-                ti, ci = self._verdict(problem, xi, check_set, vehicle)
+                try:
+                    ti, ci = self._verdict(problem, xi, check_set, vehicle)
+                except MorphquadError:  # a round whose dense grid meets a flatness singularity
+                    continue
                 if all(c.satisfied for c in ci):
                     log.info(
                         "the last augmented-Lagrangian round violates %s; returning the fastest "

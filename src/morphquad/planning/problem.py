@@ -294,10 +294,18 @@ class TrajectoryProblem:
         ``max(0, max h)`` (the unused rotor slots of one-valued constraints hold 0).
 
         ``h`` is the normalised constraint value at each quadrature sample (recorded by the
-        kernel while ``rho > 0``).
+        kernel while ``rho > 0``).  A constraint with weight 0 (not enforced in this stage, as the
+        frame fit in a coarse stage) neither gets multipliers nor counts toward the returned worst.
         """
-        np.maximum(self.multipliers + self.rho * self.violations, 0.0, out=self.multipliers)
-        return float(self.violations.max()) if self.violations.size else 0.0
+        active = np.array([self._weights[name] > 0.0 for name in self.constraints.names])
+        if not active.any():
+            return 0.0
+        if active.all():
+            np.maximum(self.multipliers + self.rho * self.violations, 0.0, out=self.multipliers)
+            return float(self.violations.max()) if self.violations.size else 0.0
+        lam, h = self.multipliers[:, :, active], self.violations[:, :, active]
+        self.multipliers[:, :, active] = np.maximum(lam + self.rho * h, 0.0)
+        return float(h.max()) if h.size else 0.0
 
     @property
     def waypoint_rows(self) -> np.ndarray:

@@ -111,10 +111,11 @@ class PlanResult:
     waypoints : tuple of WaypointPass
     checks : tuple of ConstraintCheck       dense re-check (>= 64 samples per piece + waypoints)
     status : PlanStatus
-    iterations, evaluations : int           totals over all stages
+    iterations, evaluations : int           totals over all stages solved (with two coarse
+                                            structures tried, both refinements)
     wall_time_s : float
     limits : Limits                         the extra limits used
-    stages : tuple of StageInfo
+    stages : tuple of StageInfo             the stages of the plan returned
     flatness : FlatnessOptions              the flatness map the plan was made with (its
                                             external acceleration); use it to evaluate the plan
     point_gates : bool                      planned with TOGT's point model of the gates
