@@ -169,9 +169,13 @@ def refined_guess(coarse: TrajectoryProblem, x_coarse: np.ndarray, fine: Traject
     return fine.layout.join(tau_from_time(durations), q, s, xi, e, yaw)
 
 
-DETOUR_FRACTION = 0.05
+DETOUR_FRACTION = 0.01
 """Lateral detour of the refinement's guess next to a gate the coarse plan's frame misses, as a
-fraction of the segment's length (:func:`_detour_for_roll`)."""
+fraction of the segment's length (:func:`_detour_for_roll`).  1 %: enough to break the symmetry
+(``narrow-multigate``, rigid: infeasible without it); 5 % asked for accelerations the refinement
+could not recover from after a two-piece coarse stage (multiprisma, whole frame: infeasible), and
+1 % plans the frame tracks faster (multiprisma 7.228 s, narrow-multigate rigid 11.82 s instead of
+13.42 s, slot rigid 2.19 s instead of 2.25 s)."""
 
 
 def _narrow_axis(vertices: np.ndarray, normal: np.ndarray) -> np.ndarray:

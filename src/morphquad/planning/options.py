@@ -45,9 +45,9 @@ class PlannerOptions:
         mid-segment points let the coarse plan turn back at a hairpin instead of looping wide (seeded
         random tracks: 7.1 % mean gap to the point-mass bound instead of 14.4 %, random-5 9.75 s
         instead of 13.12 s; Split-S 17.777 s instead of 17.798 s, seven-stage 10.613 instead of
-        10.718 s); 1 where the frame must fit planar gates (the coarse stage ignores the frame, and
-        the refinement's roll detour made for a one-piece coarse plan then fails: multiprisma,
-        whole frame); a track of at most two waypoints is refined from both and the faster plan kept.
+        10.718 s, narrow-multigate rigid 11.82 instead of 13.42 s); a track of at most two waypoints
+        is refined from 1 and from 2 and the faster plan kept (Fig. 2 (a): 0.987 s from 1, 1.027 s
+        from 2).
     refine_allocation : str
         How the refinement stage splits the segments.  ``"rotation"`` (default): one piece per
         ``refine_rotation_per_piece_rad`` of thrust-axis turn in the coarse plan (the integral of

@@ -33,8 +33,8 @@ DEFAULT_CLEARANCE_M = 1e-3
 
 SMALL_TRACK_WAYPOINTS = 2
 """A track with at most this many waypoints is refined from both coarse structures (1 and 2 pieces
-per segment; ``coarse_pieces=None``) and the faster plan kept: cheap there, and the hops differ
-(Fig. 2 (a): 0.987 s from one piece, 1.027 s from two; Fig. 2 (c): 1.385 / 1.361 s)."""
+per segment; ``coarse_pieces=None``) and the faster plan kept: cheap there (tens of ms), and the
+hops differ (Fig. 2 (a): 0.987 s from one piece, 1.027 s from two; Fig. 2 (c): 1.385 / 1.361 s)."""
 """Clearance kept at every hole when neither the options nor the scenario set one."""
 
 
@@ -160,7 +160,7 @@ class Planner:
             return made
 
         runs = []
-        for coarse in self._coarse_structures(gates, frame_fit) if opts.two_stage else (None,):
+        for coarse in self._coarse_structures(gates) if opts.two_stage else (None,):
             stages_k = [coarse, opts.refine_pieces] if coarse is not None else [opts.pieces_per_segment]
             log_k: list[StageInfo] = []
             found = self._stages(stages_k, make, scenario, gates, vehicle, check_set, flat_opts, log_k, on_progress)
@@ -217,14 +217,11 @@ class Planner:
             point_gates=opts.point_gates,
         )
 
-    def _coarse_structures(self, gates: GateSet, frame_fit: bool) -> tuple[int, ...]:
+    def _coarse_structures(self, gates: GateSet) -> tuple[int, ...]:
         """Pieces per segment of the coarse stage, one refinement per entry (``coarse_pieces``)."""
-        opts = self.options
-        if opts.coarse_pieces is not None:
-            return (opts.coarse_pieces,)
-        if gates.size <= SMALL_TRACK_WAYPOINTS:
-            return (1, 2)
-        return (1,) if frame_fit else (2,)
+        if self.options.coarse_pieces is not None:
+            return (self.options.coarse_pieces,)
+        return (1, 2) if gates.size <= SMALL_TRACK_WAYPOINTS else (2,)
 
     def _stages(self, stages_k, make, scenario, gates, vehicle, check_set, flat_opts, stage_log, on_progress):
         """Solve the stages ``stages_k`` (pieces per segment; the second, if any, allocated by rotation
