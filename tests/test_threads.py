@@ -72,3 +72,29 @@ def test_numba_thread_count_restored_even_on_error():
     with pytest.raises(RuntimeError):
         tuner.call(boom)
     assert seen == [1] and numba.get_num_threads() == saved
+
+
+def test_a_lucky_short_run_of_fast_two_thread_calls_does_not_win_the_probe():
+    """On a busy core, two-thread calls are often fast for a millisecond or two (the other process
+    descheduled) and slow after it; a probe of more threads lasts ``probe_min_s``, so it meets the
+    slow ones and the tuner stays at one thread.  With the minimum at 0 the same run switches."""
+
+    def run(probe_min_s):
+        clock = FakeClock()
+        tuner = ThreadTuner(2, clock=clock, probe_min_s=probe_min_s)
+        tuner.current = 1
+        streak = {"n": 0}
+
+        def cost(n):
+            if n == 1:
+                streak["n"] = 0
+                return 1e-3
+            streak["n"] += 1
+            return 5e-4 if streak["n"] <= 8 else 5e-3  # fast for 8 calls, then the hog is back
+
+        drive(tuner, clock, cost, 400)
+        return tuner
+
+    assert run(0.0).switches >= 1
+    tuned = run(0.04)
+    assert tuned.switches == 0 and tuned.current == 1

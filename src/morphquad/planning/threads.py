@@ -13,8 +13,10 @@ probe comes after ``probe_calls`` calls (a busy core costs most at the start).  
 takes more than twice the current mean has lost a time slice: the probe ends at once as lost.
 A lost probe multiplies the interval by 4, one that was merely slower by 2 (up to
 ``max_interval``), so a steady machine pays a few slow calls per thousand; a probe that wins
-switches and resets the interval to ``probe_every``, so the planner follows the load.  Measured
-(``benchmarks/busy_core.py``): with one core busy 1.47 s, 1.16x the idle one-thread time.
+switches and resets the interval to ``probe_every``, so the planner follows the load; a probe of
+more threads lasts at least ``probe_min_s`` (a short one is won by luck on a busy core).  Measured
+(``benchmarks/busy_core.py``, refined Split-S, median of 5): one core busy 0.82 s, 1.15x the idle
+one-thread time (0.71 s; idle with both threads 0.51 s).
 The tuner belongs to the planning run (a refinement stage adopts its coarse stage's tuner, see
 :meth:`ThreadTuner.rebase`; no global state); numba's thread count is set only around the kernel
 call and restored after it, and the cost is bit-identical for any thread count.
@@ -49,6 +51,13 @@ class ThreadTuner:
         Longest interval between probes (default 4096).
     win_ratio : float
         The probed choice must be faster than this fraction of the current one (default 0.85).
+    probe_min_s : float
+        A probe of more threads than the current choice also lasts at least this long (default
+        0.04 s, a few of the scheduler's periods): on a busy core a run of calls that miss the other
+        process is common over a millisecond and rare over tens of them, so a short probe of two
+        threads won by luck and then ran the plan's next stage at the slow choice (measured: busy
+        median 1.87 s against 0.69 s at one thread for the refined Split-S).  A probe of fewer
+        threads needs no such length: its risk is a lost time slice, which ends it at once.
     clock : callable
         Seconds (default :func:`time.perf_counter`; tests pass a fake).
     """
@@ -61,12 +70,14 @@ class ThreadTuner:
         probe_calls: int = 6,
         max_interval: int = 4096,
         win_ratio: float = 0.85,
+        probe_min_s: float = 0.04,
         clock: Callable[[], float] = time.perf_counter,
     ) -> None:
         self.max_threads = max(1, int(max_threads))
         self.current = self.max_threads
         self.probe_every, self.probe_calls = int(probe_every), int(probe_calls)
         self.max_interval, self.win_ratio = int(max_interval), float(win_ratio)
+        self.probe_min_s = float(probe_min_s)
         self._clock = clock
         self._interval = self.probe_calls  # the first probe early: a busy core costs most at the start
         self._since = 0
@@ -104,7 +115,10 @@ class ThreadTuner:
         # on a busy core such calls cost up to tens of ms, and a lucky run of short ones is no
         # evidence
         lost = seconds > 2.0 * base
-        if len(self._probe) < self.probe_calls and not lost:
+        short = len(self._probe) < self.probe_calls or (
+            n_threads > self.current and math.fsum(self._probe) < self.probe_min_s
+        )
+        if short and not lost:
             return
         if not lost and statistics.fmean(self._probe) < self.win_ratio * base:
             self.current, self._interval = n_threads, self.probe_every
