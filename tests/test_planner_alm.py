@@ -293,3 +293,28 @@ def test_a_small_track_keeps_the_faster_of_both_coarse_structures():
     assert both.lap_time_s == pytest.approx(min(r.lap_time_s for r in ones), abs=1e-9)
     assert both.iterations == sum(r.iterations for r in ones)
     assert sum(s.iterations for s in both.stages) < both.iterations
+
+
+def test_a_singular_earlier_round_does_not_break_the_infeasible_fallback(monkeypatch):
+    """When the last round violates a limit, the planner looks for the fastest earlier round that
+    holds; a round whose dense grid meets a flatness singularity is skipped, not raised (it
+    escaped as a traceback from a two-piece coarse stage on multiprisma)."""
+    from dataclasses import replace as dc_replace
+
+    from morphquad.errors import FlatnessSingularityError
+
+    sc, v = load_scenario("paper-fig2-a"), get_preset("morphing")
+    planner = Planner(PlannerOptions(two_stage=False, alm_rounds=3))
+    real_check = Planner._dense_check
+
+    def failing_check(self, traj, check_set, vehicle, problem):
+        checks = real_check(self, traj, check_set, vehicle, problem)
+        return (dc_replace(checks[0], excess=checks[0].tolerance + 1.0),) + checks[1:]
+
+    def singular(self, problem, x, check_set, vehicle):
+        raise FlatnessSingularityError(0, "flatness map singular at sample 0")
+
+    monkeypatch.setattr(Planner, "_dense_check", failing_check)
+    monkeypatch.setattr(Planner, "_verdict", singular)
+    res = planner.plan(sc, v)
+    assert not res.feasible and res.lap_time_s > 0

@@ -30,12 +30,12 @@ BLOWUP_FACTOR = 5.0
 """An augmented-Lagrangian round whose lap exceeds this many times the stage's best has diverged."""
 
 DEFAULT_CLEARANCE_M = 1e-3
+"""Clearance kept at every hole when neither the options nor the scenario set one."""
 
 SMALL_TRACK_WAYPOINTS = 2
 """A track with at most this many waypoints is refined from both coarse structures (1 and 2 pieces
 per segment; ``coarse_pieces=None``) and the faster plan kept: cheap there (tens of ms), and the
 hops differ (Fig. 2 (a): 0.987 s from one piece, 1.027 s from two; Fig. 2 (c): 1.385 / 1.361 s)."""
-"""Clearance kept at every hole when neither the options nor the scenario set one."""
 
 
 class Planner:
