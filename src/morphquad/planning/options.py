@@ -38,8 +38,9 @@ class PlannerOptions:
     pieces_per_segment : int
         Polynomial pieces between consecutive waypoints (default 1).
     two_stage : bool
-        Solve with one piece per segment first, then refine (default True: the refined plan is
-        the good plan; False gives the one-shot plan, ``plan --fast``).
+        Solve a coarse stage first (``coarse_pieces``), then refine (default True: the refined
+        plan is the good plan; False gives the one-shot plan, ``plan --fast``, with
+        ``pieces_per_segment``).
     coarse_pieces : int or None
         Pieces per segment of the coarse stage of a two-stage plan.  None (default): 2, whose free
         mid-segment points let the coarse plan turn back at a hairpin instead of looping wide (seeded
@@ -55,9 +56,9 @@ class PlannerOptions:
         ``refine_max_pieces`` pieces, so flips get more pieces than straights.  ``"uniform"``:
         ``refine_pieces`` in every segment.
     refine_rotation_per_piece_rad : float
-        Default 0.5 rad (about 29 deg).  Measured on the built-in scenarios (two-stage):
-        seven-stage 10.78 s, Split-S 17.80 s; 0.6 gives 10.87 / 17.88 s a little faster;
-        ``"uniform"`` with 3 pieces gives 10.97 / 18.07 s.
+        Default 0.5 rad (about 29 deg).  Measured on the built-in scenarios (two-stage, from a
+        one-piece coarse stage): seven-stage 10.78 s, Split-S 17.80 s; 0.6 gives 10.87 / 17.88 s a
+        little faster; ``"uniform"`` with 3 pieces gives 10.97 / 18.07 s.
     refine_max_pieces : int
         Most pieces a segment gets under ``"rotation"`` (default 8).
     refine_pieces : int
