@@ -144,8 +144,13 @@ def pieces_by_rotation(
     w = np.linalg.norm(flat_state(vehicle, traj.sample(t), flat_options).body_rate_radps[:, :2], axis=1).reshape(-1, n)
     turn = np.trapezoid(w, dx=1.0 / (n - 1), axis=1) * traj.durations_s
     if segment_pieces is not None:
-        turn = np.add.reduceat(turn, np.concatenate([[0], np.cumsum(segment_pieces)[:-1]]))
+        turn = _segment_sums(turn, segment_pieces)
     return np.clip(np.rint(turn / per_piece_rad), k_min, max(k_min, k_max)).astype(np.int64)
+
+
+def _segment_sums(per_piece: np.ndarray, segment_pieces: np.ndarray) -> np.ndarray:
+    """Sum of a per-piece quantity (M,) over each segment's ``segment_pieces`` pieces, (n + 1,)."""
+    return np.add.reduceat(per_piece, np.concatenate([[0], np.cumsum(segment_pieces)[:-1]]))
 
 
 def refined_guess(coarse: TrajectoryProblem, x_coarse: np.ndarray, fine: TrajectoryProblem) -> np.ndarray:
@@ -156,8 +161,7 @@ def refined_guess(coarse: TrajectoryProblem, x_coarse: np.ndarray, fine: Traject
     traj = PolyTrajectory(c_ev.coefficients, c_ev.durations_s)
     _, q, s, _, e, _ = coarse.layout.split(x_coarse)
     ks = fine.segment_pieces
-    seg_t = np.add.reduceat(c_ev.durations_s, np.concatenate([[0], np.cumsum(coarse.segment_pieces)[:-1]]))
-    durations = np.repeat(seg_t / ks, ks)
+    durations = np.repeat(_segment_sums(c_ev.durations_s, coarse.segment_pieces) / ks, ks)
     # every interior point of the fine structure, in time order, and the end
     t_int = np.cumsum(durations)[:-1]
     d = traj.derivatives(t_int, 0)[0]

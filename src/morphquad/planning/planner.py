@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
+import numba
 import numpy as np
 
 from morphquad.errors import InfeasibleProblemError, MorphquadError
@@ -20,6 +21,7 @@ from morphquad.planning.options import PlannerOptions
 from morphquad.planning.polynomial import PolyTrajectory
 from morphquad.planning.problem import CostOptions, TrajectoryProblem, boundary_rows
 from morphquad.planning.result import PlanResult, PlanStatus, StageInfo
+from morphquad.planning.threads import ThreadTuner
 from morphquad.planning.validate import validate_problem
 from morphquad.planning.verdict import crossing_passes
 from morphquad.scenarios.schema import Limits, Scenario
@@ -36,6 +38,19 @@ SMALL_TRACK_WAYPOINTS = 2
 """A track with at most this many waypoints is refined from both coarse structures (1 and 2 pieces
 per segment; ``coarse_pieces=None``) and the faster plan kept: cheap there (tens of ms), and the
 hops differ (Fig. 2 (a): 0.987 s from one piece, 1.027 s from two; Fig. 2 (c): 1.385 / 1.361 s)."""
+
+
+@dataclass(frozen=True)
+class _Run:
+    """One pass through the stages: pieces per segment of each stage, the last stage's problem,
+    trajectory and checks, the coarse stage's lap and every round's log."""
+
+    stage_pieces: tuple[int, ...]
+    problem: TrajectoryProblem
+    trajectory: PolyTrajectory
+    checks: tuple[ConstraintCheck, ...]
+    coarse_lap_s: float
+    log: tuple[StageInfo, ...]
 
 
 class Planner:
@@ -137,10 +152,10 @@ class Planner:
         )
         flat_opts = FlatnessOptions(external_acceleration_mps2=opts.external_acceleration_mps2)
 
-        tuner: list[Any] = [None]  # the thread tuner of the first problem, adopted by every later one
+        tuner = ThreadTuner(numba.get_num_threads())  # one per planning run, adopted by every stage
 
         def make(k):
-            made = TrajectoryProblem(
+            return TrajectoryProblem(
                 vehicle,
                 constraints,
                 head,
@@ -154,30 +169,28 @@ class Planner:
                 free_end_arm=free_end,
                 plan_yaw=plan_yaw,
                 flat_options=flat_opts,
-                tuner=tuner[0],
+                tuner=tuner,
             )
-            tuner[0] = made.tuner
-            return made
 
-        runs = []
-        for coarse in self._coarse_structures(gates) if opts.two_stage else (None,):
-            stages_k = [coarse, opts.refine_pieces] if coarse is not None else [opts.pieces_per_segment]
-            log_k: list[StageInfo] = []
-            found = self._stages(stages_k, make, scenario, gates, vehicle, check_set, flat_opts, log_k, on_progress)
-            runs.append((stages_k, *found, log_k))
+        runs = [
+            self._stages(stages_k, make, scenario, gates, vehicle, check_set, flat_opts, on_progress)
+            for stages_k in (
+                [[coarse, opts.refine_pieces] for coarse in self._coarse_structures(gates)]
+                if opts.two_stage
+                else [[opts.pieces_per_segment]]
+            )
+        ]
         # several coarse structures (a small track): the fastest feasible refined plan, else the fastest
-        stages_k, problem, traj, checks, coarse_lap, stage_log = min(
-            runs, key=lambda r: (not all(c.satisfied for c in r[3]), r[2].duration_s)
-        )
-        work = [st for r in runs for st in r[5]]
+        run = min(runs, key=lambda r: (not all(c.satisfied for c in r.checks), r.trajectory.duration_s))
+        problem, traj, checks = run.problem, run.trajectory, run.checks
         # (with gates that need the frame the coarse stage ignores the frame fit: slower is expected)
-        if len(stages_k) > 1 and not frame_fit and traj.duration_s >= coarse_lap * (1.0 - 1e-4):
+        if len(run.stage_pieces) > 1 and not frame_fit and traj.duration_s >= run.coarse_lap_s * (1.0 - 1e-4):
             log.warning(
                 "%s: the refinement (%d pieces) did not shorten the coarse plan (%.3f s); with many pieces "
                 "per segment the optimiser can stall at its start: fewer refine pieces may refine better",
                 scenario.name,
                 problem.M,
-                coarse_lap,
+                run.coarse_lap_s,
             )
         wps, clearance = self._waypoint_passes(traj, gates, problem)
         checks = tuple(c for c in checks if c.name != "gate_clearance") + (clearance,)
@@ -208,11 +221,11 @@ class Planner:
             waypoints=wps,
             checks=checks,
             status=status,
-            iterations=sum(si.iterations for si in work),
-            evaluations=sum(si.evaluations for si in work),
+            iterations=sum(si.iterations for r in runs for si in r.log),
+            evaluations=sum(si.evaluations for r in runs for si in r.log),
             wall_time_s=time.perf_counter() - t_start,
             limits=limits,
-            stages=tuple(stage_log),
+            stages=tuple(run.log),
             flatness=flat_opts,
             point_gates=opts.point_gates,
         )
@@ -223,10 +236,11 @@ class Planner:
             return (self.options.coarse_pieces,)
         return (1, 2) if gates.size <= SMALL_TRACK_WAYPOINTS else (2,)
 
-    def _stages(self, stages_k, make, scenario, gates, vehicle, check_set, flat_opts, stage_log, on_progress):
+    def _stages(self, stages_k, make, scenario, gates, vehicle, check_set, flat_opts, on_progress) -> _Run:
         """Solve the stages ``stages_k`` (pieces per segment; the second, if any, allocated by rotation
-        or uniformly); returns (last problem, trajectory, checks, coarse lap)."""
+        or uniformly)."""
         opts = self.options
+        stage_log: list[StageInfo] = []
         problem: Any = None
         x: Any = None
         checks: tuple[ConstraintCheck, ...] = ()
@@ -276,7 +290,7 @@ class Planner:
                 )
             if si == 0:
                 coarse_lap = traj.duration_s
-        return problem, traj, checks, coarse_lap
+        return _Run(tuple(stages_k), problem, traj, checks, coarse_lap, tuple(stage_log))
 
     def _solve_l1(self, problem, x, check_set, vehicle, stage_log, label, on_progress, weight, rounds):
         """Eq. (15) with a smoothed-L1 penalty; weight continuation while the dense check fails."""
@@ -388,13 +402,14 @@ class Planner:
             if worst <= opts.alm_tolerance:
                 if not final:  # a coarse stage only seeds the next one
                     break
-                checks = self._dense_check(traj, check_set, vehicle, problem)
+                flat, st = self._dense_samples(traj, vehicle, problem)
+                checks = self._checks(flat, st, traj, check_set, problem)
                 violated = [c for c in checks if not c.satisfied]
                 if not violated:
                     break
                 # the samples hold but the dense grid does not: a peak between samples; the pieces
                 # where it lies get twice the nodes (up to check_samples_per_piece), the others keep theirs
-                dense, tol = self._piece_excess(traj, check_set, problem)
+                dense, tol = self._piece_excess(flat, st, traj, check_set)
                 if not self._refine_samples(problem, (dense > tol).any(axis=1)):
                     for c in violated:
                         name = "gate_frame" if c.name == "gate_clearance" else c.name
@@ -443,11 +458,16 @@ class Planner:
         self, traj: PolyTrajectory, check_set: ConstraintSet, vehicle: VehicleParams, problem: TrajectoryProblem
     ) -> tuple[ConstraintCheck, ...]:
         flat, st = self._dense_samples(traj, vehicle, problem)
+        return self._checks(flat, st, traj, check_set, problem)
+
+    def _checks(self, flat, st, traj: PolyTrajectory, check_set: ConstraintSet, problem: TrajectoryProblem):
+        """The checks of the dense samples ``flat``, ``st`` and the waypoint passes."""
         return check_set.check(flat, st) + (self._waypoint_passes(traj, problem.gates, problem)[1],)
 
-    def _piece_excess(self, traj: PolyTrajectory, check_set: ConstraintSet, problem: TrajectoryProblem):
-        """Worst excess of every constraint per piece, (M, C), on the dense grid; their tolerances (C,)."""
-        flat, st = self._dense_samples(traj, problem.vehicle, problem)
+    @staticmethod
+    def _piece_excess(flat, st, traj: PolyTrajectory, check_set: ConstraintSet):
+        """Worst excess of every constraint per piece, (M, C), over the dense samples ``flat``,
+        ``st`` (piece-major); their tolerances (C,)."""
         h, tol = check_set.excess(flat, st)
         return h.reshape(traj.num_pieces, -1, h.shape[1]).max(axis=1), tol
 
@@ -455,12 +475,13 @@ class Planner:
         """Whether each piece's quadrature nodes miss a peak (M,): some limit is exceeded on the dense
         grid, by more than ``resolve_gap_factor`` times its tolerance beyond the worst of the
         piece's nodes."""
-        dense, tol = self._piece_excess(traj, check_set, problem)
+        flat, st = self._dense_samples(traj, problem.vehicle, problem)
+        dense, tol = self._piece_excess(flat, st, traj, check_set)
         counts = problem.samples_per_piece
         local = np.concatenate([np.linspace(0.0, 1.0, k + 1) for k in counts])
         owner = np.repeat(np.arange(traj.num_pieces), counts + 1)
-        flat = traj.sample(traj.start_times_s[owner] + local * traj.durations_s[owner])
-        h, _ = check_set.excess(flat, flat_state(problem.vehicle, flat, problem.flat_options))
+        nodes_flat = traj.sample(traj.start_times_s[owner] + local * traj.durations_s[owner])
+        h, _ = check_set.excess(nodes_flat, flat_state(problem.vehicle, nodes_flat, problem.flat_options))
         nodes = np.zeros_like(dense)  # a node's excess below 0 counts as 0: only peaks above the limit
         np.maximum.at(nodes, owner, h)
         return ((dense > tol) & (dense - nodes > self.options.resolve_gap_factor * tol)).any(axis=1)

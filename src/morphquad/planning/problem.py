@@ -230,7 +230,6 @@ class TrajectoryProblem:
         """
         old_kappa = getattr(self, "kappa", None)
         old = getattr(self, "multipliers", None)
-        flat = old is not None and old.shape[1] == 1
         self.kappa = int(kappa)
         gam = np.ones(self.kappa + 1)
         gam[0] = gam[-1] = 0.5
@@ -238,7 +237,8 @@ class TrajectoryProblem:
         self.levels = np.zeros(self.M, dtype=np.int64)
         self._set_levels_table(0)
         lam = np.zeros(self._sample_shape(1))
-        if old is not None and flat and old_kappa is not None and self.kappa == 2 * old_kappa:
+        # the doubling interpolates when no piece had been refined on its own
+        if old is not None and old_kappa is not None and old.shape[1] == 1 and self.kappa == 2 * old_kappa:
             lam[:, :, :, ::2] = old
             lam[:, :, :, 1::2] = 0.5 * (old[:, :, :, :-1] + old[:, :, :, 1:])
         self.multipliers: np.ndarray = lam
@@ -298,11 +298,6 @@ class TrajectoryProblem:
         frame fit in a coarse stage) neither gets multipliers nor counts toward the returned worst.
         """
         active = np.array([self._weights[name] > 0.0 for name in self.constraints.names])
-        if not active.any():
-            return 0.0
-        if active.all():
-            np.maximum(self.multipliers + self.rho * self.violations, 0.0, out=self.multipliers)
-            return float(self.violations.max()) if self.violations.size else 0.0
         lam, h = self.multipliers[:, :, active], self.violations[:, :, active]
         self.multipliers[:, :, active] = np.maximum(lam + self.rho * h, 0.0)
         return float(h.max()) if h.size else 0.0
