@@ -34,9 +34,32 @@ def test_idle_machine_keeps_all_threads_and_probes_rarely():
     tuner = ThreadTuner(2, clock=clock)
     used = drive(tuner, clock, lambda n: 1.0 if n == 2 else 1.6, 5000)
     assert tuner.current == 2 and tuner.switches == 0
-    # probes double their interval: 6, 12, ... 2048 -> only a handful of one-thread calls
-    assert used.count(1) <= 6 * 10
-    assert used[-2000:].count(1) <= 6
+    # probes double their interval: 6, 12, ... 2048 -> only a handful of one-thread calls, 7 per
+    # probe (its first call, at a new thread count, is not counted)
+    assert used.count(1) <= 7 * 10
+    assert used[-2000:].count(1) <= 7
+
+
+def test_a_thread_count_change_and_an_untimed_call_are_not_periods():
+    """The first call after a change of thread count (threads woken from sleep) and the gap around
+    an untimed call (the caller's own work between optimiser runs) are not counted: a slow
+    start-up call no longer makes one thread look faster."""
+    clock = FakeClock()
+    tuner = ThreadTuner(2, clock=clock)
+    first = {"n": 0}
+
+    def cost(n):
+        first["n"] += 1
+        return 20.0 if first["n"] == 1 else (1.0 if n == 2 else 1.6)  # a slow first call
+
+    used = drive(tuner, clock, cost, 400)
+    assert tuner.current == 2 and tuner.switches == 0 and used[-100:].count(1) <= 7
+    # a long untimed gap (dense checks between rounds) is not a period either
+    for _ in range(20):
+        tuner.call(lambda n: n, timed=False)
+        clock.t += 50.0
+        drive(tuner, clock, lambda n: 1.0 if n == 2 else 1.6, 10)
+    assert tuner.current == 2 and tuner.switches == 0
 
 
 def test_busy_core_switches_to_one_thread_and_back_when_it_frees():

@@ -356,7 +356,7 @@ class TrajectoryProblem:
             g.nvert,
         )
 
-    def _run(self, x: np.ndarray, grad: np.ndarray):
+    def _run(self, x: np.ndarray, grad: np.ndarray, *, timed: bool = True):
         self.num_evaluations += 1
         fo = self.flat_options
         coeffs = np.empty((self.M, self._n, self.dim))
@@ -390,7 +390,7 @@ class TrajectoryProblem:
                 n_threads,
             )
 
-        code, bad, total_t, pen, energy = self.tuner.call(kernel)
+        code, bad, total_t, pen, energy = self.tuner.call(kernel, timed=timed)
         if code == 3:
             raise MincoSingularError("MINCO system singular (degenerate piece durations)")
         if code != 0:
@@ -422,7 +422,7 @@ class TrajectoryProblem:
             The trajectory crosses zero thrust or inverts.
         """
         grad = np.empty(self.layout.size)
-        total_t, pen, energy, coeffs = self._run(x, grad)
+        total_t, pen, energy, coeffs = self._run(x, grad, timed=False)  # outside the optimiser's loop
         durations, _, tail, p, ell = assemble(  # type: ignore[call-arg]  # numba dispatcher
             np.ascontiguousarray(x, dtype=float), *self._geo, self.tail
         )

@@ -14,9 +14,12 @@ takes more than twice the current mean has lost a time slice: the probe ends at 
 A lost probe multiplies the interval by 4, one that was merely slower by 2 (up to
 ``max_interval``), so a steady machine pays a few slow calls per thousand; a probe that wins
 switches and resets the interval to ``probe_every``, so the planner follows the load; a probe of
-more threads lasts at least ``probe_min_s`` (a short one is won by luck on a busy core).  Measured
-(``benchmarks/busy_core.py``, refined Split-S, median of 5): one core busy 0.82 s, 1.15x the idle
-one-thread time (0.71 s; idle with both threads 0.51 s).
+more threads lasts at least ``probe_min_s`` (a short one is won by luck on a busy core).  A call at
+another thread count than the call before it is not timed (its threads were asleep), nor is the
+gap around a call outside the optimiser (``timed=False``): a slow first call (1.4 ms against
+0.13 ms) once made the one-shot Split-S plan switch to one thread on an idle machine (86 ms
+against 66 ms at two threads).  Measured (``benchmarks/busy_core.py``, refined Split-S, median of
+5): one core busy 0.81 s, 1.16x the idle one-thread time (0.70 s; idle with both threads 0.48 s).
 The tuner belongs to the planning run (a refinement stage adopts its coarse stage's tuner, see
 :meth:`ThreadTuner.rebase`; no global state); numba's thread count is set only around the kernel
 call and restored after it, and the cost is bit-identical for any thread count.
@@ -84,7 +87,9 @@ class ThreadTuner:
         self._recent: deque[float] = deque(maxlen=self.probe_calls)
         self._probe: list[float] = []
         self.switches = 0
-        self._last: tuple[int, float] | None = None  # (threads, start) of the previous call
+        # (threads, start, counted) of the previous call; counted: it ran at the same count as the
+        # call before it, with no untimed call between (see :meth:`call`)
+        self._last: tuple[int, float, bool] | None = None
 
     def rebase(self) -> None:
         """Forget the timings, keep the choice (a new problem of another size adopts the tuner)."""
@@ -128,21 +133,26 @@ class ThreadTuner:
         self._probe, self._since = [], 0
         self._recent.clear()
 
-    def call(self, fn: Callable[[int], R]) -> R:
+    def call(self, fn: Callable[[int], R], *, timed: bool = True) -> R:
         """Run ``fn(n_threads)`` with numba's thread count set to the chosen ``n_threads``.
 
         What is timed is the period from one call's start to the next one's: it includes the
         caller's serial work, which OpenMP threads still spinning after a parallel region slow
-        down on a busy machine as much as they slow the region itself.
+        down on a busy machine as much as they slow the region itself.  Not counted: the period
+        of a call made at another thread count than the call before it (threads woken from their
+        sleep: measured 1.4 ms against 0.13 ms for the next calls), and anything across an
+        untimed call (``timed=False``: a call outside the optimiser's loop, followed by other work
+        of the caller's; it runs at the current choice and never probes).
         """
         import numba
 
         now = self._clock()
         if self._last is not None:
-            last_n, last_t = self._last
-            self.record(last_n, now - last_t)
-        n = self.threads()
-        self._last = (n, now)
+            last_n, last_t, counted = self._last
+            if counted:
+                self.record(last_n, now - last_t)
+        n = self.threads() if timed else self.current
+        self._last = (n, now, self._last is not None and self._last[0] == n) if timed else None
         saved = numba.get_num_threads()
         if n != saved:
             numba.set_num_threads(n)
