@@ -251,3 +251,23 @@ def test_band_lu_matches_lapack(s):
                 band[ku + i - j, j] = a[i, j]
         ref = solve_banded((kl, ku), band, b)
         np.testing.assert_allclose(c.reshape(size, 4), ref, rtol=1e-7, atol=1e-7 * np.abs(ref).max())
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.sampled_from([4, 5]))
+def test_compiled_piece_sampler_equals_the_trajectory_derivatives(seed, dim):
+    """The planner's dense checks sample with :func:`sample_local` (Horner, compiled); it must give
+    what :meth:`PolyTrajectory.derivatives` (power basis, numpy) gives at the same global times."""
+    from morphquad.planning.kernels import sample_local
+    from morphquad.planning.polynomial import derivative_table
+
+    rng = np.random.default_rng(seed)
+    m, n = 4, 8
+    traj = PolyTrajectory(rng.normal(size=(m, n, dim)), rng.uniform(0.2, 2.0, m))
+    piece = rng.integers(0, m, 50)
+    tau = rng.uniform(0.02, 0.98, 50) * traj.durations_s[piece]  # inside the piece: not a joint
+    tau[:4] = 0.0
+    got = sample_local(traj.coefficients, piece, tau, derivative_table(n, 4), 5)
+    want = traj.derivatives(traj.start_times_s[piece] + tau, 4)
+    assert got.shape == want.shape == (5, 50, dim)
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())

@@ -61,6 +61,29 @@ def level_bases(kappa, max_level, dtab, orders, n):
 
 
 @numba.njit(cache=True, error_model="numpy")
+def sample_local(coeffs, piece, tau, dtab, orders):
+    """``out[k, i, d] = d^k/dt^k x_d`` of piece ``piece[i]`` at its local time ``tau[i]`` (s), k < orders.
+
+    coeffs (M, n, D) in local time; piece (N,) int; tau (N,); dtab (>= orders, n) from
+    :func:`~morphquad.planning.polynomial.derivative_table`.  Horner's rule per order: the
+    compiled twin of :meth:`~morphquad.planning.polynomial.PolyTrajectory.derivatives` (equal
+    to rounding) for the planner's dense checks.  Returns (orders, N, D).
+    """
+    n, dim = coeffs.shape[1], coeffs.shape[2]
+    out = np.empty((orders, tau.size, dim))
+    for i in range(tau.size):
+        c = coeffs[piece[i]]
+        t = tau[i]
+        for k in range(orders):
+            for d in range(dim):
+                acc = c[n - 1, d] * dtab[k, n - 1]
+                for m in range(n - 2, k - 1, -1):
+                    acc = acc * t + c[m, d] * dtab[k, m]
+                out[k, i, d] = acc
+    return out
+
+
+@numba.njit(cache=True, error_model="numpy")
 def sample_piece(c, duration, basis, out):
     """``out[k, d, j] = d^k/dt^k x_d(nodes_j T)`` of one piece, k < out.shape[0].
 

@@ -18,7 +18,8 @@ from morphquad.planning.gates import BALL, GateSet, gate_set
 from morphquad.planning.guess import initial_guess, pieces_by_rotation, refined_guess
 from morphquad.planning.lbfgs import minimize_lbfgs
 from morphquad.planning.options import PlannerOptions
-from morphquad.planning.polynomial import PolyTrajectory
+from morphquad.planning.kernels import sample_local
+from morphquad.planning.polynomial import PolyTrajectory, derivative_table, flat_outputs
 from morphquad.planning.problem import CostOptions, TrajectoryProblem, boundary_rows
 from morphquad.planning.result import PlanResult, PlanStatus, StageInfo
 from morphquad.planning.threads import ThreadTuner
@@ -449,9 +450,8 @@ class Planner:
     def _dense_samples(self, traj: PolyTrajectory, vehicle: VehicleParams, problem: TrajectoryProblem):
         """Flat outputs and states on the dense grid, ``check_samples_per_piece`` per piece, piece-major."""
         k = self.options.check_samples_per_piece
-        local = np.linspace(0.0, 1.0, k)
-        t = (traj.start_times_s[:, None] + local[None, :] * traj.durations_s[:, None]).ravel()
-        flat = traj.sample(t)
+        piece = np.repeat(np.arange(traj.num_pieces), k)
+        flat = _sample_pieces(traj, piece, np.tile(np.linspace(0.0, 1.0, k), traj.num_pieces))
         return flat, flat_state(vehicle, flat, problem.flat_options)
 
     def _dense_check(
@@ -480,7 +480,7 @@ class Planner:
         counts = problem.samples_per_piece
         local = np.concatenate([np.linspace(0.0, 1.0, k + 1) for k in counts])
         owner = np.repeat(np.arange(traj.num_pieces), counts + 1)
-        nodes_flat = traj.sample(traj.start_times_s[owner] + local * traj.durations_s[owner])
+        nodes_flat = _sample_pieces(traj, owner, local)
         h, _ = check_set.excess(nodes_flat, flat_state(problem.vehicle, nodes_flat, problem.flat_options))
         nodes = np.zeros_like(dense)  # a node's excess below 0 counts as 0: only peaks above the limit
         np.maximum.at(nodes, owner, h)
@@ -499,6 +499,15 @@ class Planner:
         return crossing_passes(
             traj, problem.vehicle, problem.flat_options, gates.crossings, t_wp, point_model=not gates.frame
         )
+
+
+def _sample_pieces(traj: PolyTrajectory, piece: np.ndarray, local: np.ndarray):
+    """Flat outputs at the fractions ``local`` (N,) of the pieces ``piece`` (N,) of ``traj``: the
+    compiled :func:`~morphquad.planning.kernels.sample_local` (the dense checks sample thousands of
+    points several times per plan)."""
+    tau = local * traj.durations_s[piece]
+    c = traj.coefficients
+    return flat_outputs(traj.start_times_s[piece] + tau, sample_local(c, piece, tau, derivative_table(c.shape[1], 4), 5))
 
 
 def _log_optimizer(label: str, res) -> None:

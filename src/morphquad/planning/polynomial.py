@@ -133,23 +133,7 @@ class PolyTrajectory:
     def sample(self, time_s) -> FlatOutputs:
         """Flat outputs (position to snap, arm length to jerk, yaw to its acceleration) at global times."""
         t = np.atleast_1d(np.asarray(time_s, dtype=float))
-        d = self.derivatives(t, 4)
-        yaw = (d[0, :, 4], d[1, :, 4], d[2, :, 4]) if d.shape[2] > 4 else (0.0, 0.0, 0.0)
-        return FlatOutputs.from_position(
-            t,
-            d[0, :, :3],
-            d[1, :, :3],
-            d[2, :, :3],
-            d[3, :, :3],
-            d[4, :, :3],
-            arm_length_m=d[0, :, 3],
-            arm_rate_mps=d[1, :, 3],
-            arm_acc_mps2=d[2, :, 3],
-            arm_jerk_mps3=d[3, :, 3],
-            yaw_rad=yaw[0],
-            yaw_rate_radps=yaw[1],
-            yaw_acc_radps2=yaw[2],
-        )
+        return flat_outputs(t, self.derivatives(t, 4))
 
     def position_at(self, time_s) -> np.ndarray:
         """Positions (N, 3) at global times."""
@@ -178,3 +162,24 @@ class PolyTrajectory:
         ):
             raise InputFileError(f"{path}: inconsistent plan arrays {c.shape}, {d.shape}")
         return cls(c, d)
+
+
+def flat_outputs(time_s: np.ndarray, d: np.ndarray) -> FlatOutputs:
+    """Flat outputs from the derivatives ``d`` (>= 5, N, D) of orders 0..4 at times ``time_s`` (N,):
+    position to snap, arm length to jerk, yaw (column 4, else 0) to its acceleration."""
+    yaw = (d[0, :, 4], d[1, :, 4], d[2, :, 4]) if d.shape[2] > 4 else (0.0, 0.0, 0.0)
+    return FlatOutputs.from_position(
+        time_s,
+        d[0, :, :3],
+        d[1, :, :3],
+        d[2, :, :3],
+        d[3, :, :3],
+        d[4, :, :3],
+        arm_length_m=d[0, :, 3],
+        arm_rate_mps=d[1, :, 3],
+        arm_acc_mps2=d[2, :, 3],
+        arm_jerk_mps3=d[3, :, 3],
+        yaw_rad=yaw[0],
+        yaw_rate_radps=yaw[1],
+        yaw_acc_radps2=yaw[2],
+    )
