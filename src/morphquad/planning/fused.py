@@ -323,7 +323,7 @@ def cost_kernel(
     m_pieces = durations.size
     size = n * m_pieces
     dim = coeffs.shape[2]  # 4: (x, y, z, l); 5: plus the yaw
-    ab = np.empty((4 * s + 1, size))
+    ab = np.empty((size, 4 * s + 1))
     minco_factorize(s, durations, dtab, ab)
     b = np.zeros((size, dim))
     for k in range(s):

@@ -106,7 +106,7 @@ def sample_piece(c, duration, basis, out):
                 p *= duration
 
 
-@numba.njit(cache=True, error_model="numpy", fastmath={"reassoc", "contract"})
+@numba.njit(cache=True, error_model="numpy")
 def accumulate_piece(g, der, duration, nodes, basis, grad_c):
     """Chain one piece's sample gradients to its coefficients and duration.
 

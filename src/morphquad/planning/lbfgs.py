@@ -25,23 +25,32 @@ from morphquad.planning.lbfgs_options import LbfgsOptions
 
 @numba.njit(cache=True)
 def _two_loop(s_mat, y_mat, count, newest, g):
-    """L-BFGS direction ``-H g`` from the ``count`` most recent pairs (circular buffer)."""
-    mem = s_mat.shape[0]
-    d = -g.copy()
+    """L-BFGS direction ``-H g`` from the ``count`` most recent pairs (circular buffer).
+
+    The updates of the direction are explicit loops (no temporary array per pair); the same
+    operations as the array expressions, so the same rounding."""
+    mem, n = s_mat.shape
+    d = -g
     alpha = np.zeros(mem)
     rho = np.zeros(mem)
     for k in range(count):
         i = (newest - k) % mem
         rho[i] = 1.0 / np.dot(y_mat[i], s_mat[i])
-        alpha[i] = rho[i] * np.dot(s_mat[i], d)
-        d -= alpha[i] * y_mat[i]
+        a = rho[i] * np.dot(s_mat[i], d)
+        alpha[i] = a
+        for j in range(n):
+            d[j] -= a * y_mat[i, j]
     if count > 0:
         i = newest % mem
-        d *= np.dot(s_mat[i], y_mat[i]) / np.dot(y_mat[i], y_mat[i])
+        scale = np.dot(s_mat[i], y_mat[i]) / np.dot(y_mat[i], y_mat[i])
+        for j in range(n):
+            d[j] *= scale
     for k in range(count - 1, -1, -1):
         i = (newest - k) % mem
         beta = rho[i] * np.dot(y_mat[i], d)
-        d += (alpha[i] - beta) * s_mat[i]
+        c = alpha[i] - beta
+        for j in range(n):
+            d[j] += c * s_mat[i, j]
     return d
 
 
@@ -102,7 +111,7 @@ def minimize_lbfgs(
             f, g = fun(x)
         except (MorphquadError, np.linalg.LinAlgError, FloatingPointError):
             return np.inf, None
-        if not np.isfinite(f) or g is None or not np.all(np.isfinite(g)):
+        if not np.isfinite(f) or g is None or not np.isfinite(g).all():
             return np.inf, None
         return float(f), g
 
@@ -160,7 +169,7 @@ def minimize_lbfgs(
             s_mat[newest], y_mat[newest] = s_v, y_v
             count = min(count + 1, opts.memory)
         x, f, g = xn, fn, gn
-        if np.max(np.abs(g)) <= opts.gradient_tolerance * max(1.0, np.max(np.abs(x))):
+        if np.abs(g).max() <= opts.gradient_tolerance * max(1.0, np.abs(x).max()):
             status = LbfgsStatus.CONVERGED
             break
         past.append(f)

@@ -51,10 +51,12 @@ def _block(s, i, m_pieces):
 
 @numba.njit(cache=True, error_model="numpy")
 def minco_factorize(s, durations, dtab, ab):
-    """Build ``A(T)`` in band storage ``ab[ku + i - j, j]`` (kl = ku = 2s) and LU it in place.
+    """Build ``A(T)`` in row-band storage ``ab[i, kl + j - i]`` (kl = ku = 2s; ab (size, 4s + 1))
+    and LU it in place.
 
     Row order inside joint i (GCOPTER's, so that no pivoting is needed): continuity of
-    derivatives s..2s-2, then the position row, then continuity of derivatives 0..s-1.
+    derivatives s..2s-2, then the position row, then continuity of derivatives 0..s-1.  A row's
+    band is contiguous, so the elimination's inner loops run over contiguous memory.
     """
     n = 2 * s
     m_pieces = durations.size
@@ -62,7 +64,7 @@ def minco_factorize(s, durations, dtab, ab):
     kl = ku = 2 * s
     ab[:, :] = 0.0
     for k in range(s):
-        ab[ku, k] = dtab[k, k]
+        ab[k, kl] = dtab[k, k]
     for i in range(m_pieces):
         t = durations[i]
         last, base, nrows = _block(s, i, m_pieces)
@@ -72,40 +74,42 @@ def minco_factorize(s, durations, dtab, ab):
             p = 1.0
             for m in range(order, n):
                 col = n * i + m
-                ab[ku + r - col, col] = dtab[order, m] * p
+                ab[r, kl + col - r] = dtab[order, m] * p
                 p *= t
             if not last and j != s - 1:
                 col = n * (i + 1) + order
-                ab[ku + r - col, col] = -dtab[order, order]
-    # LU without pivoting (L unit-lower stored below the diagonal)
+                ab[r, kl + col - r] = -dtab[order, order]
+    # LU without pivoting (L unit-lower stored left of the diagonal)
     for k in range(size):
-        piv = ab[ku, k]
+        piv = ab[k, kl]
+        jend = min(k + ku, size - 1) + 1
         for i in range(k + 1, min(k + kl, size - 1) + 1):
-            l = ab[ku + i - k, k] / piv
-            ab[ku + i - k, k] = l
+            off = kl + k - i  # column k in row i
+            l = ab[i, off] / piv
+            ab[i, off] = l
             if l != 0.0:
-                for j in range(k + 1, min(k + ku, size - 1) + 1):
-                    ab[ku + i - j, j] -= l * ab[ku + k - j, j]
+                for j in range(k + 1, jend):
+                    ab[i, off + j - k] -= l * ab[k, kl + j - k]
 
 
 @numba.njit(cache=True, error_model="numpy")
 def minco_solve(s, ab, b):
-    """Solve ``L U x = b`` in place (b: (size, D))."""
+    """Solve ``L U x = b`` in place (b: (size, D); ab from :func:`minco_factorize`)."""
     size, dim = b.shape
     kl = ku = 2 * s
     for i in range(size):
         for k in range(max(0, i - kl), i):
-            l = ab[ku + i - k, k]
+            l = ab[i, kl + k - i]
             if l != 0.0:
                 for d in range(dim):
                     b[i, d] -= l * b[k, d]
     for i in range(size - 1, -1, -1):
         for j in range(i + 1, min(i + ku, size - 1) + 1):
-            u = ab[ku + i - j, j]
+            u = ab[i, kl + j - i]
             if u != 0.0:
                 for d in range(dim):
                     b[i, d] -= u * b[j, d]
-        inv = 1.0 / ab[ku, i]
+        inv = 1.0 / ab[i, kl]
         for d in range(dim):
             b[i, d] *= inv
 
@@ -117,16 +121,16 @@ def minco_solve_transposed(s, ab, g):
     kl = ku = 2 * s
     for i in range(size):  # U^T y = g
         for k in range(max(0, i - ku), i):
-            u = ab[ku + k - i, i]
+            u = ab[k, kl + i - k]
             if u != 0.0:
                 for d in range(dim):
                     g[i, d] -= u * g[k, d]
-        inv = 1.0 / ab[ku, i]
+        inv = 1.0 / ab[i, kl]
         for d in range(dim):
             g[i, d] *= inv
     for i in range(size - 1, -1, -1):  # L^T lam = y
         for k in range(i + 1, min(i + kl, size - 1) + 1):
-            l = ab[ku + k - i, i]
+            l = ab[k, kl + i - k]
             if l != 0.0:
                 for d in range(dim):
                     g[i, d] -= l * g[k, d]
@@ -210,7 +214,7 @@ class Minco:
         self.size = self.n * num_pieces
         self.dtab = np.ascontiguousarray(derivative_table(self.n, self.n))
         self.point_rows = 2 * s - 1 + self.n * np.arange(num_pieces - 1)
-        self._ab = np.zeros((4 * s + 1, self.size))
+        self._ab = np.zeros((self.size, 4 * s + 1))
         self.coefficients: np.ndarray | None = None
         self.durations: np.ndarray | None = None
 
