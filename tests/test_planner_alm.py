@@ -109,8 +109,8 @@ def test_refining_one_piece_splits_its_nodes_and_keeps_the_others(kappa):
 def test_one_shot_split_s_refines_the_flips_before_the_constraints_converge():
     """Split-S (one-shot, ``cpc``): the flips' body-rate peaks fall between 16 samples, so those
     pieces get more samples early (``resolve_rounds``); the plan is feasible, and it needs fewer
-    iterations than without (measured 196 vs 385 with numba 0.68; 230 vs 267 with numba 0.60
-    from its cache, whose code differs from a fresh compile in the last bits)."""
+    iterations than without (measured 211 vs 249, the same with numba 0.60 and 0.68, compiled
+    fresh or loaded from the cache)."""
     sc, v = load_scenario("split-s"), get_preset("cpc")
     res = Planner(PlannerOptions(rigid=True, two_stage=False)).plan(sc, v)
     late = Planner(PlannerOptions(rigid=True, two_stage=False, resolve_rounds=0)).plan(sc, v)
