@@ -7,9 +7,10 @@ Run (after building the peer, ../shared/peers/togt/README.md)::
 
 For every case both planners stay alive (TOGT's driver in ``--step`` mode, morphquad in this
 process, warm numba cache) and run A B A B ``--pairs`` times; the table gives medians, the ratio
-ours / TOGT of the planner-call wall times, the laps and the feasibility.  TOGT's last plan
-(its 0.01 s CSV) is re-checked with our limits: worst rotor-thrust and body-rate excess, and the
-centre's clearance in every gate.  Machines differ 3-4x in speed: quote the ratios.
+ours / TOGT of the planner-call wall times, the laps and the feasibility.  TOGT's plan (its
+0.01 s CSV, from one more run in its own process after the pairs, so that writing it never
+overlaps one of our timed calls) is re-checked with our limits: worst rotor-thrust and body-rate
+excess, and the centre's clearance in every gate.  Machines differ 3-4x in speed: quote the ratios.
 """
 
 from __future__ import annotations
@@ -54,26 +55,22 @@ CASES = {
 }
 
 
-class TogtDriver:
-    """TOGT's timing driver kept alive in ``--step`` mode: :meth:`run` plans once."""
+def driver_command(track: Path, mode: str, *extra: str) -> list[str]:
+    """TOGT's timing driver on ``track`` with its own ``parameters/cpc``."""
+    params = PEER / "src" / "parameters" / "cpc"
+    return [str(DRIVER), "--params", str(params), "--track", str(track), "--mode", mode, *extra]
 
-    def __init__(self, track: Path, mode: str, csv: Path):
-        params = PEER / "src" / "parameters" / "cpc"
+
+class TogtDriver:
+    """TOGT's timing driver kept alive in ``--step`` mode: :meth:`run` plans once.
+
+    No CSV here: in step mode the driver writes its CSV after printing a run's result, so the
+    write (tens of milliseconds of one core) would overlap our next timed call; the plan to
+    re-check is written by a separate one-run process (:func:`togt_csv`)."""
+
+    def __init__(self, track: Path, mode: str):
         self.proc = subprocess.Popen(
-            [
-                str(DRIVER),
-                "--params",
-                str(params),
-                "--track",
-                str(track),
-                "--mode",
-                mode,
-                "--repeat",
-                "1000",
-                "--step",
-                "--csv",
-                str(csv),
-            ],
+            driver_command(track, mode, "--repeat", "1000", "--step"),
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             stderr=subprocess.DEVNULL,
@@ -96,6 +93,17 @@ class TogtDriver:
         if self.proc.stdin is not None:
             self.proc.stdin.close()
         self.proc.wait(timeout=30)
+
+
+def togt_csv(track: Path, mode: str, csv: Path) -> dict:
+    """One more TOGT plan in its own process, writing its 0.01 s CSV; its result line."""
+    out = subprocess.run(
+        driver_command(track, mode, "--repeat", "1", "--csv", str(csv)),
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    return json.loads(next(line for line in out.splitlines() if line.startswith("{")))
 
 
 def recheck_togt(csv: Path, scenario, vehicle) -> dict:
@@ -138,17 +146,7 @@ def whole_process(pairs: int) -> dict:
     """Interleaved whole-process wall times: our CLI's one-shot Split-S plan vs TOGT's driver."""
     head = morphquad_command()
     ours_cmd = [*head, "plan", "split-s", "--rigid", "--fast", "--json"]
-    peer_cmd = [
-        str(DRIVER),
-        "--params",
-        str(PEER / "src" / "parameters" / "cpc"),
-        "--track",
-        str(TRACKS / "race_uzh_19wp.yaml"),
-        "--mode",
-        "oneshot",
-        "--repeat",
-        "1",
-    ]
+    peer_cmd = driver_command(TRACKS / "race_uzh_19wp.yaml", "oneshot", "--repeat", "1")
 
     def wall(cmd: list[str]) -> float:
         t0 = time.perf_counter()
@@ -205,7 +203,7 @@ def main() -> None:
         planner.plan(sc, v)  # warm (numba cache load)
         with tempfile.TemporaryDirectory() as tmp:
             csv = Path(tmp) / "togt.csv"
-            togt = TogtDriver(TRACKS / track, mode, csv)
+            togt = TogtDriver(TRACKS / track, mode)
             togt.run()  # warm-up, not counted
             ours_ms: list[float] = []
             peer_ms: list[float] = []
@@ -217,6 +215,9 @@ def main() -> None:
                 res = planner.plan(sc, v)
                 ours_ms.append(1e3 * (time.perf_counter() - t0))
             togt.close()
+            again = togt_csv(TRACKS / track, mode, csv)
+            if abs(again["lap_s"] - peer["lap_s"]) > 1e-9:
+                raise RuntimeError(f"TOGT's re-check run gave another lap: {again['lap_s']} vs {peer['lap_s']}")
             check = recheck_togt(csv, sc, v)
         row = {
             "case": name,
