@@ -298,8 +298,12 @@ class TrajectoryProblem:
         frame fit in a coarse stage) neither gets multipliers nor counts toward the returned worst.
         """
         active = np.array([self._weights[name] > 0.0 for name in self.constraints.names])
-        lam, h = self.multipliers[:, :, active], self.violations[:, :, active]
-        self.multipliers[:, :, active] = np.maximum(lam + self.rho * h, 0.0)
+        if active.all():  # the common case, in place (a masked copy of these arrays costs more)
+            lam, h = self.multipliers, self.violations
+            np.maximum(lam + self.rho * h, 0.0, out=lam)
+        else:
+            lam, h = self.multipliers[:, :, active], self.violations[:, :, active]
+            self.multipliers[:, :, active] = np.maximum(lam + self.rho * h, 0.0)
         return float(h.max()) if h.size else 0.0
 
     @property
