@@ -16,9 +16,9 @@ from morphquad.model.params import VehicleParams
 from morphquad.planning.constraints import ConstraintCheck, ConstraintSet
 from morphquad.planning.gates import BALL, GateSet, gate_set
 from morphquad.planning.guess import initial_guess, pieces_by_rotation, refined_guess
+from morphquad.planning.kernels import sample_local
 from morphquad.planning.lbfgs import minimize_lbfgs
 from morphquad.planning.options import PlannerOptions
-from morphquad.planning.kernels import sample_local
 from morphquad.planning.polynomial import PolyTrajectory, derivative_table, flat_outputs
 from morphquad.planning.problem import CostOptions, TrajectoryProblem, boundary_rows
 from morphquad.planning.result import PlanResult, PlanStatus, StageInfo
@@ -507,7 +507,8 @@ def _sample_pieces(traj: PolyTrajectory, piece: np.ndarray, local: np.ndarray):
     points several times per plan)."""
     tau = local * traj.durations_s[piece]
     c = traj.coefficients
-    return flat_outputs(traj.start_times_s[piece] + tau, sample_local(c, piece, tau, derivative_table(c.shape[1], 4), 5))
+    d = sample_local(c, piece, tau, derivative_table(c.shape[1], 4), 5)
+    return flat_outputs(traj.start_times_s[piece] + tau, d)
 
 
 def _log_optimizer(label: str, res) -> None:
