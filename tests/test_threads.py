@@ -121,3 +121,26 @@ def test_a_lucky_short_run_of_fast_two_thread_calls_does_not_win_the_probe():
     assert run(0.0).switches >= 1
     tuned = run(0.04)
     assert tuned.switches == 0 and tuned.current == 1
+
+
+def test_a_heavy_tail_at_two_threads_is_seen_over_the_whole_stretch():
+    """On a busy core most two-thread calls are fast and one in 12-24 loses a time slice (30 ms
+    against 0.5 ms; 1 ms at one thread).  The comparison takes the mean of every call since the
+    last probe, not of the six just before it, which often hold no slow call: whatever the phase
+    of the slow calls, the tuner switches to one thread early and stays (the six-call window
+    stayed at two threads for 1964 of 2000 calls with some phases)."""
+    for period in (12, 16, 24):
+        for phase in range(period):
+            clock = FakeClock()
+            tuner = ThreadTuner(2, clock=clock)
+            count = {"n": 0}
+
+            def cost(n, period=period, phase=phase, count=count):  # seconds
+                if n == 1:
+                    return 1e-3
+                count["n"] += 1
+                return 30e-3 if count["n"] % period == phase else 0.5e-3
+
+            used = drive(tuner, clock, cost, 2000)
+            assert tuner.current == 1, (period, phase)
+            assert used.count(2) <= 150, (period, phase, used.count(2))

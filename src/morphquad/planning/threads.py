@@ -8,7 +8,9 @@ spins: measured on 2 cores, the refined Split-S plan went from 1.1 s to 5.9 s (m
 
 :class:`ThreadTuner` keeps the faster of "all threads" and "one thread": it runs at the current
 choice, and every ``interval`` calls it probes the other for ``probe_calls`` calls and compares
-the mean periods (start to next start) of the probe and of the calls just before it.  The first
+the mean periods (start to next start) of the probe and of every call at the current choice since
+the last probe (the six calls just before it often held none of a busy core's slow calls: the
+refined Split-S then ran 600 calls at two threads, 2.0 s against 0.7 s).  The first
 probe comes after ``probe_calls`` calls (a busy core costs most at the start).  A probe call that
 takes more than twice the current mean has lost a time slice: the probe ends at once as lost.
 A lost probe multiplies the interval by 4, one that was merely slower by 2 (up to
@@ -30,7 +32,6 @@ from __future__ import annotations
 import math
 import statistics
 import time
-from collections import deque
 from collections.abc import Callable
 from typing import TypeVar
 
@@ -47,9 +48,9 @@ class ThreadTuner:
     probe_every : int
         Calls between probes after a switch (default 64).
     probe_calls : int
-        Calls per probe, and calls of the current choice it is compared with (default 6): their
-        mean periods are compared, since on a busy core the cost is a heavy tail of calls that
-        lose a whole time slice (median 0.9 ms, mean 3.1 ms per refined Split-S call).
+        Calls per probe (default 6).  Mean periods are compared, since on a busy core the cost
+        is a heavy tail of calls that lose a whole time slice (median 0.9 ms, mean 3.1 ms per
+        refined Split-S call).
     max_interval : int
         Longest interval between probes (default 4096).
     win_ratio : float
@@ -84,7 +85,7 @@ class ThreadTuner:
         self._clock = clock
         self._interval = self.probe_calls  # the first probe early: a busy core costs most at the start
         self._since = 0
-        self._recent: deque[float] = deque(maxlen=self.probe_calls)
+        self._base_sum, self._base_calls = 0.0, 0  # the current choice's calls since the last probe
         self._probe: list[float] = []
         self.switches = 0
         # (threads, start, counted) of the previous call; counted: it ran at the same count as the
@@ -93,7 +94,7 @@ class ThreadTuner:
 
     def rebase(self) -> None:
         """Forget the timings, keep the choice (a new problem of another size adopts the tuner)."""
-        self._recent.clear()
+        self._base_sum, self._base_calls = 0.0, 0
         self._probe, self._since, self._last = [], 0, None
 
     def threads(self) -> int:
@@ -109,13 +110,14 @@ class ThreadTuner:
         if self.max_threads == 1:
             return
         if n_threads == self.current:
-            self._recent.append(seconds)
+            self._base_sum += seconds
+            self._base_calls += 1
             self._since += 1
             return
         if self._since < self._interval:  # the tail of a probe that already ended
             return
         self._probe.append(seconds)
-        base = statistics.fmean(self._recent) if self._recent else math.inf
+        base = self._base_sum / self._base_calls if self._base_calls else math.inf
         # a call that lost a time slice (> 2x the current mean) ends the probe as lost at once:
         # on a busy core such calls cost up to tens of ms, and a lucky run of short ones is no
         # evidence
@@ -131,7 +133,7 @@ class ThreadTuner:
         else:  # a probe lost to a time slice backs off faster: it is what costs on a busy core
             self._interval = min((4 if lost else 2) * self._interval, self.max_interval)
         self._probe, self._since = [], 0
-        self._recent.clear()
+        self._base_sum, self._base_calls = 0.0, 0
 
     def call(self, fn: Callable[[int], R], *, timed: bool = True) -> R:
         """Run ``fn(n_threads)`` with numba's thread count set to the chosen ``n_threads``.
