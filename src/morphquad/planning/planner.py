@@ -365,7 +365,7 @@ class Planner:
                 res = minimize_lbfgs(problem.cost_and_gradient, x, inner, memory)
                 _log_optimizer(label, res)
                 blown = None
-                new_traj = self._trajectory(problem, res.x)  # also refreshes the sampled h_i
+                new_traj = self._trajectory(problem, res.x)  # the sampled h_i are those at res.x
                 if iterates and not new_traj.duration_s <= BLOWUP_FACTOR * min(lap for lap, _ in iterates):
                     blown = f"the lap jumped to {new_traj.duration_s:.3g} s"
             except MorphquadError as exc:
@@ -440,8 +440,7 @@ class Planner:
         return x, traj, checks
 
     def _trajectory(self, problem, x) -> PolyTrajectory:
-        ev = problem.evaluate(x, need_grad=False)[2]
-        return PolyTrajectory(ev.coefficients, ev.durations_s)
+        return problem.trajectory(x)
 
     def _verdict(self, problem, x, check_set, vehicle):
         traj = self._trajectory(problem, x)
@@ -462,7 +461,7 @@ class Planner:
 
     def _checks(self, flat, st, traj: PolyTrajectory, check_set: ConstraintSet, problem: TrajectoryProblem):
         """The checks of the dense samples ``flat``, ``st`` and the waypoint passes."""
-        return check_set.check(flat, st) + (self._waypoint_passes(traj, problem.gates, problem)[1],)
+        return check_set.check(flat, st) + (self._waypoint_passes(traj, problem.gates, problem, passes=False)[1],)
 
     @staticmethod
     def _piece_excess(flat, st, traj: PolyTrajectory, check_set: ConstraintSet):
@@ -494,10 +493,16 @@ class Planner:
         return pieces.size > 0
 
     @staticmethod
-    def _waypoint_passes(traj: PolyTrajectory, gates: GateSet, problem: TrajectoryProblem):
+    def _waypoint_passes(traj: PolyTrajectory, gates: GateSet, problem: TrajectoryProblem, *, passes: bool = True):
         t_wp = np.cumsum(traj.durations_s)[problem.waypoint_rows]
         return crossing_passes(
-            traj, problem.vehicle, problem.flat_options, gates.crossings, t_wp, point_model=not gates.frame
+            traj,
+            problem.vehicle,
+            problem.flat_options,
+            gates.crossings,
+            t_wp,
+            point_model=not gates.frame,
+            passes=passes,
         )
 
 

@@ -36,7 +36,7 @@ from morphquad.planning.constraints import ConstraintSet
 from morphquad.planning.fused import MAX_ORDER
 from morphquad.planning.gates import PLANAR, GateSet
 from morphquad.planning.kernels import level_bases
-from morphquad.planning.polynomial import derivative_table
+from morphquad.planning.polynomial import PolyTrajectory, derivative_table
 from morphquad.planning.threads import ThreadTuner
 
 DIM = 4  # flat output (x, y, z, l); a planned yaw adds a fifth column
@@ -218,6 +218,7 @@ class TrajectoryProblem:
         # threads per kernel call (planning.threads); a refinement adopts its coarse stage's tuner
         self.tuner = tuner if tuner is not None else ThreadTuner(numba.get_num_threads())
         self.tuner.rebase()
+        self._last_run: tuple[np.ndarray, np.ndarray] | None = None  # (x, coefficients) of the last cost call
         self._geo = self._geometry_args()
 
     def set_samples(self, kappa: int) -> None:
@@ -395,6 +396,7 @@ class TrajectoryProblem:
             )
 
         code, bad, total_t, pen, energy = self.tuner.call(kernel, timed=timed)
+        self._last_run = (np.array(x, dtype=float), coeffs) if code == 0 else None
         if code == 3:
             raise MincoSingularError("MINCO system singular (degenerate piece durations)")
         if code != 0:
@@ -416,6 +418,29 @@ class TrajectoryProblem:
         grad = np.empty(self.layout.size)
         total_t, pen, energy, _ = self._run(x, grad)
         return total_t + pen + energy, grad
+
+    def trajectory(self, x: np.ndarray) -> PolyTrajectory:
+        """The trajectory at ``x``.
+
+        When the last cost call was at exactly ``x`` (the optimiser's accepted point, as a rule)
+        its MINCO coefficients are reused: they depend on ``x`` only, and the constraint values it
+        recorded are those at ``x`` as long as the problem has not been changed since.  Otherwise
+        the cost runs once more at ``x`` (recording them).
+
+        Raises
+        ------
+        FlatnessSingularityError
+            The trajectory crosses zero thrust or inverts.
+        """
+        last = self._last_run
+        if last is not None and np.array_equal(last[0], x):
+            self.tuner.pause()  # the caller's own work follows, as after an untimed call
+            durations = assemble(  # type: ignore[call-arg]  # numba dispatcher
+                np.ascontiguousarray(x, dtype=float), *self._geo, self.tail
+            )[0]
+            return PolyTrajectory(last[1], durations)
+        ev = self.evaluate(x, need_grad=False)[2]
+        return PolyTrajectory(ev.coefficients, ev.durations_s)
 
     def evaluate(self, x: np.ndarray, *, need_grad: bool = True):
         """Cost, gradient (or None) and the :class:`Evaluation` at ``x``.

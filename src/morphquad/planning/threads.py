@@ -97,6 +97,11 @@ class ThreadTuner:
         self._base_sum, self._base_calls = 0.0, 0
         self._probe, self._since, self._last = [], 0, None
 
+    def pause(self) -> None:
+        """The caller does other work before the next call: the gap is no period (as after an
+        untimed call)."""
+        self._last = None
+
     def threads(self) -> int:
         """The thread count of the next call."""
         if self.max_threads == 1:

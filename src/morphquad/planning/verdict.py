@@ -29,12 +29,14 @@ def crossing_passes(
     times_s: np.ndarray,
     *,
     point_model: bool = False,
+    passes: bool = True,
 ) -> tuple[tuple[WaypointPass, ...], ConstraintCheck]:
     """The :class:`WaypointPass` of every crossing at its planned time, and the ``gate_clearance``
     check (``excess`` = the worst negative clearance, m).
 
     ``point_model`` judges the centre only (TOGT's model, ``PlannerOptions.point_gates``): the
-    reach is 0 instead of the arm length plus the frame margin."""
+    reach is 0 instead of the arm length plus the frame margin.  ``passes=False`` gives the check
+    alone (and no passes): the planner's checks between its rounds."""
     times_s = np.asarray(times_s, dtype=float)
     flat = traj.sample(times_s)
     st = flat_state(vehicle, flat, flatness)
@@ -45,6 +47,9 @@ def crossing_passes(
     for k, c in enumerate(items):
         p, ell = flat.position_m[k], float(flat.arm_length_m[k])
         clear = float(c.clearance_m(p, z[k], [0.0 if point_model else ell], fm)[0])
+        worst = max(worst, -clear)
+        if not passes:
+            continue
         dist = float(np.linalg.norm(p - c.center_m))
         if c.is_ball:
             allowed = float(c.radius_m - (0.0 if point_model else ell) - fm)
@@ -52,7 +57,6 @@ def crossing_passes(
         else:
             allowed = used = float("nan")
         tilt, bank = (float(a[0]) for a in c.attitude_deg(z[k]))
-        worst = max(worst, -clear)
         out.append(
             WaypointPass(
                 k,
