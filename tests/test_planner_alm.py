@@ -319,3 +319,37 @@ def test_a_singular_earlier_round_does_not_break_the_infeasible_fallback(monkeyp
     monkeypatch.setattr(Planner, "_verdict", singular)
     res = planner.plan(sc, v)
     assert not res.feasible and res.lap_time_s > 0
+
+
+def test_trajectory_after_a_cost_call_reuses_its_coefficients_and_only_there():
+    """``TrajectoryProblem.trajectory`` at the point of the last cost call takes its coefficients
+    (no kernel run) and gives what a fresh evaluation gives; at another point it evaluates."""
+    sc, v, g, opts, pr = _problem("paper-fig3-seven-stage", "morphing", True, [1] * 8)
+    x = _initial_guess(pr, sc, g, opts, v)
+    y = x + 1e-3
+    pr.cost_and_gradient(x)
+    runs = pr.num_evaluations
+    got = pr.trajectory(x)
+    assert pr.num_evaluations == runs
+    ev = pr.evaluate(x, need_grad=False)[2]
+    np.testing.assert_array_equal(got.coefficients, ev.coefficients)
+    np.testing.assert_array_equal(got.durations_s, ev.durations_s)
+    pr.cost_and_gradient(y)
+    runs = pr.num_evaluations
+    again = pr.trajectory(x)
+    assert pr.num_evaluations == runs + 1
+    np.testing.assert_array_equal(again.coefficients, ev.coefficients)
+
+
+def test_the_gate_check_alone_equals_the_one_beside_the_passes():
+    """The planner's checks between rounds ask :func:`crossing_passes` for the check only."""
+    from morphquad.planning.verdict import crossing_passes
+
+    sc, v = load_scenario("togt-7g-multiprisma"), get_preset("cpc")
+    res = Planner(PlannerOptions(rigid=True, two_stage=False)).plan(sc, v)
+    t = np.array([w.time_s for w in res.waypoints])
+    items = tuple(w.crossing for w in res.waypoints)
+    passes, full = crossing_passes(res.trajectory, v, None, items, t)
+    none, alone = crossing_passes(res.trajectory, v, None, items, t, passes=False)
+    assert len(passes) == len(items) and none == ()
+    assert alone == full
