@@ -109,3 +109,20 @@ def test_full_bound_refuses_planar_gates():
         full_dynamics_optimum(load_scenario("slot"), get_preset("morphing"))
     res = CliRunner().invoke(app, ["plan", "slot", "--full-bound", "--json"])
     assert res.exit_code == 2 and "planar gates" in res.output
+
+
+def test_full_optimum_retries_with_the_adaptive_barrier_update_when_ipopt_fails():
+    """A failed IPOPT solve is tried once more with ``mu_strategy="adaptive"`` from the same warm
+    start (both named in the status when both fail); ``retry_adaptive=False`` tries once."""
+    pytest.importorskip("casadi")
+    from morphquad.planning import PlannerOptions
+    from morphquad.planning.full_bound import FullBoundOptions, full_dynamics_optimum
+
+    sc, v = load_scenario("paper-fig2-c"), get_preset("morphing")
+    plan = Planner(PlannerOptions(rigid=True, two_stage=False)).plan(sc, v)
+    tight = dict(rigid=True, intervals_per_segment=6, max_iterations=3)
+    both = full_dynamics_optimum(sc, v, plan, options=FullBoundOptions(**tight))
+    once = full_dynamics_optimum(sc, v, plan, options=FullBoundOptions(**tight, retry_adaptive=False))
+    assert not both.success and not once.success
+    assert both.status.startswith("monotone: ") and "; adaptive: " in both.status, both.status
+    assert "adaptive" not in once.status, once.status

@@ -57,12 +57,21 @@ class FullBoundOptions:
     rigid : bool
         Fix the arm at ``arm_length_m`` (default: the maximum) for a morphing vehicle.
     arm_length_m : float or None
+    retry_adaptive : bool
+        When IPOPT's default monotone barrier update fails from the warm start (or ends slower
+        than it), solve once more from the same start with ``mu_strategy="adaptive"`` (default
+        True).  Measured from the plans of this release: Fig. 2 (b) morphing hit the iteration
+        cap (3000, 36 s), adaptive solved it in 6 s (1.065 s); Split-S ended in
+        ``Error_In_Step_Computation``, adaptive solved it in 241 s (17.789 s); random-4 fails
+        both.  Adaptive is not better everywhere (Fig. 2 (a) morphing: monotone 0.858 s,
+        adaptive ``Error_In_Step_Computation``), hence a retry, not the default.
     """
 
     intervals_per_segment: int = 16
     max_iterations: int = 3000
     rigid: bool = False
     arm_length_m: float | None = None
+    retry_adaptive: bool = True
 
     def __post_init__(self) -> None:
         if not 2 <= int(self.intervals_per_segment) <= 200:
@@ -313,30 +322,49 @@ def full_dynamics_optimum(
         opti.set_initial(X[0:3, :], pts.T)
         if morphing:
             opti.set_initial(X[13, :], vehicle.arm_length_min_m)
-    opti.solver(
-        "ipopt",
-        {"print_time": False},
-        {"print_level": 0, "max_iter": int(opts.max_iterations), "tol": 1e-6, "acceptable_tol": 1e-4, "sb": "yes"},
-    )
-    try:
-        sol = opti.solve()
-        status, ok = sol.stats()["return_status"], True
-        xs, us, ts = sol.value(X), sol.value(U), sol.value(T)
-        iters = int(sol.stats().get("iter_count", 0))
-    except RuntimeError:
-        stats = opti.stats()
-        status, ok = stats["return_status"], False
-        xs, us, ts = opti.debug.value(X), opti.debug.value(U), opti.debug.value(T)
-        iters = int(stats.get("iter_count", 0))
-    ok = ok and status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-    ts_arr = np.atleast_1d(np.asarray(ts, dtype=float))
-    if ok and warm_start is not None and ts_arr.sum() > warm_start.lap_time_s * (1 + 1e-3):
-        # the warm start is (up to RK4 error) a feasible point: a slower "optimum" is a worse local
-        # solution, not a reference (seen with Solved_To_Acceptable_Level on a random track)
-        status, ok = (
-            f"{status}, but {ts_arr.sum():.3f} s is slower than the warm start's {warm_start.lap_time_s:.3f} s",
-            False,
+    # IPOPT's default monotone barrier update first; if it fails from the warm start, its adaptive
+    # update once more from the same start (FullBoundOptions.retry_adaptive)
+    strategies = ("monotone", "adaptive") if opts.retry_adaptive else ("monotone",)
+    failed = []
+    for mu_strategy in strategies:
+        opti.solver(
+            "ipopt",
+            {"print_time": False},
+            {
+                "print_level": 0,
+                "max_iter": int(opts.max_iterations),
+                "tol": 1e-6,
+                "acceptable_tol": 1e-4,
+                "sb": "yes",
+                "mu_strategy": mu_strategy,
+            },
         )
+        try:
+            sol = opti.solve()
+            status, ok = sol.stats()["return_status"], True
+            xs, us, ts = sol.value(X), sol.value(U), sol.value(T)
+            iters = int(sol.stats().get("iter_count", 0))
+        except RuntimeError:
+            stats = opti.stats()
+            status, ok = stats["return_status"], False
+            xs, us, ts = opti.debug.value(X), opti.debug.value(U), opti.debug.value(T)
+            iters = int(stats.get("iter_count", 0))
+        ok = ok and status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+        ts_arr = np.atleast_1d(np.asarray(ts, dtype=float))
+        if ok and warm_start is not None and ts_arr.sum() > warm_start.lap_time_s * (1 + 1e-3):
+            # the warm start is (up to RK4 error) a feasible point: a slower "optimum" is a worse local
+            # solution, not a reference (seen with Solved_To_Acceptable_Level on a random track)
+            status, ok = (
+                f"{status}, but {ts_arr.sum():.3f} s is slower than the warm start's {warm_start.lap_time_s:.3f} s",
+                False,
+            )
+        if ok:
+            break
+        failed.append(f"{mu_strategy}: {status}")
+    if failed and ok:
+        notes.append(f"IPOPT with mu_strategy {'; '.join(failed)}; solved with mu_strategy adaptive")
+    if not ok:
+        status = "; ".join(failed) if len(failed) > 1 else status
         log.warning("full-dynamics reference of %s: %s", scenario.name, status)
     x_arr = np.asarray(xs, dtype=float).reshape(nx, nk + 1)
     u_arr = np.asarray(us, dtype=float).reshape(nu, nk)
