@@ -273,7 +273,7 @@ def test_a_stage_that_ignores_a_constraint_does_not_wait_for_it():
 def test_a_hairpin_track_is_not_flown_as_a_wide_loop():
     """random-5 turns back at its first gates.  A coarse stage of one polynomial per segment looped
     wide there (13.12 s, 130 m); two pieces per segment (the default) let it turn back: measured
-    9.75 s, 77 m (the full-dynamics optimum is 9.49 s, the point-mass bound 9.13 s)."""
+    9.75 s, 76 m (the full-dynamics optimum is 9.49 s, the point-mass bound 9.13 s)."""
     from morphquad.scenarios.random import scenario_or_random_track
 
     sc, v = scenario_or_random_track("random-5"), get_preset("morphing")

@@ -362,7 +362,7 @@ def full_dynamics_optimum(
             break
         failed.append(f"{mu_strategy}: {status}")
     if failed and ok:
-        notes.append(f"IPOPT with mu_strategy {'; '.join(failed)}; solved with mu_strategy adaptive")
+        notes.append(f"IPOPT's monotone barrier update failed ({failed[0]}); solved with the adaptive one")
     if not ok:
         status = "; ".join(failed) if len(failed) > 1 else status
         log.warning("full-dynamics reference of %s: %s", scenario.name, status)

@@ -157,11 +157,10 @@ def refined_guess(coarse: TrajectoryProblem, x_coarse: np.ndarray, fine: Traject
     """Split every segment of the coarse plan into the fine structure's equal-time pieces,
     interior points from the coarse plan (:func:`_detour_for_roll` moves those next to a gate
     the coarse frame does not fit)."""
-    c_ev = coarse.evaluate(x_coarse, need_grad=False)[2]
-    traj = PolyTrajectory(c_ev.coefficients, c_ev.durations_s)
+    traj = coarse.trajectory(x_coarse)
     _, q, s, _, e, _ = coarse.layout.split(x_coarse)
     ks = fine.segment_pieces
-    durations = np.repeat(_segment_sums(c_ev.durations_s, coarse.segment_pieces) / ks, ks)
+    durations = np.repeat(_segment_sums(traj.durations_s, coarse.segment_pieces) / ks, ks)
     # every interior point of the fine structure, in time order, and the end
     t_int = np.cumsum(durations)[:-1]
     d = traj.derivatives(t_int, 0)[0]

@@ -43,12 +43,12 @@ class PlannerOptions:
         ``pieces_per_segment``).
     coarse_pieces : int or None
         Pieces per segment of the coarse stage of a two-stage plan.  None (default): 2, whose free
-        mid-segment points let the coarse plan turn back at a hairpin instead of looping wide (seeded
-        random tracks: 7.1 % mean gap to the point-mass bound instead of 14.4 %, random-5 9.75 s
-        instead of 13.12 s; Split-S 17.777 s instead of 17.798 s, seven-stage 10.613 instead of
-        10.718 s, narrow-multigate rigid 11.82 instead of 13.42 s); a track of at most two waypoints
-        is refined from 1 and from 2 and the faster plan kept (Fig. 2 (a): 0.987 s from 1, 1.027 s
-        from 2).
+        mid-segment points let the coarse plan turn back at a hairpin instead of looping wide
+        (measured when chosen; seeded random tracks: 7.1 % mean gap to the point-mass bound
+        instead of 14.4 %, random-5 9.75 s instead of 13.12 s; Split-S 17.777 s instead of
+        17.798 s, seven-stage 10.613 instead of 10.718 s, narrow-multigate rigid 11.82 instead of
+        13.42 s); a track of at most two waypoints is refined from 1 and from 2 and the faster
+        plan kept (Fig. 2 (a): 0.987 s from 1, 1.027 s from 2).
     refine_allocation : str
         How the refinement stage splits the segments.  ``"rotation"`` (default): one piece per
         ``refine_rotation_per_piece_rad`` of thrust-axis turn in the coarse plan (the integral of

@@ -365,7 +365,7 @@ class Planner:
                 res = minimize_lbfgs(problem.cost_and_gradient, x, inner, memory)
                 _log_optimizer(label, res)
                 blown = None
-                new_traj = self._trajectory(problem, res.x)  # the sampled h_i are those at res.x
+                new_traj = problem.trajectory(res.x)  # the sampled h_i are those at res.x
                 if iterates and not new_traj.duration_s <= BLOWUP_FACTOR * min(lap for lap, _ in iterates):
                     blown = f"the lap jumped to {new_traj.duration_s:.3g} s"
             except MorphquadError as exc:
@@ -378,7 +378,7 @@ class Planner:
                 # sane round (a coarse stage only seeds the refinement; a final one falls back below)
                 log.info("%s: augmented-Lagrangian round diverged (%s); keeping the previous round", label, blown)
                 x = iterates[-1][1]
-                traj = self._trajectory(problem, x)
+                traj = problem.trajectory(x)
                 checks = None
                 break
             x, memory, traj = res.x, res.memory, new_traj
@@ -439,11 +439,8 @@ class Planner:
                     return xi, ti, ci
         return x, traj, checks
 
-    def _trajectory(self, problem, x) -> PolyTrajectory:
-        return problem.trajectory(x)
-
     def _verdict(self, problem, x, check_set, vehicle):
-        traj = self._trajectory(problem, x)
+        traj = problem.trajectory(x)
         return traj, self._dense_check(traj, check_set, vehicle, problem)
 
     def _dense_samples(self, traj: PolyTrajectory, vehicle: VehicleParams, problem: TrajectoryProblem):

@@ -21,7 +21,8 @@ another thread count than the call before it is not timed (its threads were asle
 gap around a call outside the optimiser (``timed=False``): a slow first call (1.4 ms against
 0.13 ms) once made the one-shot Split-S plan switch to one thread on an idle machine (86 ms
 against 66 ms at two threads).  Measured (``benchmarks/busy_core.py``, refined Split-S, median of
-5): one core busy 0.81 s, 1.16x the idle one-thread time (0.70 s; idle with both threads 0.48 s).
+5, two runs): one core busy 0.70-0.73 s, 1.06-1.08x the idle one-thread time (0.66-0.68 s; idle
+with both threads 0.45-0.47 s).
 The tuner belongs to the planning run (a refinement stage adopts its coarse stage's tuner, see
 :meth:`ThreadTuner.rebase`; no global state); numba's thread count is set only around the kernel
 call and restored after it, and the cost is bit-identical for any thread count.
