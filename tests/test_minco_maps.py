@@ -209,6 +209,58 @@ def test_lbfgs_interpolated_backtracking_lands_on_a_quadratic_minimum():
         np.testing.assert_allclose(res.x, [1, 1], atol=1e-6)
 
 
+@settings(max_examples=60, deadline=None)
+@given(
+    n=st.integers(1, 40),
+    seed=st.integers(0, 2**32 - 1),
+    step=st.floats(1e-6, 4.0),
+    tol=st.floats(1e-9, 1e-2),
+    newest=st.integers(-1, 5),
+)
+def test_lbfgs_compiled_bookkeeping_matches_the_array_expressions(n, seed, step, tol, newest):
+    """The optimiser's compiled helpers give bit for bit what the array expressions they replace
+    give (the same plans on every path): the trial point, the pair update with its curvature
+    test, the convergence test and the finiteness check."""
+    from morphquad.planning.lbfgs import _accept, _all_finite, _trial
+
+    rng = np.random.default_rng(seed)
+    x, d, g, gn = (rng.normal(size=n) * 10.0 ** rng.uniform(-3, 3, n) for _ in range(4))
+    xn = _trial(x, step, d)
+    assert np.array_equal(xn, x + step * d)
+    if seed % 3 == 0:  # a pair with negative curvature: not stored
+        gn = g - (xn - x)
+    mem = 6
+    s_mat, y_mat = rng.normal(size=(mem, n)), rng.normal(size=(mem, n))
+    before = s_mat.copy(), y_mat.copy()
+    stored, converged = _accept(s_mat, y_mat, newest, x, xn, g, gn, tol)
+    s_v, y_v = xn - x, gn - g
+    assert stored == bool(np.dot(s_v, y_v) > 1e-12 * np.dot(y_v, y_v))
+    assert converged == bool(np.abs(gn).max() <= tol * max(1.0, np.abs(xn).max()))
+    i = (newest + 1) % mem
+    expect_s, expect_y = before[0].copy(), before[1].copy()
+    if stored:
+        expect_s[i], expect_y[i] = s_v, y_v
+    assert np.array_equal(s_mat, expect_s) and np.array_equal(y_mat, expect_y)
+    assert _all_finite(g)
+    g[seed % n] = (np.nan, np.inf, -np.inf)[seed % 3]
+    assert not _all_finite(g)
+
+
+def test_lbfgs_treats_a_non_finite_gradient_as_an_undefined_point():
+    """A trial whose gradient holds a NaN is a failed trial (the step shortens), not a step taken."""
+    calls = []
+
+    def f(x):
+        calls.append(float(x[0]))
+        g = np.array([2.0 * x[0]])
+        if x[0] < 0.5:  # the first trial (a unit move, to 0.2) lowers the cost but lands here
+            g[0] = np.nan
+        return float(x[0] ** 2), g
+
+    res = minimize_lbfgs(f, np.array([1.2]), LbfgsOptions(max_iterations=1, relative_decrease=0))
+    assert calls[1] == pytest.approx(0.2) and 0.5 <= res.x[0] < 1.2 and np.isfinite(res.gradient).all()
+
+
 @pytest.mark.parametrize("s", [3, 4])
 def test_band_lu_matches_lapack(s):
     """The pivot-free band LU agrees with LAPACK's pivoted solve over a wide range of durations."""

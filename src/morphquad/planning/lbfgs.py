@@ -10,6 +10,7 @@ trial point is treated as +inf (the step is shortened).
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -52,6 +53,57 @@ def _two_loop(s_mat, y_mat, count, newest, g):
         for j in range(n):
             d[j] += c * s_mat[i, j]
     return d
+
+
+@numba.njit(cache=True)
+def _direction(s_mat, y_mat, count, newest, g):
+    """:func:`_two_loop`'s direction ``d`` and its slope ``d . g`` (one compiled call)."""
+    d = _two_loop(s_mat, y_mat, count, newest, g)
+    return d, np.dot(d, g)
+
+
+@numba.njit(cache=True)
+def _trial(x, step, d):
+    """``x + step d`` (the same two roundings per entry as the array expression)."""
+    out = np.empty_like(x)
+    for j in range(x.size):
+        out[j] = x[j] + step * d[j]
+    return out
+
+
+@numba.njit(cache=True)
+def _all_finite(g):
+    """Whether every entry of ``g`` is finite."""
+    for v in g.flat:
+        if not np.isfinite(v):
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def _max_abs(a):
+    """``max |a_j|`` (0 for an empty array)."""
+    m = 0.0
+    for v in a.flat:
+        m = max(m, abs(v))
+    return m
+
+
+@numba.njit(cache=True)
+def _accept(s_mat, y_mat, newest, x, xn, g, gn, tolerance):
+    """After a step ``x -> xn``: store the pair ``(xn - x, gn - g)`` after ``newest`` when its
+    curvature ``s . y > 1e-12 y . y``, and test convergence ``|gn|_inf <= tolerance max(1, |xn|_inf)``.
+
+    Returns (stored, converged).  One compiled call for what were eight array operations per
+    iteration (the same dot products and differences, so the same rounding)."""
+    s_v = xn - x
+    y_v = gn - g
+    stored = np.dot(s_v, y_v) > 1e-12 * np.dot(y_v, y_v)
+    if stored:
+        i = (newest + 1) % s_mat.shape[0]
+        s_mat[i] = s_v
+        y_mat[i] = y_v
+    return stored, _max_abs(gn) <= tolerance * max(1.0, _max_abs(xn))
 
 
 class LbfgsStatus(str, Enum):
@@ -111,7 +163,10 @@ def minimize_lbfgs(
             f, g = fun(x)
         except (MorphquadError, np.linalg.LinAlgError, FloatingPointError):
             return np.inf, None
-        if not np.isfinite(f) or g is None or not np.isfinite(g).all():
+        if g is None or not math.isfinite(f):
+            return np.inf, None
+        g = np.asarray(g, dtype=float)
+        if not _all_finite(g):
             return np.inf, None
         return float(f), g
 
@@ -131,8 +186,7 @@ def minimize_lbfgs(
     status = LbfgsStatus.MAX_ITERATIONS
     it = 0
     for it in range(1, opts.max_iterations + 1):  # noqa: B007 - the count is reported after the loop
-        d = _two_loop(s_mat, y_mat, count, newest, g)
-        dg = float(np.dot(d, g))
+        d, dg = _direction(s_mat, y_mat, count, newest, g)
         if dg >= 0:  # not a descent direction: restart
             count = 0
             d, dg = -g, -float(np.dot(g, g))
@@ -140,7 +194,7 @@ def minimize_lbfgs(
         lo, hi = 0.0, np.inf
         accepted = False
         for _ in range(opts.max_line_search):
-            xn = x + step * d
+            xn = _trial(x, step, d)
             fn, gn = call(xn)
             if not (fn <= f + opts.c1 * step * dg):
                 hi = step
@@ -163,13 +217,12 @@ def minimize_lbfgs(
             else:
                 status = LbfgsStatus.LINE_SEARCH_FAILED
                 break
-        s_v, y_v = xn - x, gn - g
-        if np.dot(s_v, y_v) > 1e-12 * np.dot(y_v, y_v):
+        stored, converged = _accept(s_mat, y_mat, newest, x, xn, g, gn, opts.gradient_tolerance)
+        if stored:
             newest = (newest + 1) % opts.memory
-            s_mat[newest], y_mat[newest] = s_v, y_v
             count = min(count + 1, opts.memory)
         x, f, g = xn, fn, gn
-        if np.abs(g).max() <= opts.gradient_tolerance * max(1.0, np.abs(x).max()):
+        if converged:
             status = LbfgsStatus.CONVERGED
             break
         past.append(f)
