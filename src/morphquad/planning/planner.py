@@ -207,7 +207,8 @@ class Planner:
                 ),
             )
         dense_t = np.linspace(0.0, traj.duration_s, max(2000, 64 * traj.num_pieces))
-        d = traj.derivatives(dense_t, 1)
+        piece, tau = traj.locate(dense_t)
+        d = sample_local(traj.coefficients, piece, tau, derivative_table(traj.coefficients.shape[1], 1), 2)
         speed = np.linalg.norm(d[1, :, :3], axis=1)
         path_len = float(np.trapezoid(speed, dense_t))
         return PlanResult(

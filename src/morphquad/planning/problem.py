@@ -24,6 +24,7 @@ runs backwards through the flatness map (VJP), the sample times, MINCO's adjoint
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numba
 import numpy as np
@@ -75,7 +76,7 @@ class VariableLayout:
         """Free interior points, ``M - (n + 1)`` (``sum_i (K_i - 1)`` over the segments)."""
         return self.num_pieces - (self.num_waypoints + 1)
 
-    @property
+    @cached_property
     def sizes(self) -> tuple[int, int, int, int, int, int]:
         """Sizes of (tau, q, s, xi, e, y)."""
         n = self.num_waypoints
@@ -89,9 +90,9 @@ class VariableLayout:
             self.num_pieces if self.plan_yaw else 0,
         )
 
-    @property
+    @cached_property
     def size(self) -> int:
-        """Length of the decision vector."""
+        """Length of the decision vector (computed once: the optimiser asks at every cost call)."""
         return int(sum(self.sizes))
 
     def split(self, x: np.ndarray):
