@@ -40,6 +40,23 @@ def test_idle_machine_keeps_all_threads_and_probes_rarely():
     assert used[-2000:].count(1) <= 7
 
 
+def test_a_clearly_slower_probe_of_one_thread_ends_early_and_backs_off_fourfold():
+    """Idle, one thread 1.5x slower: each probe runs its untimed first call and 3 timed ones, and
+    the intervals grow 6, 24, 96, 384 (a one-shot plan of ~340 calls pays 3 probes, not 5)."""
+    clock = FakeClock()
+    tuner = ThreadTuner(2, clock=clock)
+    used = drive(tuner, clock, lambda n: 1.0 if n == 2 else 1.5, 600)
+    ones = [i for i, n in enumerate(used) if n == 1]
+    assert tuner.current == 2 and tuner.switches == 0
+    # (a first call and the first after a change of thread count are not counted)
+    assert len(ones) == 4 * 4 and ones[::4] == [7, 36, 137, 526]
+    # merely slower (1.2x, below slow_ratio): full probes of 7 calls, intervals doubling
+    clock, tuner = FakeClock(), ThreadTuner(2, clock=clock)
+    used = drive(tuner, clock, lambda n: 1.0 if n == 2 else 1.2, 600)
+    ones = [i for i, n in enumerate(used) if n == 1]
+    assert ones[:7] == list(range(7, 14)) and ones[7] > 14 and tuner.switches == 0
+
+
 def test_a_thread_count_change_and_an_untimed_call_are_not_periods():
     """The first call after a change of thread count (threads woken from sleep) and the gap around
     an untimed call (the caller's own work between optimiser runs) are not counted: a slow

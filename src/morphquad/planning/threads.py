@@ -13,8 +13,11 @@ the last probe (the six calls just before it often held none of a busy core's sl
 refined Split-S then ran 600 calls at two threads, 2.0 s against 0.7 s).  The first
 probe comes after ``probe_calls`` calls (a busy core costs most at the start).  A probe call that
 takes more than twice the current mean has lost a time slice: the probe ends at once as lost.
-A lost probe multiplies the interval by 4, one that was merely slower by 2 (up to
-``max_interval``), so a steady machine pays a few slow calls per thousand; a probe that wins
+A lost probe multiplies the interval by 4, and so does one clearly slower (its mean above
+``slow_ratio`` times the current one; a probe of fewer threads ends as such after
+``early_calls`` calls), one that was merely slower by 2 (up to ``max_interval``), so a steady
+machine pays a few slow calls per thousand (the one-shot Split-S: 12 of 338 calls at one thread,
+35 before the early end; median plan 142 -> 134 ms, alternating in one process); a probe that wins
 switches and resets the interval to ``probe_every``, so the planner follows the load; a probe of
 more threads lasts at least ``probe_min_s`` (a short one is won by luck on a busy core).  A call at
 another thread count than the call before it is not timed (its threads were asleep), nor is the
@@ -63,6 +66,13 @@ class ThreadTuner:
         threads won by luck and then ran the plan's next stage at the slow choice (measured: busy
         median 1.87 s against 0.69 s at one thread for the refined Split-S).  A probe of fewer
         threads needs no such length: its risk is a lost time slice, which ends it at once.
+    slow_ratio : float
+        A probe whose mean period exceeds this multiple of the current choice's is clearly slower
+        (default 1.25): its interval grows 4x instead of 2x, and a probe of fewer threads ends
+        after ``early_calls`` calls (default 3).  On an idle 2-core machine one thread is
+        1.4-1.7x slower; on a busy one the probe of one thread is the faster and runs in full.
+    early_calls : int
+        See ``slow_ratio``.
     clock : callable
         Seconds (default :func:`time.perf_counter`; tests pass a fake).
     """
@@ -76,6 +86,8 @@ class ThreadTuner:
         max_interval: int = 4096,
         win_ratio: float = 0.85,
         probe_min_s: float = 0.04,
+        slow_ratio: float = 1.25,
+        early_calls: int = 3,
         clock: Callable[[], float] = time.perf_counter,
     ) -> None:
         self.max_threads = max(1, int(max_threads))
@@ -83,6 +95,7 @@ class ThreadTuner:
         self.probe_every, self.probe_calls = int(probe_every), int(probe_calls)
         self.max_interval, self.win_ratio = int(max_interval), float(win_ratio)
         self.probe_min_s = float(probe_min_s)
+        self.slow_ratio, self.early_calls = float(slow_ratio), int(early_calls)
         self._clock = clock
         self._interval = self.probe_calls  # the first probe early: a busy core costs most at the start
         self._since = 0
@@ -128,16 +141,21 @@ class ThreadTuner:
         # on a busy core such calls cost up to tens of ms, and a lucky run of short ones is no
         # evidence
         lost = seconds > 2.0 * base
+        mean = statistics.fmean(self._probe)
+        slower = mean > self.slow_ratio * base
+        # fewer threads, clearly slower after a few calls: an idle machine, where every probe call
+        # costs (a one-shot Split-S spent 35 of its 338 calls probing one thread, 5 % of its time)
+        early = n_threads < self.current and len(self._probe) >= self.early_calls and slower
         short = len(self._probe) < self.probe_calls or (
             n_threads > self.current and math.fsum(self._probe) < self.probe_min_s
         )
-        if short and not lost:
+        if short and not lost and not early:
             return
-        if not lost and statistics.fmean(self._probe) < self.win_ratio * base:
+        if not lost and mean < self.win_ratio * base:
             self.current, self._interval = n_threads, self.probe_every
             self.switches += 1
-        else:  # a probe lost to a time slice backs off faster: it is what costs on a busy core
-            self._interval = min((4 if lost else 2) * self._interval, self.max_interval)
+        else:  # a probe lost to a time slice, or clearly slower, backs off faster
+            self._interval = min((4 if lost or slower else 2) * self._interval, self.max_interval)
         self._probe, self._since = [], 0
         self._base_sum, self._base_calls = 0.0, 0
 
