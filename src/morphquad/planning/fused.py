@@ -59,7 +59,7 @@ def _thread_pieces(
     recorded values ``lam[i, q]``, ``viol[i, q]``."""
     m_pieces, _, dim = coeffs.shape
     nj = sub_nodes.shape[1]
-    dp = np.empty((MAX_ORDER + 1, dim, nj))
+    dp = np.zeros((MAX_ORDER + 1, dim, nj))
     pos, vel, acc, jerk, snap = (
         np.empty((nj, 3)),
         np.empty((nj, 3)),
@@ -89,6 +89,12 @@ def _thread_pieces(
     o_ell, o_elld, o_elldd, o_ellddd = np.empty(nj), np.empty(nj), np.empty(nj), np.empty(nj)
     zero3 = np.zeros((nj, 3))
     gp = np.zeros((MAX_ORDER, dim, nj))  # orders 0..4; entries never set stay 0
+    # orders sampled per dimension: position to snap and its derivative (the time gradient), the
+    # arm to jerk (+1), the yaw to its acceleration (+1); the others stay 0 in dp and gp
+    orders = np.full(dim, MAX_ORDER + 1)
+    orders[3] = 5
+    if dim > 4:
+        orders[4] = 4
     for i in range(t, m_pieces, n_threads):
         nsub = 1 << levels[i]
         frac = 1.0 / nsub
@@ -99,7 +105,7 @@ def _thread_pieces(
             basis = bases[row]
             nodes = sub_nodes[row]
             lam_q, viol_q = lam[i, q], viol[i, q]
-            sample_piece(coeffs[i], durations[i], basis, dp)
+            sample_piece(coeffs[i], durations[i], basis, orders, dp)
             for j in range(nj):
                 for d in range(3):
                     pos[j, d] = dp[0, d, j]
@@ -260,7 +266,7 @@ def _thread_pieces(
                     gp[2, 4, j] = o_psidd[j]
             pen_i += pp + gate_pen
             # pp / T_i from the quadrature factor T_i / kappa, then the sample times
-            gt_i = gt_i + pp / durations[i] + accumulate_piece(gp, dp, durations[i], nodes, basis, grad_c[i])
+            gt_i = gt_i + pp / durations[i] + accumulate_piece(gp, dp, durations[i], nodes, basis, orders, grad_c[i])
         piece_pen[i] = pen_i
         grad_t[i] = gt_i
 

@@ -84,10 +84,11 @@ def sample_local(coeffs, piece, tau, dtab, orders):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def sample_piece(c, duration, basis, out):
-    """``out[k, d, j] = d^k/dt^k x_d(nodes_j T)`` of one piece, k < out.shape[0].
+def sample_piece(c, duration, basis, orders, out):
+    """``out[k, d, j] = d^k/dt^k x_d(nodes_j T)`` of one piece, k < orders[d] <= out.shape[0].
 
-    c (n, D) coefficients, duration T, basis (>= K, n, J) from :func:`node_basis`, out (K, D, J).
+    c (n, D) coefficients, duration T, basis (>= K, n, J) from :func:`node_basis`, orders (D,)
+    the orders needed per dimension (the rest of ``out`` is left as it is), out (K, D, J).
     """
     korders, dim, nj = out.shape
     n = c.shape[0]
@@ -95,6 +96,8 @@ def sample_piece(c, duration, basis, out):
     # of the time; the m = k term initialises the row (T^0), the others add T^(m-k) c_m B[k, m]
     for k in range(korders):
         for d in range(dim):
+            if k >= orders[d]:
+                continue
             w = c[k, d]
             for j in range(nj):
                 out[k, d, j] = w * basis[k, k, j]
@@ -107,19 +110,22 @@ def sample_piece(c, duration, basis, out):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def accumulate_piece(g, der, duration, nodes, basis, grad_c):
+def accumulate_piece(g, der, duration, nodes, basis, orders, grad_c):
     """Chain one piece's sample gradients to its coefficients and duration.
 
     g (K, D, J) gradients w.r.t. the derivatives of orders 0..K-1 at the nodes; der (K + 1, D, J)
-    those derivatives (:func:`sample_piece`).  Adds ``sum_jk g[k] d x^(k) / d c`` into grad_c
-    (n, D) and returns the sample-time part ``sum_jk g[k] nodes_j x^(k+1)`` (the transpose of
-    :func:`sample_piece` through the same basis).
+    those derivatives (:func:`sample_piece`, with the same ``orders`` (D,): dimension d has
+    gradients of orders below ``orders[d] - 1`` only, the rest of ``g`` is zero and skipped).
+    Adds ``sum_jk g[k] d x^(k) / d c`` into grad_c (n, D) and returns the sample-time part
+    ``sum_jk g[k] nodes_j x^(k+1)`` (the transpose of :func:`sample_piece` through the same basis).
     """
     korders, dim, nj = g.shape
     n = grad_c.shape[0]
     gt = 0.0
     for k in range(korders):
         for d in range(dim):
+            if k + 1 >= orders[d]:
+                continue
             gk = g[k, d]
             dk = der[k + 1, d]
             acc = 0.0
