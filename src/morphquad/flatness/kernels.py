@@ -82,6 +82,11 @@ def _lift(i, vel, a, b, cz, c):
     return kl * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2 - vz * vz)
 
 
+N_CACHE = 41
+"""Columns of the forward cache: the values of :func:`_front` and :func:`_rates_torque` per sample
+(:func:`flat_forward` fills it, :func:`flat_backward` reads it)."""
+
+
 @numba.njit(cache=True, error_model="numpy")
 def flat_forward(
     vel,
@@ -107,8 +112,13 @@ def flat_forward(
     cos_tilt,
     servo,
     servo_rate,
+    cache,
 ):
-    """Forward map for every sample; returns (bad_index, code): code 1 free fall, 2 inverted, 0 ok."""
+    """Forward map for every sample; returns (bad_index, code): code 1 free fall, 2 inverted, 0 ok.
+
+    ``cache`` (N, :data:`N_CACHE`) receives each sample's intermediate values, which
+    :func:`flat_backward` reads instead of computing them again (a square root, ten divisions,
+    a cosine and a sine per sample)."""
     m, g, cd, kap = c[C_MASS], c[C_G], c[C_CD], c[C_KAPPA]
     for i in range(vel.shape[0]):
         (n, nd, ndd, a, b, cz, ad, bd, cdt, add, bdd, cdd, d0, d1, d2, e0, e1, e2) = _front(
@@ -122,6 +132,21 @@ def flat_forward(
         (k, u, w, W3, cp, sp, o1, o2, o3, r1, r2, od1, od2, od3, jx, jy, jz, djx, djy, djz, t1, t2, t3) = _rates_torque(
             i, a, b, cz, ad, bd, cdt, add, bdd, cdd, psi, psid, psidd, ell, elld, c
         )
+        r = cache[i]  # for flat_backward (the order of its reads)
+        r[0], r[1], r[2] = n, nd, ndd
+        r[3], r[4], r[5] = a, b, cz
+        r[6], r[7], r[8] = ad, bd, cdt
+        r[9], r[10], r[11] = add, bdd, cdd
+        r[12], r[13], r[14] = d0, d1, d2
+        r[15], r[16], r[17] = e0, e1, e2
+        r[18], r[19], r[20], r[21] = k, u, w, W3
+        r[22], r[23] = cp, sp
+        r[24], r[25], r[26] = o1, o2, o3
+        r[27], r[28] = r1, r2
+        r[29], r[30], r[31] = od1, od2, od3
+        r[32], r[33], r[34] = jx, jy, jz
+        r[35], r[36], r[37] = djx, djy, djz
+        r[38], r[39], r[40] = t1, t2, t3
         l = ell[i]
         T = m * n - _lift(i, vel, a, b, cz, c)
         q4 = 0.25 * T
@@ -185,19 +210,30 @@ def flat_backward(
     o_elld,
     o_elldd,
     o_ellddd,
+    cache,
 ):
     """Vector-Jacobian product of :func:`flat_forward`, written into the ``o_*`` arrays (overwritten).
 
-    ``g_zb`` (N, 3) is a gradient with respect to the body z axis (the gate frame-fit constraint);
-    ``g_cos`` one with respect to its world-z component (the tilt)."""
-    m, g, cd, kap = c[C_MASS], c[C_G], c[C_CD], c[C_KAPPA]
+    ``cache`` is the forward call's (the same samples).  ``g_zb`` (N, 3) is a gradient with
+    respect to the body z axis (the gate frame-fit constraint); ``g_cos`` one with respect to its
+    world-z component (the tilt)."""
+    m, cd, kap = c[C_MASS], c[C_CD], c[C_KAPPA]
     for i in range(vel.shape[0]):
-        (n, nd, ndd, a, b, cz, ad, bd, cdt, add, bdd, cdd, d0, d1, d2, e0, e1, e2) = _front(
-            i, vel, acc, jerk, snap, cd, g, c
-        )
-        (k, u, w, W3, cp, sp, o1, o2, o3, r1, r2, od1, od2, od3, jx, jy, jz, djx, djy, djz, t1, t2, t3) = _rates_torque(
-            i, a, b, cz, ad, bd, cdt, add, bdd, cdd, psi, psid, psidd, ell, elld, c
-        )
+        r = cache[i]  # the forward's values (same order as _front's and _rates_torque's tuples)
+        n, nd, ndd = r[0], r[1], r[2]
+        a, b, cz = r[3], r[4], r[5]
+        ad, bd, cdt = r[6], r[7], r[8]
+        add, bdd, cdd = r[9], r[10], r[11]
+        d0, d1, d2 = r[12], r[13], r[14]
+        e0, e1, e2 = r[15], r[16], r[17]
+        k, u, w, W3 = r[18], r[19], r[20], r[21]
+        cp, sp = r[22], r[23]
+        o1, o2, o3 = r[24], r[25], r[26]
+        r1, r2 = r[27], r[28]
+        od1, od2, od3 = r[29], r[30], r[31]
+        jx, jy, jz = r[32], r[33], r[34]
+        djx, djy, djz = r[35], r[36], r[37]
+        t1, t2 = r[38], r[39]  # (r[40]: the yaw torque, not needed)
         l = ell[i]
         # ---- allocation inverse
         gf0, gf1, gf2, gf3 = g_f[i, 0], g_f[i, 1], g_f[i, 2], g_f[i, 3]

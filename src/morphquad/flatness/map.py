@@ -34,7 +34,7 @@ import numpy as np
 
 from morphquad.constants import GRAVITY_MPS2
 from morphquad.errors import FlatnessSingularityError
-from morphquad.flatness.kernels import flat_backward, flat_forward
+from morphquad.flatness.kernels import N_CACHE, flat_backward, flat_forward
 from morphquad.flatness.outputs import FlatOutputs, FlatOutputsGrad
 from morphquad.model.packing import pack_vehicle
 from morphquad.model.params import VehicleParams
@@ -129,8 +129,11 @@ class FlatStateGrad:
     servo_rate_radps: np.ndarray | None = None
 
 
-def _alloc(n: int):
-    return (
+def _forward(params: VehicleParams, f: FlatOutputs, opts: FlatnessOptions):
+    """Run the compiled forward map on ``f``: (bad, code, its outputs quat, omega, omega_dot,
+    thrust, torque, rotor thrusts, cos tilt, servo, servo rate, and the cache its VJP reads)."""
+    n = f.num_samples
+    out = (
         np.empty((n, 4)),
         np.empty((n, 3)),
         np.empty((n, 3)),
@@ -140,20 +143,8 @@ def _alloc(n: int):
         np.empty(n),
         np.zeros(n),
         np.zeros(n),
+        np.empty((n, N_CACHE)),
     )
-
-
-def flat_state(params: VehicleParams, flat: FlatOutputs, options: FlatnessOptions | None = None) -> FlatState:
-    """Evaluate the flatness map (module docstring) on N samples (compiled kernel).
-
-    Raises
-    ------
-    FlatnessSingularityError
-        At zero specific thrust or an inverted attitude (names the first sample and value).
-    """
-    opts = options or FlatnessOptions()
-    f = flat
-    quat, om, omd, thrust, torque, rf, cos_tilt, servo, rate = _alloc(f.num_samples)
     bad, code = flat_forward(
         f.velocity_mps,
         f.acceleration_mps2,
@@ -169,16 +160,22 @@ def flat_state(params: VehicleParams, flat: FlatOutputs, options: FlatnessOption
         pack_vehicle(params, opts.external_acceleration_mps2),
         opts.min_specific_thrust_mps2,
         opts.min_one_plus_cos_tilt,
-        quat,
-        om,
-        omd,
-        thrust,
-        torque,
-        rf,
-        cos_tilt,
-        servo,
-        rate,
+        *out,
     )
+    return bad, code, out
+
+
+def flat_state(params: VehicleParams, flat: FlatOutputs, options: FlatnessOptions | None = None) -> FlatState:
+    """Evaluate the flatness map (module docstring) on N samples (compiled kernel).
+
+    Raises
+    ------
+    FlatnessSingularityError
+        At zero specific thrust or an inverted attitude (names the first sample and value).
+    """
+    opts = options or FlatnessOptions()
+    f = flat
+    bad, code, (quat, om, omd, thrust, torque, rf, cos_tilt, servo, rate, _) = _forward(params, f, opts)
     if code == 1:
         t = (
             f.acceleration_mps2[bad]
@@ -223,6 +220,8 @@ def flat_state_vjp(
     """
     f = state.flat
     n = f.num_samples
+    opts = options or FlatnessOptions()
+    cache = _forward(params, f, opts)[2][-1]  # the forward's intermediate values, which the VJP reads
 
     def g(x, shape):
         return np.zeros(shape) if x is None else np.ascontiguousarray(x, dtype=float)
@@ -240,7 +239,7 @@ def flat_state_vjp(
         f.arm_rate_mps,
         f.arm_acc_mps2,
         f.arm_jerk_mps3,
-        pack_vehicle(params, (options or FlatnessOptions()).external_acceleration_mps2),
+        pack_vehicle(params, opts.external_acceleration_mps2),
         g(grad.thrust_n, n),
         g(grad.body_rate_radps, (n, 3)),
         g(grad.body_acc_radps2, (n, 3)),
@@ -261,5 +260,6 @@ def flat_state_vjp(
         out.arm_rate_mps,
         out.arm_acc_mps2,
         out.arm_jerk_mps3,
+        cache,
     )
     return out

@@ -11,7 +11,7 @@ import numba
 import numpy as np
 
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
-from morphquad.flatness.kernels import flat_backward, flat_forward
+from morphquad.flatness.kernels import N_CACHE, flat_backward, flat_forward
 from morphquad.planning.kernels import K_GATE, accumulate_piece, gate_penalty, penalty_kernel, sample_piece
 from morphquad.planning.minco import (
     minco_duration_gradient,
@@ -75,6 +75,7 @@ def _thread_pieces(
     thrust, cos_t = np.empty(nj), np.empty(nj)
     servo, rate = np.zeros(nj), np.zeros(nj)
     total = np.empty(nj)
+    fcache = np.empty((nj, N_CACHE))  # the forward map's values, read by its VJP
     g_f = np.empty((nj, 4))
     g_cos, g_servo, g_rate = np.empty(nj), np.empty(nj), np.empty(nj)
     g_om, g_v = np.empty((nj, 3)), np.empty((nj, 3))
@@ -146,6 +147,7 @@ def _thread_pieces(
                 cos_t,
                 servo,
                 rate,
+                fcache,
             )
             if code != 0:
                 codes[i] = code
@@ -244,6 +246,7 @@ def _thread_pieces(
                 o_elld,
                 o_elldd,
                 o_ellddd,
+                fcache,
             )
             pp = 0.0
             for j in range(nj):
