@@ -118,8 +118,9 @@ def flat_forward(
 
     ``cache`` (N, :data:`N_CACHE`) receives each sample's intermediate values, which
     :func:`flat_backward` reads instead of computing them again (a square root, ten divisions,
-    a cosine and a sine per sample)."""
+    a cosine and a sine per sample); pass a (0, N_CACHE) array when no VJP follows."""
     m, g, cd, kap = c[C_MASS], c[C_G], c[C_CD], c[C_KAPPA]
+    keep = cache.shape[0] > 0
     for i in range(vel.shape[0]):
         (n, nd, ndd, a, b, cz, ad, bd, cdt, add, bdd, cdd, d0, d1, d2, e0, e1, e2) = _front(
             i, vel, acc, jerk, snap, cd, g, c
@@ -132,21 +133,22 @@ def flat_forward(
         (k, u, w, W3, cp, sp, o1, o2, o3, r1, r2, od1, od2, od3, jx, jy, jz, djx, djy, djz, t1, t2, t3) = _rates_torque(
             i, a, b, cz, ad, bd, cdt, add, bdd, cdd, psi, psid, psidd, ell, elld, c
         )
-        r = cache[i]  # for flat_backward (the order of its reads)
-        r[0], r[1], r[2] = n, nd, ndd
-        r[3], r[4], r[5] = a, b, cz
-        r[6], r[7], r[8] = ad, bd, cdt
-        r[9], r[10], r[11] = add, bdd, cdd
-        r[12], r[13], r[14] = d0, d1, d2
-        r[15], r[16], r[17] = e0, e1, e2
-        r[18], r[19], r[20], r[21] = k, u, w, W3
-        r[22], r[23] = cp, sp
-        r[24], r[25], r[26] = o1, o2, o3
-        r[27], r[28] = r1, r2
-        r[29], r[30], r[31] = od1, od2, od3
-        r[32], r[33], r[34] = jx, jy, jz
-        r[35], r[36], r[37] = djx, djy, djz
-        r[38], r[39], r[40] = t1, t2, t3
+        if keep:  # for flat_backward (the order of its reads)
+            r = cache[i]
+            r[0], r[1], r[2] = n, nd, ndd
+            r[3], r[4], r[5] = a, b, cz
+            r[6], r[7], r[8] = ad, bd, cdt
+            r[9], r[10], r[11] = add, bdd, cdd
+            r[12], r[13], r[14] = d0, d1, d2
+            r[15], r[16], r[17] = e0, e1, e2
+            r[18], r[19], r[20], r[21] = k, u, w, W3
+            r[22], r[23] = cp, sp
+            r[24], r[25], r[26] = o1, o2, o3
+            r[27], r[28] = r1, r2
+            r[29], r[30], r[31] = od1, od2, od3
+            r[32], r[33], r[34] = jx, jy, jz
+            r[35], r[36], r[37] = djx, djy, djz
+            r[38], r[39], r[40] = t1, t2, t3
         l = ell[i]
         T = m * n - _lift(i, vel, a, b, cz, c)
         q4 = 0.25 * T
@@ -218,6 +220,8 @@ def flat_backward(
     respect to the body z axis (the gate frame-fit constraint); ``g_cos`` one with respect to its
     world-z component (the tilt)."""
     m, cd, kap = c[C_MASS], c[C_CD], c[C_KAPPA]
+    if cache.shape[0] < vel.shape[0]:
+        raise ValueError("flat_backward needs the forward cache of every sample (flat_forward's, kept)")
     for i in range(vel.shape[0]):
         r = cache[i]  # the forward's values (same order as _front's and _rates_torque's tuples)
         n, nd, ndd = r[0], r[1], r[2]

@@ -129,9 +129,10 @@ class FlatStateGrad:
     servo_rate_radps: np.ndarray | None = None
 
 
-def _forward(params: VehicleParams, f: FlatOutputs, opts: FlatnessOptions):
+def _forward(params: VehicleParams, f: FlatOutputs, opts: FlatnessOptions, *, keep: bool = False):
     """Run the compiled forward map on ``f``: (bad, code, its outputs quat, omega, omega_dot,
-    thrust, torque, rotor thrusts, cos tilt, servo, servo rate, and the cache its VJP reads)."""
+    thrust, torque, rotor thrusts, cos tilt, servo, servo rate, and the cache its VJP reads,
+    which has no rows unless ``keep``)."""
     n = f.num_samples
     out = (
         np.empty((n, 4)),
@@ -143,7 +144,7 @@ def _forward(params: VehicleParams, f: FlatOutputs, opts: FlatnessOptions):
         np.empty(n),
         np.zeros(n),
         np.zeros(n),
-        np.empty((n, N_CACHE)),
+        np.empty((n if keep else 0, N_CACHE)),
     )
     bad, code = flat_forward(
         f.velocity_mps,
@@ -221,7 +222,7 @@ def flat_state_vjp(
     f = state.flat
     n = f.num_samples
     opts = options or FlatnessOptions()
-    cache = _forward(params, f, opts)[2][-1]  # the forward's intermediate values, which the VJP reads
+    cache = _forward(params, f, opts, keep=True)[2][-1]  # the forward's intermediate values, which the VJP reads
 
     def g(x, shape):
         return np.zeros(shape) if x is None else np.ascontiguousarray(x, dtype=float)
