@@ -94,3 +94,21 @@ def test_interactive_page_draws_offline_in_chromium(flight, tmp_path):
     assert traces == 5 and not errors
     assert all(u.startswith("file:") for u in requests), requests
     assert len(shot) > 20_000  # a drawn scene, not a blank page
+
+
+def test_trajectory_csv_writes_every_value_at_9_digits_and_non_finite_cells_empty(tmp_path):
+    """The row-format writer gives exactly the per-value text (``%.9g``, empty where not finite:
+    a rigid vehicle's servo column), and reads back by name."""
+    from morphquad.report.trajectory_csv import COLUMNS, read_trajectory_csv, write_trajectory_csv
+
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(200, len(COLUMNS))) * 10.0 ** rng.uniform(-12, 12, (200, len(COLUMNS)))
+    a[:, -1] = np.nan
+    a[5, 2], a[9, 0], a[11] = np.inf, -0.0, 0.0
+    path = write_trajectory_csv(tmp_path / "t.csv", a)
+    expected = ",".join(COLUMNS) + "\n"
+    expected += "".join(",".join(f"{v:.9g}" if np.isfinite(v) else "" for v in row) + "\n" for row in a)
+    assert path.read_text() == expected
+    back = read_trajectory_csv(path)
+    np.testing.assert_allclose(back["p_x"], a[:, 1], rtol=1e-8)
+    assert np.isnan(np.delete(back["servo_angle"], 11)).all()  # (row 11 is all zeros)

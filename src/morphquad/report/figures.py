@@ -42,14 +42,18 @@ def styled(fn: F) -> F:
 
 
 def save_figure(fig: Any, path: str | Path) -> Path:
-    """Render ``fig`` to PNG and write it atomically."""
+    """Render ``fig`` to PNG and write it atomically.
+
+    A figure with a layout engine (every figure of :func:`new_figure`, :func:`new_3d_figure`) is
+    rendered once at its own size; ``bbox_inches="tight"`` drew it twice to find its extent (the
+    demo's ten figures: 8.6 -> 5.0 s), and is kept for figures without one."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     FigureCanvasAgg(fig)
     buf = io.BytesIO()
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*[Gg]lyph.*missing.*")
-        fig.savefig(buf, format="png", bbox_inches="tight")
+        fig.savefig(buf, format="png", bbox_inches=None if fig.get_layout_engine() is not None else "tight")
     return atomic_write(path, lambda fh: fh.write(buf.getvalue()))
 
 

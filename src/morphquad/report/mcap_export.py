@@ -120,15 +120,14 @@ def _static_scene(sc: _Scene, plan, flown_position_m=None):
     )
 
 
-def _frame_entity(sc: _Scene, t: float, arm_m: float, rotor_radius_m: float, frame_id: str = "base_link"):
-    """The frame in its body frame: arms along +-x, +-y ('+' configuration) and rotor discs."""
-    from morphquad.report.shapes import circle
-
+def _frame_entity(sc: _Scene, t: float, arm_m: float, disc: np.ndarray, frame_id: str = "base_link"):
+    """The frame in its body frame: arms along +-x, +-y ('+' configuration) and rotor discs
+    (``disc`` (N, 3): a rotor's outline about the origin, moved to each arm tip)."""
     lines = []
     for d in ((1, 0), (0, 1), (-1, 0), (0, -1)):
         tip = np.array([d[0] * arm_m, d[1] * arm_m, 0.0])
         lines.append(sc.line([[0.0, 0.0, 0.0], tip], BLACK, 0.015))
-        lines.append(sc.line(circle(tip, rotor_radius_m, [0.0, 0.0, 1.0], 24), BLUE, 0.008, loop=True))
+        lines.append(sc.line(tip + disc, BLUE, 0.008, loop=True))
     return sc.m.SceneUpdate(entities=[sc.m.SceneEntity(timestamp=sc.ts(t), frame_id=frame_id, id="frame", lines=lines)])
 
 
@@ -141,6 +140,7 @@ def _write(path: Path, plan, provenance: dict | None, flight=None) -> Path:
     from foxglove.channels import FrameTransformChannel, SceneUpdateChannel
 
     from morphquad.flatness.map import flat_state
+    from morphquad.report.shapes import circle
 
     sc = _Scene()
     ctx = foxglove.Context()
@@ -188,11 +188,12 @@ def _write(path: Path, plan, provenance: dict | None, flight=None) -> Path:
             arm, rotor = log.arm_length_m[idx], log.rotor_speed_radps[idx]
         euler = np.degrees(quat_to_euler_zyx(quat))
         rotor_r = 0.4 * float(np.min(arm)) if arm.size else 0.05
+        disc = circle(np.zeros(3), rotor_r, [0.0, 0.0, 1.0], 24)  # the same at every frame
         for k, tk in enumerate(t):
             ns = _ns(tk)
             tf.log(sc.transform(tk, "world", "base_link", pos[k], quat[k]), log_time=ns)
             tf_plan.log(sc.transform(tk, "world", "plan_link", ref.position_m[k], q_plan[k]), log_time=ns)
-            frame.log(_frame_entity(sc, tk, float(arm[k]), rotor_r), log_time=ns)
+            frame.log(_frame_entity(sc, tk, float(arm[k]), disc), log_time=ns)
             row = {
                 "t_s": float(tk),
                 "x_m": pos[k, 0],

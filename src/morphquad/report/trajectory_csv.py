@@ -73,8 +73,14 @@ def write_trajectory_csv(path: str | Path, table: np.ndarray) -> Path:
     """Write a table from :func:`trajectory_table` atomically (header row, ``%.9g``)."""
     buf = io.StringIO()
     buf.write(",".join(COLUMNS) + "\n")
-    for row in table:
-        buf.write(",".join("" if not np.isfinite(v) else f"{v:.9g}" for v in row) + "\n")
+    # one format per row, not one per value; a row with empty cells (a rigid vehicle's servo)
+    # gets the format of its pattern of finite cells
+    formats: dict[tuple[bool, ...], str] = {}
+    for row, mask in zip(table.tolist(), map(tuple, np.isfinite(table).tolist()), strict=True):
+        fmt = formats.get(mask)
+        if fmt is None:
+            fmt = formats[mask] = ",".join("%.9g" if ok else "" for ok in mask) + "\n"
+        buf.write(fmt % (tuple(row) if all(mask) else tuple(v for v, ok in zip(row, mask, strict=True) if ok)))
     return atomic_write_text(path, buf.getvalue())
 
 
