@@ -358,7 +358,7 @@ def cost_kernel(
     # one scratch set per thread, reused piece after piece (small enough to stay in cache)
     for t in numba.prange(n_threads):
         _thread_pieces(
-            t,
+            np.int64(t),  # prange's index is unsigned: one specialisation of _thread_pieces, not two
             n_threads,
             coeffs,
             durations,

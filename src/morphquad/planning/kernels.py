@@ -56,7 +56,11 @@ def level_bases(kappa, max_level, dtab, orders, n):
             r = nsub - 1 + q
             for j in range(nj):
                 sub_nodes[r, j] = (q + j / kappa) / nsub
-            bases[r] = node_basis(sub_nodes[r], dtab, orders, n)
+            b = node_basis(sub_nodes[r], dtab, orders, n)
+            for k in range(orders):  # element loops, as in lbfgs._accept (compile time)
+                for m in range(n):
+                    for j in range(nj):
+                        bases[r, k, m, j] = b[k, m, j]
     return sub_nodes, bases
 
 

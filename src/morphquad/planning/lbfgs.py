@@ -101,8 +101,9 @@ def _accept(s_mat, y_mat, newest, x, xn, g, gn, tolerance):
     stored = np.dot(s_v, y_v) > 1e-12 * np.dot(y_v, y_v)
     if stored:
         i = (newest + 1) % s_mat.shape[0]
-        s_mat[i] = s_v
-        y_mat[i] = y_v
+        for j in range(s_v.size):  # element loops: a row assignment compiles numba's shape-error path
+            s_mat[i, j] = s_v[j]
+            y_mat[i, j] = y_v[j]
     return stored, _max_abs(gn) <= tolerance * max(1.0, _max_abs(xn))
 
 
