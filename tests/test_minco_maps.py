@@ -323,3 +323,30 @@ def test_compiled_piece_sampler_equals_the_trajectory_derivatives(seed, dim):
     want = traj.derivatives(traj.start_times_s[piece] + tau, 4)
     assert got.shape == want.shape == (5, 50, dim)
     np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+
+
+def test_sample_piece_computes_only_the_orders_asked_per_dimension():
+    """Orders at or above ``orders[d]`` are left as they were; the others equal a full sampling,
+    and the chain back skips the rows it may (their gradients are zero) with the same result."""
+    from morphquad.planning.kernels import accumulate_piece, node_basis, sample_piece
+    from morphquad.planning.polynomial import derivative_table
+
+    rng = np.random.default_rng(5)
+    n, dim, nj = 8, 5, 17
+    c, dur = rng.normal(size=(n, dim)), 0.7
+    nodes = np.linspace(0.0, 1.0, nj)
+    basis = node_basis(nodes, derivative_table(n, 6), 6, n)
+    full, part = np.zeros((6, dim, nj)), np.full((6, dim, nj), 7.0)
+    orders = np.array([6, 6, 6, 5, 4])
+    sample_piece(c, dur, basis, np.full(dim, 6), full)
+    sample_piece(c, dur, basis, orders, part)
+    for d in range(dim):
+        assert np.array_equal(part[: orders[d], d], full[: orders[d], d])
+        assert (part[orders[d] :, d] == 7.0).all()
+    g = rng.normal(size=(5, dim, nj))
+    for d in range(dim):
+        g[orders[d] - 1 :, d] = 0.0  # the rows the fused kernel never sets
+    gc_full, gc_part = np.zeros((n, dim)), np.zeros((n, dim))
+    t_full = accumulate_piece(g, full, dur, nodes, basis, np.full(dim, 6), gc_full)
+    t_part = accumulate_piece(g, full, dur, nodes, basis, orders, gc_part)
+    assert t_part == t_full and np.array_equal(gc_part, gc_full)
