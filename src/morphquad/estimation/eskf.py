@@ -116,7 +116,8 @@ def propagate(x, p_cov, imu, dt, g, noise, x_out, p_out):
         x_out[13 + i] = x[13 + i]
     q_new = np.empty(4)
     _qmul_exp(x[6:10], w, q_new)
-    x_out[6:10] = q_new
+    for k in range(4):  # element copies (a slice assignment compiles numba's shape-error path)
+        x_out[6 + k] = q_new[k]
     # F = I + sparse blocks
     fm = np.eye(NE)
     for i in range(3):
@@ -150,7 +151,9 @@ def propagate(x, p_cov, imu, dt, g, noise, x_out, p_out):
             s = 0.5 * (p_new[i, j] + p_new[j, i])
             p_new[i, j] = s
             p_new[j, i] = s
-    p_out[:, :] = p_new
+    for i in range(NE):
+        for j in range(NE):
+            p_out[i, j] = p_new[i, j]
 
 
 @numba.njit(cache=True)
@@ -211,7 +214,9 @@ def pose_update(x, p_cov, zp, zq, r_diag, gate):
             s = 0.5 * (p_new[i, j] + p_new[j, i])
             p_new[i, j] = s
             p_new[j, i] = s
-    p_cov[:, :] = p_new
+    for i in range(NE):
+        for j in range(NE):
+            p_cov[i, j] = p_new[i, j]
     for i in range(3):
         x[i] += dx[i]
         x[3 + i] += dx[3 + i]
@@ -219,7 +224,8 @@ def pose_update(x, p_cov, zp, zq, r_diag, gate):
         x[13 + i] += dx[12 + i]
     q_new = np.empty(4)
     _qmul_exp(x[6:10], dx[6:9], q_new)
-    x[6:10] = q_new
+    for k in range(4):
+        x[6 + k] = q_new[k]
     return nis
 
 
@@ -230,7 +236,8 @@ def run_batch(hx, hp, himu, hstep, head, imu, steps, dt, g, noise):
     for n in range(imu.shape[0]):
         nxt = (head + 1) % size
         propagate(hx[head], hp[head], imu[n], dt, g, noise, hx[nxt], hp[nxt])
-        himu[nxt] = imu[n]
+        for k in range(imu.shape[1]):  # element copies, as above
+            himu[nxt, k] = imu[n, k]
         hstep[nxt] = steps[n]
         head = nxt
     return head

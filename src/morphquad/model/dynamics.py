@@ -198,7 +198,8 @@ def rk4_step(x, rotor_cmd, alpha, dist, c, dt):
     """
     if c[C_TAU_M] <= 0.0:
         x = x.copy()
-        x[13:17] = rotor_cmd
+        for k in range(4):  # element copies (a slice assignment compiles numba's shape-error path)
+            x[13 + k] = rotor_cmd[k]
     k1 = _derivative(x, rotor_cmd, alpha, dist, c)
     k2 = _derivative(x + 0.5 * dt * k1, rotor_cmd, alpha, dist, c)
     k3 = _derivative(x + 0.5 * dt * k2, rotor_cmd, alpha, dist, c)
