@@ -46,7 +46,7 @@ def save_figure(fig: Any, path: str | Path) -> Path:
 
     A figure with a layout engine (every figure of :func:`new_figure`, :func:`new_3d_figure`) is
     rendered once at its own size; ``bbox_inches="tight"`` drew it twice to find its extent (the
-    demo's ten figures: 8.6 -> 5.0 s), and is kept for figures without one."""
+    demo's ten figures under cProfile: 11.7 -> 9.7 s), and is kept for figures without one."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     FigureCanvasAgg(fig)
