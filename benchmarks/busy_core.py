@@ -17,8 +17,8 @@ import os
 import subprocess
 import sys
 
+from _results import Run, col, ratio
 from rich.console import Console
-from rich.table import Table
 
 CHILD = r"""
 import json, statistics, sys, time
@@ -62,6 +62,7 @@ def main() -> None:
     ap.add_argument("--vehicle", default="cpc")
     ap.add_argument("--configs", default=",".join(CONFIGS), help="comma list of " + ", ".join(CONFIGS))
     a = ap.parse_args()
+    run = Run("busy_core", "Planner with one core busy", __doc__)
     configs = {k: CONFIGS[k] for k in a.configs.split(",")}
     rows = []
     for busy in (False, True):
@@ -75,20 +76,44 @@ def main() -> None:
             if hog is not None:
                 hog.kill()
     base = next(r["median_s"] for lab, b, r in rows if lab == "1 thread" and not b)
-    t = Table(title=f"refined {a.scenario} plan, median of {a.runs} (ratio to idle one-thread {base:.3f} s)")
-    for c in ("configuration", "one core busy", "layer", "threads", "median s", "ratio", "all s"):
-        t.add_column(c)
-    for lab, b, r in rows:
-        t.add_row(
-            lab,
-            "yes" if b else "no",
-            r["layer"],
-            str(r["threads"]),
-            f"{r['median_s']:.3f}",
-            f"{r['median_s'] / base:.2f}",
-            " ".join(f"{x:.2f}" for x in r["all_s"]),
+    table = [
+        {
+            "configuration": lab,
+            "busy": "yes" if b else "no",
+            "layer": r["layer"],
+            "threads": r["threads"],
+            "median_s": r["median_s"],
+            "idle_one_thread_s": base,
+            "ratio": r["median_s"] / base,
+            "all_s": r["all_s"],
+        }
+        for lab, b, r in rows
+    ]
+    run.table(
+        f"Refined {a.scenario} plan ({a.vehicle}), median of {a.runs} in a fresh warm process per configuration",
+        [
+            col("configuration"),
+            col("busy", "one core busy"),
+            col("layer"),
+            col("threads"),
+            col("median_s", "median (s)", ".3f"),
+            col("idle_one_thread_s", "idle, 1 thread (s)", ".3f"),
+            ratio("ratio", "ratio to idle 1 thread", ours="median_s", peer="idle_one_thread_s", fmt=".2f"),
+            col("all_s", "all runs (s)", ".2f"),
+        ],
+        table,
+        note="Figure of merit: the default configuration with one core busy over the idle one-thread median.",
+    )
+    busy_default = next((r for r in table if r["configuration"] == "default" and r["busy"] == "yes"), None)
+    if busy_default is not None:
+        run.headline(
+            f"Refined {a.scenario} plan, one core busy",
+            f"{busy_default['median_s']:.2f} s",
+            peer=f"idle, 1 thread {base:.2f} s (ours)",
+            ratio=busy_default["ratio"],
         )
-    Console(width=200).print(t)
+    run.print()
+    run.write()
 
 
 if __name__ == "__main__":

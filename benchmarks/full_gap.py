@@ -12,10 +12,10 @@ RK4 interval to interval (no rotor dynamics, as CPC), which a smooth polynomial 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
-from rich.console import Console
-from rich.table import Table
+from _results import Run, col
 
 from morphquad.model import get_preset
 from morphquad.planning import Planner, PlannerOptions
@@ -37,19 +37,8 @@ def main() -> None:
     ap.add_argument("--intervals", type=int, default=16, help="RK4 intervals per segment")
     ap.add_argument("--only", default=None, help="comma list of scenario names within the groups")
     a = ap.parse_args()
-    table = Table(title=f"gap to the full-dynamics optimum ({a.intervals} RK4 intervals per segment)")
-    for col in (
-        "scenario",
-        "mode",
-        "plan s",
-        "plan wall s",
-        "full optimum s",
-        "gap %",
-        "IPOPT",
-        "IPOPT s",
-        "point mass s",
-    ):
-        table.add_column(col)
+    run = Run("full_gap", "Gap of the refined plans to the full-dynamics optimum", __doc__)
+    rows = []
     for group in a.cases.split(","):
         for name, veh, rigid in GROUPS[group]:
             if a.only and name not in a.only.split(","):
@@ -63,19 +52,39 @@ def main() -> None:
             )
             pm = point_mass_bound(sc, v, options=BoundOptions(rigid=rigid))
             gap = 100.0 * (plan.lap_time_s - full.lap_time_s) / full.lap_time_s
-            table.add_row(
-                name,
-                "rigid" if rigid else "morphing",
-                f"{plan.lap_time_s:.3f}",
-                f"{t_plan:.2f}",
-                f"{full.lap_time_s:.3f}",
-                f"{gap:.1f}" if full.success else "- (not a reference)",
-                full.status,
-                f"{full.wall_time_s:.0f}",
-                f"{pm.lap_time_s:.3f}",
+            rows.append(
+                {
+                    "scenario": name,
+                    "mode": "rigid" if rigid else "morphing",
+                    "plan_lap_s": plan.lap_time_s,
+                    "plan_wall_s": t_plan,
+                    "full_lap_s": full.lap_time_s,
+                    "full_success": full.success,
+                    "gap_percent": gap if full.success else None,
+                    "ipopt_status": full.status,
+                    "ipopt_wall_s": full.wall_time_s,
+                    "point_mass_lap_s": pm.lap_time_s,
+                }
             )
-            Console(stderr=True).print(f"{name} {'rigid' if rigid else 'morphing'}: gap {gap:.1f} %")
-    Console(width=200).print(table)
+            print(f"{name} {'rigid' if rigid else 'morphing'}: gap {gap:.1f} %", file=sys.stderr, flush=True)
+    run.table(
+        f"Refined plan vs the full-dynamics optimum warm-started from it ({a.intervals} RK4 intervals per segment)",
+        [
+            col("scenario"),
+            col("mode"),
+            col("plan_lap_s", "plan (s)", ".3f"),
+            col("plan_wall_s", "plan wall (s)", ".2f"),
+            col("full_lap_s", "full optimum (s)", ".3f"),
+            col("gap_percent", "gap (%)", ".1f"),
+            col("ipopt_status", "IPOPT"),
+            col("ipopt_wall_s", "IPOPT (s)", ".0f"),
+            col("point_mass_lap_s", "point mass (s)", ".3f"),
+        ],
+        rows,
+        note="`-` in the gap column: IPOPT did not converge, so its lap is not a reference.",
+    )
+    run.print()
+    run.write()
 
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 from _cli import morphquad_command
+from _results import Run, col, ratio
 
 HERE = Path(__file__).resolve().parent
 PEER = HERE.parents[1] / "shared" / "peers" / "togt"
@@ -178,13 +179,14 @@ def main() -> None:
     ap.add_argument("--pairs", type=int, default=5)
     ap.add_argument("--cases", default="multiprisma-point,multiprisma-frame,multiprisma-point-oneshot")
     ap.add_argument("--threads", type=int, default=None, help="numba threads (default: numba's)")
-    ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--json", type=Path, default=None, help="result file (default: benchmarks/results/peers.json)")
     ap.add_argument(
         "--whole-process",
         action="store_true",
         help="also time whole processes: `morphquad plan split-s --rigid --fast --json` vs TOGT's driver, one-shot",
     )
     args = ap.parse_args()
+    run = Run("peers", "morphquad beside TOGT-Planner", __doc__)
     if not DRIVER.is_file():
         sys.exit(f"TOGT's driver not found at {DRIVER}: build it (../shared/peers/togt/README.md) or set TOGT_MEASURE")
     import numba
@@ -246,10 +248,69 @@ def main() -> None:
             flush=True,
         )
         print(f"{'':28s} per-pair ratios " + " ".join(f"{r:.3f}" for r in row["pair_ratios"]), flush=True)
-    if args.whole_process:
-        rows.append(whole_process(args.pairs))
-    if args.json:
-        args.json.write_text(json.dumps(rows, indent=2) + "\n")
+    record(run, rows, whole_process(args.pairs) if args.whole_process else None)
+    run.write(args.json)
+
+
+def record(run: Run, rows: list[dict], whole: dict | None) -> None:
+    """The tables and headlines of one run."""
+    pairs = rows[0]["pairs"] if rows else 0
+    run.table(
+        f"Planner call beside TOGT's driver, median of {pairs} interleaved pairs (each warm, in its own process)",
+        [
+            col("case"),
+            col("mode", "TOGT mode"),
+            col("ours_ms", "ours (ms)", ".1f"),
+            col("togt_ms", "TOGT (ms)", ".1f"),
+            ratio("ratio", "ours / TOGT", ours="ours_ms", peer="togt_ms"),
+            col("ours_lap_s", "lap ours (s)", ".4f"),
+            col("togt_lap_s", "lap TOGT (s)", ".4f"),
+            col("ours_feasible", "ours feasible"),
+            col("ours_min_clearance_m", "ours min clearance (mm)", ".1f", 1e3),
+            col("threads"),
+        ],
+        rows,
+    )
+    run.table(
+        "TOGT's plan re-checked with our limits (positive excess: over the limit)",
+        [
+            col("case"),
+            col("togt_recheck.rotor_thrust_max_excess_n", "rotor thrust max excess (N)", "+.4f"),
+            col("togt_recheck.rotor_thrust_min_excess_n", "rotor thrust min excess (N)", "+.4f"),
+            col("togt_recheck.body_rate_excess_radps", "body-rate excess (rad/s)", "+.3f"),
+            col("togt_recheck.min_height_excess_m", "min-height excess (m)", "+.3f"),
+            col("togt_recheck.min_point_clearance_m", "centre's min gate clearance (mm)", ".1f", 1e3),
+        ],
+        rows,
+    )
+    for r in rows:
+        if r["case"] in ("split-s-oneshot", "split-s"):
+            kind = "one-shot" if r["mode"] == "oneshot" else "two-stage"
+            run.headline(
+                f"Split-S {kind} planner call (lap s, ours / TOGT)",
+                f"{r['ours_ms']:.0f} ms ({r['ours_lap_s']:.2f} s)",
+                peer=f"TOGT {r['togt_ms']:.0f} ms ({r['togt_lap_s']:.2f} s)",
+                ratio=r["ratio"],
+            )
+    if whole is not None:
+        run.table(
+            f"Whole process: `morphquad plan split-s --rigid --fast --json` vs TOGT's driver (one-shot), "
+            f"median of {pairs} interleaved pairs",
+            [
+                col("case"),
+                col("ours_s", "ours (s)", ".3f"),
+                col("togt_s", "TOGT driver (s)", ".3f"),
+                ratio("ratio", "ours / TOGT", ours="ours_s", peer="togt_s", fmt=".2f"),
+                col("pair_ratios", "per pair", ".2f"),
+            ],
+            [whole],
+        )
+        run.headline(
+            "Split-S one-shot, whole process",
+            f"{whole['ours_s']:.2f} s",
+            peer=f"TOGT driver {whole['togt_s']:.2f} s",
+            ratio=whole["ratio"],
+        )
 
 
 if __name__ == "__main__":

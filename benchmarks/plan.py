@@ -12,8 +12,7 @@ import argparse
 import statistics
 import time
 
-from rich.console import Console
-from rich.table import Table
+from _results import Run, col
 
 from morphquad.model import get_preset
 from morphquad.planning import Planner, PlannerOptions
@@ -40,23 +39,7 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--quick", action="store_true", help="one-shot cases only")
     args = ap.parse_args()
-    table = Table(title=f"morphquad planner, median of {args.runs} runs")
-    for col in (
-        "scenario",
-        "mode",
-        "stages",
-        "wall (ms)",
-        "iters",
-        "lap (s)",
-        "length (m)",
-        "worst rel. excess",
-        "min ball use",
-        "feasible",
-        "bound (s)",
-        "gap %",
-        "peer / paper",
-    ):
-        table.add_column(col, justify="right")
+    run = Run("plan", "Planner on the built-in scenarios", __doc__)
     timed = []
     for name, vname, rigid, two, note in CASES:
         if args.quick and two:
@@ -70,32 +53,55 @@ def main() -> None:
             t0 = time.perf_counter()
             res = planner.plan(sc, v)
             walls.append(time.perf_counter() - t0)
-        timed.append((sc, v, rigid, two, note, res, statistics.median(walls)))
+        timed.append((sc, v, rigid, two, note, res, walls))
     # the bounds afterwards: IPOPT runs just before a timing slowed its first runs by up to 1.7x
-    for sc, v, rigid, two, note, res, wall in timed:
-        worst = max(c.relative_excess for c in res.checks if c.name != "gate_clearance")
-        use = min(w.radius_used_fraction for w in res.waypoints)
-        bound = gap = "-"
+    rows = []
+    for sc, v, rigid, two, note, res, walls in timed:
+        bound = gap = None
         if reference_available():
             b = point_mass_bound(sc, v, res.limits, BoundOptions(rigid=rigid))
             if b.success:
-                bound, gap = f"{b.lap_time_s:.3f}", f"{100 * (res.lap_time_s / b.lap_time_s - 1):.1f}"
-        table.add_row(
-            sc.name,
-            res.mode,
-            "two" if two else "one",
-            f"{1e3 * wall:.0f}",
-            str(res.iterations),
-            f"{res.lap_time_s:.3f}",
-            f"{res.path_length_m:.2f}",
-            f"{worst:+.4f}",
-            f"{100 * use:.0f} %",
-            str(res.feasible),
-            bound,
-            gap,
-            note,
+                bound, gap = b.lap_time_s, 100 * (res.lap_time_s / b.lap_time_s - 1)
+        rows.append(
+            {
+                "scenario": sc.name,
+                "mode": res.mode,
+                "stages": "two" if two else "one",
+                "wall_s": statistics.median(walls),
+                "all_wall_s": walls,
+                "iterations": res.iterations,
+                "lap_s": res.lap_time_s,
+                "path_length_m": res.path_length_m,
+                "worst_relative_excess": max(c.relative_excess for c in res.checks if c.name != "gate_clearance"),
+                "min_ball_use": min(w.radius_used_fraction for w in res.waypoints),
+                "feasible": res.feasible,
+                "point_mass_bound_s": bound,
+                "gap_percent": gap,
+                "published": note,
+            }
         )
-    Console(width=200).print(table)
+    run.table(
+        f"Planner call, median of {args.runs} runs after one warm-up",
+        [
+            col("scenario"),
+            col("mode"),
+            col("stages"),
+            col("wall_s", "wall (ms)", ".0f", 1e3),
+            col("iterations", "iters"),
+            col("lap_s", "lap (s)", ".3f"),
+            col("path_length_m", "length (m)", ".2f"),
+            col("worst_relative_excess", "worst rel. excess", "+.4f"),
+            col("min_ball_use", "min ball use (%)", ".0f", 100),
+            col("feasible"),
+            col("point_mass_bound_s", "point-mass bound (s)", ".3f"),
+            col("gap_percent", "gap to bound (%)", ".1f"),
+            col("published", "published figures (not this run)"),
+        ],
+        rows,
+        note="The point-mass bound needs the `reference` extra (CasADi); `-` without it.",
+    )
+    run.print()
+    run.write()
 
 
 if __name__ == "__main__":

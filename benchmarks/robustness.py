@@ -26,6 +26,8 @@ import statistics
 import time
 from concurrent.futures import ProcessPoolExecutor
 
+from _results import Run, col
+
 SCENARIOS = (
     "paper-fig2-a",
     "paper-fig2-b",
@@ -111,54 +113,65 @@ def main() -> None:
             ap.error(f"--set takes OPTION=VALUE, got {item!r}")
         overrides[key] = json.loads(value)
     cells = [(s, c, k, overrides) for s in args.scenarios for c in args.conditions for k in range(args.seeds)]
+    # an A/B study (--set) is written beside the default matrix, not over it
+    run = Run("robustness-study" if overrides else "robustness", "Robustness matrix", __doc__)
     t0 = time.perf_counter()
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")  # one thread per process (README: performance notes)
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         rows = list(pool.map(run_cell, cells))
-    from rich.console import Console
-    from rich.table import Table
-
-    study = f" {overrides}" if overrides else ""
-    table = Table(
-        title=f"robustness: improved dual-loop MPC{study}, {args.seeds} seeds per cell "
-        f"({len(rows)} flights, {time.perf_counter() - t0:.0f} s)"
-    )
-    for col in (
-        "scenario",
-        "condition",
-        "gates passed",
-        "RMSE >0.5 s cm (median / worst)",
-        "min clearance mm",
-        "worst gate",
-        "saturation %",
-        "fallbacks",
-        "diverged",
-        "lap s",
-        "replanned",
-    ):
-        table.add_column(col, justify="right")
+    summary = []
     for s in args.scenarios:
         for c in args.conditions:
             cell = [r for r in rows if r["scenario"] == s and r["condition"] == c]
             rm = [r["rmse_settled_m"] for r in cell]
-            table.add_row(
-                s,
-                c,
-                f"{sum(r['passed'] for r in cell)}/{len(cell)}",
-                f"{100 * statistics.median(rm):.2f} / {100 * max(rm):.2f}",
-                f"{1e3 * min(r['min_clearance_m'] for r in cell):.1f}",
-                str(min(cell, key=lambda r: r["min_clearance_m"])["worst_gate"]),
-                f"{100 * statistics.mean(r['saturation'] for r in cell):.1f}",
-                str(sum(r["fallbacks"] for r in cell)),
-                str(sum(r["aborted"] for r in cell)),
-                f"{statistics.median(r['lap_s'] for r in cell):.2f}",
-                str(sum(r["replanned"] for r in cell)),
+            summary.append(
+                {
+                    "scenario": s,
+                    "condition": c,
+                    "gates_passed": f"{sum(r['passed'] for r in cell)}/{len(cell)}",
+                    "rmse_settled_median_m": statistics.median(rm),
+                    "rmse_settled_worst_m": max(rm),
+                    "min_clearance_m": min(r["min_clearance_m"] for r in cell),
+                    "worst_gate": min(cell, key=lambda r: r["min_clearance_m"])["worst_gate"],
+                    "saturation": statistics.mean(r["saturation"] for r in cell),
+                    "fallbacks": sum(r["fallbacks"] for r in cell),
+                    "diverged": sum(r["aborted"] for r in cell),
+                    "lap_s": statistics.median(r["lap_s"] for r in cell),
+                    "replanned": sum(r["replanned"] for r in cell),
+                }
             )
-    con = Console(width=220)
-    con.print(table)
+    study = f" {overrides}" if overrides else ""
+    run.table(
+        f"Improved dual-loop MPC{study}, {args.seeds} seeds per cell ({len(rows)} flights, "
+        f"{time.perf_counter() - t0:.0f} s)",
+        [
+            col("scenario"),
+            col("condition"),
+            col("gates_passed", "gates passed"),
+            col("rmse_settled_median_m", "RMSE >0.5 s median (cm)", ".2f", 100),
+            col("rmse_settled_worst_m", "RMSE >0.5 s worst (cm)", ".2f", 100),
+            col("min_clearance_m", "min clearance (mm)", ".1f", 1e3),
+            col("worst_gate", "worst gate"),
+            col("saturation", "saturation (%)", ".1f", 100),
+            col("fallbacks"),
+            col("diverged"),
+            col("lap_s", "lap (s)", ".2f"),
+            col("replanned"),
+        ],
+        summary,
+    )
+    passed = sum(r["passed"] for r in rows)
+    run.data["flights"] = rows
+    if not overrides:
+        run.headline(
+            "Robustness matrix: flights passing every gate",
+            f"{passed}/{len(rows)}, worst RMSE {100 * max(r['rmse_settled_m'] for r in rows):.2f} cm",
+        )
+    run.print()
     for r in rows:
         if r["status"] == "error":
-            con.print(f"error in {r['scenario']} / {r['condition']} / seed {r['seed']}: {r['error']}")
+            print(f"error in {r['scenario']} / {r['condition']} / seed {r['seed']}: {r['error']}")
+    run.write()
 
 
 if __name__ == "__main__":

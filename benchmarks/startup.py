@@ -20,12 +20,14 @@ import sys
 import time
 
 from _cli import morphquad_command
+from _results import Run, col, ratio
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", type=int, default=10)
     args = ap.parse_args()
+    run = Run("startup", "Start-up of the commands that do not plan or fly", __doc__)
     head = morphquad_command()
     print(f"command: {' '.join(head)}")
     commands = {
@@ -44,9 +46,39 @@ def main() -> None:
             t0 = time.perf_counter()
             subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False)
             times[name].append(time.perf_counter() - t0)
-    print(f"{'command':34s} {'median s':>9s} {'fastest s':>10s}")
-    for name, xs in times.items():
-        print(f"{name:34s} {statistics.median(xs):9.3f} {min(xs):10.3f}")
+    bare = statistics.median(times["python -c pass"])
+    rows = [
+        {
+            "command": name,
+            "median_s": statistics.median(xs),
+            "fastest_s": min(xs),
+            "python_s": bare,
+            "ratio": statistics.median(xs) / bare,
+            "all_s": xs,
+        }
+        for name, xs in times.items()
+    ]
+    run.table(
+        f"Whole-process wall time, {args.runs} interleaved runs each",
+        [
+            col("command"),
+            col("median_s", "median (s)", ".3f"),
+            col("fastest_s", "fastest (s)", ".3f"),
+            col("python_s", "python -c pass (s)", ".3f"),
+            ratio("ratio", "median / python -c pass", ours="median_s", peer="python_s", fmt=".1f"),
+        ],
+        rows,
+        note=f"Command head: `{' '.join(head)}`.",
+    )
+    slowest = max(rows[1:], key=lambda r: r["median_s"])
+    run.headline(
+        "Start-up, slowest command that does not plan",
+        f"{slowest['median_s']:.2f} s",
+        peer=f"python -c pass {bare:.3f} s",
+        ratio=slowest["ratio"],
+    )
+    run.print()
+    run.write()
 
 
 if __name__ == "__main__":
