@@ -29,9 +29,9 @@ from morphquad.sim.simulator import ActuatorCommand
 KINDS = ("paper", "improved")
 
 PAPER_OUTER_RATE_WEIGHTS = (30.0, 30.0, 1.0)
-"""The paper's outer-loop increment weights K (not given in the paper): the lightest of a measured
-sweep that passes all three Fig. 2 gates (``benchmarks/paper_controller.py``); lighter ones make the
-small-angle loop diverge, heavier ones miss the gate by lagging."""
+"""The paper's outer-loop increment weights K (not given in the paper): the lightest weights that
+pass all three Fig. 2 gates; lighter ones make the small-angle loop diverge, heavier ones miss the
+gate by lagging."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -45,9 +45,8 @@ class ControllerOptions:
         R_s), median filter on the outer outputs.  ``"improved"``: acceleration outer model with
         exact thrust-vector inversion, planned reference over the horizon (preview) for all loops,
         its roll/pitch references decomposed at the measured heading
-        (:func:`~morphquad.control.reference.tilt_angles_at_yaw`; measured on the two-stage plans
-        of ``benchmarks/robustness.py``: 1.3-3.2 cm RMSE and two missed gates with the yaw-0
-        angles, 0.4-0.9 cm and none with these).
+        (:func:`~morphquad.control.reference.tilt_angles_at_yaw`), so that a heading error does
+        not turn the thrust sideways.
     outer_rate_hz, inner_rate_hz : float
         Loop rates (defaults 50 and 250 Hz; SPEC-NOTES: 50-100 and 200-500 Hz).
     outer_ny, outer_nu : int
@@ -74,8 +73,7 @@ class ControllerOptions:
         (default 0.01, below the 5 % rotor margin of a trackable plan), so that the torque bounds never
         collapse to zero at the rotor floor or ceiling.  The clip also takes descent authority away
         where there is least of it (a 1 % clip is 0.12 m/s^2 of the ~0.4 m/s^2 a lighter frame
-        leaves): measured on ``benchmarks/robustness.py --seeds 3``, 0.02 missed gates in 5 of the
-        252 flights (all with a 10 % lighter plant, worst -9 mm), 0.01 in none.
+        leaves), so the reserve is kept small.
     inner_rate_weights : tuple or None
         Torque-increment weights (None: 1.0 for paper, 0.01 for improved).
     inner_motor_lag : bool or None
@@ -93,7 +91,7 @@ class ControllerOptions:
     collective_shift : float
         With the torque-priority allocation, the inner loop's roll/pitch torque bound assumes the
         collective may move by this fraction of the rotor-thrust range to carry the torque
-        (default 0: measured to destabilise the outer loop at the floor; kept as an option).
+        (default 0: a shift destabilises the outer loop at the rotor floor; kept as an option).
     gate_weight : float
         Improved controller: the outer MPC weighs its predicted position error at each gate's
         pass time by up to this factor (a Gaussian in time of width ``gate_window_s``), so the

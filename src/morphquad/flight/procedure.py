@@ -10,8 +10,7 @@ of hover lets the estimator's disturbance observer measure the push; when it exc
 The lap continues the hover, so its estimator starts from the measured push
 (``FlightOptions.initial_disturbance_mps2``) instead of learning it again while the lap begins:
 starting from zero, the controller first asks for no tilt against a 1 m/s^2 sideways push, and
-at the rotor floor the torque left cannot make up the lag (Fig. 2 (a), ideal sensors, seed 0:
-5.96 cm RMSE after 0.5 s; 0.73 cm with the estimate carried over).
+at the rotor floor the torque left cannot make up the lag.
 """
 
 from __future__ import annotations

@@ -56,8 +56,8 @@ class TrackingMargins:
 
     @classmethod
     def for_sensors(cls, suite) -> TrackingMargins:
-        """Margins whose clearance is sized to the tracking error these sensors give (measured in
-        ``benchmarks/robustness.py``): 1 cm with ideal sensors or motion capture (a refined plan
+        """Margins whose clearance is sized to the tracking error these sensors give (the flown
+        errors of ``benchmarks/robustness.py``): 1 cm with ideal sensors or motion capture (a refined plan
         passes its first gate before an initial offset has gone), 2 cm with the ``onboard``
         preset; a custom suite gets 1 cm plus twice its position noise."""
         name = getattr(suite, "name", "")
@@ -116,15 +116,12 @@ def trackable_planner_options(
     (``vehicle`` given), so a plan for a known updraft can still hover.  The cap is the
     controller's collective clip (``torque_reserve``) plus half the room left above it, or half
     the room when hover sits below the clip: a plan whose descents go below the clip asks for a
-    collective the controller will not command.  Measured with ``benchmarks/robustness.py`` (a
-    10 % lighter frame in RotorPy's air): a cap of half the room (1.7 % of the range, under the
-    then 2 % clip) left the seven-stage and random-1 laps 14-46 cm above their plan on every
-    descent; three quarters of the room above the clip gave random-3 a lap fast enough (39 s
-    instead of 75 s) for the unmodelled lift to carry it 23 cm over a gate.
+    collective the controller will not command.  A lower cap leaves a lighter frame's laps above
+    their plan on every descent; a higher one lets them go fast enough for unmodelled lift to
+    carry them over a gate (``benchmarks/robustness.py``, a 10 % lighter frame in RotorPy's air).
 
-    A refinement left at the planner's defaults becomes :data:`TRACKING_REFINEMENT` (finer pieces:
-    the margins cost lap time that more pieces win back; measured on the seven-stage corridor,
-    16.87 -> 16.70 s with the flown RMSE unchanged within 0.1 cm)."""
+    A refinement left at the planner's defaults becomes :data:`TRACKING_REFINEMENT`: finer pieces
+    win back the lap time the margins cost."""
     m = margins or TrackingMargins()
     base = planner_options or PlannerOptions()
     defaults = PlannerOptions()

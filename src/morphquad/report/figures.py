@@ -45,8 +45,8 @@ def save_figure(fig: Any, path: str | Path) -> Path:
     """Render ``fig`` to PNG and write it atomically.
 
     A figure with a layout engine (every figure of :func:`new_figure`, :func:`new_3d_figure`) is
-    rendered once at its own size; ``bbox_inches="tight"`` drew it twice to find its extent (the
-    demo's ten figures under cProfile: 11.7 -> 9.7 s), and is kept for figures without one."""
+    rendered once at its own size; a figure without one is written with ``bbox_inches="tight"``,
+    which renders it twice (once to find its extent)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     FigureCanvasAgg(fig)
