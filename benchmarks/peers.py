@@ -30,7 +30,12 @@ from _cli import morphquad_command
 from _results import Run, col, ratio
 
 HERE = Path(__file__).resolve().parent
-PEER = HERE.parents[1] / "shared" / "peers" / "togt"
+# TOGT's sources (tracks, parameters): $TOGT_PEER_DIR, else the nearest ``shared/peers/togt`` above this
+# checkout (``../shared/peers/togt`` from the repository; a git worktree may sit deeper)
+PEER = Path(
+    os.environ.get("TOGT_PEER_DIR")
+    or next((p / "shared/peers/togt" for p in HERE.parents if (p / "shared/peers/togt").is_dir()), HERE.parents[1])
+)
 TRACKS = PEER / "src" / "resources" / "racetrack"
 DRIVER = Path(os.environ.get("TOGT_MEASURE", Path.home() / ".cache/morphquad-peers/togt/bin/togt_measure"))
 
@@ -189,6 +194,8 @@ def main() -> None:
     run = Run("peers", "morphquad beside TOGT-Planner", __doc__)
     if not DRIVER.is_file():
         sys.exit(f"TOGT's driver not found at {DRIVER}: build it (../shared/peers/togt/README.md) or set TOGT_MEASURE")
+    if not TRACKS.is_dir():
+        sys.exit(f"TOGT's race tracks not found at {TRACKS}: set TOGT_PEER_DIR to TOGT's checkout")
     import numba
 
     from morphquad.model import get_preset
