@@ -100,6 +100,14 @@ def main() -> None:
         rows,
         note="The point-mass bound needs the `reference` extra (CasADi); `-` without it.",
     )
+    for r in rows:
+        if r["scenario"] == "paper-fig3-seven-stage" and r["stages"] == "two" and r["point_mass_bound_s"]:
+            run.headline(
+                "Seven-stage corridor, refined plan: lap (planner wall time)",
+                f"{r['lap_s']:.2f} s ({r['wall_s']:.2f} s)",
+                peer=f"point-mass bound {r['point_mass_bound_s']:.2f} s",
+                ratio=r["lap_s"] / r["point_mass_bound_s"],
+            )
     run.print()
     run.write()
 
