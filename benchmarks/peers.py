@@ -294,7 +294,7 @@ def record(run: Run, rows: list[dict], whole: dict | None) -> None:
         if r["case"] in ("split-s-oneshot", "split-s"):
             kind = "one-shot" if r["mode"] == "oneshot" else "two-stage"
             run.headline(
-                f"Split-S {kind} planner call (lap s, ours / TOGT)",
+                f"Split-S {kind}: planner call (lap)",
                 f"{r['ours_ms']:.0f} ms ({r['ours_lap_s']:.2f} s)",
                 peer=f"TOGT {r['togt_ms']:.0f} ms ({r['togt_lap_s']:.2f} s)",
                 ratio=r["ratio"],

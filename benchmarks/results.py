@@ -117,13 +117,12 @@ def render_page(docs: list[dict[str, Any]]) -> str:
 
 
 def render_headlines(docs: list[dict[str, Any]]) -> str:
-    """The README's short headline table (between its markers); each row links to its section."""
+    """The README's short headline table (between its markers)."""
     rows = ["| Measure | morphquad | Compared with, same run | Ratio |", "|---|---:|---:|---:|"]
     for d in docs:
         for h in d.get("headlines", []):
             r = "-" if h["ratio"] is None else f"{h['ratio']:.2f}"
-            measure = f"[{_md_cell(h['measure'])}](benchmarks/RESULTS.md#{d['benchmark']})"
-            rows.append("| " + " | ".join((measure, _md_cell(h["value"]), _md_cell(h["peer"] or "-"), r)) + " |")
+            rows.append("| " + " | ".join(_md_cell(x) for x in (h["measure"], h["value"], h["peer"] or "-", r)) + " |")
     return "\n".join(rows) + "\n"
 
 

@@ -46,3 +46,14 @@ def test_readme_synopsis_matches_the_cli():
         for flag in flags:
             base = flag.split("/")[0]
             assert base in help_text, f"README: 'morphquad {cmd}' has {flag}, its --help does not"
+
+
+def test_readme_is_user_documentation():
+    """≤ 20 KB and no measurement journal: figures live in benchmarks/RESULTS.md, history in CHANGELOG.md."""
+    assert len(README.encode()) <= 20_000
+    journal = re.compile(
+        r"last stop|this stop|this release's|the run before|slower machine|faster machine|earlier today|"
+        r"this machine|these machines|previous run",
+        re.I,
+    )
+    assert journal.findall(README) == []

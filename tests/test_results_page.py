@@ -70,7 +70,7 @@ def test_a_result_never_overwrites_a_file_it_did_not_write(tmp_path):
 def test_headline_table_replaces_only_the_text_between_its_markers(tmp_path):
     _, path = _run(tmp_path)
     table = results.render_headlines([json.loads(path.read_text())])
-    assert "| [Case a](benchmarks/RESULTS.md#demo-bench) | 84 ms | peer 126 ms | 0.67 |" in table
+    assert "| Case a | 84 ms | peer 126 ms | 0.67 |" in table
     readme = f"intro\n{results.START}\nold\n{results.END}\ntail\n"
     assert results.with_headlines(readme, table) == f"intro\n{results.START}\n{table}{results.END}\ntail\n"
     assert results.with_headlines("no markers\n", table) == "no markers\n"
