@@ -1,0 +1,209 @@
+"""The tables of benchmarks/maps.py: per kind (and all maps), success, times, laps and the
+independent check; the stages; the maps one by one; the scale case.  Rows hold raw SI values."""
+
+from __future__ import annotations
+
+import math
+import statistics
+
+from _results import Run, col, ratio
+
+WHO = ("gcopter", "rigid", "morphing")
+
+
+def _ok(row: dict, who: str) -> bool:
+    return who in row and bool(row[who]["ok"])
+
+
+def _median(values) -> float | None:
+    v = [x for x in values if x is not None and math.isfinite(x)]
+    return statistics.median(v) if v else None
+
+
+def _div(a: float | None, b: float | None) -> float | None:
+    return a / b if a is not None and b else None
+
+
+def kind_summary(rows: list[dict], kind: str) -> dict:
+    """One kind's (or ``"all"`` maps') figures."""
+    rs = [r for r in rows if kind == "all" or r["kind"] == kind]
+    out: dict = {"kind": kind, "maps": len(rs)}
+    for who in WHO:
+        out[f"{who}_ok"] = sum(_ok(r, who) for r in rs)
+    both = [r for r in rs if _ok(r, "gcopter") and _ok(r, "rigid")]
+    out["both_ok"] = len(both)
+    out["rigid_s"] = _median(r["rigid"]["total_s"] for r in both)
+    out["gcopter_s"] = _median(r["gcopter"]["total_s"] for r in both)
+    out["time_ratio"] = _div(out["rigid_s"], out["gcopter_s"])
+    out["rigid_lap_s"] = _median(r["rigid"]["lap_s"] for r in both)
+    out["gcopter_lap_s"] = _median(r["gcopter"]["lap_s"] for r in both)
+    out["lap_ratio"] = _div(out["rigid_lap_s"], out["gcopter_lap_s"])
+    # ours rigid no slower than GCOPTER: a map only one of them plans counts for that one
+    decided = [r for r in rs if _ok(r, "gcopter") or _ok(r, "rigid")]
+    wins = [
+        r
+        for r in decided
+        if _ok(r, "rigid") and (not _ok(r, "gcopter") or r["rigid"]["lap_s"] <= r["gcopter"]["lap_s"])
+    ]
+    out["lap_le_share"] = len(wins) / len(decided) if decided and "rigid" in rs[0] else None
+    pair = [r for r in rs if _ok(r, "rigid") and _ok(r, "morphing")]
+    out["morph_rigid_lap"] = _median(r["morphing"]["lap_s"] / r["rigid"]["lap_s"] for r in pair)
+    out["morph_only"] = sum(_ok(r, "morphing") and not _ok(r, "rigid") for r in rs)
+
+    def smallest(who: str, key: str) -> float | None:
+        v = [r[who][key] for r in rs if _ok(r, who) and key in r[who]]
+        return min(v) if v else None
+
+    def count(who: str, key: str, below) -> int:
+        return sum(1 for r in rs if _ok(r, who) and key in r[who] and r[who][key] < below(r))
+
+    out["rigid_min_m"] = smallest("rigid", "disc_m")
+    out["morphing_min_m"] = smallest("morphing", "disc_m")
+    out["gcopter_ball_min_m"] = smallest("gcopter", "ball_m")
+    out["gcopter_disc_min_m"] = smallest("gcopter", "disc_m")
+    out["rigid_collisions"] = count("rigid", "disc_m", lambda r: 0.0)
+    out["morphing_collisions"] = count("morphing", "disc_m", lambda r: 0.0)
+    out["ours_in_margin"] = count("rigid", "disc_m", lambda r: r["margin_m"]) + count(
+        "morphing", "disc_m", lambda r: r["margin_m"]
+    )
+    out["gcopter_inside_radius"] = count("gcopter", "ball_m", lambda r: 0.0)
+    out["gcopter_frame_collisions"] = count("gcopter", "disc_m", lambda r: 0.0)
+    over = [
+        math.degrees(r["gcopter"]["max_tilt_rad"] - r["gcopter_config"]["tilt_rad"])
+        for r in rs
+        if _ok(r, "gcopter") and "max_tilt_rad" in r["gcopter"]
+    ]
+    out["gcopter_tilt_over_deg"] = max(over) if over else None
+    out["ours_collide_where_gcopter_fails_check"] = sum(
+        1
+        for r in rs
+        if _ok(r, "gcopter")
+        and r["gcopter"].get("ball_m", 1.0) < 0.0
+        and any(_ok(r, w) and r[w].get("disc_m", 1.0) < 0.0 for w in ("rigid", "morphing"))
+    )
+    for who in ("gcopter", "rigid"):
+        keys = sorted({k for r in rs if _ok(r, who) for k in r[who]["stages_s"]})
+        out[f"{who}_stages_s"] = {k: _median(r[who]["stages_s"].get(k) for r in rs if _ok(r, who)) for k in keys}
+    return out
+
+
+def record(run: Run, rows: list[dict], scale: dict | None, *, gcopter: bool, ours: bool) -> None:
+    """Add the tables and headlines of one maps run to ``run``."""
+    kinds = list(dict.fromkeys(r["kind"] for r in rows))
+    summ = [kind_summary(rows, k) for k in kinds] + ([kind_summary(rows, "all")] if len(kinds) > 1 else [])
+    missing = ", ".join(w for w, on in (("GCOPTER", gcopter), ("ours", ours)) if not on)
+    note = f"Not run: {missing}." if missing else ""
+    run.table(
+        "Success, whole-pipeline time and lap per kind (medians over the maps both rigid planners plan)",
+        [
+            col("kind"),
+            col("maps"),
+            col("gcopter_ok", "GCOPTER ok"),
+            col("rigid_ok", "ours rigid ok"),
+            col("morphing_ok", "ours morphing ok"),
+            col("rigid_s", "ours rigid (ms)", ".0f", 1e3),
+            col("gcopter_s", "GCOPTER (ms)", ".0f", 1e3),
+            ratio("time_ratio", "time ours / GCOPTER", ours="rigid_s", peer="gcopter_s", fmt=".2f"),
+            col("rigid_lap_s", "lap ours rigid (s)", ".2f"),
+            col("gcopter_lap_s", "lap GCOPTER (s)", ".2f"),
+            ratio("lap_ratio", "lap ours / GCOPTER", ours="rigid_lap_s", peer="gcopter_lap_s", fmt=".2f"),
+            col("lap_le_share", "share lap ours <= GCOPTER", ".2f"),
+            col("morph_rigid_lap", "lap morphing / rigid", ".2f"),
+            col("morph_only", "maps only morphing plans"),
+        ],
+        summ,
+        note=note,
+    )
+    run.table(
+        "Smallest distance to the raw points by the same independent check (k-d tree + python-fcl), and counts",
+        [
+            col("kind"),
+            col("rigid_min_m", "ours rigid disc (mm)", ".1f", 1e3),
+            col("morphing_min_m", "ours morphing disc (mm)", ".1f", 1e3),
+            col("gcopter_ball_min_m", "GCOPTER ball (mm)", ".1f", 1e3),
+            col("gcopter_disc_min_m", "GCOPTER as our rigid disc (mm)", ".1f", 1e3),
+            col("rigid_collisions", "ours rigid collisions"),
+            col("morphing_collisions", "ours morphing collisions"),
+            col("ours_in_margin", "ours inside the margin"),
+            col("gcopter_inside_radius", "GCOPTER closer than its radius"),
+            col("gcopter_frame_collisions", "GCOPTER frame collisions"),
+            col("gcopter_tilt_over_deg", "GCOPTER's worst tilt over the limit (deg)", "+.2f"),
+            col("ours_collide_where_gcopter_fails_check", "ours collide where GCOPTER does"),
+        ],
+        summ,
+        note="Below 0: a collision (a point inside the body, by its depth). Samples at most 1 cm apart.",
+    )
+    stage_rows = [{"kind": s["kind"], "ours": s["rigid_stages_s"], "gcopter": s["gcopter_stages_s"]} for s in summ]
+    ours_keys = sorted({k for s in stage_rows for k in s["ours"]})
+    g_keys = ["voxel", "dilate", "route", "corridor", "optimise"] if gcopter else []
+    for s in stage_rows:
+        s["ours"] = {k: s["ours"].get(k) for k in ours_keys}
+        s["gcopter"] = {k: s["gcopter"].get(k) for k in g_keys}
+    run.table(
+        "Median stage times of the rigid plans per kind (ms)",
+        [col("kind")]
+        + [col(f"ours.{k}", f"ours {k}", ".1f", 1e3) for k in ours_keys]
+        + [col(f"gcopter.{k}", f"GCOPTER {k}", ".1f", 1e3) for k in g_keys],
+        stage_rows,
+    )
+    if len(rows) <= 30:
+        run.table("Every map", _map_columns(), [_flat(r) for r in rows])
+    if scale is not None:
+        flat = _flat(scale)
+        flat["ours_cli_s"] = scale.get("cli", {}).get("wall_s")
+        flat["ours_cli_rss_mb"] = scale.get("cli", {}).get("peak_rss_mb")
+        flat["gcopter_rss_mb"] = scale.get("gcopter_peak_rss_mb")
+        run.table(
+            "Scale: 100 x 100 x 10 m, 10^6 points (peak memory: ours the whole CLI process, GCOPTER its driver)",
+            [
+                *_map_columns(),
+                col("ours_cli_s", "ours CLI process (s)", ".2f"),
+                col("ours_cli_rss_mb", "ours CLI peak (MiB)", ".0f"),
+                col("gcopter_rss_mb", "GCOPTER peak (MiB)", ".0f"),
+            ],
+            [flat],
+        )
+    allm = summ[-1]
+    if allm["time_ratio"] is not None:
+        run.headline(
+            f"Maps, rigid whole pipeline (median, {allm['both_ok']} maps)",
+            f"{1e3 * allm['rigid_s']:.0f} ms",
+            peer=f"GCOPTER {1e3 * allm['gcopter_s']:.0f} ms",
+            ratio=allm["time_ratio"],
+        )
+    run.data["maps"] = rows
+    run.data["summary"] = summ
+    if scale is not None:
+        run.data["scale"] = scale
+
+
+def _flat(r: dict) -> dict:
+    out = {"map": r["map"], "points": r["points"]}
+    for who in WHO:
+        x = r.get(who, {})
+        out[f"{who}_ok"] = x.get("ok")
+        out[f"{who}_s"] = x.get("total_s")
+        out[f"{who}_lap_s"] = x.get("lap_s") if x.get("ok") else None
+        out[f"{who}_min_m"] = x.get("ball_m", x.get("disc_m")) if x.get("ok") else None
+    out["time_ratio"] = _div(out["rigid_s"], out["gcopter_s"])
+    return out
+
+
+def _map_columns():
+    return [
+        col("map"),
+        col("points"),
+        col("gcopter_ok", "GCOPTER ok"),
+        col("rigid_ok", "rigid ok"),
+        col("morphing_ok", "morphing ok"),
+        col("rigid_s", "ours rigid (ms)", ".0f", 1e3),
+        col("gcopter_s", "GCOPTER (ms)", ".0f", 1e3),
+        ratio("time_ratio", "ours / GCOPTER", ours="rigid_s", peer="gcopter_s", fmt=".2f"),
+        col("morphing_s", "ours morphing (ms)", ".0f", 1e3),
+        col("rigid_lap_s", "lap rigid (s)", ".2f"),
+        col("gcopter_lap_s", "lap GCOPTER (s)", ".2f"),
+        col("morphing_lap_s", "lap morphing (s)", ".2f"),
+        col("rigid_min_m", "rigid disc (mm)", ".1f", 1e3),
+        col("gcopter_min_m", "GCOPTER ball (mm)", ".1f", 1e3),
+        col("morphing_min_m", "morphing disc (mm)", ".1f", 1e3),
+    ]
