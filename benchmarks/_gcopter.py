@@ -10,11 +10,11 @@ from __future__ import annotations
 import json
 import math
 import os
-import subprocess
 from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
+from _step import StepDriver
 
 NO_SPEED_LIMIT_MPS = 30.0
 """GCOPTER's speed bound when our scenario has none (above what either planner reaches on the maps)."""
@@ -162,38 +162,14 @@ class GcopterRun:
         return np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
 
 
-class GcopterDriver:
+class GcopterDriver(StepDriver):
     """The driver kept alive on one map in ``--step`` mode: :meth:`run` plans once, whole pipeline."""
 
     def __init__(self, map_npy: Path, config: GcopterConfig):
-        self.proc = subprocess.Popen(
-            command(map_npy, config, "--repeat", "100000", "--step"),
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.DEVNULL,
-            text=True,
-            bufsize=1,
-        )
+        super().__init__(command(map_npy, config, "--repeat", "100000", "--step"), "GCOPTER")
 
     def run(self) -> GcopterRun:
-        assert self.proc.stdin is not None and self.proc.stdout is not None
-        self.proc.stdin.write("\n")
-        self.proc.stdin.flush()
-        while True:
-            line = self.proc.stdout.readline()
-            if not line:
-                raise RuntimeError(f"GCOPTER's driver stopped (exit {self.proc.wait(timeout=10)})")
-            if line.startswith("{"):
-                return GcopterRun.from_line(line)
-
-    def close(self) -> None:
-        if self.proc.stdin is not None:
-            self.proc.stdin.close()
-        try:
-            self.proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
+        return GcopterRun.from_line(self.next_line())
 
     def __enter__(self) -> GcopterDriver:
         return self

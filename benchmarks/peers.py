@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 from _cli import morphquad_command
 from _results import Run, col, ratio
+from _step import StepDriver
 
 HERE = Path(__file__).resolve().parent
 # TOGT's sources (tracks, parameters): $TOGT_PEER_DIR, else the nearest ``shared/peers/togt`` above this
@@ -67,7 +68,7 @@ def driver_command(track: Path, mode: str, *extra: str) -> list[str]:
     return [str(DRIVER), "--params", str(params), "--track", str(track), "--mode", mode, *extra]
 
 
-class TogtDriver:
+class TogtDriver(StepDriver):
     """TOGT's timing driver kept alive in ``--step`` mode: :meth:`run` plans once.
 
     No CSV here: in step mode the driver writes its CSV after printing a run's result, so the
@@ -75,30 +76,10 @@ class TogtDriver:
     re-check is written by a separate one-run process (:func:`togt_csv`)."""
 
     def __init__(self, track: Path, mode: str):
-        self.proc = subprocess.Popen(
-            driver_command(track, mode, "--repeat", "1000", "--step"),
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.DEVNULL,
-            text=True,
-            bufsize=1,
-        )
+        super().__init__(driver_command(track, mode, "--repeat", "1000", "--step"), "TOGT")
 
     def run(self) -> dict:
-        assert self.proc.stdin is not None and self.proc.stdout is not None
-        self.proc.stdin.write("\n")
-        self.proc.stdin.flush()
-        while True:
-            line = self.proc.stdout.readline()
-            if not line:
-                raise RuntimeError("TOGT's driver stopped")
-            if line.startswith("{"):
-                return json.loads(line)
-
-    def close(self) -> None:
-        if self.proc.stdin is not None:
-            self.proc.stdin.close()
-        self.proc.wait(timeout=30)
+        return json.loads(self.next_line())
 
 
 def togt_csv(track: Path, mode: str, csv: Path) -> dict:
