@@ -102,8 +102,8 @@ def test_plan_infeasible_result_exits_3(monkeypatch):
     """A plan that solved but violates a limit: one JSON object, exit 3, the limit named."""
     import dataclasses
 
-    from morphquad.planning import planner as planner_mod
     from morphquad.planning.result import PlanStatus
+    from morphquad.planning.solve import planner as planner_mod
 
     real = planner_mod.Planner.plan
 

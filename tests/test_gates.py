@@ -11,12 +11,12 @@ from hypothesis import strategies as st
 
 from morphquad.model import get_preset
 from morphquad.planning import Planner, PlannerOptions
-from morphquad.planning.assembly import crossing_points, crossing_points_vjp
-from morphquad.planning.constraints import ConstraintSet
-from morphquad.planning.gates import PLANAR, gate_set
-from morphquad.planning.guess import initial_guess
-from morphquad.planning.maps import polygon_map, polygon_map_vjp
-from morphquad.planning.problem import CostOptions, TrajectoryProblem, boundary_rows
+from morphquad.planning.kernels.assembly import crossing_points, crossing_points_vjp
+from morphquad.planning.kernels.maps import polygon_map, polygon_map_vjp
+from morphquad.planning.problem.constraints import ConstraintSet
+from morphquad.planning.problem.gates import PLANAR, gate_set
+from morphquad.planning.problem.guess import initial_guess
+from morphquad.planning.problem.trajectory_problem import CostOptions, TrajectoryProblem, boundary_rows
 from morphquad.scenarios import load_scenario
 from morphquad.scenarios.crossings import crossings
 from morphquad.scenarios.geometry import (

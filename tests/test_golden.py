@@ -16,10 +16,10 @@ import pytest
 from morphquad.model import get_preset
 from morphquad.model.vehicle_file import load_vehicle
 from morphquad.planning import Planner, PlannerOptions
-from morphquad.planning.constraints import ConstraintSet
-from morphquad.planning.gates import gate_set
-from morphquad.planning.guess import initial_guess
-from morphquad.planning.problem import CostOptions, TrajectoryProblem, boundary_rows
+from morphquad.planning.problem.constraints import ConstraintSet
+from morphquad.planning.problem.gates import gate_set
+from morphquad.planning.problem.guess import initial_guess
+from morphquad.planning.problem.trajectory_problem import CostOptions, TrajectoryProblem, boundary_rows
 from morphquad.scenarios import load_scenario
 from morphquad.scenarios.random import scenario_or_random_track
 

@@ -3,9 +3,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from morphquad.planning.kernels import smoothed_l1 as _sl1
-from morphquad.planning.lbfgs import LbfgsOptions, LbfgsStatus, minimize_lbfgs
-from morphquad.planning.maps import (
+from morphquad.planning.kernels.maps import (
     ball_inverse,
     ball_map,
     ball_map_vjp,
@@ -13,8 +11,10 @@ from morphquad.planning.maps import (
     duration_gradient,
     tau_from_time,
 )
-from morphquad.planning.minco import Minco
+from morphquad.planning.kernels.minco import Minco
+from morphquad.planning.kernels.penalty import smoothed_l1 as _sl1
 from morphquad.planning.polynomial import PolyTrajectory, basis
+from morphquad.planning.solve.lbfgs import LbfgsOptions, LbfgsStatus, minimize_lbfgs
 
 
 def _traj(c, t):
@@ -221,7 +221,7 @@ def test_lbfgs_compiled_bookkeeping_matches_the_array_expressions(n, seed, step,
     """The optimiser's compiled helpers give bit for bit what the array expressions they replace
     give (the same plans on every path): the trial point, the pair update with its curvature
     test, the convergence test and the finiteness check."""
-    from morphquad.planning.lbfgs import _accept, _all_finite, _trial
+    from morphquad.planning.solve.lbfgs import _accept, _all_finite, _trial
 
     rng = np.random.default_rng(seed)
     x, d, g, gn = (rng.normal(size=n) * 10.0 ** rng.uniform(-3, 3, n) for _ in range(4))
@@ -310,7 +310,7 @@ def test_band_lu_matches_lapack(s):
 def test_compiled_piece_sampler_equals_the_trajectory_derivatives(seed, dim):
     """The planner's dense checks sample with :func:`sample_local` (Horner, compiled); it must give
     what :meth:`PolyTrajectory.derivatives` (power basis, numpy) gives at the same global times."""
-    from morphquad.planning.kernels import sample_local
+    from morphquad.planning.kernels.sampling import sample_local
     from morphquad.planning.polynomial import derivative_table
 
     rng = np.random.default_rng(seed)
@@ -328,7 +328,7 @@ def test_compiled_piece_sampler_equals_the_trajectory_derivatives(seed, dim):
 def test_sample_piece_computes_only_the_orders_asked_per_dimension():
     """Orders at or above ``orders[d]`` are left as they were; the others equal a full sampling,
     and the chain back skips the rows it may (their gradients are zero) with the same result."""
-    from morphquad.planning.kernels import accumulate_piece, node_basis, sample_piece
+    from morphquad.planning.kernels.sampling import accumulate_piece, node_basis, sample_piece
     from morphquad.planning.polynomial import derivative_table
 
     rng = np.random.default_rng(5)

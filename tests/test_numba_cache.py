@@ -10,7 +10,7 @@ import textwrap
 import numba
 
 from morphquad import _numba_cache
-from morphquad.planning import fused
+from morphquad.planning.kernels import fused
 
 
 def test_locator_claims_only_morphquad_functions(tmp_path, monkeypatch):
@@ -69,7 +69,7 @@ def _run(script: str, cache: str, key: str | None = None) -> dict:
 KERNEL = """
 import json
 import numpy as np
-from morphquad.planning.maps import time_from_tau
+from morphquad.planning.kernels.maps import time_from_tau
 time_from_tau(np.zeros(3))
 print(json.dumps({"hits": sum(time_from_tau.stats.cache_hits.values()),
                   "misses": sum(time_from_tau.stats.cache_misses.values())}))

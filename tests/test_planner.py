@@ -5,10 +5,10 @@ from morphquad.errors import InfeasibleProblemError, InputFileError
 from morphquad.flatness import flat_state
 from morphquad.model import get_preset
 from morphquad.planning import Planner, PlannerOptions, PolyTrajectory
-from morphquad.planning.constraints import ConstraintSet
-from morphquad.planning.gates import gate_set
-from morphquad.planning.guess import initial_guess as _initial_guess
-from morphquad.planning.problem import CostOptions, TrajectoryProblem, boundary_rows
+from morphquad.planning.problem.constraints import ConstraintSet
+from morphquad.planning.problem.gates import gate_set
+from morphquad.planning.problem.guess import initial_guess as _initial_guess
+from morphquad.planning.problem.trajectory_problem import CostOptions, TrajectoryProblem, boundary_rows
 from morphquad.scenarios import builtin_names, load_scenario
 from morphquad.scenarios.schema import Limits
 

@@ -5,12 +5,12 @@ import pytest
 
 from morphquad.model import get_preset
 from morphquad.planning import Planner, PlannerOptions
-from morphquad.planning.constraints import ConstraintSet
-from morphquad.planning.gates import gate_set
-from morphquad.planning.guess import initial_guess as _initial_guess
-from morphquad.planning.guess import pieces_by_rotation as _pieces_by_rotation
-from morphquad.planning.lbfgs import LbfgsOptions, minimize_lbfgs
-from morphquad.planning.problem import CostOptions, TrajectoryProblem, boundary_rows
+from morphquad.planning.problem.constraints import ConstraintSet
+from morphquad.planning.problem.gates import gate_set
+from morphquad.planning.problem.guess import initial_guess as _initial_guess
+from morphquad.planning.problem.guess import pieces_by_rotation as _pieces_by_rotation
+from morphquad.planning.problem.trajectory_problem import CostOptions, TrajectoryProblem, boundary_rows
+from morphquad.planning.solve.lbfgs import LbfgsOptions, minimize_lbfgs
 from morphquad.scenarios import load_scenario
 from morphquad.scenarios.schema import Limits
 
@@ -187,7 +187,7 @@ def test_cost_does_not_depend_on_thread_count():
     sc, v, g, opts, pr = _problem("paper-fig3-seven-stage", "morphing", True, 2)
     x = _initial_guess(pr, sc, g, opts, v)
     pr.rho = 30.0
-    from morphquad.planning.threads import ThreadTuner
+    from morphquad.planning.kernels.threads import ThreadTuner
 
     pr.tuner = ThreadTuner(1)
     f1, g1 = pr.cost_and_gradient(x)
@@ -214,7 +214,7 @@ def test_initial_guess_stretches_the_times_until_the_cost_is_defined(monkeypatch
     """When the first allocation is undefined (a flatness singularity), the guess allocates more
     time; the returned point is one where the cost is defined."""
     from morphquad.errors import FlatnessSingularityError
-    from morphquad.planning.guess import INITIAL_SLOWDOWNS
+    from morphquad.planning.problem.guess import INITIAL_SLOWDOWNS
 
     sc, v, g, opts, pr = _problem("paper-fig2-b", "morphing", True, [1, 1])
     base = _initial_guess(pr, sc, g, opts, v)
@@ -241,13 +241,13 @@ def test_a_refinement_that_does_not_improve_is_announced(caplog):
     import logging
 
     sc, v = load_scenario("paper-fig2-b"), get_preset("morphing")
-    with caplog.at_level(logging.WARNING, logger="morphquad.planning.planner"):
+    with caplog.at_level(logging.WARNING, logger="morphquad.planning.solve.planner"):
         stalled = Planner(
             PlannerOptions(rigid=True, refine_pieces=16, refine_max_pieces=16, refine_allocation="uniform")
         ).plan(sc, v)
     assert "did not shorten the coarse plan" in caplog.text
     caplog.clear()
-    with caplog.at_level(logging.WARNING, logger="morphquad.planning.planner"):
+    with caplog.at_level(logging.WARNING, logger="morphquad.planning.solve.planner"):
         default = Planner(PlannerOptions(rigid=True)).plan(sc, v)
     assert "did not shorten" not in caplog.text
     assert default.lap_time_s < stalled.lap_time_s
@@ -303,19 +303,20 @@ def test_a_singular_earlier_round_does_not_break_the_infeasible_fallback(monkeyp
     from dataclasses import replace as dc_replace
 
     from morphquad.errors import FlatnessSingularityError
+    from morphquad.planning.solve import planner as planner_mod
 
     sc, v = load_scenario("paper-fig2-a"), get_preset("morphing")
     planner = Planner(PlannerOptions(two_stage=False, alm_rounds=3))
-    real_check = Planner._dense_check
+    real_check = planner_mod.dense_check
 
-    def failing_check(self, traj, check_set, vehicle, problem):
-        checks = real_check(self, traj, check_set, vehicle, problem)
+    def failing_check(traj, check_set, problem, samples_per_piece):
+        checks = real_check(traj, check_set, problem, samples_per_piece)
         return (dc_replace(checks[0], excess=checks[0].tolerance + 1.0),) + checks[1:]
 
-    def singular(self, problem, x, check_set, vehicle):
+    def singular(self, problem, x, check_set):
         raise FlatnessSingularityError(0, "flatness map singular at sample 0")
 
-    monkeypatch.setattr(Planner, "_dense_check", failing_check)
+    monkeypatch.setattr(planner_mod, "dense_check", failing_check)
     monkeypatch.setattr(Planner, "_verdict", singular)
     res = planner.plan(sc, v)
     assert not res.feasible and res.lap_time_s > 0
@@ -343,7 +344,7 @@ def test_trajectory_after_a_cost_call_reuses_its_coefficients_and_only_there():
 
 def test_the_gate_check_alone_equals_the_one_beside_the_passes():
     """The planner's checks between rounds ask :func:`crossing_passes` for the check only."""
-    from morphquad.planning.verdict import crossing_passes
+    from morphquad.planning.problem.check import crossing_passes
 
     sc, v = load_scenario("togt-7g-multiprisma"), get_preset("cpc")
     res = Planner(PlannerOptions(rigid=True, two_stage=False)).plan(sc, v)

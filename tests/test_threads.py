@@ -4,7 +4,7 @@ change of load, probes rarely on a steady machine, and leaves numba's thread cou
 import numba
 import pytest
 
-from morphquad.planning.threads import ThreadTuner
+from morphquad.planning.kernels.threads import ThreadTuner
 
 
 class FakeClock:

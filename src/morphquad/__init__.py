@@ -44,7 +44,7 @@ _LAZY = {
     "preset_names": "morphquad.model.presets",
     "load_vehicle": "morphquad.model.vehicle_file",
     "load_scenario": "morphquad.scenarios.loading",
-    "Planner": "morphquad.planning.planner",
+    "Planner": "morphquad.planning.solve.planner",
     "PlannerOptions": "morphquad.planning.options",
 }
 
@@ -53,7 +53,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from morphquad.model.presets import get_preset, preset_names
     from morphquad.model.vehicle_file import load_vehicle
     from morphquad.planning.options import PlannerOptions
-    from morphquad.planning.planner import Planner
+    from morphquad.planning.solve.planner import Planner
     from morphquad.scenarios.loading import load_scenario
 
 

@@ -19,8 +19,8 @@ from morphquad.control.dual_loop import ControllerOptions
 from morphquad.errors import OptionsError
 from morphquad.model.params import VehicleParams
 from morphquad.planning.options import PlannerOptions
-from morphquad.planning.planner import Planner
 from morphquad.planning.result import PlanResult
+from morphquad.planning.solve.planner import Planner
 from morphquad.scenarios.schema import Limits, Scenario
 
 

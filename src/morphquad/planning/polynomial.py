@@ -2,7 +2,9 @@
 
 A piece ``i`` is ``x_i(t) = sum_m c[i, m] t^m`` for local time ``t in [0, T_i]``; coefficient
 arrays have shape ``(M, n, D)`` (pieces, ``n = 2 s`` coefficients, output dimensions).
-The planner's flat output is ``D = 4``: ``(x, y, z, l)`` with yaw held at zero.
+The planner's flat output is ``D = 4``, ``(x, y, z, l)``, or ``D = 5`` with the yaw ``psi`` as the
+fifth column when the planner plans it (``PlannerOptions.plan_yaw``); without that column the yaw
+is zero.  Reading and writing ``plan.npz`` is :mod:`morphquad.planning.plan_file`'s.
 """
 
 from __future__ import annotations
@@ -10,39 +12,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 
-from morphquad.errors import InputFileError
 from morphquad.flatness.outputs import FlatOutputs
-from morphquad.io_utils import atomic_write
-
-
-def read_npz(path: str | Path, required: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
-    """Every array of an ``.npz`` file written by morphquad (no pickles).
-
-    Raises
-    ------
-    InputFileError
-        The file is missing, truncated, not an ``.npz`` archive, or lacks a ``required`` array.
-    """
-    import zipfile
-
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            if not hasattr(z, "files"):
-                raise ValueError("a single array, not an .npz archive")
-            data = {k: z[k] for k in z.files}
-    except FileNotFoundError:
-        raise InputFileError(f"{path}: no such file") from None
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        why = "not an .npz archive" if "pickle" in str(exc) else f"truncated or corrupt ({exc})"
-        raise InputFileError(f"{path}: not a morphquad plan file: {why}") from None
-    missing = [k for k in required if k not in data]
-    if missing:
-        raise InputFileError(f"{path}: not a morphquad plan file: lacks {', '.join(missing)}")
-    return data
 
 
 @lru_cache(maxsize=32)
@@ -138,30 +111,6 @@ class PolyTrajectory:
     def position_at(self, time_s) -> np.ndarray:
         """Positions (N, 3) at global times."""
         return self.derivatives(time_s, 0)[0, :, :3]
-
-    def save_npz(self, path: str | Path, **extra) -> Path:
-        """Write the exact coefficients and durations (atomic); extra arrays are stored too."""
-        return atomic_write(
-            path, lambda fh: np.savez(fh, coefficients=self.coefficients, durations_s=self.durations_s, **extra)
-        )
-
-    @classmethod
-    def load_npz(cls, path: str | Path) -> PolyTrajectory:
-        """Reload a trajectory written by :meth:`save_npz`."""
-        data = read_npz(path, ("coefficients", "durations_s"))
-        c, d = np.asarray(data["coefficients"]), np.asarray(data["durations_s"])
-        if (
-            c.ndim != 3
-            or d.ndim != 1
-            or c.shape[0] != d.size
-            or c.shape[2] not in (4, 5)
-            or d.size == 0
-            or not np.all(np.isfinite(c))
-            or not np.all(np.isfinite(d))
-            or np.any(d <= 0)
-        ):
-            raise InputFileError(f"{path}: inconsistent plan arrays {c.shape}, {d.shape}")
-        return cls(c, d)
 
 
 def flat_outputs(time_s: np.ndarray, d: np.ndarray) -> FlatOutputs:

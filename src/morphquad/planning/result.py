@@ -9,10 +9,43 @@ import numpy as np
 
 from morphquad.flatness.map import FlatnessOptions
 from morphquad.model.params import VehicleParams
-from morphquad.planning.constraints import ConstraintCheck
 from morphquad.planning.polynomial import PolyTrajectory
 from morphquad.scenarios.crossings import Crossing
 from morphquad.scenarios.schema import Limits
+
+
+@dataclass(frozen=True)
+class ConstraintCheck:
+    """Worst value of one constraint over a dense check.
+
+    Attributes
+    ----------
+    name : str
+    unit : str
+    limit : float
+        The bound in physical units.
+    worst : float
+        The worst value of the constrained quantity.
+    excess : float
+        ``max h`` (positive means violated), physical units.
+    relative_excess : float
+        ``excess / scale``.
+    tolerance : float
+        Largest excess the verdict accepts (physical units).
+    """
+
+    name: str
+    unit: str
+    limit: float
+    worst: float
+    excess: float
+    relative_excess: float
+    tolerance: float
+
+    @property
+    def satisfied(self) -> bool:
+        """``excess <= tolerance``."""
+        return self.excess <= self.tolerance
 
 
 class PlanStatus(str, Enum):

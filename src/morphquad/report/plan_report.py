@@ -13,7 +13,8 @@ from morphquad.flatness.map import FlatnessOptions, flat_state
 from morphquad.io_utils import atomic_write_text, to_json
 from morphquad.model.params import VehicleParams
 from morphquad.model.presets import RPM_TO_RADPS, get_preset
-from morphquad.planning.polynomial import PolyTrajectory, read_npz
+from morphquad.planning.plan_file import load_trajectory, read_npz, save_trajectory
+from morphquad.planning.polynomial import PolyTrajectory
 from morphquad.planning.result import PlanResult, PlanStatus
 from morphquad.report.figures import new_3d_figure, new_figure, save_figure, styled
 from morphquad.report.trajectory_csv import trajectory_table, write_trajectory_csv
@@ -117,8 +118,9 @@ def save_plan_npz(result: PlanResult, path: str | Path, provenance: dict | None 
     w = result.waypoints
     items = tuple(x.crossing for x in w if x.crossing is not None)
     extra = crossing_arrays(items) if len(items) == len(w) else {}
-    return result.trajectory.save_npz(
+    return save_trajectory(
         path,
+        result.trajectory,
         scenario=np.array(result.scenario_name),
         vehicle=np.array(result.vehicle.name),
         vehicle_json=np.array(json.dumps(vehicle_to_mapping(result.vehicle))),
@@ -137,7 +139,7 @@ def save_plan_npz(result: PlanResult, path: str | Path, provenance: dict | None 
 
 def load_plan_npz(path: str | Path) -> PolyTrajectory:
     """The trajectory of a ``plan.npz``."""
-    return PolyTrajectory.load_npz(path)
+    return load_trajectory(path)
 
 
 def _vec3(v) -> tuple[float, float, float]:
@@ -160,7 +162,7 @@ def load_plan(path: str | Path, vehicle: VehicleParams | None = None) -> PlanRes
     p = Path(path)
     if p.is_dir():
         p = p / "plan.npz"
-    traj = PolyTrajectory.load_npz(p)
+    traj = load_trajectory(p)
     meta = read_npz(p)
     try:
         centers, radii, times = meta["waypoint_centers_m"], meta["waypoint_radii_m"], meta["waypoint_times_s"]
@@ -180,7 +182,7 @@ def load_plan(path: str | Path, vehicle: VehicleParams | None = None) -> PlanRes
             vehicle = get_preset(vname)
         except KeyError:
             raise InputFileError(f"{p}: vehicle {vname!r} is not a preset; pass --vehicle FILE") from None
-    from morphquad.planning.verdict import crossing_passes
+    from morphquad.planning.problem.check import crossing_passes
     from morphquad.scenarios.crossings import Crossing, crossings_from_arrays
 
     point = bool(meta.get("point_gates", False))

@@ -4,7 +4,7 @@ Decision vector ``x`` (layout held by :class:`VariableLayout`):
 
 * ``tau`` (M,)            piece durations through the C^2 time map;
 * ``q`` (sum qsize,)      crossing points: 3 per ball (the ball map of eq. 11), one per vertex of
-                          a planar gate (the polygon map, :mod:`morphquad.planning.gates`);
+                          a planar gate (the polygon map, :mod:`morphquad.planning.problem.gates`);
 * ``s`` (n,)              ball radius / gate arm length through the sigmoid of eq. (11) (morphing);
 * ``xi`` (n + 1) (K - 1) x D   free interior points when a segment has K > 1 pieces;
 * ``e`` (1,)              end arm length through a sigmoid onto ``[l_min, l_max]`` (morphing, end
@@ -14,7 +14,7 @@ Decision vector ``x`` (layout held by :class:`VariableLayout`):
 
 Cost: ``sum T + rho(T, c) + energy_weight * sum int |x^(s)|^2``; ``rho`` is the quadrature of
 eq. (15) (trapezoidal weights ``w_i``) over the constraints ``h_i`` of
-:mod:`morphquad.planning.constraints`, each sample's term either the smoothed L1 of eq. (15)
+:mod:`morphquad.planning.problem.constraints`, each sample's term either the smoothed L1 of eq. (15)
 (``self.rho == 0``) or the PHR augmented-Lagrangian term
 ``(max(0, lam_i + rho h_i)^2 - lam_i^2) / (2 rho)`` with a multiplier per constraint row, sample
 and rotor (``self.rho > 0``; see :meth:`TrajectoryProblem.update_multipliers`).  The gradient
@@ -32,13 +32,13 @@ import numpy as np
 from morphquad.errors import FlatnessSingularityError, MincoSingularError, OptionsError
 from morphquad.flatness.map import FlatnessOptions
 from morphquad.model.packing import pack_vehicle
-from morphquad.planning.assembly import assemble, problem_kernel
-from morphquad.planning.constraints import ConstraintSet
-from morphquad.planning.fused import MAX_ORDER
-from morphquad.planning.gates import PLANAR, GateSet
-from morphquad.planning.kernels import level_bases
+from morphquad.planning.kernels.assembly import assemble, problem_kernel
+from morphquad.planning.kernels.fused import MAX_ORDER
+from morphquad.planning.kernels.sampling import level_bases
+from morphquad.planning.kernels.threads import ThreadTuner
 from morphquad.planning.polynomial import PolyTrajectory, derivative_table
-from morphquad.planning.threads import ThreadTuner
+from morphquad.planning.problem.constraints import ConstraintSet
+from morphquad.planning.problem.gates import PLANAR, GateSet
 
 DIM = 4  # flat output (x, y, z, l); a planned yaw adds a fifth column
 
@@ -145,7 +145,7 @@ class TrajectoryProblem:
     vehicle, constraints : VehicleParams, ConstraintSet
     head, tail : (s, 4)     boundary derivatives of (x, y, z, l); the tail arm length is
                             overwritten by ``e`` when the end arm is free
-    gates : GateSet         the crossings (balls and planar gates), :func:`~morphquad.planning.gates.gate_set`
+    gates : GateSet         the crossings (balls and planar gates), :func:`~morphquad.planning.problem.gates.gate_set`
     pieces_per_segment : int or (n + 1,) ints   pieces of each segment (one number: all alike)
     morphing : bool
     fixed_arm_m : float     arm length of a rigid plan
@@ -409,7 +409,7 @@ class TrajectoryProblem:
         return total_t, pen, energy, coeffs
 
     def cost_and_gradient(self, x: np.ndarray) -> tuple[float, np.ndarray]:
-        """Cost and gradient at ``x`` (one compiled call, :func:`~morphquad.planning.assembly.problem_kernel`).
+        """Cost and gradient at ``x`` (one compiled call, :func:`~morphquad.planning.kernels.assembly.problem_kernel`).
 
         Raises
         ------

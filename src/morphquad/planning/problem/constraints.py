@@ -23,7 +23,7 @@ gate_frame             (p - c).u + (l + m_f) sqrt(1 - (u.z_b)^2)  m            0
 Rotor thrusts come from the arm-length-dependent allocation and ``J(l)``, so a short arm (which
 passes a narrower hole) costs torque authority: the planner sees that trade-off.
 The penalty is ``sum_c w_c sum_samples quad_weight * P(h / scale)`` (eq. 15), ``P`` the
-smoothed L1 or the augmented-Lagrangian term (:mod:`morphquad.planning.problem`).
+smoothed L1 or the augmented-Lagrangian term (:mod:`morphquad.planning.problem.trajectory_problem`).
 """
 
 from __future__ import annotations
@@ -35,42 +35,9 @@ import numpy as np
 from morphquad.flatness.map import FlatState
 from morphquad.flatness.outputs import FlatOutputs
 from morphquad.model.params import VehicleParams
-from morphquad.planning import kernels as kn
+from morphquad.planning.kernels import penalty as kn
+from morphquad.planning.result import ConstraintCheck
 from morphquad.scenarios.schema import Limits
-
-
-@dataclass(frozen=True)
-class ConstraintCheck:
-    """Worst value of one constraint over a dense check.
-
-    Attributes
-    ----------
-    name : str
-    unit : str
-    limit : float
-        The bound in physical units.
-    worst : float
-        The worst value of the constrained quantity.
-    excess : float
-        ``max h`` (positive means violated), physical units.
-    relative_excess : float
-        ``excess / scale``.
-    tolerance : float
-        Largest excess the verdict accepts (physical units).
-    """
-
-    name: str
-    unit: str
-    limit: float
-    worst: float
-    excess: float
-    relative_excess: float
-    tolerance: float
-
-    @property
-    def satisfied(self) -> bool:
-        """``excess <= tolerance``."""
-        return self.excess <= self.tolerance
 
 
 @dataclass(frozen=True)
@@ -244,7 +211,7 @@ class ConstraintSet:
 
     # ------------------------------------------------------------------ penalty
     def kernel_table(self, weights: dict[str, float], tighten: dict[str, float] | None = None) -> np.ndarray:
-        """Rows ``(kind, limit, scale, sign, weight)`` for :func:`~morphquad.planning.kernels.penalty_kernel`.
+        """Rows ``(kind, limit, scale, sign, weight)`` for :func:`~morphquad.planning.kernels.penalty.penalty_kernel`.
 
         ``tighten`` moves named limits inward by that amount (physical units, e.g. rad/s).
         """

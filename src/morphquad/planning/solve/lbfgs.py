@@ -21,7 +21,7 @@ import numpy as np
 
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
 from morphquad.errors import MorphquadError, PlanningFailedError
-from morphquad.planning.lbfgs_options import LbfgsOptions
+from morphquad.planning.options import LbfgsOptions
 
 
 @numba.njit(cache=True)

@@ -1,10 +1,11 @@
 """Decision vector -> cost and gradient in one compiled call (numba, ``cache=True``).
 
-Chains the unconstraining maps of :mod:`morphquad.planning.maps` (time map, eq. 11 ball map,
-end-arm sigmoid), the MINCO boundary/point assembly, :func:`~morphquad.planning.fused.cost_kernel`
-and the gradient back through the same maps.  The layout of ``x`` is documented in
-:mod:`morphquad.planning.problem` (:class:`~morphquad.planning.problem.VariableLayout`); here it
-arrives as the offsets ``o`` (7,) of its blocks ``(tau, q, s, xi, e, y)``.
+Chains the unconstraining maps of :mod:`morphquad.planning.kernels.maps` (time map, eq. 11 ball
+map, end-arm sigmoid), the MINCO boundary/point assembly,
+:func:`~morphquad.planning.kernels.fused.cost_kernel` and the gradient back through the same maps.
+The layout of ``x`` is documented in :mod:`morphquad.planning.problem.trajectory_problem`
+(:class:`~morphquad.planning.problem.trajectory_problem.VariableLayout`); here it arrives as the
+offsets ``o`` (7,) of its blocks ``(tau, q, s, xi, e, y)``.
 """
 
 from __future__ import annotations
@@ -13,8 +14,8 @@ import numba
 import numpy as np
 
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
-from morphquad.planning.fused import cost_kernel
-from morphquad.planning.maps import polygon_map, polygon_map_vjp, sigmoid, time_from_tau, time_gradient
+from morphquad.planning.kernels.fused import cost_kernel
+from morphquad.planning.kernels.maps import polygon_map, polygon_map_vjp, sigmoid, time_from_tau, time_gradient
 
 ARM = 3  # column of the arm length in the flat output; the yaw, when planned, is column 4
 
@@ -23,7 +24,7 @@ ARM = 3  # column of the arm length in the flat output; the yaw, when planned, i
 def crossing_points(q, qoff, sv, kinds, centers, r_min, r_max, radius, verts, nvert, morphing, fixed_arm):
     """Crossing points (n, 3) and arm lengths (n,) from the packed point variables ``q`` and the
     arm variables ``sv``: eq. (11)'s ball map (``l = delta - r``) or the polygon map with a free arm
-    (:mod:`morphquad.planning.gates`)."""
+    (:mod:`morphquad.planning.problem.gates`)."""
     n = centers.shape[0]
     p = np.empty((n, 3))
     ell = np.empty(n)
@@ -167,7 +168,7 @@ def problem_kernel(
     """Cost of the decision vector ``x`` and its gradient, written into ``grad`` (same size).
 
     Returns ``(code, bad_sample, total_time, penalty, energy)`` as
-    :func:`~morphquad.planning.fused.cost_kernel` (code 0: ok).  ``coeffs`` (M, 2s, D) receives
+    :func:`~morphquad.planning.kernels.fused.cost_kernel` (code 0: ok).  ``coeffs`` (M, 2s, D) receives
     the MINCO coefficients.
     """
     n = centers.shape[0]

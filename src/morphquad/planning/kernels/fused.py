@@ -1,8 +1,9 @@
 """The planner's cost and gradient in one compiled call (numba): MINCO solve, sampling at the
 quadrature nodes, flatness map, penalties (eq. 15), the flatness VJP, the chain to the
 coefficients and durations, and MINCO's adjoint.  It composes the kernels of
-:mod:`morphquad.planning.minco`, :mod:`morphquad.planning.kernels` and
-:mod:`morphquad.flatness.kernels` (the only implementations of that math).
+:mod:`morphquad.planning.kernels.minco`, :mod:`morphquad.planning.kernels.sampling`,
+:mod:`morphquad.planning.kernels.penalty` and :mod:`morphquad.flatness.kernels` (the only
+implementations of that math).
 """
 
 from __future__ import annotations
@@ -12,14 +13,15 @@ import numpy as np
 
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
 from morphquad.flatness.kernels import N_CACHE, flat_backward, flat_forward
-from morphquad.planning.kernels import K_GATE, accumulate_piece, gate_penalty, penalty_kernel, sample_piece
-from morphquad.planning.minco import (
+from morphquad.planning.kernels.minco import (
     minco_duration_gradient,
     minco_energy,
     minco_factorize,
     minco_solve,
     minco_solve_transposed,
 )
+from morphquad.planning.kernels.penalty import K_GATE, gate_penalty, penalty_kernel
+from morphquad.planning.kernels.sampling import accumulate_piece, sample_piece
 
 MAX_ORDER = 5
 
@@ -310,11 +312,12 @@ def cost_kernel(
     ----------
     s : int; durations (M,); points (M-1, D); head, tail (s, D); dtab (>= 6, 2s);
     sub_nodes (2^(L+1) - 1, J) the nodes in [0, 1] of every sub-interval of levels 0..L (level l
-    splits a piece into 2^l; :func:`~morphquad.planning.kernels.level_bases`); gamma (J,) trapezoid weights; bases
-    (2^(L+1) - 1, 6, 2s, J) their :func:`~morphquad.planning.kernels.node_basis`; levels (M,) each
-    piece's level; table penalty rows; mu smoothing;
-    lam, viol (M, 2^L, R, J, slots) augmented-Lagrangian multipliers and the recorded constraint
-    values per sub-interval (used when rho > 0, see :func:`~morphquad.planning.kernels.penalty_kernel`);
+    splits a piece into 2^l; :func:`~morphquad.planning.kernels.sampling.level_bases`); gamma (J,)
+    trapezoid weights; bases (2^(L+1) - 1, 6, 2s, J) their
+    :func:`~morphquad.planning.kernels.sampling.node_basis`; levels (M,) each piece's level; table
+    penalty rows; mu smoothing; lam, viol (M, 2^L, R, J, slots) augmented-Lagrangian multipliers
+    and the recorded constraint values per sub-interval (used when rho > 0, see
+    :func:`~morphquad.planning.kernels.penalty.penalty_kernel`);
     consts flatness constants; energy_weight; min_n, min_opc flatness guards.
     Outputs: coeffs (M, 2s, D); grad_points (M-1, D); grad_t (M,); grad_tail (s, D).
     n_threads : pieces are shared out over this many threads (pass ``numba.get_num_threads()``;

@@ -11,20 +11,27 @@ import numba
 import numpy as np
 
 from morphquad.errors import InfeasibleProblemError, MorphquadError
-from morphquad.flatness.map import FlatnessOptions, flat_state
+from morphquad.flatness.map import FlatnessOptions
 from morphquad.model.params import VehicleParams
-from morphquad.planning.constraints import ConstraintCheck, ConstraintSet
-from morphquad.planning.gates import BALL, GateSet, gate_set
-from morphquad.planning.guess import initial_guess, pieces_by_rotation, refined_guess
-from morphquad.planning.kernels import sample_local
-from morphquad.planning.lbfgs import minimize_lbfgs
+from morphquad.planning.kernels.threads import ThreadTuner
 from morphquad.planning.options import PlannerOptions
-from morphquad.planning.polynomial import PolyTrajectory, derivative_table, flat_outputs
-from morphquad.planning.problem import CostOptions, TrajectoryProblem, boundary_rows
-from morphquad.planning.result import PlanResult, PlanStatus, StageInfo
-from morphquad.planning.threads import ThreadTuner
-from morphquad.planning.validate import validate_problem
-from morphquad.planning.verdict import crossing_passes
+from morphquad.planning.polynomial import PolyTrajectory
+from morphquad.planning.problem.check import (
+    dense_check,
+    dense_samples,
+    path_summary,
+    piece_excess,
+    sample_checks,
+    underresolved,
+    waypoint_passes,
+)
+from morphquad.planning.problem.constraints import ConstraintSet
+from morphquad.planning.problem.gates import BALL, GateSet, gate_set
+from morphquad.planning.problem.guess import initial_guess, pieces_by_rotation, refined_guess
+from morphquad.planning.problem.trajectory_problem import CostOptions, TrajectoryProblem, boundary_rows
+from morphquad.planning.problem.validate import validate_problem
+from morphquad.planning.result import ConstraintCheck, PlanResult, PlanStatus, StageInfo
+from morphquad.planning.solve.lbfgs import minimize_lbfgs
 from morphquad.scenarios.schema import Limits, Scenario
 
 log = logging.getLogger(__name__)
@@ -193,7 +200,7 @@ class Planner:
                 problem.M,
                 run.coarse_lap_s,
             )
-        wps, clearance = self._waypoint_passes(traj, gates, problem)
+        wps, clearance = waypoint_passes(traj, gates, problem)
         checks = tuple(c for c in checks if c.name != "gate_clearance") + (clearance,)
         status = PlanStatus.FEASIBLE if all(c.satisfied for c in checks) else PlanStatus.INFEASIBLE
         if status is PlanStatus.INFEASIBLE:
@@ -206,11 +213,7 @@ class Planner:
                     if not c.satisfied
                 ),
             )
-        dense_t = np.linspace(0.0, traj.duration_s, max(2000, 64 * traj.num_pieces))
-        piece, tau = traj.locate(dense_t)
-        d = sample_local(traj.coefficients, piece, tau, derivative_table(traj.coefficients.shape[1], 1), 2)
-        speed = np.linalg.norm(d[1, :, :3], axis=1)
-        path_len = float(np.trapezoid(speed, dense_t))
+        path_len, arm_min, arm_max = path_summary(traj)
         return PlanResult(
             scenario_name=scenario.name,
             vehicle=vehicle,
@@ -218,8 +221,8 @@ class Planner:
             trajectory=traj,
             lap_time_s=traj.duration_s,
             path_length_m=path_len,
-            arm_length_min_m=float(d[0, :, 3].min()),
-            arm_length_max_m=float(d[0, :, 3].max()),
+            arm_length_min_m=arm_min,
+            arm_length_max_m=arm_max,
             waypoints=wps,
             checks=checks,
             status=status,
@@ -307,7 +310,7 @@ class Planner:
             res = minimize_lbfgs(problem.cost_and_gradient, x, opts.lbfgs)
             _log_optimizer(label, res)
             x = res.x
-            traj, checks = self._verdict(problem, x, check_set, vehicle)
+            traj, checks = self._verdict(problem, x, check_set)
             stage_log.append(
                 StageInfo(
                     problem.K,
@@ -387,7 +390,10 @@ class Planner:
             worst = problem.update_multipliers()
             checks = None  # the dense check only where it decides something
             if final and not refine and len(iterates) <= opts.resolve_rounds:
-                self._refine_samples(problem, self._underresolved(traj, check_set, problem))
+                self._refine_samples(
+                    problem,
+                    underresolved(traj, check_set, problem, opts.check_samples_per_piece, opts.resolve_gap_factor),
+                )
             stage_log.append(
                 StageInfo(
                     problem.K,
@@ -404,14 +410,14 @@ class Planner:
             if worst <= opts.alm_tolerance:
                 if not final:  # a coarse stage only seeds the next one
                     break
-                flat, st = self._dense_samples(traj, vehicle, problem)
-                checks = self._checks(flat, st, traj, check_set, problem)
+                flat, st = dense_samples(traj, vehicle, problem.flat_options, opts.check_samples_per_piece)
+                checks = sample_checks(flat, st, traj, check_set, problem)
                 violated = [c for c in checks if not c.satisfied]
                 if not violated:
                     break
                 # the samples hold but the dense grid does not: a peak between samples; the pieces
                 # where it lies get twice the nodes (up to check_samples_per_piece), the others keep theirs
-                dense, tol = self._piece_excess(flat, st, traj, check_set)
+                dense, tol = piece_excess(flat, st, traj, check_set)
                 if not self._refine_samples(problem, (dense > tol).any(axis=1)):
                     for c in violated:
                         name = "gate_frame" if c.name == "gate_clearance" else c.name
@@ -422,12 +428,12 @@ class Planner:
                 rho = min(rho * opts.alm_rho_growth, opts.alm_rho_max)
             prev = worst
         if checks is None:
-            checks = self._dense_check(traj, check_set, vehicle, problem)
+            checks = dense_check(traj, check_set, problem, opts.check_samples_per_piece)
         if final and not all(c.satisfied for c in checks):
             # the last round violates a limit: fall back to the fastest earlier round that holds
             for _, xi in sorted(iterates, key=lambda it: it[0]):
                 try:
-                    ti, ci = self._verdict(problem, xi, check_set, vehicle)
+                    ti, ci = self._verdict(problem, xi, check_set)
                 except MorphquadError:  # a round whose dense grid meets a flatness singularity
                     continue
                 if all(c.satisfied for c in ci):
@@ -440,48 +446,9 @@ class Planner:
                     return xi, ti, ci
         return x, traj, checks
 
-    def _verdict(self, problem, x, check_set, vehicle):
+    def _verdict(self, problem, x, check_set):
         traj = problem.trajectory(x)
-        return traj, self._dense_check(traj, check_set, vehicle, problem)
-
-    def _dense_samples(self, traj: PolyTrajectory, vehicle: VehicleParams, problem: TrajectoryProblem):
-        """Flat outputs and states on the dense grid, ``check_samples_per_piece`` per piece, piece-major."""
-        k = self.options.check_samples_per_piece
-        piece = np.repeat(np.arange(traj.num_pieces), k)
-        flat = _sample_pieces(traj, piece, np.tile(np.linspace(0.0, 1.0, k), traj.num_pieces))
-        return flat, flat_state(vehicle, flat, problem.flat_options)
-
-    def _dense_check(
-        self, traj: PolyTrajectory, check_set: ConstraintSet, vehicle: VehicleParams, problem: TrajectoryProblem
-    ) -> tuple[ConstraintCheck, ...]:
-        flat, st = self._dense_samples(traj, vehicle, problem)
-        return self._checks(flat, st, traj, check_set, problem)
-
-    def _checks(self, flat, st, traj: PolyTrajectory, check_set: ConstraintSet, problem: TrajectoryProblem):
-        """The checks of the dense samples ``flat``, ``st`` and the waypoint passes."""
-        return check_set.check(flat, st) + (self._waypoint_passes(traj, problem.gates, problem, passes=False)[1],)
-
-    @staticmethod
-    def _piece_excess(flat, st, traj: PolyTrajectory, check_set: ConstraintSet):
-        """Worst excess of every constraint per piece, (M, C), over the dense samples ``flat``,
-        ``st`` (piece-major); their tolerances (C,)."""
-        h, tol = check_set.excess(flat, st)
-        return h.reshape(traj.num_pieces, -1, h.shape[1]).max(axis=1), tol
-
-    def _underresolved(self, traj: PolyTrajectory, check_set: ConstraintSet, problem: TrajectoryProblem) -> np.ndarray:
-        """Whether each piece's quadrature nodes miss a peak (M,): some limit is exceeded on the dense
-        grid, by more than ``resolve_gap_factor`` times its tolerance beyond the worst of the
-        piece's nodes."""
-        flat, st = self._dense_samples(traj, problem.vehicle, problem)
-        dense, tol = self._piece_excess(flat, st, traj, check_set)
-        counts = problem.samples_per_piece
-        local = np.concatenate([np.linspace(0.0, 1.0, k + 1) for k in counts])
-        owner = np.repeat(np.arange(traj.num_pieces), counts + 1)
-        nodes_flat = _sample_pieces(traj, owner, local)
-        h, _ = check_set.excess(nodes_flat, flat_state(problem.vehicle, nodes_flat, problem.flat_options))
-        nodes = np.zeros_like(dense)  # a node's excess below 0 counts as 0: only peaks above the limit
-        np.maximum.at(nodes, owner, h)
-        return ((dense > tol) & (dense - nodes > self.options.resolve_gap_factor * tol)).any(axis=1)
+        return traj, dense_check(traj, check_set, problem, self.options.check_samples_per_piece)
 
     def _refine_samples(self, problem: TrajectoryProblem, mask: np.ndarray) -> bool:
         """Double the samples of the pieces in ``mask`` that stay within ``check_samples_per_piece``;
@@ -489,29 +456,6 @@ class Planner:
         pieces = np.flatnonzero(mask & (2 * problem.samples_per_piece <= self.options.check_samples_per_piece))
         problem.refine_samples(pieces)
         return pieces.size > 0
-
-    @staticmethod
-    def _waypoint_passes(traj: PolyTrajectory, gates: GateSet, problem: TrajectoryProblem, *, passes: bool = True):
-        t_wp = np.cumsum(traj.durations_s)[problem.waypoint_rows]
-        return crossing_passes(
-            traj,
-            problem.vehicle,
-            problem.flat_options,
-            gates.crossings,
-            t_wp,
-            point_model=not gates.frame,
-            passes=passes,
-        )
-
-
-def _sample_pieces(traj: PolyTrajectory, piece: np.ndarray, local: np.ndarray):
-    """Flat outputs at the fractions ``local`` (N,) of the pieces ``piece`` (N,) of ``traj``: the
-    compiled :func:`~morphquad.planning.kernels.sample_local` (the dense checks sample thousands of
-    points several times per plan)."""
-    tau = local * traj.durations_s[piece]
-    c = traj.coefficients
-    d = sample_local(c, piece, tau, derivative_table(c.shape[1], 4), 5)
-    return flat_outputs(traj.start_times_s[piece] + tau, d)
 
 
 def _log_optimizer(label: str, res) -> None:

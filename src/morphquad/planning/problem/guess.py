@@ -12,11 +12,11 @@ from morphquad.constants import GRAVITY_MPS2
 from morphquad.errors import MorphquadError
 from morphquad.flatness.map import FlatnessOptions, flat_state
 from morphquad.model.params import VehicleParams
-from morphquad.planning.gates import BALL, GateSet
-from morphquad.planning.maps import ball_inverse, polygon_map, tau_from_time
+from morphquad.planning.kernels.maps import ball_inverse, polygon_map, tau_from_time
 from morphquad.planning.options import PlannerOptions
 from morphquad.planning.polynomial import PolyTrajectory
-from morphquad.planning.problem import DIM, TrajectoryProblem
+from morphquad.planning.problem.gates import BALL, GateSet
+from morphquad.planning.problem.trajectory_problem import DIM, TrajectoryProblem
 from morphquad.scenarios.schema import Scenario
 
 log = logging.getLogger(__name__)
@@ -217,7 +217,7 @@ def _detour_for_roll(
     ``DETOUR_FRACTION`` of the segment's length (``sin`` profile, zero at the segment's ends): the
     path then curves toward the gate and banks at the crossing.  ``points`` (M - 1, D) is edited.
     """
-    from morphquad.planning.verdict import crossing_passes
+    from morphquad.planning.problem.check import crossing_passes
 
     g = coarse.gates
     if not g.frame or not g.any_planar:

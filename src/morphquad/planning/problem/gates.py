@@ -5,7 +5,7 @@ frame-fit data of planar gates.  A crossing no allowed arm length can pass is re
 * Ball (paper eqs. 9-11): the centre passes within ``r = delta - l`` of the ball's centre,
   ``r`` in ``[r_min, r_max]`` through eq. (11)'s sigmoid.
 * Planar gate: the crossing point lies on the gate's plane inside its opening shrunk by the gate's
-  margin and the clearance margin, through the polygon map of :mod:`morphquad.planning.maps`
+  margin and the clearance margin, through the polygon map of :mod:`morphquad.planning.kernels.maps`
   (convex weights of the vertices); the arm length is free in its range (sigmoid).  With the frame
   model the frame (a disc of radius ``l + frame_margin_m`` in the body x-y plane) must fit at the
   crossing: for every edge (outward normal ``u``, offset ``d``),
