@@ -61,12 +61,13 @@ class GcopterConfig:
         return out
 
 
-def config_for(scenario, vehicle, *, margin_m: float, **options) -> GcopterConfig:
+def config_for(scenario, vehicle, *, clearance_m: float, **options) -> GcopterConfig:
     """GCOPTER's options for a map scenario, rigid, with our limits (``options``: the remaining
     :class:`GcopterConfig` fields, e.g. ``weight_t``, ``rrt_timeout``, ``rrt_retries``, ``dt``).
 
-    Its dilation radius is the ball that holds our full-span frame with its margin: the disc of
-    radius ``l_max + margin_m`` and thickness ``frame_thickness_m``.  Speed, tilt and body
+    Its dilation radius is the ball our front end uses for the full-span frame: the ball holding
+    the disc of radius ``l_max + frame_margin_m`` and thickness ``frame_thickness_m`` at any
+    attitude, plus ``clearance_m`` (the map's point spacing).  Speed, tilt and body
     rate come from ``scenario.limits`` (a body-rate limit from the vehicle's per-axis limits is the
     smallest axis, since GCOPTER bounds the norm); the total thrust range is four rotors' range;
     drag maps our linear ``c_d v`` (per unit mass) to GCOPTER's horizontal and vertical drag.
@@ -76,8 +77,9 @@ def config_for(scenario, vehicle, *, margin_m: float, **options) -> GcopterConfi
     m = scenario.map
     lim = scenario.limits
     labels = []
+    margin = float(getattr(vehicle, "frame_margin_m", 0.0) or 0.0)
     thick = float(getattr(vehicle, "frame_thickness_m", 0.0) or 0.0)
-    radius = math.hypot(vehicle.arm_length_max_m + margin_m, 0.5 * thick)
+    radius = math.hypot(vehicle.arm_length_max_m + margin, 0.5 * thick) + clearance_m
     vmax = lim.max_speed_mps
     if vmax is None:  # GCOPTER needs one (its bound and its first time allocation, 3 x vmax)
         vmax = NO_SPEED_LIMIT_MPS

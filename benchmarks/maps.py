@@ -12,7 +12,8 @@ points in ``--step`` mode and warmed once; then GCOPTER, ours rigid and ours mor
 ``--pairs`` times (A B C A B C: timings under the same load).  Ours plan as ``morphquad plan
 map-<kind>-<seed> [--rigid]`` does (the CLI's planner options, the scenario's vehicle), in this
 process with a warm numba cache; the time is the whole ``Planner.plan`` call, its stages from the
-result.  GCOPTER is rigid: its dilation radius is the ball holding our full-span frame and its margin,
+result.  GCOPTER is rigid: its dilation radius is our front end's ball for the full-span frame (the ball
+holding the disc of the maximum arm plus the frame margin, plus the map's point spacing),
 with our tilt, speed, body-rate and thrust limits and mass (benchmarks/_gcopter.py); its RRT*
 time-out is upstream's 0.01 s, retried with 4x the time-out up to ``--rrt-retries`` times when it finds
 no route (all of it timed).  Its weight on time is 1000 (``--weight-t``): upstream's node uses 20, which
@@ -161,7 +162,7 @@ def run_map(name: str, scenario, args, gcopter: bool) -> dict:
 
     v = load_vehicle(scenario.vehicle)
     m = scenario.map
-    margin = max(float(getattr(v, "frame_margin_m", 0.0) or 0.0), float(m.spacing_m))
+    margin = float(getattr(v, "frame_margin_m", 0.0) or 0.0) + float(m.spacing_m)  # the frame's margin + clearance
     thick = float(getattr(v, "frame_thickness_m", 0.0) or 0.0)
     chk = PointCloudClearance(m.points_m)
     row: dict = {"map": name, "points": len(m.points_m), "margin_m": margin}
@@ -176,7 +177,7 @@ def run_map(name: str, scenario, args, gcopter: bool) -> dict:
             cfg = config_for(
                 scenario,
                 v,
-                margin_m=margin,
+                clearance_m=float(m.spacing_m),
                 weight_t=args.weight_t,
                 rrt_timeout=args.rrt_timeout,
                 rrt_retries=args.rrt_retries,

@@ -27,7 +27,7 @@ def scenario(limits: Limits):
 
 def test_config_carries_our_limits_and_the_full_span_ball():
     v = get_preset("morphing")
-    cfg = config_for(scenario(Limits(max_speed_mps=6.0, max_tilt_deg=36.0)), v, margin_m=0.03, rrt_retries=2)
+    cfg = config_for(scenario(Limits(max_speed_mps=6.0, max_tilt_deg=36.0)), v, clearance_m=0.03, rrt_retries=2)
     assert cfg.dilate == pytest.approx(v.arm_length_max_m + 0.03)
     assert cfg.tilt == pytest.approx(math.radians(36.0))
     assert cfg.vmax == 6.0 and cfg.labels[0][0] == "omgmax"  # the morphing preset has no body-rate limit
@@ -40,7 +40,7 @@ def test_config_carries_our_limits_and_the_full_span_ball():
 
 
 def test_missing_speed_limit_is_labelled_and_body_rate_comes_from_the_vehicle():
-    cfg = config_for(scenario(Limits()), get_preset("cpc"), margin_m=0.0)
+    cfg = config_for(scenario(Limits()), get_preset("cpc"), clearance_m=0.0)
     assert cfg.vmax == NO_SPEED_LIMIT_MPS
     names = dict(cfg.labels)
     assert "vmax" in names and "tilt" in names and "omgmax" not in names
