@@ -9,6 +9,8 @@ import statistics
 from _results import Run, col, ratio
 
 WHO = ("gcopter", "rigid", "morphing")
+FRONT = {"ours": ("index", "grid", "route", "corridor"), "gcopter": ("voxel", "dilate", "route", "corridor")}
+"""The front half's stages (points to corridor) of ours and of GCOPTER."""
 
 
 def _ok(row: dict, who: str) -> bool:
@@ -24,17 +26,37 @@ def _div(a: float | None, b: float | None) -> float | None:
     return a / b if a is not None and b else None
 
 
-def kind_summary(rows: list[dict], kind: str) -> dict:
-    """One kind's (or ``"all"`` maps') figures."""
+def front_s(row: dict, who: str) -> float | None:
+    """The front half's time of one planner on one map, s (None when it built no corridor)."""
+    x = row.get(who)
+    if x is None:
+        return None
+    ours = who != "gcopter"
+    built = x["ok"] if ours else x["failed"] in ("", "optimise", "optimise_setup")
+    keys = FRONT["ours" if ours else "gcopter"]
+    if not built or not all(k in x["stages_s"] for k in keys):
+        return None
+    return sum(x["stages_s"][k] for k in keys)
+
+
+def kind_summary(rows: list[dict], kind: str, mode: str = "plan") -> dict:
+    """One kind's (or ``"all"`` maps') figures; ``mode`` ``"front"``: ours ran its front half only."""
     rs = [r for r in rows if kind == "all" or r["kind"] == kind]
     out: dict = {"kind": kind, "maps": len(rs)}
+    fronts = [(front_s(r, "rigid"), front_s(r, "gcopter")) for r in rs]
+    fronts = [f for f in fronts if f[0] is not None and f[1] is not None]
+    out["front_maps"] = len(fronts)
+    out["rigid_front_s"] = _median(f[0] for f in fronts)
+    out["gcopter_front_s"] = _median(f[1] for f in fronts)
+    out["front_ratio"] = _div(out["rigid_front_s"], out["gcopter_front_s"])
+    out["morphing_front_s"] = _median(front_s(r, "morphing") for r in rs)
     for who in WHO:
         out[f"{who}_ok"] = sum(_ok(r, who) for r in rs)
     both = [r for r in rs if _ok(r, "gcopter") and _ok(r, "rigid")]
     out["both_ok"] = len(both)
     out["rigid_s"] = _median(r["rigid"]["total_s"] for r in both)
     out["gcopter_s"] = _median(r["gcopter"]["total_s"] for r in both)
-    out["time_ratio"] = _div(out["rigid_s"], out["gcopter_s"])
+    out["time_ratio"] = _div(out["rigid_s"], out["gcopter_s"]) if mode == "plan" else None
     out["rigid_lap_s"] = _median(r["rigid"]["lap_s"] for r in both)
     out["gcopter_lap_s"] = _median(r["gcopter"]["lap_s"] for r in both)
     out["lap_ratio"] = _div(out["rigid_lap_s"], out["gcopter_lap_s"])
@@ -87,12 +109,14 @@ def kind_summary(rows: list[dict], kind: str) -> dict:
     return out
 
 
-def record(run: Run, rows: list[dict], scale: dict | None, *, gcopter: bool, ours: bool) -> None:
-    """Add the tables and headlines of one maps run to ``run``."""
+def record(run: Run, rows: list[dict], scale: dict | None, *, gcopter: bool, ours: str, why: str = "") -> None:
+    """Add the tables and headlines of one maps run to ``run`` (``ours``: ``"plan"``, ``"front"``
+    (the front half only) or ``""`` (not run), ``why`` says why not the whole plan)."""
     kinds = list(dict.fromkeys(r["kind"] for r in rows))
-    summ = [kind_summary(rows, k) for k in kinds] + ([kind_summary(rows, "all")] if len(kinds) > 1 else [])
+    summ = [kind_summary(rows, k, ours) for k in kinds]
+    summ += [kind_summary(rows, "all", ours)] if len(kinds) > 1 else []
     missing = ", ".join(w for w, on in (("GCOPTER", gcopter), ("ours", ours)) if not on)
-    note = f"Not run: {missing}." if missing else ""
+    note = " ".join(x for x in (f"Not run: {missing}." if missing else "", why) if x)
     run.table(
         "Success, whole-pipeline time and lap per kind (medians over the maps both rigid planners plan)",
         [
@@ -113,6 +137,20 @@ def record(run: Run, rows: list[dict], scale: dict | None, *, gcopter: bool, our
         ],
         summ,
         note=note,
+    )
+    run.table(
+        "Front half, points to corridor (ours: index, grid, route, corridor; GCOPTER: voxel map, dilation, "
+        "RRT*, FIRI cover + shortcut), medians over the maps both build a rigid corridor",
+        [
+            col("kind"),
+            col("front_maps", "maps"),
+            col("rigid_front_s", "ours rigid (ms)", ".0f", 1e3),
+            col("gcopter_front_s", "GCOPTER (ms)", ".0f", 1e3),
+            ratio("front_ratio", "ours / GCOPTER", ours="rigid_front_s", peer="gcopter_front_s", fmt=".2f"),
+            col("morphing_front_s", "ours, shortest arm (ms)", ".0f", 1e3),
+        ],
+        summ,
+        note="GCOPTER's RRT* runs until its time-out (and its retries): its route stage is that time.",
     )
     run.table(
         "Smallest distance to the raw points by the same independent check (k-d tree + python-fcl), and counts",
@@ -164,6 +202,13 @@ def record(run: Run, rows: list[dict], scale: dict | None, *, gcopter: bool, our
             [flat],
         )
     allm = summ[-1]
+    if allm["front_ratio"] is not None:
+        run.headline(
+            f"Maps, rigid front half points to corridor (median, {allm['front_maps']} maps)",
+            f"{1e3 * allm['rigid_front_s']:.0f} ms",
+            peer=f"GCOPTER {1e3 * allm['gcopter_front_s']:.0f} ms",
+            ratio=allm["front_ratio"],
+        )
     if allm["time_ratio"] is not None:
         run.headline(
             f"Maps, rigid whole pipeline (median, {allm['both_ok']} maps)",

@@ -66,15 +66,50 @@ class OursRun:
     result: object = None
 
 
-def ours_available() -> str:
-    """``""`` when the planner plans maps (its result carries the map stages), else why not."""
+def ours_mode() -> tuple[str, str]:
+    """``("plan", "")`` when the planner plans maps (its result carries the map stages);
+    ``("front", why)`` when only the pipeline's front half (index, grid, route, corridor) is there;
+    ``("", why)`` when neither is."""
     from dataclasses import fields
 
     from morphquad.planning import PlanResult
 
-    if "map_stages" not in {f.name for f in fields(PlanResult)}:
-        return "the planner's map back end is not on main (PlanResult has no map_stages)"
-    return ""
+    if "map_stages" in {f.name for f in fields(PlanResult)}:
+        return "plan", ""
+    why = "the planner's map back end is not on this checkout (PlanResult has no map_stages)"
+    try:
+        from morphquad.maps.pipeline import build_corridor  # noqa: F401
+    except ImportError:
+        return "", why
+    return "front", why + ": ours is its front half only (index, grid, route, corridor), no trajectory"
+
+
+def front_ours(scenario, vehicle, *, rigid: bool) -> OursRun:
+    """Our pipeline's front half as the planner calls it: the route and corridor for the rigid arm,
+    or for the shortest arm when morphing; ``ok`` when the corridor is built."""
+    from morphquad.maps.pipeline import build_corridor, map_clearance_m
+
+    from morphquad.cli.plan import planner_options
+    from morphquad.errors import MorphquadError
+
+    opts = planner_options(rigid=rigid)
+    margin = opts.clearance_margin_m if opts.clearance_margin_m is not None else scenario.clearance_margin_m
+    t0 = time.perf_counter()
+    try:
+        c = build_corridor(
+            scenario.map,
+            scenario.start.position_m,
+            scenario.end.position_m,
+            arm_length_m=vehicle.arm_length_max_m if rigid else vehicle.arm_length_min_m,
+            frame_margin_m=float(getattr(vehicle, "frame_margin_m", 0.0) or 0.0),
+            thickness_m=float(getattr(vehicle, "frame_thickness_m", 0.0) or 0.0),
+            clearance_m=map_clearance_m(scenario.map, margin or 0.0),
+            source=scenario.name,
+        )
+    except MorphquadError as exc:
+        return OursRun(False, f"{type(exc).__name__}: {str(exc)[:200]}", time.perf_counter() - t0)
+    stages = {k.removesuffix("_s"): float(v) for k, v in vars(c.stages).items()}
+    return OursRun(True, "", time.perf_counter() - t0, stages)
 
 
 def plan_ours(scenario, vehicle, *, rigid: bool) -> OursRun:
@@ -199,8 +234,9 @@ def run_map(name: str, scenario, args, gcopter: bool) -> dict:
                 if driver is not None:
                     g_runs.append(driver.run())
                 if args.ours:
-                    r_runs.append(plan_ours(scenario, v, rigid=True))
-                    m_runs.append(plan_ours(scenario, v, rigid=False))
+                    ours = plan_ours if args.ours == "plan" else front_ours
+                    r_runs.append(ours(scenario, v, rigid=True))
+                    m_runs.append(ours(scenario, v, rigid=False))
             if driver is not None:
                 row["gcopter_peak_rss_mb"] = peak_rss_mb(driver.proc.pid)
         finally:
@@ -302,10 +338,9 @@ def main() -> None:
         from morphquad.maps import builtin_kinds  # noqa: F401
     except ImportError:
         sys.exit("the map scenarios (morphquad.maps) are not on this checkout: nothing to plan")
-    why = ours_available()
-    args.ours = not why
+    args.ours, why = ours_mode()
     if why:
-        print(f"ours skipped: {why}", flush=True)
+        print(("" if args.ours else "ours skipped: ") + why, flush=True)
     if not (gcopter or args.ours):
         sys.exit("nothing to run")
     from morphquad.scenarios import load_scenario
@@ -317,7 +352,7 @@ def main() -> None:
         from morphquad.model.vehicle_file import load_vehicle
 
         for rigid in (True, False):
-            plan_ours(sc, load_vehicle(sc.vehicle), rigid=rigid)
+            (plan_ours if args.ours == "plan" else front_ours)(sc, load_vehicle(sc.vehicle), rigid=rigid)
     for name in names:
         row = run_map(name, load_scenario(name), args, gcopter)
         row["kind"] = name.split("-", 1)[1].rsplit("-", 1)[0]
@@ -330,10 +365,10 @@ def main() -> None:
             scale = run_map("scale-100x100x10", load_scenario(str(toml)), args, gcopter)
             scale["kind"] = "scale"
             print_row(scale)
-            if args.ours:
+            if args.ours == "plan":
                 scale["cli"] = cli_peak(toml)
     run.data["options"] = {k: v for k, v in vars(args).items() if k != "json"}
-    record(run, rows, scale, gcopter=gcopter, ours=args.ours)
+    record(run, rows, scale, gcopter=gcopter, ours=args.ours, why=why)
     run.print()
     run.write(args.json)
 
@@ -345,7 +380,9 @@ def print_row(row: dict) -> None:
         r = row.get(who)
         if r is None:
             continue
-        if r["ok"]:
+        if r["ok"] and math.isnan(r["lap_s"]):
+            parts.append(f"{who} corridor {1e3 * r['total_s']:7.0f} ms")
+        elif r["ok"]:
             d = r.get("ball_m", r.get("disc_m", math.nan))
             parts.append(f"{who} {1e3 * r['total_s']:7.0f} ms lap {r['lap_s']:6.2f} s min {1e3 * d:6.1f} mm")
         else:
