@@ -62,7 +62,7 @@ def main() -> None:
     ap.add_argument("--vehicle", default="cpc")
     ap.add_argument("--configs", default=",".join(CONFIGS), help="comma list of " + ", ".join(CONFIGS))
     a = ap.parse_args()
-    run = Run("busy_core", "Planner with one core busy", __doc__)
+    out = Run("busy_core", "Planner with one core busy", __doc__)
     configs = {k: CONFIGS[k] for k in a.configs.split(",")}
     rows = []
     for busy in (False, True):
@@ -89,7 +89,7 @@ def main() -> None:
         }
         for lab, b, r in rows
     ]
-    run.table(
+    out.table(
         f"Refined {a.scenario} plan ({a.vehicle}), median of {a.runs} in a fresh warm process per configuration",
         [
             col("configuration"),
@@ -106,14 +106,14 @@ def main() -> None:
     )
     busy_default = next((r for r in table if r["configuration"] == "default" and r["busy"] == "yes"), None)
     if busy_default is not None:
-        run.headline(
+        out.headline(
             f"Refined {a.scenario} plan, one core busy",
             f"{busy_default['median_s']:.2f} s",
             peer=f"idle, 1 thread {base:.2f} s (ours)",
             ratio=busy_default["ratio"],
         )
-    run.print()
-    run.write()
+    out.print()
+    out.write()
 
 
 if __name__ == "__main__":
