@@ -46,6 +46,7 @@ class GcopterConfig:
     rrt_timeout: float = 0.01
     rrt_retries: int = 0
     dt: float = 0.01
+    ds: float = 0.0
     seed: int = 1
     labels: tuple[tuple[str, str], ...] = ()
 

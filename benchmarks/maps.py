@@ -41,7 +41,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -217,8 +217,8 @@ def run_map(name: str, scenario, args, gcopter: bool) -> dict:
                 rrt_timeout=args.rrt_timeout,
                 rrt_retries=args.rrt_retries,
                 seed=args.seed_gcopter,
+                ds=STEP_M,
             )
-            cfg = replace(cfg, dt=STEP_M / (1.05 * cfg.vmax))  # GCOPTER never exceeds vmax by 5 %
             row["gcopter_config"] = {
                 "dilate_m": cfg.dilate,
                 "tilt_rad": cfg.tilt,

@@ -19,7 +19,7 @@
 //                   [--tilt 1.05] [--thrust-min 2] [--thrust-max 12] [--mass 0.61] [--grav 9.8]
 //                   [--drag H,V,P] [--speed-eps 1e-4] [--weight-t 20] [--chi P,V,W,T,F]
 //                   [--smoothing 1e-2] [--intervals 16] [--rel-tol 1e-5] [--progress 7]
-//                   [--range 3] [--piece-length inf] [--dt 0.01] [--seed S] [--rrt-retries 0]
+//                   [--range 3] [--piece-length inf] [--dt 0.01] [--ds 0] [--seed S] [--rrt-retries 0]
 //                   [--repeat N] [--warmup K] [--step] [--tag NAME] [--no-samples] [--corridor]
 // Defaults are upstream's (global_planning.yaml and the node's literals: RRT time-out 0.01 s,
 // convexCover progress 7 m and range 3 m, lengthPerPiece inf), except drag (0,0,0 here; pass
@@ -27,6 +27,8 @@
 // --rrt-retries N: when Informed RRT* finds no route to the goal within its time-out, try again
 // with 4x the time-out, up to N more times (upstream tries once); the route stage's time counts
 // every attempt and the JSON line says how many there were and the last time-out.
+// --ds D > 0: the sample step is shortened below --dt so that samples lie at most about D metres
+// apart at the trajectory's top speed (found on a 1 ms grid).
 // --step waits for one line on stdin before each run (EOF stops early), so that a caller can keep
 // this process alive and interleave its runs with another planner's (A B A B timing).
 // Exit status: 0 all runs succeeded, 1 some run failed, 2 bad input.
@@ -146,7 +148,7 @@ struct Config {
   std::vector<double> drag = {0.0, 0.0, 0.0};
   std::vector<double> chi = {1e4, 1e4, 1e4, 1e4, 1e5};
   int intervals = 16;
-  double rel_tol = 1e-5, progress = 7.0, range = 3.0, piece_length = INFINITY, dt = 0.01;
+  double rel_tol = 1e-5, progress = 7.0, range = 3.0, piece_length = INFINITY, dt = 0.01, ds = 0.0;
   long seed = -1;
   int rrt_retries = 0;
   int repeat = 1, warmup = 0;
@@ -188,6 +190,7 @@ Config parse_args(int argc, char **argv) {
     else if (a == "--range") c.range = parse_number(a, v);
     else if (a == "--piece-length") c.piece_length = parse_number(a, v);
     else if (a == "--dt") c.dt = parse_number(a, v);
+    else if (a == "--ds") c.ds = parse_number(a, v);
     else if (a == "--seed") c.seed = long(parse_number(a, v));
     else if (a == "--rrt-retries") c.rrt_retries = int(parse_number(a, v));
     else if (a == "--repeat") c.repeat = int(parse_number(a, v));
@@ -199,7 +202,7 @@ Config parse_args(int argc, char **argv) {
   if (c.bounds.size() != 6) fail("--bounds is required");
   for (int k = 0; k < 3; ++k)
     if (!(c.bounds[2 * k + 1] > c.bounds[2 * k])) fail("--bounds: each high must exceed its low");
-  if (!(c.voxel > 0) || !(c.dilate >= 0) || !(c.rrt_timeout > 0) || !(c.dt > 0) || c.intervals < 1 ||
+  if (!(c.voxel > 0) || !(c.dilate >= 0) || !(c.rrt_timeout > 0) || !(c.dt > 0) || !(c.ds >= 0) || c.intervals < 1 ||
       c.repeat < 1 || c.warmup < 0 || c.rrt_retries < 0 || !(c.mass > 0) || !(c.thrust_max > c.thrust_min))
     fail("a value is out of range (voxel, dt, rrt-timeout, mass > 0; dilate >= 0; thrust-max > thrust-min; "
          "intervals, repeat >= 1)");
@@ -317,12 +320,19 @@ std::string to_json(const Config &c, const Run &r, int run, bool warm) {
     flatness::FlatnessMap fm;
     fm.reset(c.mass, c.grav, c.drag[0], c.drag[1], c.drag[2], c.speed_eps);
     const double lap = r.traj.getTotalDuration();
-    const int n = int(std::floor(lap / c.dt + 1e-9)) + 1;
+    double dt = c.dt;
+    if (c.ds > 0) {  // a finer step where the trajectory is fast: samples at most about ds apart
+      double top = 0;
+      for (double t = 0; t < lap; t += 1e-3) top = std::max(top, r.traj.getVel(t).norm());
+      top = std::max(top, r.traj.getVel(lap).norm());
+      if (top * dt > c.ds) dt = c.ds / (1.02 * top);
+    }
+    const int n = int(std::floor(lap / dt + 1e-9)) + 1;
     std::string ts, ps, vs, qs, fs, ws;
     double vmax = 0, tilt = 0, fmin = INFINITY, fmax = -INFINITY, wmax = 0;
     for (int i = 0; i <= n; ++i) {
-      const double t = i < n ? i * c.dt : lap;  // the last sample at the lap time
-      if (i == n && lap - (n - 1) * c.dt < 1e-9) break;
+      const double t = i < n ? i * dt : lap;  // the last sample at the lap time
+      if (i == n && lap - (n - 1) * dt < 1e-9) break;
       const Eigen::Vector3d p = r.traj.getPos(t), v = r.traj.getVel(t);
       double thr;
       Eigen::Vector4d q;
@@ -346,7 +356,7 @@ std::string to_json(const Config &c, const Run &r, int run, bool warm) {
                   lap, r.traj.getPieceNum(), vmax, tilt, fmin, fmax, wmax);
     s += buf;
     if (c.samples) {
-      std::snprintf(buf, sizeof buf, ",\"dt_s\":%.9g", c.dt);
+      std::snprintf(buf, sizeof buf, ",\"dt_s\":%.9g", dt);
       s += buf;
       s += ",\"t_s\":[" + ts + "],\"pos_m\":[" + ps + "],\"vel_mps\":[" + vs + "],\"quat_wxyz\":[" + qs +
            "],\"thrust_n\":[" + fs + "],\"body_rate_radps\":[" + ws + "]";
