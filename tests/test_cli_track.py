@@ -49,10 +49,16 @@ def test_track_scenario_json_and_outputs(tmp_path):
 
 
 def test_track_a_saved_plan(tmp_path):
-    res = runner.invoke(app, ["plan", "paper-fig2-b", "--for-tracking", "--out", str(tmp_path / "p"), "--json"])
+    p = tmp_path / "p"
+    res = runner.invoke(app, ["plan", "paper-fig2-b", "--for-tracking", "--out", str(p), "--json"])
     assert res.exit_code == 0
-    res = runner.invoke(app, ["track", str(tmp_path / "p"), "--json", "--sensors", "ideal"])
+    (p / "NOTES.txt").write_text("my notes")
+    plan_files = {f.name: f.read_bytes() for f in p.iterdir() if f.name.startswith(("plan.", "trajectory"))}
+    # --out the plan's own folder adds the flight's files and keeps the plan's (and the user's)
+    res = runner.invoke(app, ["track", str(p), "--json", "--sensors", "ideal", "--out", str(p)])
     assert res.exit_code == 0, res.output
+    assert {f: (p / f).read_bytes() for f in plan_files} == plan_files and len(plan_files) >= 4
+    assert (p / "NOTES.txt").read_text() == "my notes" and (p / "flight.json").is_file()
     d = json.loads(res.stdout)
     assert d["controller"] == "improved" and d["scenario"] == "paper-fig2-b" and d["sensors"] == "ideal"
     assert d["all_gates_passed"] and d["provenance"]["vehicle"]["mass_kg"] == 0.85

@@ -66,6 +66,11 @@ def test_identify_cli_writes_a_vehicle_file(aero_log, tmp_path):
     v = load_vehicle(out)
     assert v.translational_lift_n_per_mps2 == pytest.approx(d["fitted"]["translational_lift_n_per_mps2"])
     assert "identified from a flight log" in v.assumptions[-1]
+    res = runner.invoke(app, ["identify", "drag", str(log), "-o", str(out), "--json"])
+    assert res.exit_code == 0, res.output  # its own file, unchanged: replaced
+    out.write_text(out.read_text() + "# my edit\n")
+    res = runner.invoke(app, ["identify", "drag", str(log), "-o", str(out), "--json"])
+    assert res.exit_code == 2 and "did not write it" in res.stderr and out.read_text().endswith("# my edit\n")
     res = runner.invoke(app, ["identify", "arm", str(log), "-o", str(tmp_path / "arm.toml"), "--json"])
     assert res.exit_code == 0, res.output
     fitted = tomllib.loads((tmp_path / "arm.toml").read_text())["arm"]["dynamics"]

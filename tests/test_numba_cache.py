@@ -86,9 +86,14 @@ def test_a_changed_stamp_recompiles_and_an_unchanged_one_loads(tmp_path):
     assert stale["misses"] == 1 and stale["hits"] == 0
 
 
-def test_unwritable_cache_dir_falls_back_to_numba(tmp_path, monkeypatch):
+def test_unwritable_cache_dir_falls_back_to_a_private_temp_folder_not_the_package(tmp_path, monkeypatch):
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(blocker))
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
+    monkeypatch.setattr("tempfile.tempdir", None)
     py = fused.cost_kernel.py_func
-    assert _numba_cache.MorphquadCacheLocator.from_function(py, py.__code__.co_filename) is None
+    loc = _numba_cache.MorphquadCacheLocator.from_function(py, py.__code__.co_filename)
+    assert loc is not None  # never numba's in-tree locator, which writes into the package
+    assert loc.get_cache_path().startswith(str(tmp_path / f"morphquad-numba-{os.getuid()}"))
+    assert _numba_cache.is_fallback()

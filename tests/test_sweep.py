@@ -119,6 +119,22 @@ def test_sweep_runs_on_dask_resumes_and_keeps_failures_as_rows(tmp_path):
     f2.write_text(TINY.replace("tiny", "other"))
     r = CliRunner().invoke(app, ["sweep", str(f2), "--out", str(out)])
     assert r.exit_code == 2 and "different sweep" in r.output
+    # the sweep's own summary, edited by the user, is theirs now: a rerun refuses, naming it
+    (out / "summary.md").write_text("my analysis")
+    r = CliRunner().invoke(app, ["sweep", str(f), "--out", str(out), "--json"])
+    assert r.exit_code == 2 and "summary.md" in r.output and (out / "summary.md").read_text() == "my analysis"
+
+
+def test_a_sweep_into_a_folder_that_is_not_a_sweeps_is_refused_before_any_work(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text(TINY)
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "summary.md").write_text("my own summary")
+    r = CliRunner().invoke(app, ["sweep", str(f), "--out", str(out)])
+    assert r.exit_code == 2 and "not a sweep's" in r.output and str(out) in r.output
+    assert sorted(p.name for p in out.iterdir()) == ["summary.md"]
+    assert (out / "summary.md").read_text() == "my own summary"
 
 
 def test_cost_estimate_orders_long_flights_first():

@@ -14,14 +14,20 @@ when the first kernel module is imported (``import morphquad`` imports no kernel
 The folder is ``$NUMBA_CACHE_DIR/morphquad`` when the user set that variable, else
 ``$XDG_CACHE_HOME/morphquad/numba`` or ``~/.cache/morphquad/numba``, with one subfolder per numba
 version (two environments with different numba versions would otherwise invalidate each other's
-index files and recompile on every switch); when it is not writable, numba's default locators
-(``__pycache__``) take over.
+index files and recompile on every switch).  When that folder cannot be written (a read-only home,
+say), the cache goes to a private folder in the temporary directory
+(``$TMPDIR/morphquad-numba-<uid>``: created with mode 0700, used only while it is a real folder
+owned by this user and closed to others), else to a fresh temporary folder for this run only.  It
+never falls back to numba's in-tree locator, which would write into the installed package.
+:func:`cache_root` names the folder actually used.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import stat
+import tempfile
 from functools import lru_cache
 from pathlib import Path
 
@@ -43,13 +49,66 @@ def source_key() -> str:
     return digest.hexdigest()[:16]
 
 
-def cache_root() -> Path:
-    """The folder holding morphquad's compiled kernels."""
+def configured_root() -> Path:
+    """The folder the user's environment names for the cache (it may not be writable)."""
     user = os.environ.get("NUMBA_CACHE_DIR")
     if user:
         return Path(user) / "morphquad"
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
     return base / "morphquad" / "numba"
+
+
+def _writable(folder: Path) -> bool:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=folder).close()
+        return True
+    except (OSError, ValueError):
+        return False
+
+
+def _private_temp_root() -> Path | None:
+    """``$TMPDIR/morphquad-numba-<uid>`` if it is (or can be made) a folder of this user's alone."""
+    uid = os.getuid() if hasattr(os, "getuid") else 0
+    folder = Path(tempfile.gettempdir()) / f"morphquad-numba-{uid}"
+    try:
+        folder.mkdir(mode=0o700, exist_ok=True)
+        st = os.lstat(folder)
+    except OSError:
+        return None
+    # another user's folder, a link or one open to others could hold planted machine code
+    if not stat.S_ISDIR(st.st_mode) or (hasattr(os, "getuid") and st.st_uid != uid) or st.st_mode & 0o077:
+        return None
+    return folder if _writable(folder) else None
+
+
+def cache_root() -> Path:
+    """The folder holding morphquad's compiled kernels (module docstring: the configured folder,
+    else a private temporary one)."""
+    return _resolve(configured_root())
+
+
+@lru_cache(maxsize=8)
+def _resolve(root: Path) -> Path:
+    if _writable(root):
+        return root
+    private = _private_temp_root()
+    if private is not None:
+        return private
+    try:
+        return Path(tempfile.mkdtemp(prefix="morphquad-numba-"))
+    except OSError:
+        from morphquad.errors import OutputError
+
+        raise OutputError(
+            f"no writable folder for numba's compiled kernels ({root} and the temporary directory "
+            "cannot be written): set NUMBA_CACHE_DIR to a writable folder"
+        ) from None
+
+
+def is_fallback() -> bool:
+    """True when the configured folder could not be written and a temporary one is used."""
+    return cache_root() != configured_root()
 
 
 class MorphquadCacheLocator(caching._CacheLocator):
@@ -78,12 +137,8 @@ class MorphquadCacheLocator(caching._CacheLocator):
             Path(py_file).resolve().relative_to(_PACKAGE)
         except (ValueError, OSError):
             return None  # not ours: numba's own locators decide
-        self = cls(py_func, py_file)
-        try:
-            self.ensure_cache_path()
-        except OSError:
-            return None
-        return self
+        # never None for our files: numba's next locator would write into the package's __pycache__
+        return cls(py_func, py_file)
 
 
 def register() -> None:

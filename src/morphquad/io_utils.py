@@ -1,47 +1,31 @@
-"""File output helpers: atomic files and atomic output folders, JSON of numpy values.
+"""File output helpers: atomic files, single output files morphquad can recognise as its own,
+JSON of numpy values.  Output folders (``--out``) are :mod:`morphquad.outputs`.
 
-An output folder (``--out``) is checked before any work starts (:func:`check_output_dir`), then
-written as a whole (:class:`OutputDir`): every file goes into a staging folder beside the target,
-is flushed to disk, and the staging folder is renamed onto the target only when everything was
-written.  A failure, a full disk or Ctrl-C leaves the previous contents (or nothing) -- never a
-half-written folder.  Files get the permissions the user's umask allows (not 0600).
+Files get the permissions the user's umask allows (not 0600).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
-import shutil
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
-from types import TracebackType
 from typing import IO, Any
 
 from morphquad.errors import OutputError
 
-MARKER = ".morphquad-output"
-"""File marking a folder morphquad wrote (so a rerun may replace it)."""
+OWNED_HEADER = "# written by morphquad (sha256 of the lines below: "
+"""First line of a single output file morphquad writes (``-o``): it names the hash of the rest,
+so that a rerun overwrites the file only while it is unchanged."""
 
 
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
-
-
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:  # pragma: no cover - platforms without directory fds
-        return
-    try:
-        os.fsync(fd)
-    except OSError:  # pragma: no cover
-        pass
-    finally:
-        os.close(fd)
 
 
 def atomic_write(path: str | Path, write: Callable[[IO[bytes]], object]) -> Path:
@@ -57,7 +41,8 @@ def atomic_write(path: str | Path, write: Callable[[IO[bytes]], object]) -> Path
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        # a short temporary name: a legal long file name must not become an illegal one
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name[:40]}.", suffix=".tmp")
     except OSError as exc:
         raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
     try:
@@ -83,115 +68,63 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
     return atomic_write(path, lambda fh: fh.write(text.encode("utf-8")))
 
 
-def check_output_dir(path: str | Path, *, option: str = "--out") -> Path:
-    """Refuse an output folder that cannot be used, before any work is done.
+def _body_hash(body: str) -> str:
+    return hashlib.sha256(body.encode("utf-8")).hexdigest()
 
-    Accepted: a path that does not exist yet (its nearest existing parent a writable folder), an
-    empty folder, or a folder morphquad wrote before (it will be replaced as a whole).
 
-    Raises
-    ------
-    OutputError
-        Naming the option, the path and why.
-    """
+def owned_text(body: str) -> str:
+    """``body`` behind the :data:`OWNED_HEADER` line that lets morphquad recognise the file later."""
+    return f"{OWNED_HEADER}{_body_hash(body)})\n{body}"
+
+
+def is_owned_file(path: str | Path) -> bool:
+    """True when ``path`` is a file :func:`owned_text` wrote and nobody changed since."""
     p = Path(path)
-    if p.exists() or p.is_symlink():
-        if not p.is_dir():
-            raise OutputError(f"{option} {p}: exists and is not a folder")
-        entries = [e.name for e in p.iterdir()]
-        if entries and MARKER not in entries:
-            raise OutputError(
-                f"{option} {p}: the folder holds other files ({', '.join(sorted(entries)[:3])}"
-                f"{', ...' if len(entries) > 3 else ''}); choose a new or empty folder"
-            )
-        parent = p.resolve().parent
-    else:
-        parent = p.absolute().parent
-        while not parent.exists():
-            parent = parent.parent
-        if not parent.is_dir():
-            raise OutputError(f"{option} {p}: {parent} is not a folder")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise OutputError(f"{option} {p}: cannot create files in {parent} (permission denied or read-only)")
-    return p
+    try:
+        if p.is_symlink() or not p.is_file() or p.stat().st_size > 50_000_000:
+            return False
+        text = p.read_bytes().decode("utf-8")
+    except (OSError, UnicodeDecodeError):
+        return False
+    head, sep, body = text.partition("\n")
+    return bool(sep) and head == f"{OWNED_HEADER}{_body_hash(body)})"
 
 
 def check_output_file(path: str | Path, *, option: str = "-o") -> Path:
     """Refuse an output file path that cannot be written, before any work is done.
 
+    An existing file is replaced only when morphquad wrote it (:func:`owned_text`) and it is
+    unchanged since; any other file is the user's and is never overwritten.
+
     Raises
     ------
     OutputError
-        The path is a folder, or its folder cannot be created or written.
+        The path is a folder, a file morphquad did not write (or one edited since), a name too long,
+        or its folder cannot be created or written.
     """
     p = Path(path)
-    if p.is_dir():
-        raise OutputError(f"{option} {p}: is a folder; give a file name")
-    if p.exists() and not os.access(p, os.W_OK):
-        raise OutputError(f"{option} {p}: exists and is not writable")
-    parent = p.absolute().parent
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
-        raise OutputError(f"{option} {p}: cannot create files in {parent} (permission denied or read-only)")
+    try:
+        if p.is_dir():
+            raise OutputError(f"{option} {p}: is a folder; give a file name")
+        if p.exists() or p.is_symlink():
+            if not is_owned_file(p):
+                raise OutputError(
+                    f"{option} {p}: exists and morphquad did not write it (or it was edited since); "
+                    "it is never overwritten: choose another name or move it away"
+                )
+            if not os.access(p, os.W_OK):
+                raise OutputError(f"{option} {p}: exists and is not writable")
+        parent = p.absolute().parent
+        while not parent.exists():
+            parent = parent.parent
+        if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+            raise OutputError(f"{option} {p}: cannot create files in {parent} (permission denied or read-only)")
+        name_max = os.pathconf(parent, "PC_NAME_MAX") if hasattr(os, "pathconf") else 255
+    except OSError as exc:
+        raise OutputError(f"{option} {p}: {exc.strerror or exc}") from None
+    if any(len(os.fsencode(part)) > name_max for part in p.absolute().parts[1:]):
+        raise OutputError(f"{option} {p}: a name in it is longer than this file system allows ({name_max} bytes)")
     return p
-
-
-class OutputDir:
-    """Write an output folder as a whole: ``with OutputDir(path) as staging: ...``.
-
-    Files are written into ``staging`` (a hidden folder beside ``path``); on a clean exit they are
-    flushed to disk and the folder replaces ``path``; on any exception (including Ctrl-C) the
-    staging folder is removed and ``path`` is left as it was.
-    """
-
-    def __init__(self, path: str | Path, *, option: str = "--out"):
-        self.path = check_output_dir(path, option=option)
-        self.staging: Path | None = None
-
-    def __enter__(self) -> Path:
-        target = self.path.absolute()
-        try:
-            target.parent.mkdir(parents=True, exist_ok=True)
-            self.staging = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp"))
-        except OSError as exc:
-            raise OutputError(f"cannot create {self.path}: {exc.strerror or exc}") from None
-        (self.staging / MARKER).write_text("written by morphquad; a rerun may replace this folder\n")
-        return self.staging
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        staging = self.staging
-        assert staging is not None
-        if exc_type is not None:
-            shutil.rmtree(staging, ignore_errors=True)
-            return
-        target = self.path.absolute()
-        old: Path | None = None
-        try:
-            for f in staging.rglob("*"):
-                if f.is_file():
-                    with open(f, "rb") as fh:
-                        os.fsync(fh.fileno())
-            os.chmod(staging, 0o777 & ~_umask())
-            if target.exists():
-                old = target.with_name(f".{target.name}.old-{os.getpid()}")
-                os.replace(target, old)
-            os.replace(staging, target)
-            _fsync_dir(target.parent)
-        except OSError as exc:
-            if old is not None and not target.exists():
-                os.replace(old, target)
-            shutil.rmtree(staging, ignore_errors=True)
-            raise OutputError(f"cannot write {self.path}: {exc.strerror or exc}") from None
-        except BaseException:
-            if old is not None and not target.exists():
-                os.replace(old, target)
-            shutil.rmtree(staging, ignore_errors=True)
-            raise
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
 
 
 def _jsonable(obj: Any) -> Any:

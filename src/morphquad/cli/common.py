@@ -6,15 +6,18 @@ Exit codes (every command)::
     0    success
     2    bad input: a file, value, option or output folder the user can correct
     3    well posed but failed: an infeasible plan, a flight that missed a gate or diverged
-    130  interrupted (Ctrl-C); outputs are left as they were
+    130  interrupted (Ctrl-C); 143 / 129 terminated by SIGTERM / SIGHUP; outputs are written
+         whole or not at all (:mod:`morphquad.outputs`)
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import functools
 import logging
 import os
+import signal
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -29,6 +32,51 @@ EXIT_FAILED = 3
 EXIT_INTERRUPTED = 130
 
 F = TypeVar("F", bound=Callable[..., Any])
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP arrived: unwinds like Ctrl-C (every cleanup runs), exit ``128 + signum``."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise Terminated(signum)
+
+
+def install_signal_handlers() -> None:
+    """Turn SIGTERM and SIGHUP into :class:`Terminated` in the main thread, so that staged outputs
+    are removed and the command exits with a one-line message instead of dying mid-write."""
+    for s in (signal.SIGTERM, signal.SIGHUP):
+        with contextlib.suppress(ValueError, OSError):  # not the main thread / not on this platform
+            signal.signal(s, _terminate)
+
+
+def interrupted_exit(exc: KeyboardInterrupt, what: str = "outputs are written whole or not at all") -> int:
+    """Print the one-line message of an interruption and return its exit code (130, or 128 + signal)."""
+    if isinstance(exc, Terminated):
+        _err(f"terminated by {signal.Signals(exc.signum).name}: {what}")
+        return 128 + exc.signum
+    _err(f"interrupted: {what}")
+    return EXIT_INTERRUPTED
+
+
+def esc(value: object) -> str:
+    """``value`` as text that rich prints literally (a name such as ``[/]`` is not markup)."""
+    from rich.markup import escape
+
+    return escape(str(value))
+
+
+def silence_stdout() -> None:
+    """Point standard output at the null device (it failed: a closed pipe, a full device), so
+    that the interpreter's last flush cannot fail again."""
+    with contextlib.suppress(OSError, ValueError):
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, sys.stdout.fileno())
+        os.close(fd)
 
 
 class Settings:
@@ -74,13 +122,23 @@ def handle_errors(fn: F) -> F:
                 traceback.print_exc()
             _err(f"error: {exc}")
             raise typer.Exit(exc.exit_code) from None
-        except KeyboardInterrupt:
-            _err("interrupted: nothing was written")
-            raise typer.Exit(EXIT_INTERRUPTED) from None
+        except KeyboardInterrupt as exc:
+            raise typer.Exit(interrupted_exit(exc)) from None
         except BrokenPipeError:  # stdout closed (e.g. piped into head)
-            with contextlib.suppress(OSError):
-                sys.stdout = open(os.devnull, "w")
+            silence_stdout()
             raise typer.Exit(EXIT_OK) from None
+        except OSError as exc:  # an output device failed (stdout on a full disk), or the OS refused
+            device = exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EIO, errno.EFBIG)
+            if device and exc.filename is None:
+                silence_stdout()
+                _err(f"error: cannot write the output: {exc.strerror or exc}")
+            else:
+                _err(f"error: {exc.strerror or exc}" + (f": {exc.filename}" if exc.filename else ""))
+            raise typer.Exit(EXIT_BAD_INPUT) from None
+        except (RecursionError, MemoryError) as exc:
+            kind = "nested too deeply" if isinstance(exc, RecursionError) else "too large for memory"
+            _err(f"error: the input is {kind} to process")
+            raise typer.Exit(EXIT_BAD_INPUT) from None
 
     return wrapper  # type: ignore[return-value]
 
@@ -125,8 +183,8 @@ class Progress:
                 transient=True,
             )
             self._live.start()
-            self._task = self._live.add_task(message, total=1.0)
-        self._live.update(self._task, description=message, completed=fraction or 0.0)
+            self._task = self._live.add_task(esc(message), total=1.0)
+        self._live.update(self._task, description=esc(message), completed=fraction or 0.0)
 
     def close(self) -> None:
         if self._live is not None:
@@ -144,11 +202,15 @@ def first_run_notice(progress: Progress) -> None:
     """Say so when numba has no cached kernels for this version yet (the slow first run)."""
     from morphquad import _numba_cache
 
-    marker = _numba_cache.cache_root() / f".warm-{_numba_cache.source_key()}"
+    root = _numba_cache.cache_root()
+    marker = root / f".warm-{_numba_cache.source_key()}"
     if not marker.exists():
+        where = f"in {root}"
+        if _numba_cache.is_fallback():
+            where = f"in {root} ({_numba_cache.configured_root()} cannot be written)"
         progress(
-            "first run of this version: numba compiles the kernels once and caches them "
-            f"in {_numba_cache.cache_root()} (about a minute on 2 cores)"
+            f"first run of this version: numba compiles the kernels once and caches them {where} "
+            "(about a minute on 2 cores)"
         )
 
 
@@ -171,10 +233,18 @@ def print_json(obj: Any) -> None:
 
 @contextlib.contextmanager
 def console() -> Iterator[Any]:
-    """A rich console on stdout (tables), imported on first use."""
+    """A rich console on stdout (tables), imported on first use.  Markup is off: names, paths and
+    messages print as written (a name such as ``[/]`` is text); style with :func:`styled`."""
     from rich.console import Console
 
-    yield Console(highlight=False)
+    yield Console(highlight=False, markup=False)
+
+
+def styled(text: str, style: str) -> Any:
+    """``text`` in a rich style (``"green"``, ``"bold red"``), for a console without markup."""
+    from rich.text import Text
+
+    return Text(text, style=style)
 
 
 def check(condition: bool, message: str) -> None:

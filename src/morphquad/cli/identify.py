@@ -37,7 +37,7 @@ def identify(
 ) -> None:
     """Fit the arm dynamics (eq. 4) or the aerodynamic terms from a flight log; report the fit quality."""
     from morphquad.errors import InputFileError
-    from morphquad.io_utils import atomic_write_text, check_output_file
+    from morphquad.io_utils import atomic_write_text, check_output_file, owned_text
     from morphquad.model.vehicle_file import load_vehicle, vehicle_toml
 
     if output is not None:
@@ -99,7 +99,7 @@ def identify(
             "bias_mps2": aero.bias_mps2.tolist(),
         }
     if output is not None:
-        atomic_write_text(output, vehicle_toml(fitted))
+        atomic_write_text(output, owned_text(vehicle_toml(fitted)))
         result["vehicle_file"] = str(output)
     if json_out:
         print_json(result)

@@ -24,124 +24,18 @@ from morphquad.cli.common import (
     mark_warm,
     print_json,
 )
-
-MAX_RATE_HZ = 1000.0
-"""Cap on ``--rate`` (trajectory.csv rows per second); 1 kHz is the simulator's rate."""
-
-REFINE_HELP = "least pieces per segment of the refinement (1-16)"
-PENALTY_HELP = "constraint handling: alm (augmented Lagrangian) or smoothed-l1 (eq. 15 literally)"
-FAST_HELP = "one-shot plan (one piece per segment), no refinement: quicker, slower laps"
-CLEARANCE_HELP = "kept between the frame and every hole, m (default: 0.001, or the scenario's [limits])"
-POINT_GATES_HELP = (
-    "TOGT's point model: only the centre must pass each ball or gate opening (for like-for-like "
-    "comparisons with TOGT-Planner); default: the whole frame at the planned attitude"
+from morphquad.cli.flags import (
+    CLEARANCE_HELP,
+    FAST_HELP,
+    MAX_RATE_HZ,
+    PENALTY_HELP,
+    PLAN_FILES,
+    POINT_GATES_HELP,
+    REFINE_HELP,
+    controller_options,
+    planner_options,
 )
-
-
-def planner_options(
-    *,
-    rigid: bool = False,
-    arm_length: float | None = None,
-    fast: bool = False,
-    refine_pieces: int = 3,
-    penalty: str = "alm",
-    minco_order: int = 4,
-    clearance_margin: float | None = None,
-    point_gates: bool = False,
-) -> Any:
-    """The :class:`~morphquad.planning.options.PlannerOptions` of the CLI flags (validated)."""
-    from morphquad.planning.options import PlannerOptions
-
-    check(arm_length is None or rigid, "--arm-length only applies to a rigid plan (add --rigid)")
-    kw: dict[str, Any] = dict(
-        rigid=rigid,
-        arm_length_m=arm_length,
-        two_stage=not fast,
-        minco_order=minco_order,
-        penalty=penalty,
-        refine_pieces=refine_pieces,
-        point_gates=point_gates,
-    )
-    if clearance_margin is not None:
-        kw["clearance_margin_m"] = clearance_margin
-    try:
-        return PlannerOptions(**kw)
-    except Exception as exc:
-        from morphquad.errors import OptionsError
-
-        if isinstance(exc, OptionsError):
-            flag = {
-                "refine_pieces": "--refine-pieces",
-                "clearance_margin_m": "--clearance-margin",
-                "arm_length_m": "--arm-length",
-            }
-            msg = str(exc)
-            for k, v in flag.items():
-                msg = msg.replace(k, v)
-            raise OptionsError(msg) from None
-        raise
-
-
-def print_plan(result: Any) -> None:
-    """Tables of a plan: summary, waypoints, dense check."""
-    from rich.table import Table
-
-    t = Table(title=f"plan '{result.scenario_name}' - {result.mode}, vehicle '{result.vehicle.name}'")
-    t.add_column("quantity")
-    t.add_column("value", justify="right")
-    t.add_row("lap time", f"{result.lap_time_s:.3f} s")
-    t.add_row("path length", f"{result.path_length_m:.2f} m")
-    t.add_row("arm length", f"{result.arm_length_min_m:.3f} .. {result.arm_length_max_m:.3f} m")
-    t.add_row(
-        "verdict",
-        "[green]feasible[/]"
-        if result.feasible
-        else "[red]infeasible: " + ", ".join(c.name for c in result.violated) + "[/]",
-    )
-    t.add_row("pieces", str(result.trajectory.num_pieces))
-    t.add_row("iterations / evaluations", f"{result.iterations} / {result.evaluations}")
-    t.add_row("wall time", f"{result.wall_time_s * 1e3:.0f} ms")
-    t.add_row("extra limits", result.limits.describe())
-    import math
-
-    model = "centre only (TOGT's point model)" if result.point_gates else "the whole frame"
-    w = Table(
-        title=f"waypoints and gates ({model}; clearance > 0: passes; tilt of the body z axis to the "
-        "gate's normal, bank in the gate's plane)"
-    )
-    for col in ("#", "shape", "t (s)", "arm (m)", "offset (m)", "tilt (deg)", "bank (deg)", "clearance (mm)"):
-        w.add_column(col, justify="right")
-
-    def deg(x: float) -> str:
-        return "" if math.isnan(x) else f"{x:.1f}"
-
-    for p in result.waypoints:
-        w.add_row(
-            p.label[1:],
-            p.shape,
-            f"{p.time_s:.3f}",
-            f"{p.arm_length_m:.4f}",
-            f"{p.distance_m:.4f}",
-            deg(p.tilt_to_normal_deg),
-            deg(p.bank_in_plane_deg),
-            f"{p.clearance_m * 1e3:.2f}",
-        )
-    c = Table(title="dense constraint check (violated when excess > tolerance)")
-    for col in ("constraint", "limit", "worst", "excess", "tolerance", "ok"):
-        c.add_column(col, justify="right")
-    for ch in result.checks:
-        c.add_row(
-            ch.name,
-            f"{ch.limit:.4g} {ch.unit}",
-            f"{ch.worst:.4g}",
-            f"{ch.excess:+.4g}",
-            f"{ch.tolerance:.3g}",
-            "[green]yes[/]" if ch.satisfied else "[red]NO[/]",
-        )
-    with console() as out:
-        out.print(t)
-        out.print(w)
-        out.print(c)
+from morphquad.cli.tables import print_plan
 
 
 @handle_errors
@@ -182,7 +76,7 @@ def plan(
     """Plan a time-optimal trajectory (refined by default). Exit 0 feasible, 3 infeasible, 2 bad input.
 
     SCENARIO is a built-in name, a scenario TOML or a TOGT-Planner race file (.yaml)."""
-    from morphquad.io_utils import OutputDir
+    from morphquad.outputs import OutputDir
 
     check(0 < rate <= MAX_RATE_HZ, f"--rate must be in (0, {MAX_RATE_HZ:g}] Hz, got {rate:g}")
     opts = planner_options(
@@ -198,10 +92,8 @@ def plan(
     check(max_tilt is None or for_tracking, "--max-tilt applies to a plan made --for-tracking")
     controller = None
     if max_tilt is not None:
-        from morphquad.cli.track import controller_options
-
         controller = controller_options("improved", max_tilt)
-    target = OutputDir(out) if out is not None else None
+    target = OutputDir(out, expected=PLAN_FILES) if out is not None else None
     from morphquad.scenarios import load_scenario
 
     sc = load_scenario(scenario, vehicle=vehicle)
@@ -449,7 +341,7 @@ def bound(
         else:
             with console() as c:
                 c.print(
-                    f"full-dynamics optimum for '{sc.name}' ({v.name}): [bold]{data['full_optimum_s']:.3f} s[/] "
+                    f"full-dynamics optimum for '{sc.name}' ({v.name}): {data['full_optimum_s']:.3f} s "
                     f"(IPOPT: {data['status']}, {data['iterations']} iterations, {data['wall_time_s']:.0f} s); "
                     f"our plan {data['plan_lap_time_s']:.3f} s, "
                     + (f"gap {data['full_gap_pct']:.2f} %" if data["full_gap_pct"] is not None else "no gap")
@@ -478,7 +370,7 @@ def bound(
     else:
         with console() as c:
             c.print(
-                f"point-mass minimum time for '{sc.name}' ({v.name}): [bold]{b.lap_time_s:.3f} s[/], "
+                f"point-mass minimum time for '{sc.name}' ({v.name}): {b.lap_time_s:.3f} s, "
                 f"{b.path_length_m:.2f} m, IPOPT: {b.status}, {b.wall_time_s:.2f} s\n  " + "; ".join(b.assumptions)
             )
     if not b.success:

@@ -25,7 +25,7 @@ def import_togt(
     import tomli_w
 
     from morphquad.errors import InputFileError
-    from morphquad.io_utils import atomic_write_text, check_output_file, compact_toml
+    from morphquad.io_utils import atomic_write_text, check_output_file, compact_toml, owned_text
     from morphquad.scenarios.loading import validate_mapping
     from morphquad.scenarios.togt import togt_to_mapping
 
@@ -47,7 +47,7 @@ def import_togt(
     )
     toml = header + compact_toml(tomli_w.dumps(mapping))
     if output is not None:
-        atomic_write_text(output, toml)
+        atomic_write_text(output, owned_text(toml))
     summary = {
         "race": str(race),
         "scenario": sc.name,

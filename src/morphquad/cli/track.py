@@ -1,10 +1,9 @@
-"""``morphquad track``, ``demo`` and ``reproduce``: plan, fly with the dual-loop MPC on the
-estimator, report.  Heavy modules load inside the commands, after the arguments are validated."""
+"""``morphquad track``: plan (or load a plan), fly it with the dual-loop MPC on the estimator,
+report.  Heavy modules load inside the commands, after the arguments are validated."""
 
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 from typing import Any
 
@@ -24,87 +23,16 @@ from morphquad.cli.common import (
     mark_warm,
     print_json,
 )
-from morphquad.cli.plan import CLEARANCE_HELP, FAST_HELP, print_plan
-
-MAX_DISTURBANCE_MPS2 = 50.0
-"""Cap on ``--disturbance`` (5 g per axis): beyond it no multirotor flies, and the flight would only
-measure the divergence detector."""
-
-
-def print_flight(result: Any) -> None:
-    """Tables of a flight: metrics and the flown clearance per gate."""
-    from rich.table import Table
-
-    m = result.metrics
-    o = result.options
-    t = Table(
-        title=f"flight '{result.plan.scenario_name}' - {o.controller.kind} dual-loop MPC, sensors "
-        f"{o.sensor_suite.name}, plant {o.plant}: {result.status.value.upper()}"
-    )
-    t.add_column("metric")
-    t.add_column("value", justify="right")
-    t.add_row(
-        "position RMSE / after 0.5 s / max",
-        f"{100 * m.position_rmse_m:.2f} / {100 * m.position_rmse_settled_m:.2f} / "
-        f"{100 * m.position_max_error_m:.2f} cm",
-    )
-    t.add_row("attitude RMSE", f"{m.attitude_rmse_rad:.4f} rad")
-    t.add_row("arm-length RMSE", f"{1e3 * m.arm_length_rmse_m:.3f} mm")
-    if not o.sensor_suite.ideal:
-        t.add_row(
-            "estimation error RMSE (pos / vel / att)",
-            f"{1e3 * m.estimation_position_rmse_m:.1f} mm / {m.estimation_velocity_rmse_mps:.3f} m/s / "
-            f"{math.degrees(m.estimation_attitude_rmse_rad):.2f} deg",
-        )
-        t.add_row("pose-update NIS mean (6 if consistent)", f"{m.nis_mean:.2f}")
-    t.add_row("rotor saturation", f"{100 * m.rotor_saturation_fraction:.1f} % of inner steps")
-    t.add_row("QP fallbacks", str(m.qp_fallbacks))
-    us = m.controller_step_us
-    t.add_row("controller step (outer+inner)", f"median {us['median']:.0f} us, p99 {us['p99']:.0f} us")
-    t.add_row(
-        "simulated / wall",
-        f"{m.flight_time_s:.2f} s / {m.sim_wall_time_s:.2f} s "
-        f"({m.flight_time_s / max(m.sim_wall_time_s, 1e-9):.1f}x real time)",
-    )
-    t.add_row("max tilt", f"{math.degrees(m.max_tilt_rad):.1f} deg")
-    g = Table(title="flown gate clearance (the frame at the flown attitude and arm; > 0: passed)")
-    for col in ("gate", "shape", "t (s)", "offset (mm)", "arm (m)", "bank (deg)", "clearance (mm)", "passed"):
-        g.add_column(col, justify="right")
-    for x in m.gates:
-        label = f"{x.waypoint + 1}" + (f".{x.section + 1}" if x.section else "")
-        bank = "" if math.isnan(x.bank_in_plane_deg) else f"{x.bank_in_plane_deg:.0f}"
-        g.add_row(
-            label,
-            x.shape,
-            f"{x.time_s:.3f}",
-            f"{1e3 * x.distance_m:.1f}",
-            f"{x.arm_length_m:.4f}",
-            bank,
-            f"{1e3 * x.clearance_m:.2f}",
-            "[green]yes[/]" if x.clearance_m > 0 else "[red]NO[/]",
-        )
-    with console() as c:
-        c.print(t)
-        c.print(g)
-
-
-MAX_TILT_HELP = (
-    "the controller's tilt bound, deg (default 36, the paper's pi/5; at most 80); a plan made for "
-    "tracking stays below it"
+from morphquad.cli.flags import (
+    CLEARANCE_HELP,
+    FAST_HELP,
+    FLIGHT_FILES,
+    MAX_TILT_HELP,
+    PLAN_FILES,
+    check_flight_flags,
+    controller_options,
 )
-
-
-def controller_options(kind: str, max_tilt_deg: float | None) -> Any:
-    """:class:`~morphquad.control.ControllerOptions` of the ``--controller`` / ``--max-tilt`` flags."""
-    from morphquad.control import ControllerOptions
-
-    if max_tilt_deg is None:
-        return ControllerOptions(kind=kind)
-    check(
-        math.isfinite(max_tilt_deg) and 5 <= max_tilt_deg <= 80,
-        f"--max-tilt must be in [5, 80] deg, got {max_tilt_deg:g}",
-    )
-    return ControllerOptions(kind=kind, tilt_max_rad=math.radians(max_tilt_deg))
+from morphquad.cli.tables import print_flight, why_failed
 
 
 def warn_tilt(plan: Any, copts: Any) -> None:
@@ -125,14 +53,6 @@ def warn_tilt(plan: Any, copts: Any) -> None:
             tilt,
             bound,
         )
-
-
-def _check_flight_flags(seed: int, disturbance: float) -> None:
-    check(seed >= 0, f"--seed must be an integer >= 0, got {seed}")
-    check(
-        math.isfinite(disturbance) and 0 <= disturbance <= MAX_DISTURBANCE_MPS2,
-        f"--disturbance must be in [0, {MAX_DISTURBANCE_MPS2:g}] m/s^2, got {disturbance:g}",
-    )
 
 
 def _fly_progress(progress: Progress, name: str):
@@ -177,21 +97,27 @@ def track(
 ) -> None:
     """Fly a plan with the dual-loop MPC on the estimator. Exit 0 every gate passed, 3 a gate missed
     or diverged, 2 bad input."""
-    from morphquad.io_utils import OutputDir
+    from morphquad.outputs import OutputDir
 
-    _check_flight_flags(seed, disturbance)
+    check_flight_flags(seed, disturbance)
     check(
         clearance_margin is None or (math.isfinite(clearance_margin) and 0 <= clearance_margin < 0.5),
         f"--clearance-margin must be in [0, 0.5) m, got {clearance_margin}",
     )
-    out_dir = OutputDir(out) if out is not None else None
+    # the inputs are validated before numpy and the controller stack load (a bad name answers at once)
+    p = Path(target)
+    planned_here = not (p.is_dir() or p.suffix == ".npz")
+    out_dir = None
+    if out is not None:
+        # a flight added to the folder of the plan it flies keeps that plan's files (prune=False)
+        plan_folder = None if planned_here else (p if p.is_dir() else p.parent).resolve()
+        adds = plan_folder is not None and out.resolve() == plan_folder
+        files = FLIGHT_FILES if not planned_here else (*PLAN_FILES, *FLIGHT_FILES)
+        out_dir = OutputDir(out, prune=not adds, expected=files)
     if plant.value != "morphquad":
         from morphquad.extras import require
 
         require("rotorpy")
-    # the inputs are validated before numpy and the controller stack load (a bad name answers at once)
-    p = Path(target)
-    planned_here = not (p.is_dir() or p.suffix == ".npz")
     if planned_here:
         from morphquad.scenarios import load_scenario
 
@@ -270,15 +196,7 @@ def track(
                     "interactive_3d.html, figures)"
                 )
     if not result.passed:
-        fail(f"flight {result.status.value}: " + _why(result), EXIT_FAILED)
-
-
-def _why(result: Any) -> str:
-    m = result.metrics
-    if m.aborted:
-        return f"stopped when the position error passed {result.options.divergence_m:g} m"
-    missed = [f"{g.waypoint + 1}" + (f".{g.section + 1}" if g.section else "") for g in m.gates if g.clearance_m <= 0]
-    return f"missed gate(s) {', '.join(map(str, missed))}"
+        fail(f"flight {result.status.value}: " + why_failed(result), EXIT_FAILED)
 
 
 def flight_summary_with(result: Any, scenario: Any) -> dict:
@@ -286,66 +204,3 @@ def flight_summary_with(result: Any, scenario: Any) -> dict:
     from morphquad.report.flight_report import flight_summary
 
     return flight_summary(result, scenario=scenario)
-
-
-@handle_errors
-def demo(
-    out: Path = typer.Option(Path("morphquad-demo"), "--out", help="output folder"),
-    sensors: Sensors = typer.Option(Sensors.mocap, "--sensors", help="ideal (true state), mocap or onboard"),
-) -> None:
-    """The main job: plan the seven-stage corridor (refined, the controller's limits), fly it on the
-    estimator with motion-capture sensors, write figures and a summary. Exit 3 if a gate is missed."""
-    from morphquad.io_utils import OutputDir
-
-    t0 = time.perf_counter()
-    out_dir = OutputDir(out)
-    from morphquad.control import ControllerOptions
-    from morphquad.flight.procedure import fly_scenario
-    from morphquad.flight.run import FlightOptions
-    from morphquad.model.vehicle_file import load_vehicle
-    from morphquad.report.demo import write_demo_outputs
-    from morphquad.scenarios import load_scenario
-
-    scenario = load_scenario("paper-fig3-seven-stage")
-    vehicle = load_vehicle(scenario.vehicle)
-    fopts = FlightOptions(controller=ControllerOptions(kind="improved"), sensors=sensors.value)
-    with Progress() as progress:
-        first_run_notice(progress)
-        done = fly_scenario(scenario, vehicle, fopts, on_progress=progress)
-        mark_warm()
-        progress("writing outputs (figures)")
-        with out_dir as staging:
-            write_demo_outputs(done.plan, done.flight, scenario, staging, wall_time_s=time.perf_counter() - t0)
-    print_plan(done.plan)
-    print_flight(done.flight)
-    with console() as c:
-        c.print(
-            f"\nfigures and summary in [bold]{out.resolve()}[/] (summary.md, summary.json, *.png, "
-            f"trajectory.csv, flight.csv); total {time.perf_counter() - t0:.1f} s"
-        )
-    if not done.flight.passed:
-        fail(f"demo flight {done.flight.status.value}: " + _why(done.flight), EXIT_FAILED)
-
-
-@handle_errors
-def reproduce_cmd(
-    out: Path = typer.Option(Path("morphquad-reproduce"), "--out", help="output folder"),
-    one_shot: bool = typer.Option(False, "--one-shot", help="one-shot plans instead of refined ones"),
-) -> None:
-    """Run the paper's experiments (Figs. 2-5, peers) and write report.md, report.html and the figures."""
-    from morphquad.io_utils import OutputDir
-
-    t0 = time.perf_counter()
-    out_dir = OutputDir(out)
-    from morphquad.report.reproduce import ReproduceOptions, reproduce
-
-    with Progress() as progress:
-        first_run_notice(progress)
-        with out_dir as staging:
-            reproduce(staging, ReproduceOptions(two_stage=not one_shot), on_progress=lambda m, f: progress(m, f))
-        mark_warm()
-    with console() as c:
-        c.print(
-            f"report: {(out / 'report.md').resolve()} and {(out / 'report.html').resolve()} "
-            f"({time.perf_counter() - t0:.0f} s)"
-        )

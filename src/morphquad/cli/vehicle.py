@@ -6,7 +6,7 @@ from typing import Any
 
 import typer
 
-from morphquad.cli.common import console, handle_errors, print_json
+from morphquad.cli.common import console, handle_errors, print_json, styled
 
 app = typer.Typer(help="Inspect vehicle presets and files.", no_args_is_help=True, rich_markup_mode=None)
 
@@ -88,6 +88,6 @@ def show(
     with console() as c:
         c.print(t)
         c.print(d)
-        c.print("[bold]assumptions[/]")
+        c.print(styled("assumptions", "bold"))
         for a in v.assumptions:
-            c.print(f"  - {a}", markup=False)
+            c.print(f"  - {a}")

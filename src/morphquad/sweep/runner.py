@@ -51,13 +51,73 @@ class SweepRun:
     workers: int = 0
 
 
-def _check_folder(out: Path, spec: SweepSpec) -> None:
-    marker = out / "sweep.toml"
-    if marker.is_file() and marker.read_text(encoding="utf-8") != spec.text:
-        raise SweepFolderError(
-            f"{out} holds a different sweep ({marker} differs from {spec.source}): choose another "
-            "--out, or delete the folder to start over"
-        )
+SWEEP_FILES = ("sweep.toml", "results.parquet", "summary.md", "summary.json")
+"""The files a sweep writes at the top of its folder (beside ``parts/`` and one figure per varied field)."""
+
+
+def _figure_name(field: str) -> str:
+    return "sweep_" + "".join(c if c.isalnum() or c in "._-" else "_" for c in field) + ".png"
+
+
+def prepare_folder(out: Path, spec: SweepSpec, option: str = "--out") -> Path:
+    """Check a sweep's results folder before any work (the rule of :mod:`morphquad.outputs`);
+    the folder to write (a symbolic link resolved).
+
+    Accepted: a new or empty folder, or this sweep's own folder (its ``sweep.toml`` the same file
+    as ``spec``: a rerun resumes).  In the sweep's folder, the files the sweep rewrites must be
+    the ones it wrote (its manifest; a folder from a version without one is this sweep's when its
+    ``sweep.toml`` matches); every other file is left alone.
+
+    Raises
+    ------
+    InputError
+        Naming the folder and the file: not a folder, a non-empty folder that is not a sweep's,
+        another sweep's folder, a rewritten file that is not morphquad's.
+    """
+    from morphquad.outputs import is_verified, read_manifest, survey_output_dir
+
+    try:
+        if out.is_symlink() or not out.exists():
+            target = survey_output_dir(out, option=option).target
+            if not target.exists():
+                return target
+        else:
+            target = Path(os.path.abspath(out))
+        if not target.is_dir():
+            raise InputError(f"{option} {out}: exists and is not a folder")
+        with os.scandir(target) as it:
+            empty = next(iter(it), None) is None
+        if empty:
+            return survey_output_dir(target, option=option).target
+        marker = target / "sweep.toml"
+        if not marker.is_file():
+            raise SweepFolderError(
+                f"{option} {out}: the folder holds files and is not a sweep's (no sweep.toml): choose a new or "
+                "empty folder"
+            )
+        if marker.read_text(encoding="utf-8", errors="replace") != spec.text:
+            raise SweepFolderError(
+                f"{out} holds a different sweep ({marker} differs from {spec.source}): choose another "
+                "--out, or delete the folder to start over"
+            )
+        manifest = read_manifest(target)
+        if manifest is not None:
+            rewritten = [*SWEEP_FILES[1:], *(_figure_name(f) for f in spec.varied)]
+            theirs = [
+                n
+                for n in rewritten
+                if (target / n).exists() and (n not in manifest or not is_verified(target / n, manifest[n]))
+            ]
+            if theirs:
+                raise SweepFolderError(
+                    f"{option} {out}: would overwrite {', '.join(theirs)}, which morphquad did not write (or which "
+                    "was edited since); move it away or choose another folder"
+                )
+        if not os.access(target, os.W_OK | os.X_OK):
+            raise InputError(f"{option} {out}: cannot create files in it (permission denied or read-only)")
+    except OSError as exc:
+        raise InputError(f"{option} {out}: {exc.strerror or exc}") from None
+    return target
 
 
 def validate_cases(spec: SweepSpec) -> list:
@@ -108,18 +168,16 @@ def run_sweep(
         A bad case (before any work), or ``out_dir`` holds another sweep.
     """
     from morphquad.io_utils import atomic_write_text
+    from morphquad.outputs import record_files
     from morphquad.provenance import provenance
     from morphquad.sweep.results import finished_ids, read_parts, write_part, write_summary, write_table
 
     t0 = time.perf_counter()
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out} exists and is not a folder")
-    _check_folder(out, spec) if out.is_dir() else None
+    out = prepare_folder(Path(out_dir), spec)
     cases = validate_cases(spec)
     parts = out / "parts"
     parts.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "sweep.toml", spec.text)
+    record_files(out, [atomic_write_text(out / "sweep.toml", spec.text)])
     done = finished_ids(parts)
     todo = [c for c in cases if c.case_id not in done]
     if on_start is not None:
@@ -140,6 +198,7 @@ def run_sweep(
     }
     results = write_table(out / "results.parquet", rows, meta)
     paths = write_summary(out, spec.name, rows, spec.varied)
+    record_files(out, [results, *paths])
     return SweepRun(
         cases=len(cases),
         skipped=len(cases) - len(todo),
