@@ -11,6 +11,7 @@ import typer
 
 from morphquad._version import __version__
 from morphquad.cli import demo as demo_cmd
+from morphquad.cli import fly as fly_cmd
 from morphquad.cli import identify as identify_cmd
 from morphquad.cli import plan as plan_cmd
 from morphquad.cli import sweep as sweep_cmd
@@ -34,6 +35,7 @@ app = typer.Typer(
 app.command("demo")(demo_cmd.demo)
 app.command("plan")(plan_cmd.plan)
 app.command("track")(track_cmd.track)
+app.command("fly")(fly_cmd.fly)
 app.command("compare")(plan_cmd.compare)
 app.command("scenarios")(plan_cmd.scenarios)
 app.command("bound")(plan_cmd.bound)

@@ -1,0 +1,392 @@
+"""The companion's loop (see :mod:`morphquad.flight.realtime` for the protocol, the failsafe and
+what is measured)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from morphquad.control.dual_loop import DualLoopController
+from morphquad.estimation.estimator import StateEstimate, StateEstimator
+from morphquad.flight.realtime import (
+    PX4_HOLD_COMMAND,
+    CompanionResult,
+    LinkError,
+    LoopTiming,
+    RealtimeOptions,
+    RealtimeReport,
+    _Timing,
+    initial_state_for,
+)
+from morphquad.flight.run import FlightOptions
+from morphquad.link.address import LinkAddress
+from morphquad.link.messages import (
+    RESULT_ACCEPTED,
+    ActuatorScaling,
+    ActuatorSetpoint,
+    CommandAck,
+    GateUpdate,
+    Heartbeat,
+    ImuSample,
+    MavlinkCodec,
+    StatusText,
+    VehicleTelemetry,
+    arm_command,
+    set_offboard_command,
+)
+from morphquad.link.transport import UdpTransport
+from morphquad.planning.result import PlanResult
+from morphquad.sim.sensors import PoseMeasurement
+
+
+class Companion:
+    """Estimator + dual-loop MPC flying ``plan`` over the link at ``address`` in real time.
+
+    Parameters
+    ----------
+    plan : PlanResult
+    address : LinkAddress
+    flight : FlightOptions, optional
+        Controller, estimator, sensor noise model (the filter's), seed, tail.
+    options : RealtimeOptions, optional
+    on_gate_update : callable(GateUpdate, StateEstimate, lap_time_s), optional
+        Called when a gate update arrives (online replanning hooks in here).
+    link : object with ``send``, ``receive``, ``close`` and ``clock``, optional
+        Instead of a UDP socket at ``address`` and the wall clock: e.g. a
+        :class:`~morphquad.link.lockstep.LockstepLink` (simulated time, repeatable).
+    """
+
+    def __init__(
+        self,
+        plan: PlanResult,
+        address: LinkAddress,
+        flight: FlightOptions | None = None,
+        options: RealtimeOptions | None = None,
+        on_gate_update: Callable | None = None,
+        link=None,
+    ):
+        self.plan = plan
+        self.address = address
+        self.flight = flight or FlightOptions()
+        self.options = options or RealtimeOptions()
+        if self.flight.sensor_suite.ideal:
+            raise LinkError(
+                "a flight over the link needs a sensor model for its estimator (mocap or onboard), not 'ideal'"
+            )
+        self.codec = MavlinkCodec(ActuatorScaling.for_vehicle(plan.vehicle), vehicle_side=False)
+        self.on_gate_update = on_gate_update
+        model = plan.vehicle
+        self.controller = DualLoopController(
+            model,
+            plan.trajectory,
+            self.flight.controller,
+            plan.flatness,
+            gate_times_s=[w.time_s for w in plan.waypoints],
+        )
+        self.period = self.controller.dt_in
+        self.estimator: StateEstimator | None = None
+        self.estimates: list[StateEstimate] = []
+        self.events: list[tuple[float, str]] = []
+        self.counts: dict[str, int] = {}
+        s0 = initial_state_for(plan, self.flight)
+        self._hover = np.full(4, model.hover_rotor_speed_radps)
+        self._servo0 = float(s0.servo_angle_rad)
+        self._s0 = s0
+        self._link = link
+        self._clock: Callable[[], float] = time.perf_counter if link is None else link.clock
+        self._wall0 = self._clock()
+        self._last_rx = -np.inf
+        self._last_pose = -np.inf
+        self._t_imu: float | None = None  # newest IMU stamp, vehicle clock
+        self._t_base = 0.0  # vehicle time of the filter's step 0
+        self._imu_last: np.ndarray | None = None
+        self._tele: VehicleTelemetry | None = None
+        self._poses: list[PoseMeasurement] = []
+        self._acks: set[int] = set()
+        self._heartbeat = False
+        self.filled = 0
+        self.discarded = 0
+        self.lap_start_s: float | None = None
+
+    # ------------------------------------------------------------------ packets in
+    def _wall(self) -> float:
+        return self._clock() - self._wall0
+
+    def _event(self, text: str) -> None:
+        self.events.append((self._wall(), text))
+
+    def _ingest(self, datagrams: list[bytes]) -> None:
+        if datagrams:
+            self._last_rx = self._wall()
+        for data in datagrams:
+            for ev in self.codec.decode(data):
+                name = type(ev).__name__
+                self.counts[name] = self.counts.get(name, 0) + 1
+                if isinstance(ev, ImuSample):
+                    self._imu(ev)
+                elif isinstance(ev, PoseMeasurement):
+                    self._last_pose = self._wall()
+                    self._poses.append(ev)
+                elif isinstance(ev, VehicleTelemetry):
+                    self._tele = ev
+                elif isinstance(ev, Heartbeat):
+                    self._heartbeat = self._heartbeat or ev.from_vehicle
+                elif isinstance(ev, CommandAck):
+                    if ev.result == RESULT_ACCEPTED:
+                        self._acks.add(ev.command)
+                    else:
+                        self._event(f"command {ev.command} refused (MAV_RESULT {ev.result})")
+                elif isinstance(ev, StatusText):
+                    self._event(f"vehicle: {ev.text}")
+                elif isinstance(ev, GateUpdate) and self.on_gate_update is not None and self.estimates:
+                    self.on_gate_update(ev, self.estimates[-1], self._lap_time())
+
+    def _imu(self, ev: ImuSample) -> None:
+        """Push one IMU sample (filling lost ones by holding the previous, dropping late ones)."""
+        dt = self.options.imu_period_s
+        sample = np.concatenate([ev.gyro_radps, ev.accel_mps2])
+        if self.estimator is None:
+            self._imu_last, self._t_imu = sample, ev.time_s
+            return
+        assert self._t_imu is not None
+        n = int(round((ev.time_s - self._t_imu) / dt))
+        if n <= 0:
+            self.discarded += 1
+            return
+        tele = self._tele
+        rotors = self._hover if tele is None else tele.rotor_speed_radps
+        arm = self._s0.arm_length_m if tele is None else tele.arm_length_m
+        servo = self._servo0 if tele is None else tele.servo_angle_rad
+        for j in range(1, n + 1):
+            t = self._t_imu + j * dt
+            fill = j < n
+            self.filled += int(fill)
+            poses = [] if fill else self._shifted_poses()
+            self.estimator.push(t - self._t_base, self._imu_last if fill else sample, poses, arm, servo, rotors)
+        self._imu_last, self._t_imu = sample, self._t_imu + n * dt
+
+    def _shifted_poses(self) -> list[PoseMeasurement]:
+        out = [PoseMeasurement(p.stamp_s - self._t_base, p.position_m, p.quaternion_wxyz) for p in self._poses]
+        self._poses.clear()
+        return out
+
+    def _send(self, *events) -> None:
+        self.transport.send(b"".join(self.codec.encode(e) for e in events))
+
+    # ------------------------------------------------------------------ phases
+    def _wait(self, until: Callable[[], bool], timeout_s: float, what: str, stream: bool = False) -> None:
+        """Receive until ``until()`` (streaming hover setpoints at the inner rate when ``stream``)."""
+        end = self._wall() + timeout_s
+        next_hb = 0.0
+        while not until():
+            now = self._wall()
+            if now > end:
+                raise LinkError(f"{what} ({self.address}, {timeout_s:g} s)")
+            self._ingest(self.transport.receive(self.period))
+            now = self._wall()
+            if now >= next_hb:
+                self.transport.send(self.codec.heartbeat())
+                next_hb = now + 1.0
+            if stream:
+                self._send(ActuatorSetpoint(self._t_imu or 0.0, self._hover, self._servo0))
+
+    def _start_estimator(self) -> None:
+        """The filter from the first pose, at rest, with the vehicle's telemetry."""
+        import dataclasses
+
+        pose = self._poses[-1]
+        tele = self._tele
+        s0 = dataclasses.replace(
+            self._s0,
+            position_m=np.asarray(pose.position_m, dtype=float),
+            quaternion_wxyz=np.asarray(pose.quaternion_wxyz, dtype=float),
+            velocity_mps=np.zeros(3),
+            body_rate_radps=np.zeros(3),
+        )
+        if tele is not None:
+            s0 = dataclasses.replace(s0, arm_length_m=tele.arm_length_m, servo_angle_rad=tele.servo_angle_rad)
+        self._poses.clear()
+        assert self._t_imu is not None
+        self._t_base = self._t_imu
+        f = self.flight
+        rng = np.random.default_rng(np.random.SeedSequence(f.seed).spawn(3)[2])
+        d0 = f.initial_disturbance_mps2
+        if d0 is None:
+            d0 = self.plan.flatness.external_acceleration_mps2
+        self.estimator = StateEstimator(
+            self.plan.vehicle,
+            f.sensor_suite,
+            self.options.imu_period_s,
+            s0,
+            rng,
+            f.estimator,
+            initial_disturbance_mps2=d0,
+        )
+        self._event("estimator started from the first pose")
+
+    def _engage(self) -> None:
+        """OFFBOARD and ARM, resent until both are acknowledged."""
+        o = self.options
+        end = self._wall() + o.command_timeout_s
+        last = -np.inf
+        while not {176, 400} <= self._acks:
+            now = self._wall()
+            if now > end:
+                missing = sorted({176, 400} - self._acks)
+                raise LinkError(
+                    f"the vehicle did not accept {' and '.join({176: 'OFFBOARD', 400: 'ARM'}[m] for m in missing)} "
+                    f"within {o.command_timeout_s:g} s ({self.address})"
+                )
+            if now - last >= o.command_retry_s:
+                todo = [c for c in (set_offboard_command(), arm_command()) if c.command not in self._acks]
+                self._send(*todo)
+                last = now
+            self._ingest(self.transport.receive(self.period))
+            self._send(ActuatorSetpoint(self._t_imu or 0.0, self._hover, self._servo0))
+        self.lap_start_s = self._t_imu
+        self._event(f"OFFBOARD and armed: lap starts at vehicle time {self.lap_start_s:.3f} s")
+
+    def _lap_time(self) -> float:
+        if self.lap_start_s is None or self._t_imu is None:
+            return 0.0
+        return self._t_imu - self.lap_start_s
+
+    def _lap(self, lap_s: float) -> tuple[str, str, float | None]:
+        """The real-time loop (module docstring of :mod:`morphquad.flight.realtime`)."""
+        o, ctrl, est = self.options, self.controller, self.estimator
+        assert est is not None and self.lap_start_s is not None
+        period, timing = self.period, self.timing
+        next_tick = self._wall()
+        next_hb = next_tick + 1.0
+        while True:
+            now = self._wall()
+            if now + 1e-9 < next_tick:  # (the tolerance: simulated time is a multiple of the IMU step)
+                self._ingest(self.transport.receive(next_tick - now))
+                continue
+            self._ingest(self.transport.receive(0.0))  # what arrived during the last tick, before judging silence
+            start = self._wall()
+            quiet, no_pose = start - self._last_rx, start - self._last_pose
+            if quiet > o.link_timeout_s or no_pose > o.pose_timeout_s:
+                what = "link silent" if quiet > o.link_timeout_s else "no pose"
+                return (
+                    "failsafe",
+                    f"{what} for {max(quiet if what == 'link silent' else no_pose, 0):.3f} s",
+                    (quiet if what == "link silent" else no_pose),
+                )
+            tau = self._lap_time()
+            if tau >= lap_s:
+                return "completed", "", None
+            t0 = time.perf_counter()  # step times are wall time in either mode
+            e = est.estimate(self._t_imu - self._t_base)  # type: ignore[operator]
+            t1 = time.perf_counter()
+            cmd = ctrl.step(tau, e)
+            self.transport.send(
+                self.codec.encode(ActuatorSetpoint(self._t_imu or 0.0, cmd.rotor_speed_radps, cmd.servo_angle_rad))
+            )
+            end = self._wall()
+            self.estimates.append(e)
+            timing.estimator_us.append(1e6 * (t1 - t0))
+            timing.tick_us.append(1e6 * (end - next_tick))
+            timing.lateness_us.append(1e6 * (start - next_tick))
+            next_tick += period
+            if end > next_tick:
+                timing.misses += 1
+                behind = int((end - next_tick) // period)
+                if behind:
+                    timing.skipped += behind
+                    next_tick += behind * period
+            if end >= next_hb:
+                self.transport.send(self.codec.heartbeat())
+                next_hb = end + 1.0
+
+    def run(self, lap_s: float | None = None) -> CompanionResult:
+        """Connect, engage and fly; never raises for a failed lap (the report says so).
+
+        Raises
+        ------
+        LinkError
+            No vehicle answered, or it refused OFFBOARD / ARM: there was no flight.
+        """
+        o = self.options
+        if lap_s is None:
+            lap_s = o.lap_s if o.lap_s is not None else self.plan.lap_time_s + self.flight.tail_s
+        self.timing = _Timing()
+        self._warm_up()
+        self.transport = self._link or UdpTransport(self.address, binds=self.address.companion_binds)
+        try:
+            self._wait(lambda: self._heartbeat, o.connect_timeout_s, "no HEARTBEAT from a vehicle")
+            self._event("vehicle heartbeat")
+            self._wait(
+                lambda: bool(self._poses) and self._t_imu is not None,
+                o.connect_timeout_s,
+                "no pose and IMU from the vehicle",
+            )
+            self._start_estimator()
+            warm_end = self._wall() + o.warmup_s
+            self._wait(lambda: self._wall() >= warm_end, o.warmup_s + 1.0, "warm-up", stream=True)
+            self._engage()
+            status, reason, delay = self._lap(lap_s)
+            if status == "failsafe":
+                self._event(f"failsafe: {reason}; commanding the vehicle's hold")
+                for _ in range(3):
+                    self._send(PX4_HOLD_COMMAND)
+        finally:
+            self.transport.close()
+        lap0 = 0.0 if self.lap_start_s is None else self.lap_start_s - self._t_base
+        return CompanionResult(
+            self._report(status, reason, delay), self.controller, self.estimates, self.estimator, lap0
+        )
+
+    def _warm_up(self) -> None:
+        """Run a throw-away estimator and controller a few steps, so that loading (or compiling)
+        their kernels and the QP solver's first calls happen before the lap, not in its first tick."""
+        plan, f = self.plan, self.flight
+        dt = self.options.imu_period_s
+        est = StateEstimator(plan.vehicle, f.sensor_suite, dt, self._s0, np.random.default_rng(0), f.estimator)
+        ctrl = DualLoopController(plan.vehicle, plan.trajectory, f.controller, plan.flatness)
+        imu = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 9.81])
+        p = self._s0
+        pose = PoseMeasurement(0.0, p.position_m, p.quaternion_wxyz)
+        for k in range(1, 4 * self.controller.ratio * 4 + 1):
+            est.push(k * dt, imu, [pose] if k == 2 else [], p.arm_length_m, p.servo_angle_rad, self._hover)
+            if k % 4 == 0:
+                ctrl.step(k * dt, est.estimate(k * dt))
+
+    def _report(self, status: str, reason: str, delay: float | None) -> RealtimeReport:
+        tr = self.controller.trace
+        c = self.controller
+        t = self.timing
+        late = np.asarray(t.lateness_us, dtype=float)
+        lat = np.percentile(late, [50, 99]) if late.size else np.full(2, np.nan)
+        packets = dict(self.counts)
+        packets.update(
+            datagrams=self.transport.received,
+            bad=self.codec.bad_packets,
+            imu_filled=self.filled,
+            imu_discarded=self.discarded,
+        )
+        return RealtimeReport(
+            mode="realtime" if self._link is None else "lockstep",
+            status=status,
+            reason=reason,
+            lap_start_s=self.lap_start_s,
+            lap_flown_s=self._lap_time(),
+            failsafe_delay_s=delay,
+            loops=(
+                LoopTiming.of("outer", c.dt_out, tr.outer_us),
+                LoopTiming.of("inner", c.dt_in, tr.inner_us),
+                LoopTiming.of("estimator", c.dt_in, t.estimator_us),
+                LoopTiming.of("tick", c.dt_in, t.tick_us),
+            ),
+            deadline_misses=t.misses,
+            skipped_ticks=t.skipped,
+            jitter_us={
+                "p50": float(lat[0]),
+                "p99": float(lat[1]),
+                "max": float(late.max()) if late.size else float("nan"),
+            },
+            packets=packets,
+            events=tuple(self.events),
+        )

@@ -1,0 +1,184 @@
+"""The flight software in real time: estimator + dual-loop MPC against the wall clock, over the link.
+
+:class:`Companion` is what runs on a companion computer beside an autopilot (or beside the
+simulated vehicle of :mod:`morphquad.link.vehicle` in another process).  It follows PX4's
+offboard protocol:
+
+1. **connect**: wait for the vehicle's HEARTBEAT (``connect_timeout_s``, else :class:`LinkError`);
+2. **initialise**: the estimator starts from the first pose (at rest) and the vehicle's
+   rotor / arm telemetry;
+3. **warm up**: stream hover setpoints at the inner-loop rate for ``warmup_s`` (PX4 needs > 2 Hz
+   for 1 s before OFFBOARD) while the estimator runs, then send OFFBOARD and ARM until both are
+   acknowledged (``command_timeout_s``, else :class:`LinkError`);
+4. **lap**: from the vehicle time of the acknowledgement (``lap_start_s``), every inner-loop
+   period of wall time: the estimate at the newest IMU sample, one controller step on the plan at
+   lap time ``t_imu - lap_start_s``, one SET_ACTUATOR_CONTROL_TARGET.  Between ticks every
+   arriving packet is decoded and pushed into the estimator.
+
+IMU samples the link lost are filled by holding the previous one (the filter's clock counts IMU
+samples), reordered ones older than the newest are discarded, poses are applied at their stamp
+(latency compensation), so loss, reordering and delay degrade the estimate instead of breaking it.
+
+**Failsafe** (documented behaviour, never a hang): in the lap, when nothing has arrived from the
+vehicle for ``link_timeout_s`` or no pose for ``pose_timeout_s`` of wall time, the companion
+stops the lap, commands the vehicle's own hold (MAV_CMD_DO_SET_MODE to PX4's AUTO.LOITER, sent
+three times) and stops streaming setpoints: the vehicle's offboard-loss timeout
+(PX4's ``COM_OF_LOSS_T``) is the backstop if that command is lost too.  The report says what
+happened and when.
+
+Timing is measured per tick: the estimator update, the outer and inner loop steps (the
+controller's trace), the whole tick from its scheduled start to the setpoint's send (latency),
+its start's lateness (jitter), and a deadline miss whenever a tick ends after the next one was due.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from morphquad.control.dual_loop import DualLoopController
+from morphquad.errors import OptionsError, SolveError
+from morphquad.estimation.estimator import StateEstimate, StateEstimator
+from morphquad.flatness.map import flat_state
+from morphquad.flight.run import FlightOptions
+from morphquad.link.messages import CommandRequest
+from morphquad.planning.result import PlanResult
+
+PX4_HOLD_COMMAND = CommandRequest(176, (1.0, 4.0, 3.0))
+"""MAV_CMD_DO_SET_MODE to PX4's AUTO.LOITER (custom main mode 4, sub mode 3): the vehicle's own hold."""
+
+
+class LinkError(SolveError):
+    """The link failed before or during the flight: no vehicle, a command refused (exit code 3)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class RealtimeOptions:
+    """Options of :class:`Companion` (documented defaults; unknown keywords raise).
+
+    Parameters
+    ----------
+    connect_timeout_s : float       wait this long for the vehicle's first HEARTBEAT (default 10 s)
+    warmup_s : float                setpoint stream before OFFBOARD (default 1.2 s; PX4 needs 1 s)
+    command_timeout_s : float       OFFBOARD and ARM must be acknowledged within this (default 5 s)
+    command_retry_s : float         unacknowledged commands are sent again this often (default 0.2 s)
+    link_timeout_s : float          nothing from the vehicle this long in the lap: failsafe (default 0.2 s)
+    pose_timeout_s : float          no pose this long in the lap: failsafe (default 0.25 s)
+    imu_period_s : float            the vehicle's IMU sample period, the filter's step (default 0.001 s)
+    lap_s : float or None           fly this long (default None: the plan's lap plus ``FlightOptions.tail_s``)
+    """
+
+    connect_timeout_s: float = 10.0
+    warmup_s: float = 1.2
+    command_timeout_s: float = 5.0
+    command_retry_s: float = 0.2
+    link_timeout_s: float = 0.2
+    pose_timeout_s: float = 0.25
+    imu_period_s: float = 0.001
+    lap_s: float | None = None
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if v is None and f.name == "lap_s":
+                continue
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise OptionsError(f"realtime.{f.name} must be finite and > 0, got {v!r}")
+
+
+@dataclass
+class _Timing:
+    """Per-tick measurements (appended in the lap)."""
+
+    tick_us: list = field(default_factory=list)  # scheduled start -> setpoint sent
+    estimator_us: list = field(default_factory=list)
+    lateness_us: list = field(default_factory=list)  # actual start - scheduled start
+    misses: int = 0
+    skipped: int = 0
+
+
+@dataclass(frozen=True)
+class LoopTiming:
+    """Step time of one loop: ``period_us`` and the percentiles (``p50_us``, ``p90_us``, ``p99_us``, ``max_us``)."""
+
+    name: str
+    period_us: float
+    steps: int
+    p50_us: float
+    p90_us: float
+    p99_us: float
+    max_us: float
+
+    @classmethod
+    def of(cls, name: str, period_s: float, values_us) -> LoopTiming:
+        v = np.asarray(values_us, dtype=float)
+        if v.size == 0:
+            v = np.full(1, np.nan)
+        p = np.percentile(v, [50, 90, 99])
+        return cls(name, 1e6 * period_s, int(v.size), float(p[0]), float(p[1]), float(p[2]), float(np.max(v)))
+
+    @property
+    def p99_fraction(self) -> float:
+        """p99 over the period."""
+        return self.p99_us / self.period_us
+
+
+@dataclass(frozen=True)
+class RealtimeReport:
+    """How the real-time flight went (all times s unless named ``_us``).
+
+    Attributes
+    ----------
+    mode : str                   ``realtime`` (wall clock) or ``lockstep`` (simulated time: the
+                                 step times are wall times, but ticks, jitter and deadlines are
+                                 not real-time figures)
+    status : str                 ``completed`` or ``failsafe``
+    reason : str                 why a failsafe engaged ("" when completed)
+    lap_start_s : float or None  vehicle clock
+    lap_flown_s : float          lap time flown before the end or the failsafe
+    failsafe_delay_s : float or None   wall time from the last packet (or pose) to the failsafe
+    loops : tuple of LoopTiming  outer, inner, estimator, tick (scheduled start -> setpoint sent)
+    deadline_misses : int        ticks that ended after the next tick was due
+    skipped_ticks : int          ticks not run at all because the previous one overran
+    jitter_us : dict             lateness of the ticks' starts: ``p50``, ``p99``, ``max``
+    packets : dict               received datagrams and events by kind, bad packets, IMU samples
+                                 filled (lost) and discarded (out of order)
+    events : tuple of (wall_s, text)   connection, mode changes, failsafe, replans
+    """
+
+    mode: str
+    status: str
+    reason: str
+    lap_start_s: float | None
+    lap_flown_s: float
+    failsafe_delay_s: float | None
+    loops: tuple[LoopTiming, ...]
+    deadline_misses: int
+    skipped_ticks: int
+    jitter_us: dict
+    packets: dict
+    events: tuple
+
+    def loop(self, name: str) -> LoopTiming:
+        return next(x for x in self.loops if x.name == name)
+
+
+@dataclass(frozen=True)
+class CompanionResult:
+    """What the companion flew: the report, the controller (its trace), the estimates it flew on
+    (their ``time_s`` on the filter's clock, whose lap start is ``filter_lap_start_s``)."""
+
+    report: RealtimeReport
+    controller: DualLoopController
+    estimates: list[StateEstimate]
+    estimator: StateEstimator | None
+    filter_lap_start_s: float
+
+
+def initial_state_for(plan: PlanResult, options: FlightOptions):
+    """The plant state a flight of ``plan`` starts from (``FlightOptions.initial_offset_m`` added)."""
+    s0 = flat_state(plan.vehicle, plan.trajectory.sample([0.0]), plan.flatness).plant_state(0)
+    return dataclasses.replace(s0, position_m=s0.position_m + np.asarray(options.initial_offset_m, dtype=float))

@@ -1,0 +1,214 @@
+"""A real-time flight across processes: the companion here, the simulated vehicle in another process.
+
+:func:`fly_realtime` starts the vehicle (:func:`~morphquad.link.endpoint.serve_vehicle`, our plant
+and sensors behind the MAVLink link) in a child process when ``sim_vehicle`` is set, runs the
+:class:`~morphquad.flight.companion.Companion` in this one against the wall clock, and puts the
+two sides together: the true flight from the vehicle (from the companion's lap start), the
+controller's trace and estimates from the companion, the same metrics and verdict as an
+in-process flight (:func:`~morphquad.flight.run.fly_plan`) plus the real-time report.
+Against a real vehicle (``sim_vehicle=False``) there is no true flight: ``flight`` is None and
+only the report and the estimates are known.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing as mp
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from morphquad.flight.autopilot import EstimateLog
+from morphquad.flight.companion import Companion
+from morphquad.flight.metrics import flight_metrics
+from morphquad.flight.realtime import CompanionResult, LinkError, RealtimeOptions, RealtimeReport, initial_state_for
+from morphquad.flight.run import FlightOptions, FlightResult, FlightStatus
+from morphquad.link.address import LinkAddress
+from morphquad.link.endpoint import EndpointOptions, EndpointReport
+from morphquad.model.params import VehicleParams
+from morphquad.planning.result import PlanResult
+from morphquad.sim.log import SimLog
+
+
+@dataclass(frozen=True)
+class RealtimeFlight:
+    """A real-time flight: ``report`` always; ``flight`` (a :class:`FlightResult`) and ``vehicle``
+    (the endpoint's report) with the simulated vehicle."""
+
+    report: RealtimeReport
+    flight: FlightResult | None
+    vehicle: EndpointReport | None
+    estimates: EstimateLog
+
+    @property
+    def passed(self) -> bool:
+        """The lap completed and (with the simulated vehicle) every gate was passed."""
+        return self.report.status == "completed" and (self.flight is None or self.flight.passed)
+
+
+def _vehicle_main(plan, fopts, plant, address, endpoint, queue, stop) -> None:
+    """The vehicle process: serve until the lap is over, ``stop`` is set, or the timeout."""
+    from morphquad.link.endpoint import serve_vehicle
+
+    try:
+        vehicle = _vehicle(plan, fopts, plant, endpoint.timeout_s + 5.0)
+        vehicle.warm_up()
+        queue.put(("ready", None))
+        queue.put(("ok", serve_vehicle(vehicle, address, endpoint, should_stop=stop.is_set)))
+    except Exception as exc:  # reported to the parent, which raises it as a LinkError
+        queue.put(("error", f"{type(exc).__name__}: {exc}"))
+
+
+def estimate_log(estimates, estimator, time_offset_s: float) -> EstimateLog:
+    """The estimates as an :class:`EstimateLog`, their times shifted by ``-time_offset_s``."""
+    std = None if not estimates or estimates[0].error_std is None else np.array([e.error_std for e in estimates])
+    return EstimateLog(
+        time_s=np.array([e.time_s for e in estimates]) - time_offset_s,
+        position_m=np.array([e.position_m for e in estimates]).reshape(-1, 3),
+        velocity_mps=np.array([e.velocity_mps for e in estimates]).reshape(-1, 3),
+        quaternion_wxyz=np.array([e.quaternion_wxyz for e in estimates]).reshape(-1, 4),
+        arm_length_m=np.array([e.arm_length_m for e in estimates]),
+        accel_disturbance_mps2=np.array([e.accel_disturbance_mps2 for e in estimates]).reshape(-1, 3),
+        torque_disturbance_nm=np.array([e.torque_disturbance_nm for e in estimates]).reshape(-1, 3),
+        error_std=std,
+        nis=np.asarray(getattr(estimator, "nis", []), dtype=float),
+        rejected=int(getattr(estimator, "rejected", 0)),
+    )
+
+
+def _slice_log(log: SimLog, k0: int, n: int) -> SimLog:
+    """``log`` from step ``k0`` for ``n`` steps, its time restarting at 0."""
+    kw: dict[str, Any] = {}
+    for f in dataclasses.fields(log):
+        v = getattr(log, f.name)
+        kw[f.name] = v[k0 : k0 + n] if isinstance(v, np.ndarray) else v
+    kw["time_s"] = kw["time_s"] - kw["time_s"][0]
+    return SimLog(**kw)
+
+
+def fly_realtime(
+    plan: PlanResult,
+    address: LinkAddress,
+    options: FlightOptions | None = None,
+    *,
+    realtime: RealtimeOptions | None = None,
+    sim_vehicle: bool = True,
+    endpoint: EndpointOptions | None = None,
+    plant_vehicle: VehicleParams | None = None,
+    lockstep: bool = False,
+) -> RealtimeFlight:
+    """Fly ``plan`` in real time over the link (module docstring).
+
+    ``lockstep=True`` runs the same companion and the same simulated vehicle, with the same
+    packets and faults, in this process on simulated time (:class:`~morphquad.link.lockstep.LockstepLink`):
+    repeatable, and independent of the machine's load (its tick timings are not real-time figures).
+
+    Raises
+    ------
+    LinkError
+        No vehicle answered, it refused OFFBOARD / ARM, or the simulated vehicle failed to start.
+    """
+    fopts = options or FlightOptions()
+    if fopts.initial_disturbance_mps2 is None:
+        fopts = dataclasses.replace(fopts, initial_disturbance_mps2=plan.flatness.external_acceleration_mps2)
+    rt = realtime or RealtimeOptions()
+    lap_s = rt.lap_s if rt.lap_s is not None else plan.lap_time_s + fopts.tail_s
+    if lockstep:
+        return _fly_lockstep(plan, address, fopts, rt, endpoint or EndpointOptions(), plant_vehicle, lap_s)
+    companion = Companion(plan, address, fopts, rt)
+    proc = queue = stop = None
+    if sim_vehicle:
+        ep = endpoint or EndpointOptions()
+        if ep.lap_s is None:
+            ep = dataclasses.replace(ep, lap_s=lap_s + 0.5)
+        ep = dataclasses.replace(ep, timeout_s=min(ep.timeout_s, rt.connect_timeout_s + rt.warmup_s + lap_s + 15.0))
+        ctx = mp.get_context("spawn")
+        queue, stop = ctx.Queue(), ctx.Event()
+        proc = ctx.Process(
+            target=_vehicle_main,
+            args=(plan, fopts, plant_vehicle or plan.vehicle, address, ep, queue, stop),
+            daemon=True,
+        )
+        proc.start()
+        _wait_ready(proc, queue)
+    wall = time.perf_counter()
+    try:
+        result: CompanionResult = companion.run(lap_s)
+    except BaseException:
+        if proc is not None:
+            stop.set()  # type: ignore[union-attr]
+            proc.join(timeout=5.0)
+            if proc.is_alive():
+                proc.terminate()
+        raise
+    wall = time.perf_counter() - wall
+    vehicle = _collect(proc, queue) if proc is not None else None
+    return _combine(plan, fopts, plant_vehicle, result, vehicle, wall)
+
+
+def _vehicle(plan, fopts, plant, duration_s: float):
+    from morphquad.link.vehicle import SimVehicle, SimVehicleOptions
+
+    opts = SimVehicleOptions(sensors=fopts.sensor_suite, disturbance_mps2=fopts.disturbance_mps2, duration_s=duration_s)
+    return SimVehicle(plant, initial_state_for(plan, fopts), opts, seed=fopts.seed)
+
+
+def _fly_lockstep(plan, address, fopts, rt, endpoint, plant_vehicle, lap_s) -> RealtimeFlight:
+    from morphquad.link.lockstep import LockstepLink
+
+    vehicle = _vehicle(plan, fopts, plant_vehicle or plan.vehicle, rt.connect_timeout_s + rt.warmup_s + lap_s + 10.0)
+    link = LockstepLink(vehicle, endpoint)
+    wall = time.perf_counter()
+    result = Companion(plan, address, fopts, rt, link=link).run(lap_s)
+    return _combine(plan, fopts, plant_vehicle, result, link.report(), time.perf_counter() - wall)
+
+
+def _wait_ready(proc, queue, timeout_s: float = 180.0) -> None:
+    """Wait for the vehicle process to have started (imports and compiled kernels: seconds)."""
+    try:
+        kind, payload = queue.get(timeout=timeout_s)
+    except Exception:
+        kind, payload = "error", f"the simulated vehicle did not start within {timeout_s:g} s"
+    if kind != "ready":
+        proc.terminate()
+        raise LinkError(f"simulated vehicle: {payload}")
+
+
+def _collect(proc, queue) -> EndpointReport | None:
+    try:
+        kind, payload = queue.get(timeout=30.0)
+    except Exception:
+        kind, payload = "error", "the simulated vehicle did not report within 30 s"
+    proc.join(timeout=5.0)
+    if proc.is_alive():
+        proc.terminate()
+        proc.join(timeout=5.0)
+    if kind != "ok":
+        raise LinkError(f"simulated vehicle: {payload}")
+    return payload
+
+
+def _combine(plan, fopts, plant_vehicle, result: CompanionResult, vehicle: EndpointReport | None, wall: float):
+    rep = result.report
+    est = result.estimator
+    elog = estimate_log(result.estimates, est, result.filter_lap_start_s)  # filter clock -> lap time
+    if vehicle is None or rep.lap_start_s is None or vehicle.lap_start_s is None:
+        return RealtimeFlight(rep, None, vehicle, elog)
+    full = vehicle.log
+    dt = float(full.time_s[1] - full.time_s[0]) if full.time_s.size > 1 else 1e-3
+    k0 = max(int(round((rep.lap_start_s - vehicle.lap_start_s) / dt)), 0)
+    n = int(round(rep.lap_flown_s / dt)) + 1
+    log = _slice_log(full, k0, max(min(n, full.time_s.size - k0), 2))
+    metrics = flight_metrics(log, plan, result.controller.trace, wall, elog)
+    if rep.status != "completed" or log.aborted:
+        status = FlightStatus.DIVERGED
+    elif not metrics.all_gates_passed:
+        status = FlightStatus.MISSED_GATE
+    else:
+        status = FlightStatus.PASSED
+    flight = FlightResult(
+        plan, log, result.controller.trace, elog, metrics, fopts, plant_vehicle or plan.vehicle, status
+    )
+    return RealtimeFlight(rep, flight, vehicle, elog)
