@@ -172,7 +172,7 @@ def fly(
     fopts = FlightOptions(controller=copts, sensors=sensors.value, seed=seed, disturbance_mps2=disturbance)
     with Progress(enabled=not json_out) as progress:
         first_run_notice(progress)
-        if planned_here:
+        if scenario is not None:
             from morphquad.flight.trackable import plan_for_tracking
 
             plan = plan_for_tracking(scenario, load_vehicle(scenario.vehicle), copts, on_progress=progress)
