@@ -59,6 +59,7 @@ def test_demo_and_reproduce_live_in_their_own_module():
         "demo",
         "plan",
         "track",
+        "fly",
         "compare",
         "scenarios",
         "bound",
