@@ -189,7 +189,7 @@ def main() -> None:
     for name in args.cases.split(","):
         scen, track, vname, popts, mode = CASES[name]
         sc, v = load_scenario(scen), get_preset(vname)
-        planner = Planner(PlannerOptions(**popts))
+        planner = Planner(PlannerOptions.from_mapping(popts))
         planner.plan(sc, v)  # warm (numba cache load)
         with tempfile.TemporaryDirectory() as tmp:
             csv = Path(tmp) / "togt.csv"

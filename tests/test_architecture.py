@@ -17,13 +17,14 @@ import morphquad
 PACKAGE = Path(morphquad.__file__).resolve().parent
 
 KNOWN_CYCLES: set[frozenset[str]] = {
-    # issue 22 (cli): ``demo``/``reproduce`` move out of cli/track.py, which removes this one
-    frozenset({"morphquad.cli.plan", "morphquad.cli.track"}),
+    # issue 26 (flight logs): the package's __init__ holds the samples and helpers its readers
+    # import, and imports the readers; moving the shared part into its own module removes it
+    frozenset({"morphquad.flight_logs", "morphquad.flight_logs.rosbag", "morphquad.flight_logs.ulog"}),
 }
 
 # planning's layers, lowest first: a module may import its own layer and the ones before it
 LAYERS = (
-    ("base", ("options", "result", "polynomial", "plan_file")),
+    ("base", ("options", "solver_options", "result", "polynomial", "plan_file")),
     ("kernels", ("kernels",)),
     ("problem", ("problem",)),
     ("solve", ("solve",)),
@@ -159,3 +160,36 @@ def test_every_planning_module_has_a_layer(graph):
     loose = [m for m in graph if m.startswith("morphquad.planning.") and m not in skip and _layer(m) is None]
     loose = [m for m in loose if not m.startswith("morphquad.planning.reference")]
     assert not loose, loose
+
+
+# the references (issue 24 item 8) are measured with their own work
+SIZE_EXEMPT = ("planning/bound.py", "planning/full_bound.py", "planning/reference/")
+
+
+def _functions(path: Path):
+    tree = ast.parse(path.read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.FunctionDef):
+            kernel = any("jit" in ast.unparse(d) for d in node.decorator_list)
+            a = node.args
+            yield node, kernel, len(a.posonlyargs) + len(a.args) + len(a.kwonlyargs)
+
+
+@pytest.mark.parametrize("folder", ["planning", "flatness"])
+def test_files_functions_and_kernels_stay_small(folder):
+    """Files <= 500 lines, functions outside the compiled kernels <= 80 lines, kernels <= 10
+    arguments (they pass named bundles: :mod:`morphquad.planning.kernels.bundles`,
+    :mod:`morphquad.flatness.kernels`)."""
+    big, long, wide = [], [], []
+    for path in sorted((PACKAGE / folder).rglob("*.py")):
+        rel = path.relative_to(PACKAGE).as_posix()
+        if rel.startswith(SIZE_EXEMPT):
+            continue
+        if path.read_text().count("\n") > 500:
+            big.append(rel)
+        for node, kernel, nargs in _functions(path):
+            if kernel and nargs > 10:
+                wide.append(f"{rel}:{node.name} ({nargs} arguments)")
+            if not kernel and node.end_lineno - node.lineno + 1 > 80:
+                long.append(f"{rel}:{node.name} ({node.end_lineno - node.lineno + 1} lines)")
+    assert not (big or long or wide), (big, long, wide)

@@ -13,10 +13,12 @@ from morphquad.model import get_preset
 from morphquad.planning import Planner, PlannerOptions
 from morphquad.planning.kernels.assembly import crossing_points, crossing_points_vjp
 from morphquad.planning.kernels.maps import polygon_map, polygon_map_vjp
+from morphquad.planning.options import GuessOptions
 from morphquad.planning.problem.constraints import ConstraintSet
 from morphquad.planning.problem.gates import PLANAR, gate_set
 from morphquad.planning.problem.guess import initial_guess
-from morphquad.planning.problem.trajectory_problem import CostOptions, TrajectoryProblem, boundary_rows
+from morphquad.planning.problem.setup import PlanSetup
+from morphquad.planning.problem.trajectory_problem import TrajectoryProblem, boundary_rows
 from morphquad.scenarios import load_scenario
 from morphquad.scenarios.crossings import crossings
 from morphquad.scenarios.geometry import (
@@ -129,19 +131,18 @@ def test_polygon_map_vjp_matches_finite_differences():
 
 def test_crossing_points_vjp_mixed_balls_and_gates():
     sc, v = load_scenario("togt-7g-multiprisma"), get_preset("morphing")
-    gs = gate_set(sc, v, clearance_margin_m=1e-3, r_floor_m=0.01, morphing=True, fixed_arm=0.2)
+    setup = PlanSetup.build(sc, v, sc.limits, PlannerOptions())
+    gs, geo = setup.gates, setup.problem(1).geometry
     rng = np.random.default_rng(1)
     q, sv = rng.normal(size=int(gs.qsize.sum())), rng.normal(size=gs.size)
     gp, gl = rng.normal(size=(gs.size, 3)), rng.normal(size=gs.size)
 
     def f(q, sv):
-        p, ell = crossing_points(
-            q, gs.qoff, sv, gs.kinds, gs.centers, gs.r_min, gs.r_max, gs.radius, gs.vertices, gs.nvert, True, 0.2
-        )
+        p, ell = crossing_points(q, sv, geo)
         return float(np.sum(gp * p) + gl @ ell)
 
     g_q, g_s = np.zeros(q.size), np.zeros(gs.size)
-    crossing_points_vjp(q, gs.qoff, sv, gs.kinds, gs.r_min, gs.r_max, gs.vertices, gs.nvert, True, gp, gl, g_q, g_s)
+    crossing_points_vjp(q, sv, geo, gp, gl, g_q, g_s)
     h = 1e-6
     np.testing.assert_allclose(
         g_q, [(f(q + h * e, sv) - f(q - h * e, sv)) / (2 * h) for e in np.eye(q.size)], rtol=1e-5, atol=1e-8
@@ -178,7 +179,9 @@ def test_frame_fit_cost_gradient_matches_finite_differences(name, rigid, refined
         morphing=morphing,
         fixed_arm_m=arm,
         s=4,
-        options=CostOptions(samples_per_piece=6),
+        samples_per_piece=6,
+        smoothing=0.01,
+        energy_weight=0.0,
         free_end_arm=morphing,
     )
     rng = np.random.default_rng(7)
@@ -188,7 +191,7 @@ def test_frame_fit_cost_gradient_matches_finite_differences(name, rigid, refined
         assert pr.samples_per_piece.tolist()[:4] == [12, 24, 6, 12]
     pr.rho = 40.0
     pr.multipliers[...] = rng.uniform(0.0, 2.0, size=pr.multipliers.shape)
-    x = initial_guess(pr, sc, gs, PlannerOptions(), v) + 0.05 * rng.normal(size=pr.layout.size)
+    x = initial_guess(pr, sc, gs, GuessOptions(), v) + 0.05 * rng.normal(size=pr.layout.size)
     _, grad = pr.cost_and_gradient(x)
     h = 1e-6
     fd = np.array(

@@ -16,10 +16,9 @@ import pytest
 from morphquad.model import get_preset
 from morphquad.model.vehicle_file import load_vehicle
 from morphquad.planning import Planner, PlannerOptions
-from morphquad.planning.problem.constraints import ConstraintSet
-from morphquad.planning.problem.gates import gate_set
+from morphquad.planning.options import GuessOptions, MarginOptions, SmoothedL1Options
 from morphquad.planning.problem.guess import initial_guess
-from morphquad.planning.problem.trajectory_problem import CostOptions, TrajectoryProblem, boundary_rows
+from morphquad.planning.problem.setup import PlanSetup
 from morphquad.scenarios import load_scenario
 from morphquad.scenarios.random import scenario_or_random_track
 
@@ -54,33 +53,24 @@ COST_AT_GUESS = {
 
 
 def _problem(name, preset, morphing, pieces, yaw):
-    """The problem of one stage as the planner sets it up (clearance 1 mm, margin 0.003, kappa 16)."""
+    """The problem of one stage as the planner sets it up (smoothed-L1 width 0.1, constraint
+    margin 0.003, 16 samples per piece)."""
     sc = load_scenario(name)
     v = get_preset(preset) if preset else load_vehicle(sc.vehicle)
-    arm = v.arm_length_max_m
-    g = gate_set(sc, v, clearance_margin_m=1e-3, r_floor_m=0.01, morphing=morphing, fixed_arm=arm)
-    cs = ConstraintSet(v, sc.limits, morphing=morphing, margin=0.003, gate_frame=g.frame and g.any_planar)
-    pr = TrajectoryProblem(
-        v,
-        cs,
-        boundary_rows(sc.start, arm, 4),
-        boundary_rows(sc.end, arm, 4),
-        g,
-        pieces_per_segment=pieces,
-        morphing=morphing,
-        fixed_arm_m=arm,
-        s=4,
-        options=CostOptions(samples_per_piece=16, smoothing=0.1),
-        free_end_arm=morphing and sc.end.arm_length_m is None,
+    opts = PlannerOptions(
+        rigid=not morphing,
         plan_yaw=yaw,
+        solver=SmoothedL1Options(smoothing=0.1),
+        margins=MarginOptions(constraint_margin=0.003),
     )
-    return sc, v, g, pr
+    setup = PlanSetup.build(sc, v, sc.limits, opts)
+    return sc, v, setup.gates, setup.problem(pieces)
 
 
 @pytest.mark.parametrize("case", list(COST_AT_GUESS))
 def test_cost_and_gradient_at_the_initial_guess(case):
     sc, v, g, pr = _problem(*case)
-    x = initial_guess(pr, sc, g, PlannerOptions(), v)
+    x = initial_guess(pr, sc, g, GuessOptions(), v)
     f0, g0 = pr.cost_and_gradient(x)
     rng = np.random.default_rng(7)
     pr.rho = 30.0

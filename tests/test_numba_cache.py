@@ -10,12 +10,12 @@ import textwrap
 import numba
 
 from morphquad import _numba_cache
-from morphquad.planning.kernels import fused
+from morphquad.planning.kernels import assembly
 
 
 def test_locator_claims_only_morphquad_functions(tmp_path, monkeypatch):
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
-    py = fused.cost_kernel.py_func
+    py = assembly.problem_kernel.py_func
     loc = _numba_cache.MorphquadCacheLocator.from_function(py, py.__code__.co_filename)
     assert loc is not None
     assert loc.get_cache_path().startswith(str(tmp_path / "morphquad" / f"numba-{numba.__version__}"))
@@ -92,7 +92,7 @@ def test_unwritable_cache_dir_falls_back_to_a_private_temp_folder_not_the_packag
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(blocker))
     monkeypatch.setenv("TMPDIR", str(tmp_path))
     monkeypatch.setattr("tempfile.tempdir", None)
-    py = fused.cost_kernel.py_func
+    py = assembly.problem_kernel.py_func
     loc = _numba_cache.MorphquadCacheLocator.from_function(py, py.__code__.co_filename)
     assert loc is not None  # never numba's in-tree locator, which writes into the package
     assert loc.get_cache_path().startswith(str(tmp_path / f"morphquad-numba-{os.getuid()}"))

@@ -8,7 +8,7 @@ from morphquad.planning import Planner, PlannerOptions, PolyTrajectory
 from morphquad.planning.problem.constraints import ConstraintSet
 from morphquad.planning.problem.gates import gate_set
 from morphquad.planning.problem.guess import initial_guess as _initial_guess
-from morphquad.planning.problem.trajectory_problem import CostOptions, TrajectoryProblem, boundary_rows
+from morphquad.planning.problem.trajectory_problem import TrajectoryProblem, boundary_rows
 from morphquad.scenarios import builtin_names, load_scenario
 from morphquad.scenarios.schema import Limits
 
@@ -136,7 +136,7 @@ def test_whole_cost_gradient_matches_finite_differences(name, vehicle, morphing,
     sc, v = load_scenario(name), get_preset(vehicle)
     opts = PlannerOptions()
     arm = v.arm_length_max_m
-    g = gate_set(sc, v, clearance_margin_m=1e-3, r_floor_m=opts.r_floor_m, morphing=morphing, fixed_arm=arm)
+    g = gate_set(sc, v, clearance_margin_m=1e-3, r_floor_m=opts.margins.r_floor_m, morphing=morphing, fixed_arm=arm)
     cs = ConstraintSet(v, limits, morphing=morphing, margin=0.01)
     pr = TrajectoryProblem(
         v,
@@ -148,13 +148,15 @@ def test_whole_cost_gradient_matches_finite_differences(name, vehicle, morphing,
         morphing=morphing,
         fixed_arm_m=arm,
         s=4,
-        options=CostOptions(samples_per_piece=8, energy_weight=1e-3),
+        samples_per_piece=8,
+        smoothing=0.01,
+        energy_weight=1e-3,
         free_end_arm=morphing,
         plan_yaw=yaw,
     )
     pr.set_weights({n: 1e3 for n in cs.names})
     rng = np.random.default_rng(11)
-    x = _initial_guess(pr, sc, g, opts, v) + 0.2 * rng.normal(size=pr.layout.size)
+    x = _initial_guess(pr, sc, g, opts.guess, v) + 0.2 * rng.normal(size=pr.layout.size)
     f, grad, ev = pr.evaluate(x)
     h = 1e-6
     fd = np.array(

@@ -5,11 +5,12 @@ import pytest
 
 from morphquad.model import get_preset
 from morphquad.planning import Planner, PlannerOptions
+from morphquad.planning.options import AlmOptions, SmoothedL1Options, StageOptions
 from morphquad.planning.problem.constraints import ConstraintSet
 from morphquad.planning.problem.gates import gate_set
 from morphquad.planning.problem.guess import initial_guess as _initial_guess
 from morphquad.planning.problem.guess import pieces_by_rotation as _pieces_by_rotation
-from morphquad.planning.problem.trajectory_problem import CostOptions, TrajectoryProblem, boundary_rows
+from morphquad.planning.problem.trajectory_problem import TrajectoryProblem, boundary_rows
 from morphquad.planning.solve.lbfgs import LbfgsOptions, minimize_lbfgs
 from morphquad.scenarios import load_scenario
 from morphquad.scenarios.schema import Limits
@@ -19,7 +20,7 @@ def _problem(name, vehicle, morphing, pieces, limits=Limits(), yaw=False, kappa=
     sc, v = load_scenario(name), get_preset(vehicle)
     opts = PlannerOptions()
     arm = v.arm_length_max_m
-    g = gate_set(sc, v, clearance_margin_m=1e-3, r_floor_m=opts.r_floor_m, morphing=morphing, fixed_arm=arm)
+    g = gate_set(sc, v, clearance_margin_m=1e-3, r_floor_m=opts.margins.r_floor_m, morphing=morphing, fixed_arm=arm)
     cs = ConstraintSet(v, limits, morphing=morphing, margin=0.003)
     pr = TrajectoryProblem(
         v,
@@ -31,7 +32,9 @@ def _problem(name, vehicle, morphing, pieces, limits=Limits(), yaw=False, kappa=
         morphing=morphing,
         fixed_arm_m=arm,
         s=4,
-        options=CostOptions(samples_per_piece=kappa),
+        samples_per_piece=kappa,
+        smoothing=0.01,
+        energy_weight=0.0,
         free_end_arm=morphing,
         plan_yaw=yaw,
     )
@@ -54,7 +57,7 @@ def test_alm_cost_gradient_matches_finite_differences(name, vehicle, morphing, p
     rng = np.random.default_rng(5)
     pr.rho = 50.0
     pr.multipliers[...] = rng.uniform(0.0, 2.0, size=pr.multipliers.shape)
-    x = _initial_guess(pr, sc, g, opts, v) + 0.1 * rng.normal(size=pr.layout.size)
+    x = _initial_guess(pr, sc, g, opts.guess, v) + 0.1 * rng.normal(size=pr.layout.size)
     f, grad = pr.cost_and_gradient(x)
     h = 1e-6
     fd = np.array(
@@ -113,7 +116,7 @@ def test_one_shot_split_s_refines_the_flips_before_the_constraints_converge():
     fresh or loaded from the cache)."""
     sc, v = load_scenario("split-s"), get_preset("cpc")
     res = Planner(PlannerOptions(rigid=True, two_stage=False)).plan(sc, v)
-    late = Planner(PlannerOptions(rigid=True, two_stage=False, resolve_rounds=0)).plan(sc, v)
+    late = Planner(PlannerOptions.from_mapping(dict(rigid=True, two_stage=False, resolve_rounds=0))).plan(sc, v)
     assert res.feasible and late.feasible, (res.violated, late.violated)
     assert res.lap_time_s <= 20.95
     assert res.iterations < late.iterations
@@ -144,7 +147,7 @@ def test_rotation_allocation_gives_flips_more_pieces():
 def test_smoothed_l1_penalty_still_plans():
     """The paper's literal eq. (15) penalty stays available and feasible."""
     sc = load_scenario("paper-fig2-a")
-    res = Planner(PlannerOptions(penalty="smoothed-l1", two_stage=False)).plan(sc, get_preset("morphing"))
+    res = Planner(PlannerOptions(solver=SmoothedL1Options(), two_stage=False)).plan(sc, get_preset("morphing"))
     assert res.feasible and res.lap_time_s == pytest.approx(1.218, rel=0.02)
 
 
@@ -165,7 +168,7 @@ def test_smoothed_l1_penalty_still_plans():
 )
 def test_bad_planner_options(bad):
     with pytest.raises(ValueError):
-        PlannerOptions(**bad)
+        PlannerOptions.from_mapping(bad)
 
 
 @pytest.mark.parametrize("name, rigid, limit", [("paper-fig3-seven-stage", False, 11.0), ("split-s", True, 17.9)])
@@ -185,7 +188,7 @@ def test_cost_does_not_depend_on_thread_count():
     if numba.config.NUMBA_NUM_THREADS < 2:
         pytest.skip("numba has one thread here (NUMBA_NUM_THREADS=1): nothing to compare")
     sc, v, g, opts, pr = _problem("paper-fig3-seven-stage", "morphing", True, 2)
-    x = _initial_guess(pr, sc, g, opts, v)
+    x = _initial_guess(pr, sc, g, opts.guess, v)
     pr.rho = 30.0
     from morphquad.planning.kernels.threads import ThreadTuner
 
@@ -217,7 +220,7 @@ def test_initial_guess_stretches_the_times_until_the_cost_is_defined(monkeypatch
     from morphquad.planning.problem.guess import INITIAL_SLOWDOWNS
 
     sc, v, g, opts, pr = _problem("paper-fig2-b", "morphing", True, [1, 1])
-    base = _initial_guess(pr, sc, g, opts, v)
+    base = _initial_guess(pr, sc, g, opts.guess, v)
     t_base = pr.evaluate(base, need_grad=False)[2].durations_s.sum()
     real, calls = pr.evaluate, []
 
@@ -228,7 +231,7 @@ def test_initial_guess_stretches_the_times_until_the_cost_is_defined(monkeypatch
         return real(x, need_grad=need_grad)
 
     monkeypatch.setattr(pr, "evaluate", evaluate)
-    x = _initial_guess(pr, sc, g, opts, v)
+    x = _initial_guess(pr, sc, g, opts.guess, v)
     monkeypatch.setattr(pr, "evaluate", real)
     t = pr.evaluate(x, need_grad=False)[2].durations_s.sum()
     assert len(calls) == 3
@@ -243,7 +246,9 @@ def test_a_refinement_that_does_not_improve_is_announced(caplog):
     sc, v = load_scenario("paper-fig2-b"), get_preset("morphing")
     with caplog.at_level(logging.WARNING, logger="morphquad.planning.solve.planner"):
         stalled = Planner(
-            PlannerOptions(rigid=True, refine_pieces=16, refine_max_pieces=16, refine_allocation="uniform")
+            PlannerOptions(
+                rigid=True, stages=StageOptions(refine_pieces=16, refine_max_pieces=16, refine_allocation="uniform")
+            )
         ).plan(sc, v)
     assert "did not shorten the coarse plan" in caplog.text
     caplog.clear()
@@ -281,7 +286,7 @@ def test_a_hairpin_track_is_not_flown_as_a_wide_loop():
     assert res.feasible, res.violated
     assert res.lap_time_s < 10.2 and res.path_length_m < 90.0
     assert {s.pieces_per_segment for s in res.stages} >= {2}
-    one = Planner(PlannerOptions(coarse_pieces=1)).plan(sc, v)
+    one = Planner(PlannerOptions(stages=StageOptions(coarse_pieces=1))).plan(sc, v)
     assert one.lap_time_s > 12.0  # the behaviour this guards against, still there with one piece
 
 
@@ -290,7 +295,7 @@ def test_a_small_track_keeps_the_faster_of_both_coarse_structures():
     faster plan is returned and the work of both is counted."""
     sc, v = load_scenario("paper-fig2-a"), get_preset("morphing")
     both = Planner().plan(sc, v)
-    ones = [Planner(PlannerOptions(coarse_pieces=k)).plan(sc, v) for k in (1, 2)]
+    ones = [Planner(PlannerOptions(stages=StageOptions(coarse_pieces=k))).plan(sc, v) for k in (1, 2)]
     assert both.lap_time_s == pytest.approx(min(r.lap_time_s for r in ones), abs=1e-9)
     assert both.iterations == sum(r.iterations for r in ones)
     assert sum(s.iterations for s in both.stages) < both.iterations
@@ -303,21 +308,21 @@ def test_a_singular_earlier_round_does_not_break_the_infeasible_fallback(monkeyp
     from dataclasses import replace as dc_replace
 
     from morphquad.errors import FlatnessSingularityError
-    from morphquad.planning.solve import planner as planner_mod
+    from morphquad.planning.solve import stages
 
     sc, v = load_scenario("paper-fig2-a"), get_preset("morphing")
-    planner = Planner(PlannerOptions(two_stage=False, alm_rounds=3))
-    real_check = planner_mod.dense_check
+    planner = Planner(PlannerOptions(two_stage=False, solver=AlmOptions(rounds=3)))
+    real_check = stages.dense_check
 
     def failing_check(traj, check_set, problem, samples_per_piece):
         checks = real_check(traj, check_set, problem, samples_per_piece)
         return (dc_replace(checks[0], excess=checks[0].tolerance + 1.0),) + checks[1:]
 
-    def singular(self, problem, x, check_set):
+    def singular(problem, x, check_set, samples_per_piece):
         raise FlatnessSingularityError(0, "flatness map singular at sample 0")
 
-    monkeypatch.setattr(planner_mod, "dense_check", failing_check)
-    monkeypatch.setattr(Planner, "_verdict", singular)
+    monkeypatch.setattr(stages, "dense_check", failing_check)
+    monkeypatch.setattr(stages, "verdict", singular)
     res = planner.plan(sc, v)
     assert not res.feasible and res.lap_time_s > 0
 
@@ -326,7 +331,7 @@ def test_trajectory_after_a_cost_call_reuses_its_coefficients_and_only_there():
     """``TrajectoryProblem.trajectory`` at the point of the last cost call takes its coefficients
     (no kernel run) and gives what a fresh evaluation gives; at another point it evaluates."""
     sc, v, g, opts, pr = _problem("paper-fig3-seven-stage", "morphing", True, [1] * 8)
-    x = _initial_guess(pr, sc, g, opts, v)
+    x = _initial_guess(pr, sc, g, opts.guess, v)
     y = x + 1e-3
     pr.cost_and_gradient(x)
     runs = pr.num_evaluations

@@ -18,8 +18,8 @@ def _room(v, up_mps2: float) -> float:
 def test_no_push_keeps_the_full_floor_margin():
     v = get_preset("morphing")
     opts = trackable_planner_options(PlannerOptions(), TrackingMargins(), v, ControllerOptions())
-    assert opts.rotor_floor_margin == pytest.approx(0.05)
-    assert opts.rotor_ceiling_margin == pytest.approx(0.05)
+    assert opts.margins.rotor_floor_margin == pytest.approx(0.05)
+    assert opts.margins.rotor_ceiling_margin == pytest.approx(0.05)
 
 
 @pytest.mark.parametrize("reserve", [0.0, 0.02, 0.03])
@@ -32,7 +32,7 @@ def test_updraft_plan_stays_above_the_controller_clip_and_can_hover(reserve):
     assert 0.03 < room < 0.04
     ctrl = ControllerOptions(torque_reserve=reserve)
     base = PlannerOptions(external_acceleration_mps2=(0.0, 0.0, 1.0))
-    margin = trackable_planner_options(base, TrackingMargins(), v, ctrl).rotor_floor_margin
+    margin = trackable_planner_options(base, TrackingMargins(), v, ctrl).margins.rotor_floor_margin
     assert reserve <= margin < room
     assert margin == pytest.approx(reserve + 0.5 * (room - reserve))
 
@@ -44,5 +44,5 @@ def test_clip_above_hover_falls_back_to_half_the_room():
     ctrl = ControllerOptions(torque_reserve=0.045)
     assert ctrl.torque_reserve > room
     base = PlannerOptions(external_acceleration_mps2=(0.0, 0.0, 1.0))
-    margin = trackable_planner_options(base, TrackingMargins(), v, ctrl).rotor_floor_margin
+    margin = trackable_planner_options(base, TrackingMargins(), v, ctrl).margins.rotor_floor_margin
     assert margin == pytest.approx(0.5 * room)

@@ -91,7 +91,7 @@ def planner_options(
     if clearance_margin is not None:
         kw["clearance_margin_m"] = clearance_margin
     try:
-        return PlannerOptions(**kw)
+        return PlannerOptions.from_mapping(kw)
     except Exception as exc:
         from morphquad.errors import OptionsError
 

@@ -154,12 +154,10 @@ def track(
             model = load_vehicle(scenario.vehicle)
             popts = PlannerOptions(two_stage=not fast, rigid=rigid)
             if clearance_margin is not None:
-                import dataclasses
-
                 from morphquad.flight.trackable import TrackingMargins
 
                 margins = TrackingMargins(clearance_m=clearance_margin)
-                popts = dataclasses.replace(popts, clearance_margin_m=clearance_margin)
+                popts = popts.updated(clearance_margin_m=clearance_margin)
             else:
                 margins = None
             done = fly_scenario(

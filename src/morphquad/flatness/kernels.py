@@ -2,30 +2,71 @@
 
 The math is documented in :mod:`morphquad.flatness.map`; this module holds the only
 implementation.  Vehicle constants come packed by :func:`morphquad.model.packing.pack_vehicle`.
+
+What the kernels pass, named once here:
+
+* ``der`` (K >= 5, D >= 4, N): the flat outputs and their derivatives, ``der[k, d, j]`` the
+  k-th time derivative of output ``d`` at sample ``j``; outputs 0-2 the position (m), 3 the arm
+  length (m), 4 (when ``D > 4``) the yaw (rad; without that column the yaw is 0).  The map reads
+  the position's orders 1-4, the arm's 0-3 and the yaw's 0-2; the planner's piece sampler writes
+  this layout.
+* :data:`StateArrays`: the map's outputs, one array per quantity, time on axis 0.
+* :data:`StateGrads`: the gradient of a scalar with respect to those outputs (the VJP's input).
+* the forward cache (N, :data:`N_CACHE`): per sample the intermediate values the VJP reads back,
+  in the slots named ``S_*``.
 """
 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numba
 
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
 from morphquad.model.packing import C_ARM, C_CD, C_EXT, C_G, C_HAS_ARM, C_JA, C_JB, C_KAPPA, C_LIFT, C_MASS
 
+StateArrays = namedtuple(
+    "StateArrays", ["quat", "omega", "omega_dot", "thrust", "torque", "rotor_thrust", "cos_tilt", "servo", "servo_rate"]
+)
+"""The flatness map's outputs for N samples: ``quat`` (N, 4) body -> world (w, x, y, z); ``omega``,
+``omega_dot`` (N, 3) body rates (rad/s) and accelerations (rad/s^2), body frame; ``thrust`` (N,) the
+rotors' total thrust (N); ``torque`` (N, 3) body torques (N m); ``rotor_thrust`` (N, 4) per rotor
+(N); ``cos_tilt`` (N,) ``z_body . e3``; ``servo``, ``servo_rate`` (N,) the servo angle (rad) and
+rate (rad/s) of eq. (4), written only for a vehicle with an arm mechanism."""
+
+StateGrads = namedtuple(
+    "StateGrads",
+    ["thrust", "omega", "omega_dot", "torque", "rotor_thrust", "cos_tilt", "body_z", "servo", "servo_rate"],
+)
+"""Gradients of a scalar with respect to the quantities of :data:`StateArrays` (same shapes), and
+``body_z`` (N, 3), one with respect to the body z axis (the gate frame fit)."""
+
+# the forward cache's slots: n, n', n''; the body z axis and its two derivatives; t', t''; the
+# tilt-rate terms; cos and sin of the yaw; body rates, their tilt parts' derivatives and the body
+# accelerations; the inertia and its derivative; the torque
+S_N, S_ND, S_NDD, S_ZA, S_ZB, S_ZC, S_ZA_D, S_ZB_D, S_ZC_D, S_ZA_DD, S_ZB_DD, S_ZC_DD = range(12)
+S_D0, S_D1, S_D2, S_E0, S_E1, S_E2, S_K, S_U, S_W, S_W3, S_COS_PSI, S_SIN_PSI = range(12, 24)
+S_O1, S_O2, S_O3, S_R1, S_R2, S_OD1, S_OD2, S_OD3, S_JX, S_JY, S_JZ = range(24, 35)
+S_DJX, S_DJY, S_DJZ, S_T1, S_T2, S_T3 = range(35, 41)
+N_CACHE = 41
+"""Columns of the forward cache (:func:`flat_forward` fills the ``S_*`` slots, :func:`flat_backward`
+reads them)."""
+
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
-def _front(i, vel, acc, jerk, snap, cd, g, c):
+def _front(der, i, c):
     """Normalised thrust direction z and its first two derivatives, plus n, n', n''."""
-    t0 = acc[i, 0] + cd * vel[i, 0] - c[C_EXT]
-    t1 = acc[i, 1] + cd * vel[i, 1] - c[C_EXT + 1]
-    t2 = acc[i, 2] + cd * vel[i, 2] + g - c[C_EXT + 2]
-    d0 = jerk[i, 0] + cd * acc[i, 0]
-    d1 = jerk[i, 1] + cd * acc[i, 1]
-    d2 = jerk[i, 2] + cd * acc[i, 2]
-    e0 = snap[i, 0] + cd * jerk[i, 0]
-    e1 = snap[i, 1] + cd * jerk[i, 1]
-    e2 = snap[i, 2] + cd * jerk[i, 2]
+    cd, g = c[C_CD], c[C_G]
+    t0 = der[2, 0, i] + cd * der[1, 0, i] - c[C_EXT]
+    t1 = der[2, 1, i] + cd * der[1, 1, i] - c[C_EXT + 1]
+    t2 = der[2, 2, i] + cd * der[1, 2, i] + g - c[C_EXT + 2]
+    d0 = der[3, 0, i] + cd * der[2, 0, i]
+    d1 = der[3, 1, i] + cd * der[2, 1, i]
+    d2 = der[3, 2, i] + cd * der[2, 2, i]
+    e0 = der[4, 0, i] + cd * der[3, 0, i]
+    e1 = der[4, 1, i] + cd * der[3, 1, i]
+    e2 = der[4, 2, i] + cd * der[3, 2, i]
     n = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
     z0, z1, z2 = t0 / n, t1 / n, t2 / n
     nd = z0 * d0 + z1 * d1 + z2 * d2
@@ -38,8 +79,13 @@ def _front(i, vel, acc, jerk, snap, cd, g, c):
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
-def _rates_torque(i, a, b, cz, ad, bd, cdt, add, bdd, cdd, psi, psid, psidd, ell, elld, c):
-    """Hopf tilt rates, yaw rotation, body rates/accelerations, inertia and torque for sample i."""
+def _rates_torque(z, yaw, arm, c):
+    """Hopf tilt rates, yaw rotation, body rates/accelerations, inertia and torque of one sample:
+    ``z`` the body z axis and its first two derivatives (9 values), ``yaw`` (psi, psi', psi''),
+    ``arm`` the arm length and its rate."""
+    a, b, cz, ad, bd, cdt, add, bdd, cdd = z
+    psi, psid, psidd = yaw
+    l, elld = arm
     opc = 1.0 + cz
     k = 1.0 / opc
     u = cdt * k
@@ -50,21 +96,20 @@ def _rates_torque(i, a, b, cz, ad, bd, cdt, add, bdd, cdd, psi, psid, psidd, ell
     Wd1 = -bdd + bd * u + b * w
     Wd2 = add - ad * u - a * w
     Wd3 = (b * add - a * bdd) * k - W3 * u
-    cp, sp = math.cos(psi[i]), math.sin(psi[i])
+    cp, sp = math.cos(psi), math.sin(psi)
     o1 = cp * W1 + sp * W2
     o2 = -sp * W1 + cp * W2
-    o3 = W3 + psid[i]
+    o3 = W3 + psid
     r1 = cp * Wd1 + sp * Wd2
     r2 = -sp * Wd1 + cp * Wd2
-    od1 = r1 + psid[i] * o2
-    od2 = r2 - psid[i] * o1
-    od3 = Wd3 + psidd[i]
-    l = ell[i]
+    od1 = r1 + psid * o2
+    od2 = r2 - psid * o1
+    od3 = Wd3 + psidd
     l2 = l * l
     jx, jy, jz = c[C_JB] + c[C_JA] * l2, c[C_JB + 1] + c[C_JA + 1] * l2, c[C_JB + 2] + c[C_JA + 2] * l2
-    djx = 2.0 * c[C_JA] * l * elld[i]
-    djy = 2.0 * c[C_JA + 1] * l * elld[i]
-    djz = 2.0 * c[C_JA + 2] * l * elld[i]
+    djx = 2.0 * c[C_JA] * l * elld
+    djy = 2.0 * c[C_JA + 1] * l * elld
+    djz = 2.0 * c[C_JA + 2] * l * elld
     # tau = J w' + J' w + w x (J w)
     t1 = jx * od1 + djx * o1 + (o2 * jz * o3 - o3 * jy * o2)
     t2 = jy * od2 + djy * o2 + (o3 * jx * o1 - o1 * jz * o3)
@@ -73,209 +118,168 @@ def _rates_torque(i, a, b, cz, ad, bd, cdt, add, bdd, cdd, psi, psid, psidd, ell
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
-def _lift(i, vel, a, b, cz, c):
+def _lift(der, i, a, b, cz, c):
     """Translational lift ``k (|v|^2 - (v.z)^2)`` along the body z axis ``z = (a, b, cz)``."""
     kl = c[C_LIFT]
     if kl == 0.0:
         return 0.0
-    vz = vel[i, 0] * a + vel[i, 1] * b + vel[i, 2] * cz
-    return kl * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2 - vz * vz)
+    v0, v1, v2 = der[1, 0, i], der[1, 1, i], der[1, 2, i]
+    vz = v0 * a + v1 * b + v2 * cz
+    return kl * (v0**2 + v1**2 + v2**2 - vz * vz)
 
 
-N_CACHE = 41
-"""Columns of the forward cache: the values of :func:`_front` and :func:`_rates_torque` per sample
-(:func:`flat_forward` fills it, :func:`flat_backward` reads it)."""
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _yaw_arm(der, i):
+    """The yaw with its two derivatives (zeros without its column) and the arm length with its
+    three, of sample i."""
+    if der.shape[1] > 4:
+        yaw = (der[0, 4, i], der[1, 4, i], der[2, 4, i])
+    else:
+        yaw = (0.0, 0.0, 0.0)
+    return yaw, (der[0, 3, i], der[1, 3, i], der[2, 3, i], der[3, 3, i])
 
 
 @numba.njit(cache=True, error_model="numpy")
-def flat_forward(
-    vel,
-    acc,
-    jerk,
-    snap,
-    psi,
-    psid,
-    psidd,
-    ell,
-    elld,
-    elldd,
-    ellddd,
-    c,
-    min_n,
-    min_opc,
-    quat,
-    omega,
-    omegad,
-    thrust,
-    torque,
-    f,
-    cos_tilt,
-    servo,
-    servo_rate,
-    cache,
-):
-    """Forward map for every sample; returns (bad_index, code): code 1 free fall, 2 inverted, 0 ok.
+def flat_forward(der, c, guards, st, cache):
+    """Forward map for every sample of ``der``; returns (bad_index, code): code 1 free fall (``n``
+    below ``guards[0]``, m/s^2), 2 inverted (``1 + cos(tilt)`` below ``guards[1]``), 0 ok.
 
-    ``cache`` (N, :data:`N_CACHE`) receives each sample's intermediate values, which
-    :func:`flat_backward` reads instead of computing them again (a square root, ten divisions,
-    a cosine and a sine per sample); pass a (0, N_CACHE) array when no VJP follows."""
-    m, g, cd, kap = c[C_MASS], c[C_G], c[C_CD], c[C_KAPPA]
+    ``st`` (:data:`StateArrays`) receives the outputs; ``cache`` (N, :data:`N_CACHE`) each
+    sample's intermediate values, which :func:`flat_backward` reads instead of computing them
+    again (a square root, ten divisions, a cosine and a sine per sample); pass a (0, N_CACHE)
+    array when no VJP follows."""
+    m, kap = c[C_MASS], c[C_KAPPA]
+    min_n, min_opc = guards
     keep = cache.shape[0] > 0
-    for i in range(vel.shape[0]):
-        (n, nd, ndd, a, b, cz, ad, bd, cdt, add, bdd, cdd, d0, d1, d2, e0, e1, e2) = _front(
-            i, vel, acc, jerk, snap, cd, g, c
-        )
+    for i in range(der.shape[2]):
+        (n, nd, ndd, a, b, cz, ad, bd, cdt, add, bdd, cdd, d0, d1, d2, e0, e1, e2) = _front(der, i, c)
         if not n >= min_n:
             return i, 1
         opc = 1.0 + cz
         if not opc >= min_opc:
             return i, 2
+        yaw, (l, elld, elldd, ellddd) = _yaw_arm(der, i)
         (k, u, w, W3, cp, sp, o1, o2, o3, r1, r2, od1, od2, od3, jx, jy, jz, djx, djy, djz, t1, t2, t3) = _rates_torque(
-            i, a, b, cz, ad, bd, cdt, add, bdd, cdd, psi, psid, psidd, ell, elld, c
+            (a, b, cz, ad, bd, cdt, add, bdd, cdd), yaw, (l, elld), c
         )
-        if keep:  # for flat_backward (the order of its reads)
+        if keep:  # for flat_backward
             r = cache[i]
-            r[0], r[1], r[2] = n, nd, ndd
-            r[3], r[4], r[5] = a, b, cz
-            r[6], r[7], r[8] = ad, bd, cdt
-            r[9], r[10], r[11] = add, bdd, cdd
-            r[12], r[13], r[14] = d0, d1, d2
-            r[15], r[16], r[17] = e0, e1, e2
-            r[18], r[19], r[20], r[21] = k, u, w, W3
-            r[22], r[23] = cp, sp
-            r[24], r[25], r[26] = o1, o2, o3
-            r[27], r[28] = r1, r2
-            r[29], r[30], r[31] = od1, od2, od3
-            r[32], r[33], r[34] = jx, jy, jz
-            r[35], r[36], r[37] = djx, djy, djz
-            r[38], r[39], r[40] = t1, t2, t3
-        l = ell[i]
-        T = m * n - _lift(i, vel, a, b, cz, c)
+            r[S_N], r[S_ND], r[S_NDD] = n, nd, ndd
+            r[S_ZA], r[S_ZB], r[S_ZC] = a, b, cz
+            r[S_ZA_D], r[S_ZB_D], r[S_ZC_D] = ad, bd, cdt
+            r[S_ZA_DD], r[S_ZB_DD], r[S_ZC_DD] = add, bdd, cdd
+            r[S_D0], r[S_D1], r[S_D2] = d0, d1, d2
+            r[S_E0], r[S_E1], r[S_E2] = e0, e1, e2
+            r[S_K], r[S_U], r[S_W], r[S_W3] = k, u, w, W3
+            r[S_COS_PSI], r[S_SIN_PSI] = cp, sp
+            r[S_O1], r[S_O2], r[S_O3] = o1, o2, o3
+            r[S_R1], r[S_R2] = r1, r2
+            r[S_OD1], r[S_OD2], r[S_OD3] = od1, od2, od3
+            r[S_JX], r[S_JY], r[S_JZ] = jx, jy, jz
+            r[S_DJX], r[S_DJY], r[S_DJZ] = djx, djy, djz
+            r[S_T1], r[S_T2], r[S_T3] = t1, t2, t3
+        T = m * n - _lift(der, i, a, b, cz, c)
         q4 = 0.25 * T
         rr = 0.5 * t1 / l
         pp = 0.5 * t2 / l
         yy = 0.25 * t3 / kap
+        f = st.rotor_thrust
         f[i, 0] = q4 - pp + yy
         f[i, 1] = q4 + rr - yy
         f[i, 2] = q4 + pp + yy
         f[i, 3] = q4 - rr - yy
-        thrust[i] = T
-        torque[i, 0], torque[i, 1], torque[i, 2] = t1, t2, t3
-        omega[i, 0], omega[i, 1], omega[i, 2] = o1, o2, o3
-        omegad[i, 0], omegad[i, 1], omegad[i, 2] = od1, od2, od3
-        cos_tilt[i] = cz
+        st.thrust[i] = T
+        st.torque[i, 0], st.torque[i, 1], st.torque[i, 2] = t1, t2, t3
+        st.omega[i, 0], st.omega[i, 1], st.omega[i, 2] = o1, o2, o3
+        st.omega_dot[i, 0], st.omega_dot[i, 1], st.omega_dot[i, 2] = od1, od2, od3
+        st.cos_tilt[i] = cz
         s2 = math.sqrt(2.0 * opc)
         qw, qx, qy = opc / s2, -b / s2, a / s2
-        ch, sh = math.cos(0.5 * psi[i]), math.sin(0.5 * psi[i])
+        ch, sh = math.cos(0.5 * yaw[0]), math.sin(0.5 * yaw[0])
+        quat = st.quat
         quat[i, 0] = qw * ch
         quat[i, 1] = qx * ch + qy * sh
         quat[i, 2] = qy * ch - qx * sh
         quat[i, 3] = qw * sh
         if c[C_HAS_ARM] > 0.0:
             aa, bb, cc, dd = c[C_ARM], c[C_ARM + 1], c[C_ARM + 2], c[C_ARM + 3]
-            servo[i] = (elldd[i] - aa * elld[i] - bb * l - dd) / cc
-            servo_rate[i] = (ellddd[i] - aa * elldd[i] - bb * elld[i]) / cc
+            st.servo[i] = (elldd - aa * elld - bb * l - dd) / cc
+            st.servo_rate[i] = (ellddd - aa * elldd - bb * elld) / cc
     return -1, 0
 
 
 @numba.njit(cache=True, error_model="numpy")
-def flat_backward(
-    vel,
-    acc,
-    jerk,
-    snap,
-    psi,
-    psid,
-    psidd,
-    ell,
-    elld,
-    elldd,
-    ellddd,
-    c,
-    g_thrust,
-    g_om_in,
-    g_omd_in,
-    g_tau_in,
-    g_f,
-    g_cos,
-    g_zb,
-    g_servo,
-    g_rate,
-    o_vel,
-    o_acc,
-    o_jerk,
-    o_snap,
-    o_psi,
-    o_psid,
-    o_psidd,
-    o_ell,
-    o_elld,
-    o_elldd,
-    o_ellddd,
-    cache,
-):
-    """Vector-Jacobian product of :func:`flat_forward`, written into the ``o_*`` arrays (overwritten).
+def flat_backward(der, c, g, out, cache):
+    """Vector-Jacobian product of :func:`flat_forward`: from the gradients ``g`` (:data:`StateGrads`)
+    of a scalar with respect to the map's outputs at the samples of ``der``, the gradients with
+    respect to the flat outputs the map reads, written into ``out`` (the layout of ``der``: the
+    position's orders 1-4, the arm's 0-3 and, when ``out`` has a yaw column, the yaw's 0-2; the
+    other entries are left as they are).
 
-    ``cache`` is the forward call's (the same samples).  ``g_zb`` (N, 3) is a gradient with
-    respect to the body z axis (the gate frame-fit constraint); ``g_cos`` one with respect to its
-    world-z component (the tilt)."""
+    ``cache`` is the forward call's (the same samples, kept).  ``g.body_z`` is a gradient with
+    respect to the body z axis (the gate frame-fit constraint); ``g.cos_tilt`` one with respect
+    to its world-z component (the tilt)."""
     m, cd, kap = c[C_MASS], c[C_CD], c[C_KAPPA]
-    if cache.shape[0] < vel.shape[0]:
+    if cache.shape[0] < der.shape[2]:
         raise ValueError("flat_backward needs the forward cache of every sample (flat_forward's, kept)")
-    for i in range(vel.shape[0]):
-        r = cache[i]  # the forward's values (same order as _front's and _rates_torque's tuples)
-        n, nd, ndd = r[0], r[1], r[2]
-        a, b, cz = r[3], r[4], r[5]
-        ad, bd, cdt = r[6], r[7], r[8]
-        add, bdd, cdd = r[9], r[10], r[11]
-        d0, d1, d2 = r[12], r[13], r[14]
-        e0, e1, e2 = r[15], r[16], r[17]
-        k, u, w, W3 = r[18], r[19], r[20], r[21]
-        cp, sp = r[22], r[23]
-        o1, o2, o3 = r[24], r[25], r[26]
-        r1, r2 = r[27], r[28]
-        od1, od2, od3 = r[29], r[30], r[31]
-        jx, jy, jz = r[32], r[33], r[34]
-        djx, djy, djz = r[35], r[36], r[37]
-        t1, t2 = r[38], r[39]  # (r[40]: the yaw torque, not needed)
-        l = ell[i]
+    yaw_out = out.shape[1] > 4
+    for i in range(der.shape[2]):
+        r = cache[i]  # the forward's values
+        n, nd, ndd = r[S_N], r[S_ND], r[S_NDD]
+        a, b, cz = r[S_ZA], r[S_ZB], r[S_ZC]
+        ad, bd, cdt = r[S_ZA_D], r[S_ZB_D], r[S_ZC_D]
+        add, bdd, cdd = r[S_ZA_DD], r[S_ZB_DD], r[S_ZC_DD]
+        d0, d1, d2 = r[S_D0], r[S_D1], r[S_D2]
+        e0, e1, e2 = r[S_E0], r[S_E1], r[S_E2]
+        k, u, w, W3 = r[S_K], r[S_U], r[S_W], r[S_W3]
+        cp, sp = r[S_COS_PSI], r[S_SIN_PSI]
+        o1, o2, o3 = r[S_O1], r[S_O2], r[S_O3]
+        r1, r2 = r[S_R1], r[S_R2]
+        od1, od2, od3 = r[S_OD1], r[S_OD2], r[S_OD3]
+        jx, jy, jz = r[S_JX], r[S_JY], r[S_JZ]
+        djx, djy, djz = r[S_DJX], r[S_DJY], r[S_DJZ]
+        t1, t2 = r[S_T1], r[S_T2]  # (the yaw torque S_T3 is not needed)
+        yaw, (l, elld, _, _) = _yaw_arm(der, i)
+        psid = yaw[1]
         # ---- allocation inverse
-        gf0, gf1, gf2, gf3 = g_f[i, 0], g_f[i, 1], g_f[i, 2], g_f[i, 3]
-        gT = g_thrust[i] + 0.25 * (gf0 + gf1 + gf2 + gf3)
+        gf = g.rotor_thrust
+        gf0, gf1, gf2, gf3 = gf[i, 0], gf[i, 1], gf[i, 2], gf[i, 3]
+        gT = g.thrust[i] + 0.25 * (gf0 + gf1 + gf2 + gf3)
         # translational lift: T = m n - k (|v|^2 - (v.z)^2)
         kl = c[C_LIFT]
-        vz = vel[i, 0] * a + vel[i, 1] * b + vel[i, 2] * cz
-        lv0 = -2.0 * kl * gT * (vel[i, 0] - vz * a)
-        lv1 = -2.0 * kl * gT * (vel[i, 1] - vz * b)
-        lv2 = -2.0 * kl * gT * (vel[i, 2] - vz * cz)
+        v0, v1, v2 = der[1, 0, i], der[1, 1, i], der[1, 2, i]
+        vz = v0 * a + v1 * b + v2 * cz
+        lv0 = -2.0 * kl * gT * (v0 - vz * a)
+        lv1 = -2.0 * kl * gT * (v1 - vz * b)
+        lv2 = -2.0 * kl * gT * (v2 - vz * cz)
         g_r = gf1 - gf3
         g_p = gf2 - gf0
         g_y = gf0 - gf1 + gf2 - gf3
-        gt1 = g_tau_in[i, 0] + 0.5 * g_r / l
-        gt2 = g_tau_in[i, 1] + 0.5 * g_p / l
-        gt3 = g_tau_in[i, 2] + 0.25 * g_y / kap
+        gt1 = g.torque[i, 0] + 0.5 * g_r / l
+        gt2 = g.torque[i, 1] + 0.5 * g_p / l
+        gt3 = g.torque[i, 2] + 0.25 * g_y / kap
         g_l = -0.5 * (g_r * t1 + g_p * t2) / (l * l)
         g_ld = 0.0
         # ---- torque
-        gw1 = g_omd_in[i, 0] + jx * gt1
-        gw2 = g_omd_in[i, 1] + jy * gt2
-        gw3 = g_omd_in[i, 2] + jz * gt3
+        gw1 = g.omega_dot[i, 0] + jx * gt1
+        gw2 = g.omega_dot[i, 1] + jy * gt2
+        gw3 = g.omega_dot[i, 2] + jz * gt3
         jw1, jw2, jw3 = jx * o1, jy * o2, jz * o3
         # cross(jw, gt) + J * cross(gt, omega)
-        go1 = g_om_in[i, 0] + djx * gt1 + (jw2 * gt3 - jw3 * gt2) + jx * (gt2 * o3 - gt3 * o2)
-        go2 = g_om_in[i, 1] + djy * gt2 + (jw3 * gt1 - jw1 * gt3) + jy * (gt3 * o1 - gt1 * o3)
-        go3 = g_om_in[i, 2] + djz * gt3 + (jw1 * gt2 - jw2 * gt1) + jz * (gt1 * o2 - gt2 * o1)
+        go1 = g.omega[i, 0] + djx * gt1 + (jw2 * gt3 - jw3 * gt2) + jx * (gt2 * o3 - gt3 * o2)
+        go2 = g.omega[i, 1] + djy * gt2 + (jw3 * gt1 - jw1 * gt3) + jy * (gt3 * o1 - gt1 * o3)
+        go3 = g.omega[i, 2] + djz * gt3 + (jw1 * gt2 - jw2 * gt1) + jz * (gt1 * o2 - gt2 * o1)
         gj1 = gt1 * od1 + o1 * (gt2 * o3 - gt3 * o2)
         gj2 = gt2 * od2 + o2 * (gt3 * o1 - gt1 * o3)
         gj3 = gt3 * od3 + o3 * (gt1 * o2 - gt2 * o1)
         gjd1, gjd2, gjd3 = gt1 * o1, gt2 * o2, gt3 * o3
         dj1, dj2, dj3 = 2.0 * c[C_JA] * l, 2.0 * c[C_JA + 1] * l, 2.0 * c[C_JA + 2] * l
         g_l += gj1 * dj1 + gj2 * dj2 + gj3 * dj3
-        g_l += 2.0 * elld[i] * (gjd1 * c[C_JA] + gjd2 * c[C_JA + 1] + gjd3 * c[C_JA + 2])
+        g_l += 2.0 * elld * (gjd1 * c[C_JA] + gjd2 * c[C_JA + 1] + gjd3 * c[C_JA + 2])
         g_ld += gjd1 * dj1 + gjd2 * dj2 + gjd3 * dj3
         # ---- yaw rotation
-        go2 += gw1 * psid[i]
-        go1 -= gw2 * psid[i]
+        go2 += gw1 * psid
+        go1 -= gw2 * psid
         g_psid = gw1 * o2 - gw2 * o1 + go3
         g_psidd = gw3
         g_psi = gw1 * r2 - gw2 * r1 + go1 * o2 - go2 * o1
@@ -286,9 +290,10 @@ def flat_backward(
         gW2 = sp * go1 + cp * go2
         gW3 = go3
         # ---- Hopf tilt rates
-        gz0 = g_zb[i, 0] + 2.0 * kl * gT * vz * vel[i, 0]
-        gz1 = g_zb[i, 1] + 2.0 * kl * gT * vz * vel[i, 1]
-        gz2 = g_zb[i, 2] + g_cos[i] + 2.0 * kl * gT * vz * vel[i, 2]
+        gzb = g.body_z
+        gz0 = gzb[i, 0] + 2.0 * kl * gT * vz * v0
+        gz1 = gzb[i, 1] + 2.0 * kl * gT * vz * v1
+        gz2 = gzb[i, 2] + g.cos_tilt[i] + 2.0 * kl * gT * vz * v2
         gzd0 = 0.0
         gzd1 = 0.0
         gzd2 = 0.0
@@ -373,18 +378,19 @@ def flat_backward(
         g_t0 = (gz0 - proj * a) * inv_n + g_n * a
         g_t1 = (gz1 - proj * b) * inv_n + g_n * b
         g_t2 = (gz2 - proj * cz) * inv_n + g_n * cz
-        o_snap[i, 0], o_snap[i, 1], o_snap[i, 2] = g_e0, g_e1, g_e2
-        o_jerk[i, 0], o_jerk[i, 1], o_jerk[i, 2] = g_d0 + cd * g_e0, g_d1 + cd * g_e1, g_d2 + cd * g_e2
-        o_acc[i, 0], o_acc[i, 1], o_acc[i, 2] = g_t0 + cd * g_d0, g_t1 + cd * g_d1, g_t2 + cd * g_d2
-        o_vel[i, 0], o_vel[i, 1], o_vel[i, 2] = cd * g_t0 + lv0, cd * g_t1 + lv1, cd * g_t2 + lv2
-        o_psi[i], o_psid[i], o_psidd[i] = g_psi, g_psid, g_psidd
+        out[4, 0, i], out[4, 1, i], out[4, 2, i] = g_e0, g_e1, g_e2
+        out[3, 0, i], out[3, 1, i], out[3, 2, i] = g_d0 + cd * g_e0, g_d1 + cd * g_e1, g_d2 + cd * g_e2
+        out[2, 0, i], out[2, 1, i], out[2, 2, i] = g_t0 + cd * g_d0, g_t1 + cd * g_d1, g_t2 + cd * g_d2
+        out[1, 0, i], out[1, 1, i], out[1, 2, i] = cd * g_t0 + lv0, cd * g_t1 + lv1, cd * g_t2 + lv2
+        if yaw_out:
+            out[0, 4, i], out[1, 4, i], out[2, 4, i] = g_psi, g_psid, g_psidd
         g_ldd = 0.0
         g_lddd = 0.0
         if c[C_HAS_ARM] > 0.0:
             aa, bb, cc = c[C_ARM], c[C_ARM + 1], c[C_ARM + 2]
-            ga, gr = g_servo[i], g_rate[i]
+            ga, gr = g.servo[i], g.servo_rate[i]
             g_l += -bb / cc * ga
             g_ld += -aa / cc * ga - bb / cc * gr
             g_ldd += ga / cc - aa / cc * gr
             g_lddd += gr / cc
-        o_ell[i], o_elld[i], o_elldd[i], o_ellddd[i] = g_l, g_ld, g_ldd, g_lddd
+        out[0, 3, i], out[1, 3, i], out[2, 3, i], out[3, 3, i] = g_l, g_ld, g_ldd, g_lddd

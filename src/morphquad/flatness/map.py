@@ -34,7 +34,7 @@ import numpy as np
 
 from morphquad.constants import GRAVITY_MPS2
 from morphquad.errors import FlatnessSingularityError
-from morphquad.flatness.kernels import N_CACHE, flat_backward, flat_forward
+from morphquad.flatness.kernels import N_CACHE, StateArrays, StateGrads, flat_backward, flat_forward
 from morphquad.flatness.outputs import FlatOutputs, FlatOutputsGrad
 from morphquad.model.packing import pack_vehicle
 from morphquad.model.params import VehicleParams
@@ -129,12 +129,26 @@ class FlatStateGrad:
     servo_rate_radps: np.ndarray | None = None
 
 
-def _forward(params: VehicleParams, f: FlatOutputs, opts: FlatnessOptions, *, keep: bool = False):
-    """Run the compiled forward map on ``f``: (bad, code, its outputs quat, omega, omega_dot,
-    thrust, torque, rotor thrusts, cos tilt, servo, servo rate, and the cache its VJP reads,
-    which has no rows unless ``keep``)."""
+def flat_derivatives(f: FlatOutputs) -> np.ndarray:
+    """The kernels' layout of ``f`` (:mod:`morphquad.flatness.kernels`): ``der[k, d, j]``, (5, 5, N),
+    the k-th derivative of the position (d = 0-2, orders 0-4), the arm length (d = 3, orders 0-3)
+    and the yaw (d = 4, orders 0-2) at sample j; the orders a flat output does not have are 0."""
     n = f.num_samples
-    out = (
+    der = np.zeros((5, 5, n))
+    for k, v in enumerate((f.position_m, f.velocity_mps, f.acceleration_mps2, f.jerk_mps3, f.snap_mps4)):
+        der[k, :3] = np.asarray(v, dtype=float).T
+    for k, v in enumerate((f.arm_length_m, f.arm_rate_mps, f.arm_acc_mps2, f.arm_jerk_mps3)):
+        der[k, 3] = v
+    for k, v in enumerate((f.yaw_rad, f.yaw_rate_radps, f.yaw_acc_radps2)):
+        der[k, 4] = v
+    return der
+
+
+def _forward(params: VehicleParams, f: FlatOutputs, opts: FlatnessOptions, *, keep: bool = False):
+    """Run the compiled forward map on ``f``: (bad, code, the outputs as :data:`StateArrays`, the
+    cache its VJP reads, which has no rows unless ``keep``)."""
+    n = f.num_samples
+    st = StateArrays(
         np.empty((n, 4)),
         np.empty((n, 3)),
         np.empty((n, 3)),
@@ -144,27 +158,12 @@ def _forward(params: VehicleParams, f: FlatOutputs, opts: FlatnessOptions, *, ke
         np.empty(n),
         np.zeros(n),
         np.zeros(n),
-        np.empty((n if keep else 0, N_CACHE)),
     )
-    c = np.ascontiguousarray  # one compiled specialisation (the planner's cost passes C arrays)
-    bad, code = flat_forward(
-        c(f.velocity_mps),
-        c(f.acceleration_mps2),
-        c(f.jerk_mps3),
-        c(f.snap_mps4),
-        c(f.yaw_rad),
-        c(f.yaw_rate_radps),
-        c(f.yaw_acc_radps2),
-        c(f.arm_length_m),
-        c(f.arm_rate_mps),
-        c(f.arm_acc_mps2),
-        c(f.arm_jerk_mps3),
-        pack_vehicle(params, opts.external_acceleration_mps2),
-        opts.min_specific_thrust_mps2,
-        opts.min_one_plus_cos_tilt,
-        *out,
-    )
-    return bad, code, out
+    cache = np.empty((n if keep else 0, N_CACHE))
+    guards = (float(opts.min_specific_thrust_mps2), float(opts.min_one_plus_cos_tilt))
+    consts = pack_vehicle(params, opts.external_acceleration_mps2)
+    bad, code = flat_forward(flat_derivatives(f), consts, guards, st, cache)
+    return bad, code, st, cache
 
 
 def flat_state(params: VehicleParams, flat: FlatOutputs, options: FlatnessOptions | None = None) -> FlatState:
@@ -177,7 +176,8 @@ def flat_state(params: VehicleParams, flat: FlatOutputs, options: FlatnessOption
     """
     opts = options or FlatnessOptions()
     f = flat
-    bad, code, (quat, om, omd, thrust, torque, rf, cos_tilt, servo, rate, _) = _forward(params, f, opts)
+    bad, code, out, _ = _forward(params, f, opts)
+    quat, om, omd, thrust, torque, rf, cos_tilt, servo, rate = out
     if code == 1:
         t = (
             f.acceleration_mps2[bad]
@@ -223,25 +223,12 @@ def flat_state_vjp(
     f = state.flat
     n = f.num_samples
     opts = options or FlatnessOptions()
-    cache = _forward(params, f, opts, keep=True)[2][-1]  # the forward's intermediate values, which the VJP reads
+    cache = _forward(params, f, opts, keep=True)[3]  # the forward's intermediate values, which the VJP reads
 
     def g(x, shape):
         return np.zeros(shape) if x is None else np.ascontiguousarray(x, dtype=float)
 
-    out = FlatOutputsGrad(*(np.empty((n, 3)) for _ in range(4)), *(np.empty(n) for _ in range(7)))
-    flat_backward(
-        f.velocity_mps,
-        f.acceleration_mps2,
-        f.jerk_mps3,
-        f.snap_mps4,
-        f.yaw_rad,
-        f.yaw_rate_radps,
-        f.yaw_acc_radps2,
-        f.arm_length_m,
-        f.arm_rate_mps,
-        f.arm_acc_mps2,
-        f.arm_jerk_mps3,
-        pack_vehicle(params, opts.external_acceleration_mps2),
+    grads = StateGrads(
         g(grad.thrust_n, n),
         g(grad.body_rate_radps, (n, 3)),
         g(grad.body_acc_radps2, (n, 3)),
@@ -251,17 +238,9 @@ def flat_state_vjp(
         np.zeros((n, 3)),
         g(grad.servo_angle_rad, n),
         g(grad.servo_rate_radps, n),
-        out.velocity_mps,
-        out.acceleration_mps2,
-        out.jerk_mps3,
-        out.snap_mps4,
-        out.yaw_rad,
-        out.yaw_rate_radps,
-        out.yaw_acc_radps2,
-        out.arm_length_m,
-        out.arm_rate_mps,
-        out.arm_acc_mps2,
-        out.arm_jerk_mps3,
-        cache,
     )
-    return out
+    out = np.zeros((5, 5, n))
+    flat_backward(flat_derivatives(f), pack_vehicle(params, opts.external_acceleration_mps2), grads, out, cache)
+    vectors = (np.ascontiguousarray(out[k, :3].T) for k in (1, 2, 3, 4))
+    yaw = (out[k, 4].copy() for k in range(3))
+    return FlatOutputsGrad(*vectors, *yaw, *(out[k, 3].copy() for k in range(4)))

@@ -124,16 +124,12 @@ def trackable_planner_options(
     win back the lap time the margins cost."""
     m = margins or TrackingMargins()
     base = planner_options or PlannerOptions()
-    defaults = PlannerOptions()
-    if (base.refine_pieces, base.refine_rotation_per_piece_rad) == (
+    defaults = PlannerOptions().stages
+    if (base.stages.refine_pieces, base.stages.refine_rotation_per_piece_rad) == (
         defaults.refine_pieces,
         defaults.refine_rotation_per_piece_rad,
     ):
-        base = dataclasses.replace(
-            base,
-            refine_pieces=int(TRACKING_REFINEMENT["refine_pieces"]),
-            refine_rotation_per_piece_rad=TRACKING_REFINEMENT["refine_rotation_per_piece_rad"],
-        )
+        base = base.updated(**TRACKING_REFINEMENT)
     floor = m.rotor_floor
     if vehicle is not None:
         hover = vehicle.hover_rotor_thrust_n(base.external_acceleration_mps2)
@@ -145,12 +141,12 @@ def trackable_planner_options(
     def at_least(value: float | None, floor: float) -> float:
         return floor if value is None else max(value, floor)
 
-    return dataclasses.replace(
-        base,
-        constraint_margin=at_least(base.constraint_margin, m.other),
-        rotor_floor_margin=at_least(base.rotor_floor_margin, floor),
-        rotor_ceiling_margin=at_least(base.rotor_ceiling_margin, m.rotor_ceiling),
-        clearance_margin_m=max(base.clearance_margin_m or 0.0, m.clearance_m),
+    mg = base.margins
+    return base.updated(
+        constraint_margin=at_least(mg.constraint_margin, m.other),
+        rotor_floor_margin=at_least(mg.rotor_floor_margin, floor),
+        rotor_ceiling_margin=at_least(mg.rotor_ceiling_margin, m.rotor_ceiling),
+        clearance_margin_m=max(mg.clearance_margin_m or 0.0, m.clearance_m),
         clip_clearance_margin=True,
     )
 

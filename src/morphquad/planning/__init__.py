@@ -1,9 +1,10 @@
 """Time-optimal morphing-aware trajectory planning (paper Sec. III).
 
-Layers, each importing only the ones above it (``planning/README.md``):
+Layers, each importing only the ones listed before it (``planning/README.md``):
 
-* ``options``, ``result``, ``polynomial``, ``plan_file``: the options, the result objects, the
-  piecewise-polynomial trajectory and the ``plan.npz`` file (light: no numba);
+* ``options``, ``solver_options``, ``result``, ``polynomial``, ``plan_file``: the options, the
+  result objects, the piecewise-polynomial trajectory and the ``plan.npz`` file (light: they load
+  no compiled kernel);
 * ``kernels/``: the compiled cost (numba): sampling, penalty, the unconstraining maps, MINCO, the
   fused cost and gradient, the decision-vector assembly, and the thread tuner that runs it;
 * ``problem/``: what the optimiser solves, set up in Python: the crossings (gates), the

@@ -66,7 +66,7 @@ def build(params: dict[str, Any]):
             model = dataclasses.replace(model, **changes)
         except (TypeError, ValueError) as exc:
             raise OptionsError(f"vehicle override {over}: {exc}") from None
-    popts = PlannerOptions(**{k[8:]: v for k, v in params.items() if k.startswith("planner.")})
+    popts = PlannerOptions.from_mapping({k[8:]: v for k, v in params.items() if k.startswith("planner.")})
     cond = condition(str(params["condition"])) if "condition" in params else Condition(name="custom", description="")
     cov: dict[str, Any] = {k[6:]: float(v) for k, v in params.items() if k.startswith("plant.")}
     for k in ("sensors", "plant"):

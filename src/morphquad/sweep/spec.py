@@ -36,7 +36,8 @@ Fields:
 ``disturbance_mps2``               uniform disturbance amplitude per axis
 ``controller``                     ``improved`` or ``paper``
 ``controller.tilt_max_deg``        the controller's tilt bound
-``planner.<field>``                a :class:`~morphquad.planning.options.PlannerOptions` field
+``planner.<key>``                  a planner option by its flat key
+                                   (:data:`~morphquad.planning.options.FLAT_KEYS`)
 ``seed``                           the flight seed (usually from ``seeds``)
 =================================  ===============================================================
 
@@ -92,12 +93,9 @@ def field_problem(name: str) -> str | None:
             else f"'{tail}' is not a vehicle field (one of {', '.join(vehicle_fields())})"
         )
     if head == "planner" and tail:
-        import dataclasses
+        from morphquad.planning.options import FLAT_KEYS
 
-        from morphquad.planning.options import PlannerOptions
-
-        names = {f.name for f in dataclasses.fields(PlannerOptions)}
-        return None if tail in names else f"'{tail}' is not a planner option"
+        return None if tail in FLAT_KEYS else f"'{tail}' is not a planner option"
     return (
         f"unknown field {name!r} (known: {', '.join(TOP_FIELDS)}, vehicle.<field>, plant.<"
         f"{'|'.join(PLANT_SCALES)}>, planner.<option>)"

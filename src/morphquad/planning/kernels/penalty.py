@@ -35,8 +35,13 @@ def smoothed_l1(x, mu):
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _term(x, r, i, j, mu, lam, rho, viol):
-    """Penalty of one normalised violation ``x``: smoothed L1 (rho <= 0) or PHR augmented Lagrangian."""
+def _term(x, terms, r, i, j):
+    """Penalty of one normalised violation ``x`` of row ``r`` at sample ``i``, slot ``j``:
+    smoothed L1 (rho <= 0) or PHR augmented Lagrangian (which records ``x``).
+
+    ``terms`` is ``(mu, rho, lam, viol)``: the smoothed L1's width, the augmented Lagrangian's
+    rho and the sub-interval's multipliers and recorded values, each (R, J, slots)."""
+    mu, rho, lam, viol = terms
     if rho <= 0.0:
         return smoothed_l1(x, mu)
     viol[r, i, j] = x
@@ -48,38 +53,18 @@ def _term(x, r, i, j, mu, lam, rho, viol):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def penalty_kernel(
-    table,
-    mu,
-    lam,
-    rho,
-    viol,
-    sw,
-    f,
-    cos_tilt,
-    servo,
-    servo_rate,
-    omega,
-    thrust,
-    pos,
-    vel,
-    ell,
-    total,
-    g_f,
-    g_cos,
-    g_servo,
-    g_rate,
-    g_om,
-    g_thrust,
-    g_z,
-    g_v,
-    g_l,
-):
+def penalty_kernel(table, terms, sw, der, st, total, g, gd):
     """Evaluate every penalty row of ``table`` (kind, limit, scale, sign, weight) on every sample.
 
-    Outputs (zeroed by the caller) receive per-sample penalty and gradients.
+    ``terms`` as :func:`_term`'s; ``sw`` (J,) the samples' quadrature weights; ``der`` the flat
+    outputs (:mod:`morphquad.flatness.kernels`' layout) and ``st`` their
+    :data:`~morphquad.flatness.kernels.StateArrays`.  Adds each sample's penalty into ``total``
+    (J,), its gradients with respect to the map's outputs into ``g``
+    (:data:`~morphquad.flatness.kernels.StateGrads`) and those with respect to flat outputs into
+    ``gd`` (:data:`~morphquad.planning.kernels.bundles.FlatGrads`).
     """
     nsamp = sw.size
+    f, om_all = st.rotor_thrust, st.omega
     for r in range(table.shape[0]):
         kind = int(table[r, 0])
         lim, scale, sign, w = table[r, 1], table[r, 2], table[r, 3], table[r, 4]
@@ -87,74 +72,79 @@ def penalty_kernel(
             ws = w * sw[i]
             if kind == K_ROTOR:
                 for j in range(4):
-                    v, dv = _term(sign * (f[i, j] - lim) / scale, r, i, j, mu, lam, rho, viol)
+                    v, dv = _term(sign * (f[i, j] - lim) / scale, terms, r, i, j)
                     total[i] += ws * v
-                    g_f[i, j] += ws * dv * sign / scale
+                    g.rotor_thrust[i, j] += ws * dv * sign / scale
             elif kind == K_ARM:
-                v, dv = _term(sign * (ell[i] - lim) / scale, r, i, 0, mu, lam, rho, viol)
+                v, dv = _term(sign * (der[0, 3, i] - lim) / scale, terms, r, i, 0)
                 total[i] += ws * v
-                g_l[i] += ws * dv * sign / scale
+                gd.arm[i] += ws * dv * sign / scale
             elif kind == K_SERVO:
-                v, dv = _term(sign * (servo[i] - lim) / scale, r, i, 0, mu, lam, rho, viol)
+                v, dv = _term(sign * (st.servo[i] - lim) / scale, terms, r, i, 0)
                 total[i] += ws * v
-                g_servo[i] += ws * dv * sign / scale
+                g.servo[i] += ws * dv * sign / scale
             elif kind == K_SERVO_RATE:
-                q = servo_rate[i]
-                v, dv = _term((q * q - lim * lim) / (lim * lim), r, i, 0, mu, lam, rho, viol)
+                q = st.servo_rate[i]
+                v, dv = _term((q * q - lim * lim) / (lim * lim), terms, r, i, 0)
                 total[i] += ws * v
-                g_rate[i] += ws * dv * 2.0 * q / (lim * lim)
+                g.servo_rate[i] += ws * dv * 2.0 * q / (lim * lim)
             elif kind == K_SPEED:
-                v2 = vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2
-                v, dv = _term((v2 - lim * lim) / (lim * lim), r, i, 0, mu, lam, rho, viol)
+                v2 = der[1, 0, i] ** 2 + der[1, 1, i] ** 2 + der[1, 2, i] ** 2
+                v, dv = _term((v2 - lim * lim) / (lim * lim), terms, r, i, 0)
                 total[i] += ws * v
                 for d in range(3):
-                    g_v[i, d] += ws * dv * 2.0 * vel[i, d] / (lim * lim)
+                    gd.velocity[i, d] += ws * dv * 2.0 * der[1, d, i] / (lim * lim)
             elif kind == K_TILT:
-                v, dv = _term(lim - cos_tilt[i], r, i, 0, mu, lam, rho, viol)  # lim holds cos(max tilt)
+                v, dv = _term(lim - st.cos_tilt[i], terms, r, i, 0)  # lim holds cos(max tilt)
                 total[i] += ws * v
-                g_cos[i] -= ws * dv
+                g.cos_tilt[i] -= ws * dv
             elif kind == K_RATE_X or kind == K_RATE_Y or kind == K_RATE_Z:
                 ax = kind - K_RATE_X
-                om = omega[i, ax]
-                v, dv = _term((om * om - lim * lim) / (lim * lim), r, i, 0, mu, lam, rho, viol)
+                om = om_all[i, ax]
+                v, dv = _term((om * om - lim * lim) / (lim * lim), terms, r, i, 0)
                 total[i] += ws * v
-                g_om[i, ax] += ws * dv * 2.0 * om / (lim * lim)
+                g.omega[i, ax] += ws * dv * 2.0 * om / (lim * lim)
             elif kind == K_HEIGHT:
-                v, dv = _term(sign * (pos[i, 2] - lim) / scale, r, i, 0, mu, lam, rho, viol)
+                v, dv = _term(sign * (der[0, 2, i] - lim) / scale, terms, r, i, 0)
                 total[i] += ws * v
-                g_z[i] += ws * dv * sign / scale
+                gd.height[i] += ws * dv * sign / scale
             elif kind == K_THRUST:
-                v, dv = _term(sign * (thrust[i] - lim) / scale, r, i, 0, mu, lam, rho, viol)
+                v, dv = _term(sign * (st.thrust[i] - lim) / scale, terms, r, i, 0)
                 total[i] += ws * v
-                g_thrust[i] += ws * dv * sign / scale
+                g.thrust[i] += ws * dv * sign / scale
 
 
 @numba.njit(cache=True, error_model="numpy")
-def gate_penalty(table, r, mu, lam, rho, viol, j, sw, pos, quat, ell, edges, frame_margin, g_pos, g_l, g_zb):
+def gate_penalty(table, r, terms, j, sw, der, st, gate, gd, g):
     """The frame-fit constraint of a planar gate at sample ``j`` (the crossing), one term per edge:
 
     ``h_k = (u_k . p - d'_k + (l + frame_margin) sqrt(1 - (u_k . z_b)^2) - lim) / scale``, with
-    ``d'_k = d_k + u_k . c`` folded into ``edges[k, 3]`` (world offsets), ``z_b`` the body z axis
-    from the quaternion and ``lim`` (the row's limit, <= 0) the tightening in metres.  Returns the
-    penalty; adds the gradients w.r.t. position, arm length and body z axis.  Edges with a zero
+    ``d'_k = d_k + u_k . c`` folded into the edges' offsets (world), ``z_b`` the body z axis from
+    the quaternion ``st.quat`` and ``lim`` (the row's limit, <= 0) the tightening in metres.
+    ``gate`` is ``(edges (V, 4), frame_margin)``; ``terms`` as :func:`_term`'s, ``sw`` the
+    sample's weight.  Returns the penalty; adds the gradients with respect to the position and
+    the arm length into ``gd`` and to the body z axis into ``g.body_z``.  Edges with a zero
     normal are unused rows.
     """
+    edges, frame_margin = gate
     lim, scale, w = table[r, 1], table[r, 2], table[r, 4]
+    quat = st.quat
     qw, qx, qy, qz = quat[j, 0], quat[j, 1], quat[j, 2], quat[j, 3]
     z0 = 2.0 * (qx * qz + qw * qy)
     z1 = 2.0 * (qy * qz - qw * qx)
     z2 = 1.0 - 2.0 * (qx * qx + qy * qy)
-    le = ell[j] + frame_margin
+    le = der[0, 3, j] + frame_margin
     ws = w * sw
     total = 0.0
+    g_pos, g_l, g_zb = gd.position, gd.arm, g.body_z
     for k in range(edges.shape[0]):
         u0, u1, u2, dk = edges[k, 0], edges[k, 1], edges[k, 2], edges[k, 3]
         if u0 == 0.0 and u1 == 0.0 and u2 == 0.0:
             continue
         uz = u0 * z0 + u1 * z1 + u2 * z2
         root = math.sqrt(max(1.0 - uz * uz, 1e-12))
-        h = (u0 * pos[j, 0] + u1 * pos[j, 1] + u2 * pos[j, 2] - dk + le * root - lim) / scale
-        v, dv = _term(h, r, j, k, mu, lam, rho, viol)
+        h = (u0 * der[0, 0, j] + u1 * der[0, 1, j] + u2 * der[0, 2, j] - dk + le * root - lim) / scale
+        v, dv = _term(h, terms, r, j, k)
         total += ws * v
         gs = ws * dv / scale
         g_pos[j, 0] += gs * u0

@@ -1,31 +1,27 @@
-"""Thread count of the fused cost kernel, chosen by timing it (robust to a busy machine).
+"""Thread count of the planner's cost kernel, chosen by timing it (robust to a busy machine).
 
-The fused kernel shares the pieces out over numba's threads with a static split, and numba's
-OpenMP layer spin-waits at the end of each parallel region.  When another process holds one of
-the cores, the thread that lands on it is descheduled for whole time slices while the other
-spins: measured on 2 cores, the refined Split-S plan went from 1.1 s to 5.9 s (median of 5;
-``benchmarks/busy_core.py``) although one thread alone needs 1.2 s under the same load.
+The cost kernel shares the pieces out over numba's threads with a static split, and numba's
+threading layer spin-waits at the end of each parallel region.  When another process holds one
+of the cores, the thread that lands on it is descheduled for whole time slices while the other
+spins, and a plan can take several times as long as with one thread
+(``benchmarks/busy_core.py`` measures it).
 
-:class:`ThreadTuner` keeps the faster of "all threads" and "one thread": it runs at the current
+:class:`ThreadTuner` keeps the faster of "all threads" and "one thread".  It runs at the current
 choice, and every ``interval`` calls it probes the other for ``probe_calls`` calls and compares
 the mean periods (start to next start) of the probe and of every call at the current choice since
-the last probe (the six calls just before it often held none of a busy core's slow calls: the
-refined Split-S then ran 600 calls at two threads, 2.0 s against 0.7 s).  The first
-probe comes after ``probe_calls`` calls (a busy core costs most at the start).  A probe call that
-takes more than twice the current mean has lost a time slice: the probe ends at once as lost.
-A lost probe multiplies the interval by 4, and so does one clearly slower (its mean above
-``slow_ratio`` times the current one; a probe of fewer threads ends as such after
-``early_calls`` calls), one that was merely slower by 2 (up to ``max_interval``), so a steady
-machine pays a few slow calls per thousand (the one-shot Split-S: 12 of 338 calls at one thread,
-35 before the early end; median plan 142 -> 134 ms, alternating in one process); a probe that wins
-switches and resets the interval to ``probe_every``, so the planner follows the load; a probe of
-more threads lasts at least ``probe_min_s`` (a short one is won by luck on a busy core).  A call at
-another thread count than the call before it is not timed (its threads were asleep), nor is the
-gap around a call outside the optimiser (``timed=False``): a slow first call (1.4 ms against
-0.13 ms) once made the one-shot Split-S plan switch to one thread on an idle machine (86 ms
-against 66 ms at two threads).  Measured (``benchmarks/busy_core.py``, refined Split-S, median of
-5, two runs): one core busy 0.70-0.73 s, 1.06-1.08x the idle one-thread time (0.66-0.68 s; idle
-with both threads 0.45-0.47 s).
+the last probe (not only the few calls just before it, which on a busy core often hold none of
+its slow calls).  The first probe comes after ``probe_calls`` calls (a busy core costs most at
+the start).  A probe call that takes more than twice the current mean has lost a time slice: the
+probe ends at once as lost.  A lost probe multiplies the interval by 4, and so does one clearly
+slower (its mean above ``slow_ratio`` times the current one; a probe of fewer threads ends as
+such after ``early_calls`` calls), one that was merely slower by 2 (up to ``max_interval``), so a
+steady machine pays a few slow calls per thousand; a probe that wins switches and resets the
+interval to ``probe_every``, so the planner follows the load; a probe of more threads lasts at
+least ``probe_min_s`` (a short one is won by luck on a busy core).  A call at another thread
+count than the call before it is not timed (its threads were asleep, and their first call is
+about ten times slower than the next ones), nor is the gap around a call outside the optimiser
+(``timed=False``), whose slow first call would otherwise decide the choice.
+
 The tuner belongs to the planning run (a refinement stage adopts its coarse stage's tuner, see
 :meth:`ThreadTuner.rebase`; no global state); numba's thread count is set only around the kernel
 call and restored after it, and the cost is bit-identical for any thread count.
@@ -53,8 +49,7 @@ class ThreadTuner:
         Calls between probes after a switch (default 64).
     probe_calls : int
         Calls per probe (default 6).  Mean periods are compared, since on a busy core the cost
-        is a heavy tail of calls that lose a whole time slice (median 0.9 ms, mean 3.1 ms per
-        refined Split-S call).
+        is a heavy tail of calls that lose a whole time slice (the mean a few times the median).
     max_interval : int
         Longest interval between probes (default 4096).
     win_ratio : float
@@ -63,14 +58,13 @@ class ThreadTuner:
         A probe of more threads than the current choice also lasts at least this long (default
         0.04 s, a few of the scheduler's periods): on a busy core a run of calls that miss the other
         process is common over a millisecond and rare over tens of them, so a short probe of two
-        threads won by luck and then ran the plan's next stage at the slow choice (measured: busy
-        median 1.87 s against 0.69 s at one thread for the refined Split-S).  A probe of fewer
+        threads can win by luck and run the plan's next stage at the slow choice.  A probe of fewer
         threads needs no such length: its risk is a lost time slice, which ends it at once.
     slow_ratio : float
         A probe whose mean period exceeds this multiple of the current choice's is clearly slower
         (default 1.25): its interval grows 4x instead of 2x, and a probe of fewer threads ends
-        after ``early_calls`` calls (default 3).  On an idle 2-core machine one thread is
-        1.4-1.7x slower; on a busy one the probe of one thread is the faster and runs in full.
+        after ``early_calls`` calls (default 3).  On an idle machine one thread is clearly slower and
+        its probe ends early; on a busy one the probe of one thread is the faster and runs in full.
     early_calls : int
         See ``slow_ratio``.
     clock : callable
@@ -144,7 +138,7 @@ class ThreadTuner:
         mean = statistics.fmean(self._probe)
         slower = mean > self.slow_ratio * base
         # fewer threads, clearly slower after a few calls: an idle machine, where every probe call
-        # costs (a one-shot Split-S spent 35 of its 338 calls probing one thread, 5 % of its time)
+        # costs (a full probe of one thread would take a noticeable share of a one-shot plan)
         early = n_threads < self.current and len(self._probe) >= self.early_calls and slower
         short = len(self._probe) < self.probe_calls or (
             n_threads > self.current and math.fsum(self._probe) < self.probe_min_s
@@ -166,7 +160,7 @@ class ThreadTuner:
         caller's serial work, which OpenMP threads still spinning after a parallel region slow
         down on a busy machine as much as they slow the region itself.  Not counted: the period
         of a call made at another thread count than the call before it (threads woken from their
-        sleep: measured 1.4 ms against 0.13 ms for the next calls), and anything across an
+        sleep: their first call is about ten times slower than the next ones), and anything across an
         untimed call (``timed=False``: a call outside the optimiser's loop, followed by other work
         of the caller's; it runs at the current choice and never probes).
         """

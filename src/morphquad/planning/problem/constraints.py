@@ -50,6 +50,43 @@ class _Spec:
     sign: float  # +1: quantity <= limit ; -1: quantity >= limit
 
 
+def _arm_specs(v: VehicleParams, mg: float) -> list[_Spec]:
+    """The arm-length range and the servo's angle and rate (``mg`` = 1 - margin) of a morphing vehicle."""
+    arm = v.arm
+    assert arm is not None  # morphing implies an arm mechanism
+    l_rng = v.arm_length_max_m - v.arm_length_min_m
+    a_rng = arm.servo_angle_max_rad - arm.servo_angle_min_rad
+    rate = arm.servo_rate_max_radps
+    return [
+        _Spec("arm_length_max", "m", v.arm_length_max_m, l_rng, 5e-4, 1.0),
+        _Spec("arm_length_min", "m", v.arm_length_min_m, l_rng, 5e-4, -1.0),
+        _Spec("servo_angle_max", "rad", arm.servo_angle_max_rad, a_rng, 0.005 * a_rng, 1.0),
+        _Spec("servo_angle_min", "rad", arm.servo_angle_min_rad, a_rng, 0.005 * a_rng, -1.0),
+        _Spec("servo_rate", "rad/s", mg * rate, rate, 0.005 * rate, 1.0),
+    ]
+
+
+def _limit_specs(limits: Limits, rates: np.ndarray | None, mg: float) -> list[_Spec]:
+    """The scenario's extra limits (speed, tilt, the body rates ``rates`` (3,) rad/s, height,
+    total thrust), ``mg`` = 1 - margin."""
+    specs = []
+    if limits.max_speed_mps is not None:
+        v = limits.max_speed_mps
+        specs.append(_Spec("speed", "m/s", mg * v, v, 0.005 * v, 1.0))
+    if limits.max_tilt_deg is not None:
+        specs.append(_Spec("tilt", "deg", mg * limits.max_tilt_deg, 1.0, 0.005 * limits.max_tilt_deg, 1.0))
+    if rates is not None:
+        for k, ax in enumerate("xyz"):
+            w = float(rates[k])
+            specs.append(_Spec(f"body_rate_{ax}", "rad/s", mg * w, w, 0.005 * w, 1.0))
+    if limits.min_height_m is not None:
+        specs.append(_Spec("min_height", "m", limits.min_height_m, 1.0, 1e-3, -1.0))
+    if limits.max_total_thrust_n is not None:
+        t = limits.max_total_thrust_n
+        specs.append(_Spec("total_thrust", "N", mg * t, t, 0.005 * t, 1.0))
+    return specs
+
+
 class ConstraintSet:
     """The constraints in force for a vehicle, extra limits and a mode.
 
@@ -101,32 +138,7 @@ class ConstraintSet:
             _Spec("rotor_thrust_min", "N", f_lo + m_lo, f_rng, rotor_tolerance * f_hi, -1.0),
         ]
         if self.morphing:
-            arm = v.arm
-            assert arm is not None  # morphing implies an arm mechanism
-            l_rng = v.arm_length_max_m - v.arm_length_min_m
-            a_rng = arm.servo_angle_max_rad - arm.servo_angle_min_rad
-            specs += [
-                _Spec("arm_length_max", "m", v.arm_length_max_m, l_rng, 5e-4, 1.0),
-                _Spec("arm_length_min", "m", v.arm_length_min_m, l_rng, 5e-4, -1.0),
-                _Spec("servo_angle_max", "rad", arm.servo_angle_max_rad, a_rng, 0.005 * a_rng, 1.0),
-                _Spec("servo_angle_min", "rad", arm.servo_angle_min_rad, a_rng, 0.005 * a_rng, -1.0),
-                _Spec(
-                    "servo_rate",
-                    "rad/s",
-                    mg * arm.servo_rate_max_radps,
-                    arm.servo_rate_max_radps,
-                    0.005 * arm.servo_rate_max_radps,
-                    1.0,
-                ),
-            ]
-        if limits.max_speed_mps is not None:
-            specs.append(
-                _Spec(
-                    "speed", "m/s", mg * limits.max_speed_mps, limits.max_speed_mps, 0.005 * limits.max_speed_mps, 1.0
-                )
-            )
-        if limits.max_tilt_deg is not None:
-            specs.append(_Spec("tilt", "deg", mg * limits.max_tilt_deg, 1.0, 0.005 * limits.max_tilt_deg, 1.0))
+            specs += _arm_specs(v, mg)
         rates = None
         if v.max_body_rate_radps is not None:
             rates = np.asarray(v.max_body_rate_radps, dtype=float)
@@ -134,26 +146,7 @@ class ConstraintSet:
             lim = np.full(3, limits.max_body_rate_radps)
             rates = lim if rates is None else np.minimum(rates, lim)
         self._rates = rates
-        if rates is not None:
-            for k, ax in enumerate("xyz"):
-                specs.append(
-                    _Spec(
-                        f"body_rate_{ax}", "rad/s", mg * float(rates[k]), float(rates[k]), 0.005 * float(rates[k]), 1.0
-                    )
-                )
-        if limits.min_height_m is not None:
-            specs.append(_Spec("min_height", "m", limits.min_height_m, 1.0, 1e-3, -1.0))
-        if limits.max_total_thrust_n is not None:
-            specs.append(
-                _Spec(
-                    "total_thrust",
-                    "N",
-                    mg * limits.max_total_thrust_n,
-                    limits.max_total_thrust_n,
-                    0.005 * limits.max_total_thrust_n,
-                    1.0,
-                )
-            )
+        specs += _limit_specs(limits, rates, mg)
         if gate_frame:
             specs.append(_Spec("gate_frame", "m", 0.0, self.GATE_FRAME_SCALE_M, 1e-6, 1.0))
         self.specs = tuple(specs)

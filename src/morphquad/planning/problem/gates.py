@@ -96,6 +96,22 @@ def _widest_span(opening: np.ndarray) -> float:
     return float(np.sqrt((d**2).sum(axis=2)).max())
 
 
+@dataclass(frozen=True)
+class _Fit:
+    """What deciding one crossing needs: the arm range (m), the frame's reach beyond the arm (m),
+    the margins and the gate model."""
+
+    arm_min: float
+    arm_max: float
+    frame_margin: float
+    morphing: bool
+    fixed_arm: float
+    clearance_margin_m: float
+    r_floor_m: float
+    clip_margin: bool
+    point_gates: bool
+
+
 def gate_set(
     scenario: Scenario,
     vehicle: VehicleParams,
@@ -117,104 +133,116 @@ def gate_set(
     InfeasibleProblemError
         A ball or gate no allowed arm length (and attitude) can pass, naming it and the numbers.
     """
-    arm_min = vehicle.arm_length_min_m if morphing else fixed_arm
-    arm_max = vehicle.arm_length_max_m if morphing else fixed_arm
-    fm = float(vehicle.frame_margin_m)
+    fit = _Fit(
+        arm_min=vehicle.arm_length_min_m if morphing else fixed_arm,
+        arm_max=vehicle.arm_length_max_m if morphing else fixed_arm,
+        frame_margin=float(vehicle.frame_margin_m),
+        morphing=morphing,
+        fixed_arm=fixed_arm,
+        clearance_margin_m=clearance_margin_m,
+        r_floor_m=r_floor_m,
+        clip_margin=clip_margin,
+        point_gates=point_gates,
+    )
     rows: list[dict[str, Any]] = []
     problems: list[tuple[int, str]] = []  # one per impassable crossing; the first is raised, the count told
     items = crossings(scenario)
     for c in items:
-        i = c.waypoint
         base: dict[str, Any] = dict(
-            center=c.center_m, hole=c.radius_m, waypoint=i, section=c.section, verts=None, edges=None
+            center=c.center_m, hole=c.radius_m, waypoint=c.waypoint, section=c.section, verts=None, edges=None
         )
-        if c.is_ball and point_gates:  # TOGT's ball: the centre anywhere within it, the arm at its longest
-            r = c.radius_m - clearance_margin_m
-            if r < r_floor_m:
-                problems.append(
-                    (
-                        i,
-                        f"waypoint {i} (centre {_fmt(c.center_m)}): radius {c.radius_m:g} m minus the "
-                        f"clearance margin leaves {r:.4f} m < r_floor {r_floor_m:g} m",
-                    )
-                )
-                continue
-            rows.append(dict(base, kind=BALL, radius=r + arm_max, r_min=r, r_max=r, qsize=3))
-            continue
-        if c.is_ball:
-            hole = c.radius_m - fm  # the frame reaches frame_margin beyond the arm
-            margin = float(clearance_margin_m)
-            room = max(hole - arm_min - r_floor_m - 1e-9, 0.0)
-            if clip_margin and room < margin - 5e-5:
-                log.warning(
-                    "waypoint %d (hole %.3f m) leaves %.1f mm of play: its clearance margin is %.1f mm instead "
-                    "of %.1f mm",
-                    i,
-                    hole,
-                    1e3 * room,
-                    1e3 * room,
-                    1e3 * margin,
-                )
-                margin = room
-            eff = hole - margin
-            r_max = eff - arm_min
-            r_min = max(eff - arm_max, r_floor_m) if morphing else r_max
-            if r_max < r_floor_m - 1e-12:
-                need = arm_min + fm + r_floor_m + clearance_margin_m
-                arm_txt = f"the shortest arm {arm_min:g} m" if morphing else f"the fixed arm {fixed_arm:g} m"
-                problems.append(
-                    (
-                        i,
-                        f"waypoint {i} (centre {_fmt(c.center_m)}, hole radius {c.radius_m:g} m) is impassable with "
-                        f"{arm_txt}: hole - arm - frame margin - clearance margin = {r_max:.4f} m < r_floor "
-                        f"{r_floor_m:g} m (needs a hole of at least {need:.4f} m)",
-                    )
-                )
-                continue
-            rows.append(dict(base, kind=BALL, radius=eff, r_min=min(r_min, r_max), r_max=r_max, qsize=3))
-            continue
-        assert c.opening_m is not None and c.rotation is not None  # a planar crossing
-        opening = shrink(c.opening_m, clearance_margin_m)
-        if shrink_problem(c.opening_m, clearance_margin_m):
-            problems.append(
-                (
-                    i,
-                    f"{c.label} ({c.shape} at {_fmt(c.center_m)}): its margins (the gate's margin_m + "
-                    f"{clearance_margin_m:g} m clearance) leave no opening",
-                )
-            )
-            continue
-        if not point_gates:  # the frame's narrowest footprint is a segment of 2 (l + frame margin)
-            reach = arm_min + fm
-            width = _widest_span(opening)
-            if 2.0 * reach > width:
-                problems.append(
-                    (
-                        i,
-                        f"{c.label} ({c.shape} at {_fmt(c.center_m)}) is impassable: the frame spans "
-                        f"{2 * reach:.3f} m even at knife edge ({'the shortest arm' if morphing else 'the fixed arm'} "
-                        f"{arm_min:g} m + frame margin {fm:g} m, twice); the opening's widest span after the margins "
-                        f"is {width:.3f} m",
-                    )
-                )
-                continue
-        verts = c.center_m + opening @ c.rotation[:, :2].T
-        rows.append(
-            dict(
-                base,
-                kind=PLANAR,
-                radius=0.0,
-                r_min=arm_min,
-                r_max=arm_max,
-                qsize=opening.shape[0],
-                verts=verts,
-                edges=world_edges(opening, c.rotation),
-            )
-        )
+        if c.is_ball and point_gates:
+            row = _point_ball(c, fit)
+        elif c.is_ball:
+            row = _ball(c, fit)
+        else:
+            row = _planar(c, fit)
+        if isinstance(row, str):
+            problems.append((c.waypoint, row))
+        else:
+            rows.append(dict(base, **row))
     if problems:
         bad = {wp for wp, _ in problems}
         more = f"; {len(bad)} of {len(scenario.waypoints)} waypoints are impassable" if len(bad) > 1 else ""
         raise InfeasibleProblemError(problems[0][1] + more)
+    return _pack(rows, items, fit)
+
+
+def _point_ball(c: Crossing, fit: _Fit) -> dict[str, Any] | str:
+    """TOGT's ball: the centre anywhere within it, the arm at its longest (or why not)."""
+    i = c.waypoint
+    r = c.radius_m - fit.clearance_margin_m
+    if r < fit.r_floor_m:
+        return (
+            f"waypoint {i} (centre {_fmt(c.center_m)}): radius {c.radius_m:g} m minus the "
+            f"clearance margin leaves {r:.4f} m < r_floor {fit.r_floor_m:g} m"
+        )
+    return dict(kind=BALL, radius=r + fit.arm_max, r_min=r, r_max=r, qsize=3)
+
+
+def _ball(c: Crossing, fit: _Fit) -> dict[str, Any] | str:
+    """A ball the whole frame passes (eqs. 9-11): the range of ``r = delta - l`` (or why none)."""
+    i = c.waypoint
+    hole = c.radius_m - fit.frame_margin  # the frame reaches frame_margin beyond the arm
+    margin = float(fit.clearance_margin_m)
+    room = max(hole - fit.arm_min - fit.r_floor_m - 1e-9, 0.0)
+    if fit.clip_margin and room < margin - 5e-5:
+        log.warning(
+            "waypoint %d (hole %.3f m) leaves %.1f mm of play: its clearance margin is %.1f mm instead of %.1f mm",
+            i,
+            hole,
+            1e3 * room,
+            1e3 * room,
+            1e3 * margin,
+        )
+        margin = room
+    eff = hole - margin
+    r_max = eff - fit.arm_min
+    r_min = max(eff - fit.arm_max, fit.r_floor_m) if fit.morphing else r_max
+    if r_max < fit.r_floor_m - 1e-12:
+        need = fit.arm_min + fit.frame_margin + fit.r_floor_m + fit.clearance_margin_m
+        arm_txt = f"the shortest arm {fit.arm_min:g} m" if fit.morphing else f"the fixed arm {fit.fixed_arm:g} m"
+        return (
+            f"waypoint {i} (centre {_fmt(c.center_m)}, hole radius {c.radius_m:g} m) is impassable with "
+            f"{arm_txt}: hole - arm - frame margin - clearance margin = {r_max:.4f} m < r_floor "
+            f"{fit.r_floor_m:g} m (needs a hole of at least {need:.4f} m)"
+        )
+    return dict(kind=BALL, radius=eff, r_min=min(r_min, r_max), r_max=r_max, qsize=3)
+
+
+def _planar(c: Crossing, fit: _Fit) -> dict[str, Any] | str:
+    """A planar gate: its opening shrunk by the margins, in world coordinates (or why it is
+    impassable)."""
+    assert c.opening_m is not None and c.rotation is not None  # a planar crossing
+    opening = shrink(c.opening_m, fit.clearance_margin_m)
+    if shrink_problem(c.opening_m, fit.clearance_margin_m):
+        return (
+            f"{c.label} ({c.shape} at {_fmt(c.center_m)}): its margins (the gate's margin_m + "
+            f"{fit.clearance_margin_m:g} m clearance) leave no opening"
+        )
+    if not fit.point_gates:  # the frame's narrowest footprint is a segment of 2 (l + frame margin)
+        reach = fit.arm_min + fit.frame_margin
+        width = _widest_span(opening)
+        if 2.0 * reach > width:
+            arm = "the shortest arm" if fit.morphing else "the fixed arm"
+            return (
+                f"{c.label} ({c.shape} at {_fmt(c.center_m)}) is impassable: the frame spans "
+                f"{2 * reach:.3f} m even at knife edge ({arm} {fit.arm_min:g} m + frame margin "
+                f"{fit.frame_margin:g} m, twice); the opening's widest span after the margins is {width:.3f} m"
+            )
+    return dict(
+        kind=PLANAR,
+        radius=0.0,
+        r_min=fit.arm_min,
+        r_max=fit.arm_max,
+        qsize=opening.shape[0],
+        verts=c.center_m + opening @ c.rotation[:, :2].T,
+        edges=world_edges(opening, c.rotation),
+    )
+
+
+def _pack(rows: list[dict[str, Any]], items: tuple[Crossing, ...], fit: _Fit) -> GateSet:
+    """The :class:`GateSet` of the crossings' rows (planar vertices and edges padded to one size)."""
     n = len(rows)
     vmax = max([MAX_VERTICES] + [r["qsize"] for r in rows if r["kind"] == PLANAR])
     verts = np.zeros((n, vmax, 3))
@@ -243,7 +271,7 @@ def gate_set(
         nvert=nvert,
         waypoint=col("waypoint", np.int64),
         section=col("section", np.int64),
-        frame=not point_gates,
-        frame_margin_m=fm,
+        frame=not fit.point_gates,
+        frame_margin_m=fit.frame_margin,
         crossings=items,
     )

@@ -13,7 +13,7 @@ from morphquad.errors import MorphquadError
 from morphquad.flatness.map import FlatnessOptions, flat_state
 from morphquad.model.params import VehicleParams
 from morphquad.planning.kernels.maps import ball_inverse, polygon_map, tau_from_time
-from morphquad.planning.options import PlannerOptions
+from morphquad.planning.options import GuessOptions
 from morphquad.planning.polynomial import PolyTrajectory
 from morphquad.planning.problem.gates import BALL, GateSet
 from morphquad.planning.problem.trajectory_problem import DIM, TrajectoryProblem
@@ -27,7 +27,7 @@ INITIAL_SLOWDOWNS = (1.0, 1.5, 2.25, 3.4, 5.0)
 
 
 def initial_guess(
-    problem: TrajectoryProblem, scenario: Scenario, gates: GateSet, opts: PlannerOptions, vehicle: VehicleParams
+    problem: TrajectoryProblem, scenario: Scenario, gates: GateSet, opts: GuessOptions, vehicle: VehicleParams
 ) -> np.ndarray:
     """The first decision vector: pass points toward the inside of each corner, a time per segment
     from a bang-bang estimate.  Where that allocation is so tight that the minimum-snap curve
@@ -49,7 +49,7 @@ def _initial_guess(
     problem: TrajectoryProblem,
     scenario: Scenario,
     gates: GateSet,
-    opts: PlannerOptions,
+    opts: GuessOptions,
     vehicle: VehicleParams,
     slowdown: float,
 ) -> np.ndarray:
@@ -174,11 +174,9 @@ def refined_guess(coarse: TrajectoryProblem, x_coarse: np.ndarray, fine: Traject
 
 DETOUR_FRACTION = 0.01
 """Lateral detour of the refinement's guess next to a gate the coarse plan's frame misses, as a
-fraction of the segment's length (:func:`_detour_for_roll`).  1 %: enough to break the symmetry
-(``narrow-multigate``, rigid: infeasible without it); 5 % asked for accelerations the refinement
-could not recover from after a two-piece coarse stage (multiprisma, whole frame: infeasible), and
-1 % plans the frame tracks faster (multiprisma 7.228 s, narrow-multigate rigid 11.82 s instead of
-13.42 s, slot rigid 2.19 s instead of 2.25 s)."""
+fraction of the segment's length (:func:`_detour_for_roll`): enough to break the symmetry of a
+level frame (``narrow-multigate``, rigid, is infeasible without it), small enough that the
+refinement does not start from accelerations it cannot recover from."""
 
 
 def _narrow_axis(vertices: np.ndarray, normal: np.ndarray) -> np.ndarray:

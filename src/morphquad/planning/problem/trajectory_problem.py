@@ -33,6 +33,7 @@ from morphquad.errors import FlatnessSingularityError, MincoSingularError, Optio
 from morphquad.flatness.map import FlatnessOptions
 from morphquad.model.packing import pack_vehicle
 from morphquad.planning.kernels.assembly import assemble, problem_kernel
+from morphquad.planning.kernels.bundles import GateFit, Geometry, Minco, Penalty, Quadrature
 from morphquad.planning.kernels.fused import MAX_ORDER
 from morphquad.planning.kernels.sampling import level_bases
 from morphquad.planning.kernels.threads import ThreadTuner
@@ -112,16 +113,6 @@ class VariableLayout:
         return np.concatenate([np.ravel(tau), np.ravel(q), np.ravel(s), np.ravel(xi), np.ravel(e), np.ravel(y)])
 
 
-@dataclass(frozen=True, kw_only=True)
-class CostOptions:
-    """Weights and sampling of the cost (all documented defaults; see :class:`PlannerOptions`)."""
-
-    samples_per_piece: int = 16
-    smoothing: float = 1e-2
-    energy_weight: float = 0.0
-    weights: dict | None = None
-
-
 @dataclass(frozen=True)
 class Evaluation:
     """Everything one cost evaluation produced (for reporting and the refinement stage)."""
@@ -150,7 +141,9 @@ class TrajectoryProblem:
     morphing : bool
     fixed_arm_m : float     arm length of a rigid plan
     s : int                 MINCO order
-    options : CostOptions
+    samples_per_piece : int   quadrature intervals per piece, eq. (15)
+    smoothing : float       width of the smoothed L1 (the penalty while ``rho == 0``)
+    energy_weight : float   weight of the control effort in the cost
     free_end_arm : bool
     plan_yaw : bool         plan the yaw as a fifth flat output (start yaw 0, the rest free)
     """
@@ -163,11 +156,13 @@ class TrajectoryProblem:
         tail,
         gates: GateSet,
         *,
-        pieces_per_segment: int,
+        pieces_per_segment: int | np.ndarray,
         morphing: bool,
         fixed_arm_m: float,
         s: int,
-        options: CostOptions,
+        samples_per_piece: int,
+        smoothing: float,
+        energy_weight: float,
         free_end_arm: bool,
         plan_yaw: bool = False,
         flat_options: FlatnessOptions | None = None,
@@ -194,7 +189,7 @@ class TrajectoryProblem:
         self.morphing = morphing
         self.fixed_arm_m = float(fixed_arm_m)
         self.s = s
-        self.options = options
+        self.smoothing, self.energy_weight = float(smoothing), float(energy_weight)
         self.layout = VariableLayout(self.M, n, morphing, free_end_arm and morphing, plan_yaw, int(gates.qsize.sum()))
         # the frame-fit rows of planar gates need one multiplier slot per edge
         self._frame_fit = gates.frame and gates.any_planar and "gate_frame" in constraints.names
@@ -204,15 +199,13 @@ class TrajectoryProblem:
         self.rho = 0.0  # 0: smoothed-L1 penalty; > 0: augmented Lagrangian with this rho
         self._n = 2 * s
         self._dtab = np.ascontiguousarray(derivative_table(self._n, max(MAX_ORDER + 1, self._n)))
-        self.set_samples(options.samples_per_piece)
+        self.set_samples(samples_per_piece)
         # row index of each waypoint among the M - 1 interior points
         self._wp_rows = np.cumsum(self.segment_pieces)[:-1] - 1
         mask = np.ones(self.M - 1, dtype=bool)
         mask[self._wp_rows] = False
         self._free_rows = np.flatnonzero(mask)
         self._weights = {name: 1.0 for name in constraints.names}
-        if options.weights:
-            self._weights.update(options.weights)
         self.tightening: dict[str, float] = {}
         self._table = constraints.kernel_table(self._weights)
         self.num_evaluations = 0
@@ -220,7 +213,10 @@ class TrajectoryProblem:
         self.tuner = tuner if tuner is not None else ThreadTuner(numba.get_num_threads())
         self.tuner.rebase()
         self._last_run: tuple[np.ndarray, np.ndarray] | None = None  # (x, coefficients) of the last cost call
-        self._geo = self._geometry_args()
+        self.geometry = self._geometry()
+        self._minco = Minco(self.s, self.head, self.tail, self._dtab, self.energy_weight)
+        fo = self.flat_options
+        self._guards = (float(fo.min_specific_thrust_mps2), float(fo.min_one_plus_cos_tilt))
 
     def set_samples(self, kappa: int) -> None:
         """Quadrature intervals per piece (``kappa + 1`` trapezoidal nodes), eq. (15); every piece
@@ -329,9 +325,9 @@ class TrajectoryProblem:
         self._table = self.constraints.kernel_table(self._weights, self.tightening)
 
     # ------------------------------------------------------------------ evaluation
-    def _geometry_args(self):
+    def _geometry(self) -> Geometry:
+        """The layout and the crossings' maps for the kernels, and the frame-fit rows."""
         lay, v = self.layout, self.vehicle
-        offsets = np.cumsum([0, *lay.sizes]).astype(np.int64)
         lo = v.arm_length_min_m if v.arm is not None else self.fixed_arm_m
         hi = v.arm_length_max_m if v.arm is not None else self.fixed_arm_m
         g = self.gates
@@ -342,61 +338,48 @@ class TrajectoryProblem:
         if self._frame_fit:
             planar = np.flatnonzero(g.kinds == PLANAR)
             piece_gate[self._wp_rows[planar]] = planar
-        self._piece_gate, self._gate_edges = piece_gate, edges
-        return (
-            offsets,
-            lay.free_dim,
-            self.centers,
-            self.r_min,
-            self.r_max,
-            self.radius,
-            self.morphing,
-            self.fixed_arm_m,
-            lo,
-            hi,
-            self._wp_rows.astype(np.int64),
-            self._free_rows.astype(np.int64),
-            g.kinds,
-            g.qoff,
-            np.ascontiguousarray(g.vertices),
-            g.nvert,
+        self._gate_fit = GateFit(piece_gate, edges, float(g.frame_margin_m))
+        return Geometry(
+            offsets=np.cumsum([0, *lay.sizes]).astype(np.int64),
+            free_dim=lay.free_dim,
+            centers=self.centers,
+            r_min=self.r_min,
+            r_max=self.r_max,
+            radius=self.radius,
+            morphing=self.morphing,
+            fixed_arm=self.fixed_arm_m,
+            arm_lo=float(lo),
+            arm_hi=float(hi),
+            wp_rows=self._wp_rows.astype(np.int64),
+            free_rows=self._free_rows.astype(np.int64),
+            kinds=g.kinds,
+            qoff=g.qoff,
+            verts=np.ascontiguousarray(g.vertices),
+            nvert=g.nvert,
         )
 
     def _run(self, x: np.ndarray, grad: np.ndarray, *, timed: bool = True):
         self.num_evaluations += 1
-        fo = self.flat_options
         coeffs = np.empty((self.M, self._n, self.dim))
+        xc = np.ascontiguousarray(x, dtype=float)
+        quad = Quadrature(self._sub_nodes, self._gamma, self._bases, self.levels)
+        pen = Penalty(self._table, self.smoothing, float(self.rho), self.multipliers, self.violations)
 
         def kernel(n_threads: int):
-            return problem_kernel(  # type: ignore[call-arg]  # numba dispatcher
-                np.ascontiguousarray(x, dtype=float),
-                *self._geo,
-                self._piece_gate,
-                self._gate_edges,
-                float(self.gates.frame_margin_m),
-                self.s,
-                self.head,
-                self.tail,
-                self._dtab,
-                self._sub_nodes,
-                self._gamma,
-                self._bases,
-                self.levels,
-                self._table,
-                self.options.smoothing,
-                self.multipliers,
-                self.rho,
-                self.violations,
+            return problem_kernel(
+                xc,
+                self.geometry,
+                self._minco,
+                quad,
+                pen,
                 self._consts,
-                self.options.energy_weight,
-                fo.min_specific_thrust_mps2,
-                fo.min_one_plus_cos_tilt,
-                coeffs,
-                grad,
+                self._guards,
+                self._gate_fit,
+                (coeffs, grad),
                 n_threads,
             )
 
-        code, bad, total_t, pen, energy = self.tuner.call(kernel, timed=timed)
+        code, bad, total_t, pen_value, energy = self.tuner.call(kernel, timed=timed)
         self._last_run = (np.array(x, dtype=float), coeffs) if code == 0 else None
         if code == 3:
             raise MincoSingularError("MINCO system singular (degenerate piece durations)")
@@ -406,10 +389,11 @@ class TrajectoryProblem:
                 "trajectory crosses a flatness singularity "
                 f"({'zero thrust' if code == 1 else 'inverted'}) at sample {bad}",
             )
-        return total_t, pen, energy, coeffs
+        return total_t, pen_value, energy, coeffs
 
     def cost_and_gradient(self, x: np.ndarray) -> tuple[float, np.ndarray]:
-        """Cost and gradient at ``x`` (one compiled call, :func:`~morphquad.planning.kernels.assembly.problem_kernel`).
+        """Cost and gradient at ``x`` (one compiled call,
+        :func:`~morphquad.planning.kernels.assembly.problem_kernel`).
 
         Raises
         ------
@@ -436,9 +420,7 @@ class TrajectoryProblem:
         last = self._last_run
         if last is not None and np.array_equal(last[0], x):
             self.tuner.pause()  # the caller's own work follows, as after an untimed call
-            durations = assemble(  # type: ignore[call-arg]  # numba dispatcher
-                np.ascontiguousarray(x, dtype=float), *self._geo, self.tail
-            )[0]
+            durations = assemble(np.ascontiguousarray(x, dtype=float), self.geometry, self.tail)[0]
             return PolyTrajectory(last[1], durations)
         ev = self.evaluate(x, need_grad=False)[2]
         return PolyTrajectory(ev.coefficients, ev.durations_s)
@@ -453,9 +435,7 @@ class TrajectoryProblem:
         """
         grad = np.empty(self.layout.size)
         total_t, pen, energy, coeffs = self._run(x, grad, timed=False)  # outside the optimiser's loop
-        durations, _, tail, p, ell = assemble(  # type: ignore[call-arg]  # numba dispatcher
-            np.ascontiguousarray(x, dtype=float), *self._geo, self.tail
-        )
+        durations, _, tail, p, ell = assemble(np.ascontiguousarray(x, dtype=float), self.geometry, self.tail)
         cost = total_t + pen + energy
         ev = Evaluation(cost, total_t, pen, energy, durations, coeffs, p, ell, float(tail[0, 3]))
         return cost, (grad if need_grad else None), ev

@@ -51,33 +51,7 @@ def validate_problem(
     InfeasibleProblemError
         Naming the waypoint or boundary, the value and the limit.
     """
-    weight = vehicle.weight_n
-    if limits.max_total_thrust_n is not None:
-        if limits.max_total_thrust_n <= weight:
-            raise InfeasibleProblemError(
-                f"limits.max_total_thrust_n = {limits.max_total_thrust_n:g} N is not above the weight "
-                f"m g = {weight:.3f} N of vehicle '{vehicle.name}': it cannot climb or turn"
-            )
-        floor = 4.0 * vehicle.rotor_thrust_min_n
-        if limits.max_total_thrust_n <= floor:
-            raise InfeasibleProblemError(
-                f"limits.max_total_thrust_n = {limits.max_total_thrust_n:g} N is below the rotors' minimum "
-                f"total thrust {floor:.3f} N"
-            )
-    if limits.min_height_m is not None:
-        z0 = limits.min_height_m
-        for label, b in (("start", scenario.start), ("end", scenario.end)):
-            if b.position_m[2] < z0:
-                raise InfeasibleProblemError(
-                    f"{label} position {_fmt(b.position_m)} m is below limits.min_height_m = {z0:g} m"
-                )
-        for i, w in enumerate(scenario.waypoints):
-            top = w.center_m[2] + float(max_center_offset_m[i])
-            if top < z0:
-                raise InfeasibleProblemError(
-                    f"waypoint {i} (centre {_fmt(w.center_m)} m) cannot be passed above limits.min_height_m = "
-                    f"{z0:g} m: the highest allowed centre position is z = {top:.3f} m"
-                )
+    _check_thrust_and_height(scenario, vehicle, limits, max_center_offset_m)
     ext = np.asarray(external_acceleration_mps2, dtype=float)
     for label, b in (("start", scenario.start), ("end", scenario.end)):
         need = vehicle.hover_rotor_thrust_n(ext, b.acceleration_mps2)
@@ -105,3 +79,35 @@ def validate_problem(
             pieces,
             0.02 * pieces,
         )
+
+
+def _check_thrust_and_height(scenario: Scenario, vehicle: VehicleParams, limits: Limits, max_center_offset_m) -> None:
+    """The total-thrust limit against the weight and the rotors' floor; the height limit against
+    the boundary states and the highest centre each waypoint allows."""
+    weight = vehicle.weight_n
+    if limits.max_total_thrust_n is not None:
+        if limits.max_total_thrust_n <= weight:
+            raise InfeasibleProblemError(
+                f"limits.max_total_thrust_n = {limits.max_total_thrust_n:g} N is not above the weight "
+                f"m g = {weight:.3f} N of vehicle '{vehicle.name}': it cannot climb or turn"
+            )
+        floor = 4.0 * vehicle.rotor_thrust_min_n
+        if limits.max_total_thrust_n <= floor:
+            raise InfeasibleProblemError(
+                f"limits.max_total_thrust_n = {limits.max_total_thrust_n:g} N is below the rotors' minimum "
+                f"total thrust {floor:.3f} N"
+            )
+    if limits.min_height_m is not None:
+        z0 = limits.min_height_m
+        for label, b in (("start", scenario.start), ("end", scenario.end)):
+            if b.position_m[2] < z0:
+                raise InfeasibleProblemError(
+                    f"{label} position {_fmt(b.position_m)} m is below limits.min_height_m = {z0:g} m"
+                )
+        for i, w in enumerate(scenario.waypoints):
+            top = w.center_m[2] + float(max_center_offset_m[i])
+            if top < z0:
+                raise InfeasibleProblemError(
+                    f"waypoint {i} (centre {_fmt(w.center_m)} m) cannot be passed above limits.min_height_m = "
+                    f"{z0:g} m: the highest allowed centre position is z = {top:.3f} m"
+                )

@@ -107,6 +107,31 @@ def _accept(s_mat, y_mat, newest, x, xn, g, gn, tolerance):
     return stored, _max_abs(gn) <= tolerance * max(1.0, _max_abs(xn))
 
 
+def _line_search(call, x, f, d, dg, step, opts: LbfgsOptions):
+    """Lewis-Overton's weak-Wolfe search along ``d`` (slope ``dg`` at ``x``, cost ``f``) from
+    ``step``: the last trial point, its cost and gradient, and whether it met both conditions."""
+    lo, hi = 0.0, np.inf
+    xn, fn, gn = x, np.inf, None
+    for _ in range(opts.max_line_search):
+        xn = _trial(x, step, d)
+        fn, gn = call(xn)
+        if not (fn <= f + opts.c1 * step * dg):
+            hi = step
+            if opts.interpolate and lo == 0.0 and np.isfinite(fn):
+                # minimiser of the quadratic through f, the slope dg at 0 and fn at step,
+                # kept within [0.1, 0.5] of the step (safeguarded backtracking)
+                curv = fn - f - dg * step
+                trial = -dg * step * step / (2.0 * curv) if curv > 0 else 0.5 * step
+                step = min(max(trial, 0.1 * step), 0.5 * step)
+                continue
+        elif float(np.dot(gn, d)) < opts.c2 * dg:
+            lo = step
+        else:
+            return xn, fn, gn, True
+        step = 0.5 * (lo + hi) if np.isfinite(hi) else 2.0 * lo
+    return xn, fn, gn, False
+
+
 class LbfgsStatus(str, Enum):
     """Why the optimiser stopped."""
 
@@ -192,26 +217,7 @@ def minimize_lbfgs(
             count = 0
             d, dg = -g, -float(np.dot(g, g))
         step = 1.0 if count else min(1.0, 1.0 / max(float(np.linalg.norm(g)), 1e-300))
-        lo, hi = 0.0, np.inf
-        accepted = False
-        for _ in range(opts.max_line_search):
-            xn = _trial(x, step, d)
-            fn, gn = call(xn)
-            if not (fn <= f + opts.c1 * step * dg):
-                hi = step
-                if opts.interpolate and lo == 0.0 and np.isfinite(fn):
-                    # minimiser of the quadratic through f, the slope dg at 0 and fn at step,
-                    # kept within [0.1, 0.5] of the step (safeguarded backtracking)
-                    curv = fn - f - dg * step
-                    trial = -dg * step * step / (2.0 * curv) if curv > 0 else 0.5 * step
-                    step = min(max(trial, 0.1 * step), 0.5 * step)
-                    continue
-            elif float(np.dot(gn, d)) < opts.c2 * dg:
-                lo = step
-            else:
-                accepted = True
-                break
-            step = 0.5 * (lo + hi) if np.isfinite(hi) else 2.0 * lo
+        xn, fn, gn, accepted = _line_search(call, x, f, d, dg, step, opts)
         if not accepted:
             if np.isfinite(fn) and fn < f:  # take the decrease we found
                 pass

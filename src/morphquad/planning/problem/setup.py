@@ -1,0 +1,193 @@
+"""The planning problem of a scenario, set up once per plan: the mode (morphing or rigid), the
+crossings, the boundary rows, the constraints to optimise and to check, and the problem of each
+piece structure (:meth:`PlanSetup.problem`).  Every input is validated here, before any solve:
+a problem no plan can satisfy raises, naming its cause.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from morphquad.errors import InfeasibleProblemError
+from morphquad.flatness.map import FlatnessOptions
+from morphquad.model.params import VehicleParams
+from morphquad.planning.kernels.threads import ThreadTuner
+from morphquad.planning.options import DEFAULT_CLEARANCE_M, PlannerOptions, SmoothedL1Options
+from morphquad.planning.problem.constraints import ConstraintSet
+from morphquad.planning.problem.gates import BALL, GateSet, gate_set
+from morphquad.planning.problem.trajectory_problem import TrajectoryProblem, boundary_rows
+from morphquad.planning.problem.validate import validate_problem
+from morphquad.scenarios.schema import Limits, Scenario
+
+
+@dataclass(frozen=True)
+class PlanSetup:
+    """What every stage of one plan shares.
+
+    Attributes
+    ----------
+    scenario, vehicle, limits, options : the inputs (``limits`` the extra limits in force)
+    morphing : bool                 the arm is a decision variable
+    fixed_arm_m : float             the arm of a rigid plan, m
+    gates : GateSet                 the crossings
+    frame_fit : bool                the frame-fit constraint of planar gates is in force
+    head, tail : (s, 4)             MINCO boundary rows of the start and the end
+    free_end_arm : bool             the end arm length is a decision variable
+    plan_yaw : bool                 the yaw is the fifth flat output
+    constraints : ConstraintSet     the constraints the optimiser sees (with the margins)
+    check_set : ConstraintSet       the true limits, for the dense verdict
+    flat_options : FlatnessOptions  the flatness map (its external acceleration)
+    tuner : ThreadTuner             the thread count of the cost kernel, shared by every stage
+    """
+
+    scenario: Scenario
+    vehicle: VehicleParams
+    limits: Limits
+    options: PlannerOptions
+    morphing: bool
+    fixed_arm_m: float
+    gates: GateSet
+    frame_fit: bool
+    head: np.ndarray
+    tail: np.ndarray
+    free_end_arm: bool
+    plan_yaw: bool
+    constraints: ConstraintSet
+    check_set: ConstraintSet
+    flat_options: FlatnessOptions
+    tuner: ThreadTuner
+
+    @classmethod
+    def build(cls, scenario: Scenario, vehicle: VehicleParams, limits: Limits, options: PlannerOptions) -> PlanSetup:
+        """Set up (and validate) the problem of planning ``scenario`` for ``vehicle``.
+
+        Raises
+        ------
+        InfeasibleProblemError
+            A waypoint is impassable, a boundary arm length or the fixed arm is outside the
+            vehicle's range, or the limits contradict the scenario
+            (:func:`~morphquad.planning.problem.validate.validate_problem`).
+        """
+        import numba
+
+        opts, mg = options, options.margins
+        morphing = not opts.rigid and not vehicle.is_rigid
+        fixed_arm = opts.arm_length_m if opts.arm_length_m is not None else vehicle.arm_length_max_m
+        if not morphing:
+            _in_range("--arm-length", fixed_arm, vehicle, slack=1e-12)
+        clearance = mg.clearance_margin_m
+        if clearance is None:
+            clearance = scenario.clearance_margin_m if scenario.clearance_margin_m is not None else DEFAULT_CLEARANCE_M
+        gates = gate_set(
+            scenario,
+            vehicle,
+            clearance_margin_m=clearance,
+            r_floor_m=mg.r_floor_m,
+            morphing=morphing,
+            fixed_arm=fixed_arm,
+            clip_margin=mg.clip_clearance_margin,
+            point_gates=opts.point_gates,
+        )
+        frame_fit = gates.frame and gates.any_planar
+        _validate(scenario, vehicle, limits, opts, gates)
+        s = opts.minco_order
+        start_arm = fixed_arm if not morphing else (scenario.start.arm_length_m or vehicle.arm_length_max_m)
+        end_arm = fixed_arm if not morphing else (scenario.end.arm_length_m or vehicle.arm_length_max_m)
+        if morphing:
+            _in_range("start arm_length", start_arm, vehicle)
+            _in_range("end arm_length", end_arm, vehicle)
+        constraints = ConstraintSet(
+            vehicle,
+            limits,
+            morphing=morphing,
+            margin=opts.margin,
+            rotor_floor_margin=mg.rotor_floor_margin,
+            rotor_ceiling_margin=mg.rotor_ceiling_margin,
+            gate_frame=frame_fit,
+        )
+        return cls(
+            scenario=scenario,
+            vehicle=vehicle,
+            limits=limits,
+            options=opts,
+            morphing=morphing,
+            fixed_arm_m=fixed_arm,
+            gates=gates,
+            frame_fit=frame_fit,
+            head=boundary_rows(scenario.start, start_arm, s),
+            tail=boundary_rows(scenario.end, end_arm, s),
+            free_end_arm=morphing and scenario.end.arm_length_m is None,
+            plan_yaw=opts.plan_yaw if opts.plan_yaw is not None else vehicle.max_body_rate_radps is not None,
+            constraints=constraints,
+            check_set=ConstraintSet(vehicle, limits, morphing=morphing, margin=0.0),
+            flat_options=FlatnessOptions(external_acceleration_mps2=opts.external_acceleration_mps2),
+            tuner=ThreadTuner(numba.get_num_threads()),  # one per plan, adopted by every stage
+        )
+
+    def problem(self, pieces_per_segment: int | np.ndarray) -> TrajectoryProblem:
+        """The problem of one piece structure (pieces per segment: one number, or one per segment)."""
+        opts = self.options
+        solver = opts.solver
+        return TrajectoryProblem(
+            self.vehicle,
+            self.constraints,
+            self.head,
+            self.tail,
+            self.gates,
+            pieces_per_segment=pieces_per_segment,
+            morphing=self.morphing,
+            fixed_arm_m=self.fixed_arm_m,
+            s=opts.minco_order,
+            samples_per_piece=opts.sampling.samples_per_piece,
+            # the smoothed L1's width; the augmented Lagrangian never evaluates it (rho > 0)
+            smoothing=solver.smoothing if isinstance(solver, SmoothedL1Options) else 0.0,
+            energy_weight=opts.energy_weight,
+            free_end_arm=self.free_end_arm,
+            plan_yaw=self.plan_yaw,
+            flat_options=self.flat_options,
+            tuner=self.tuner,
+        )
+
+
+def _in_range(label: str, arm_m: float, vehicle: VehicleParams, slack: float = 0.0) -> None:
+    if not (vehicle.arm_length_min_m - slack <= arm_m <= vehicle.arm_length_max_m + slack):
+        raise InfeasibleProblemError(
+            f"{label} {arm_m:g} m is outside the vehicle's range "
+            f"[{vehicle.arm_length_min_m:g}, {vehicle.arm_length_max_m:g}] m"
+        )
+
+
+def _validate(scenario: Scenario, vehicle: VehicleParams, limits: Limits, opts: PlannerOptions, gates: GateSet) -> None:
+    """:func:`~morphquad.planning.problem.validate.validate_problem` with the margins in force."""
+    mg = opts.margins
+    f_rng = vehicle.rotor_thrust_max_n - vehicle.rotor_thrust_min_n
+    floor = opts.margin if mg.rotor_floor_margin is None else mg.rotor_floor_margin
+    ceiling = opts.margin if mg.rotor_ceiling_margin is None else mg.rotor_ceiling_margin
+    validate_problem(
+        scenario,
+        vehicle,
+        limits,
+        max_center_offset_m=_center_reach(scenario, gates),
+        pieces=opts.final_pieces_per_segment * (gates.size + 1),
+        rotor_floor_n=vehicle.rotor_thrust_min_n + floor * f_rng,
+        rotor_ceiling_n=vehicle.rotor_thrust_max_n - ceiling * f_rng,
+        external_acceleration_mps2=opts.external_acceleration_mps2,
+    )
+
+
+def _center_reach(scenario: Scenario, gates: GateSet) -> np.ndarray:
+    """Per scenario waypoint, the farthest the vehicle centre may be from its centre (m)."""
+    reach = np.zeros(len(scenario.waypoints))
+    for k in range(gates.size):
+        i = int(gates.waypoint[k])
+        r = (
+            gates.r_max[k]
+            if gates.kinds[k] == BALL
+            else float(
+                np.max(np.linalg.norm(gates.vertices[k, : gates.nvert[k]] - scenario.waypoints[i].center_m, axis=1))
+            )
+        )
+        reach[i] = max(reach[i], float(r))
+    return reach
