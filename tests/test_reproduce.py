@@ -20,6 +20,18 @@ def test_reproduce_writes_a_report(tmp_path):
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[1] == f"{m.lap_time_s:.3f}" and cells[2] == f"{r.lap_time_s:.3f}"
     assert float(cells[3]) == pytest.approx(100 * (r.lap_time_s - m.lap_time_s) / r.lap_time_s, abs=0.01)
+    # the one-shot columns are one-shot plans (they were refined ones when the planner's default
+    # became the refined plan): here m and r are one-shot, so the reductions agree
+    red_t, red_l = (float(x) for x in cells[9].split("/"))
+    assert red_t == pytest.approx(float(cells[3]), abs=0.006) and red_l == pytest.approx(float(cells[7]), abs=0.006)
+    ss, cpc = load_scenario("split-s"), get_preset("cpc")
+    one = Planner(PlannerOptions(rigid=True, two_stage=False)).plan(ss, cpc)
+    two = Planner(PlannerOptions(rigid=True)).plan(ss, cpc)
+    peers = {
+        line.split("|")[1].strip(): line.split("|")[2].strip() for line in text.splitlines() if "| morphquad " in line
+    }
+    assert peers["morphquad one-shot"] == f"{one.lap_time_s:.3f}"
+    assert peers["morphquad two-stage"] == f"{two.lap_time_s:.3f}"
     assert (tmp_path / "interactive_3d.html").stat().st_size > 1_000_000
     html = (tmp_path / "report.html").read_text()
     assert html.startswith("<!DOCTYPE html>") and "data:image/png;base64," in html

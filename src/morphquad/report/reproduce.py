@@ -9,6 +9,7 @@ optional extras are installed (otherwise the report says so).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -44,7 +45,9 @@ class ReproduceOptions:
     Parameters
     ----------
     two_stage : bool
-        Refined plans (default True; one-shot figures are listed beside them).
+        Refined plans (default True); False: one-shot plans.  The one-shot columns and rows
+        (Fig. 2's reductions, the peers' "one-shot" row) are one-shot plans either way, and the
+        peers' "two-stage" row a refined plan.
     rotorpy : bool or None
         Fly in RotorPy too (None: when installed).
     bound : bool or None
@@ -67,9 +70,36 @@ def _fmt(x, nd=3):
     return "-" if x is None else f"{x:.{nd}f}"
 
 
+@dataclass(frozen=True)
+class _Run:
+    """What every section of one report shares."""
+
+    options: ReproduceOptions
+    out: Path
+    use_bound: bool
+    use_rotorpy: bool
+    tick: Callable[[str], None]
+
+    def plan(self, scenario, vehicle, *, rigid: bool = False, refined: bool | None = None):
+        """A plan with the report's stages (``refined=None``), or refined / one-shot as asked."""
+        two = self.options.two_stage if refined is None else refined
+        return Planner(PlannerOptions(rigid=rigid, two_stage=two)).plan(scenario, vehicle)
+
+    def bound(self, scenario, vehicle, limits=None, rigid: bool = False) -> float | None:
+        """The point-mass lower bound (None: not computed or not solved)."""
+        if not self.use_bound:
+            return None
+        b = point_mass_bound(scenario, vehicle, limits, BoundOptions(rigid=rigid))
+        return b.lap_time_s if b.success else None
+
+
 @styled
 def reproduce(out_dir: str | Path, options: ReproduceOptions | None = None, on_progress=None) -> Path:
-    """Run everything and write ``report.md``, ``report.html`` and the figures into ``out_dir``."""
+    """Run everything and write ``report.md``, ``report.html`` and the figures into ``out_dir``.
+
+    Sections (module docstring): Fig. 2, Fig. 3, Figs. 4-5, peers, limits and assumptions.
+    ``on_progress(message, fraction)`` is called after each step.
+    """
     opts = options or ReproduceOptions()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -78,44 +108,53 @@ def reproduce(out_dir: str | Path, options: ReproduceOptions | None = None, on_p
     steps = 9 + (2 if use_rotorpy else 0)
     done = [0]
 
-    def tick(msg):
+    def tick(msg: str) -> None:
         done[0] += 1
         if on_progress is not None:
             on_progress(msg, min(done[0] / steps, 1.0))
 
-    def bound_for(sc, v, limits=None, rigid=False):
-        if not use_bound:
-            return None
-        b = point_mass_bound(sc, v, limits, BoundOptions(rigid=rigid))
-        return b.lap_time_s if b.success else None
-
-    morph = get_preset("morphing")
+    run = _Run(opts, out, use_bound, use_rotorpy, tick)
+    morph, cpc = get_preset("morphing"), get_preset("cpc")
     doc = Document("morphquad: the paper's experiments reproduced")
+    _introduction(doc, run)
+    _fig2_section(doc, run, morph)
+    p_ctrl = _fig3_section(doc, run, morph)
+    _flights_section(doc, run, p_ctrl)
+    _peers_section(doc, run, cpc)
+    _assumptions_section(doc, (morph, cpc))
+    md = out / "report.md"
+    atomic_write_text(md, doc.markdown(out))
+    atomic_write_text(out / "report.html", doc.html())
+    return md
+
+
+def _introduction(doc: Document, run: _Run) -> None:
     doc.para(
         "Every number below was computed by this run. The paper's values are quoted beside ours; "
         "plans are "
         + (
             "two-stage (coarse, then one piece per 0.5 rad of thrust-axis turn, 3-8 per segment)"
-            if opts.two_stage
+            if run.options.two_stage
             else "one-shot"
         )
         + " unless marked; MINCO s = 4. Point-mass bounds: "
         + (
             "CasADi + IPOPT collocation (a lower bound for any planner with the same limits)."
-            if use_bound
+            if run.use_bound
             else "not computed (install the 'reference' extra)."
         )
     )
-    # ------------------------------------------------------------------ Fig. 2
+
+
+def _fig2_section(doc: Document, run: _Run, morph) -> None:
+    """Fig. 2: the three single-stage hops, morphing against rigid, with their top views."""
     doc.heading("Fig. 2: single-stage radius transition, morphing vs rigid (TOGT-style)")
     rows = []
     fig, ax = new_figure(1, 3, width_in=13, height_in=4.5)
     for col, name in enumerate(("paper-fig2-a", "paper-fig2-b", "paper-fig2-c")):
         sc = load_scenario(name)
-        m = Planner(PlannerOptions(two_stage=opts.two_stage)).plan(sc, morph)
-        r = Planner(PlannerOptions(rigid=True, two_stage=opts.two_stage)).plan(sc, morph)
-        m1 = Planner(PlannerOptions()).plan(sc, morph)
-        r1 = Planner(PlannerOptions(rigid=True)).plan(sc, morph)
+        m, r = run.plan(sc, morph), run.plan(sc, morph, rigid=True)
+        m1, r1 = run.plan(sc, morph, refined=False), run.plan(sc, morph, rigid=True, refined=False)
         pl, pt = PAPER_FIG2[name]
         rows.append(
             [
@@ -129,20 +168,13 @@ def reproduce(out_dir: str | Path, options: ReproduceOptions | None = None, on_p
                 f"{_pct(r.path_length_m, m.path_length_m):.2f}",
                 f"{pl:.2f}",
                 f"{_pct(r1.lap_time_s, m1.lap_time_s):.2f} / {_pct(r1.path_length_m, m1.path_length_m):.2f}",
-                _fmt(bound_for(sc, morph)),
+                _fmt(run.bound(sc, morph)),
                 str(m.feasible and r.feasible),
             ]
         )
-        a = ax[0, col]
-        for res, style, lab in ((m, "b-", "morphing (ours)"), (r, "g--", "rigid l = 0.2 m")):
-            p = res.trajectory.position_at(np.linspace(0, res.lap_time_s, 400))
-            a.plot(p[:, 0], p[:, 1], style, label=lab)
-        w = sc.waypoints[0]
-        th = np.linspace(0, 2 * np.pi, 80)
-        a.plot(w.center_m[0] + w.radius_m * np.cos(th), w.center_m[1] + w.radius_m * np.sin(th), color="tab:orange")
-        a.set_title(name), a.axis("equal"), a.set_xlabel("x [m]"), a.set_ylabel("y [m]"), a.legend(fontsize=7)
-        tick(name)
-    f2 = save_figure(fig, out / "fig2_top_views.png")
+        _top_view(ax[0, col], sc, name, m, r)
+        run.tick(name)
+    f2 = save_figure(fig, run.out / "fig2_top_views.png")
     doc.table(
         [
             "scenario",
@@ -166,65 +198,58 @@ def reproduce(out_dir: str | Path, options: ReproduceOptions | None = None, on_p
         "rotor floor (3093 rpm = 0.86 x hover thrust per rotor) makes them rotation-limited, so the "
         "point-mass bound is far below any flyable plan."
     )
-    # ------------------------------------------------------------------ Fig. 3
+
+
+def _top_view(a, sc, name: str, morphing_plan, rigid_plan) -> None:
+    for res, style, lab in ((morphing_plan, "b-", "morphing (ours)"), (rigid_plan, "g--", "rigid l = 0.2 m")):
+        p = res.trajectory.position_at(np.linspace(0, res.lap_time_s, 400))
+        a.plot(p[:, 0], p[:, 1], style, label=lab)
+    w = sc.waypoints[0]
+    th = np.linspace(0, 2 * np.pi, 80)
+    a.plot(w.center_m[0] + w.radius_m * np.cos(th), w.center_m[1] + w.radius_m * np.sin(th), color="tab:orange")
+    a.set_title(name), a.axis("equal"), a.set_xlabel("x [m]"), a.set_ylabel("y [m]"), a.legend(fontsize=7)
+
+
+def _fig3_row(label: str, limits: str, plan, bound: float | None) -> list[str]:
+    return [
+        label,
+        limits,
+        f"{plan.lap_time_s:.3f}",
+        f"{plan.path_length_m:.2f}",
+        f"{plan.arm_length_min_m:.3f}-{plan.arm_length_max_m:.3f}",
+        _fmt(bound),
+        _fmt(None if bound is None else 100 * (plan.lap_time_s / bound - 1), 1),
+        str(plan.feasible),
+        f"{1e3 * plan.wall_time_s:.0f}",
+    ]
+
+
+def _fig3_section(doc: Document, run: _Run, morph):
+    """Fig. 3: the seven-stage corridor with the vehicle's limits and with the controller's;
+    returns the trackable plan (flown in the next section)."""
     doc.heading("Fig. 3: seven-stage radius transition")
     sc7 = load_scenario("paper-fig3-seven-stage")
-    p_paper = Planner(PlannerOptions(two_stage=opts.two_stage)).plan(sc7, morph)
-    tick("seven-stage, paper limits")
-    ctrl = ControllerOptions()
-    p_ctrl = plan_for_tracking(sc7, morph, ctrl)
-    tick("seven-stage, controller limits")
-    b_paper = bound_for(sc7, morph)
-    b_ctrl = bound_for(sc7, morph, p_ctrl.limits)
+    p_paper = run.plan(sc7, morph)
+    run.tick("seven-stage, paper limits")
+    p_ctrl = plan_for_tracking(sc7, morph, ControllerOptions())
+    run.tick("seven-stage, controller limits")
+    paper = ["paper", "vehicle (rotor range via J(l) and allocation, servo)"]
+    paper += [f"{PAPER_FIG3['time_s']:.4f}", f"{PAPER_FIG3['length_m']:.4f}", "0.11-0.20", "-", "-", "-", "-"]
     doc.table(
+        ["plan", "limits", "lap (s)", "length (m)", "arm range (m)", "point-mass bound (s)", "gap (%)"]
+        + ["feasible", "wall (ms)"],
         [
-            "plan",
-            "limits",
-            "lap (s)",
-            "length (m)",
-            "arm range (m)",
-            "point-mass bound (s)",
-            "gap (%)",
-            "feasible",
-            "wall (ms)",
-        ],
-        [
-            [
-                "paper",
-                "vehicle (rotor range via J(l) and allocation, servo)",
-                f"{PAPER_FIG3['time_s']:.4f}",
-                f"{PAPER_FIG3['length_m']:.4f}",
-                "0.11-0.20",
-                "-",
-                "-",
-                "-",
-                "-",
-            ],
-            [
-                "ours",
-                p_paper.limits.describe(),
-                f"{p_paper.lap_time_s:.3f}",
-                f"{p_paper.path_length_m:.2f}",
-                f"{p_paper.arm_length_min_m:.3f}-{p_paper.arm_length_max_m:.3f}",
-                _fmt(b_paper),
-                _fmt(None if b_paper is None else 100 * (p_paper.lap_time_s / b_paper - 1), 1),
-                str(p_paper.feasible),
-                f"{1e3 * p_paper.wall_time_s:.0f}",
-            ],
-            [
+            paper,
+            _fig3_row("ours", p_paper.limits.describe(), p_paper, run.bound(sc7, morph)),
+            _fig3_row(
                 "ours, trackable",
                 p_ctrl.limits.describe() + ", 5 % rotor margin",
-                f"{p_ctrl.lap_time_s:.3f}",
-                f"{p_ctrl.path_length_m:.2f}",
-                f"{p_ctrl.arm_length_min_m:.3f}-{p_ctrl.arm_length_max_m:.3f}",
-                _fmt(b_ctrl),
-                _fmt(None if b_ctrl is None else 100 * (p_ctrl.lap_time_s / b_ctrl - 1), 1),
-                str(p_ctrl.feasible),
-                f"{1e3 * p_ctrl.wall_time_s:.0f}",
-            ],
+                p_ctrl,
+                run.bound(sc7, morph, p_ctrl.limits),
+            ),
         ],
     )
-    for pth in plot_plan(p_paper, out, prefix="fig3_"):
+    for pth in plot_plan(p_paper, run.out, prefix="fig3_"):
         doc.image(pth, f"Fig. 3 ({pth.stem[5:]}): seven-stage plan with the vehicle's limits")
     doc.table(
         ["gate", "hole (m)", "arm at gate (m)", "clearance (mm)", "ball radius used (%)"],
@@ -243,59 +268,59 @@ def reproduce(out_dir: str | Path, options: ReproduceOptions | None = None, on_p
         "The paper's 10.0168 s needs tilts far beyond the +-pi/5 its MPC allows (SPEC-NOTES): with the "
         "controller's limits the corridor takes longer, and that is the plan we fly."
     )
-    # ------------------------------------------------------------------ Figs. 4-5
+    return p_ctrl
+
+
+FLIGHT_COLUMNS = [
+    "plant",
+    "controller",
+    "pos RMSE (cm)",
+    "max err (cm)",
+    "att RMSE (rad)",
+    "arm RMSE (mm)",
+    "rotor sat. (%)",
+    "QP fallbacks",
+    "gates passed",
+    "min flown clearance (mm)",
+    "outer+inner step median/p99 (us)",
+    "x real time",
+]
+
+
+def _flight_row(plant: str, kind: str, res) -> list[str]:
+    m = res.metrics
+    return [
+        plant,
+        kind,
+        f"{100 * m.position_rmse_m:.2f}",
+        f"{100 * m.position_max_error_m:.2f}",
+        f"{m.attitude_rmse_rad:.4f}",
+        f"{1e3 * m.arm_length_rmse_m:.3f}",
+        f"{100 * m.rotor_saturation_fraction:.1f}",
+        str(m.qp_fallbacks),
+        f"{sum(g.clearance_m > 0 for g in m.gates)}/{len(m.gates)}",
+        f"{1e3 * min(g.clearance_m for g in m.gates):.2f}",
+        f"{m.controller_step_us['median']:.0f} / {m.controller_step_us['p99']:.0f}",
+        f"{m.flight_time_s / m.sim_wall_time_s:.1f}",
+    ]
+
+
+def _flights_section(doc: Document, run: _Run, p_ctrl) -> None:
+    """Figs. 4-5: the trackable plan flown by both controllers (and in RotorPy when installed)."""
     doc.heading("Figs. 4-5: dual-loop MPC tracking the trackable seven-stage plan")
+    seed = run.options.seed
     flights = []
     for kind in ("paper", "improved"):
         flights.append(
-            (
-                "morphquad",
-                kind,
-                fly_plan(p_ctrl, FlightOptions(controller=ControllerOptions(kind=kind), seed=opts.seed)),
-            )
+            ("morphquad", kind, fly_plan(p_ctrl, FlightOptions(controller=ControllerOptions(kind=kind), seed=seed)))
         )
-        tick(f"flight {kind}")
-    if use_rotorpy:
+        run.tick(f"flight {kind}")
+    if run.use_rotorpy:
         for plant in ("rotorpy", "rotorpy-aero"):
-            flights.append((plant, "improved", fly_plan(p_ctrl, FlightOptions(plant=plant, seed=opts.seed))))
-            tick(f"flight {plant}")
-    rows = []
-    for plant, kind, res in flights:
-        m = res.metrics
-        rows.append(
-            [
-                plant,
-                kind,
-                f"{100 * m.position_rmse_m:.2f}",
-                f"{100 * m.position_max_error_m:.2f}",
-                f"{m.attitude_rmse_rad:.4f}",
-                f"{1e3 * m.arm_length_rmse_m:.3f}",
-                f"{100 * m.rotor_saturation_fraction:.1f}",
-                str(m.qp_fallbacks),
-                f"{sum(g.clearance_m > 0 for g in m.gates)}/{len(m.gates)}",
-                f"{1e3 * min(g.clearance_m for g in m.gates):.2f}",
-                f"{m.controller_step_us['median']:.0f} / {m.controller_step_us['p99']:.0f}",
-                f"{m.flight_time_s / m.sim_wall_time_s:.1f}",
-            ]
-        )
-    doc.table(
-        [
-            "plant",
-            "controller",
-            "pos RMSE (cm)",
-            "max err (cm)",
-            "att RMSE (rad)",
-            "arm RMSE (mm)",
-            "rotor sat. (%)",
-            "QP fallbacks",
-            "gates passed",
-            "min flown clearance (mm)",
-            "outer+inner step median/p99 (us)",
-            "x real time",
-        ],
-        rows,
-    )
-    if not use_rotorpy:
+            flights.append((plant, "improved", fly_plan(p_ctrl, FlightOptions(plant=plant, seed=seed))))
+            run.tick(f"flight {plant}")
+    doc.table(FLIGHT_COLUMNS, [_flight_row(plant, kind, res) for plant, kind, res in flights])
+    if not run.use_rotorpy:
         doc.para("RotorPy rows: not run (install the 'rotorpy' extra).")
     doc.para(
         "Paper controller: small-angle outer model with the constant reference r(k) over the horizon and "
@@ -304,42 +329,40 @@ def reproduce(out_dir: str | Path, options: ReproduceOptions | None = None, on_p
         "inner model. Initial deviation (5, -5, 5) cm; disturbance uniform on [0, 0.01] m/s^2 per axis."
     )
     best = flights[1][2]
-    for pth in plot_flight(best, out, prefix="fig45_"):
+    for pth in plot_flight(best, run.out, prefix="fig45_"):
         doc.image(pth, f"Figs. 4-5 ({pth.stem[6:]}): improved controller, our simulator")
     from morphquad.report.interactive import write_interactive_html
 
-    write_interactive_html(out / "interactive_3d.html", best.plan, best)
+    write_interactive_html(run.out / "interactive_3d.html", best.plan, best)
     doc.link(
         "Interactive 3-D view of this flight (gates, plan coloured by arm length, flown path, the frame along "
         "the flight; self-contained, works offline):",
         "interactive_3d.html",
         "interactive_3d.html",
     )
-    tick("flight figures")
-    # ------------------------------------------------------------------ peers
+    run.tick("flight figures")
+
+
+def _peer_row(label: str, plan) -> list[str]:
+    return [
+        label,
+        f"{plan.lap_time_s:.3f}",
+        f"{1e3 * plan.wall_time_s:.0f} ms, Python",
+        str(plan.feasible),
+        f"{max(c.relative_excess for c in plan.checks):+.4f}",
+    ]
+
+
+def _peers_section(doc: Document, run: _Run, cpc) -> None:
+    """Peers: the CPC Split-S track, rigid ``cpc`` vehicle, one-shot and refined, beside the peers'
+    reported laps."""
     doc.heading("Peers: CPC Split-S track, rigid cpc vehicle")
     ss = load_scenario("split-s")
-    cpc = get_preset("cpc")
-    one = Planner(PlannerOptions(rigid=True)).plan(ss, cpc)
-    two = Planner(PlannerOptions(rigid=True, two_stage=True)).plan(ss, cpc)
-    b_ss = bound_for(ss, cpc, rigid=True)
-    tick("split-s")
-    prow = [
-        [
-            "morphquad one-shot",
-            f"{one.lap_time_s:.3f}",
-            f"{1e3 * one.wall_time_s:.0f} ms, Python",
-            str(one.feasible),
-            f"{max(c.relative_excess for c in one.checks):+.4f}",
-        ],
-        [
-            "morphquad two-stage",
-            f"{two.lap_time_s:.3f}",
-            f"{1e3 * two.wall_time_s:.0f} ms, Python",
-            str(two.feasible),
-            f"{max(c.relative_excess for c in two.checks):+.4f}",
-        ],
-    ]
+    one = run.plan(ss, cpc, rigid=True, refined=False)
+    two = run.plan(ss, cpc, rigid=True, refined=True)
+    b_ss = run.bound(ss, cpc, rigid=True)
+    run.tick("split-s")
+    prow = [_peer_row("morphquad one-shot", one), _peer_row("morphquad two-stage", two)]
     prow += [[k, f"{v[0]:.2f}", v[1], "soft limits" if k.startswith("TOGT") else "-", "-"] for k, v in PEERS.items()]
     if b_ss is not None:
         prow.append(["point-mass bound (ours)", f"{b_ss:.3f}", "IPOPT", "-", "-"])
@@ -349,9 +372,12 @@ def reproduce(out_dir: str | Path, options: ReproduceOptions | None = None, on_p
         "limit and 16.6 rad/s against 15 (SPEC-NOTES). Ours re-checks every plan densely (>= 64 samples "
         "per piece) and calls it feasible only within 0.5 % of every limit."
     )
-    # ------------------------------------------------------------------ assumptions
+
+
+def _assumptions_section(doc: Document, vehicles) -> None:
+    """Every limit and assumption the numbers rest on."""
     doc.heading("Limits and assumptions")
-    for v in (morph, cpc):
+    for v in vehicles:
         doc.para(f"Vehicle '{v.name}': " + "; ".join(v.assumptions))
     doc.para(
         "Planner: minimum time T subject to the dynamic constraints at the trapezoidal quadrature samples "
@@ -366,7 +392,3 @@ def reproduce(out_dir: str | Path, options: ReproduceOptions | None = None, on_p
         "servo. RotorPy: its own rigid body/motor model (solve_ivp) with our morphing wrapper; aero "
         "coefficients are RotorPy's Hummingbird values (assumed)."
     )
-    md = out / "report.md"
-    atomic_write_text(md, doc.markdown(out))
-    atomic_write_text(out / "report.html", doc.html())
-    return md
