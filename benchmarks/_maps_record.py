@@ -185,9 +185,9 @@ def record(run: Run, rows: list[dict], scale: dict | None, *, gcopter: bool, our
         stage_rows,
     )
     if len(rows) <= 30:
-        run.table("Every map", _map_columns(), [_flat(r) for r in rows])
+        run.table("Every map", _map_columns(), [_flat(r, ours) for r in rows], note=note)
     if scale is not None:
-        flat = _flat(scale)
+        flat = _flat(scale, ours)
         flat["ours_cli_s"] = scale.get("cli", {}).get("wall_s")
         flat["ours_cli_rss_mb"] = scale.get("cli", {}).get("peak_rss_mb")
         flat["gcopter_rss_mb"] = scale.get("gcopter_peak_rss_mb")
@@ -222,15 +222,17 @@ def record(run: Run, rows: list[dict], scale: dict | None, *, gcopter: bool, our
         run.data["scale"] = scale
 
 
-def _flat(r: dict) -> dict:
+def _flat(r: dict, mode: str) -> dict:
+    """One map's row of the per-map tables (ours' times are its front half's in ``"front"`` mode)."""
     out = {"map": r["map"], "points": r["points"]}
     for who in WHO:
         x = r.get(who, {})
+        lap = x.get("lap_s")
         out[f"{who}_ok"] = x.get("ok")
         out[f"{who}_s"] = x.get("total_s")
-        out[f"{who}_lap_s"] = x.get("lap_s") if x.get("ok") else None
+        out[f"{who}_lap_s"] = lap if x.get("ok") and lap is not None and math.isfinite(lap) else None
         out[f"{who}_min_m"] = x.get("ball_m", x.get("disc_m")) if x.get("ok") else None
-    out["time_ratio"] = _div(out["rigid_s"], out["gcopter_s"])
+    out["time_ratio"] = _div(out["rigid_s"], out["gcopter_s"]) if mode == "plan" else None
     return out
 
 

@@ -34,6 +34,7 @@ as an .npy cloud and a scenario file), both planners, with each one's peak memor
 from __future__ import annotations
 
 import argparse
+import importlib
 import math
 import os
 import statistics
@@ -87,23 +88,26 @@ def ours_mode() -> tuple[str, str]:
 def front_ours(scenario, vehicle, *, rigid: bool) -> OursRun:
     """Our pipeline's front half as the planner calls it: the route and corridor for the rigid arm,
     or for the shortest arm when morphing; ``ok`` when the corridor is built."""
-    from morphquad.maps.pipeline import build_corridor, map_clearance_m
-
-    from morphquad.cli.plan import planner_options
+    from morphquad.cli.flags import planner_options
     from morphquad.errors import MorphquadError
 
+    # by name: the import sorter files the module by whether it exists in this checkout yet
+    pipeline = importlib.import_module("morphquad.maps.pipeline")
+
     opts = planner_options(rigid=rigid)
-    margin = opts.clearance_margin_m if opts.clearance_margin_m is not None else scenario.clearance_margin_m
+    margin = opts.margins.clearance_margin_m
+    if margin is None:
+        margin = scenario.clearance_margin_m
     t0 = time.perf_counter()
     try:
-        c = build_corridor(
+        c = pipeline.build_corridor(
             scenario.map,
             scenario.start.position_m,
             scenario.end.position_m,
             arm_length_m=vehicle.arm_length_max_m if rigid else vehicle.arm_length_min_m,
             frame_margin_m=float(getattr(vehicle, "frame_margin_m", 0.0) or 0.0),
             thickness_m=float(getattr(vehicle, "frame_thickness_m", 0.0) or 0.0),
-            clearance_m=map_clearance_m(scenario.map, margin or 0.0),
+            clearance_m=pipeline.map_clearance_m(scenario.map, margin or 0.0),
             source=scenario.name,
         )
     except MorphquadError as exc:
@@ -114,7 +118,7 @@ def front_ours(scenario, vehicle, *, rigid: bool) -> OursRun:
 
 def plan_ours(scenario, vehicle, *, rigid: bool) -> OursRun:
     """Plan as ``morphquad plan SCENARIO [--rigid]`` does; a refused plan is a failure, named."""
-    from morphquad.cli.plan import planner_options
+    from morphquad.cli.flags import planner_options
     from morphquad.errors import MorphquadError
     from morphquad.planning import Planner
 
