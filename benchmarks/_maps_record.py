@@ -117,6 +117,48 @@ def record(run: Run, rows: list[dict], scale: dict | None, *, gcopter: bool, our
     summ += [kind_summary(rows, "all", ours)] if len(kinds) > 1 else []
     missing = ", ".join(w for w, on in (("GCOPTER", gcopter), ("ours", ours)) if not on)
     note = " ".join(x for x in (f"Not run: {missing}." if missing else "", why) if x)
+    if summ:
+        _kind_tables(run, summ, note, gcopter)
+    if 0 < len(rows) <= 30:
+        run.table("Every map", _map_columns(), [_flat(r, ours) for r in rows], note=note)
+    if scale is not None:
+        flat = _flat(scale, ours)
+        flat["ours_cli_s"] = scale.get("cli", {}).get("wall_s")
+        flat["ours_cli_rss_mb"] = scale.get("cli", {}).get("peak_rss_mb")
+        flat["gcopter_rss_mb"] = scale.get("gcopter_peak_rss_mb")
+        run.table(
+            "Scale: 100 x 100 x 10 m, 10^6 points (peak memory: ours the whole CLI process, GCOPTER its driver)",
+            [
+                *_map_columns(),
+                col("ours_cli_s", "ours CLI process (s)", ".2f"),
+                col("ours_cli_rss_mb", "ours CLI peak (MiB)", ".0f"),
+                col("gcopter_rss_mb", "GCOPTER peak (MiB)", ".0f"),
+            ],
+            [flat],
+        )
+    allm = summ[-1] if summ else {"front_ratio": None, "time_ratio": None}
+    if allm["front_ratio"] is not None:
+        run.headline(
+            f"Maps, rigid front half points to corridor (median, {allm['front_maps']} maps)",
+            f"{1e3 * allm['rigid_front_s']:.0f} ms",
+            peer=f"GCOPTER {1e3 * allm['gcopter_front_s']:.0f} ms",
+            ratio=allm["front_ratio"],
+        )
+    if allm["time_ratio"] is not None:
+        run.headline(
+            f"Maps, rigid whole pipeline (median, {allm['both_ok']} maps)",
+            f"{1e3 * allm['rigid_s']:.0f} ms",
+            peer=f"GCOPTER {1e3 * allm['gcopter_s']:.0f} ms",
+            ratio=allm["time_ratio"],
+        )
+    run.data["maps"] = rows
+    run.data["summary"] = summ
+    if scale is not None:
+        run.data["scale"] = scale
+
+
+def _kind_tables(run: Run, summ: list[dict], note: str, gcopter: bool) -> None:
+    """The per-kind tables: success, time and lap; the front half; the check; the stages."""
     run.table(
         "Success, whole-pipeline time and lap per kind (medians over the maps both rigid planners plan)",
         [
@@ -184,42 +226,6 @@ def record(run: Run, rows: list[dict], scale: dict | None, *, gcopter: bool, our
         + [col(f"gcopter.{k}", f"GCOPTER {k}", ".1f", 1e3) for k in g_keys],
         stage_rows,
     )
-    if len(rows) <= 30:
-        run.table("Every map", _map_columns(), [_flat(r, ours) for r in rows], note=note)
-    if scale is not None:
-        flat = _flat(scale, ours)
-        flat["ours_cli_s"] = scale.get("cli", {}).get("wall_s")
-        flat["ours_cli_rss_mb"] = scale.get("cli", {}).get("peak_rss_mb")
-        flat["gcopter_rss_mb"] = scale.get("gcopter_peak_rss_mb")
-        run.table(
-            "Scale: 100 x 100 x 10 m, 10^6 points (peak memory: ours the whole CLI process, GCOPTER its driver)",
-            [
-                *_map_columns(),
-                col("ours_cli_s", "ours CLI process (s)", ".2f"),
-                col("ours_cli_rss_mb", "ours CLI peak (MiB)", ".0f"),
-                col("gcopter_rss_mb", "GCOPTER peak (MiB)", ".0f"),
-            ],
-            [flat],
-        )
-    allm = summ[-1]
-    if allm["front_ratio"] is not None:
-        run.headline(
-            f"Maps, rigid front half points to corridor (median, {allm['front_maps']} maps)",
-            f"{1e3 * allm['rigid_front_s']:.0f} ms",
-            peer=f"GCOPTER {1e3 * allm['gcopter_front_s']:.0f} ms",
-            ratio=allm["front_ratio"],
-        )
-    if allm["time_ratio"] is not None:
-        run.headline(
-            f"Maps, rigid whole pipeline (median, {allm['both_ok']} maps)",
-            f"{1e3 * allm['rigid_s']:.0f} ms",
-            peer=f"GCOPTER {1e3 * allm['gcopter_s']:.0f} ms",
-            ratio=allm["time_ratio"],
-        )
-    run.data["maps"] = rows
-    run.data["summary"] = summ
-    if scale is not None:
-        run.data["scale"] = scale
 
 
 def _flat(r: dict, mode: str) -> dict:
