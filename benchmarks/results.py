@@ -37,6 +37,7 @@ BENCHMARKS = {
     "track": "python benchmarks/track.py --runs 3",
     "robustness": "python benchmarks/robustness.py --seeds 3",
     "full_gap": "python benchmarks/full_gap.py",
+    "maps": "python benchmarks/maps.py --seeds 20 --scale",
 }
 
 
