@@ -13,11 +13,13 @@ solved or flown (an infeasible plan, a failed flight).  The hierarchy::
     |   +-- UnknownNameError        a preset, scenario or sweep name is not known (also a KeyError)
     |   +-- OutputError             an output folder cannot be written
     |   +-- ExtraNotInstalledError  an optional extra is needed (also an ImportError)
+    |   +-- MapInputError           a map (cloud, obstacle, bounds, grid) is unusable
     +-- SolveError (3, also a RuntimeError)
         +-- FlatnessSingularityError  the flatness map is undefined along a trajectory
         +-- MincoSingularError        MINCO's linear system is singular
         +-- PlanningFailedError       the optimiser could not produce a trajectory
         +-- FlightFailedError         a closed-loop flight diverged
+        +-- NoPassageError            a map has no passage, even for the smallest frame
 """
 
 from __future__ import annotations
@@ -77,6 +79,12 @@ class ExtraNotInstalledError(InputError, ImportError):
     """An optional extra (``rotorpy``, ``reference``, ...) is needed but not installed."""
 
 
+class MapInputError(InputFileError):
+    """A map is unusable: an unreadable, empty or non-finite cloud, a cloud in the wrong units,
+    an unknown obstacle kind, a start or goal inside an obstacle or outside the bounds, or an
+    occupancy grid above its memory cap.  The message names the file and the field."""
+
+
 class SolveError(MorphquadError, RuntimeError):
     """A well-posed problem could not be solved or flown (exit code 3)."""
 
@@ -107,3 +115,17 @@ class PlanningFailedError(SolveError):
 
 class FlightFailedError(SolveError):
     """A closed-loop flight diverged (position error beyond the abort bound)."""
+
+
+class NoPassageError(SolveError):
+    """The front-end search found no route through the map for the smallest frame.
+
+    Attributes
+    ----------
+    stopped_at_m : tuple of 3 floats
+        The explored position closest to the goal (world, m): where the search stopped.
+    """
+
+    def __init__(self, stopped_at_m: tuple[float, float, float], message: str):
+        self.stopped_at_m = stopped_at_m
+        super().__init__(message)

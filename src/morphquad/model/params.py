@@ -101,6 +101,11 @@ class VehicleParams:
         Frame radius beyond the arm length (propellers, guards): the footprint that must fit
         through a gate is a disc of radius ``arm length + frame_margin_m`` (default 0: the
         paper's frame of radius l).
+    frame_thickness_m : float
+        Rotor-plane thickness ``h`` (propellers, motors): in a map the frame is the disc above
+        swept ``h/2`` either side of its plane, and every corridor face keeps
+        ``(l + m) sqrt(1 - (u . z_b)^2) + (h/2) |u . z_b|`` (default 0: a flat disc; gates
+        check the disc only).
     max_body_rate_radps : tuple of 3 floats or None
         Body-rate limits used by the planner (|w_x|, |w_y|, |w_z|), None for none.
     arm : ArmMechanism or None
@@ -128,6 +133,7 @@ class VehicleParams:
         "N/(m/s)^2", "translational lift k |v_perp|^2 along body z", default=0.0, ge=0
     )
     frame_margin_m: float = param("m", "frame radius beyond the arm length (propellers, guards)", default=0.0, ge=0)
+    frame_thickness_m: float = param("m", "rotor-plane thickness of the frame (maps)", default=0.0, ge=0, le=1)
     max_body_rate_radps: tuple[float, float, float] | None = param(
         "rad/s", "body-rate limits for the planner (none: unlimited)", default=None, gt=0
     )

@@ -139,10 +139,12 @@ class ScenarioFile(_Model):
     name: str = Field(min_length=1, max_length=100, strict=True, pattern=r"^[^\x00-\x1f\x7f]+$")
     description: str = Field(default="", max_length=500, strict=True)
     vehicle: str = Field(default="morphing", min_length=1, max_length=1000, strict=True)
-    start: BoundaryFile
-    end: BoundaryFile
-    waypoints: list[WaypointFile] = Field(min_length=1)
+    start: BoundaryFile | None = None
+    end: BoundaryFile | None = None
+    waypoints: list[WaypointFile] = Field(default_factory=list)
     limits: LimitsFile = LimitsFile()
+    map: MapFile | None = None
+    """A map to plan through (:mod:`morphquad.scenarios.map_file`); waypoints are then optional."""
 
     @field_validator("waypoints")
     @classmethod
@@ -151,8 +153,21 @@ class ScenarioFile(_Model):
             raise ValueError(f"at most {MAX_WAYPOINTS} waypoints, got {len(v)}")
         return v
 
-    def to_scenario(self, vehicle: str | None = None, *, source: str = "", text: str = ""):
-        """Frozen :class:`~morphquad.scenarios.schema.Scenario` (``vehicle`` overrides the file's)."""
+    @model_validator(mode="after")
+    def _ends(self) -> ScenarioFile:
+        m = self.map
+        from_map = m is not None and (m.start is not None or m.generator is not None)
+        if from_map and (self.start is not None or self.end is not None):
+            raise ValueError("the map gives the start and goal: drop [start] / [end] (or map.start / map.goal)")
+        if not from_map and (self.start is None or self.end is None):
+            raise ValueError("needs [start] and [end]" + (" (or map.start and map.goal)" if m is not None else ""))
+        if m is None and not self.waypoints:
+            raise ValueError("needs at least one [[waypoints]] entry (or a [map])")
+        return self
+
+    def to_scenario(self, vehicle: str | None = None, *, source: str = "", text: str = "", base_dir: str = "."):
+        """Frozen :class:`~morphquad.scenarios.schema.Scenario` (``vehicle`` overrides the file's;
+        a map's relative cloud ``file`` is read from ``base_dir``)."""
         import numpy as np
 
         from morphquad.scenarios.geometry import (
@@ -195,15 +210,31 @@ class ScenarioFile(_Model):
 
         lim = self.limits.model_dump()
         lim.pop("clearance_margin_m")
+        spec = None
+        if self.map is not None:
+            from morphquad.scenarios.map_file import to_map_spec
+
+            spec, ends = to_map_spec(self.map, base_dir=base_dir, source=source or self.name)
+            if ends is not None:
+                zero = np.zeros(3)
+                start, end = BoundaryState(ends[0], zero, zero), BoundaryState(ends[1], zero, zero)
+        if spec is None or ends is None:
+            start, end = boundary(self.start), boundary(self.end)  # type: ignore[arg-type]
         return Scenario(
             name=self.name,
             description=self.description,
             vehicle=vehicle or self.vehicle,
-            start=boundary(self.start),
-            end=boundary(self.end),
+            start=start,
+            end=end,
             waypoints=tuple(waypoint(w) for w in self.waypoints),
             limits=Limits(**lim),
             source=source,
             text=text,
             clearance_margin_m=self.limits.clearance_margin_m,
+            map=spec,
         )
+
+
+from morphquad.scenarios.map_file import MapFile  # noqa: E402  (it builds on the types above)
+
+ScenarioFile.model_rebuild()

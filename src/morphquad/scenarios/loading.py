@@ -60,12 +60,23 @@ def load_scenario(name_or_path: str | Path, vehicle: str | None = None) -> Scena
     A TOGT file is converted as :mod:`morphquad.scenarios.togt` documents (vehicle ``cpc``
     unless ``vehicle`` is given).  A relative vehicle path inside a file is resolved against the file's folder.
 
+    ``map-<kind>-<seed>`` (:mod:`morphquad.maps.kinds`) is the generated map of that kind and seed.
+
     Raises
     ------
     InputFileError
         Unknown name, unreadable file, or a field that fails validation (named in the message).
     """
     text = str(name_or_path)
+    from morphquad.maps.kinds import map_scenario_mapping, parse_map_name
+
+    generated = parse_map_name(text)
+    if generated is not None:
+        import tomli_w
+
+        mapping = map_scenario_mapping(*generated)
+        sf = validate_mapping(mapping, f"built-in:{text}")
+        return sf.to_scenario(vehicle, source=f"builtin:{text}", text=tomli_w.dumps(mapping))
     if text in builtin_names():
         raw = (_BUILTIN / f"{text}.toml").read_text(encoding="utf-8")
         return _parse(raw, f"built-in:{text}").to_scenario(vehicle, source=f"builtin:{text}", text=raw)
@@ -85,13 +96,17 @@ def load_scenario(name_or_path: str | Path, vehicle: str | None = None) -> Scena
     v = sf.vehicle
     if vehicle is None and (v.endswith(".toml") and not Path(v).is_absolute()):
         v = str(path.parent / v)
-    return sf.to_scenario(vehicle or v, source=str(path.resolve()), text=raw)
+    return sf.to_scenario(vehicle or v, source=str(path.resolve()), text=raw, base_dir=str(path.parent))
 
 
 def describe_builtins() -> list[tuple[str, str]]:
-    """(name, one-line description) of every built-in scenario (read without validating)."""
+    """(name, one-line description) of every built-in scenario (read without validating), then
+    the generated maps ``map-<kind>-<seed>`` (any seed)."""
+    from morphquad.maps.kinds import KINDS
+
     out = []
     for n in builtin_names():
         data = tomllib.loads((_BUILTIN / f"{n}.toml").read_text(encoding="utf-8"))
         out.append((n, str(data.get("description", ""))))
+    out += [(f"map-{kind}-<seed>", f"generated map, any seed: {desc}") for kind, desc in KINDS.items()]
     return out

@@ -30,8 +30,12 @@ File shape (``velocity``/``acceleration`` default to zero)::
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from morphquad.maps.spec import MapSpec
 
 
 @dataclass(frozen=True)
@@ -148,3 +152,5 @@ class Scenario:
     text: str = field(default="", repr=False, compare=False)
     clearance_margin_m: float | None = None
     """The file's ``[limits] clearance_margin_m`` (None: the planner's default)."""
+    map: MapSpec | None = field(default=None, repr=False, compare=False)
+    """The map to plan through (``[map]``), or None (holes and gates only)."""

@@ -1,0 +1,133 @@
+"""The map pipeline's front half: the raw points' index, the occupancy grid with the frame's
+clearance, the front-end route and the convex corridor, each stage timed.
+
+The frame the route is searched for is the ball that holds it at any attitude: radius
+``hypot(l + m, h/2) + clearance`` with ``l`` the shortest arm of a morphing vehicle (or the
+rigid arm), ``m`` the frame margin, ``h`` the rotor-plane thickness and the clearance at least
+the points' spacing.  The planner then fits the disc itself, at its attitude and arm length,
+inside every face of the corridor.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from morphquad.maps.corridor import CorridorOptions, Polytope, cover
+from morphquad.maps.grid import (
+    ASTAR_BUDGET,
+    PointIndex,
+    ball_radius_m,
+    check_endpoint,
+    check_grid_size,
+    clearance_grid,
+    find_route,
+)
+from morphquad.maps.spec import MapSpec
+
+
+@dataclass(frozen=True)
+class StageTimings:
+    """Wall time of each stage, s: the points' bucket index, the occupancy grid with the frame's
+    clearance (GCOPTER's voxel map + dilation), the route search with its shortcut, the
+    corridor."""
+
+    index_s: float
+    grid_s: float
+    route_s: float
+    corridor_s: float
+
+    @property
+    def total_s(self) -> float:
+        """Sum of the stages, s."""
+        return self.index_s + self.grid_s + self.route_s + self.corridor_s
+
+
+@dataclass(frozen=True)
+class Corridor:
+    """The corridor a plan through a map is made in.
+
+    Attributes
+    ----------
+    polytopes : tuple of :class:`~morphquad.maps.corridor.Polytope`, start to goal; consecutive
+        ones share the route point between their seeds
+    route_m : (k, 3) the front end's shortcut route, start to goal
+    ball_radius_m : float   the ball the route was searched for (frame at any attitude + clearance)
+    clearance_m : float     kept between the frame and the raw points (>= the points' spacing)
+    index : PointIndex      the raw points, for the verdict
+    stages : StageTimings
+    explored_cells, grid_cells : int   cells the route search visited, of the grid's
+    """
+
+    polytopes: tuple[Polytope, ...]
+    route_m: np.ndarray
+    ball_radius_m: float
+    clearance_m: float
+    index: PointIndex = field(repr=False)
+    stages: StageTimings
+    explored_cells: int
+    grid_cells: int
+
+    @property
+    def junctions_m(self) -> np.ndarray:
+        """The route points between consecutive polytopes' seeds, (len(polytopes) - 1, 3)."""
+        return np.array([p.seed_m[1] for p in self.polytopes[:-1]]).reshape(-1, 3)
+
+
+def map_clearance_m(spec: MapSpec, clearance_margin_m: float) -> float:
+    """The clearance a plan keeps from the raw points: the larger of the planner's clearance
+    margin and the points' spacing (a frame between two samples must not touch the surface)."""
+    return max(float(clearance_margin_m), float(spec.spacing_m))
+
+
+def build_corridor(
+    spec: MapSpec,
+    start_m: np.ndarray,
+    goal_m: np.ndarray,
+    *,
+    arm_length_m: float,
+    frame_margin_m: float,
+    thickness_m: float,
+    clearance_m: float,
+    options: CorridorOptions | None = None,
+    source: str = "map",
+    astar_budget: float = ASTAR_BUDGET,
+) -> Corridor:
+    """Index, grid, route and corridor for a frame of arm ``arm_length_m`` (the shortest one a
+    morphing vehicle reaches) from ``start_m`` to ``goal_m`` (3,).
+
+    Raises
+    ------
+    MapInputError
+        The grid is above the memory cap, or the start or goal is outside the bounds, inside an
+        obstacle or too near a point for the frame (named, nothing computed).
+    NoPassageError
+        No route for the frame, naming where the search stopped.
+    """
+    check_grid_size(spec, source)  # before anything is allocated
+    t0 = time.perf_counter()
+    index = PointIndex.build(spec.points_m, spec.bounds_m)
+    radius = ball_radius_m(arm_length_m, frame_margin_m, thickness_m, clearance_m)
+    for p, name in ((start_m, "start"), (goal_m, "goal")):
+        check_endpoint(spec, index, p, name, radius, source)
+    t1 = time.perf_counter()
+    grid = clearance_grid(spec, radius, source)
+    t2 = time.perf_counter()
+    route = find_route(grid, np.asarray(start_m, float), np.asarray(goal_m, float), astar_budget=astar_budget)
+    del grid
+    t3 = time.perf_counter()
+    seed_clearance = max(radius - spec.voxel_m * np.sqrt(3.0) / 2, 0.5 * radius)
+    polys = cover(route.points_m, index, spec.bounds_m, seed_clearance, options)
+    t4 = time.perf_counter()
+    return Corridor(
+        polytopes=polys,
+        route_m=route.points_m,
+        ball_radius_m=radius,
+        clearance_m=float(clearance_m),
+        index=index,
+        stages=StageTimings(t1 - t0, t2 - t1, t3 - t2, t4 - t3),
+        explored_cells=route.explored_cells,
+        grid_cells=route.grid_cells,
+    )
