@@ -8,16 +8,10 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import Field, field_validator, model_validator
 
-Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
-"""A number (an int is accepted; a string or a boolean is refused), finite."""
-Coordinate = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-1e5, le=1e5)]
-"""A finite number within +-100 km (positions, velocities, angles): beyond that the geometry
-overflows long before the planner could say anything useful."""
-Vec3 = tuple[Coordinate, Coordinate, Coordinate]
-Positive = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0, le=1000)]
-"""A size in metres, > 0 and at most 1 km (a hole, a window side)."""
+from morphquad.scenarios.file_types import Coordinate, Finite, Positive, Vec3, _Model
+from morphquad.scenarios.map_file import MapFile
 
 MAX_WAYPOINTS = 500
 SIZE_FIELDS = {
@@ -27,10 +21,6 @@ SIZE_FIELDS = {
     "hexagon": ("side_m",),
     "polygon": ("vertices_m",),
 }
-
-
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
 
 class BoundaryFile(_Model):
@@ -233,8 +223,3 @@ class ScenarioFile(_Model):
             clearance_margin_m=self.limits.clearance_margin_m,
             map=spec,
         )
-
-
-from morphquad.scenarios.map_file import MapFile  # noqa: E402  (it builds on the types above)
-
-ScenarioFile.model_rebuild()

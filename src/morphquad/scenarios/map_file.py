@@ -37,7 +37,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
-from morphquad.scenarios.file import Coordinate, Positive, Vec3, _Model
+from morphquad.scenarios.file_types import Coordinate, Positive, Vec3, _Model
 
 GENERATORS = ("forest", "window-wall", "rubble", "pipe", "perlin")
 Size = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0, le=1e4)]
