@@ -54,7 +54,8 @@ def kind_summary(rows: list[dict], kind: str, mode: str = "plan") -> dict:
         out[f"{who}_ok"] = sum(_ok(r, who) for r in rs)
     both = [r for r in rs if _ok(r, "gcopter") and _ok(r, "rigid")]
     out["both_ok"] = len(both)
-    out["rigid_s"] = _median(r["rigid"]["total_s"] for r in both)
+    plan = mode == "plan"  # else ours has no trajectory: no whole-pipeline time, lap or check
+    out["rigid_s"] = _median(r["rigid"]["total_s"] for r in both) if plan else None
     out["gcopter_s"] = _median(r["gcopter"]["total_s"] for r in both)
     out["time_ratio"] = _div(out["rigid_s"], out["gcopter_s"]) if mode == "plan" else None
     out["rigid_lap_s"] = _median(r["rigid"]["lap_s"] for r in both)
@@ -67,7 +68,7 @@ def kind_summary(rows: list[dict], kind: str, mode: str = "plan") -> dict:
         for r in decided
         if _ok(r, "rigid") and (not _ok(r, "gcopter") or r["rigid"]["lap_s"] <= r["gcopter"]["lap_s"])
     ]
-    out["lap_le_share"] = len(wins) / len(decided) if decided and "rigid" in rs[0] else None
+    out["lap_le_share"] = len(wins) / len(decided) if plan and decided and "rigid" in rs[0] else None
     pair = [r for r in rs if _ok(r, "rigid") and _ok(r, "morphing")]
     out["morph_rigid_lap"] = _median(r["morphing"]["lap_s"] / r["rigid"]["lap_s"] for r in pair)
     out["morph_only"] = sum(_ok(r, "morphing") and not _ok(r, "rigid") for r in rs)

@@ -76,3 +76,4 @@ def test_front_half_sums_the_four_stages_and_needs_a_corridor():
     assert front_s(row("c", gcopter=gcopter(ok=False, failed="route")), "gcopter") is None
     s = kind_summary([r], "c", mode="front")
     assert s["front_ratio"] == pytest.approx(1.0) and s["time_ratio"] is None
+    assert s["rigid_s"] is None and s["lap_le_share"] is None  # no trajectory: no time, lap or share
