@@ -138,13 +138,6 @@ def record(run: Run, rows: list[dict], scale: dict | None, *, gcopter: bool, our
             [flat],
         )
     allm = summ[-1] if summ else {"front_ratio": None, "time_ratio": None}
-    if allm["front_ratio"] is not None:
-        run.headline(
-            f"Maps, rigid front half points to corridor (median, {allm['front_maps']} maps)",
-            f"{1e3 * allm['rigid_front_s']:.0f} ms",
-            peer=f"GCOPTER {1e3 * allm['gcopter_front_s']:.0f} ms",
-            ratio=allm["front_ratio"],
-        )
     if allm["time_ratio"] is not None:
         run.headline(
             f"Maps, rigid whole pipeline (median, {allm['both_ok']} maps)",
