@@ -116,8 +116,8 @@ def test_corridor_holds_no_point_its_seeds_deep_inside():
         assert p.depth_m(spec.points_m).max() <= 1e-9  # no raw point inside
         assert p.depth_m(p.seed_m).min() >= seed_clearance - 1e-9
         assert np.allclose(np.linalg.norm(p.halfspaces[:, :3], axis=1), 1.0)
-    for a, b in zip(c.polytopes, c.polytopes[1:]):
-        np.testing.assert_array_equal(a.seed_m[1], b.seed_m[0])
+    for a, b, j in zip(c.polytopes[:-1], c.polytopes[1:], c.junctions_m, strict=True):
+        assert min(a.depth_m(j)[0], b.depth_m(j)[0]) >= seed_clearance - 1e-9  # the frame fits in both
     stages = c.stages
     assert min(stages.index_s, stages.grid_s, stages.route_s, stages.corridor_s) >= 0
     assert stages.total_s == pytest.approx(stages.index_s + stages.grid_s + stages.route_s + stages.corridor_s)

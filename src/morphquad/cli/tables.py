@@ -29,6 +29,14 @@ def print_plan(result: Any) -> None:
     t.add_row("iterations / evaluations", f"{result.iterations} / {result.evaluations}")
     t.add_row("wall time", f"{result.wall_time_s * 1e3:.0f} ms")
     t.add_row("extra limits", (result.limits.describe()))
+    if getattr(result, "map_clearance", None) is not None:  # a plan through a map
+        t.add_row("map clearance", result.map_clearance.describe())
+        s = result.map_stages
+        t.add_row(
+            "map stages",
+            f"index {s.index_s * 1e3:.0f}, grid {s.grid_s * 1e3:.0f}, route {s.route_s * 1e3:.0f}, corridor "
+            f"{s.corridor_s * 1e3:.0f}, optimise {s.optimise_s * 1e3:.0f}, verdict {s.verdict_s * 1e3:.0f} ms",
+        )
     import math
 
     model = "centre only (TOGT's point model)" if result.point_gates else "the whole frame"

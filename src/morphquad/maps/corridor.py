@@ -37,12 +37,13 @@ class CorridorOptions:
 
     Parameters
     ----------
-    progress_m : float   longest seed segment (a longer route leg is split), m (default 4)
+    progress_m : float   longest seed segment (a longer route leg is split), m (default 1: a long seed
+                         through a narrow hole makes a polytope as narrow as the hole along all of it)
     range_m : float      the box a polytope may grow into, beyond its seed segment, m (default 2)
     iterations : int     restrictive + inflating rounds per polytope (default 4, as GCOPTER)
     """
 
-    progress_m: float = 4.0
+    progress_m: float = 1.0
     range_m: float = 2.0
     iterations: int = 4
 
@@ -155,3 +156,34 @@ def cover(
         pts = index.in_box(lo, hi)
         polys.append(firi(box_halfspaces(lo, hi), pts, a, b, opts.iterations, clearance_m))
     return tuple(polys)
+
+
+def junctions(polys: tuple[Polytope, ...]) -> np.ndarray:
+    """The route points between consecutive polytopes (each one's seed end), (len - 1, 3)."""
+    return np.array([p.seed_m[1] for p in polys[:-1]]).reshape(-1, 3)
+
+
+def drop_redundant(polys: tuple[Polytope, ...], joints: np.ndarray, depth_m: float):
+    """The polytopes without those a neighbour pair makes redundant, and the new junctions.
+
+    Polytope k goes when a route point at an end of its seed lies at least ``depth_m`` deep in
+    both the last kept polytope and polytope k + 1; that point becomes their junction.  (A short
+    seed at a kink of the route gives a polytope whose neighbours already overlap around it, and
+    a piece a few centimetres long.)  Returns (polytopes, junctions (len - 1, 3))."""
+    if len(polys) <= 2:
+        return polys, joints
+    kept, out = [polys[0]], []
+    pending = joints[0]
+    for k in range(1, len(polys) - 1):
+        prev, nxt = kept[-1], polys[k + 1]
+        for p in (pending, joints[k]):
+            if min(float(prev.depth_m(p)[0]), float(nxt.depth_m(p)[0])) >= depth_m:
+                pending = p
+                break
+        else:
+            kept.append(polys[k])
+            out.append(pending)
+            pending = joints[k]
+    kept.append(polys[-1])
+    out.append(pending)
+    return tuple(kept), np.array(out).reshape(-1, 3)

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from morphquad.maps.corridor import CorridorOptions, Polytope, cover
+from morphquad.maps.corridor import CorridorOptions, Polytope, cover, drop_redundant, junctions
 from morphquad.maps.grid import (
     ASTAR_BUDGET,
     PointIndex,
@@ -51,8 +51,8 @@ class Corridor:
 
     Attributes
     ----------
-    polytopes : tuple of :class:`~morphquad.maps.corridor.Polytope`, start to goal; consecutive
-        ones share the route point between their seeds
+    polytopes : tuple of :class:`~morphquad.maps.corridor.Polytope`, start to goal
+    junctions_m : (len(polytopes) - 1, 3) a route point deep inside each consecutive pair
     route_m : (k, 3) the front end's shortcut route, start to goal
     ball_radius_m : float   the ball the route was searched for (frame at any attitude + clearance)
     clearance_m : float     kept between the frame and the raw points (>= the points' spacing)
@@ -62,6 +62,7 @@ class Corridor:
     """
 
     polytopes: tuple[Polytope, ...]
+    junctions_m: np.ndarray
     route_m: np.ndarray
     ball_radius_m: float
     clearance_m: float
@@ -69,11 +70,6 @@ class Corridor:
     stages: StageTimings
     explored_cells: int
     grid_cells: int
-
-    @property
-    def junctions_m(self) -> np.ndarray:
-        """The route points between consecutive polytopes' seeds, (len(polytopes) - 1, 3)."""
-        return np.array([p.seed_m[1] for p in self.polytopes[:-1]]).reshape(-1, 3)
 
 
 def map_clearance_m(spec: MapSpec, clearance_margin_m: float) -> float:
@@ -118,11 +114,14 @@ def build_corridor(
     route = find_route(grid, np.asarray(start_m, float), np.asarray(goal_m, float), astar_budget=astar_budget)
     del grid
     t3 = time.perf_counter()
-    seed_clearance = max(radius - spec.voxel_m * np.sqrt(3.0) / 2, 0.5 * radius)
-    polys = cover(route.points_m, index, spec.bounds_m, seed_clearance, options)
+    # faces at least the frame's ball from the seed where the points allow (the route itself may
+    # come within half a voxel diagonal less of a point: the face through it is then that near)
+    polys = cover(route.points_m, index, spec.bounds_m, radius, options)
+    polys, joints = drop_redundant(polys, junctions(polys), radius - spec.voxel_m * np.sqrt(3.0) / 2)
     t4 = time.perf_counter()
     return Corridor(
         polytopes=polys,
+        junctions_m=joints,
         route_m=route.points_m,
         ball_radius_m=radius,
         clearance_m=float(clearance_m),

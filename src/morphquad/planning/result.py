@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import Any
 
 import numpy as np
 
@@ -12,6 +13,24 @@ from morphquad.model.params import VehicleParams
 from morphquad.planning.polynomial import PolyTrajectory
 from morphquad.scenarios.crossings import Crossing
 from morphquad.scenarios.schema import Limits
+
+
+@dataclass(frozen=True)
+class MapStages:
+    """Wall time of each stage of a map plan, s: the raw points' index, the occupancy grid with the
+    frame's clearance, the front-end route, the corridor, the optimisation and the dense verdict."""
+
+    index_s: float
+    grid_s: float
+    route_s: float
+    corridor_s: float
+    optimise_s: float
+    verdict_s: float
+
+    @property
+    def total_s(self) -> float:
+        """Sum of the stages, s."""
+        return self.index_s + self.grid_s + self.route_s + self.corridor_s + self.optimise_s + self.verdict_s
 
 
 @dataclass(frozen=True)
@@ -153,6 +172,10 @@ class PlanResult:
                                             external acceleration); use it to evaluate the plan
     point_gates : bool                      planned with TOGT's point model of the gates
                                             (``PlannerOptions.point_gates``)
+    map_stages : MapStages or None          a map plan: the wall time of each stage
+    map_clearance : MapClearance or None    a map plan: the frame's distance to the raw points
+                                            (:mod:`morphquad.maps.verdict`)
+    corridor : Corridor or None             a map plan: the route and the polytopes it was made in
     """
 
     scenario_name: str
@@ -173,6 +196,9 @@ class PlanResult:
     stages: tuple[StageInfo, ...] = field(default=())
     flatness: FlatnessOptions = field(default_factory=FlatnessOptions)
     point_gates: bool = False
+    map_stages: MapStages | None = None
+    map_clearance: Any = field(default=None, repr=False)
+    corridor: Any = field(default=None, repr=False)
 
     @property
     def feasible(self) -> bool:

@@ -15,7 +15,7 @@ import numpy as np
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
 from morphquad.flatness.kernels import N_CACHE, StateArrays, StateGrads, flat_backward, flat_forward
 from morphquad.planning.kernels.bundles import FlatGrads
-from morphquad.planning.kernels.penalty import K_GATE, gate_penalty, penalty_kernel
+from morphquad.planning.kernels.penalty import K_CORRIDOR, K_GATE, corridor_penalty, gate_penalty, penalty_kernel
 from morphquad.planning.kernels.sampling import accumulate_piece, sample_piece
 
 MAX_ORDER = 5
@@ -29,7 +29,8 @@ def piece_costs(t, n_threads, coeffs, durations, quad, pen, consts, guards, gate
 
     ``coeffs`` (M, 2s, D) and ``durations`` (M,) the pieces; ``consts`` and ``guards`` the
     flatness map's (:func:`~morphquad.flatness.kernels.flat_forward`); ``gates`` a
-    :data:`~morphquad.planning.kernels.bundles.GateFit`.
+    :data:`~morphquad.planning.kernels.bundles.GateFit` (with a map's corridor: the frame inside
+    the piece's polytope at every sample).
 
     Piece i is sampled on ``2^levels[i]`` equal sub-intervals of ``J`` nodes each (``quad``,
     :data:`~morphquad.planning.kernels.bundles.Quadrature`), with its own multipliers and
@@ -66,10 +67,13 @@ def piece_costs(t, n_threads, coeffs, durations, quad, pen, consts, guards, gate
     total = np.empty(nj)
     sw = np.empty(nj)
     gate_row = -1
+    corridor_row = -1
     table = pen.table
     for r in range(table.shape[0]):
         if int(table[r, 0]) == K_GATE:
             gate_row = r
+        elif int(table[r, 0]) == K_CORRIDOR:
+            corridor_row = r
     gp = np.zeros((MAX_ORDER, dim, nj))  # orders 0..4; entries never set stay 0
     # orders sampled per dimension: position to snap and its derivative (the time gradient), the
     # arm to jerk (+1), the yaw to its acceleration (+1); the others stay 0 in dp and gp
@@ -101,6 +105,11 @@ def piece_costs(t, n_threads, coeffs, durations, quad, pen, consts, guards, gate
             if gk >= 0 and gate_row >= 0 and q == nsub - 1:
                 gate = (gates.edges[gk], gates.frame_margin)
                 gate_pen = gate_penalty(table, gate_row, terms, nj - 1, 1.0, dp, st, gate, gd, g)
+            pk = gates.piece_poly[i]  # a map: the frame inside the piece's polytope at every sample
+            if pk >= 0 and corridor_row >= 0:
+                poly = (gates.poly_faces[pk], gates.frame_margin, gates.half_thickness)
+                for j in range(nj):
+                    total[j] += corridor_penalty(table, corridor_row, terms, j, sw[j], dp, st, poly, gd, g)
             flat_backward(dp, consts, g, gp, fcache)
             pp = 0.0
             for j in range(nj):

@@ -17,6 +17,12 @@ from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache 
 K_ROTOR, K_ARM, K_SERVO, K_SERVO_RATE, K_SPEED, K_TILT, K_RATE_X, K_RATE_Y, K_RATE_Z, K_HEIGHT, K_THRUST, K_GATE = (
     range(12)
 )
+K_CORRIDOR = 12
+K_NONE = 13
+"""A row no kernel evaluates (a check of the dense verdict only: the map clearance)."""
+ABS_SMOOTHING = 1e-3
+"""``|x|`` of the rotor-plane thickness term is ``sqrt(x^2 + eps^2)`` with this eps (it errs outward
+by at most ``eps h / 2``)."""
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -153,6 +159,55 @@ def gate_penalty(table, r, terms, j, sw, der, st, gate, gd, g):
         g_l[j] += gs * root
         # d root / d z = -(u.z) u / root
         c = -gs * le * uz / root
+        g_zb[j, 0] += c * u0
+        g_zb[j, 1] += c * u1
+        g_zb[j, 2] += c * u2
+    return total
+
+
+@numba.njit(cache=True, error_model="numpy")
+def corridor_penalty(table, r, terms, j, sw, der, st, poly, gd, g):
+    """The frame inside a corridor polytope at sample ``j``, one term per face (unit outward
+    normal ``u``, offset ``d``, world):
+
+    ``h_k = (u_k . p - d_k + (l + m) sqrt(1 - (u_k . z_b)^2) + (h/2) |u_k . z_b| - lim) / scale``
+
+    (the planar gates' frame fit, :func:`gate_penalty`, with the rotor-plane thickness; ``|.|``
+    smoothed as ``sqrt(x^2 + ABS_SMOOTHING^2)``, the root as the gate rows'; ``lim`` <= 0 the
+    clearance and any tightening, m), ``sw`` the sample's quadrature weight, ``poly`` is
+    ``(faces (F, 4), frame_margin, half_thickness)``.  Returns the
+    penalty; adds the gradients with respect to the position and the arm length into ``gd`` and
+    to the body z axis into ``g.body_z``.  Faces with a zero normal are unused rows.
+    """
+    faces, frame_margin, half_thickness = poly
+    lim, scale, w = table[r, 1], table[r, 2], table[r, 4]
+    quat = st.quat
+    qw, qx, qy, qz = quat[j, 0], quat[j, 1], quat[j, 2], quat[j, 3]
+    z0 = 2.0 * (qx * qz + qw * qy)
+    z1 = 2.0 * (qy * qz - qw * qx)
+    z2 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    le = der[0, 3, j] + frame_margin
+    ws = w * sw
+    eps2 = ABS_SMOOTHING * ABS_SMOOTHING
+    total = 0.0
+    g_pos, g_l, g_zb = gd.position, gd.arm, g.body_z
+    for k in range(faces.shape[0]):
+        u0, u1, u2, dk = faces[k, 0], faces[k, 1], faces[k, 2], faces[k, 3]
+        if u0 == 0.0 and u1 == 0.0 and u2 == 0.0:
+            continue
+        uz = u0 * z0 + u1 * z1 + u2 * z2
+        root = math.sqrt(max(1.0 - uz * uz, 1e-12))
+        absz = math.sqrt(uz * uz + eps2)
+        p_u = u0 * der[0, 0, j] + u1 * der[0, 1, j] + u2 * der[0, 2, j]
+        h = (p_u - dk + le * root + half_thickness * absz - lim) / scale
+        v, dv = _term(h, terms, r, j, k)
+        total += ws * v
+        gs = ws * dv / scale
+        g_pos[j, 0] += gs * u0
+        g_pos[j, 1] += gs * u1
+        g_pos[j, 2] += gs * u2
+        g_l[j] += gs * root
+        c = gs * (half_thickness * uz / absz - le * uz / root)
         g_zb[j, 0] += c * u0
         g_zb[j, 1] += c * u1
         g_zb[j, 2] += c * u2

@@ -18,6 +18,10 @@ total_thrust           T - T_max                                  N            T
 gate_frame             (p - c).u + (l + m_f) sqrt(1 - (u.z_b)^2)  m            0.05 m
                        - d  (per edge of a planar gate, at its
                        crossing; see planning.gates)
+corridor               u.p + (l + m_f) sqrt(1 - (u.z_b)^2)        m            0.05 m
+                       + (h/2)|u.z_b| - d + c  (per face of the
+                       piece's polytope, every sample; a map)
+map_clearance          c - (frame's distance to the raw points)   m            (dense check only)
 =====================  =========================================  ===========  ====================
 
 Rotor thrusts come from the arm-length-dependent allocation and ``J(l)``, so a short arm (which
@@ -38,6 +42,12 @@ from morphquad.model.params import VehicleParams
 from morphquad.planning.kernels import penalty as kn
 from morphquad.planning.result import ConstraintCheck
 from morphquad.scenarios.schema import Limits
+
+MAP_CLEARANCE_TOLERANCE_M = 1e-4
+"""How far inside the map clearance the dense verdict still accepts a sample, m."""
+KERNEL_ONLY = ("gate_frame", "corridor")
+"""Rows the optimiser penalises but the dense verdict judges by other checks (the gates'
+clearance, the map clearance)."""
 
 
 @dataclass(frozen=True)
@@ -109,6 +119,12 @@ class ConstraintSet:
     gate_frame : bool
         Add the frame-fit row of planar gates (evaluated only at the crossings, by the kernel; its
         verdict is the planner's gate-clearance check, not :meth:`check`).
+    corridor_clearance_m : float or None
+        A map plan: add the corridor row (the frame this far inside every face of its piece's
+        polytope; its verdict is ``map_clearance``, not the faces).
+    map_check : MapCheck or None
+        The dense check of the frame's distance to the raw points
+        (:class:`~morphquad.planning.problem.corridor.MapCheck`; not a kernel row).
     """
 
     GATE_FRAME_SCALE_M = 0.05
@@ -124,6 +140,8 @@ class ConstraintSet:
         rotor_floor_margin: float | None = None,
         rotor_ceiling_margin: float | None = None,
         gate_frame: bool = False,
+        corridor_clearance_m: float | None = None,
+        map_check=None,
     ):
         v = vehicle
         self.vehicle = v
@@ -149,6 +167,11 @@ class ConstraintSet:
         specs += _limit_specs(limits, rates, mg)
         if gate_frame:
             specs.append(_Spec("gate_frame", "m", 0.0, self.GATE_FRAME_SCALE_M, 1e-6, 1.0))
+        if corridor_clearance_m is not None:
+            specs.append(_Spec("corridor", "m", -float(corridor_clearance_m), self.GATE_FRAME_SCALE_M, 1e-6, 1.0))
+        self.map_check = map_check
+        if map_check is not None:
+            specs.append(_Spec("map_clearance", "m", float(map_check.margin_m), 1.0, MAP_CLEARANCE_TOLERANCE_M, -1.0))
         self.specs = tuple(specs)
         self.names = tuple(s.name for s in specs)
 
@@ -176,13 +199,18 @@ class ConstraintSet:
             return flat.position_m[:, 2:3]
         if n == "total_thrust":
             return st.thrust_n[:, None]
+        if n == "map_clearance":
+            from morphquad.model.rotation import quat_to_rotmat
+
+            z = quat_to_rotmat(st.quaternion_wxyz)[:, :, 2]
+            return self.map_check.distances_m(flat.time_s, flat.position_m, z, flat.arm_length_m)[:, None]
         raise KeyError(n)  # pragma: no cover
 
     def check(self, flat: FlatOutputs, st: FlatState) -> tuple[ConstraintCheck, ...]:
         """Worst excess of every constraint over the given samples."""
         out = []
         for spec in self.specs:
-            if spec.name == "gate_frame":
+            if spec.name in KERNEL_ONLY:
                 continue
             qv = self._quantity(spec, flat, st)
             h = spec.sign * (qv - spec.limit)
@@ -196,7 +224,7 @@ class ConstraintSet:
     def excess(self, flat: FlatOutputs, st: FlatState) -> tuple[np.ndarray, np.ndarray]:
         """Every constraint's excess ``h`` (N, C) at each sample (physical units, positive:
         violated; the worst rotor) and their tolerances (C,), the frame fit aside as in :meth:`check`."""
-        specs = [spec for spec in self.specs if spec.name != "gate_frame"]
+        specs = [spec for spec in self.specs if spec.name not in KERNEL_ONLY]
         h = np.empty((flat.position_m.shape[0], len(specs)))
         for c, spec in enumerate(specs):
             h[:, c] = np.max(spec.sign * (self._quantity(spec, flat, st) - spec.limit), axis=1)
@@ -231,6 +259,10 @@ class ConstraintSet:
                 kind = kn.K_HEIGHT
             elif nm == "gate_frame":
                 kind = kn.K_GATE
+            elif nm == "corridor":
+                kind = kn.K_CORRIDOR
+            elif nm == "map_clearance":
+                kind = kn.K_NONE
             else:
                 kind = kn.K_THRUST
             rows.append((kind, lim, spec.scale, spec.sign, weights[nm]))

@@ -7,6 +7,7 @@ a problem no plan can satisfy raises, naming its cause.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -16,10 +17,14 @@ from morphquad.model.params import VehicleParams
 from morphquad.planning.kernels.threads import ThreadTuner
 from morphquad.planning.options import DEFAULT_CLEARANCE_M, PlannerOptions, SmoothedL1Options
 from morphquad.planning.problem.constraints import ConstraintSet
+from morphquad.planning.problem.corridor import MAP_PIECES_PER_POLYTOPE, MapCheck, corridor_pieces
 from morphquad.planning.problem.gates import BALL, GateSet, gate_set
 from morphquad.planning.problem.trajectory_problem import TrajectoryProblem, boundary_rows
 from morphquad.planning.problem.validate import validate_problem
 from morphquad.scenarios.schema import Limits, Scenario
+
+if TYPE_CHECKING:  # pragma: no cover
+    from morphquad.maps.pipeline import Corridor
 
 
 @dataclass(frozen=True)
@@ -40,6 +45,10 @@ class PlanSetup:
     check_set : ConstraintSet       the true limits, for the dense verdict
     flat_options : FlatnessOptions  the flatness map (its external acceleration)
     tuner : ThreadTuner             the thread count of the cost kernel, shared by every stage
+    corridor : Corridor or None     a map scenario: the route and the polytopes
+                                    (:func:`~morphquad.maps.pipeline.build_corridor`, for the
+                                    smallest frame the plan may use)
+    map_check : MapCheck or None    a map scenario: the frame's distance to the raw points
     """
 
     scenario: Scenario
@@ -58,6 +67,8 @@ class PlanSetup:
     check_set: ConstraintSet
     flat_options: FlatnessOptions
     tuner: ThreadTuner
+    corridor: Corridor | None = None
+    map_check: MapCheck | None = None
 
     @classmethod
     def build(cls, scenario: Scenario, vehicle: VehicleParams, limits: Limits, options: PlannerOptions) -> PlanSetup:
@@ -91,7 +102,10 @@ class PlanSetup:
             point_gates=opts.point_gates,
         )
         frame_fit = gates.frame and gates.any_planar
-        _validate(scenario, vehicle, limits, opts, gates)
+        corridor = map_check = None
+        if scenario.map is not None:  # the front end first: a bad map is refused before the rest
+            corridor, map_check = _corridor(scenario, vehicle, morphing, fixed_arm, clearance)
+        _validate(scenario, vehicle, limits, opts, gates, corridor)
         s = opts.minco_order
         start_arm = fixed_arm if not morphing else (scenario.start.arm_length_m or vehicle.arm_length_max_m)
         end_arm = fixed_arm if not morphing else (scenario.end.arm_length_m or vehicle.arm_length_max_m)
@@ -106,6 +120,7 @@ class PlanSetup:
             rotor_floor_margin=mg.rotor_floor_margin,
             rotor_ceiling_margin=mg.rotor_ceiling_margin,
             gate_frame=frame_fit,
+            corridor_clearance_m=None if corridor is None else corridor.clearance_m,
         )
         return cls(
             scenario=scenario,
@@ -121,15 +136,23 @@ class PlanSetup:
             free_end_arm=morphing and scenario.end.arm_length_m is None,
             plan_yaw=opts.plan_yaw if opts.plan_yaw is not None else vehicle.max_body_rate_radps is not None,
             constraints=constraints,
-            check_set=ConstraintSet(vehicle, limits, morphing=morphing, margin=0.0),
+            check_set=ConstraintSet(vehicle, limits, morphing=morphing, margin=0.0, map_check=map_check),
             flat_options=FlatnessOptions(external_acceleration_mps2=opts.external_acceleration_mps2),
             tuner=ThreadTuner(numba.get_num_threads()),  # one per plan, adopted by every stage
+            corridor=corridor,
+            map_check=map_check,
         )
 
     def problem(self, pieces_per_segment: int | np.ndarray) -> TrajectoryProblem:
-        """The problem of one piece structure (pieces per segment: one number, or one per segment)."""
+        """The problem of one piece structure (pieces per segment: one number, or one per segment;
+        a map scenario: pieces per corridor polytope, in one segment)."""
         opts = self.options
         solver = opts.solver
+        pieces = None
+        if self.corridor is not None:
+            k = int(np.max(pieces_per_segment))
+            pieces = corridor_pieces(self.corridor, k, self.vehicle.frame_thickness_m)
+            pieces_per_segment = k * len(self.corridor.polytopes)
         return TrajectoryProblem(
             self.vehicle,
             self.constraints,
@@ -148,7 +171,40 @@ class PlanSetup:
             plan_yaw=self.plan_yaw,
             flat_options=self.flat_options,
             tuner=self.tuner,
+            corridor=pieces,
         )
+
+
+def _corridor(scenario: Scenario, vehicle: VehicleParams, morphing: bool, fixed_arm: float, margin: float):
+    """The corridor of a map scenario for the smallest frame the plan may use (the shortest arm
+    of a morphing vehicle, the fixed one of a rigid plan), and the dense check of the frame's
+    distance to the raw points (kept at least the points' spacing, and the clearance margin).
+
+    Raises
+    ------
+    MapInputError, NoPassageError
+        From :func:`~morphquad.maps.pipeline.build_corridor` (a bad map, or no passage)."""
+    from morphquad.maps.pipeline import build_corridor, map_clearance_m
+
+    spec = scenario.map
+    assert spec is not None
+    if scenario.waypoints:
+        raise InfeasibleProblemError(
+            f"scenario {scenario.name!r}: waypoints inside a [map] are not planned (give the map alone)"
+        )
+    clearance = map_clearance_m(spec, margin)
+    corridor = build_corridor(
+        spec,
+        scenario.start.position_m,
+        scenario.end.position_m,
+        arm_length_m=vehicle.arm_length_min_m if morphing else fixed_arm,
+        frame_margin_m=vehicle.frame_margin_m,
+        thickness_m=vehicle.frame_thickness_m,
+        clearance_m=clearance,
+        source=scenario.source or scenario.name,
+    )
+    check = MapCheck(corridor, spec.bounds_m, vehicle.frame_margin_m, vehicle.frame_thickness_m, clearance)
+    return corridor, check
 
 
 def _in_range(label: str, arm_m: float, vehicle: VehicleParams, slack: float = 0.0) -> None:
@@ -159,7 +215,9 @@ def _in_range(label: str, arm_m: float, vehicle: VehicleParams, slack: float = 0
         )
 
 
-def _validate(scenario: Scenario, vehicle: VehicleParams, limits: Limits, opts: PlannerOptions, gates: GateSet) -> None:
+def _validate(
+    scenario: Scenario, vehicle: VehicleParams, limits: Limits, opts: PlannerOptions, gates: GateSet, corridor=None
+) -> None:
     """:func:`~morphquad.planning.problem.validate.validate_problem` with the margins in force."""
     mg = opts.margins
     f_rng = vehicle.rotor_thrust_max_n - vehicle.rotor_thrust_min_n
@@ -170,7 +228,9 @@ def _validate(scenario: Scenario, vehicle: VehicleParams, limits: Limits, opts: 
         vehicle,
         limits,
         max_center_offset_m=_center_reach(scenario, gates),
-        pieces=opts.final_pieces_per_segment * (gates.size + 1),
+        pieces=opts.final_pieces_per_segment * (gates.size + 1)
+        if corridor is None
+        else MAP_PIECES_PER_POLYTOPE * len(corridor.polytopes),
         rotor_floor_n=vehicle.rotor_thrust_min_n + floor * f_rng,
         rotor_ceiling_n=vehicle.rotor_thrust_max_n - ceiling * f_rng,
         external_acceleration_mps2=opts.external_acceleration_mps2,

@@ -146,6 +146,9 @@ class TrajectoryProblem:
     energy_weight : float   weight of the control effort in the cost
     free_end_arm : bool
     plan_yaw : bool         plan the yaw as a fifth flat output (start yaw 0, the rest free)
+    corridor : CorridorPieces or None   a map plan: each piece's polytope
+                            (:mod:`morphquad.planning.problem.corridor`), enforced by the
+                            ``corridor`` row at every sample
     """
 
     def __init__(
@@ -167,6 +170,7 @@ class TrajectoryProblem:
         plan_yaw: bool = False,
         flat_options: FlatnessOptions | None = None,
         tuner: ThreadTuner | None = None,
+        corridor=None,
     ):
         self.vehicle = vehicle
         self.constraints = constraints
@@ -194,6 +198,13 @@ class TrajectoryProblem:
         # the frame-fit rows of planar gates need one multiplier slot per edge
         self._frame_fit = gates.frame and gates.any_planar and "gate_frame" in constraints.names
         self._slots = max(4, int(gates.nvert.max(initial=0))) if self._frame_fit else 4
+        self.corridor = corridor if corridor is not None and "corridor" in constraints.names else None
+        if self.corridor is not None:
+            if self.corridor.piece_poly.size != self.M:
+                raise OptionsError(
+                    f"the corridor assigns {self.corridor.piece_poly.size} pieces, the problem has {self.M}"
+                )
+            self._slots = max(self._slots, self.corridor.max_faces)  # one multiplier slot per face
         self.flat_options = flat_options or FlatnessOptions()
         self._consts = pack_vehicle(vehicle, self.flat_options.external_acceleration_mps2)
         self.rho = 0.0  # 0: smoothed-L1 penalty; > 0: augmented Lagrangian with this rho
@@ -338,7 +349,15 @@ class TrajectoryProblem:
         if self._frame_fit:
             planar = np.flatnonzero(g.kinds == PLANAR)
             piece_gate[self._wp_rows[planar]] = planar
-        self._gate_fit = GateFit(piece_gate, edges, float(g.frame_margin_m))
+        c = self.corridor
+        self._gate_fit = GateFit(
+            piece_gate,
+            edges,
+            float(g.frame_margin_m),
+            c.piece_poly if c is not None else np.full(self.M, -1, dtype=np.int64),
+            c.faces if c is not None else np.zeros((1, 1, 4)),
+            float(c.half_thickness_m) if c is not None else 0.0,
+        )
         return Geometry(
             offsets=np.cumsum([0, *lay.sizes]).astype(np.int64),
             free_dim=lay.free_dim,

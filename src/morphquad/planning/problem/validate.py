@@ -51,11 +51,6 @@ def validate_problem(
     InfeasibleProblemError
         Naming the waypoint or boundary, the value and the limit.
     """
-    if scenario.map is not None:  # until the corridor back end lands: never plan through a map blind
-        raise InfeasibleProblemError(
-            f"scenario {scenario.name!r} has a [map]: this planner does not plan through maps yet "
-            "(morphquad.maps.pipeline.build_corridor gives the route and the corridor)"
-        )
     _check_thrust_and_height(scenario, vehicle, limits, max_center_offset_m)
     ext = np.asarray(external_acceleration_mps2, dtype=float)
     for label, b in (("start", scenario.start), ("end", scenario.end)):

@@ -15,7 +15,7 @@ from morphquad.model.params import VehicleParams
 from morphquad.planning.options import PlannerOptions
 from morphquad.planning.problem.check import path_summary, waypoint_passes
 from morphquad.planning.problem.setup import PlanSetup
-from morphquad.planning.result import PlanResult, PlanStatus
+from morphquad.planning.result import MapStages, PlanResult, PlanStatus
 from morphquad.planning.solve.stages import Run, run_stages, stage_structures
 from morphquad.scenarios.schema import Limits, Scenario
 
@@ -56,14 +56,19 @@ class Planner:
             A waypoint is impassable, or a boundary arm length is outside the vehicle's range.
         """
         t_start = time.perf_counter()
+        if scenario.map is not None and on_progress is not None:
+            on_progress("map: grid, route and corridor")
         setup = PlanSetup.build(scenario, vehicle, limits if limits is not None else scenario.limits, self.options)
+        t_solve = time.perf_counter()
         runs = [run_stages(setup, stages_k, on_progress) for stages_k in stage_structures(setup)]
-        return plan_result(setup, runs, t_start)
+        return plan_result(setup, runs, t_start, t_solve)
 
 
-def plan_result(setup: PlanSetup, runs: list[Run], t_start: float) -> PlanResult:
+def plan_result(setup: PlanSetup, runs: list[Run], t_start: float, t_solve: float | None = None) -> PlanResult:
     """The result of the passes ``runs``: the fastest feasible one (else the fastest), with the
-    crossings, the checks and the verdict; ``t_start`` is the plan's start (``perf_counter``)."""
+    crossings, the checks and the verdict; ``t_start`` is the plan's start and ``t_solve`` that
+    of its first stage (``perf_counter``; a map plan's stage timings)."""
+    t_verdict = time.perf_counter()
     # several coarse structures (a small track): the fastest feasible refined plan, else the fastest
     run = min(runs, key=lambda r: (not r.satisfied, r.trajectory.duration_s))
     problem, traj = run.problem, run.trajectory
@@ -89,6 +94,18 @@ def plan_result(setup: PlanSetup, runs: list[Run], t_start: float) -> PlanResult
             ),
         )
     path_len, arm_min, arm_max = path_summary(traj)
+    map_clearance = stages = None
+    if setup.corridor is not None and setup.map_check is not None:
+        map_clearance = _map_clearance(traj, setup)
+        front = setup.corridor.stages
+        stages = MapStages(
+            front.index_s,
+            front.grid_s,
+            front.route_s,
+            front.corridor_s,
+            t_verdict - (t_solve if t_solve is not None else t_start),
+            time.perf_counter() - t_verdict,
+        )
     return PlanResult(
         scenario_name=name,
         vehicle=setup.vehicle,
@@ -108,4 +125,18 @@ def plan_result(setup: PlanSetup, runs: list[Run], t_start: float) -> PlanResult
         stages=tuple(run.log),
         flatness=setup.flat_options,
         point_gates=setup.options.point_gates,
+        map_stages=stages,
+        map_clearance=map_clearance,
+        corridor=setup.corridor,
     )
+
+
+def _map_clearance(traj, setup: PlanSetup):
+    """The frame's distance to the raw points on the dense grid (:class:`~morphquad.maps.verdict.MapClearance`)."""
+    from morphquad.model.rotation import quat_to_rotmat
+    from morphquad.planning.problem.check import dense_samples
+
+    flat, st = dense_samples(traj, setup.vehicle, setup.flat_options, setup.options.sampling.check_samples_per_piece)
+    z = quat_to_rotmat(st.quaternion_wxyz)[:, :, 2]
+    assert setup.map_check is not None
+    return setup.map_check.clearance(flat.time_s, flat.position_m, z, flat.arm_length_m)

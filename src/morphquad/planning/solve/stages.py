@@ -19,6 +19,7 @@ from morphquad.planning.options import AlmOptions, PlannerOptions, SmoothedL1Opt
 from morphquad.planning.polynomial import PolyTrajectory
 from morphquad.planning.problem.check import dense_check, dense_samples, piece_excess, sample_checks, underresolved
 from morphquad.planning.problem.constraints import ConstraintSet
+from morphquad.planning.problem.corridor import MAP_PIECES_PER_POLYTOPE, first_guess
 from morphquad.planning.problem.guess import initial_guess, pieces_by_rotation, refined_guess
 from morphquad.planning.problem.setup import PlanSetup
 from morphquad.planning.problem.trajectory_problem import TrajectoryProblem
@@ -60,6 +61,8 @@ def stage_structures(setup: PlanSetup) -> list[list[int]]:
     """Pieces per segment of the stages of each pass: one pass of one stage (one-shot), or one
     pass per coarse structure, each refined (``refine_pieces``: the least a refined segment gets)."""
     opts, st = setup.options, setup.options.stages
+    if setup.corridor is not None:  # a map: one stage, its pieces in the corridor's polytopes
+        return [[MAP_PIECES_PER_POLYTOPE]]
     if not opts.two_stage:
         return [[st.pieces_per_segment]]
     if st.coarse_pieces is not None:
@@ -83,7 +86,10 @@ def run_stages(setup: PlanSetup, stages_k: list[int], on_progress=None) -> Run:
     for si, k in enumerate(stages_k):
         if problem is None:
             problem = setup.problem(k)
-            x = initial_guess(problem, setup.scenario, setup.gates, opts.guess, setup.vehicle)
+            if setup.corridor is not None:
+                x = first_guess(problem, setup.corridor, setup.vehicle, opts.guess, setup.limits, setup.check_set)
+            else:
+                x = initial_guess(problem, setup.scenario, setup.gates, opts.guess, setup.vehicle)
         else:
             new = setup.problem(_refined_pieces(setup, traj, problem, k))
             x, problem = refined_guess(problem, x, new), new
@@ -315,7 +321,7 @@ class AlmStage:
             dense, tol = piece_excess(flat, st, traj, self.check_set)
             if not refine_samples(problem, np.asarray((dense > tol).any(axis=1)), most):
                 for c in violated:
-                    name = "gate_frame" if c.name == "gate_clearance" else c.name
+                    name = {"gate_clearance": "gate_frame", "map_clearance": "corridor"}.get(c.name, c.name)
                     if name in problem.constraints.names:
                         problem.tighten(name, self.alm.tighten_factor * c.excess)
         return checks
