@@ -103,3 +103,85 @@ def test_no_vehicle_on_the_link_is_a_clear_error_not_a_hang(plan):
             realtime=RealtimeOptions(connect_timeout_s=0.3),
             sim_vehicle=False,
         )
+
+
+def test_splice_is_exact_and_continuous(plan):
+    """Splicing a trajectory with its own middle gives it back; the joints are continuous."""
+    import numpy as np
+
+    from morphquad.flight.replan import _cut, splice
+    from morphquad.planning.polynomial import PolyTrajectory
+
+    traj = plan.trajectory
+    t_s, t_e = 0.31, 0.77
+    middle = PolyTrajectory(*_cut(traj, t_s, t_e))
+    assert middle.duration_s == pytest.approx(t_e - t_s)
+    same = splice(traj, middle, t_s, t_e)
+    t = np.linspace(0.0, traj.duration_s, 997)
+    np.testing.assert_allclose(same.sample(t).position_m, traj.sample(t).position_m, atol=1e-9)
+    np.testing.assert_allclose(same.sample(t).acceleration_mps2, traj.sample(t).acceleration_mps2, atol=1e-6)
+
+
+def test_replan_request_is_local_and_starts_on_the_reference(plan):
+    import numpy as np
+
+    from morphquad.flight.replan import moved, replan_request, with_gates_at
+
+    sc = load_scenario("paper-fig2-a")
+    sc2 = moved(sc, 0, np.asarray(sc.waypoints[0].center_m) + [0.0, 0.2, 0.0])
+    t_pass = plan.waypoints[0].time_s
+    req = replan_request(0, plan, sc2, 0, 0.1, 0.2)
+    assert req.splice_s == pytest.approx(0.3) and req.rejoin_s == pytest.approx(plan.trajectory.duration_s)
+    ref = plan.trajectory.sample([0.3])
+    np.testing.assert_allclose(req.scenario.start.position_m, ref.position_m[0])
+    np.testing.assert_allclose(req.scenario.start.acceleration_mps2, ref.acceleration_mps2[0])
+    np.testing.assert_allclose(req.scenario.waypoints[0].center_m, sc2.waypoints[0].center_m)
+    assert replan_request(0, plan, sc2, 0, t_pass, 0.0) is None  # the gate is behind: nothing to replan
+    judged = with_gates_at(plan, {0: sc2.waypoints[0].center_m}, sc)
+    np.testing.assert_allclose(judged.waypoints[0].crossing.center_m, sc2.waypoints[0].center_m)
+
+
+@pytest.fixture(scope="module")
+def seven():
+    from morphquad.control import ControllerOptions
+
+    sc = load_scenario("paper-fig3-seven-stage")
+    copts = ControllerOptions(tilt_max_rad=1.134)  # 65 deg
+    return sc, copts, plan_for_tracking(sc, get_preset(sc.vehicle), copts)
+
+
+@pytest.mark.slow
+def test_moved_gates_announced_a_second_ahead_are_replanned_and_passed(seven):
+    """Gates displaced by up to 0.5 m, announced 1 s before the plan reaches them: the one-shot
+    replans are spliced in (no jump: the new plan starts where the reference is) and every gate,
+    where it was when flown, is passed."""
+    import numpy as np
+
+    from morphquad.cli.fly import gate_schedule
+
+    sc, copts, plan = seven
+    moves = [(2, (0.0, 0.3, 0.2), None), (4, (0.3, -0.3, 0.0), None)]
+    sched = gate_schedule(plan, sc, moves)
+    rf = fly_realtime(
+        plan,
+        LINK,
+        FlightOptions(controller=copts, seed=1),
+        lockstep=True,
+        endpoint=EndpointOptions(gate_updates=sched),
+        scenario=sc,
+    )
+    rep = rf.report
+    assert [r.status for r in rep.replans] == ["spliced", "spliced"], rep.events
+    f = rf.flight
+    clear = {g.waypoint: g.clearance_m for g in f.metrics.gates}
+    assert clear[2] > 0 and clear[4] > 0, clear  # the moved gates, where they were when flown
+    # the flown plan's gates 3 and 5 are the moved ones
+    centres = {g.waypoint: g for g in f.plan.waypoints}
+    np.testing.assert_allclose(centres[2].center_m, np.asarray(sc.waypoints[2].center_m) + [0.0, 0.3, 0.2], atol=1e-9)
+    # no jump at the splices: the reference is continuous in position and velocity
+    traj = f.plan.trajectory
+    for r in rep.replans:
+        a, b = traj.sample([r.splice_s - 1e-6]), traj.sample([r.splice_s + 1e-6])
+        assert np.linalg.norm(a.position_m - b.position_m) < 1e-4
+        assert np.linalg.norm(a.velocity_mps - b.velocity_mps) < 1e-2
+    assert np.isfinite(rep.replan_latency_p95_s)

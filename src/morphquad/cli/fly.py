@@ -4,6 +4,7 @@ and every flag are validated before anything heavy loads."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +41,40 @@ def _faults(drop: float, reorder: float, delay: float, jitter: float, silent: fl
     )
 
 
+def parse_move(text: str) -> tuple[int, tuple[float, float, float], float | None]:
+    """``K:DX,DY,DZ[@T]`` -> (0-based gate, displacement m, announcement lap time s or None); exit 2 naming it."""
+    bad = f"--move-gate {text!r}: expected K:DX,DY,DZ[@T] (gate number from 1, metres, lap time s)"
+    try:
+        gate, rest = text.split(":", 1)
+        disp, _, when = rest.partition("@")
+        d = tuple(float(x) for x in disp.split(","))
+        k = int(gate)
+        t = float(when) if when else None
+    except ValueError:
+        d, k, t = (), 0, None
+    check(len(d) == 3 and k >= 1 and all(math.isfinite(x) for x in d), bad)
+    check(t is None or (math.isfinite(t) and t >= 0), bad)
+    check(math.hypot(*d) <= 2.0, f"--move-gate {text!r}: a move of more than 2 m is a different course")
+    return k - 1, d, t  # type: ignore[return-value]
+
+
+def gate_schedule(plan: Any, scenario: Any, moves: list) -> tuple:
+    """The endpoint's gate updates: ``(announce lap time, GateUpdate)`` per move."""
+    import numpy as np
+
+    from morphquad.link.messages import GateUpdate
+
+    out = []
+    n = len(scenario.waypoints)
+    for k, d, t in moves:
+        check(k < n, f"--move-gate: gate {k + 1} does not exist (the scenario has {n})")
+        pass_s = min(w.time_s for w in plan.waypoints if (w.waypoint if w.waypoint >= 0 else w.index) == k)
+        when = max(pass_s - 1.0, 0.0) if t is None else t
+        centre = np.asarray(scenario.waypoints[k].center_m, dtype=float) + np.asarray(d)
+        out.append((when, GateUpdate(when, k, centre)))
+    return tuple(out)
+
+
 def realtime_summary(rf: Any) -> dict:
     """The real-time report as plain JSON values."""
     import dataclasses
@@ -48,6 +83,7 @@ def realtime_summary(rf: Any) -> dict:
     out = dataclasses.asdict(rep)
     out["loops"] = {x.name: {**dataclasses.asdict(x), "p99_fraction_of_period": x.p99_fraction} for x in rep.loops}
     out["events"] = [{"wall_s": t, "text": text} for t, text in rep.events]
+    out["replan_latency_p95_s"] = rep.replan_latency_p95_s
     if rf.vehicle is not None:
         v = rf.vehicle
         out["vehicle"] = {
@@ -135,6 +171,12 @@ def fly(
     pose_silent_after: float = typer.Option(
         None, "--pose-silent-after", help="simulated vehicle: stop sending pose at this lap time, s"
     ),
+    move_gate: list[str] = typer.Option(
+        [],
+        "--move-gate",
+        help="simulated vehicle: announce that gate K moved by DX,DY,DZ m, as K:DX,DY,DZ[@T] (T: lap time of the "
+        "announcement, default 1 s before the plan reaches the gate); repeatable; SCENARIO only",
+    ),
     out: Path = typer.Option(None, "--out", help="write flight.json, flight.csv, realtime.json and figures here"),
     json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object"),
 ) -> None:
@@ -153,6 +195,8 @@ def fly(
         or pose_silent_after is not None
     )
     check(sim_vehicle or not faulty, "--drop/--reorder/--delay/--jitter/--silent-after are injected by --sim-vehicle")
+    check(sim_vehicle or not move_gate, "--move-gate is announced by --sim-vehicle")
+    moves = [parse_move(text) for text in move_gate]
     faults = _faults(drop, reorder, delay, jitter, silent_after, pose_silent_after)
     copts = controller_options(controller.value, max_tilt)
     p = Path(target)
@@ -177,6 +221,7 @@ def fly(
 
             plan = plan_for_tracking(scenario, load_vehicle(scenario.vehicle), copts, on_progress=progress)
         else:
+            check(not moves, "--move-gate needs a SCENARIO (the gates' geometry), not a stored plan")
             from morphquad.report.plan_report import load_plan
 
             plan = load_plan(p, load_vehicle(vehicle) if vehicle else None)
@@ -185,8 +230,15 @@ def fly(
         from morphquad.link.endpoint import EndpointOptions
 
         progress(f"flying {plan.scenario_name} over {address} ({plan.lap_time_s:.1f} s lap)")
-        both = EndpointOptions(downlink=faults, uplink=faults.__class__(drop_fraction=drop), seed=seed)
-        rf = fly_realtime(plan, address, fopts, sim_vehicle=sim_vehicle, lockstep=lockstep, endpoint=both)
+        both = EndpointOptions(
+            downlink=faults,
+            uplink=faults.__class__(drop_fraction=drop),
+            seed=seed,
+            gate_updates=gate_schedule(plan, scenario, moves) if moves else (),
+        )
+        rf = fly_realtime(
+            plan, address, fopts, sim_vehicle=sim_vehicle, lockstep=lockstep, endpoint=both, scenario=scenario
+        )
         mark_warm()
         summary = _summary(rf, scenario)
         if out_dir is not None:

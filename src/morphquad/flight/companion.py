@@ -53,6 +53,11 @@ class Companion:
     options : RealtimeOptions, optional
     on_gate_update : callable(GateUpdate, StateEstimate, lap_time_s), optional
         Called when a gate update arrives (online replanning hooks in here).
+    scenario : Scenario, optional
+        The plan's scenario: needed to replan when a gate moves (without it gate updates are
+        reported and ignored).
+    replanner : Replanner or SyncReplanner, optional
+        Where replans run (:mod:`morphquad.flight.replan`); None: gate updates are ignored.
     link : object with ``send``, ``receive``, ``close`` and ``clock``, optional
         Instead of a UDP socket at ``address`` and the wall clock: e.g. a
         :class:`~morphquad.link.lockstep.LockstepLink` (simulated time, repeatable).
@@ -66,6 +71,8 @@ class Companion:
         options: RealtimeOptions | None = None,
         on_gate_update: Callable | None = None,
         link=None,
+        scenario=None,
+        replanner=None,
     ):
         self.plan = plan
         self.address = address
@@ -109,6 +116,14 @@ class Companion:
         self.filled = 0
         self.discarded = 0
         self.lap_start_s: float | None = None
+        self.scenario = scenario
+        self._original_scenario = scenario
+        self.replanner = replanner
+        self.flown_plan = plan
+        self.replans: list = []
+        self._pending: dict[int, tuple] = {}
+        self._gate_centres: dict[int, np.ndarray] = {}
+        self._replanned: set[int] = set()  # gates whose latest move a splice took in
 
     # ------------------------------------------------------------------ packets in
     def _wall(self) -> float:
@@ -140,8 +155,63 @@ class Companion:
                         self._event(f"command {ev.command} refused (MAV_RESULT {ev.result})")
                 elif isinstance(ev, StatusText):
                     self._event(f"vehicle: {ev.text}")
-                elif isinstance(ev, GateUpdate) and self.on_gate_update is not None and self.estimates:
-                    self.on_gate_update(ev, self.estimates[-1], self._lap_time())
+                elif isinstance(ev, GateUpdate):
+                    self._on_gate(ev)
+
+    def _on_gate(self, ev: GateUpdate) -> None:
+        """A gate moved: ask for a replan of the rest of the lap (repeats of an update are ignored)."""
+        from morphquad.flight.replan import ReplanOutcome, moved, replan_request
+
+        last = self._gate_centres.get(ev.gate_index)
+        if last is not None and np.allclose(last, ev.center_m, atol=1e-4):
+            return
+        self._gate_centres[ev.gate_index] = np.asarray(ev.center_m, dtype=float)
+        self._replanned.discard(ev.gate_index)
+        if self.on_gate_update is not None and self.estimates:
+            self.on_gate_update(ev, self.estimates[-1], self._lap_time())
+        now = self._lap_time()
+        if self.scenario is None or self.replanner is None or not 0 <= ev.gate_index < len(self.scenario.waypoints):
+            self._event(f"gate {ev.gate_index + 1} update ignored (no scenario or replanner, or no such gate)")
+            return
+        self.scenario = moved(self.scenario, ev.gate_index, ev.center_m)
+        seq = len(self.replans) + len(self._pending)
+        assert self.replanner is not None
+        req = replan_request(seq, self.flown_plan, self.scenario, ev.gate_index, now, self.options.replan_budget_s)
+        if req is None:
+            self.replans.append(
+                ReplanOutcome(seq, ev.gate_index, "too_late_to_try", now, now, 0.0, "no gate left ahead")
+            )
+            self._event(f"gate {ev.gate_index + 1} moved too late to replan: current plan kept")
+            return
+        self._pending[seq] = (req, self._wall())
+        self.replanner.submit(req)
+        self._event(f"gate {ev.gate_index + 1} moved: replan {seq} requested, splice at lap time {req.splice_s:.3f} s")
+
+    def _poll_replans(self) -> None:
+        """Splice finished replans that are in time; keep the current plan otherwise (reported)."""
+        from morphquad.flight.replan import ReplanOutcome
+
+        assert self.replanner is not None
+        for seq, flown, ref, planner_s, detail in self.replanner.poll():
+            if seq not in self._pending:
+                continue
+            req, asked = self._pending.pop(seq)
+            latency = self._wall() - asked
+            now = self._lap_time()
+            if flown is None:
+                status = "failed"
+            elif now >= req.splice_s - self.period:
+                status, detail = "late", f"ready at lap time {now:.3f} s, splice was {req.splice_s:.3f} s"
+            else:
+                self.controller.ref = ref
+                self.flown_plan = flown
+                self._replanned.add(req.gate_index)
+                status = "spliced"
+            self.replans.append(
+                ReplanOutcome(seq, req.gate_index, status, req.requested_s, req.splice_s, latency, detail)
+            )
+            kept = "" if status == "spliced" else ": current plan kept"
+            self._event(f"replan {seq} {status} after {1e3 * latency:.0f} ms (planner {1e3 * planner_s:.0f} ms){kept}")
 
     def _imu(self, ev: ImuSample) -> None:
         """Push one IMU sample (filling lost ones by holding the previous, dropping late ones)."""
@@ -253,7 +323,7 @@ class Companion:
             return 0.0
         return self._t_imu - self.lap_start_s
 
-    def _lap(self, lap_s: float) -> tuple[str, str, float | None]:
+    def _lap(self, lap_s: float | None) -> tuple[str, str, float | None]:
         """The real-time loop (module docstring of :mod:`morphquad.flight.realtime`)."""
         o, ctrl, est = self.options, self.controller, self.estimator
         assert est is not None and self.lap_start_s is not None
@@ -276,7 +346,7 @@ class Companion:
                     (quiet if what == "link silent" else no_pose),
                 )
             tau = self._lap_time()
-            if tau >= lap_s:
+            if tau >= (lap_s if lap_s is not None else self.flown_plan.lap_time_s + self.flight.tail_s):
                 return "completed", "", None
             t0 = time.perf_counter()  # step times are wall time in either mode
             e = est.estimate(self._t_imu - self._t_base)  # type: ignore[operator]
@@ -300,6 +370,8 @@ class Companion:
             if end >= next_hb:
                 self.transport.send(self.codec.heartbeat())
                 next_hb = end + 1.0
+            if self._pending:
+                self._poll_replans()
 
     def run(self, lap_s: float | None = None) -> CompanionResult:
         """Connect, engage and fly; never raises for a failed lap (the report says so).
@@ -310,8 +382,8 @@ class Companion:
             No vehicle answered, or it refused OFFBOARD / ARM: there was no flight.
         """
         o = self.options
-        if lap_s is None:
-            lap_s = o.lap_s if o.lap_s is not None else self.plan.lap_time_s + self.flight.tail_s
+        if lap_s is None:  # None: the plan flown (replans lengthen it) plus the tail
+            lap_s = o.lap_s
         self.timing = _Timing()
         self._warm_up()
         self.transport = self._link or UdpTransport(self.address, binds=self.address.companion_binds)
@@ -335,9 +407,14 @@ class Companion:
         finally:
             self.transport.close()
         lap0 = 0.0 if self.lap_start_s is None else self.lap_start_s - self._t_base
-        return CompanionResult(
-            self._report(status, reason, delay), self.controller, self.estimates, self.estimator, lap0
-        )
+        report = self._report(status, reason, delay)
+        flown = self.flown_plan
+        stale = {k: c for k, c in self._gate_centres.items() if k not in self._replanned}
+        if stale and self._original_scenario is not None:
+            from morphquad.flight.replan import with_gates_at
+
+            flown = with_gates_at(flown, stale, self._original_scenario)
+        return CompanionResult(report, self.controller, self.estimates, self.estimator, lap0, flown)
 
     def _warm_up(self) -> None:
         """Run a throw-away estimator and controller a few steps, so that loading (or compiling)
@@ -389,4 +466,5 @@ class Companion:
             },
             packets=packets,
             events=tuple(self.events),
+            replans=tuple(self.replans),
         )

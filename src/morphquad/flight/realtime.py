@@ -69,6 +69,9 @@ class RealtimeOptions:
     pose_timeout_s : float          no pose this long in the lap: failsafe (default 0.25 s)
     imu_period_s : float            the vehicle's IMU sample period, the filter's step (default 0.001 s)
     lap_s : float or None           fly this long (default None: the plan's lap plus ``FlightOptions.tail_s``)
+    replan_budget_s : float         a replan is spliced in this long after the gate update that asked
+                                    for it, or dropped (default 0.5 s: the one-shot local replan takes
+                                    0.3-0.5 s warm on one core of a loaded 2-core machine)
     """
 
     connect_timeout_s: float = 10.0
@@ -79,6 +82,7 @@ class RealtimeOptions:
     pose_timeout_s: float = 0.25
     imu_period_s: float = 0.001
     lap_s: float | None = None
+    replan_budget_s: float = 0.5
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -147,6 +151,7 @@ class RealtimeReport:
     packets : dict               received datagrams and events by kind, bad packets, IMU samples
                                  filled (lost) and discarded (out of order)
     events : tuple of (wall_s, text)   connection, mode changes, failsafe, replans
+    replans : tuple of ReplanOutcome   each gate update's replan: spliced, late, failed, too late to try
     """
 
     mode: str
@@ -161,6 +166,13 @@ class RealtimeReport:
     jitter_us: dict
     packets: dict
     events: tuple
+    replans: tuple = ()
+
+    @property
+    def replan_latency_p95_s(self) -> float:
+        """95th percentile of the replans' latency (gate update in -> spliced or dropped), s (NaN: none)."""
+        lat = [r.latency_s for r in self.replans if r.status != "too_late_to_try"]
+        return float(np.percentile(lat, 95)) if lat else float("nan")
 
     def loop(self, name: str) -> LoopTiming:
         return next(x for x in self.loops if x.name == name)
@@ -169,13 +181,16 @@ class RealtimeReport:
 @dataclass(frozen=True)
 class CompanionResult:
     """What the companion flew: the report, the controller (its trace), the estimates it flew on
-    (their ``time_s`` on the filter's clock, whose lap start is ``filter_lap_start_s``)."""
+    (their ``time_s`` on the filter's clock, whose lap start is ``filter_lap_start_s``) and the plan
+    flown (the original, or it with the replans spliced in), its crossings where the gates were
+    when flown (moved ones moved, replanned or not)."""
 
     report: RealtimeReport
     controller: DualLoopController
     estimates: list[StateEstimate]
     estimator: StateEstimator | None
     filter_lap_start_s: float
+    plan: PlanResult
 
 
 def initial_state_for(plan: PlanResult, options: FlightOptions):

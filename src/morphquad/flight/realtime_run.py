@@ -98,12 +98,17 @@ def fly_realtime(
     endpoint: EndpointOptions | None = None,
     plant_vehicle: VehicleParams | None = None,
     lockstep: bool = False,
+    scenario=None,
 ) -> RealtimeFlight:
     """Fly ``plan`` in real time over the link (module docstring).
 
     ``lockstep=True`` runs the same companion and the same simulated vehicle, with the same
     packets and faults, in this process on simulated time (:class:`~morphquad.link.lockstep.LockstepLink`):
     repeatable, and independent of the machine's load (its tick timings are not real-time figures).
+
+    ``scenario`` (the plan's): gate updates on the link are replanned (:mod:`morphquad.flight.replan`),
+    in a planner process of their own (started and warmed up first when the simulated vehicle has
+    gate moves scheduled, or against a real vehicle), at once in lock-step.
 
     Raises
     ------
@@ -116,14 +121,19 @@ def fly_realtime(
     rt = realtime or RealtimeOptions()
     lap_s = rt.lap_s if rt.lap_s is not None else plan.lap_time_s + fopts.tail_s
     if lockstep:
-        return _fly_lockstep(plan, address, fopts, rt, endpoint or EndpointOptions(), plant_vehicle, lap_s)
-    companion = Companion(plan, address, fopts, rt)
+        return _fly_lockstep(plan, address, fopts, rt, endpoint or EndpointOptions(), plant_vehicle, lap_s, scenario)
+    replanner = None
+    if scenario is not None and (not sim_vehicle or (endpoint is not None and endpoint.gate_updates)):
+        from morphquad.flight.replan import Replanner, warm_up_request
+
+        replanner = Replanner(plan.vehicle, fopts.controller, 1.0 / fopts.controller.inner_rate_hz)
+        replanner.start(warm_up=warm_up_request(plan, scenario))
+    companion = Companion(plan, address, fopts, rt, scenario=scenario, replanner=replanner)
     proc = queue = stop = None
     if sim_vehicle:
         ep = endpoint or EndpointOptions()
-        if ep.lap_s is None:
-            ep = dataclasses.replace(ep, lap_s=lap_s + 0.5)
-        ep = dataclasses.replace(ep, timeout_s=min(ep.timeout_s, rt.connect_timeout_s + rt.warmup_s + lap_s + 15.0))
+        # the vehicle serves until the companion is done (``stop``); replans may lengthen the lap
+        ep = dataclasses.replace(ep, timeout_s=min(ep.timeout_s, rt.connect_timeout_s + rt.warmup_s + 2 * lap_s + 15.0))
         ctx = mp.get_context("spawn")
         queue, stop = ctx.Queue(), ctx.Event()
         proc = ctx.Process(
@@ -135,7 +145,7 @@ def fly_realtime(
         _wait_ready(proc, queue)
     wall = time.perf_counter()
     try:
-        result: CompanionResult = companion.run(lap_s)
+        result: CompanionResult = companion.run(rt.lap_s)
     except BaseException:
         if proc is not None:
             stop.set()  # type: ignore[union-attr]
@@ -143,7 +153,12 @@ def fly_realtime(
             if proc.is_alive():
                 proc.terminate()
         raise
+    finally:
+        if replanner is not None:
+            replanner.close()
     wall = time.perf_counter() - wall
+    if stop is not None:
+        stop.set()
     vehicle = _collect(proc, queue) if proc is not None else None
     return _combine(plan, fopts, plant_vehicle, result, vehicle, wall)
 
@@ -155,13 +170,21 @@ def _vehicle(plan, fopts, plant, duration_s: float):
     return SimVehicle(plant, initial_state_for(plan, fopts), opts, seed=fopts.seed)
 
 
-def _fly_lockstep(plan, address, fopts, rt, endpoint, plant_vehicle, lap_s) -> RealtimeFlight:
+def _fly_lockstep(plan, address, fopts, rt, endpoint, plant_vehicle, lap_s, scenario) -> RealtimeFlight:
+    from morphquad.flight.replan import SyncReplanner
     from morphquad.link.lockstep import LockstepLink
 
-    vehicle = _vehicle(plan, fopts, plant_vehicle or plan.vehicle, rt.connect_timeout_s + rt.warmup_s + lap_s + 10.0)
+    vehicle = _vehicle(
+        plan, fopts, plant_vehicle or plan.vehicle, rt.connect_timeout_s + rt.warmup_s + 2 * lap_s + 10.0
+    )
     link = LockstepLink(vehicle, endpoint)
     wall = time.perf_counter()
-    result = Companion(plan, address, fopts, rt, link=link).run(lap_s)
+    replanner = SyncReplanner(plan.vehicle, fopts.controller, 1.0 / fopts.controller.inner_rate_hz)
+    if scenario is not None and endpoint.gate_updates:
+        from morphquad.flight.replan import warm_up_request
+
+        replanner.start(warm_up=warm_up_request(plan, scenario))  # compile before, not inside, the lap
+    result = Companion(plan, address, fopts, rt, link=link, scenario=scenario, replanner=replanner).run(rt.lap_s)
     return _combine(plan, fopts, plant_vehicle, result, link.report(), time.perf_counter() - wall)
 
 
@@ -201,6 +224,7 @@ def _combine(plan, fopts, plant_vehicle, result: CompanionResult, vehicle: Endpo
     k0 = max(int(round((rep.lap_start_s - vehicle.lap_start_s) / dt)), 0)
     n = int(round(rep.lap_flown_s / dt)) + 1
     log = _slice_log(full, k0, max(min(n, full.time_s.size - k0), 2))
+    plan = result.plan  # with any replans spliced in: the gates where they were when flown
     metrics = flight_metrics(log, plan, result.controller.trace, wall, elog)
     if rep.status != "completed" or log.aborted:
         status = FlightStatus.DIVERGED
