@@ -38,6 +38,7 @@ BENCHMARKS = {
     "robustness": "python benchmarks/robustness.py --seeds 3",
     "full_gap": "python benchmarks/full_gap.py",
     "maps": "python benchmarks/maps.py --seeds 20 --scale",
+    "realtime": "python benchmarks/realtime.py --busy",
 }
 
 

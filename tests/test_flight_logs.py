@@ -60,6 +60,20 @@ def _flight(n=1500, dt=0.004, d1=0.35, d2=0.08, vehicle=None):
     return t, vel, acc, q, rotor_w
 
 
+def _arm_motion(t, vehicle):
+    """A servo sweep and the arm length eq. (4) of ``vehicle`` gives for it (fine Euler steps)."""
+    d = vehicle.arm.dynamics
+    servo = 1.6 + 0.9 * np.sin(2.0 * t) * np.sign(np.sin(0.7 * t))
+    ell, rate, out, h = float(d.static_arm_length_m(servo[0])), 0.0, [], 1e-4
+    k = 0
+    for i in range(t.size):
+        while k * h < t[i]:
+            acc = d.a_per_s * rate + d.b_per_s2 * ell + d.c_m_per_rad_s2 * servo[i] + d.d_m_per_s2
+            ell, rate, k = ell + h * rate, rate + h * acc, k + 1
+        out.append(ell)
+    return servo, np.array(out)
+
+
 @pytest.fixture(scope="module")
 def vehicle():
     v = get_preset("morphing")
@@ -175,6 +189,7 @@ def _write_bag(path, vehicle, *, arm=True, storage="sqlite3"):
     from morphquad.model.rotation import quat_to_rotmat
 
     t, vel, acc, q, rotor_w = _flight(vehicle=vehicle)
+    servo, arm_l = _arm_motion(t, vehicle)
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     with Writer(path, version=8, storage_plugin=plugin) as w:
         c_odo = w.add_connection("/odometry", Odometry.__msgtype__, typestore=ts)
@@ -212,7 +227,7 @@ def _write_bag(path, vehicle, *, arm=True, storage="sqlite3"):
                 js = JointState(
                     header=hdr,
                     name=["arm", "servo"],
-                    position=np.array([0.15 + 0.01 * math.sin(t[i]), 1.0 + 0.5 * math.sin(t[i])]),
+                    position=np.array([arm_l[i], servo[i]]),
                     velocity=np.zeros(0),
                     effort=np.zeros(0),
                 )
@@ -231,8 +246,9 @@ def test_rosbag_drag_and_arm(tmp_path, vehicle, storage):
     fit = identify_aero(vehicle, s.t_s, s.velocity_mps, s.quaternion_wxyz, s.rotor_thrust_n)
     assert abs(fit.drag_coeff_per_s - 0.35) < 0.05 and abs(fit.drag_quadratic_per_m - 0.08) < 0.015
     a = read_arm_log(path)
-    np.testing.assert_allclose(a.servo_angle_rad, 1.0 + 0.5 * np.sin(t), atol=1e-9)
-    np.testing.assert_allclose(a.arm_length_m, 0.15 + 0.01 * np.sin(t), atol=1e-9)
+    servo, arm_l = _arm_motion(t, vehicle)
+    np.testing.assert_allclose(a.servo_angle_rad, servo, atol=1e-9)
+    np.testing.assert_allclose(a.arm_length_m, arm_l, atol=1e-9)
     # the storage file itself reads the same
     db = next(p for p in path.iterdir() if p.suffix in (".db3", ".mcap"))
     assert read_arm_log(db).t_s.size == t.size
@@ -245,3 +261,33 @@ def test_rosbag_errors_name_the_topic(tmp_path, vehicle):
         read_arm_log(path)
     with pytest.raises(InputFileError, match=r"no joint 'lever'"):
         read_arm_log(path, LogTopics(ros_arm="/rotor_speeds", servo_joint="lever"))
+
+
+def test_identify_reads_a_ulog_and_a_bag_folder(tmp_path, vehicle):
+    """The CLI: ``identify drag LOG.ulg`` and ``identify arm BAG_DIR`` fit from the logs."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from morphquad.cli.main import app
+
+    ulg = tmp_path / "flight.ulg"
+    _drag_ulog(ulg, vehicle)
+    vfile = tmp_path / "v.toml"
+    from morphquad.model.vehicle_file import vehicle_toml
+
+    vfile.write_text(vehicle_toml(vehicle))
+    r = CliRunner().invoke(app, ["identify", "drag", str(ulg), "--vehicle", str(vfile), "--json"])
+    assert r.exit_code == 0, r.output
+    fit = json.loads(r.output)["fitted"]
+    assert abs(fit["drag_coeff_per_s"] - 0.35) < 0.03
+    bag = tmp_path / "bag"
+    _write_bag(bag, vehicle)
+    r = CliRunner().invoke(app, ["identify", "arm", str(bag), "--vehicle", str(vfile), "--json"])
+    assert r.exit_code == 0, r.output
+    got, want = json.loads(r.output)["fitted"], vehicle.arm.dynamics
+    assert (
+        abs(got["b_per_s2"] / want.b_per_s2 - 1) < 0.05 and abs(got["c_m_per_rad_s2"] / want.c_m_per_rad_s2 - 1) < 0.05
+    )
+    r = CliRunner().invoke(app, ["identify", "arm", str(tmp_path / "missing.ulg")])
+    assert r.exit_code == 2 and "no such file" in r.output

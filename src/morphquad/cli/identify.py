@@ -30,7 +30,9 @@ class What(str, Enum):
 @handle_errors
 def identify(
     what: What = typer.Argument(..., help="arm (eq. 4 dynamics) or drag (linear and quadratic drag, lift)"),
-    log: Path = typer.Argument(..., help="the flight log CSV (flight.csv of 'track --out', or your own)"),
+    log: Path = typer.Argument(
+        ..., help="the flight log: a CSV (flight.csv of 'track --out', or your own), a PX4 ULog or a ROS 2 bag"
+    ),
     vehicle: str = typer.Option("morphing", "--vehicle", help="the vehicle the fit starts from (preset or file)"),
     output: Path = typer.Option(None, "-o", "--output", help="write the vehicle file with the fitted values (TOML)"),
     json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object"),
@@ -42,7 +44,10 @@ def identify(
 
     if output is not None:
         check_output_file(output, option="-o")
-    if not log.is_file():
+    from morphquad.flight_logs import log_format
+
+    kind = log_format(log)  # "ulog", "bag" (a folder) or None (CSV)
+    if not (log.is_dir() if kind == "bag" else log.is_file()):
         raise InputFileError(f"{log}: no such file")
     base = load_vehicle(vehicle)
     if what is What.arm:
@@ -52,7 +57,12 @@ def identify(
 
         if base.arm is None:
             raise InputFileError(f"vehicle '{base.name}' is rigid: it has no arm to identify")
-        fit = identify_arm_dynamics_csv(log)
+        if kind is None:
+            fit = identify_arm_dynamics_csv(log)
+        else:
+            from morphquad.flight_logs import fit_arm_log
+
+            fit = fit_arm_log(log)
         d = fit.dynamics
         fitted = dataclasses.replace(
             base,
@@ -81,7 +91,12 @@ def identify(
     else:
         from morphquad.model.aero_identification import identify_aero_csv
 
-        aero = identify_aero_csv(log, base)
+        if kind is None:
+            aero = identify_aero_csv(log, base)
+        else:
+            from morphquad.flight_logs import fit_drag_log
+
+            aero = fit_drag_log(log, base)
         fitted = aero.apply(base)
         result = {
             "what": "drag",

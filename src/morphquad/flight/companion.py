@@ -351,6 +351,14 @@ class Companion:
             t0 = time.perf_counter()  # step times are wall time in either mode
             e = est.estimate(self._t_imu - self._t_base)  # type: ignore[operator]
             t1 = time.perf_counter()
+            ref = ctrl.ref
+            off = e.position_m - ref.position_m[min(ref.index(tau), ref.position_m.shape[0] - 1)]
+            if not np.all(np.isfinite(off)) or float(off @ off) > self.flight.divergence_m**2:
+                return (
+                    "failsafe",
+                    f"diverged: the estimate is more than {self.flight.divergence_m:g} m off the plan",
+                    None,
+                )
             cmd = ctrl.step(tau, e)
             self.transport.send(
                 self.codec.encode(ActuatorSetpoint(self._t_imu or 0.0, cmd.rotor_speed_radps, cmd.servo_angle_rad))
@@ -399,7 +407,14 @@ class Companion:
             warm_end = self._wall() + o.warmup_s
             self._wait(lambda: self._wall() >= warm_end, o.warmup_s + 1.0, "warm-up", stream=True)
             self._engage()
-            status, reason, delay = self._lap(lap_s)
+            try:
+                status, reason, delay = self._lap(lap_s)
+            except (np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:  # never a traceback mid-flight
+                status, reason, delay = (
+                    "failsafe",
+                    f"estimator or controller failed ({type(exc).__name__}: {exc})",
+                    None,
+                )
             if status == "failsafe":
                 self._event(f"failsafe: {reason}; commanding the vehicle's hold")
                 for _ in range(3):

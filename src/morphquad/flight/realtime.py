@@ -22,9 +22,10 @@ samples), reordered ones older than the newest are discarded, poses are applied 
 **Failsafe** (documented behaviour, never a hang): in the lap, when nothing has arrived from the
 vehicle for ``link_timeout_s`` or no pose for ``pose_timeout_s`` of wall time, the companion
 stops the lap, commands the vehicle's own hold (MAV_CMD_DO_SET_MODE to PX4's AUTO.LOITER, sent
-three times) and stops streaming setpoints: the vehicle's offboard-loss timeout
-(PX4's ``COM_OF_LOSS_T``) is the backstop if that command is lost too.  The report says what
-happened and when.
+three times) and stops streaming setpoints; the same when the estimate is more than
+``FlightOptions.divergence_m`` off the plan or the estimator or controller fails numerically.
+The vehicle's offboard-loss timeout (PX4's ``COM_OF_LOSS_T``) is the backstop if that command is
+lost too.  The report says what happened and when.
 
 Timing is measured per tick: the estimator update, the outer and inner loop steps (the
 controller's trace), the whole tick from its scheduled start to the setpoint's send (latency),
