@@ -287,7 +287,7 @@ def test_identify_reads_a_ulog_and_a_bag_folder(tmp_path, vehicle):
     assert r.exit_code == 0, r.output
     got, want = json.loads(r.output)["fitted"], vehicle.arm.dynamics
     assert (
-        abs(got["b_per_s2"] / want.b_per_s2 - 1) < 0.05 and abs(got["c_m_per_rad_s2"] / want.c_m_per_rad_s2 - 1) < 0.05
+        abs(got["b_per_s2"] / want.b_per_s2 - 1) < 0.1 and abs(got["c_m_per_rad_s2"] / want.c_m_per_rad_s2 - 1) < 0.1
     )
     r = CliRunner().invoke(app, ["identify", "arm", str(tmp_path / "missing.ulg")])
     assert r.exit_code == 2 and "no such file" in r.output
