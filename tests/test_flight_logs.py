@@ -286,8 +286,6 @@ def test_identify_reads_a_ulog_and_a_bag_folder(tmp_path, vehicle):
     r = CliRunner().invoke(app, ["identify", "arm", str(bag), "--vehicle", str(vfile), "--json"])
     assert r.exit_code == 0, r.output
     got, want = json.loads(r.output)["fitted"], vehicle.arm.dynamics
-    assert (
-        abs(got["b_per_s2"] / want.b_per_s2 - 1) < 0.1 and abs(got["c_m_per_rad_s2"] / want.c_m_per_rad_s2 - 1) < 0.1
-    )
+    assert abs(got["b_per_s2"] / want.b_per_s2 - 1) < 0.1 and abs(got["c_m_per_rad_s2"] / want.c_m_per_rad_s2 - 1) < 0.1
     r = CliRunner().invoke(app, ["identify", "arm", str(tmp_path / "missing.ulg")])
     assert r.exit_code == 2 and "no such file" in r.output
