@@ -80,17 +80,23 @@ class Autopilot:
 
     def estimate_log(self) -> EstimateLog:
         """The estimates flown on so far."""
-        log = self._log
-        std = None if not log or log[0].error_std is None else np.array([e.error_std for e in log])
-        return EstimateLog(
-            time_s=np.array([e.time_s for e in log]),
-            position_m=np.array([e.position_m for e in log]).reshape(-1, 3),
-            velocity_mps=np.array([e.velocity_mps for e in log]).reshape(-1, 3),
-            quaternion_wxyz=np.array([e.quaternion_wxyz for e in log]).reshape(-1, 4),
-            arm_length_m=np.array([e.arm_length_m for e in log]),
-            accel_disturbance_mps2=np.array([e.accel_disturbance_mps2 for e in log]).reshape(-1, 3),
-            torque_disturbance_nm=np.array([e.torque_disturbance_nm for e in log]).reshape(-1, 3),
-            error_std=std,
-            nis=np.asarray(self.estimator.nis, dtype=float),
-            rejected=int(getattr(self.estimator, "rejected", 0)),
-        )
+        return estimate_log(self._log, self.estimator)
+
+
+def estimate_log(estimates: list[StateEstimate], estimator, time_offset_s: float = 0.0) -> EstimateLog:
+    """``estimates`` (and ``estimator``'s NIS and rejections) as an :class:`EstimateLog`, their
+    times shifted by ``-time_offset_s``."""
+    log = estimates
+    std = None if not log or log[0].error_std is None else np.array([e.error_std for e in log])
+    return EstimateLog(
+        time_s=np.array([e.time_s for e in log]) - time_offset_s,
+        position_m=np.array([e.position_m for e in log]).reshape(-1, 3),
+        velocity_mps=np.array([e.velocity_mps for e in log]).reshape(-1, 3),
+        quaternion_wxyz=np.array([e.quaternion_wxyz for e in log]).reshape(-1, 4),
+        arm_length_m=np.array([e.arm_length_m for e in log]),
+        accel_disturbance_mps2=np.array([e.accel_disturbance_mps2 for e in log]).reshape(-1, 3),
+        torque_disturbance_nm=np.array([e.torque_disturbance_nm for e in log]).reshape(-1, 3),
+        error_std=std,
+        nis=np.asarray(getattr(estimator, "nis", []), dtype=float),
+        rejected=int(getattr(estimator, "rejected", 0)),
+    )

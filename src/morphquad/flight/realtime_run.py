@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from morphquad.flight.autopilot import EstimateLog
+from morphquad.flight.autopilot import EstimateLog, estimate_log
 from morphquad.flight.companion import Companion
 from morphquad.flight.metrics import flight_metrics
 from morphquad.flight.realtime import CompanionResult, LinkError, RealtimeOptions, RealtimeReport, initial_state_for
@@ -59,23 +59,6 @@ def _vehicle_main(plan, fopts, plant, address, endpoint, queue, stop) -> None:
         queue.put(("ok", serve_vehicle(vehicle, address, endpoint, should_stop=stop.is_set)))
     except Exception as exc:  # reported to the parent, which raises it as a LinkError
         queue.put(("error", f"{type(exc).__name__}: {exc}"))
-
-
-def estimate_log(estimates, estimator, time_offset_s: float) -> EstimateLog:
-    """The estimates as an :class:`EstimateLog`, their times shifted by ``-time_offset_s``."""
-    std = None if not estimates or estimates[0].error_std is None else np.array([e.error_std for e in estimates])
-    return EstimateLog(
-        time_s=np.array([e.time_s for e in estimates]) - time_offset_s,
-        position_m=np.array([e.position_m for e in estimates]).reshape(-1, 3),
-        velocity_mps=np.array([e.velocity_mps for e in estimates]).reshape(-1, 3),
-        quaternion_wxyz=np.array([e.quaternion_wxyz for e in estimates]).reshape(-1, 4),
-        arm_length_m=np.array([e.arm_length_m for e in estimates]),
-        accel_disturbance_mps2=np.array([e.accel_disturbance_mps2 for e in estimates]).reshape(-1, 3),
-        torque_disturbance_nm=np.array([e.torque_disturbance_nm for e in estimates]).reshape(-1, 3),
-        error_std=std,
-        nis=np.asarray(getattr(estimator, "nis", []), dtype=float),
-        rejected=int(getattr(estimator, "rejected", 0)),
-    )
 
 
 def _slice_log(log: SimLog, k0: int, n: int) -> SimLog:
