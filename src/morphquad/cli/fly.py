@@ -171,6 +171,12 @@ def fly(
     pose_silent_after: float = typer.Option(
         None, "--pose-silent-after", help="simulated vehicle: stop sending pose at this lap time, s"
     ),
+    rt_priority: int = typer.Option(
+        50,
+        "--rt-priority",
+        help="run the loops under SCHED_FIFO at this priority, as flight stacks do (1-99, 0: the normal "
+        "scheduler; without root or CAP_SYS_NICE the flight runs normally and says so)",
+    ),
     move_gate: list[str] = typer.Option(
         [],
         "--move-gate",
@@ -189,6 +195,7 @@ def fly(
     check_flight_flags(seed, disturbance)
     check(sensors.value != "ideal", "--sensors ideal has no measurements to send over a link: use mocap or onboard")
     check(not lockstep or sim_vehicle, "--lockstep needs --sim-vehicle")
+    check(0 <= rt_priority <= 99, f"--rt-priority must be in 0..99, got {rt_priority}")
     faulty = (
         (drop, reorder, delay, jitter) != (0.0, 0.0, 0.0, 0.0)
         or silent_after is not None
@@ -236,8 +243,17 @@ def fly(
             seed=seed,
             gate_updates=gate_schedule(plan, scenario, moves) if moves else (),
         )
+        from morphquad.flight.realtime import RealtimeOptions
+
         rf = fly_realtime(
-            plan, address, fopts, sim_vehicle=sim_vehicle, lockstep=lockstep, endpoint=both, scenario=scenario
+            plan,
+            address,
+            fopts,
+            realtime=RealtimeOptions(rt_priority=rt_priority or None),
+            sim_vehicle=sim_vehicle,
+            lockstep=lockstep,
+            endpoint=both,
+            scenario=scenario,
         )
         mark_warm()
         summary = _summary(rf, scenario)

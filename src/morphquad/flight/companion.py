@@ -394,7 +394,16 @@ class Companion:
             lap_s = o.lap_s
         self.timing = _Timing()
         self._warm_up()
-        self.transport = self._link or UdpTransport(self.address, binds=self.address.companion_binds)
+        from morphquad.flight.realtime import restore_scheduler, use_realtime_scheduler
+
+        said, before = use_realtime_scheduler(o.rt_priority if self._link is None else None)
+        if said:
+            self._event(said)
+        try:
+            self.transport = self._link or UdpTransport(self.address, binds=self.address.companion_binds)
+        except BaseException:
+            restore_scheduler(before)
+            raise
         try:
             self._wait(lambda: self._heartbeat, o.connect_timeout_s, "no HEARTBEAT from a vehicle")
             self._event("vehicle heartbeat")
@@ -421,6 +430,7 @@ class Companion:
                     self._send(PX4_HOLD_COMMAND)
         finally:
             self.transport.close()
+            restore_scheduler(before)
         lap0 = 0.0 if self.lap_start_s is None else self.lap_start_s - self._t_base
         report = self._report(status, reason, delay)
         flown = self.flown_plan

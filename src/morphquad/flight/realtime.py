@@ -70,6 +70,11 @@ class RealtimeOptions:
     pose_timeout_s : float          no pose this long in the lap: failsafe (default 0.25 s)
     imu_period_s : float            the vehicle's IMU sample period, the filter's step (default 0.001 s)
     lap_s : float or None           fly this long (default None: the plan's lap plus ``FlightOptions.tail_s``)
+    rt_priority : int or None       run the loop under the kernel's real-time scheduler (``SCHED_FIFO``)
+                                    at this priority (1-99), as flight software does; the simulated
+                                    vehicle too.  Needs the permission (root or ``CAP_SYS_NICE``);
+                                    refused, the flight runs normally and the report says so
+                                    (default None: the normal scheduler)
     replan_budget_s : float         a replan is spliced in this long after the gate update that asked
                                     for it, or dropped (default 0.5 s: the one-shot local replan takes
                                     0.3-0.5 s warm on one core of a loaded 2-core machine)
@@ -84,11 +89,15 @@ class RealtimeOptions:
     imu_period_s: float = 0.001
     lap_s: float | None = None
     replan_budget_s: float = 0.5
+    rt_priority: int | None = None
 
     def __post_init__(self) -> None:
+        p = self.rt_priority
+        if p is not None and (isinstance(p, bool) or not isinstance(p, int) or not 1 <= p <= 99):
+            raise OptionsError(f"realtime.rt_priority must be None or an integer in 1..99, got {p!r}")
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if v is None and f.name == "lap_s":
+            if f.name == "rt_priority" or (v is None and f.name == "lap_s"):
                 continue
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise OptionsError(f"realtime.{f.name} must be finite and > 0, got {v!r}")
@@ -192,6 +201,32 @@ class CompanionResult:
     estimator: StateEstimator | None
     filter_lap_start_s: float
     plan: PlanResult
+
+
+def use_realtime_scheduler(priority: int | None) -> tuple[str, object]:
+    """Put this process under ``SCHED_FIFO`` at ``priority``: ``(what happened, how to undo it)``
+    (pass the second to :func:`restore_scheduler`)."""
+    import os
+
+    if priority is None:
+        return "", None
+    try:
+        before = (os.sched_getscheduler(0), os.sched_getparam(0))
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (AttributeError, OSError) as exc:
+        return f"real-time scheduling refused ({exc}): normal scheduler", None
+    return f"SCHED_FIFO priority {priority}", before
+
+
+def restore_scheduler(before: object) -> None:
+    """Undo :func:`use_realtime_scheduler`."""
+    import os
+
+    if isinstance(before, tuple):
+        try:
+            os.sched_setscheduler(0, int(before[0]), before[1])
+        except OSError:  # pragma: no cover - we had the permission a moment ago
+            pass
 
 
 def initial_state_for(plan: PlanResult, options: FlightOptions):

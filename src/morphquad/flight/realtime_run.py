@@ -48,14 +48,16 @@ class RealtimeFlight:
         return self.report.status == "completed" and (self.flight is None or self.flight.passed)
 
 
-def _vehicle_main(plan, fopts, plant, address, endpoint, queue, stop) -> None:
+def _vehicle_main(plan, fopts, plant, address, endpoint, queue, stop, rt_priority=None) -> None:
     """The vehicle process: serve until the lap is over, ``stop`` is set, or the timeout."""
     from morphquad.link.endpoint import serve_vehicle
 
     try:
         vehicle = _vehicle(plan, fopts, plant, endpoint.timeout_s + 5.0)
         vehicle.warm_up()
-        queue.put(("ready", None))
+        from morphquad.flight.realtime import use_realtime_scheduler
+
+        queue.put(("ready", use_realtime_scheduler(rt_priority)[0]))
         queue.put(("ok", serve_vehicle(vehicle, address, endpoint, should_stop=stop.is_set)))
     except Exception as exc:  # reported to the parent, which raises it as a LinkError
         queue.put(("error", f"{type(exc).__name__}: {exc}"))
@@ -121,7 +123,7 @@ def fly_realtime(
         queue, stop = ctx.Queue(), ctx.Event()
         proc = ctx.Process(
             target=_vehicle_main,
-            args=(plan, fopts, plant_vehicle or plan.vehicle, address, ep, queue, stop),
+            args=(plan, fopts, plant_vehicle or plan.vehicle, address, ep, queue, stop, rt.rt_priority),
             daemon=True,
         )
         proc.start()
