@@ -141,6 +141,9 @@ def main() -> None:
         rt_rows,
     )
     run.data["cases"] = {case: doc.get("realtime") for case, doc in cases.items()}
+    run.data["gate_clearance_m"] = {
+        case: [g.get("clearance_m") for g in doc.get("gates", [])] for case, doc in cases.items()
+    }
     run.print()
     run.write()
 

@@ -111,7 +111,8 @@ def fly_realtime(
     if scenario is not None and (not sim_vehicle or (endpoint is not None and endpoint.gate_updates)):
         from morphquad.flight.replan import Replanner, warm_up_request
 
-        replanner = Replanner(plan.vehicle, fopts.controller, 1.0 / fopts.controller.inner_rate_hz)
+        prio = None if rt.rt_priority is None else max(rt.rt_priority - 10, 1)  # below the loops
+        replanner = Replanner(plan.vehicle, fopts.controller, 1.0 / fopts.controller.inner_rate_hz, prio)
         replanner.start(warm_up=warm_up_request(plan, scenario))
     companion = Companion(plan, address, fopts, rt, scenario=scenario, replanner=replanner)
     proc = queue = stop = None

@@ -184,11 +184,15 @@ def _replan(req: ReplanRequest, vehicle, controller, dt_s: float) -> tuple:
         return (req.seq, None, None, time.perf_counter() - t0, f"{type(exc).__name__}: {exc}")
 
 
-def _plan_main(vehicle, controller, dt_s, requests, results) -> None:
-    """The planner process: :func:`_replan` each request until a None arrives."""
+def _plan_main(vehicle, controller, dt_s, requests, results, priority=None) -> None:
+    """The planner process: :func:`_replan` each request until a None arrives (under ``SCHED_FIFO``
+    at ``priority`` when given: below the flight's loops, above everything else on the machine)."""
     import numba
 
+    from morphquad.flight.realtime import use_realtime_scheduler
+
     numba.set_num_threads(1)  # the flight's processes keep the other core
+    use_realtime_scheduler(priority)
     while True:
         req = requests.get()
         if req is None:
@@ -197,12 +201,13 @@ def _plan_main(vehicle, controller, dt_s, requests, results) -> None:
 
 
 class Replanner:
-    """A planner in its own process (started and warmed up by :meth:`start`)."""
+    """A planner in its own process (started and warmed up by :meth:`start`); ``priority``: its
+    ``SCHED_FIFO`` priority (None: the normal scheduler)."""
 
-    def __init__(self, vehicle, controller, dt_s: float):
+    def __init__(self, vehicle, controller, dt_s: float, priority: int | None = None):
         ctx = mp.get_context("spawn")
         self._requests, self._results = ctx.Queue(), ctx.Queue()
-        args = (vehicle, controller, dt_s, self._requests, self._results)
+        args = (vehicle, controller, dt_s, self._requests, self._results, priority)
         self._proc = ctx.Process(target=_plan_main, args=args, daemon=True)
 
     def start(self, warm_up: ReplanRequest | None = None, timeout_s: float = 600.0) -> float | None:
