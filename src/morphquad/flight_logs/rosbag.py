@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from morphquad.errors import InputFileError
-from morphquad.flight_logs import ArmSamples, DragSamples, LogTopics, common_span, resample, unit_quaternions
+from morphquad.flight_logs.samples import ArmSamples, DragSamples, LogTopics, common_span, resample, unit_quaternions
 from morphquad.model.params import VehicleParams
 from morphquad.model.rotation import quat_to_rotmat
 

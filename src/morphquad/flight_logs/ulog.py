@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from morphquad.errors import InputFileError
-from morphquad.flight_logs import ArmSamples, DragSamples, LogTopics, common_span, resample, unit_quaternions
+from morphquad.flight_logs.samples import ArmSamples, DragSamples, LogTopics, common_span, resample, unit_quaternions
 from morphquad.link.frames import ned_frd_to_quat, ned_to_world
 from morphquad.model.params import VehicleParams
 
