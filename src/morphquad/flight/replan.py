@@ -169,11 +169,11 @@ def _replan(req: ReplanRequest, vehicle, controller, dt_s: float) -> tuple:
     (built here, off the flight's loops)."""
     from morphquad.control.reference import TrackingReference
     from morphquad.flight.trackable import plan_for_tracking
-    from morphquad.planning.options import PlannerOptions
+    from morphquad.planning.options import PlannerOptions, StageOptions
 
     t0 = time.perf_counter()
     try:
-        opts = PlannerOptions(two_stage=False, pieces_per_segment=REPLAN_PIECES_PER_SEGMENT)
+        opts = PlannerOptions(two_stage=False, stages=StageOptions(pieces_per_segment=REPLAN_PIECES_PER_SEGMENT))
         plan = plan_for_tracking(req.scenario, vehicle, controller, opts)
         if not plan.feasible or req.current is None:
             return (req.seq, None, None, time.perf_counter() - t0, plan.status.value)
