@@ -8,7 +8,7 @@ import os
 import subprocess
 import sys
 
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
@@ -42,6 +42,8 @@ markup_names = st.text(alphabet="[]/\\abc =#:", min_size=1, max_size=20).filter(
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(name=markup_names)
+@example(name=":a:")  # an emoji code: rich would print it as a glyph
+@example(name="[/]")
 def test_names_with_rich_markup_print_as_written(tmp_path, name):
     v = tmp_path / "v.toml"
     v.write_text(_morph(name=f'"{name}"'))

@@ -179,7 +179,7 @@ class Progress:
                 TextColumn("{task.description}"),
                 BarColumn(),
                 TimeElapsedColumn(),
-                console=Console(stderr=True),
+                console=Console(stderr=True, emoji=False),
                 transient=True,
             )
             self._live.start()
@@ -233,11 +233,11 @@ def print_json(obj: Any) -> None:
 
 @contextlib.contextmanager
 def console() -> Iterator[Any]:
-    """A rich console on stdout (tables), imported on first use.  Markup is off: names, paths and
+    """A rich console on stdout (tables), imported on first use.  Markup and emoji codes are off: names, paths and
     messages print as written (a name such as ``[/]`` is text); style with :func:`styled`."""
     from rich.console import Console
 
-    yield Console(highlight=False, markup=False)
+    yield Console(highlight=False, markup=False, emoji=False)
 
 
 def styled(text: str, style: str) -> Any:
