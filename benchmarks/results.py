@@ -39,6 +39,7 @@ BENCHMARKS = {
     "full_gap": "python benchmarks/full_gap.py",
     "maps": "python benchmarks/maps.py --seeds 20 --scale",
     "realtime": "python benchmarks/realtime.py --busy",
+    "identify_arm": "python benchmarks/identify_arm.py --runs 3",
 }
 
 

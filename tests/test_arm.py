@@ -136,3 +136,56 @@ def test_from_second_order_round_trip():
     assert dyn.natural_frequency_radps == pytest.approx(10)
     assert dyn.damping_ratio == pytest.approx(0.7)
     assert dyn.static_arm_length_m(math.pi) == pytest.approx(0.1)
+
+
+def _jittered_log(n, jitter=0.1, dt=0.002, noise=2e-4, seed=0):
+    """An arm log sampled at irregular times (+-jitter), simulated independently of the identifier
+    (RK45 with tight tolerances on a smooth servo track)."""
+    from scipy.integrate import solve_ivp
+
+    dyn = get_preset("morphing").arm.dynamics
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(dt * (1 + rng.uniform(-jitter, jitter, n)))
+    t -= t[0]
+    want = GEOM.servo_angle_rad(np.array([0.20, 0.12, 0.17, 0.11, 0.19, 0.14]))
+
+    def servo(x):
+        k = np.floor(np.asarray(x) / 0.8).astype(int)
+        f = np.clip((np.asarray(x) - 0.8 * k) / 0.25, 0, 1)
+        return want[(k - 1) % 6] + (want[k % 6] - want[(k - 1) % 6]) * f * f * (3 - 2 * f)
+
+    sol = solve_ivp(
+        lambda x, s: [s[1], float(dyn.acceleration(s[0], s[1], servo(x)))],
+        (0, t[-1]),
+        [float(dyn.static_arm_length_m(servo(0.0))), 0.0],
+        t_eval=t,
+        rtol=1e-10,
+        atol=1e-12,
+        max_step=dt,
+    )
+    return dyn, t, servo(t), sol.y[0] + rng.normal(0, noise, n)
+
+
+@pytest.mark.parametrize("jitter", [0.0, 0.1, 0.3])
+def test_identification_on_irregular_sampling_recovers_eq4(jitter):
+    dyn, t, alpha, ell = _jittered_log(4000, jitter=jitter)
+    fit = identify_arm_dynamics(t, alpha, ell)
+    got = fit.dynamics
+    for name in ("a_per_s", "b_per_s2", "c_m_per_rad_s2", "d_m_per_s2"):
+        assert getattr(got, name) == pytest.approx(getattr(dyn, name), rel=0.02), name
+    assert fit.r_squared > 0.999 and fit.residual_rms_m < 2.5e-4
+
+
+@settings(max_examples=60, deadline=None)
+@given(a=st.floats(-200, -0.1), b=st.floats(-5e4, -0.1), h=st.floats(1e-5, 2.0))
+def test_exact_step_matches_the_matrix_exponential(a, b, h):
+    from scipy.linalg import expm
+
+    from morphquad.model.identification import _step
+
+    m = np.zeros((4, 4))
+    m[0, 1], m[1, 0], m[1, 1], m[1, 2], m[2, 3] = 1.0, b, a, 1.0, 1.0
+    e = expm(m * h)
+    want = np.array([e[0, 0], e[0, 1], e[1, 0], e[1, 1], e[0, 2], e[1, 2], e[0, 3], e[1, 3]])
+    got = np.array(_step(a, b, h))
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12 * max(1.0, np.abs(want).max()))

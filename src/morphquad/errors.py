@@ -20,6 +20,7 @@ solved or flown (an infeasible plan, a failed flight).  The hierarchy::
         +-- PlanningFailedError       the optimiser could not produce a trajectory
         +-- FlightFailedError         a closed-loop flight diverged
         +-- NoPassageError            a map has no passage, even for the smallest frame
+        +-- IdentificationFailedError a fit from a log is unstable or explains too little of it
 """
 
 from __future__ import annotations
@@ -129,3 +130,7 @@ class NoPassageError(SolveError):
     def __init__(self, stopped_at_m: tuple[float, float, float], message: str):
         self.stopped_at_m = stopped_at_m
         super().__init__(message)
+
+
+class IdentificationFailedError(SolveError):
+    """A model fitted from a flight log is unstable or explains too little of the log (names R^2)."""

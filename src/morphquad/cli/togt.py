@@ -31,12 +31,11 @@ def import_togt(
 
     if output is not None:
         check_output_file(output, option="-o")
-    if not race.is_file():
+    from morphquad.input_files import is_file, read_text
+
+    if not is_file(race):
         raise InputFileError(f"{race}: no such file")
-    try:
-        text = race.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputFileError(f"{race}: cannot read: {exc}") from None
+    text = read_text(race)
     mapping = togt_to_mapping(
         text, source=str(race), name=name, vehicle=vehicle, min_height_m=None if min_height < 0 else min_height
     )

@@ -15,7 +15,6 @@ the velocity; both are smoothed with the same filter as the thrust so that the t
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
@@ -124,6 +123,15 @@ def identify_aero(
     for name, arr in (("t", t), ("velocity", v), ("quaternion", q), ("rotor thrust", f)):
         if not np.all(np.isfinite(arr)):
             raise InputError(f"identify_aero: {name} holds NaN or infinite values")
+    norms = np.linalg.norm(q, axis=1)
+    off = np.flatnonzero(np.abs(norms - 1.0) > 0.1)
+    if off.size:
+        k = int(off[0])
+        raise InputError(
+            f"identify_aero: the quaternion of sample {k} (q_w..q_z) has norm {norms[k]:.3g}, not 1: "
+            "not a body-to-world attitude (all zero?)"
+        )
+    q = q / norms[:, None]
     dt = np.diff(t)
     if n < 50 or np.any(dt <= 0):
         raise InputError(f"identify_aero: need at least 50 samples at increasing times, got {n}")
@@ -186,53 +194,19 @@ def identify_aero(
 
 
 def read_log_csv(path: str | Path, columns: tuple[str, ...]) -> dict[str, np.ndarray]:
-    """The named columns of a log CSV (header row; columns matched by name; extra columns ignored).
+    """The named columns of a log CSV (:func:`morphquad.input_files.read_csv_columns`)."""
+    from morphquad.input_files import read_csv_columns
 
-    Raises
-    ------
-    InputFileError
-        Missing columns or a non-numeric cell (with its line number).
-    """
-    p = Path(path)
-    try:
-        with p.open(newline="", encoding="utf-8") as fh:
-            reader = csv.reader(fh)
-            header = next(reader, None)
-            if header is None:
-                raise InputFileError(f"{p}: empty file")
-            header = [h.strip() for h in header]
-            missing = [c for c in columns if c not in header]
-            if missing:
-                raise InputFileError(
-                    f"{p}: missing column(s) {', '.join(missing)} (header: {', '.join(header[:12])}...)"
-                )
-            idx = [header.index(c) for c in columns]
-            rows = []
-            for line_no, row in enumerate(reader, start=2):
-                if not row:
-                    continue
-                try:
-                    rows.append([float(row[i]) for i in idx])
-                except (ValueError, IndexError):
-                    raise InputFileError(f"{p}: line {line_no}: missing or non-numeric value") from None
-    except OSError as exc:
-        raise InputFileError(f"{p}: cannot read: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise InputFileError(f"{p}: not a text (UTF-8) CSV file") from None
-    arr = np.asarray(rows, dtype=float).reshape(-1, len(columns))
-    return {c: arr[:, k] for k, c in enumerate(columns)}
+    return read_csv_columns(path, columns)
 
 
 def identify_aero_csv(path: str | Path, vehicle: VehicleParams, **kw) -> AeroFit:
     """:func:`identify_aero` on a log CSV with :data:`LOG_COLUMNS` (``flight.csv`` has them)."""
-    try:
-        cols = read_log_csv(path, LOG_COLUMNS + ("a_lin_x", "a_lin_y", "a_lin_z"))
-        acc = np.column_stack([cols["a_lin_x"], cols["a_lin_y"], cols["a_lin_z"]])
-    except InputFileError as exc:
-        if "a_lin" not in str(exc):
-            raise
-        cols = read_log_csv(path, LOG_COLUMNS)
-        acc = None
+    from morphquad.input_files import read_csv_columns
+
+    acc_cols = ("a_lin_x", "a_lin_y", "a_lin_z")
+    cols = read_csv_columns(path, LOG_COLUMNS, optional=acc_cols)
+    acc = np.column_stack([cols[c] for c in acc_cols]) if all(c in cols for c in acc_cols) else None
     try:
         return identify_aero(
             vehicle,

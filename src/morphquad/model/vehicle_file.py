@@ -20,8 +20,6 @@ the same vehicle), ``--toml`` the same as TOML.
 
 from __future__ import annotations
 
-import json
-import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -80,8 +78,11 @@ def vehicle_from_mapping(data: dict[str, Any], source: str = "vehicle") -> Vehic
     """
     from pydantic import ValidationError
 
+    from morphquad.input_files import check_depth
+
     if not isinstance(data, dict):
         raise InputFileError(f"{source}: a vehicle file holds a table of fields, got {type(data).__name__}")
+    check_depth(data, source)
     try:
         parsed = _file_model_with_base().model_validate(data)
     except ValidationError as err:
@@ -135,14 +136,13 @@ def load_vehicle(name_or_path: str | Path) -> VehicleParams:
     text = str(name_or_path)
     if text in preset_names():
         return get_preset(text)
+    from morphquad.input_files import is_file, parse_json, parse_toml, read_text
+
     path = Path(text)
-    if not path.is_file():
+    if not is_file(path):
         raise InputFileError(f"vehicle {text!r} is neither a preset ({', '.join(preset_names())}) nor a file")
-    try:
-        raw = path.read_text(encoding="utf-8")
-        data = json.loads(raw) if path.suffix.lower() == ".json" else tomllib.loads(raw)
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
-        raise InputFileError(f"{path}: cannot read the vehicle file: {exc}") from None
+    raw = read_text(path)
+    data = parse_json(raw, str(path)) if path.suffix.lower() == ".json" else parse_toml(raw, str(path))
     return vehicle_from_mapping(data, source=str(path))
 
 

@@ -27,11 +27,9 @@ def builtin_names() -> tuple[str, ...]:
 
 
 def _parse(text: str, source: str) -> ScenarioFile:
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputFileError(f"{source}: invalid TOML: {exc}") from None
-    return validate_mapping(data, source)
+    from morphquad.input_files import parse_toml
+
+    return validate_mapping(parse_toml(text, source), source)
 
 
 def validate_mapping(data: dict, source: str) -> ScenarioFile:
@@ -45,9 +43,13 @@ def validate_mapping(data: dict, source: str) -> ScenarioFile:
     # the schema (pydantic, numpy) loads only once there is a file to validate
     from pydantic import ValidationError
 
+    from morphquad.input_files import check_depth
     from morphquad.model.vehicle_file import format_validation_error
     from morphquad.scenarios.file import ScenarioFile
 
+    if not isinstance(data, dict):
+        raise InputFileError(f"{source}: a scenario file holds a table of fields, got {type(data).__name__}")
+    check_depth(data, source)
     try:
         return ScenarioFile.model_validate(data)
     except ValidationError as err:
@@ -80,13 +82,12 @@ def load_scenario(name_or_path: str | Path, vehicle: str | None = None) -> Scena
     if text in builtin_names():
         raw = (_BUILTIN / f"{text}.toml").read_text(encoding="utf-8")
         return _parse(raw, f"built-in:{text}").to_scenario(vehicle, source=f"builtin:{text}", text=raw)
+    from morphquad.input_files import is_file, read_text
+
     path = Path(text)
-    if not path.is_file():
+    if not is_file(path):
         raise InputFileError(f"scenario {text!r} is neither built in ({', '.join(builtin_names())}) nor a file")
-    try:
-        raw = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputFileError(f"{path}: cannot read: {exc}") from None
+    raw = read_text(path)
     if is_togt_file(path):
         from morphquad.scenarios.togt import togt_to_mapping
 

@@ -120,7 +120,10 @@ def _gate(src: str, order: str, g: Any) -> dict:
     length = f("length", 0.0)
     if length > 1e-3:  # TOGT's own threshold for a tunnel
         w["length_m"] = length
-        w["midpoints"] = int(f("midpoints", 0.0))
+        mid = g.get("midpoints", 0)
+        if isinstance(mid, bool) or not isinstance(mid, int) or not 0 <= mid <= 20:
+            raise InputFileError(f"{where}.midpoints: expected a whole number in [0, 20], got {mid!r}")
+        w["midpoints"] = mid
     return w
 
 
@@ -143,12 +146,9 @@ def togt_to_mapping(
     InputFileError
         Not YAML, no ``orders``, a gate missing, an unknown type or field (named).
     """
-    import yaml
+    from morphquad.input_files import parse_yaml
 
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise InputFileError(f"{source}: invalid YAML: {exc}") from None
+    data = parse_yaml(text, source)
     if not isinstance(data, dict):
         raise InputFileError(f"{source}: not a TOGT race file (expected a mapping at the top)")
     for key in ("initState", "endState", "orders"):

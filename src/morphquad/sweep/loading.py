@@ -34,11 +34,9 @@ def load_sweep(name_or_path: str | Path) -> SweepSpec:
     names = [n for n, _ in builtin_sweeps()]
     if text in names:
         return parse_sweep((_BUILTIN / f"{text}.toml").read_text(encoding="utf-8"), f"builtin:{text}")
+    from morphquad.input_files import is_file, read_text
+
     path = Path(text)
-    if not path.is_file():
+    if not is_file(path):
         raise InputFileError(f"sweep {text!r} is neither built in ({', '.join(names)}) nor a file")
-    try:
-        raw = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputFileError(f"{path}: cannot read: {exc}") from None
-    return parse_sweep(raw, str(path.resolve()))
+    return parse_sweep(read_text(path), str(path.resolve()))

@@ -251,17 +251,13 @@ def parse_sweep(text: str, source: str) -> SweepSpec:
     InputFileError
         Invalid TOML or a field that fails validation (named).
     """
-    import tomllib
-
     from pydantic import ValidationError
 
     from morphquad.errors import InputFileError
+    from morphquad.input_files import parse_toml
     from morphquad.model.vehicle_file import format_validation_error
 
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputFileError(f"{source}: invalid TOML: {exc}") from None
+    data = parse_toml(text, source)
     try:
         return SweepSpec(SweepFile.model_validate(data), text, source)
     except ValidationError as err:
