@@ -160,3 +160,94 @@ def test_random_track_names_resolve_to_the_seeded_track():
     assert scenario_or_random_track("slot").name == "slot"
     with pytest.raises(InputFileError, match="random-x"):
         scenario_or_random_track("random-x")
+
+
+def test_values_have_the_type_of_their_field():
+    with pytest.raises(InputFileError, match=r"planner\.two_stage must be true or false \(not a string\)"):
+        parse_sweep(TINY.replace('"planner.two_stage" = false', '"planner.two_stage" = "false"'), "s.toml")
+    for line, needle in (
+        ('"planner.refine_pieces" = 2.5', "whole number"),
+        ('seed = "1"', "whole number"),
+        ("sensors = 3", "must be a string"),
+        ('"vehicle.mass_kg" = "0.9"', "finite number"),
+    ):
+        with pytest.raises(InputFileError, match=needle):
+            parse_sweep(TINY.replace("[base]\n", f"[base]\n{line}\n"), "s.toml")
+    bad_axis = TINY.replace("values = [false, true]", 'values = [false, "true"]')
+    with pytest.raises(InputFileError, match=r"planner\.rigid must be true or false"):
+        parse_sweep(bad_axis, "s.toml")
+    uniform_bool = TINY + '[random]\nsamples = 2\n[[random.axes]]\nfield = "planner.two_stage"\nlow = 0\nhigh = 1\n'
+    with pytest.raises(InputFileError, match="give 'choices'"):
+        parse_sweep(uniform_bool, "s.toml")
+
+
+def _grid(sizes):
+    axes = ""
+    for k, n in enumerate(sizes):
+        axes += f'[[axes]]\nfield = "{("seed", "vehicle.mass_kg", "disturbance_mps2")[k]}"\n'
+        axes += "values = [" + ", ".join(str(0.8 + 1e-4 * i if k else i) for i in range(n)) + "]\n"
+    return 'name = "big"\ntask = "plan"\n[base]\nscenario = "slot"\n' + axes
+
+
+def test_too_many_cases_are_counted_not_built(monkeypatch):
+    from morphquad.sweep.spec import SweepSpec
+
+    def never(self):
+        raise AssertionError("cases were built")
+
+    monkeypatch.setattr(SweepSpec, "cases", never)
+    with pytest.raises(InputFileError, match=r"160000 cases \(400 x 400 x 1 seed"):
+        parse_sweep(_grid([400, 400]), "big.toml")
+    with pytest.raises(InputFileError, match="1000000000 cases"):
+        parse_sweep(_grid([1000, 1000, 1000]), "huge.toml")
+
+
+def test_a_large_random_sweep_dry_run_reports_progress(tmp_path):
+    f = tmp_path / "r.toml"
+    f.write_text(
+        'name = "r"\ntask = "plan"\n[base]\nscenario = "paper-fig2-a"\n[random]\nsamples = 12000\n'
+        '[[random.axes]]\nfield = "vehicle.mass_kg"\nlow = 0.8\nhigh = 0.9\n'
+    )
+    r = CliRunner().invoke(app, ["sweep", str(f), "--dry-run"])
+    assert r.exit_code == 0, r.output
+    assert "12000 cases: checking each" in r.stderr and "checked 10000/12000" in r.stderr
+    assert "12000 cases" in r.stdout
+
+
+@pytest.mark.parametrize("address", ["file:///etc/passwd", "tcp://host", "tcp://host:0", "http://h:1", "tcp://:80"])
+def test_scheduler_addresses_are_tcp_or_tls_host_port(address):
+    r = CliRunner().invoke(app, ["sweep", "arm-range", "--out", "x", "--scheduler", address])
+    assert r.exit_code == 2 and "tcp://HOST:PORT or tls://HOST:PORT" in r.output
+
+
+def test_a_scheduler_that_never_answers_is_refused_after_a_timeout(tmp_path, monkeypatch):
+    import socket
+    import threading
+
+    from morphquad.sweep import runner
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(4)
+    held = []
+    stop = threading.Event()
+
+    def accept():
+        server.settimeout(0.2)
+        while not stop.is_set():
+            try:
+                held.append(server.accept()[0])  # accepts, never answers
+            except OSError:
+                pass
+
+    threading.Thread(target=accept, daemon=True).start()
+    monkeypatch.setattr(runner, "HANDSHAKE_TIMEOUT_S", 1.0)
+    f = tmp_path / "s.toml"
+    f.write_text(TINY)
+    try:
+        address = f"tcp://127.0.0.1:{server.getsockname()[1]}"
+        r = CliRunner().invoke(app, ["sweep", str(f), "--out", str(tmp_path / "o"), "--scheduler", address])
+    finally:
+        stop.set()
+        server.close()
+    assert r.exit_code == 2 and "no Dask handshake within 1 s" in r.output, r.output

@@ -10,7 +10,7 @@ from typing import Any
 
 import typer
 
-from morphquad.cli.common import EXIT_FAILED, Settings, check, console, fail, handle_errors, print_json
+from morphquad.cli.common import EXIT_FAILED, Progress, Settings, check, console, fail, handle_errors, print_json
 
 
 @handle_errors
@@ -47,15 +47,24 @@ def sweep(
     check(target is not None, "name a sweep (a built-in, see --list, or a sweep TOML)")
     check(workers is None or 1 <= workers <= 512, f"--workers must be in [1, 512], got {workers}")
     check(workers is None or scheduler is None, "--workers is for the embedded cluster; not with --scheduler")
-    check(
-        scheduler is None or "://" in scheduler,
-        f"--scheduler must be an address like tcp://HOST:PORT, got {scheduler!r}",
-    )
+    if scheduler is not None:
+        from morphquad.sweep.runner import scheduler_problem
+
+        problem = scheduler_problem(scheduler)
+        check(problem is None, str(problem))
     spec = load_sweep(target)
+    counted = spec.file.count()
+    validating = Progress(enabled=not json_out and counted > 5000)
+    validating(f"{counted} cases: checking each before any work")
+
+    def on_validate(done: int, total: int) -> None:
+        validating(f"checked {done}/{total} cases", done / total)
+
     if dry_run:
         from morphquad.sweep.runner import validate_cases
 
-        cases = validate_cases(spec)
+        with validating:
+            cases = validate_cases(spec, on_validate)
         data = {"sweep": spec.name, "task": spec.file.task, "cases": len(cases), "varied": list(spec.varied)}
         if json_out:
             print_json(data)
@@ -71,7 +80,16 @@ def sweep(
 
     progress = _SweepProgress(enabled=not json_out and not Settings.quiet)
     try:
-        run = run_sweep(spec, out, workers=workers, scheduler=scheduler, on_start=progress.start, on_case=progress.case)
+        with validating:
+            run = run_sweep(
+                spec,
+                out,
+                workers=workers,
+                scheduler=scheduler,
+                on_start=lambda total, todo: _started(validating, progress, total, todo),
+                on_case=progress.case,
+                on_validate=on_validate,
+            )
     except KeyboardInterrupt:
         progress.close()
         sys.stderr.write(f"interrupted: the finished cases are kept in {out}/parts; rerun the same command to resume\n")
@@ -102,6 +120,11 @@ def sweep(
             c.print(f"results: {run.results_path}; summary.md, summary.json and figures in {out}/")
     if run.statuses.get("error"):
         fail(f"{run.statuses['error']} case(s) raised an error (their rows hold the message)", EXIT_FAILED)
+
+
+def _started(validating: Progress, progress: _SweepProgress, total: int, todo: int) -> None:
+    validating.close()
+    progress.start(total, todo)
 
 
 def _print_summary(out: Path) -> None:

@@ -84,11 +84,35 @@ def _hints(cls: type) -> dict[str, Any]:
 
 def declared_fields(cls: type) -> Iterator[tuple[dataclasses.Field, Any, bool]]:
     """``(field, type without None, optional)`` of every declared parameter of ``cls``."""
+    for f, tp, optional, _, _ in _declared(cls):
+        yield f, tp, optional
+
+
+@cache
+def _declared(cls: Any) -> tuple[tuple[dataclasses.Field, Any, bool, str, int | None], ...]:
+    """:func:`declared_fields` with each field's kind (``nested``, ``text``, ``tuple``, ``float``,
+    ``str``, ``other``) and tuple length, computed once per class (validation runs per instance)."""
     hints = _hints(cls)
+    out = []
     for f in dataclasses.fields(cls):
-        if "param" in f.metadata:
-            tp, optional = _strip_optional(hints[f.name])
-            yield f, tp, optional
+        if "param" not in f.metadata:
+            continue
+        tp, optional = _strip_optional(hints[f.name])
+        n = _tuple_len(tp)
+        if _is_nested(tp):
+            kind = "nested"
+        elif _is_text_tuple(tp):
+            kind = "text"
+        elif n is not None:
+            kind = "tuple"
+        elif tp is float:
+            kind = "float"
+        elif tp is str:
+            kind = "str"
+        else:
+            kind = "other"
+        out.append((f, tp, optional, kind, n))
+    return tuple(out)
 
 
 def _is_nested(tp: Any) -> bool:
@@ -114,14 +138,18 @@ def _check_number(name: str, v: Any, pi: ParamInfo) -> None:
         raise VehicleParamsError(name, f"must be a number, got {v!r}")
     if not math.isfinite(v):
         raise VehicleParamsError(name, f"must be finite, got {v!r}")
-    for bound, ok, word in (
-        (pi.gt, lambda b: v > b, ">"),
-        (pi.ge, lambda b: v >= b, ">="),
-        (pi.lt, lambda b: v < b, "<"),
-        (pi.le, lambda b: v <= b, "<="),
-    ):
-        if bound is not None and not ok(bound):
-            raise VehicleParamsError(name, f"must be {word} {bound:g}{(' ' + pi.unit) if pi.unit else ''}, got {v!r}")
+    if pi.gt is not None and not v > pi.gt:
+        _out_of_bounds(name, v, ">", pi.gt, pi)
+    if pi.ge is not None and not v >= pi.ge:
+        _out_of_bounds(name, v, ">=", pi.ge, pi)
+    if pi.lt is not None and not v < pi.lt:
+        _out_of_bounds(name, v, "<", pi.lt, pi)
+    if pi.le is not None and not v <= pi.le:
+        _out_of_bounds(name, v, "<=", pi.le, pi)
+
+
+def _out_of_bounds(name: str, v: Any, word: str, bound: float, pi: ParamInfo) -> None:
+    raise VehicleParamsError(name, f"must be {word} {bound:g}{(' ' + pi.unit) if pi.unit else ''}, got {v!r}")
 
 
 def validate_declared(obj: Any, prefix: str = "") -> None:
@@ -132,7 +160,7 @@ def validate_declared(obj: Any, prefix: str = "") -> None:
     VehicleParamsError
         Naming the dotted field, the value and the bound.
     """
-    for f, tp, optional in declared_fields(type(obj)):
+    for f, _, optional, kind, n in _declared(obj.__class__):
         name = f"{prefix}{f.name}"
         v = getattr(obj, f.name)
         if v is None:
@@ -140,39 +168,40 @@ def validate_declared(obj: Any, prefix: str = "") -> None:
                 raise VehicleParamsError(name, "is required")
             continue
         pi = info(f)
-        n = _tuple_len(tp)
-        if _is_nested(tp):
+        if kind == "nested":
             validate_declared(v, f"{name}.")
-        elif _is_text_tuple(tp):
+        elif kind == "text":
             if not all(isinstance(x, str) for x in v):
                 raise VehicleParamsError(name, f"must be a list of strings, got {v!r}")
-        elif n is not None:
-            if n >= 0 and len(v) != n:
+        elif kind == "tuple":
+            if n is not None and n >= 0 and len(v) != n:
                 raise VehicleParamsError(name, f"must have {n} entries, got {len(v)}")
             for k, x in enumerate(v):
                 _check_number(f"{name}[{k}]", x, pi)
-        elif tp is float:
+        elif kind == "float":
             _check_number(name, v, pi)
-        elif tp is str and not isinstance(v, str):
+        elif kind == "str" and not isinstance(v, str):
             raise VehicleParamsError(name, f"must be a string, got {v!r}")
 
 
 def normalise(obj: Any) -> None:
     """Coerce declared numeric fields of a frozen dataclass in place: ints to float, sequences
     to tuples of float (call from ``__post_init__``)."""
-    for f, tp, _ in declared_fields(type(obj)):
+    for f, _, _, kind, _ in _declared(obj.__class__):
         v = getattr(obj, f.name)
-        if v is None or _is_nested(tp):
+        if v is None or kind == "nested":
             continue
-        if _is_text_tuple(tp):
+        if kind == "text":
             v = tuple(v)
-        elif _tuple_len(tp) is not None and not isinstance(v, (str, bytes)):
+        elif kind == "tuple" and not isinstance(v, (str, bytes)):
             try:
                 v = tuple(float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) else x for x in v)
             except TypeError:
                 raise VehicleParamsError(f.name, f"must be a sequence of numbers, got {v!r}") from None
-        elif tp is float and isinstance(v, int) and not isinstance(v, bool):
+        elif kind == "float" and isinstance(v, int) and not isinstance(v, bool):
             v = float(v)
+        else:
+            continue
         object.__setattr__(obj, f.name, v)
 
 

@@ -38,7 +38,8 @@ def format_validation_error(source: str, err: Any) -> str:
         msg = e["msg"]
         if e["type"] == "extra_forbidden":
             msg = "unknown field (check the spelling)"
-        got = f" (got {e['input']!r})" if e["type"] != "extra_forbidden" and "input" in e else ""
+        shown = e["type"] != "extra_forbidden" and "input" in e and bool(e["loc"])  # not the whole file
+        got = f" (got {e['input']!r})" if shown else ""
         if len(got) > 120:
             got = got[:117] + "...)"
         lines.append(f"{source}: field '{loc}': {msg}{got}")

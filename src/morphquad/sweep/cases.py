@@ -47,26 +47,47 @@ def _json(obj: Any) -> str:
     return to_json(obj)
 
 
-def build(params: dict[str, Any]):
-    """The objects of a case: ``(scenario, model vehicle, planner options, condition, controller
-    options, seed, task)``.  Raises the library's typed errors on a bad value (named)."""
-    from morphquad.control import ControllerOptions
-    from morphquad.errors import OptionsError
-    from morphquad.flight.conditions import Condition, condition
+SCENARIO_KEYS = ("scenario", "vehicle")
+"""The parameters the scenario (and the model vehicle's base) of a case depend on."""
+
+
+def build_scenario(params: dict[str, Any]):
+    """The scenario of a case and its model vehicle before ``vehicle.*`` overrides."""
     from morphquad.model.vehicle_file import load_vehicle
-    from morphquad.planning.options import PlannerOptions
     from morphquad.scenarios.random import scenario_or_random_track
 
     sc = scenario_or_random_track(str(params["scenario"]), params.get("vehicle"))
-    model = load_vehicle(sc.vehicle)
+    return sc, load_vehicle(sc.vehicle)
+
+
+def build_model(base: Any, params: dict[str, Any]):
+    """``base`` with the case's ``vehicle.<field>`` overrides (validated)."""
+    from morphquad.errors import OptionsError
+
     over = {k[8:]: v for k, v in params.items() if k.startswith("vehicle.")}
-    if over:
-        try:
-            changes: dict[str, Any] = {k: (tuple(v) if isinstance(v, list) else v) for k, v in over.items()}
-            model = dataclasses.replace(model, **changes)
-        except (TypeError, ValueError) as exc:
-            raise OptionsError(f"vehicle override {over}: {exc}") from None
-    popts = PlannerOptions.from_mapping({k[8:]: v for k, v in params.items() if k.startswith("planner.")})
+    if not over:
+        return base
+    try:
+        changes: dict[str, Any] = {k: (tuple(v) if isinstance(v, list) else v) for k, v in over.items()}
+        return dataclasses.replace(base, **changes)
+    except (TypeError, ValueError) as exc:
+        raise OptionsError(f"vehicle override {over}: {exc}") from None
+
+
+def build_planner(params: dict[str, Any]):
+    """The case's :class:`~morphquad.planning.options.PlannerOptions` (``planner.<field>``)."""
+    from morphquad.planning.options import PlannerOptions
+
+    return PlannerOptions.from_mapping({k[8:]: v for k, v in params.items() if k.startswith("planner.")})
+
+
+def build_flight(params: dict[str, Any]):
+    """``(condition, controller options, seed)`` of a case (validated, names refused by name)."""
+    from morphquad.control import ControllerOptions
+    from morphquad.errors import OptionsError
+    from morphquad.flight.conditions import Condition, condition
+    from morphquad.sim.sensors import sensor_preset
+
     cond = condition(str(params["condition"])) if "condition" in params else Condition(name="custom", description="")
     cov: dict[str, Any] = {k[6:]: float(v) for k, v in params.items() if k.startswith("plant.")}
     for k in ("sensors", "plant"):
@@ -83,11 +104,19 @@ def build(params: dict[str, Any]):
     seed = int(params.get("seed", 0))
     if seed < 0:
         raise OptionsError(f"seed must be >= 0, got {seed}")
-    from morphquad.sim.sensors import sensor_preset
-
     sensor_preset(cond.sensors)  # refuses an unknown preset by name
     if cond.plant not in ("morphquad", "rotorpy", "rotorpy-aero"):
         raise OptionsError(f"plant must be morphquad, rotorpy or rotorpy-aero, got {cond.plant!r}")
+    return cond, copts, seed
+
+
+def build(params: dict[str, Any]):
+    """The objects of a case: ``(scenario, model vehicle, planner options, condition, controller
+    options, seed, task)``.  Raises the library's typed errors on a bad value (named)."""
+    sc, base = build_scenario(params)
+    model = build_model(base, params)
+    popts = build_planner(params)
+    cond, copts, seed = build_flight(params)
     return sc, model, popts, cond, copts, seed, str(params.get("task", "plan+track"))
 
 

@@ -25,6 +25,72 @@ class SweepFolderError(InputError):
     """The output folder holds a different sweep."""
 
 
+SCHEDULER_SCHEMES = ("tcp", "tls")
+HANDSHAKE_TIMEOUT_S = 10.0
+"""How long an existing scheduler may take to answer a connection before it is refused."""
+
+
+def scheduler_problem(address: str) -> str | None:
+    """Why ``address`` is not a Dask scheduler address ``tcp://HOST:PORT`` / ``tls://HOST:PORT``
+    (HOST a name, an IPv4 address or ``[IPv6]``; PORT 1-65535), or None."""
+    from urllib.parse import urlsplit
+
+    want = f"--scheduler must be tcp://HOST:PORT or tls://HOST:PORT, got {address!r}"
+    try:
+        u = urlsplit(address)
+        port = u.port
+    except ValueError:
+        return want
+    if u.scheme not in SCHEDULER_SCHEMES or not u.hostname or port is None or not 1 <= port <= 65535:
+        return want
+    if u.path not in ("", "/") or u.query or u.fragment or u.username or u.password:
+        return want
+    return None
+
+
+def probe_scheduler(address: str, timeout_s: float | None = None) -> None:
+    """Refuse an address where nothing answers like a Dask scheduler within ``timeout_s``.
+
+    A scheduler sends its handshake as soon as it accepts a connection (TLS: it answers the TLS
+    handshake); a listener that accepts and stays silent would otherwise hang the client, whose
+    own timeout does not cover the handshake.
+
+    Raises
+    ------
+    InputError
+        Nothing listens, or it does not answer in time (named, with the timeout).
+    """
+    import socket
+    from urllib.parse import urlsplit
+
+    timeout_s = HANDSHAKE_TIMEOUT_S if timeout_s is None else timeout_s
+    u = urlsplit(address)
+    host, port = u.hostname or "", int(u.port or 0)
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s) as sock:
+            sock.settimeout(timeout_s)
+            if u.scheme == "tls":
+                import ssl
+
+                ctx = ssl.create_default_context()
+                ctx.check_hostname = False
+                ctx.verify_mode = ssl.CERT_NONE
+                try:
+                    with ctx.wrap_socket(sock, server_hostname=host):
+                        pass
+                except ssl.SSLError:
+                    pass  # it speaks TLS (refusing our certificate-less probe is an answer)
+            elif not sock.recv(1):
+                raise InputError(f"--scheduler {address}: the connection was closed without a handshake")
+    except TimeoutError:
+        raise InputError(
+            f"--scheduler {address}: accepts connections but sent no Dask handshake within {timeout_s:g} s "
+            "(not a Dask scheduler, or it hangs)"
+        ) from None
+    except OSError as exc:
+        raise InputError(f"--scheduler {address}: cannot connect ({exc.strerror or exc})") from None
+
+
 @dataclass(frozen=True)
 class SweepRun:
     """What :func:`run_sweep` did.
@@ -120,24 +186,42 @@ def prepare_folder(out: Path, spec: SweepSpec, option: str = "--out") -> Path:
     return target
 
 
-def validate_cases(spec: SweepSpec) -> list:
-    """Every case of ``spec``, each built once (scenarios cached) so that a bad value is refused,
-    named, before any work starts."""
-    from morphquad.sweep.cases import build
+def validate_cases(spec: SweepSpec, on_progress: Callable[[int, int], None] | None = None) -> list:
+    """Every case of ``spec``, each checked before any work starts so that a bad value is refused,
+    named.  A case is built from its parts (scenario, vehicle, planner options, flight), each part
+    once per distinct set of the parameters it depends on; ``on_progress(done, total)`` is called
+    every few thousand cases."""
+    from morphquad.sweep.cases import build_flight, build_model, build_planner, build_scenario
 
     cases = spec.cases()
-    seen: dict[tuple, str] = {}
-    for c in cases:
+    memo: dict[tuple, Any] = {}
+
+    def part(key: tuple, make: Callable[..., Any], *args: Any) -> Any:
+        if key not in memo:
+            memo[key] = make(*args)
+        return memo[key]
+
+    for i, c in enumerate(cases):
         m = c.mapping
-        key = tuple(sorted((k, v) for k, v in m.items() if k not in ("seed",)))
-        if key in seen:
-            continue
+        items = tuple(sorted((k, _hashable(v)) for k, v in m.items()))
+        scen = tuple(x for x in items if x[0] in ("scenario", "vehicle"))
+        veh = tuple(x for x in items if x[0].startswith("vehicle."))
+        plan = tuple(x for x in items if x[0].startswith("planner."))
+        flight = tuple(x for x in items if not x[0].startswith(("vehicle", "planner.", "scenario", "task")))
         try:
-            build(m)
+            _, base = part(("scenario", *scen), build_scenario, m)
+            part(("model", *scen, *veh), build_model, base, m)
+            part(("planner", *plan), build_planner, m)
+            part(("flight", *flight), build_flight, m)
         except InputError as exc:
             raise type(exc)(f"case {c.case_id} ({', '.join(f'{k}={v}' for k, v in m.items())}): {exc}") from None
-        seen[key] = c.case_id
+        if on_progress is not None and (i + 1) % 5000 == 0:
+            on_progress(i + 1, len(cases))
     return cases
+
+
+def _hashable(v: Any) -> Any:
+    return tuple(v) if isinstance(v, list) else v
 
 
 def run_sweep(
@@ -148,6 +232,7 @@ def run_sweep(
     scheduler: str | None = None,
     on_start: Callable[[int, int], None] | None = None,
     on_case: Callable[[dict[str, Any]], None] | None = None,
+    on_validate: Callable[[int, int], None] | None = None,
 ) -> SweepRun:
     """Run (or resume) ``spec`` into ``out_dir``.
 
@@ -161,6 +246,8 @@ def run_sweep(
     on_start : callable(total, to_run), optional
     on_case : callable(row), optional
         Called with each finished case's row, as it finishes.
+    on_validate : callable(done, total), optional
+        Progress of the validation of every case before the work (:func:`validate_cases`).
 
     Raises
     ------
@@ -174,7 +261,7 @@ def run_sweep(
 
     t0 = time.perf_counter()
     out = prepare_folder(Path(out_dir), spec)
-    cases = validate_cases(spec)
+    cases = validate_cases(spec, on_validate)
     parts = out / "parts"
     parts.mkdir(parents=True, exist_ok=True)
     record_files(out, [atomic_write_text(out / "sweep.toml", spec.text)])
@@ -236,10 +323,18 @@ def _run_on_dask(todo, parts: Path, workers, scheduler, on_case, write_part) -> 
 
     cluster = None
     if scheduler:
+        probe_scheduler(scheduler)
         try:
-            client = Client(scheduler, timeout="10s")
+            client = Client(scheduler, timeout=f"{HANDSHAKE_TIMEOUT_S:g}s")
         except (OSError, TimeoutError) as exc:
             raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+        try:
+            client.wait_for_workers(1, timeout=HANDSHAKE_TIMEOUT_S)
+        except (OSError, TimeoutError):
+            client.close()
+            raise InputError(
+                f"--scheduler {scheduler}: the scheduler has no workers (none joined within {HANDSHAKE_TIMEOUT_S:g} s)"
+            ) from None
     else:
         n = max(1, int(workers or os.cpu_count() or 1))
         with _workers_ignore_sigint():

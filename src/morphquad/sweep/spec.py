@@ -42,6 +42,11 @@ Fields:
 =================================  ===============================================================
 
 Explicit ``sensors``/``plant``/``disturbance_mps2``/``plant.*`` override a ``condition``'s.
+
+Every value has the type of its field, strictly (:func:`value_problem`): ``"false"`` is not a
+boolean, ``1`` is not a string, ``0.5`` is not a whole number; a random axis with ``low``/``high``
+needs a number field (``choices`` for the others).  The number of cases (grid x samples x seeds) is
+counted before any case is built and may be at most :data:`MAX_CASES`.
 """
 
 from __future__ import annotations
@@ -50,9 +55,10 @@ import hashlib
 import itertools
 import json
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictFloat, StrictInt, StrictStr, model_validator
 
 PLANT_SCALES = ("mass_scale", "inertia_scale", "motor_time_constant_scale", "thrust_coeff_scale")
 TOP_FIELDS = (
@@ -67,7 +73,10 @@ TOP_FIELDS = (
     "seed",
 )
 MAX_CASES = 100_000
-Scalar = bool | int | float | str
+"""Most cases a sweep may have (counted before any is built)."""
+Scalar = StrictBool | StrictInt | StrictFloat | StrictStr | list[StrictInt | StrictFloat]
+"""A value as written in the file (no coercion: :func:`value_problem` checks it against its field)."""
+_TEXT_FIELDS = ("scenario", "vehicle", "condition", "sensors", "plant", "controller")
 
 
 def vehicle_fields() -> tuple[str, ...]:
@@ -102,6 +111,102 @@ def field_problem(name: str) -> str | None:
     )
 
 
+@lru_cache(maxsize=1)
+def _planner_types() -> dict[str, str]:
+    """The value kind of every flat planner key (:data:`~morphquad.planning.options.FLAT_KEYS`),
+    from the type of the grouped field it sets."""
+    import typing
+
+    from morphquad.planning import options as o
+
+    groups = {
+        "": o.PlannerOptions,
+        "stages": o.StageOptions,
+        "sampling": o.SamplingOptions,
+        "margins": o.MarginOptions,
+        "guess": o.GuessOptions,
+    }
+    solvers = {"alm": o.AlmOptions, "smoothed-l1": o.SmoothedL1Options}
+    out = {}
+    for key, (group, name) in o.FLAT_KEYS.items():
+        if key == "penalty":
+            out[key] = "str"
+            continue
+        cls = groups.get(group)
+        if group == "solver":
+            kind, _, name = name.partition(".")
+            cls = solvers.get(kind)
+        hints = typing.get_type_hints(cls) if cls is not None else {}
+        out[key] = _kind(hints[name]) if name in hints else "other"
+    return out
+
+
+@lru_cache(maxsize=1)
+def _vehicle_types() -> dict[str, str]:
+    import dataclasses
+    import typing
+
+    from morphquad.model.params import VehicleParams
+
+    hints = typing.get_type_hints(VehicleParams)
+    return {f.name: _kind(hints[f.name]) for f in dataclasses.fields(VehicleParams)}
+
+
+def _kind(tp: Any) -> str:
+    """``bool``, ``int``, ``float``, ``str``, ``floats`` (a tuple of numbers) or ``other`` (an
+    optional type counts as its non-None part)."""
+    import typing
+
+    args = [a for a in typing.get_args(tp) if a is not type(None)]
+    if typing.get_origin(tp) is not None and type(None) in typing.get_args(tp) and len(args) == 1:
+        tp = args[0]
+    if tp is bool or tp is int or tp is float or tp is str:
+        return tp.__name__
+    if typing.get_origin(tp) is Literal and all(isinstance(a, str) for a in typing.get_args(tp)):
+        return "str"
+    if typing.get_origin(tp) is tuple and all(a in (float, Ellipsis) for a in typing.get_args(tp)):
+        return "floats"
+    return "other"
+
+
+def field_kind(name: str) -> str:
+    """The type a sweep field's values must have (:func:`_kind`'s names; ``name`` a known field)."""
+    if name in _TEXT_FIELDS:
+        return "str"
+    if name == "seed":
+        return "int"
+    if name in ("disturbance_mps2", "controller.tilt_max_deg") or name.startswith("plant."):
+        return "float"
+    head, _, tail = name.partition(".")
+    return (_vehicle_types() if head == "vehicle" else _planner_types()).get(tail, "other")
+
+
+def value_problem(name: str, value: Any) -> str | None:
+    """Why ``value`` cannot be a value of the sweep field ``name`` (strict types), or None."""
+    import math
+
+    kind = field_kind(name)
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    ok = {
+        "bool": isinstance(value, bool),
+        "int": isinstance(value, int) and not isinstance(value, bool),
+        "float": number and math.isfinite(value),
+        "str": isinstance(value, str),
+        "floats": isinstance(value, list)
+        and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in value),
+    }.get(kind, False)
+    if ok:
+        return None
+    want = {
+        "bool": "true or false (not a string)",
+        "int": "a whole number",
+        "float": "a finite number",
+        "str": "a string",
+        "floats": "a list of numbers",
+    }.get(kind, "a value a sweep can set (this field cannot be swept)")
+    return f"{name} must be {want}, got {value!r}"
+
+
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -114,7 +219,9 @@ class AxisFile(_Model):
 
     @model_validator(mode="after")
     def _known(self) -> AxisFile:
-        why = field_problem(self.field)
+        why = field_problem(self.field) or next(
+            (p for p in (value_problem(self.field, v) for v in self.values) if p), None
+        )
         if why:
             raise ValueError(why)
         return self
@@ -124,9 +231,9 @@ class RandomAxisFile(_Model):
     """A random axis: uniform in ``[low, high]`` or one of ``choices``."""
 
     field: str
-    low: Annotated[float, Field(allow_inf_nan=False)] | None = None
-    high: Annotated[float, Field(allow_inf_nan=False)] | None = None
-    choices: list[Scalar] | None = None
+    low: Annotated[float, Field(strict=True, allow_inf_nan=False)] | None = None
+    high: Annotated[float, Field(strict=True, allow_inf_nan=False)] | None = None
+    choices: list[Scalar] | None = Field(default=None, min_length=1, max_length=10_000)
 
     @model_validator(mode="after")
     def _shape(self) -> RandomAxisFile:
@@ -137,6 +244,14 @@ class RandomAxisFile(_Model):
             raise ValueError("give 'low' and 'high', or 'choices'")
         if self.low is not None and self.high is not None and not self.low <= self.high:
             raise ValueError(f"low {self.low} > high {self.high}")
+        if self.choices is not None:
+            why = next((p for p in (value_problem(self.field, v) for v in self.choices) if p), None)
+        elif field_kind(self.field) != "float":
+            why = f"{self.field} takes {field_kind(self.field)} values: give 'choices', not low/high"
+        else:
+            why = None
+        if why:
+            raise ValueError(why)
         return self
 
 
@@ -161,8 +276,8 @@ class SweepFile(_Model):
 
     @model_validator(mode="after")
     def _fields(self) -> SweepFile:
-        for k in self.base:
-            why = field_problem(k)
+        for k, v in self.base.items():
+            why = field_problem(k) or value_problem(k, v)
             if why:
                 raise ValueError(f"base: {why}")
         names = [a.field for a in self.axes] + ([a.field for a in self.random.axes] if self.random else [])
@@ -171,7 +286,22 @@ class SweepFile(_Model):
             raise ValueError(f"axes vary {', '.join(sorted(dup))} more than once")
         if "scenario" not in self.base and "scenario" not in names:
             raise ValueError("no scenario: set base.scenario or vary 'scenario'")
+        n = self.count()
+        if n > MAX_CASES:
+            sizes = " x ".join(
+                [*(str(len(a.values)) for a in self.axes)]
+                + ([f"{self.random.samples} samples"] if self.random else [])
+                + [f"{len(self.seeds)} seed(s)"]
+            )
+            raise ValueError(f"the sweep has {n} cases ({sizes}), more than the {MAX_CASES} a sweep may have")
         return self
+
+    def count(self) -> int:
+        """The number of cases, computed without building them (grid x samples x seeds)."""
+        n = len(self.seeds) * (self.random.samples if self.random else 1)
+        for a in self.axes:
+            n *= len(a.values)
+        return n
 
 
 @dataclass(frozen=True)
@@ -216,6 +346,10 @@ class SweepSpec:
         import numpy as np
 
         f = self.file
+        if f.count() > MAX_CASES:  # counted (and refused) by the file model; kept for a model built by hand
+            from morphquad.errors import InputFileError
+
+            raise InputFileError(f"{self.source}: the sweep has {f.count()} cases, more than {MAX_CASES}")
         grid = list(itertools.product(*[[(a.field, v) for v in a.values] for a in f.axes])) or [()]
         draws: list[tuple[tuple[str, Any], ...]] = [()]
         if f.random is not None:
@@ -230,9 +364,6 @@ class SweepSpec:
                         lo, hi = float(a.low or 0.0), float(a.high or 0.0)  # both set (validated)
                         one.append((a.field, float(rng.uniform(lo, hi))))
                 draws.append(tuple(one))
-        n = len(grid) * len(draws) * len(f.seeds)
-        if n > MAX_CASES:
-            raise ValueError(f"the sweep has {n} cases, more than {MAX_CASES}")
         out = []
         for g in grid:
             for d in draws:
