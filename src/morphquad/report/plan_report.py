@@ -2,23 +2,18 @@
 
 from __future__ import annotations
 
-import dataclasses
-import json
 from pathlib import Path
 
 import numpy as np
 
-from morphquad.errors import InputFileError
-from morphquad.flatness.map import FlatnessOptions, flat_state
+from morphquad.flatness.map import flat_state
 from morphquad.io_utils import atomic_write_text, to_json
-from morphquad.model.params import VehicleParams
-from morphquad.model.presets import RPM_TO_RADPS, get_preset
-from morphquad.planning.plan_file import load_trajectory, read_npz, save_trajectory
+from morphquad.model.presets import RPM_TO_RADPS
+from morphquad.planning.plan_file import load_trajectory, save_plan_npz
 from morphquad.planning.polynomial import PolyTrajectory
-from morphquad.planning.result import PlanResult, PlanStatus
+from morphquad.planning.result import PlanResult
 from morphquad.report.figures import new_3d_figure, new_figure, save_figure, styled
 from morphquad.report.trajectory_csv import trajectory_table, write_trajectory_csv
-from morphquad.scenarios.schema import Limits
 
 
 def plan_summary(result: PlanResult, *, scenario=None, options=None) -> dict:
@@ -109,116 +104,9 @@ def plan_table(result: PlanResult, rate_hz: float = 200.0) -> np.ndarray:
     )
 
 
-def save_plan_npz(result: PlanResult, path: str | Path, provenance: dict | None = None) -> Path:
-    """Exact coefficients and durations plus what a flight needs (waypoints, the full vehicle,
-    limits) and the provenance; reload with :func:`load_plan_npz` or :func:`load_plan`."""
-    from morphquad.model.vehicle_file import vehicle_to_mapping
-    from morphquad.scenarios.crossings import crossing_arrays
-
-    w = result.waypoints
-    items = tuple(x.crossing for x in w if x.crossing is not None)
-    extra = crossing_arrays(items) if len(items) == len(w) else {}
-    return save_trajectory(
-        path,
-        result.trajectory,
-        scenario=np.array(result.scenario_name),
-        vehicle=np.array(result.vehicle.name),
-        vehicle_json=np.array(json.dumps(vehicle_to_mapping(result.vehicle))),
-        provenance_json=np.array(to_json(provenance or {})),
-        mode=np.array(result.mode),
-        status=np.array(result.status.value),
-        waypoint_centers_m=np.array([x.center_m for x in w]).reshape(-1, 3),
-        waypoint_radii_m=np.array([x.radius_m for x in w]),
-        waypoint_times_s=np.array([x.time_s for x in w]),
-        limits=np.array(to_json(dataclasses.asdict(result.limits))),
-        external_acceleration_mps2=np.asarray(result.flatness.external_acceleration_mps2, dtype=float),
-        point_gates=np.array(bool(result.point_gates)),
-        **extra,
-    )
-
-
 def load_plan_npz(path: str | Path) -> PolyTrajectory:
-    """The trajectory of a ``plan.npz``."""
+    """The trajectory of a ``plan.npz`` (:func:`morphquad.planning.plan_file.load_trajectory`)."""
     return load_trajectory(path)
-
-
-def _vec3(v) -> tuple[float, float, float]:
-    a = np.asarray(v, dtype=float).reshape(3)
-    return (float(a[0]), float(a[1]), float(a[2]))
-
-
-def load_plan(path: str | Path, vehicle: VehicleParams | None = None) -> PlanResult:
-    """A :class:`PlanResult` from a ``plan.npz`` (or the folder holding it), ready to fly.
-
-    The vehicle is the one stored in the file (every parameter; a plan made from a vehicle file
-    needs no ``--vehicle`` again) unless ``vehicle`` is given; the dense checks are not stored
-    (``checks`` is empty) but the verdict is.
-
-    Raises
-    ------
-    InputFileError
-        Not a plan file, or its vehicle is not a preset and none was given.
-    """
-    p = Path(path)
-    if p.is_dir():
-        p = p / "plan.npz"
-    traj = load_trajectory(p)
-    meta = read_npz(p)
-    try:
-        centers, radii, times = meta["waypoint_centers_m"], meta["waypoint_radii_m"], meta["waypoint_times_s"]
-        name, vname, mode, status = (str(meta[k]) for k in ("scenario", "vehicle", "mode", "status"))
-        limits = Limits(**json.loads(str(meta["limits"])))
-    except (KeyError, ValueError, TypeError) as exc:
-        raise InputFileError(f"{p}: plan file lacks flight metadata ({exc}); re-plan with this version") from None
-    if vehicle is None and "vehicle_json" in meta:
-        from morphquad.model.vehicle_file import vehicle_from_mapping
-
-        try:
-            vehicle = vehicle_from_mapping(json.loads(str(meta["vehicle_json"])), source=f"{p}:vehicle")
-        except ValueError as exc:
-            raise InputFileError(f"{p}: the stored vehicle is invalid: {exc}") from None
-    if vehicle is None:
-        try:
-            vehicle = get_preset(vname)
-        except KeyError:
-            raise InputFileError(f"{p}: vehicle {vname!r} is not a preset; pass --vehicle FILE") from None
-    from morphquad.planning.problem.check import crossing_passes
-    from morphquad.scenarios.crossings import Crossing, crossings_from_arrays
-
-    point = bool(meta.get("point_gates", False))
-    flat_opts = FlatnessOptions(external_acceleration_mps2=_vec3(meta.get("external_acceleration_mps2", np.zeros(3))))
-    try:
-        items = (
-            crossings_from_arrays(meta)
-            if "crossing_radius_m" in meta
-            else tuple(
-                Crossing(i, 0, "ball", np.asarray(centers[i], float), float(radii[i])) for i in range(radii.size)
-            )
-        )
-    except (KeyError, ValueError, IndexError) as exc:
-        raise InputFileError(f"{p}: the stored gate geometry is damaged ({exc})") from None
-    passes, _ = crossing_passes(traj, vehicle, flat_opts, items, times, point_model=point)
-    dense = traj.derivatives(np.linspace(0, traj.duration_s, 4000), 1)
-    length = float(np.trapezoid(np.linalg.norm(dense[1, :, :3], axis=1), np.linspace(0, traj.duration_s, 4000)))
-    return PlanResult(
-        scenario_name=name,
-        vehicle=vehicle,
-        mode=mode,
-        trajectory=traj,
-        lap_time_s=traj.duration_s,
-        path_length_m=length,
-        arm_length_min_m=float(dense[0, :, 3].min()),
-        arm_length_max_m=float(dense[0, :, 3].max()),
-        waypoints=tuple(passes),
-        checks=(),
-        status=PlanStatus(status),
-        iterations=0,
-        evaluations=0,
-        wall_time_s=0.0,
-        limits=limits,
-        flatness=flat_opts,
-        point_gates=point,
-    )
 
 
 def _frame_cross(ax, p, ell, yaw=0.0, **kw):
