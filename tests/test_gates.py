@@ -358,7 +358,7 @@ def test_point_gates_are_togt_model_and_frame_costs_time():
 
 
 def test_plan_file_round_trip_keeps_gates(tmp_path):
-    from morphquad.planning.plan_file import load_plan, save_plan_npz
+    from morphquad.report.plan_report import load_plan, save_plan_npz
 
     sc, v = load_scenario("slot"), get_preset("morphing")
     res = Planner(PlannerOptions(two_stage=False)).plan(sc, v)

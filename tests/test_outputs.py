@@ -228,7 +228,7 @@ def test_numba_never_writes_into_the_package_with_a_read_only_home(tmp_path):
         import numpy as np
         from morphquad import _numba_cache
         from morphquad.model import identification
-        identification._recurrence(np.zeros((1, 2, 5)), np.zeros(3), 0.0, 0.0)
+        identification._responses(-1.0, -1.0, np.arange(3.0), np.zeros(3))
         print(_numba_cache.cache_root())
         """
     )

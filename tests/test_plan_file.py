@@ -16,7 +16,8 @@ from typer.testing import CliRunner
 
 from morphquad.cli.main import app
 from morphquad.errors import InputFileError
-from morphquad.planning.plan_file import load_plan, read_npz
+from morphquad.planning.plan_file import read_npz
+from morphquad.report.plan_report import load_plan
 
 runner = CliRunner()
 
@@ -76,9 +77,7 @@ def test_array_sizes_are_checked_before_anything_is_allocated(tmp_path, plan_arr
 
 
 junk = st.one_of(
-    hnp.arrays(
-        hnp.scalar_dtypes(), hnp.array_shapes(min_dims=0, max_dims=3, max_side=5), elements={"allow_nan": True}
-    ),
+    hnp.arrays(hnp.scalar_dtypes(), hnp.array_shapes(min_dims=0, max_dims=3, max_side=5), elements={"allow_nan": True}),
     st.text(max_size=20).map(np.array),
 )
 

@@ -393,6 +393,10 @@ class OutputDir:
             self._undo_created()
             if isinstance(exc, OSError) and not isinstance(exc, OutputError):
                 raise _os_error(self.path, self.option, exc) from None
+            if isinstance(exc, OutputError) and str(staging) in str(exc):  # name the file, not the staging
+                raise OutputError(
+                    f"{self.option} {self.path}: " + str(exc).replace(f"{staging}/", "") + "; nothing was changed"
+                ) from None
             return
         try:
             staged = self._stage_records(staging)

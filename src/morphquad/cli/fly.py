@@ -229,7 +229,7 @@ def fly(
             plan = plan_for_tracking(scenario, load_vehicle(scenario.vehicle), copts, on_progress=progress)
         else:
             check(not moves, "--move-gate needs a SCENARIO (the gates' geometry), not a stored plan")
-            from morphquad.planning.plan_file import load_plan
+            from morphquad.report.plan_report import load_plan
 
             plan = load_plan(p, load_vehicle(vehicle) if vehicle else None)
             warn_tilt(plan, copts)

@@ -135,7 +135,7 @@ def track(
         first_run_notice(progress)
         if not planned_here:
             from morphquad.flight.run import fly_plan
-            from morphquad.planning.plan_file import load_plan
+            from morphquad.report.plan_report import load_plan
 
             check(
                 clearance_margin is None and not fast and not rigid,

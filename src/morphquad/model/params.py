@@ -115,13 +115,19 @@ class VehicleParams:
     """
 
     name: str = param("", "preset or file name")
-    mass_kg: float = param("kg", "total mass", gt=0)
-    arm_length_min_m: float = param("m", "shortest arm (centre to rotor axis)", gt=0)
-    arm_length_max_m: float = param("m", "longest arm (equal to the shortest: rigid)", gt=0)
-    inertia_base_kgm2: tuple[float, float, float] = param("kg m^2", "diagonal inertia at zero arm length", gt=0)
-    inertia_arm_kg: tuple[float, float, float] = param("kg", "coefficients of l^2 in the diagonal inertia", ge=0)
-    thrust_coeff_n_per_radps2: float = param("N/(rad/s)^2", "rotor thrust coefficient k_T", gt=0)
-    moment_coeff_nm_per_radps2: float = param("N m/(rad/s)^2", "rotor drag-moment coefficient k_M", gt=0)
+    # upper bounds: far beyond any multirotor, low enough that no derived quantity overflows
+    mass_kg: float = param("kg", "total mass", gt=0, le=1e4)
+    arm_length_min_m: float = param("m", "shortest arm (centre to rotor axis)", gt=0, le=100)
+    arm_length_max_m: float = param("m", "longest arm (equal to the shortest: rigid)", gt=0, le=100)
+    # ge 1e-9: a 30 g drone has about 1.4e-5 kg m^2; below 1e-9 the attitude dynamics are degenerate
+    inertia_base_kgm2: tuple[float, float, float] = param(
+        "kg m^2", "diagonal inertia at zero arm length", ge=1e-9, le=1e6
+    )
+    inertia_arm_kg: tuple[float, float, float] = param(
+        "kg", "coefficients of l^2 in the diagonal inertia", ge=0, le=1e6
+    )
+    thrust_coeff_n_per_radps2: float = param("N/(rad/s)^2", "rotor thrust coefficient k_T", gt=0, le=1.0)
+    moment_coeff_nm_per_radps2: float = param("N m/(rad/s)^2", "rotor drag-moment coefficient k_M", gt=0, le=1.0)
     # le: no motor comes near 1e5 rad/s (~1e6 rpm); beyond it k_T w^2 can overflow
     rotor_speed_min_radps: float = param("rad/s", "smallest rotor speed", ge=0, le=1e5)
     rotor_speed_max_radps: float = param("rad/s", "largest rotor speed", gt=0, le=1e5)
@@ -160,10 +166,15 @@ class VehicleParams:
             )
         hover = self.hover_rotor_speed_radps
         if not (self.rotor_speed_min_radps <= hover <= self.rotor_speed_max_radps):
+            low = hover < self.rotor_speed_min_radps
+            thrust = NUM_ROTORS * (self.rotor_thrust_min_n if low else self.rotor_thrust_max_n)
             raise VehicleParamsError(
-                "rotor_speed_max_radps" if hover > self.rotor_speed_max_radps else "rotor_speed_min_radps",
-                f"rotor range [{self.rotor_speed_min_radps:.1f}, {self.rotor_speed_max_radps:.1f}] rad/s "
-                f"cannot hover: hover needs {hover:.1f} rad/s",
+                "rotor_speed_min_radps" if low else "rotor_speed_max_radps",
+                f"the vehicle cannot hover: the four rotors give {thrust:.4g} N at their "
+                f"{'lowest' if low else 'highest'} speed, {'more' if low else 'less'} than the weight "
+                f"{self.weight_n:.4g} N (hover needs {hover:.4g} rad/s, the range is "
+                f"[{self.rotor_speed_min_radps:.4g}, {self.rotor_speed_max_radps:.4g}] rad/s); check mass_kg, "
+                "thrust_coeff_n_per_radps2 and the rotor speeds",
             )
         if self.arm is not None:
             self.arm.validate("arm")

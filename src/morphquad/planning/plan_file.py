@@ -2,7 +2,8 @@
 plan stores beside it (the scenario, the vehicle, the gates, the limits, the provenance).
 
 Every reader of plans (``report/``, the CLI) goes through :func:`read_npz`, :func:`load_trajectory`
-and :func:`load_plan`; :func:`save_trajectory` / :func:`save_plan_npz` write the file atomically.
+and :func:`read_plan` (:func:`morphquad.report.plan_report.load_plan` makes a flyable plan of it);
+:func:`save_trajectory` / :func:`save_plan_npz` write the file atomically.
 Arrays only: no pickles are read.
 
 Array names: ``coefficients`` (M, n, D) per-piece coefficients in local time (D = 4: x, y, z in m
@@ -153,7 +154,7 @@ def load_trajectory(path: str | Path) -> PolyTrajectory:
 def save_plan_npz(result: Any, path: str | Path, provenance: dict | None = None) -> Path:
     """Exact coefficients and durations of a :class:`~morphquad.planning.result.PlanResult` plus
     what a flight needs (waypoints, the full vehicle, limits) and the provenance; reload with
-    :func:`load_plan`."""
+    :func:`read_plan`."""
     from morphquad.model.vehicle_file import vehicle_to_mapping
     from morphquad.scenarios.crossings import crossing_arrays
 
@@ -309,24 +310,47 @@ def check_vehicle_fits(source: str, stored: Any, vehicle: Any, arm_min_m: float,
         )
 
 
-def load_plan(path: str | Path, vehicle: Any = None) -> Any:
-    """A :class:`~morphquad.planning.result.PlanResult` from a ``plan.npz`` (or the folder holding
-    it), ready to fly; every array checked (module docstring).
+@dataclasses.dataclass(frozen=True)
+class StoredPlan:
+    """What a plan file holds, validated (:func:`read_plan`).
 
-    The vehicle is the one stored in the file (every parameter; a plan made from a vehicle file
-    needs no ``--vehicle`` again) unless ``vehicle`` is given, which must be able to have the plan's
-    arm lengths (:func:`check_vehicle_fits`); the dense checks are not stored (``checks`` is
-    empty) but the verdict is.
+    Attributes
+    ----------
+    path : Path                       the ``plan.npz`` read
+    trajectory : PolyTrajectory
+    scenario_name, mode, status : str
+    vehicle : VehicleParams           the vehicle the plan was made for
+    limits : Limits
+    flatness : FlatnessOptions        the external acceleration it was planned for
+    point_gates : bool
+    crossings : tuple of Crossing     every ball and gate section, in flight order
+    waypoint_times_s : ndarray (W,)   planned crossing times
+    """
+
+    path: Path
+    trajectory: PolyTrajectory
+    scenario_name: str
+    mode: str
+    status: str
+    vehicle: Any
+    limits: Any
+    flatness: Any
+    point_gates: bool
+    crossings: tuple
+    waypoint_times_s: np.ndarray
+
+
+def read_plan(path: str | Path) -> StoredPlan:
+    """A ``plan.npz`` (or the folder holding it) with every array checked (module docstring).
 
     Raises
     ------
     InputFileError
-        Not a plan file, an array that is not what morphquad writes (named), the stored vehicle
-        invalid or not a preset and none given, or a given vehicle that cannot fly the plan.
+        Not a plan file, an array that is not what morphquad writes (named), or the stored vehicle
+        invalid (or not a preset, for files without ``vehicle_json``).
     """
     from morphquad.flatness.map import FlatnessOptions
-    from morphquad.planning.problem.check import crossing_passes
-    from morphquad.planning.result import PlanResult, PlanStatus
+    from morphquad.planning.result import PlanStatus
     from morphquad.scenarios.schema import Limits
 
     p = Path(path)
@@ -344,39 +368,21 @@ def load_plan(path: str | Path, vehicle: Any = None) -> Any:
         raise arr.fail("waypoint_radii_m", f"lists {n} waypoints, more than {MAX_WAYPOINTS}")
     centers = arr.floats("waypoint_centers_m", (n, 3))
     times = arr.floats("waypoint_times_s", (n,), low=0.0, high=traj.duration_s * (1 + 1e-9))
-    limits = _limits(arr, Limits)
-    stored = _stored_vehicle(arr, vname)
-    point = arr.flag("point_gates") if "point_gates" in data else False
     ext = np.zeros(3)
     if "external_acceleration_mps2" in data:
         ext = arr.floats("external_acceleration_mps2", (3,), low=-100, high=100)
-    flat_opts = FlatnessOptions(external_acceleration_mps2=(float(ext[0]), float(ext[1]), float(ext[2])))
-    items = _crossings(arr, n, centers, radii)
-    grid = np.linspace(0, traj.duration_s, 4000)
-    dense = traj.derivatives(grid, 1)
-    arm_min, arm_max = float(dense[0, :, 3].min()), float(dense[0, :, 3].max())
-    if vehicle is not None:
-        check_vehicle_fits(str(p), stored, vehicle, arm_min, arm_max)
-    v = vehicle if vehicle is not None else stored
-    passes, _ = crossing_passes(traj, v, flat_opts, items, times, point_model=point)
-    return PlanResult(
-        scenario_name=name,
-        vehicle=v,
-        mode=mode,
+    return StoredPlan(
+        path=p,
         trajectory=traj,
-        lap_time_s=traj.duration_s,
-        path_length_m=float(np.trapezoid(np.linalg.norm(dense[1, :, :3], axis=1), grid)),
-        arm_length_min_m=arm_min,
-        arm_length_max_m=arm_max,
-        waypoints=tuple(passes),
-        checks=(),
-        status=PlanStatus(status),
-        iterations=0,
-        evaluations=0,
-        wall_time_s=0.0,
-        limits=limits,
-        flatness=flat_opts,
-        point_gates=point,
+        scenario_name=name,
+        mode=mode,
+        status=status,
+        vehicle=_stored_vehicle(arr, vname),
+        limits=_limits(arr, Limits),
+        flatness=FlatnessOptions(external_acceleration_mps2=(float(ext[0]), float(ext[1]), float(ext[2]))),
+        point_gates=arr.flag("point_gates") if "point_gates" in data else False,
+        crossings=_crossings(arr, n, centers, radii),
+        waypoint_times_s=times,
     )
 
 

@@ -8,10 +8,11 @@ import numpy as np
 
 from morphquad.flatness.map import flat_state
 from morphquad.io_utils import atomic_write_text, to_json
+from morphquad.model.params import VehicleParams
 from morphquad.model.presets import RPM_TO_RADPS
 from morphquad.planning.plan_file import load_trajectory, save_plan_npz
 from morphquad.planning.polynomial import PolyTrajectory
-from morphquad.planning.result import PlanResult
+from morphquad.planning.result import PlanResult, PlanStatus
 from morphquad.report.figures import new_3d_figure, new_figure, save_figure, styled
 from morphquad.report.trajectory_csv import trajectory_table, write_trajectory_csv
 
@@ -107,6 +108,55 @@ def plan_table(result: PlanResult, rate_hz: float = 200.0) -> np.ndarray:
 def load_plan_npz(path: str | Path) -> PolyTrajectory:
     """The trajectory of a ``plan.npz`` (:func:`morphquad.planning.plan_file.load_trajectory`)."""
     return load_trajectory(path)
+
+
+def load_plan(path: str | Path, vehicle: VehicleParams | None = None) -> PlanResult:
+    """A :class:`PlanResult` from a ``plan.npz`` (or the folder holding it), ready to fly.
+
+    The file is read and checked by :func:`~morphquad.planning.plan_file.read_plan`.  The vehicle
+    is the one stored in it (every parameter; a plan made from a vehicle file needs no
+    ``--vehicle`` again) unless ``vehicle`` is given, which must be able to have the plan's arm
+    lengths (:func:`~morphquad.planning.plan_file.check_vehicle_fits`).  The dense checks are not
+    stored (``checks`` is empty) but the verdict is.
+
+    Raises
+    ------
+    InputFileError
+        Not a plan file, an array that is not what morphquad writes, or a vehicle that cannot fly it.
+    """
+    from morphquad.planning.plan_file import check_vehicle_fits, read_plan
+    from morphquad.planning.problem.check import crossing_passes
+
+    stored = read_plan(path)
+    traj = stored.trajectory
+    grid = np.linspace(0, traj.duration_s, 4000)
+    dense = traj.derivatives(grid, 1)
+    arm_min, arm_max = float(dense[0, :, 3].min()), float(dense[0, :, 3].max())
+    if vehicle is not None:
+        check_vehicle_fits(str(stored.path), stored.vehicle, vehicle, arm_min, arm_max)
+    v = vehicle if vehicle is not None else stored.vehicle
+    passes, _ = crossing_passes(
+        traj, v, stored.flatness, stored.crossings, stored.waypoint_times_s, point_model=stored.point_gates
+    )
+    return PlanResult(
+        scenario_name=stored.scenario_name,
+        vehicle=v,
+        mode=stored.mode,
+        trajectory=traj,
+        lap_time_s=traj.duration_s,
+        path_length_m=float(np.trapezoid(np.linalg.norm(dense[1, :, :3], axis=1), grid)),
+        arm_length_min_m=arm_min,
+        arm_length_max_m=arm_max,
+        waypoints=tuple(passes),
+        checks=(),
+        status=PlanStatus(stored.status),
+        iterations=0,
+        evaluations=0,
+        wall_time_s=0.0,
+        limits=stored.limits,
+        flatness=stored.flatness,
+        point_gates=stored.point_gates,
+    )
 
 
 def _frame_cross(ax, p, ell, yaw=0.0, **kw):

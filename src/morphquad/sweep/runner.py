@@ -260,6 +260,8 @@ def run_sweep(
     from morphquad.sweep.results import finished_ids, read_parts, write_part, write_summary, write_table
 
     t0 = time.perf_counter()
+    if scheduler:  # before anything is written: an address that does not answer changes nothing
+        probe_scheduler(scheduler)
     out = prepare_folder(Path(out_dir), spec)
     cases = validate_cases(spec, on_validate)
     parts = out / "parts"
