@@ -269,3 +269,20 @@ def test_the_first_run_notice_names_the_folder_actually_used(tmp_path, monkeypat
     first_run_notice(lambda m, f=None: said.append(m))
     assert str(_numba_cache.cache_root()) in said[0] and "cannot be written" in said[0]
     assert _numba_cache.cache_root().is_relative_to(tmp_path)
+
+
+def test_a_full_disk_in_the_mcap_writer_exits_2_and_leaves_nothing(tmp_path, monkeypatch):
+    import errno
+
+    import morphquad.report.mcap_export as mcap
+
+    def full(result, path, *a, **k):
+        with open(path, "wb") as fh:
+            fh.write(b"\x89MCAP0\r\n")
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(mcap, "write_plan_mcap", full)
+    out = tmp_path / "p"
+    res = runner.invoke(app, ["plan", "paper-fig2-a", "--fast", "--json", "--out", str(out)])
+    assert res.exit_code == 2 and "disk is full" in res.output, res.output
+    assert not out.exists() and os.listdir(tmp_path) == []

@@ -4,6 +4,8 @@ resume, failed cases as rows, the summary and figures."""
 import json
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 from morphquad.cli.main import app
@@ -251,3 +253,31 @@ def test_a_scheduler_that_never_answers_is_refused_after_a_timeout(tmp_path, mon
         stop.set()
         server.close()
     assert r.exit_code == 2 and "no Dask handshake within 1 s" in r.output, r.output
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    sizes=st.lists(st.integers(1, 3000), min_size=1, max_size=3),
+    samples=st.none() | st.integers(1, 200),
+    seeds=st.integers(1, 40),
+)
+def test_property_the_count_is_the_number_of_cases_and_caps_before_building(sizes, samples, seeds):
+    from morphquad.sweep.spec import MAX_CASES
+
+    text = _grid(sizes).replace('task = "plan"', f'task = "plan"\nseeds = {list(range(seeds))}')
+    if len(sizes) > 0:
+        text = text.replace('field = "seed"', 'field = "planner.refine_pieces"').replace(
+            "values = [" + ", ".join(str(i) for i in range(sizes[0])) + "]",
+            "values = [" + ", ".join(str(1 + i % 16) for i in range(sizes[0])) + "]",
+        )
+    if samples:
+        text += f'[random]\nsamples = {samples}\n[[random.axes]]\nfield = "plant.mass_scale"\nlow = 0.9\nhigh = 1.1\n'
+    n = seeds * (samples or 1)
+    for s in sizes:
+        n *= s
+    if n > MAX_CASES:
+        with pytest.raises(InputFileError, match=f"{n} cases"):
+            parse_sweep(text, "s.toml")
+    elif n <= 20_000:
+        spec = parse_sweep(text, "s.toml")
+        assert spec.file.count() == n == len(spec.cases())

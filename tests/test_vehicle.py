@@ -114,3 +114,24 @@ def test_full_vehicle_file_without_base(cpc):
     }
     v = vehicle_from_mapping(data, "mine.toml")
     assert v.is_rigid and v.hover_rotor_speed_radps == pytest.approx(np.sqrt(9.81 / 4e-5))
+
+
+@pytest.mark.parametrize(
+    "line, field, words",
+    [
+        ("thrust_coeff_n_per_radps2 = 1e300", "thrust_coeff_n_per_radps2", "less than or equal to 1"),
+        ("inertia_base_kgm2 = [1e-300, 0.0025, 0.004]", "inertia_base_kgm2.0", "greater than or equal to"),
+        ("mass_kg = 1e300", "mass_kg", "less than or equal to 10000"),
+        ("mass_kg = 5.0", "rotor_speed_max_radps", "cannot hover: the four rotors give"),
+        ("thrust_coeff_n_per_radps2 = 1e-2", "rotor_speed_min_radps", "more than the weight"),
+    ],
+)
+def test_overflowing_or_degenerate_parameters_name_the_cause(tmp_path, line, field, words):
+    from morphquad.errors import InputFileError
+    from morphquad.model.vehicle_file import load_vehicle
+
+    f = tmp_path / "v.toml"
+    f.write_text(f'base = "morphing"\n{line}\n')
+    with pytest.raises(InputFileError) as err:
+        load_vehicle(f)
+    assert field in str(err.value) and words in str(err.value)

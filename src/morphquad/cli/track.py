@@ -106,11 +106,13 @@ def track(
     )
     # the inputs are validated before numpy and the controller stack load (a bad name answers at once)
     p = Path(target)
-    planned_here = not (p.is_dir() or p.suffix == ".npz")
+    from morphquad.input_files import is_dir
+
+    planned_here = not (is_dir(p) or p.suffix == ".npz")
     out_dir = None
     if out is not None:
         # a flight added to the folder of the plan it flies keeps that plan's files (prune=False)
-        plan_folder = None if planned_here else (p if p.is_dir() else p.parent).resolve()
+        plan_folder = None if planned_here else (p if is_dir(p) else p.parent).resolve()
         adds = plan_folder is not None and out.resolve() == plan_folder
         files = FLIGHT_FILES if not planned_here else (*PLAN_FILES, *FLIGHT_FILES)
         out_dir = OutputDir(out, prune=not adds, expected=files)

@@ -25,6 +25,8 @@ class SweepFolderError(InputError):
     """The output folder holds a different sweep."""
 
 
+SCRATCH = ".morphquad-dask"
+"""The embedded cluster's scratch folder inside the results folder (removed when the sweep ends)."""
 SCHEDULER_SCHEMES = ("tcp", "tls")
 HANDSHAKE_TIMEOUT_S = 10.0
 """How long an existing scheduler may take to answer a connection before it is refused."""
@@ -347,6 +349,8 @@ def _run_on_dask(todo, parts: Path, workers, scheduler, on_case, write_part) -> 
                 dashboard_address=None,
                 silence_logs=logging.ERROR,
                 env={"NUMBA_NUM_THREADS": "1"},
+                # the workers' scratch space inside the results folder (removed at the end), not in /tmp
+                local_directory=str(parts.parent / SCRATCH),
             )
         client = Client(cluster)
     try:
@@ -386,4 +390,8 @@ def _run_on_dask(todo, parts: Path, workers, scheduler, on_case, write_part) -> 
                 cluster.close()
         finally:
             quiet.setLevel(level)
+            if cluster is not None:
+                import shutil
+
+                shutil.rmtree(parts.parent / SCRATCH, ignore_errors=True)
     return n_workers
