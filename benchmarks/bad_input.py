@@ -4,7 +4,8 @@ process with a timeout and a memory cap (``RLIMIT_AS``), in its own folder.
 
 Each outcome is classified:
 
-* ``ok``, ``exit 2``, ``exit 3``: the expected kinds of answer (the case says which it expects);
+* ``ok``, ``exit 2``, ``exit 3``, ``stopped 129/143`` (SIGHUP/SIGTERM answered): the expected kinds
+  of answer (the case says which it expects);
 * ``traceback`` (a Python traceback on stderr), ``signal`` (killed by a signal), ``hang`` (the
   timeout), ``data loss`` (a file the user had, snapshotted before the run, changed or vanished,
   or a file appeared outside the case's folder and cache), ``silent wrong answer`` (exit 0 where a
@@ -141,7 +142,9 @@ def run_case(case: Case, work: Path, cache: str) -> dict:
         elif case.check is not None and (problem := case.check(work, res)):
             outcome, why = "silent wrong answer", problem
         elif str(code) in wanted or ("ok" in wanted and code == 0):
-            outcome = {0: "ok", 2: "exit 2", 3: "exit 3"}.get(code, f"exit {code}")
+            outcome = {0: "ok", 2: "exit 2", 3: "exit 3", 129: "stopped 129/143", 143: "stopped 129/143"}.get(
+                code, f"exit {code}"
+            )
         elif code == 0:
             outcome, why = "silent wrong answer", f"exit 0 where {case.expect} was due"
         else:
@@ -242,7 +245,7 @@ def main() -> None:
         close()
         if not args.keep:
             shutil.rmtree(root, ignore_errors=True)
-    outcomes = ["ok", "exit 2", "exit 3", *FAIL]
+    outcomes = ["ok", "exit 2", "exit 3", "stopped 129/143", *FAIL]
     by_kind = []
     for kind in dict.fromkeys(r["kind"] for r in rows):
         counts = Counter(r["outcome"] for r in rows if r["kind"] == kind)
@@ -257,10 +260,7 @@ def main() -> None:
     failures = [r for r in rows if r["outcome"] in FAIL]
     run.data["cases"] = rows
     bad = sum(total.get(o, 0) for o in FAIL)
-    run.headline(
-        "bad-input and fault sweep",
-        f"{len(rows)} cases, {bad} tracebacks, signals, hangs, data losses or wrong answers",
-    )
+    run.headline("Bad-input and fault sweep", f"{len(rows)} cases, {bad} failures")
     run.print()
     for r in failures:
         print(f"FAIL {r['kind']}: {r['case']}: {r['outcome']} {r['why']}")

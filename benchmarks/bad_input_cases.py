@@ -275,6 +275,95 @@ def catalogue(fixtures: dict[str, Path]) -> list[Case]:
         )
     )
 
+    add(
+        Case(
+            k,
+            "a damaged manifest",
+            ["plan", "paper-fig2-a", "--fast", "--out", "p"],
+            setup=lambda w: (
+                (
+                    shutil.copytree(plan_dir, w / "p"),
+                    (w / "p" / ".morphquad-manifest.json").write_text(
+                        '{"morphquad_manifest": 1, "files": {"../x": {}}}'
+                    ),
+                )
+                and None
+            ),
+            protect=("p/plan.npz", "p/plan.json"),
+        )
+    )
+    add(
+        Case(
+            k,
+            "plan.npz replaced by a link to a file of the user's",
+            ["plan", "paper-fig2-a", "--fast", "--out", "p"],
+            files={"mine.bin": "precious"},
+            setup=lambda w: (
+                (
+                    shutil.copytree(plan_dir, w / "p"),
+                    (w / "p" / "plan.npz").unlink(),
+                    (w / "p" / "plan.npz").symlink_to(w / "mine.bin"),
+                )
+                and None
+            ),
+            protect=("mine.bin",),
+            check=lambda w, r: None if (w / "p" / "plan.npz").is_symlink() else "the link was replaced",
+        )
+    )
+    add(
+        Case(
+            k,
+            "identify -o onto its own earlier output",
+            ["identify", "drag", "log.csv", "-o", "fitted.toml"],
+            "ok",
+            files={"log.csv": _drag_csv().replace(",2.0846", ",2.4")},
+            setup=lambda w: (
+                subprocess.run(
+                    [sys.executable, "-m", "morphquad.cli.main", "identify", "drag", "log.csv", "-o", "fitted.toml"],
+                    cwd=w,
+                    capture_output=True,
+                    check=False,
+                )
+                and None
+            ),
+        )
+    )
+    add(
+        Case(
+            k,
+            "a sweep resumes into its own folder, keeping the user's notes",
+            ["sweep", "s.toml", "--out", "o", "--workers", "1", "--json"],
+            "ok",
+            files={"s.toml": SWEEP + '[[axes]]\nfield = "vehicle.arm_length_min_m"\nvalues = [0.11, 0.15]\n'},
+            setup=lambda w: (
+                (
+                    subprocess.run(
+                        [
+                            sys.executable,
+                            "-m",
+                            "morphquad.cli.main",
+                            "-q",
+                            "sweep",
+                            "s.toml",
+                            "--out",
+                            "o",
+                            "--workers",
+                            "1",
+                        ],
+                        cwd=w,
+                        capture_output=True,
+                        check=False,
+                    ),
+                    (w / "o" / "notes.txt").write_text("mine"),
+                )
+                and None
+            ),
+            protect=("o/notes.txt", "o/sweep.toml"),
+            check=lambda w, r: None if r.returncode or json.loads(r.stdout)["ran"] == 0 else "cases ran again",
+            timeout=400,
+        )
+    )
+
     # --- nesting
     k = "nesting"
     for depth in (33, 500, 5000, 100_000):
@@ -327,6 +416,17 @@ def catalogue(fixtures: dict[str, Path]) -> list[Case]:
                 setup=_npz(npz, limits=np.array(_deep(depth))),
             )
         )
+
+    add(
+        Case(
+            k,
+            "TOGT YAML mappings nested 1000",
+            ["import-togt", "r.yaml"],
+            files={"r.yaml": TOGT + "x: " + "{a: " * 1000 + "1" + "}" * 1000 + "\n"},
+        )
+    )
+    add(Case(k, "a 30 MB vehicle file", ["vehicle", "show", "v.toml"], files={"v.toml": "#" * 30_000_000 + "\n"}))
+    add(Case(k, "a 10000-character scenario name", ["plan", "s.toml"], files={"s.toml": _scenario(name="n" * 10_000)}))
 
     # --- YAML
     k = "yaml"
@@ -405,7 +505,7 @@ def catalogue(fixtures: dict[str, Path]) -> list[Case]:
 
     # --- names with markup (rich) and odd text
     k = "names"
-    for name in ("[/]", "[bold]x", "[link=file:///etc/passwd]y[/link]", "a]b[c", "\\[/]"):
+    for name in ("[/]", "[bold]x", "[link=file:///etc/passwd]y[/link]", "a]b[c", "\\[/]", ":smile:"):
         toml_name = name.replace("\\", "\\\\")
         add(
             Case(
@@ -679,6 +779,12 @@ def catalogue(fixtures: dict[str, Path]) -> list[Case]:
     add(Case(k, "a header declaring 8 TB", ["track", "plan.npz"], setup=_npz_huge(npz)))
     add(
         Case(
+            k, "100 extra arrays", ["track", "plan.npz"], setup=_npz(npz, **{f"x{i}": np.zeros(1) for i in range(100)})
+        )
+    )
+    add(Case(k, "a compressed member of 300 MB (a zip bomb)", ["track", "plan.npz"], setup=_zip_bomb(npz)))
+    add(
+        Case(
             k,
             "a truncated file",
             ["track", "plan.npz"],
@@ -706,6 +812,23 @@ def catalogue(fixtures: dict[str, Path]) -> list[Case]:
                 env={"NUMBA_NUM_THREADS": value},
             )
         )
+    add(
+        Case(
+            k,
+            "a read-only HOME and TMPDIR a file",
+            ["plan", "paper-fig2-a", "--fast", "--json"],
+            "ok",
+            files={"blocker": ""},
+            env={
+                "HOME": "{work}/blocker/h",
+                "TMPDIR": "{work}/blocker/t",
+                "NUMBA_CACHE_DIR": None,
+                "XDG_CACHE_HOME": None,
+            },
+            timeout=600,
+        )
+    )
+    add(Case(k, "sweep --workers 100000", ["sweep", "arm-range", "--out", "o", "--workers", "100000"]))
     add(
         Case(
             k, "NUMBA_NUM_THREADS=1", ["plan", "paper-fig2-a", "--fast", "--json"], "ok", env={"NUMBA_NUM_THREADS": "1"}
@@ -747,6 +870,7 @@ def catalogue(fixtures: dict[str, Path]) -> list[Case]:
                 files={"v.toml": f'base = "morphing"\n{field_line}\n'},
             )
         )
+    add(Case(k, "vehicle base = an unknown preset", ["vehicle", "show", "v.toml"], files={"v.toml": 'base = "nope"\n'}))
     add(
         Case(
             k,
@@ -760,7 +884,7 @@ def catalogue(fixtures: dict[str, Path]) -> list[Case]:
             k,
             "a scenario TOML with a duplicate key",
             ["plan", "s.toml"],
-            files={"s.toml": _scenario() + "name = 'again'\n"},
+            files={"s.toml": _scenario().replace('name = "t"', 'name = "t"\nname = "u"')},
         )
     )
 
@@ -832,6 +956,20 @@ def _npz(src: Path, **arrays) -> Callable[[Path], None]:
         data = dict(np.load(src, allow_pickle=False))
         data.update(arrays)
         np.savez(w / "plan.npz", **data)
+
+    return setup
+
+
+def _zip_bomb(src: Path) -> Callable[[Path], None]:
+    def setup(w: Path) -> None:
+        import io
+        import zipfile
+
+        shutil.copy(src, w / "plan.npz")
+        buf = io.BytesIO()
+        np.save(buf, np.zeros(300_000_000 // 8))
+        with zipfile.ZipFile(w / "plan.npz", "a", compression=zipfile.ZIP_DEFLATED) as z:
+            z.writestr("bomb.npy", buf.getvalue())
 
     return setup
 

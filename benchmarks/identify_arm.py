@@ -116,11 +116,6 @@ def main() -> None:
         ],
         rows,
     )
-    big = max(rows, key=lambda r: r["samples"])
-    run.headline(
-        f"identify arm, {big['samples']} jittered samples",
-        f"{big['wall_s']:.1f} s, worst error {big['worst_rel_error']:.1%}",
-    )
     run.print()
     run.write()
 

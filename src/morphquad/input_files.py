@@ -42,20 +42,26 @@ def os_problem(exc: OSError) -> str:
     return exc.strerror or str(exc)
 
 
-def is_file(path: str | Path) -> bool:
-    """``Path.is_file`` that answers False (instead of raising) for a path too long or unreadable."""
+def _probe(path: str | Path, test: str) -> bool:
     try:
-        return Path(path).is_file()
-    except (OSError, ValueError):
+        return bool(getattr(Path(path), test)())
+    except OSError as exc:
+        if exc.errno == errno.ENAMETOOLONG:
+            raise InputFileError(f"{path}: {os_problem(exc)}") from None
         return False
+    except ValueError:  # a NUL byte in the path
+        raise InputFileError(f"{path!r}: not a valid path") from None
+
+
+def is_file(path: str | Path) -> bool:
+    """``Path.is_file``, but a path too long for the file system is refused by name
+    (:class:`InputFileError`) and an unreadable one answers False."""
+    return _probe(path, "is_file")
 
 
 def is_dir(path: str | Path) -> bool:
-    """``Path.is_dir`` that answers False (instead of raising) for a path too long or unreadable."""
-    try:
-        return Path(path).is_dir()
-    except (OSError, ValueError):
-        return False
+    """``Path.is_dir`` with the refusals of :func:`is_file`."""
+    return _probe(path, "is_dir")
 
 
 def decode_text(raw: bytes, source: str) -> str:

@@ -233,8 +233,8 @@ def print_json(obj: Any) -> None:
 
 @contextlib.contextmanager
 def console() -> Iterator[Any]:
-    """A rich console on stdout (tables), imported on first use.  Markup and emoji codes are off: names, paths and
-    messages print as written (a name such as ``[/]`` is text); style with :func:`styled`."""
+    """A rich console on stdout (tables), imported on first use.  Markup is off: names, paths and
+    messages print as written (a name such as ``[/]`` or ``:a:`` is text); style with :func:`styled`."""
     from rich.console import Console
 
     yield Console(highlight=False, markup=False, emoji=False)

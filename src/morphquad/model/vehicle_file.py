@@ -34,15 +34,15 @@ def format_validation_error(source: str, err: Any) -> str:
     """One line per problem of a pydantic ``ValidationError``: ``source: field 'a.b': message (got value)``."""
     lines = []
     for e in err.errors():
-        loc = ".".join(str(p) for p in e["loc"]) or "(top level)"
-        msg = e["msg"]
+        loc = ".".join(str(p) for p in e["loc"])
+        msg = e["msg"].removeprefix("Value error, ")
         if e["type"] == "extra_forbidden":
             msg = "unknown field (check the spelling)"
         shown = e["type"] != "extra_forbidden" and "input" in e and bool(e["loc"])  # not the whole file
         got = f" (got {e['input']!r})" if shown else ""
         if len(got) > 120:
             got = got[:117] + "...)"
-        lines.append(f"{source}: field '{loc}': {msg}{got}")
+        lines.append(f"{source}: field '{loc}': {msg}{got}" if loc else f"{source}: {msg}")
     return "\n".join(lines)
 
 

@@ -115,20 +115,19 @@ def save_trajectory(path: str | Path, trajectory: PolyTrajectory, **extra) -> Pa
 def trajectory_from_arrays(data: dict[str, np.ndarray], source: str) -> PolyTrajectory:
     """The trajectory of a plan file's arrays (dtype, shape, finiteness and size checked)."""
     c, d = np.asarray(data["coefficients"]), np.asarray(data["durations_s"])
-    if (
-        c.dtype.kind != "f"
-        or d.dtype.kind != "f"
-        or c.ndim != 3
-        or d.ndim != 1
-        or c.shape[0] != d.size
-        or c.shape[2] not in (4, 5)
-        or not 0 < d.size <= MAX_PIECES
-        or not 2 <= c.shape[1] <= MAX_COEFFICIENTS
-        or not np.all(np.isfinite(c))
-        or not np.all(np.isfinite(d))
-        or np.any(d <= 0)
-    ):
-        raise InputFileError(f"{source}: inconsistent plan arrays {c.shape} {c.dtype}, {d.shape} {d.dtype}")
+    why = None
+    if c.dtype.kind != "f" or d.dtype.kind != "f":
+        why = f"coefficients and durations_s must be floating point, got {c.dtype} and {d.dtype}"
+    elif c.ndim != 3 or d.ndim != 1 or c.shape[0] != d.size or c.shape[2] not in (4, 5):
+        why = f"coefficients (M, n, 4|5) and durations_s (M,) do not match: {c.shape}, {d.shape}"
+    elif not 0 < d.size <= MAX_PIECES or not 2 <= c.shape[1] <= MAX_COEFFICIENTS:
+        why = f"{d.size} pieces of {c.shape[1]} coefficients (at most {MAX_PIECES} of {MAX_COEFFICIENTS})"
+    elif not (np.all(np.isfinite(c)) and np.all(np.isfinite(d))):
+        why = "coefficients or durations_s hold NaN or infinite values"
+    elif np.any(d <= 0):
+        why = "a piece duration is <= 0"
+    if why:
+        raise InputFileError(f"{source}: inconsistent plan arrays: {why}")
     lap = float(d.sum())
     if lap > MAX_LAP_S:
         raise InputFileError(
