@@ -13,7 +13,6 @@ settings.register_profile("explore", print_blob=True)
 settings.load_profile(os.environ.get("MORPHQUAD_HYPOTHESIS", "repeatable"))
 
 
-
 @pytest.fixture
 def morphing():
     return get_preset("morphing")
