@@ -54,7 +54,7 @@ N_CACHE = 41
 reads them)."""
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
+@numba.njit(cache=True, error_model="numpy")
 def _front(der, i, c):
     """Normalised thrust direction z and its first two derivatives, plus n, n', n''."""
     cd, g = c[C_CD], c[C_G]
@@ -78,7 +78,7 @@ def _front(der, i, c):
     return (n, nd, ndd, z0, z1, z2, zd0, zd1, zd2, zdd0, zdd1, zdd2, d0, d1, d2, e0, e1, e2)
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
+@numba.njit(cache=True, error_model="numpy")
 def _rates_torque(z, yaw, arm, c):
     """Hopf tilt rates, yaw rotation, body rates/accelerations, inertia and torque of one sample:
     ``z`` the body z axis and its first two derivatives (9 values), ``yaw`` (psi, psi', psi''),
@@ -117,7 +117,7 @@ def _rates_torque(z, yaw, arm, c):
     return (k, u, w, W3, cp, sp, o1, o2, o3, r1, r2, od1, od2, od3, jx, jy, jz, djx, djy, djz, t1, t2, t3)
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
+@numba.njit(cache=True, error_model="numpy")
 def _lift(der, i, a, b, cz, c):
     """Translational lift ``k (|v|^2 - (v.z)^2)`` along the body z axis ``z = (a, b, cz)``."""
     kl = c[C_LIFT]
@@ -128,7 +128,7 @@ def _lift(der, i, a, b, cz, c):
     return kl * (v0**2 + v1**2 + v2**2 - vz * vz)
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
+@numba.njit(cache=True, error_model="numpy")
 def _yaw_arm(der, i):
     """The yaw with its two derivatives (zeros without its column) and the arm length with its
     three, of sample i."""
@@ -151,6 +151,16 @@ def flat_forward(der, c, guards, st, cache):
     m, kap = c[C_MASS], c[C_KAPPA]
     min_n, min_opc = guards
     keep = cache.shape[0] > 0
+    f, thrust, torque, omega, omegad, cos_tilt, quat = (
+        st.rotor_thrust,
+        st.thrust,
+        st.torque,
+        st.omega,
+        st.omega_dot,
+        st.cos_tilt,
+        st.quat,
+    )
+    servo, servo_rate = st.servo, st.servo_rate
     for i in range(der.shape[2]):
         (n, nd, ndd, a, b, cz, ad, bd, cdt, add, bdd, cdd, d0, d1, d2, e0, e1, e2) = _front(der, i, c)
         if not n >= min_n:
@@ -183,28 +193,26 @@ def flat_forward(der, c, guards, st, cache):
         rr = 0.5 * t1 / l
         pp = 0.5 * t2 / l
         yy = 0.25 * t3 / kap
-        f = st.rotor_thrust
         f[i, 0] = q4 - pp + yy
         f[i, 1] = q4 + rr - yy
         f[i, 2] = q4 + pp + yy
         f[i, 3] = q4 - rr - yy
-        st.thrust[i] = T
-        st.torque[i, 0], st.torque[i, 1], st.torque[i, 2] = t1, t2, t3
-        st.omega[i, 0], st.omega[i, 1], st.omega[i, 2] = o1, o2, o3
-        st.omega_dot[i, 0], st.omega_dot[i, 1], st.omega_dot[i, 2] = od1, od2, od3
-        st.cos_tilt[i] = cz
+        thrust[i] = T
+        torque[i, 0], torque[i, 1], torque[i, 2] = t1, t2, t3
+        omega[i, 0], omega[i, 1], omega[i, 2] = o1, o2, o3
+        omegad[i, 0], omegad[i, 1], omegad[i, 2] = od1, od2, od3
+        cos_tilt[i] = cz
         s2 = math.sqrt(2.0 * opc)
         qw, qx, qy = opc / s2, -b / s2, a / s2
         ch, sh = math.cos(0.5 * yaw[0]), math.sin(0.5 * yaw[0])
-        quat = st.quat
         quat[i, 0] = qw * ch
         quat[i, 1] = qx * ch + qy * sh
         quat[i, 2] = qy * ch - qx * sh
         quat[i, 3] = qw * sh
         if c[C_HAS_ARM] > 0.0:
             aa, bb, cc, dd = c[C_ARM], c[C_ARM + 1], c[C_ARM + 2], c[C_ARM + 3]
-            st.servo[i] = (elldd - aa * elld - bb * l - dd) / cc
-            st.servo_rate[i] = (ellddd - aa * elldd - bb * elld) / cc
+            servo[i] = (elldd - aa * elld - bb * l - dd) / cc
+            servo_rate[i] = (ellddd - aa * elldd - bb * elld) / cc
     return -1, 0
 
 
@@ -223,6 +231,7 @@ def flat_backward(der, c, g, out, cache):
     if cache.shape[0] < der.shape[2]:
         raise ValueError("flat_backward needs the forward cache of every sample (flat_forward's, kept)")
     yaw_out = out.shape[1] > 4
+    g_thrust, g_om, g_omd, g_tau, g_f, g_cos, g_zb, g_servo, g_rate = g
     for i in range(der.shape[2]):
         r = cache[i]  # the forward's values
         n, nd, ndd = r[S_N], r[S_ND], r[S_NDD]
@@ -242,9 +251,8 @@ def flat_backward(der, c, g, out, cache):
         yaw, (l, elld, _, _) = _yaw_arm(der, i)
         psid = yaw[1]
         # ---- allocation inverse
-        gf = g.rotor_thrust
-        gf0, gf1, gf2, gf3 = gf[i, 0], gf[i, 1], gf[i, 2], gf[i, 3]
-        gT = g.thrust[i] + 0.25 * (gf0 + gf1 + gf2 + gf3)
+        gf0, gf1, gf2, gf3 = g_f[i, 0], g_f[i, 1], g_f[i, 2], g_f[i, 3]
+        gT = g_thrust[i] + 0.25 * (gf0 + gf1 + gf2 + gf3)
         # translational lift: T = m n - k (|v|^2 - (v.z)^2)
         kl = c[C_LIFT]
         v0, v1, v2 = der[1, 0, i], der[1, 1, i], der[1, 2, i]
@@ -255,20 +263,20 @@ def flat_backward(der, c, g, out, cache):
         g_r = gf1 - gf3
         g_p = gf2 - gf0
         g_y = gf0 - gf1 + gf2 - gf3
-        gt1 = g.torque[i, 0] + 0.5 * g_r / l
-        gt2 = g.torque[i, 1] + 0.5 * g_p / l
-        gt3 = g.torque[i, 2] + 0.25 * g_y / kap
+        gt1 = g_tau[i, 0] + 0.5 * g_r / l
+        gt2 = g_tau[i, 1] + 0.5 * g_p / l
+        gt3 = g_tau[i, 2] + 0.25 * g_y / kap
         g_l = -0.5 * (g_r * t1 + g_p * t2) / (l * l)
         g_ld = 0.0
         # ---- torque
-        gw1 = g.omega_dot[i, 0] + jx * gt1
-        gw2 = g.omega_dot[i, 1] + jy * gt2
-        gw3 = g.omega_dot[i, 2] + jz * gt3
+        gw1 = g_omd[i, 0] + jx * gt1
+        gw2 = g_omd[i, 1] + jy * gt2
+        gw3 = g_omd[i, 2] + jz * gt3
         jw1, jw2, jw3 = jx * o1, jy * o2, jz * o3
         # cross(jw, gt) + J * cross(gt, omega)
-        go1 = g.omega[i, 0] + djx * gt1 + (jw2 * gt3 - jw3 * gt2) + jx * (gt2 * o3 - gt3 * o2)
-        go2 = g.omega[i, 1] + djy * gt2 + (jw3 * gt1 - jw1 * gt3) + jy * (gt3 * o1 - gt1 * o3)
-        go3 = g.omega[i, 2] + djz * gt3 + (jw1 * gt2 - jw2 * gt1) + jz * (gt1 * o2 - gt2 * o1)
+        go1 = g_om[i, 0] + djx * gt1 + (jw2 * gt3 - jw3 * gt2) + jx * (gt2 * o3 - gt3 * o2)
+        go2 = g_om[i, 1] + djy * gt2 + (jw3 * gt1 - jw1 * gt3) + jy * (gt3 * o1 - gt1 * o3)
+        go3 = g_om[i, 2] + djz * gt3 + (jw1 * gt2 - jw2 * gt1) + jz * (gt1 * o2 - gt2 * o1)
         gj1 = gt1 * od1 + o1 * (gt2 * o3 - gt3 * o2)
         gj2 = gt2 * od2 + o2 * (gt3 * o1 - gt1 * o3)
         gj3 = gt3 * od3 + o3 * (gt1 * o2 - gt2 * o1)
@@ -290,10 +298,9 @@ def flat_backward(der, c, g, out, cache):
         gW2 = sp * go1 + cp * go2
         gW3 = go3
         # ---- Hopf tilt rates
-        gzb = g.body_z
-        gz0 = gzb[i, 0] + 2.0 * kl * gT * vz * v0
-        gz1 = gzb[i, 1] + 2.0 * kl * gT * vz * v1
-        gz2 = gzb[i, 2] + g.cos_tilt[i] + 2.0 * kl * gT * vz * v2
+        gz0 = g_zb[i, 0] + 2.0 * kl * gT * vz * v0
+        gz1 = g_zb[i, 1] + 2.0 * kl * gT * vz * v1
+        gz2 = g_zb[i, 2] + g_cos[i] + 2.0 * kl * gT * vz * v2
         gzd0 = 0.0
         gzd1 = 0.0
         gzd2 = 0.0
@@ -388,7 +395,7 @@ def flat_backward(der, c, g, out, cache):
         g_lddd = 0.0
         if c[C_HAS_ARM] > 0.0:
             aa, bb, cc = c[C_ARM], c[C_ARM + 1], c[C_ARM + 2]
-            ga, gr = g.servo[i], g.servo_rate[i]
+            ga, gr = g_servo[i], g_rate[i]
             g_l += -bb / cc * ga
             g_ld += -aa / cc * ga - bb / cc * gr
             g_ldd += ga / cc - aa / cc * gr

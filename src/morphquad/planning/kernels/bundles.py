@@ -41,12 +41,16 @@ and ``free_rows`` (M - 1 - n,) int, the interior points that are crossings and f
 ``kinds`` (n,) int (0 ball, 1 planar); ``qoff`` (n + 1,) int, each crossing's point variables in
 the ``q`` block; ``verts`` (n, V, 3) m; ``nvert`` (n,) int."""
 
-GateFit = namedtuple("GateFit", ["piece_gate", "edges", "frame_margin", "piece_poly", "poly_faces", "half_thickness"])
+GateFit = namedtuple(
+    "GateFit",
+    ["piece_gate", "edges", "frame_margin", "piece_poly", "poly_faces", "half_thickness", "gate_row", "corridor_row"],
+)
 """The frame-fit rows of planar gates and of a map's corridor: ``piece_gate`` (M,) int, the
 crossing a piece ends at (-1: none, or a ball); ``edges`` (n, V, 4), world outward edge normals
 and offsets ``d' = d + u . c`` (m); ``frame_margin`` the frame's reach beyond the arm, m;
 ``piece_poly`` (M,) int, the corridor polytope of each piece (-1: none), ``poly_faces`` (P, F, 4)
-its faces ``(u, d)`` (zero rows unused), ``half_thickness`` half the rotor-plane thickness, m."""
+its faces ``(u, d)`` (zero rows unused), ``half_thickness`` half the rotor-plane thickness, m;
+``gate_row`` and ``corridor_row`` the two rows in the penalty table (-1: not in force)."""
 
 Minco = namedtuple("Minco", ["s", "head", "tail_template", "dtab", "energy_weight"])
 """The MINCO problem: order ``s``; ``head`` (s, D) and ``tail_template`` (s, D) boundary rows (the

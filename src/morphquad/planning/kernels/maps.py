@@ -23,7 +23,7 @@ import numpy as np
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def duration_from_tau(tau):
     """``T(tau) > 0`` of one scalar."""
     if tau >= 0.0:
@@ -31,7 +31,7 @@ def duration_from_tau(tau):
     return 1.0 / ((0.5 * tau - 1.0) * tau + 1.0)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def duration_gradient(tau):
     """``dT/dtau`` of one scalar."""
     if tau >= 0.0:
@@ -66,7 +66,7 @@ def tau_from_time(t: np.ndarray) -> np.ndarray:
     return np.where(t >= 1.0, pos, neg)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def sigmoid(x):
     """Logistic function of a scalar, numerically safe."""
     return 0.5 * (1.0 + math.tanh(0.5 * x))

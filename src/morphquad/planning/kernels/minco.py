@@ -29,7 +29,7 @@ from morphquad.errors import OptionsError
 from morphquad.planning.polynomial import derivative_table
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _row_order(s, j, last):
     """Derivative order evaluated at T_i by row j of piece i's block (GCOPTER's row order)."""
     if last:
@@ -41,7 +41,7 @@ def _row_order(s, j, last):
     return j - s  # continuity of orders 0..s-1
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _block(s, i, m_pieces):
     """(is the tail, first row, row count) of the rows that evaluate piece i at its end."""
     n = 2 * s

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numba
+import numpy as np
 
 from morphquad import _numba_cache  # noqa: F401  (registers the kernels' cache locator)
 
@@ -25,7 +26,7 @@ ABS_SMOOTHING = 1e-3
 by at most ``eps h / 2``)."""
 
 
-@numba.njit(cache=True, error_model="numpy", inline="always")
+@numba.njit(cache=True, error_model="numpy")
 def smoothed_l1(x, mu):
     """Smoothed L1 (GCOPTER): 0 for x <= 0; x^3/mu^2 - x^4/(2 mu^3) below mu; x - mu/2 beyond.
 
@@ -40,7 +41,7 @@ def smoothed_l1(x, mu):
     )
 
 
-@numba.njit(cache=True, error_model="numpy", inline="always")
+@numba.njit(cache=True, error_model="numpy")
 def _term(x, terms, r, i, j):
     """Penalty of one normalised violation ``x`` of row ``r`` at sample ``i``, slot ``j``:
     smoothed L1 (rho <= 0) or PHR augmented Lagrangian (which records ``x``).
@@ -70,7 +71,17 @@ def penalty_kernel(table, terms, sw, der, st, total, g, gd):
     ``gd`` (:data:`~morphquad.planning.kernels.bundles.FlatGrads`).
     """
     nsamp = sw.size
-    f, om_all = st.rotor_thrust, st.omega
+    f, om_all, servo, servo_rate, cos_tilt, thrust = (
+        st.rotor_thrust,
+        st.omega,
+        st.servo,
+        st.servo_rate,
+        st.cos_tilt,
+        st.thrust,
+    )
+    g_f, g_om, g_servo, g_rate, g_cos, g_thrust = g.rotor_thrust, g.omega, g.servo, g.servo_rate, g.cos_tilt, g.thrust
+    g_l, g_v, g_z = gd.arm, gd.velocity, gd.height
+    s0 = np.int64(0)  # the slot of one-valued rows (not a literal: one specialisation of _term)
     for r in range(table.shape[0]):
         kind = int(table[r, 0])
         lim, scale, sign, w = table[r, 1], table[r, 2], table[r, 3], table[r, 4]
@@ -80,44 +91,44 @@ def penalty_kernel(table, terms, sw, der, st, total, g, gd):
                 for j in range(4):
                     v, dv = _term(sign * (f[i, j] - lim) / scale, terms, r, i, j)
                     total[i] += ws * v
-                    g.rotor_thrust[i, j] += ws * dv * sign / scale
+                    g_f[i, j] += ws * dv * sign / scale
             elif kind == K_ARM:
-                v, dv = _term(sign * (der[0, 3, i] - lim) / scale, terms, r, i, 0)
+                v, dv = _term(sign * (der[0, 3, i] - lim) / scale, terms, r, i, s0)
                 total[i] += ws * v
-                gd.arm[i] += ws * dv * sign / scale
+                g_l[i] += ws * dv * sign / scale
             elif kind == K_SERVO:
-                v, dv = _term(sign * (st.servo[i] - lim) / scale, terms, r, i, 0)
+                v, dv = _term(sign * (servo[i] - lim) / scale, terms, r, i, s0)
                 total[i] += ws * v
-                g.servo[i] += ws * dv * sign / scale
+                g_servo[i] += ws * dv * sign / scale
             elif kind == K_SERVO_RATE:
-                q = st.servo_rate[i]
-                v, dv = _term((q * q - lim * lim) / (lim * lim), terms, r, i, 0)
+                q = servo_rate[i]
+                v, dv = _term((q * q - lim * lim) / (lim * lim), terms, r, i, s0)
                 total[i] += ws * v
-                g.servo_rate[i] += ws * dv * 2.0 * q / (lim * lim)
+                g_rate[i] += ws * dv * 2.0 * q / (lim * lim)
             elif kind == K_SPEED:
                 v2 = der[1, 0, i] ** 2 + der[1, 1, i] ** 2 + der[1, 2, i] ** 2
-                v, dv = _term((v2 - lim * lim) / (lim * lim), terms, r, i, 0)
+                v, dv = _term((v2 - lim * lim) / (lim * lim), terms, r, i, s0)
                 total[i] += ws * v
                 for d in range(3):
-                    gd.velocity[i, d] += ws * dv * 2.0 * der[1, d, i] / (lim * lim)
+                    g_v[i, d] += ws * dv * 2.0 * der[1, d, i] / (lim * lim)
             elif kind == K_TILT:
-                v, dv = _term(lim - st.cos_tilt[i], terms, r, i, 0)  # lim holds cos(max tilt)
+                v, dv = _term(lim - cos_tilt[i], terms, r, i, s0)  # lim holds cos(max tilt)
                 total[i] += ws * v
-                g.cos_tilt[i] -= ws * dv
+                g_cos[i] -= ws * dv
             elif kind == K_RATE_X or kind == K_RATE_Y or kind == K_RATE_Z:
                 ax = kind - K_RATE_X
                 om = om_all[i, ax]
-                v, dv = _term((om * om - lim * lim) / (lim * lim), terms, r, i, 0)
+                v, dv = _term((om * om - lim * lim) / (lim * lim), terms, r, i, s0)
                 total[i] += ws * v
-                g.omega[i, ax] += ws * dv * 2.0 * om / (lim * lim)
+                g_om[i, ax] += ws * dv * 2.0 * om / (lim * lim)
             elif kind == K_HEIGHT:
-                v, dv = _term(sign * (der[0, 2, i] - lim) / scale, terms, r, i, 0)
+                v, dv = _term(sign * (der[0, 2, i] - lim) / scale, terms, r, i, s0)
                 total[i] += ws * v
-                gd.height[i] += ws * dv * sign / scale
+                g_z[i] += ws * dv * sign / scale
             elif kind == K_THRUST:
-                v, dv = _term(sign * (st.thrust[i] - lim) / scale, terms, r, i, 0)
+                v, dv = _term(sign * (thrust[i] - lim) / scale, terms, r, i, s0)
                 total[i] += ws * v
-                g.thrust[i] += ws * dv * sign / scale
+                g_thrust[i] += ws * dv * sign / scale
 
 
 @numba.njit(cache=True, error_model="numpy")

@@ -350,6 +350,7 @@ class TrajectoryProblem:
             planar = np.flatnonzero(g.kinds == PLANAR)
             piece_gate[self._wp_rows[planar]] = planar
         c = self.corridor
+        names = self.constraints.names
         self._gate_fit = GateFit(
             piece_gate,
             edges,
@@ -357,6 +358,8 @@ class TrajectoryProblem:
             c.piece_poly if c is not None else np.full(self.M, -1, dtype=np.int64),
             c.faces if c is not None else np.zeros((1, 1, 4)),
             float(c.half_thickness_m) if c is not None else 0.0,
+            names.index("gate_frame") if "gate_frame" in names else -1,
+            names.index("corridor") if "corridor" in names else -1,
         )
         return Geometry(
             offsets=np.cumsum([0, *lay.sizes]).astype(np.int64),
