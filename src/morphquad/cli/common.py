@@ -198,8 +198,9 @@ class Progress:
         self.close()
 
 
-def first_run_notice(progress: Progress) -> None:
-    """Say so when numba has no cached kernels for this version yet (the slow first run)."""
+def first_run_notice(progress: Progress) -> bool:
+    """Say so when numba has no cached kernels for this version yet (the slow first run); True
+    then."""
     from morphquad import _numba_cache
 
     root = _numba_cache.cache_root()
@@ -212,6 +213,8 @@ def first_run_notice(progress: Progress) -> None:
             f"first run of this version: numba compiles the kernels once and caches them {where} "
             "(about a minute on 2 cores)"
         )
+        return True
+    return False
 
 
 def mark_warm() -> None:

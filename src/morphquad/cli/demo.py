@@ -44,8 +44,11 @@ def demo(
     vehicle = load_vehicle(scenario.vehicle)
     fopts = FlightOptions(controller=ControllerOptions(kind="improved"), sensors=sensors.value)
     with Progress() as progress:
-        first_run_notice(progress)
-        done = fly_scenario(scenario, vehicle, fopts, on_progress=progress)
+        from morphquad.precompile import compile_ahead
+
+        cold = first_run_notice(progress)
+        with compile_ahead(cold, flight=True, sensors=sensors.value, on_progress=progress) as ahead:
+            done = fly_scenario(scenario, vehicle, fopts, on_progress=progress, before_flight=ahead.wait)
         mark_warm()
         progress("writing outputs (figures)")
         with out_dir as staging:

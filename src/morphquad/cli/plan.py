@@ -159,7 +159,11 @@ def run_plan(
 
     v = load_vehicle(scenario.vehicle)
     with Progress(enabled=progress) as prog:
-        first_run_notice(prog)
+        if first_run_notice(prog):
+            from morphquad.precompile import compile_ahead
+
+            with compile_ahead(True, flight=False, on_progress=prog):
+                pass  # the planner's kernels compiled on two cores
         if for_tracking:
             from morphquad.flight.trackable import plan_for_tracking
 

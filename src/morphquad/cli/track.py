@@ -134,7 +134,7 @@ def track(
         controller=copts, sensors=sensors.value, seed=seed, disturbance_mps2=disturbance, plant=plant.value
     )
     with Progress(enabled=not json_out) as progress:
-        first_run_notice(progress)
+        cold = first_run_notice(progress)
         if not planned_here:
             from morphquad.flight.run import fly_plan
             from morphquad.report.plan_report import load_plan
@@ -162,16 +162,28 @@ def track(
                 popts = popts.updated(clearance_margin_m=clearance_margin)
             else:
                 margins = None
-            done = fly_scenario(
-                scenario,
-                model,
-                fopts,
-                planner_options=popts,
-                margins=margins,
-                plant_vehicle=plant_v,
-                calibration=CalibrationOptions() if calibrate else None,
+            from morphquad.precompile import compile_ahead
+
+            # (a calibration hover flies before the plan: its kernels compile on first use)
+            ahead = compile_ahead(
+                cold and not calibrate,
+                flight=plant.value == "morphquad",
+                sensors=sensors.value,
+                controller=controller.value,
                 on_progress=progress,
             )
+            with ahead as background:
+                done = fly_scenario(
+                    scenario,
+                    model,
+                    fopts,
+                    planner_options=popts,
+                    margins=margins,
+                    plant_vehicle=plant_v,
+                    calibration=CalibrationOptions() if calibrate else None,
+                    on_progress=progress,
+                    before_flight=background.wait,
+                )
             plan, result = done.plan, done.flight
         mark_warm()
         summary = flight_summary_with(result, scenario)

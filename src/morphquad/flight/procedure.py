@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -128,6 +129,7 @@ def fly_scenario(
     plant_vehicle: VehicleParams | None = None,
     calibration: CalibrationOptions | None = None,
     on_progress=None,
+    before_flight: Callable[[], None] | None = None,
 ) -> ScenarioFlight:
     """Plan a trackable lap of ``scenario`` and fly it (module docstring).
 
@@ -137,6 +139,9 @@ def fly_scenario(
         None (default): no hover, the lap is planned for the model as it is.
     on_progress : callable(message, fraction=None), optional
         Called at each stage (calibration, planner stages, the flight with its fraction flown).
+    before_flight : callable(), optional
+        Called between the plan and the flight (the CLI waits there for the flight's kernels,
+        compiling in the background on a cold cache: :mod:`morphquad.precompile`).
     """
     opts = options or FlightOptions()
     base = planner_options or PlannerOptions()
@@ -162,6 +167,8 @@ def fly_scenario(
         on_progress=(lambda m: on_progress(m)) if on_progress is not None else None,
     )
     fly_progress = None
+    if before_flight is not None:
+        before_flight()
     if on_progress is not None:
         on_progress(f"flying {scenario.name} ({plan.lap_time_s:.1f} s lap)")
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -111,6 +112,19 @@ class VariableLayout:
     def join(self, tau, q, s, xi, e, y=()) -> np.ndarray:
         """Inverse of :meth:`split`."""
         return np.concatenate([np.ravel(tau), np.ravel(q), np.ravel(s), np.ravel(xi), np.ravel(e), np.ravel(y)])
+
+
+class KernelBundles(NamedTuple):
+    """One problem's bundles for the compiled cost (:mod:`morphquad.planning.kernels.bundles`), in
+    :func:`~morphquad.planning.kernels.assembly.problem_kernel`'s order."""
+
+    geometry: Geometry
+    minco: Minco
+    quadrature: Quadrature
+    penalty: Penalty
+    consts: np.ndarray
+    guards: tuple[float, float]
+    gates: GateFit
 
 
 @dataclass(frozen=True)
@@ -380,26 +394,27 @@ class TrajectoryProblem:
             nvert=g.nvert,
         )
 
+    def kernel_bundles(self) -> KernelBundles:
+        """What :func:`~morphquad.planning.kernels.assembly.problem_kernel` takes besides ``x``,
+        its outputs and the thread count, as they stand now (samples, multipliers, rho)."""
+        return KernelBundles(
+            self.geometry,
+            self._minco,
+            Quadrature(self._sub_nodes, self._gamma, self._bases, self.levels),
+            Penalty(self._table, self.smoothing, float(self.rho), self.multipliers, self.violations),
+            self._consts,
+            self._guards,
+            self._gate_fit,
+        )
+
     def _run(self, x: np.ndarray, grad: np.ndarray, *, timed: bool = True):
         self.num_evaluations += 1
         coeffs = np.empty((self.M, self._n, self.dim))
         xc = np.ascontiguousarray(x, dtype=float)
-        quad = Quadrature(self._sub_nodes, self._gamma, self._bases, self.levels)
-        pen = Penalty(self._table, self.smoothing, float(self.rho), self.multipliers, self.violations)
+        b = self.kernel_bundles()
 
         def kernel(n_threads: int):
-            return problem_kernel(
-                xc,
-                self.geometry,
-                self._minco,
-                quad,
-                pen,
-                self._consts,
-                self._guards,
-                self._gate_fit,
-                (coeffs, grad),
-                n_threads,
-            )
+            return problem_kernel(xc, *b, (coeffs, grad), n_threads)
 
         code, bad, total_t, pen_value, energy = self.tuner.call(kernel, timed=timed)
         self._last_run = (np.array(x, dtype=float), coeffs) if code == 0 else None
