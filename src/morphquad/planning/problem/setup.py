@@ -17,7 +17,6 @@ from morphquad.model.params import VehicleParams
 from morphquad.planning.kernels.threads import ThreadTuner
 from morphquad.planning.options import DEFAULT_CLEARANCE_M, PlannerOptions, SmoothedL1Options
 from morphquad.planning.problem.constraints import ConstraintSet
-from morphquad.planning.problem.corridor import MAP_PIECES_PER_POLYTOPE, MapCheck, corridor_pieces
 from morphquad.planning.problem.gates import BALL, GateSet, gate_set
 from morphquad.planning.problem.trajectory_problem import TrajectoryProblem, boundary_rows
 from morphquad.planning.problem.validate import validate_problem
@@ -25,6 +24,7 @@ from morphquad.scenarios.schema import Limits, Scenario
 
 if TYPE_CHECKING:  # pragma: no cover
     from morphquad.maps.pipeline import Corridor
+    from morphquad.planning.problem.corridor import MapCheck
 
 
 @dataclass(frozen=True)
@@ -150,6 +150,8 @@ class PlanSetup:
         solver = opts.solver
         pieces = None
         if self.corridor is not None:
+            from morphquad.planning.problem.corridor import corridor_pieces  # maps load for a map only
+
             k = int(np.max(pieces_per_segment))
             pieces = corridor_pieces(self.corridor, k, self.vehicle.frame_thickness_m)
             pieces_per_segment = k * len(self.corridor.polytopes)
@@ -185,6 +187,7 @@ def _corridor(scenario: Scenario, vehicle: VehicleParams, morphing: bool, fixed_
     MapInputError, NoPassageError
         From :func:`~morphquad.maps.pipeline.build_corridor` (a bad map, or no passage)."""
     from morphquad.maps.pipeline import build_corridor, map_clearance_m
+    from morphquad.planning.problem.corridor import MapCheck
 
     spec = scenario.map
     assert spec is not None
@@ -220,6 +223,12 @@ def _validate(
 ) -> None:
     """:func:`~morphquad.planning.problem.validate.validate_problem` with the margins in force."""
     mg = opts.margins
+    if corridor is None:
+        pieces = opts.final_pieces_per_segment * (gates.size + 1)
+    else:
+        from morphquad.planning.problem.corridor import MAP_PIECES_PER_POLYTOPE
+
+        pieces = MAP_PIECES_PER_POLYTOPE * len(corridor.polytopes)
     f_rng = vehicle.rotor_thrust_max_n - vehicle.rotor_thrust_min_n
     floor = opts.margin if mg.rotor_floor_margin is None else mg.rotor_floor_margin
     ceiling = opts.margin if mg.rotor_ceiling_margin is None else mg.rotor_ceiling_margin
@@ -228,9 +237,7 @@ def _validate(
         vehicle,
         limits,
         max_center_offset_m=_center_reach(scenario, gates),
-        pieces=opts.final_pieces_per_segment * (gates.size + 1)
-        if corridor is None
-        else MAP_PIECES_PER_POLYTOPE * len(corridor.polytopes),
+        pieces=pieces,
         rotor_floor_n=vehicle.rotor_thrust_min_n + floor * f_rng,
         rotor_ceiling_n=vehicle.rotor_thrust_max_n - ceiling * f_rng,
         external_acceleration_mps2=opts.external_acceleration_mps2,

@@ -19,7 +19,6 @@ from morphquad.planning.options import AlmOptions, PlannerOptions, SmoothedL1Opt
 from morphquad.planning.polynomial import PolyTrajectory
 from morphquad.planning.problem.check import dense_check, dense_samples, piece_excess, sample_checks, underresolved
 from morphquad.planning.problem.constraints import ConstraintSet
-from morphquad.planning.problem.corridor import MAP_PIECES_PER_POLYTOPE, first_guess
 from morphquad.planning.problem.guess import initial_guess, pieces_by_rotation, refined_guess
 from morphquad.planning.problem.setup import PlanSetup
 from morphquad.planning.problem.trajectory_problem import TrajectoryProblem
@@ -62,6 +61,8 @@ def stage_structures(setup: PlanSetup) -> list[list[int]]:
     pass per coarse structure, each refined (``refine_pieces``: the least a refined segment gets)."""
     opts, st = setup.options, setup.options.stages
     if setup.corridor is not None:  # a map: one stage, its pieces in the corridor's polytopes
+        from morphquad.planning.problem.corridor import MAP_PIECES_PER_POLYTOPE  # (maps load for a map only)
+
         return [[MAP_PIECES_PER_POLYTOPE]]
     if not opts.two_stage:
         return [[st.pieces_per_segment]]
@@ -87,6 +88,8 @@ def run_stages(setup: PlanSetup, stages_k: list[int], on_progress=None) -> Run:
         if problem is None:
             problem = setup.problem(k)
             if setup.corridor is not None:
+                from morphquad.planning.problem.corridor import first_guess
+
                 x = first_guess(problem, setup.corridor, setup.vehicle, opts.guess, setup.limits, setup.check_set)
             else:
                 x = initial_guess(problem, setup.scenario, setup.gates, opts.guess, setup.vehicle)
