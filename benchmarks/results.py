@@ -30,6 +30,7 @@ START, END = "<!-- headline-results:start -->", "<!-- headline-results:end -->"
 # name: the one command that writes benchmarks/results/<name>.json (run from the repository root)
 BENCHMARKS = {
     "startup": "python benchmarks/startup.py --runs 10",
+    "cold_start": "python benchmarks/cold_start.py --runs 3 --pairs 5",
     "plan": "python benchmarks/plan.py --runs 5",
     "peers": "python benchmarks/peers.py --pairs 7 --cases "
     "multiprisma-point,multiprisma-frame,multiprisma-point-oneshot,split-s-oneshot,split-s --whole-process",
