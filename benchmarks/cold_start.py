@@ -11,10 +11,11 @@ the cache it filled (warm: what is left besides compiling).  The baseline is the
 sources at ``--baseline`` (``git archive`` into a temporary folder, put first on ``PYTHONPATH``;
 same interpreter and dependencies), run the same way and interleaved with this tree's runs
 (baseline, this tree, baseline, ...) so that a busy moment of the machine hits both alike.
-``--baseline ''`` skips it.
+``--baseline ''`` skips it, ``--runs 0`` the demo.
 
-Whole process: ``--pairs`` interleaved pairs of our plan command (warm cache) and TOGT's timing
-driver planning the same track once (one-shot), as in ``peers.py --whole-process``.
+Whole process: ``--pairs`` interleaved rounds of our plan command (warm cache), TOGT's timing
+driver planning the same track once (one-shot), as in ``peers.py --whole-process``, and a Python
+process that imports numba and calls one cached kernel (what any numba program pays to start).
 
 Beside each wall time: the CPU time of the process and its children (user + system), which a
 busy machine inflates much less than the wall time, and the number of kernels numba compiled
@@ -29,6 +30,7 @@ import os
 import resource
 import statistics
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -153,32 +155,49 @@ def demo_table(run: Run, runs: int, baseline: str) -> None:
         )
 
 
+FLOOR_SCRIPT = """import numba, numpy as np
+
+@numba.njit(cache=True)
+def total(x):
+    return x.sum()
+
+total(np.ones(3))
+"""
+
+
 def plan_table(run: Run, pairs: int) -> None:
-    """Whole-process plan (warm cache) beside TOGT's driver, interleaved pairs."""
-    ours_cmd = [*morphquad_command(), "plan", "split-s", "--rigid", "--fast", "--json"]
-    peer_cmd = driver_command(TRACKS / "race_uzh_19wp.yaml", "oneshot", "--repeat", "1")
-    timed(ours_cmd), timed(peer_cmd)  # warm the kernel and file caches, not counted
-    ours, peer = [], []
-    for _ in range(pairs):
-        peer.append(timed(peer_cmd))
-        ours.append(timed(ours_cmd))
-    for r in (*ours, *peer):
+    """Whole-process plan (warm cache) beside TOGT's driver and the floor of any process that
+    calls one cached numba kernel (numpy, numba, its CPU target), interleaved."""
+    with tempfile.TemporaryDirectory(prefix="morphquad-floor-") as tmp:
+        script = Path(tmp) / "floor.py"
+        script.write_text(FLOOR_SCRIPT)
+        floor_env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(tmp) / "cache"))
+        cmds = {
+            "ours": ([*morphquad_command(), "plan", "split-s", "--rigid", "--fast", "--json"], None),
+            "togt": (driver_command(TRACKS / "race_uzh_19wp.yaml", "oneshot", "--repeat", "1"), None),
+            "floor": ([sys.executable, str(script)], floor_env),
+        }
+        got: dict[str, list[dict]] = {k: [] for k in cmds}
+        for cmd, env in cmds.values():  # warm the kernel and file caches, not counted
+            timed(cmd, env)
+        for _ in range(pairs):
+            for name, (cmd, env) in cmds.items():
+                got[name].append(timed(cmd, env))
+    for r in (r for rs in got.values() for r in rs):
         if r["code"] != 0:
             raise SystemExit(f"a whole-process run exited {r['code']}:\n{r['stderr'][-2000:]}")
-    row = {
-        "case": "split-s one-shot, whole process",
-        "ours_s": statistics.median(r["wall_s"] for r in ours),
-        "ours_cpu_s": statistics.median(r["cpu_s"] for r in ours),
-        "togt_s": statistics.median(r["wall_s"] for r in peer),
-        "togt_cpu_s": statistics.median(r["cpu_s"] for r in peer),
-        "pair_ratios": [a["wall_s"] / b["wall_s"] for a, b in zip(ours, peer, strict=True)],
-    }
+    row: dict = {"case": "split-s one-shot, whole process"}
+    for name, rs in got.items():
+        row[f"{name}_s"] = statistics.median(r["wall_s"] for r in rs)
+        row[f"{name}_cpu_s"] = statistics.median(r["cpu_s"] for r in rs)
+    row["pair_ratios"] = [a["wall_s"] / b["wall_s"] for a, b in zip(got["ours"], got["togt"], strict=True)]
     row["ratio"] = row["ours_s"] / row["togt_s"]
+    row["cpu_ratio"] = row["ours_cpu_s"] / row["togt_cpu_s"]
     print(
         f"whole process: ours {row['ours_s']:.3f} s, TOGT {row['togt_s']:.3f} s, ratio {row['ratio']:.2f}", flush=True
     )
     run.table(
-        f"`morphquad plan split-s --rigid --fast --json` (warm cache) vs TOGT's driver, median of {pairs} pairs",
+        f"`morphquad plan split-s --rigid --fast --json` (warm cache) vs TOGT's driver, median of {pairs} rounds",
         [
             col("case"),
             col("ours_s", "ours wall (s)", ".3f"),
@@ -186,8 +205,13 @@ def plan_table(run: Run, pairs: int) -> None:
             col("togt_s", "TOGT wall (s)", ".3f"),
             col("togt_cpu_s", "TOGT CPU (s)", ".3f"),
             ratio("ratio", "ours / TOGT (wall)", ours="ours_s", peer="togt_s", fmt=".2f"),
+            ratio("cpu_ratio", "ours / TOGT (CPU)", ours="ours_cpu_s", peer="togt_cpu_s", fmt=".2f"),
+            col("floor_s", "one cached numba kernel, wall (s)", ".3f"),
+            col("floor_cpu_s", "one cached numba kernel, CPU (s)", ".3f"),
         ],
         [row],
+        note="Each round runs the three processes in turn. The last two columns: a Python process that only "
+        "imports numba and calls one cached kernel (the floor of any process that runs a numba kernel).",
     )
     run.headline(
         "Split-S one-shot plan, whole process (cold-start table)",
@@ -199,12 +223,13 @@ def plan_table(run: Run, pairs: int) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--runs", type=int, default=3, help="cold demos per tree")
+    ap.add_argument("--runs", type=int, default=3, help="cold demos per tree (0: none)")
     ap.add_argument("--pairs", type=int, default=5, help="whole-process plan / TOGT pairs")
     ap.add_argument("--baseline", default="2863ad7", help="commit to compare the cold demo with ('' for none)")
     args = ap.parse_args()
     run = Run("cold_start", "Cold start: first demo on an empty cache, whole-process plan", __doc__)
-    demo_table(run, args.runs, args.baseline)
+    if args.runs > 0:
+        demo_table(run, args.runs, args.baseline)
     plan_table(run, args.pairs)
     run.print()
     run.write()
