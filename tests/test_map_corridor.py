@@ -9,7 +9,7 @@ import pytest
 
 from morphquad.errors import MapInputError, NoPassageError
 from morphquad.maps import primitives as pr
-from morphquad.maps.corridor import box_halfspaces, firi, mvie
+from morphquad.maps.corridor import Polytope, box_halfspaces, firi, mvie, shortcut, thin_points
 from morphquad.maps.grid import PointIndex, ball_radius_m, clearance_grid, find_route
 from morphquad.maps.pipeline import build_corridor
 from morphquad.maps.spec import MapSpec
@@ -131,8 +131,67 @@ def test_firi_polytope_of_an_empty_box_is_the_box_and_its_ellipsoid_fills_it():
     np.testing.assert_allclose(p.centre_m, [1.0, 0.5, 0.25], atol=1e-2)
 
 
+def _box_poly(lo, hi, seed_a, seed_b) -> Polytope:
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    return Polytope(
+        box_halfspaces(lo, hi), np.array([seed_a, seed_b], float), 0.5 * (lo + hi), np.diag(0.5 * (hi - lo))
+    )
+
+
+def _indices(polys, kept) -> list[int]:
+    return [next(i for i, q in enumerate(polys) if q is p) for p in kept]
+
+
+def test_deepest_point_of_a_box_is_its_chebyshev_centre():
+    from morphquad.maps.firi_kernels import deepest_point
+
+    h = box_halfspaces(np.zeros(3), np.array([4.0, 1.0, 3.0]))
+    x, depth = deepest_point(h, np.array([3.9, 0.05, 0.1]), 0.5, 2e-4)
+    assert depth == pytest.approx(0.5, abs=2e-3)  # half the narrowest side
+    assert x[1] == pytest.approx(0.5, abs=2e-3)
+    assert h[:, 3].min() >= 0 and np.min(h[:, 3] - h[:, :3] @ x) == pytest.approx(depth)
+    # two disjoint boxes: negative depth
+    both = np.vstack([h, box_halfspaces(np.array([5.0, 0, 0]), np.array([6.0, 1, 1]))])
+    assert deepest_point(both, np.array([4.5, 0.5, 0.5]), 0.5, 2e-4)[1] < 0
+
+
+def test_shortcut_keeps_the_fewest_polytopes_whose_overlaps_hold_the_ball():
+    # a chain of five boxes along x; box 0 and box 2 overlap by a 1 m cube, box 2 and box 4 by 0.2 m only
+    polys = (
+        _box_poly([0, 0, 0], [3, 1, 1], [0.5, 0.5, 0.5], [1.0, 0.5, 0.5]),
+        _box_poly([0.8, 0, 0], [2.2, 1, 1], [1.0, 0.5, 0.5], [2.0, 0.5, 0.5]),
+        _box_poly([2.0, 0, 0], [4.1, 1, 1], [2.0, 0.5, 0.5], [3.0, 0.5, 0.5]),
+        _box_poly([2.5, 0, 0], [4.5, 1, 1], [3.0, 0.5, 0.5], [4.0, 0.5, 0.5]),
+        _box_poly([3.9, 0, 0], [6.0, 1, 1], [4.0, 0.5, 0.5], [5.0, 0.5, 0.5]),
+    )
+    kept, joints = shortcut(polys, 0.3)
+    assert _indices(polys, kept) == [0, 2, 3, 4]  # 2-4 overlap only 0.2 m: 3 stays
+    assert joints.shape == (3, 3)
+    for a, b, j in zip(kept[:-1], kept[1:], joints, strict=True):
+        assert min(a.depth_m(j)[0], b.depth_m(j)[0]) >= 0.1 - 1e-3  # deep in both
+    assert min(kept[0].depth_m(joints[0])[0], kept[1].depth_m(joints[0])[0]) >= 0.3
+    # a ball of 0.09 m fits in the 0.2 m overlap of 2 and 4 as well
+    assert _indices(polys, shortcut(polys, 0.09)[0]) == [0, 2, 4]
+    assert shortcut(polys[:1], 0.3)[1].shape == (0, 3)
+
+
+def test_thin_points_keeps_one_point_per_cell_and_firi_on_them_still_excludes_all():
+    rng = np.random.default_rng(5)
+    pts = rng.uniform([0, -1, -1], [2, 1, 1], size=(4000, 3))
+    pts = pts[np.abs(pts[:, 1]) > 0.4]  # a slot around y = 0
+    few = thin_points(pts, 0.25)
+    cells = np.floor((few - pts.min(axis=0)) / 0.25).astype(int)
+    assert len(np.unique(cells, axis=0)) == len(few) < len(pts)
+    assert len(np.unique(np.floor((pts - pts.min(axis=0)) / 0.25).astype(int), axis=0)) == len(few)
+    bounds = box_halfspaces(np.array([0, -1, -1.0]), np.array([2, 1, 1.0]))
+    a, b = np.array([0.5, 0, 0]), np.array([1.5, 0, 0])
+    p = firi(bounds, pts, a, b, 4, 0.1, few)
+    assert p.depth_m(pts).max() <= 1e-9  # no point inside, though grown among the few
+    assert p.depth_m(np.array([a, b])).min() >= 0.1 - 1e-9
+
+
 def test_mvie_cost_gradient_matches_finite_differences():
-    from morphquad.maps.kernels import mvie_cost
+    from morphquad.maps.firi_kernels import mvie_cost
 
     rng = np.random.default_rng(11)
     for _ in range(5):

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from morphquad.maps.corridor import CorridorOptions, Polytope, cover, drop_redundant, junctions
+from morphquad.maps.corridor import CorridorOptions, Polytope, cover, shortcut
 from morphquad.maps.grid import (
     ASTAR_BUDGET,
     PointIndex,
@@ -52,7 +52,7 @@ class Corridor:
     Attributes
     ----------
     polytopes : tuple of :class:`~morphquad.maps.corridor.Polytope`, start to goal
-    junctions_m : (len(polytopes) - 1, 3) a route point deep inside each consecutive pair
+    junctions_m : (len(polytopes) - 1, 3) a point deep inside each consecutive pair (their overlap)
     route_m : (k, 3) the front end's shortcut route, start to goal
     ball_radius_m : float   the ball the route was searched for (frame at any attitude + clearance)
     clearance_m : float     kept between the frame and the raw points (>= the points' spacing)
@@ -117,7 +117,8 @@ def build_corridor(
     # faces at least the frame's ball from the seed where the points allow (the route itself may
     # come within half a voxel diagonal less of a point: the face through it is then that near)
     polys = cover(route.points_m, index, spec.bounds_m, radius, options)
-    polys, joints = drop_redundant(polys, junctions(polys), radius - spec.voxel_m * np.sqrt(3.0) / 2)
+    # the fewest polytopes whose overlaps each hold the frame's ball (consecutive ones always join)
+    polys, joints = shortcut(polys, radius)
     t4 = time.perf_counter()
     return Corridor(
         polytopes=polys,

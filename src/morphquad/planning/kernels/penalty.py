@@ -186,12 +186,14 @@ def corridor_penalty(table, r, terms, j, sw, der, st, poly, gd, g):
     (the planar gates' frame fit, :func:`gate_penalty`, with the rotor-plane thickness; ``|.|``
     smoothed as ``sqrt(x^2 + ABS_SMOOTHING^2)``, the root as the gate rows'; ``lim`` <= 0 the
     clearance and any tightening, m), ``sw`` the sample's quadrature weight, ``poly`` is
-    ``(faces (F, 4), frame_margin, half_thickness)``.  Returns the
+    ``(faces (F, 4), frame_margin, half_thickness)``.  A face the frame clears at any attitude
+    with a zero multiplier adds nothing (the attitude terms are skipped).  Returns the
     penalty; adds the gradients with respect to the position and the arm length into ``gd`` and
     to the body z axis into ``g.body_z``.  Faces with a zero normal are unused rows.
     """
     faces, frame_margin, half_thickness = poly
     lim, scale, w = table[r, 1], table[r, 2], table[r, 4]
+    _, rho, lam, viol = terms
     quat = st.quat
     qw, qx, qy, qz = quat[j, 0], quat[j, 1], quat[j, 2], quat[j, 3]
     z0 = 2.0 * (qx * qz + qw * qy)
@@ -200,16 +202,26 @@ def corridor_penalty(table, r, terms, j, sw, der, st, poly, gd, g):
     le = der[0, 3, j] + frame_margin
     ws = w * sw
     eps2 = ABS_SMOOTHING * ABS_SMOOTHING
+    # the numerator's largest value over attitudes (root <= 1, absz <= sqrt(1 + eps^2)), less d
+    reach = le + half_thickness * math.sqrt(1.0 + eps2) - lim
+    px, py, pz = der[0, 0, j], der[0, 1, j], der[0, 2, j]
     total = 0.0
     g_pos, g_l, g_zb = gd.position, gd.arm, g.body_z
     for k in range(faces.shape[0]):
         u0, u1, u2, dk = faces[k, 0], faces[k, 1], faces[k, 2], faces[k, 3]
         if u0 == 0.0 and u1 == 0.0 and u2 == 0.0:
             continue
+        p_u = u0 * px + u1 * py + u2 * pz
+        bound = p_u - dk + reach
+        if bound <= 0.0:  # satisfied at any attitude: no penalty and no gradient
+            if rho <= 0.0:
+                continue
+            if lam[r, j, k] == 0.0:  # records the bound (< 0), which updates the multiplier alike
+                viol[r, j, k] = bound / scale
+                continue
         uz = u0 * z0 + u1 * z1 + u2 * z2
         root = math.sqrt(max(1.0 - uz * uz, 1e-12))
         absz = math.sqrt(uz * uz + eps2)
-        p_u = u0 * der[0, 0, j] + u1 * der[0, 1, j] + u2 * der[0, 2, j]
         h = (p_u - dk + le * root + half_thickness * absz - lim) / scale
         v, dv = _term(h, terms, r, j, k)
         total += ws * v
