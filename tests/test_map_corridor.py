@@ -101,8 +101,8 @@ def test_bad_start_is_refused_before_any_search(where, message):
 
 
 def test_grid_above_the_memory_cap_names_the_size():
-    spec = dataclasses.replace(_wall_map(0.3, voxel=0.01), max_grid_bytes=64 << 20)
-    with pytest.raises(MapInputError, match=r"map.voxel_m: .* would need 107 MiB .* cap of 64 MiB \(map.max_grid_mb\)"):
+    spec = dataclasses.replace(_wall_map(0.3, voxel=0.01), max_grid_bytes=16 << 20)  # 400 x 200 x 200 cells
+    with pytest.raises(MapInputError, match=r"map.voxel_m: .* would need 34 MiB .* cap of 16 MiB \(map.max_grid_mb\)"):
         build_corridor(spec, START, GOAL, arm_length_m=0.11, frame_margin_m=0.0, thickness_m=0.0, clearance_m=0.02)
 
 

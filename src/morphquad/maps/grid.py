@@ -1,13 +1,13 @@
 """The occupancy grid with the smallest frame's clearance, the front-end route on it, and the
 bucket index of the raw points.
 
-Front end: a grid search (A*, or breadth-first where A* would flood dead ends:
-:func:`find_route`) over the cells whose centre is at least the smallest frame's radius + margin
-from every raw point, then a greedy line-of-sight shortcut.  A grid search rather than OMPL's
-RRT* (whose wheel installs here): it is
+Front end: A* (coarse to fine on a large grid, :func:`find_route`) over the cells whose centre
+is at least the smallest frame's radius + margin from every raw point, then a greedy
+line-of-sight shortcut.  A grid search rather than OMPL's RRT* (whose wheel installs here): it is
 deterministic (the same map gives the same route, so plans repeat bit for bit), complete at the
 grid's resolution (no passage is an answer, with the place where the search stopped), and its
-cost is bounded by the grid, which the memory cap checks before anything is allocated.
+cost is bounded by the grid, which the memory cap checks before anything is allocated.  The grid
+is bit-packed (:mod:`morphquad.maps.grid_kernels`), so a 10^8-cell map takes 12.5 MB.
 """
 
 from __future__ import annotations
@@ -20,35 +20,48 @@ import numpy as np
 from morphquad.errors import MapInputError, NoPassageError
 from morphquad.maps.spec import MapSpec
 
-BYTES_PER_CELL = 7
-"""The grid (1 byte) and the route search's work arrays (6 bytes: A*'s cost, state and parent,
-shared with the breadth-first step counts) per cell."""
-ASTAR_BUDGET = 40
+ASTAR_BUDGET = math.inf
 """A* may close this many cells per cell of the straight start-goal distance (at least 500 cells
-of it) before the breadth-first search takes over (:func:`find_route`; 0: breadth-first only)."""
+of it) at each level before the breadth-first search takes over (:func:`find_route`; 0:
+breadth-first only)."""
 BUCKET_M = 0.5
 """Edge of the raw points' index buckets, m."""
+COARSE_MIN_CELLS = 1 << 21
+"""Grids of at least this many cells are searched coarse first (:func:`coarse_factor`)."""
 
 
 @dataclass(frozen=True)
 class Grid:
     """Cells blocked for a ball of ``radius_m`` (its centre within it of a raw point or of the
-    bounds' faces; the outermost layer always).
+    bounds' faces; the outermost layer always), bit-packed along z
+    (:mod:`morphquad.maps.grid_kernels`).
 
     Attributes
     ----------
     origin_m : (3,)  the low corner of the bounds
     voxel_m : float
     shape : (nx, ny, nz)
-    blocked : (nx * ny * nz,) uint8, C order
+    bits : (nx * ny * ceil(nz / 64),) uint64, a set bit a blocked cell
     radius_m : float
     """
 
     origin_m: np.ndarray
     voxel_m: float
     shape: tuple[int, int, int]
-    blocked: np.ndarray
+    bits: np.ndarray
     radius_m: float
+
+    @property
+    def cells(self) -> int:
+        """Number of cells."""
+        return self.shape[0] * self.shape[1] * self.shape[2]
+
+    @property
+    def blocked(self) -> np.ndarray:
+        """The grid as (nx * ny * nz,) uint8 in C order, 1 where blocked (a copy)."""
+        from morphquad.maps.grid_kernels import unpack
+
+        return unpack(self.bits, *self.shape)
 
     def cell_of(self, point_m: np.ndarray) -> np.ndarray:
         """The (i, j, k) cell holding ``point_m`` (3,), clipped to the grid."""
@@ -66,11 +79,23 @@ def grid_shape(spec: MapSpec) -> tuple[int, int, int]:
     return int(max(n[0], 1)), int(max(n[1], 1)), int(max(n[2], 1))
 
 
+def search_bytes(shape: tuple[int, int, int]) -> int:
+    """Memory the grid and its route search take at most, bytes: the bit-packed grid (1/8 byte a
+    cell) and the larger of the A* work and a breadth-first fallback's step counts (2 bytes a
+    cell).  A* takes 5 bytes a searched cell and 1 for its open list, on the whole grid below
+    :data:`COARSE_MIN_CELLS`; above, on a grid at least 8 times coarser, with the tube's block
+    ids (4 more bytes a coarse cell)."""
+    cells = shape[0] * shape[1] * shape[2]
+    bits = 8 * shape[0] * shape[1] * ((shape[2] + 63) // 64)
+    astar = 6 * cells if cells < COARSE_MIN_CELLS else 10 * -(-cells // 8)
+    return bits + max(astar, 2 * cells) + (1 << 20)  # + the open lists' and queues' first blocks
+
+
 def check_grid_size(spec: MapSpec, source: str) -> tuple[int, int, int]:
     """The grid's shape, or :class:`MapInputError` naming the memory it would need above the cap."""
     shape = grid_shape(spec)
     cells = shape[0] * shape[1] * shape[2]
-    need = cells * BYTES_PER_CELL
+    need = search_bytes(shape)
     if need > spec.max_grid_bytes:
         ext = " x ".join(f"{e:g}" for e in spec.extent_m)
         coarser = spec.voxel_m * (need / spec.max_grid_bytes) ** (1 / 3)
@@ -85,70 +110,168 @@ def check_grid_size(spec: MapSpec, source: str) -> tuple[int, int, int]:
 
 def clearance_grid(spec: MapSpec, radius_m: float, source: str) -> Grid:
     """The cells whose centre lies within ``radius_m`` of a raw point or of the bounds, blocked."""
-    from morphquad.maps.kernels import mark_clearance
+    from morphquad.maps.grid_kernels import mark_bounds, mark_points, words_per_column
 
     shape = check_grid_size(spec, source)
-    blocked = np.zeros(shape[0] * shape[1] * shape[2], dtype=np.uint8)
+    bits = np.zeros(shape[0] * shape[1] * words_per_column(shape[2]), dtype=np.uint64)
     origin = np.ascontiguousarray(spec.bounds_m[0], dtype=np.float64)
-    mark_clearance(spec.points_m, origin, float(spec.voxel_m), *shape, float(radius_m), blocked)
-    return Grid(origin, float(spec.voxel_m), shape, blocked, float(radius_m))
+    mark_points(
+        np.ascontiguousarray(spec.points_m, dtype=np.float64),
+        origin,
+        float(spec.voxel_m),
+        *shape,
+        float(radius_m),
+        bits,
+    )
+    rv = radius_m / spec.voxel_m
+    mark_bounds(*shape, max(1, int(math.ceil(rv - 0.5 - 1e-12))), bits)  # centres at (q + 0.5) voxel from a face
+    return Grid(origin, float(spec.voxel_m), shape, bits, float(radius_m))
 
 
 @dataclass(frozen=True)
 class Route:
-    """The front end's route: shortcut waypoints from start to goal, (k, 3) m, and its search."""
+    """The front end's route: shortcut waypoints from start to goal, (k, 3) m, and its search
+    (cells closed at every level of it, of the grid's)."""
 
     points_m: np.ndarray
     explored_cells: int
     grid_cells: int
 
 
-def find_route(grid: Grid, start_m: np.ndarray, goal_m: np.ndarray, *, astar_budget: float = ASTAR_BUDGET) -> Route:
-    """A short grid path from ``start_m`` to ``goal_m`` through free cells, shortcut by line of
-    sight; the exact start and goal replace their cells' centres.
+def coarse_factor(grid: Grid) -> int:
+    """The block edge, in cells, of the coarse grid a search starts on (1: none).
 
-    First A* with the octile heuristic (the shortest grid path), while it has closed fewer than
-    ``astar_budget`` times the straight distance in cells (taken as at least 500); where
-    obstacles leave dead ends in front of the goal (a rigid frame zig-zagging through
-    ``forest``'s rows) A* floods them at several microseconds a cell, so past the budget a
-    breadth-first pass from the goal counts every cell's steps (each cell once, no priority
-    queue) and the path descends those counts from the start (the fewest steps).
+    Grids below :data:`COARSE_MIN_CELLS` are searched directly.  Otherwise the largest factor
+    (2 to 4) whose neighbouring blocks' free cells are less than the ball's diameter apart, so
+    that the coarse grid does not join the two sides of a thin wall (a joined pair only costs a
+    second search, see :func:`find_route`)."""
+    if grid.cells < COARSE_MIN_CELLS:
+        return 1
+    f = int(math.floor((2.0 * grid.radius_m / grid.voxel_m / math.sqrt(3.0) + 1.0) / 2.0))
+    return min(max(f, 2), 4)
+
+
+def find_route(grid: Grid, start_m: np.ndarray, goal_m: np.ndarray, *, astar_budget: float = ASTAR_BUDGET) -> Route:
+    """A short grid path from ``start_m`` to ``goal_m`` through free cells (:func:`grid_path`),
+    shortcut by line of sight; the exact start and goal replace their cells' centres.
 
     Raises
     ------
     NoPassageError
         No free path, naming the cell nearest the goal that a search from the start reached.
     """
-    from morphquad.maps.kernels import astar, bfs_steps, descend, shortcut
+    from morphquad.maps.route_kernels import shortcut
 
-    n = grid.blocked.size
-    s, t = grid.cell_of(start_m), grid.cell_of(goal_m)
-    blocked = grid.blocked.copy()  # the endpoints were checked exactly: their cells are free
-    for c in (s, t):
-        blocked[(c[0] * grid.shape[1] + c[1]) * grid.shape[2] + c[2]] = 0
-    work = np.empty(6 * n, dtype=np.uint8)  # A*: cost | state | parent; breadth-first: steps
-    g, state, parent = work[: 4 * n].view(np.float32), work[4 * n : 5 * n], work[5 * n :]
-    budget = int(astar_budget * max(float(np.linalg.norm(t - s)), 500.0))
-    status, path, visited = astar(blocked, *grid.shape, s, t, budget, state, parent, g)
-    if status != 1:
-        steps = work[: 2 * n].view(np.uint16)
-        reached, _, visited = bfs_steps(blocked, *grid.shape, t, s, steps)
-        if not reached:  # where could the start's side get? (a pass from the start, for the message)
-            _, closest, visited = bfs_steps(blocked, *grid.shape, s, t, steps)
-            at = grid.centre_of(closest[None, :])[0]
-            left = float(np.linalg.norm(at - np.asarray(goal_m)))
-            raise NoPassageError(
-                (float(at[0]), float(at[1]), float(at[2])),
-                f"no passage for the smallest frame (a ball of radius {grid.radius_m:.3f} m on a {grid.voxel_m:g} m "
-                f"grid): the route search from the start stopped at ({at[0]:.2f}, {at[1]:.2f}, {at[2]:.2f}) m, "
-                f"{left:.2f} m from the goal, after visiting {visited} of {n} cells",
-            )
-        path = descend(blocked, *grid.shape, s, t, steps)
-    del work
-    keep = shortcut(blocked, *grid.shape, path)
+    path, explored = grid_path(grid, grid.cell_of(start_m), grid.cell_of(goal_m), astar_budget=astar_budget)
+    keep = shortcut(grid.bits, *grid.shape, path)
     pts = grid.centre_of(path[keep])
     pts[0], pts[-1] = start_m, goal_m
-    return Route(pts, int(visited), int(n))
+    return Route(pts, int(explored), grid.cells)
+
+
+def grid_path(
+    grid: Grid, s: np.ndarray, t: np.ndarray, *, astar_budget: float = ASTAR_BUDGET
+) -> tuple[np.ndarray, int]:
+    """A 26-connected path of free cells from cell ``s`` to cell ``t`` (3,) (both count as free),
+    (k, 3) int64, and the number of cells the searches closed or visited.
+
+    A* with the octile heuristic gives the shortest grid path.  On a large grid
+    (:func:`coarse_factor` ``f > 1``) it runs first on the grid ``f`` times coarser whose block is
+    free when any of its cells is (every fine path has a coarse one: no coarse path, no passage),
+    then on the cells of the blocks within one block of the coarse path: the shortest path in that
+    tube.  Where the tube holds none (the coarse grid joined two cells a wall parts), or A* closes
+    more than ``astar_budget`` times the straight distance in cells (taken as at least 500) at a
+    level, a breadth-first pass from the goal over the whole grid counts every cell's steps and
+    the path descends those counts from the start (the fewest steps; ``astar_budget=0``: only
+    this).
+
+    Raises
+    ------
+    NoPassageError
+        No free path, naming the cell nearest the goal that a search from the start reached.
+    """
+    budget = _budget(astar_budget, s, t)
+    path, explored = None, 0
+    if budget > 0:
+        path, explored = _astar_route(grid, s, t, budget)
+    if path is None:
+        path, visited = _bfs_route(grid, s, t)
+        explored += visited
+    return path, explored
+
+
+def _budget(astar_budget: float, s: np.ndarray, t: np.ndarray) -> int:
+    if astar_budget <= 0:
+        return 0
+    cells = astar_budget * max(float(np.linalg.norm(t - s)), 500.0)
+    return int(min(cells, 2**62))
+
+
+def _astar(bits, shape, s, t, b, blockid, blockcell, budget, slots):
+    """:func:`~morphquad.maps.route_kernels.astar` with work arrays for ``slots`` cells (5 bytes
+    a slot, and an open list grown until it holds the search)."""
+    from morphquad.maps.route_kernels import astar
+
+    g, parent = np.empty(slots, dtype=np.int32), np.empty(slots, dtype=np.uint8)
+    size = max(1 << 16, slots // 8)
+    while True:
+        out = astar(bits, *shape, s, t, b, blockid, blockcell, budget, g, parent, np.empty((2, size), dtype=np.int32))
+        if out[0] != -2:
+            return out
+        size *= 4
+
+
+def _astar_route(grid: Grid, s: np.ndarray, t: np.ndarray, budget: int) -> tuple[np.ndarray | None, int]:
+    """A* (coarse first on a large grid): the cell path, or None when the breadth-first search
+    must decide; the cells closed.  Raises :class:`NoPassageError` when a search proves none."""
+    from morphquad.maps.grid_kernels import coarsen, words_per_column
+    from morphquad.maps.route_kernels import tube_blocks
+
+    f = coarse_factor(grid)
+    whole = np.zeros(1, dtype=np.int32), np.zeros(1, dtype=np.int64)  # no blocks: the whole grid
+    if f == 1:
+        status, path, closed, best = _astar(grid.bits, grid.shape, s, t, 0, *whole, budget, grid.cells)
+        if status == 0:
+            raise _no_passage(grid, grid.centre_of(best[None, :])[0], t, closed, grid.cells, "")
+        return (path if status == 1 else None), closed
+    cbits, cx, cy, cz = coarsen(grid.bits, *grid.shape, f)
+    cs, ct = s // f, t // f
+    cw = words_per_column(cz)
+    for c in (cs, ct):  # the endpoints' cells are free, so are their blocks
+        cbits[(c[0] * cy + c[1]) * cw + (c[2] >> 6)] &= ~np.uint64(1 << int(c[2] & 63))
+    status, cpath, closed, best = _astar(cbits, (cx, cy, cz), cs, ct, 0, *whole, budget, cx * cy * cz)
+    if status == 0:  # the coarse block's centre, inside the bounds
+        at = np.minimum(grid.centre_of(best[None, :] * f + (f - 1) / 2)[0], grid.centre_of(np.array(grid.shape) - 1))
+        raise _no_passage(grid, at, t, closed, cx * cy * cz, f" of its {f}x coarser grid")
+    if status != 1:
+        return None, closed
+    del cbits
+    blockid = np.full(cx * cy * cz, -1, dtype=np.int32)
+    blockcell = tube_blocks(cpath, cx, cy, cz, 1, blockid)
+    status, path, fine, _ = _astar(grid.bits, grid.shape, s, t, f, blockid, blockcell, budget, len(blockcell) * f**3)
+    return (path if status == 1 else None), closed + fine
+
+
+def _bfs_route(grid: Grid, s: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, int]:
+    """The fewest-steps path by a breadth-first pass from the goal, and the cells it visited."""
+    from morphquad.maps.route_kernels import bfs_steps, descend
+
+    steps = np.empty(grid.cells, dtype=np.uint16)
+    reached, _, visited = bfs_steps(grid.bits, *grid.shape, t, s, steps)
+    if not reached:  # where could the start's side get? (a pass from the start, for the message)
+        _, closest, visited = bfs_steps(grid.bits, *grid.shape, s, t, steps)
+        raise _no_passage(grid, grid.centre_of(closest[None, :])[0], t, visited, grid.cells, "")
+    return descend(grid.bits, *grid.shape, s, t, steps), visited
+
+
+def _no_passage(grid: Grid, at: np.ndarray, t: np.ndarray, visited: int, cells: int, level: str) -> NoPassageError:
+    left = float(np.linalg.norm(at - grid.centre_of(t[None, :])[0]))
+    return NoPassageError(
+        (float(at[0]), float(at[1]), float(at[2])),
+        f"no passage for the smallest frame (a ball of radius {grid.radius_m:.3f} m on a {grid.voxel_m:g} m "
+        f"grid): the route search from the start stopped at ({at[0]:.2f}, {at[1]:.2f}, {at[2]:.2f}) m, "
+        f"{left:.2f} m from the goal, after visiting {visited} of the {cells} cells{level}",
+    )
 
 
 @dataclass(frozen=True)
@@ -164,17 +287,15 @@ class PointIndex:
 
     @classmethod
     def build(cls, points_m: np.ndarray, bounds_m: np.ndarray, bucket_m: float = BUCKET_M) -> PointIndex:
-        from morphquad.maps.kernels import bucket_keys
+        from morphquad.maps.grid_kernels import bucket_sort, extent
 
-        lo = np.minimum(points_m.min(axis=0), bounds_m[0]) - 1e-9
-        hi = np.maximum(points_m.max(axis=0), bounds_m[1])
+        pts = np.ascontiguousarray(points_m, dtype=np.float64)
+        p_lo, p_hi = extent(pts)
+        lo = np.minimum(p_lo, bounds_m[0]) - 1e-9
+        hi = np.maximum(p_hi, bounds_m[1])
         dims = np.maximum(np.ceil((hi - lo) / bucket_m).astype(np.int64), 1)
-        keys = bucket_keys(points_m, lo, float(bucket_m), dims)
-        order = np.argsort(keys, kind="stable")
-        counts = np.bincount(keys, minlength=int(np.prod(dims)))
-        starts = np.zeros(len(counts) + 1, dtype=np.int64)
-        np.cumsum(counts, out=starts[1:])
-        return cls(np.ascontiguousarray(points_m[order]), starts, lo, float(bucket_m), dims)
+        pts, starts = bucket_sort(pts, lo, float(bucket_m), dims)
+        return cls(pts, starts, lo, float(bucket_m), dims)
 
     def in_box(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """The points inside the box [lo, hi], (m, 3)."""
