@@ -75,10 +75,11 @@ def test_no_passage_names_where_the_search_stopped():
 
 
 def test_the_astar_and_breadth_first_routes_agree_in_length():
+    """Without the pad: the shortest grid path and the fewest-steps one, both shortcut."""
     spec = _wall_map(0.30)
     g = clearance_grid(spec, 0.2, "t")
-    a = find_route(g, START + [0, 0.6, 0.5], GOAL - [0, 0.6, 0.5])
-    b = find_route(g, START + [0, 0.6, 0.5], GOAL - [0, 0.6, 0.5], astar_budget=0)
+    a = find_route(g, START + [0, 0.6, 0.5], GOAL - [0, 0.6, 0.5], pad_m=0.0)
+    b = find_route(g, START + [0, 0.6, 0.5], GOAL - [0, 0.6, 0.5], astar_budget=0, pad_m=0.0)
     length = [np.linalg.norm(np.diff(r.points_m, axis=0), axis=1).sum() for r in (a, b)]
     assert length[1] == pytest.approx(length[0], rel=0.05)
 
@@ -102,7 +103,7 @@ def test_bad_start_is_refused_before_any_search(where, message):
 
 def test_grid_above_the_memory_cap_names_the_size():
     spec = dataclasses.replace(_wall_map(0.3, voxel=0.01), max_grid_bytes=16 << 20)  # 400 x 200 x 200 cells
-    with pytest.raises(MapInputError, match=r"map.voxel_m: .* would need 34 MiB .* cap of 16 MiB \(map.max_grid_mb\)"):
+    with pytest.raises(MapInputError, match=r"map.voxel_m: .* would need 44 MiB .* cap of 16 MiB \(map.max_grid_mb\)"):
         build_corridor(spec, START, GOAL, arm_length_m=0.11, frame_margin_m=0.0, thickness_m=0.0, clearance_m=0.02)
 
 

@@ -15,9 +15,10 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from morphquad.errors import NoPassageError
+from morphquad.errors import NoPassageError, OptionsError
 from morphquad.maps import grid as grid_mod
-from morphquad.maps.grid import Grid, clearance_grid, coarse_factor, grid_path
+from morphquad.maps.grid import Grid, clearance_grid, coarse_factor, find_route, grid_path
+from morphquad.maps.grid_kernels import near_band, unpack
 from morphquad.maps.spec import MapSpec
 
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -37,8 +38,9 @@ def make_grid(blocked: np.ndarray, radius_cells: float = 1.0) -> Grid:
     return Grid(np.zeros(3), 1.0, tuple(int(n) for n in blocked.shape), pack(blocked), float(radius_cells))
 
 
-def free_graph(free: np.ndarray):
-    """The 26-connected graph of the free cells (csr, weights 1, sqrt 2, sqrt 3), C-order ids."""
+def free_graph(free: np.ndarray, near: np.ndarray | None = None, near_cost: float = 1.0):
+    """The 26-connected graph of the free cells (csr, weights 1, sqrt 2, sqrt 3, times
+    ``near_cost`` into a cell of ``near``), C-order ids."""
     shape = free.shape
     ids = np.arange(free.size).reshape(shape)
     rows, cols, w = [], [], []
@@ -48,7 +50,10 @@ def free_graph(free: np.ndarray):
         ok = free[src] & free[dst]
         rows.append(ids[src][ok])
         cols.append(ids[dst][ok])
-        w.append(np.full(ok.sum(), math.sqrt(np.abs(m).sum())))
+        step = np.full(ok.sum(), math.sqrt(np.abs(m).sum()))
+        if near is not None:
+            step = np.where(near[dst][ok], step * near_cost, step)
+        w.append(step)
     r, c, v = np.concatenate(rows), np.concatenate(cols), np.concatenate(w)
     return coo_matrix((v, (r, c)), shape=(free.size, free.size)).tocsr()
 
@@ -90,55 +95,54 @@ def shortest(blocked, s, t) -> float:
     return float(d[ids(tuple(t), blocked.shape)])
 
 
+def searched(case, g: Grid | None = None, **kw):
+    """The search's path (checked: free cells, 26-connected, s to t) and the free cells (the
+    endpoints free); the path is None where no passage exists, after checking that the search
+    says so, naming where it stopped."""
+    blocked, s, t = case
+    free = ~blocked
+    free[tuple(s)] = free[tuple(t)] = True
+    g = make_grid(blocked) if g is None else g
+    if not reachable(blocked, s, t):
+        with pytest.raises(NoPassageError, match="stopped at"):
+            grid_path(g, s, t, **kw)
+        return None, free
+    path, _ = grid_path(g, s, t, **kw)
+    check_path(path, free, s, t)
+    return path, free
+
+
 @SETTINGS
 @given(grids())
 def test_astar_finds_a_shortest_path_exactly_when_one_exists(case):
     blocked, s, t = case
-    free = ~blocked
-    free[tuple(s)] = free[tuple(t)] = True
-    g = make_grid(blocked)
-    assert coarse_factor(g) == 1
-    if not reachable(blocked, s, t):
-        with pytest.raises(NoPassageError, match="stopped at"):
-            grid_path(g, s, t)
-        return
-    path, _ = grid_path(g, s, t)
-    length = check_path(path, free, s, t)
-    assert length == pytest.approx(shortest(blocked, s, t), rel=1e-3, abs=1e-9)  # integer costs: 2e-4 per move
+    assert coarse_factor(make_grid(blocked)) == 1
+    path, free = searched(case)
+    if path is not None:
+        length = check_path(path, free, s, t)
+        assert length == pytest.approx(shortest(blocked, s, t), rel=1e-3, abs=1e-9)  # integer costs: 2e-4 a move
 
 
 @SETTINGS
 @given(grids(max_n=16), st.sampled_from([1.0, 3.0, 5.0, 7.0]))
 def test_coarse_to_fine_finds_a_path_exactly_when_one_exists(monkeypatch_case, radius_cells):
     blocked, s, t = monkeypatch_case
-    free = ~blocked
-    free[tuple(s)] = free[tuple(t)] = True
     g = make_grid(blocked, radius_cells)
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(grid_mod, "COARSE_MIN_CELLS", 0)
         assert coarse_factor(g) == {1.0: 2, 3.0: 2, 5.0: 3, 7.0: 4}[radius_cells]
-        if not reachable(blocked, s, t):
-            with pytest.raises(NoPassageError, match="stopped at"):
-                grid_path(g, s, t)
-            return
-        path, _ = grid_path(g, s, t)
-    length = check_path(path, free, s, t)
-    assert length >= shortest(blocked, s, t) * (1 - 1e-3) - 1e-9
+        path, free = searched(monkeypatch_case, g)
+    if path is not None:
+        assert check_path(path, free, s, t) >= shortest(blocked, s, t) * (1 - 1e-3) - 1e-9
 
 
 @SETTINGS
 @given(grids())
 def test_breadth_first_finds_a_fewest_steps_path_exactly_when_one_exists(case):
     blocked, s, t = case
-    free = ~blocked
-    free[tuple(s)] = free[tuple(t)] = True
-    g = make_grid(blocked)
-    if not reachable(blocked, s, t):
-        with pytest.raises(NoPassageError, match="stopped at"):
-            grid_path(g, s, t, astar_budget=0)
+    path, free = searched(case, astar_budget=0)
+    if path is None:
         return
-    path, _ = grid_path(g, s, t, astar_budget=0)
-    check_path(path, free, s, t)
     unit = free_graph(free)
     unit.data[:] = 1.0
     ids = np.ravel_multi_index
@@ -191,3 +195,70 @@ def test_clearance_grid_equals_brute_force_dilation(case):
     got = g.blocked.astype(bool)
     tie = (np.abs(d - radius) < 1e-9) | (np.abs(face - radius) < 1e-9)
     np.testing.assert_array_equal(got[~tie], want[~tie])
+
+
+def ball(reach: float) -> np.ndarray:
+    p = int(math.floor(reach + 1e-9))
+    o = np.arange(-p, p + 1)
+    d2 = o[:, None, None] ** 2 + o[None, :, None] ** 2 + o[None, None, :] ** 2
+    return d2 <= reach * reach + 1e-9
+
+
+@SETTINGS
+@given(grids(max_n=10), st.sampled_from([63, 64, 65, 130]), st.floats(0.0, 4.0))
+def test_near_band_is_the_grid_dilated_by_a_ball(case, nz, reach):
+    blocked, _, _ = case
+    rng = np.random.default_rng(int(blocked.sum()))
+    blocked = rng.random((blocked.shape[0], blocked.shape[1], nz)) < 0.02
+    got = unpack(near_band(pack(blocked), *blocked.shape, reach), *blocked.shape).reshape(blocked.shape)
+    want = ndimage.binary_dilation(blocked, structure=ball(reach)) | blocked
+    np.testing.assert_array_equal(got.astype(bool), want)
+
+
+@SETTINGS
+@given(grids(), st.floats(0.0, 0.5), st.sampled_from([1.5, 4.0, 16.0]))
+def test_astar_with_a_near_band_finds_a_cheapest_path_exactly_when_one_exists(case, density, cost):
+    """Steps into the band cost ``cost`` times more: the path's cost is Dijkstra's on those weights
+    (a passage inside the band is still found)."""
+    blocked, s, t = case
+    rng = np.random.default_rng(int(blocked.size + blocked.sum()))
+    near = rng.random(blocked.shape) < density
+    path, free = searched(case, near=pack(near), near_cost=cost)
+    if path is None:
+        return
+    steps = np.sqrt((np.diff(path, axis=0) ** 2).sum(axis=1))
+    got = float((steps * np.where(near[tuple(path[1:].T)], cost, 1.0)).sum())
+    ids = np.ravel_multi_index
+    want = dijkstra(free_graph(free, near, cost), indices=ids(tuple(s), blocked.shape))[ids(tuple(t), blocked.shape)]
+    assert got == pytest.approx(want, rel=1e-3)
+
+
+def _pillar_map() -> MapSpec:
+    z = np.arange(0.0, 2.01, 0.02)
+    pts = np.column_stack([np.full_like(z, 3.0), np.full_like(z, 3.0), z])
+    return MapSpec(points_m=pts, bounds_m=np.array([[0.0, 0.0, 0.0], [6.0, 6.0, 2.0]]), voxel_m=0.1, spacing_m=0.02)
+
+
+def _nearest_to_axis(route: np.ndarray) -> float:
+    u = np.linspace(0.0, 1.0, 200)[:, None, None]
+    seg = route[None, :-1] + u * (route[None, 1:] - route[None, :-1])
+    return float(np.hypot(seg[..., 0] - 3.0, seg[..., 1] - 3.0).min())
+
+
+def test_the_route_keeps_the_pad_from_an_obstacle_it_can_go_round():
+    """A pillar on the straight line: the shortest route grazes the ball's radius, the padded one
+    keeps (nearly: the grid's half diagonal) the pad more, shortcut included."""
+    spec = _pillar_map()
+    g = clearance_grid(spec, 0.2, "t")
+    start, goal = np.array([0.5, 3.0, 1.0]), np.array([5.5, 3.0, 1.0])
+    tight = find_route(g, start, goal, pad_m=0.0).points_m
+    padded = find_route(g, start, goal, pad_m=0.5).points_m
+    assert 0.2 - 0.1 <= _nearest_to_axis(tight) < 0.35
+    assert _nearest_to_axis(padded) >= 0.2 + 0.5 - 0.1
+    np.testing.assert_array_equal(padded[[0, -1]], [start, goal])
+
+
+def test_a_bad_route_pad_is_refused():
+    g = clearance_grid(_pillar_map(), 0.2, "t")
+    with pytest.raises(OptionsError, match="pad_m"):
+        find_route(g, np.array([0.5, 3.0, 1.0]), np.array([5.5, 3.0, 1.0]), pad_m=-0.1)

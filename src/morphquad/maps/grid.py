@@ -3,7 +3,9 @@ bucket index of the raw points.
 
 Front end: A* (coarse to fine on a large grid, :func:`find_route`) over the cells whose centre
 is at least the smallest frame's radius + margin from every raw point, then a greedy
-line-of-sight shortcut.  A grid search rather than OMPL's RRT* (whose wheel installs here): it is
+line-of-sight shortcut; a step nearer than the frame's ball + :data:`ROUTE_PAD_M` to an
+obstacle costs :data:`ROUTE_NEAR_COST` times more, so the route keeps to the middle of a wide
+passage and still threads a narrow one.  A grid search rather than OMPL's RRT* (whose wheel installs here): it is
 deterministic (the same map gives the same route, so plans repeat bit for bit), complete at the
 grid's resolution (no passage is an answer, with the place where the search stopped), and its
 cost is bounded by the grid, which the memory cap checks before anything is allocated.  The grid
@@ -17,15 +19,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphquad.errors import MapInputError, NoPassageError
+from morphquad.errors import MapInputError, NoPassageError, OptionsError
 from morphquad.maps.spec import MapSpec
 
 ASTAR_BUDGET = math.inf
 """A* may close this many cells per cell of the straight start-goal distance (at least 500 cells
 of it) at each level before the breadth-first search takes over (:func:`find_route`; 0:
 breadth-first only)."""
+NO_BAND = np.zeros(0, dtype=np.uint64)
+NO_BAND.flags.writeable = False
+"""An empty near band (every step at its plain cost)."""
 BUCKET_M = 0.5
 """Edge of the raw points' index buckets, m."""
+ROUTE_PAD_M = 0.3
+"""The route keeps this much more than the frame's ball from the obstacles where the detour is
+worth it (:func:`find_route`), m."""
+ROUTE_NEAR_COST = 2.0
+"""Step cost, per voxel, of the route inside the ``ROUTE_PAD_M`` band (1 outside it)."""
 COARSE_MIN_CELLS = 1 << 21
 """Grids of at least this many cells are searched coarse first (:func:`coarse_factor`)."""
 
@@ -80,15 +90,15 @@ def grid_shape(spec: MapSpec) -> tuple[int, int, int]:
 
 
 def search_bytes(shape: tuple[int, int, int]) -> int:
-    """Memory the grid and its route search take at most, bytes: the bit-packed grid (1/8 byte a
-    cell) and the larger of the A* work and a breadth-first fallback's step counts (2 bytes a
-    cell).  A* takes 5 bytes a searched cell and 1 for its open list, on the whole grid below
-    :data:`COARSE_MIN_CELLS`; above, on a grid at least 8 times coarser, with the tube's block
-    ids (4 more bytes a coarse cell)."""
+    """Memory the grid and its route search take at most, bytes: the bit-packed grid and four
+    more of its size for the near band (1/8 byte a cell each), and the larger of the A* work
+    and a breadth-first fallback's step counts (2 bytes a cell).  A* takes 5 bytes a searched
+    cell and 1 for its open list, on the whole grid below :data:`COARSE_MIN_CELLS`; above, on a
+    grid at least 8 times coarser, with the tube's block ids (4 more bytes a coarse cell)."""
     cells = shape[0] * shape[1] * shape[2]
     bits = 8 * shape[0] * shape[1] * ((shape[2] + 63) // 64)
     astar = 6 * cells if cells < COARSE_MIN_CELLS else 10 * -(-cells // 8)
-    return bits + max(astar, 2 * cells) + (1 << 20)  # + the open lists' and queues' first blocks
+    return 5 * bits + max(astar, 2 * cells) + (1 << 20)  # + the open lists' and queues' first blocks
 
 
 def check_grid_size(spec: MapSpec, source: str) -> tuple[int, int, int]:
@@ -151,31 +161,62 @@ def coarse_factor(grid: Grid) -> int:
     return min(max(f, 2), 4)
 
 
-def find_route(grid: Grid, start_m: np.ndarray, goal_m: np.ndarray, *, astar_budget: float = ASTAR_BUDGET) -> Route:
+def find_route(
+    grid: Grid,
+    start_m: np.ndarray,
+    goal_m: np.ndarray,
+    *,
+    astar_budget: float = ASTAR_BUDGET,
+    pad_m: float = ROUTE_PAD_M,
+    near_cost: float = ROUTE_NEAR_COST,
+) -> Route:
     """A short grid path from ``start_m`` to ``goal_m`` through free cells (:func:`grid_path`),
     shortcut by line of sight; the exact start and goal replace their cells' centres.
+
+    Steps into the cells whose centre lies within ``pad_m`` of a blocked cell's (the *near*
+    band, :func:`~morphquad.maps.grid_kernels.near_band`) cost ``near_cost`` times more, and a
+    shortcut runs no longer through the band than the path it replaces (plus half a voxel):
+    the route keeps ``pad_m`` more from the obstacles where that costs less than ``near_cost``
+    times the length it would run near them.  ``pad_m = 0`` or ``near_cost = 1``: the shortest
+    grid path.
 
     Raises
     ------
     NoPassageError
         No free path, naming the cell nearest the goal that a search from the start reached.
+    OptionsError
+        ``pad_m`` outside [0, 5] m or ``near_cost`` outside [1, 16].
     """
+    from morphquad.maps.grid_kernels import near_band
     from morphquad.maps.route_kernels import shortcut
 
-    path, explored = grid_path(grid, grid.cell_of(start_m), grid.cell_of(goal_m), astar_budget=astar_budget)
-    keep = shortcut(grid.bits, *grid.shape, path)
+    if not (0.0 <= pad_m <= 5.0 and 1.0 <= near_cost <= 16.0):
+        raise OptionsError(f"route pad_m must be in [0, 5] m and near_cost in [1, 16], got {pad_m}, {near_cost}")
+    near = NO_BAND
+    if pad_m > 0 and near_cost > 1:
+        near = near_band(grid.bits, *grid.shape, pad_m / grid.voxel_m)
+    s, t = grid.cell_of(start_m), grid.cell_of(goal_m)
+    path, explored = grid_path(grid, s, t, astar_budget=astar_budget, near=near, near_cost=near_cost)
+    keep = shortcut(grid.bits, near, *grid.shape, path, 0.5)
     pts = grid.centre_of(path[keep])
     pts[0], pts[-1] = start_m, goal_m
     return Route(pts, int(explored), grid.cells)
 
 
 def grid_path(
-    grid: Grid, s: np.ndarray, t: np.ndarray, *, astar_budget: float = ASTAR_BUDGET
+    grid: Grid,
+    s: np.ndarray,
+    t: np.ndarray,
+    *,
+    astar_budget: float = ASTAR_BUDGET,
+    near: np.ndarray | None = None,
+    near_cost: float = 1.0,
 ) -> tuple[np.ndarray, int]:
     """A 26-connected path of free cells from cell ``s`` to cell ``t`` (3,) (both count as free),
     (k, 3) int64, and the number of cells the searches closed or visited.
 
-    A* with the octile heuristic gives the shortest grid path.  On a large grid
+    A* with the octile heuristic gives the shortest grid path, a move into a cell set in
+    ``near`` (bit-packed as the grid) costing ``near_cost`` times more.  On a large grid
     (:func:`coarse_factor` ``f > 1``) it runs first on the grid ``f`` times coarser whose block is
     free when any of its cells is (every fine path has a coarse one: no coarse path, no passage),
     then on the cells of the blocks within one block of the coarse path: the shortest path in that
@@ -190,10 +231,15 @@ def grid_path(
     NoPassageError
         No free path, naming the cell nearest the goal that a search from the start reached.
     """
+    from morphquad.maps.route_kernels import STEP_COSTS
+
     budget = _budget(astar_budget, s, t)
+    band = NO_BAND if near is None else near
+    plain = _move_costs(STEP_COSTS, 1.0)
+    costs = _move_costs(STEP_COSTS, near_cost) if band.size else plain
     path, explored = None, 0
     if budget > 0:
-        path, explored = _astar_route(grid, s, t, budget)
+        path, explored = _astar_route(grid, s, t, budget, band, costs)
     if path is None:
         path, visited = _bfs_route(grid, s, t)
         explored += visited
@@ -207,7 +253,16 @@ def _budget(astar_budget: float, s: np.ndarray, t: np.ndarray) -> int:
     return int(min(cells, 2**62))
 
 
-def _astar(bits, shape, s, t, b, blockid, blockcell, budget, slots):
+def _move_costs(step_costs: tuple[int, int, int], factor: float) -> np.ndarray:
+    """The 26 moves' integer costs (route_kernels.neighbours' order), times ``factor``."""
+    from morphquad.maps.route_kernels import neighbours
+
+    off, _ = neighbours()
+    kind = np.abs(off).sum(axis=1) - 1
+    return np.round(np.asarray(step_costs, dtype=float)[kind] * factor).astype(np.int64)
+
+
+def _astar(bits, near, costs, shape, s, t, b, blockid, blockcell, budget, slots):
     """:func:`~morphquad.maps.route_kernels.astar` with work arrays for ``slots`` cells (5 bytes
     a slot, and an open list grown until it holds the search)."""
     from morphquad.maps.route_kernels import astar
@@ -215,13 +270,16 @@ def _astar(bits, shape, s, t, b, blockid, blockcell, budget, slots):
     g, parent = np.empty(slots, dtype=np.int32), np.empty(slots, dtype=np.uint8)
     size = max(1 << 16, slots // 8)
     while True:
-        out = astar(bits, *shape, s, t, b, blockid, blockcell, budget, g, parent, np.empty((2, size), dtype=np.int32))
+        pool = np.empty((2, size), dtype=np.int32)
+        out = astar(bits, near, costs, *shape, s, t, b, blockid, blockcell, budget, g, parent, pool)
         if out[0] != -2:
             return out
         size *= 4
 
 
-def _astar_route(grid: Grid, s: np.ndarray, t: np.ndarray, budget: int) -> tuple[np.ndarray | None, int]:
+def _astar_route(
+    grid: Grid, s: np.ndarray, t: np.ndarray, budget: int, near: np.ndarray, costs: np.ndarray
+) -> tuple[np.ndarray | None, int]:
     """A* (coarse first on a large grid): the cell path, or None when the breadth-first search
     must decide; the cells closed.  Raises :class:`NoPassageError` when a search proves none."""
     from morphquad.maps.grid_kernels import coarsen, words_per_column
@@ -230,7 +288,7 @@ def _astar_route(grid: Grid, s: np.ndarray, t: np.ndarray, budget: int) -> tuple
     f = coarse_factor(grid)
     whole = np.zeros(1, dtype=np.int32), np.zeros(1, dtype=np.int64)  # no blocks: the whole grid
     if f == 1:
-        status, path, closed, best = _astar(grid.bits, grid.shape, s, t, 0, *whole, budget, grid.cells)
+        status, path, closed, best = _astar(grid.bits, near, costs, grid.shape, s, t, 0, *whole, budget, grid.cells)
         if status == 0:
             raise _no_passage(grid, grid.centre_of(best[None, :])[0], t, closed, grid.cells, "")
         return (path if status == 1 else None), closed
@@ -239,16 +297,18 @@ def _astar_route(grid: Grid, s: np.ndarray, t: np.ndarray, budget: int) -> tuple
     cw = words_per_column(cz)
     for c in (cs, ct):  # the endpoints' cells are free, so are their blocks
         cbits[(c[0] * cy + c[1]) * cw + (c[2] >> 6)] &= ~np.uint64(1 << int(c[2] & 63))
-    status, cpath, closed, best = _astar(cbits, (cx, cy, cz), cs, ct, 0, *whole, budget, cx * cy * cz)
+    cnear = coarsen(near, *grid.shape, f)[0] if near.size else NO_BAND  # every cell near (or blocked)
+    status, cpath, closed, best = _astar(cbits, cnear, costs, (cx, cy, cz), cs, ct, 0, *whole, budget, cx * cy * cz)
     if status == 0:  # the coarse block's centre, inside the bounds
         at = np.minimum(grid.centre_of(best[None, :] * f + (f - 1) / 2)[0], grid.centre_of(np.array(grid.shape) - 1))
         raise _no_passage(grid, at, t, closed, cx * cy * cz, f" of its {f}x coarser grid")
     if status != 1:
         return None, closed
-    del cbits
+    del cbits, cnear
     blockid = np.full(cx * cy * cz, -1, dtype=np.int32)
     blockcell = tube_blocks(cpath, cx, cy, cz, 1, blockid)
-    status, path, fine, _ = _astar(grid.bits, grid.shape, s, t, f, blockid, blockcell, budget, len(blockcell) * f**3)
+    slots = len(blockcell) * f**3
+    status, path, fine, _ = _astar(grid.bits, near, costs, grid.shape, s, t, f, blockid, blockcell, budget, slots)
     return (path if status == 1 else None), closed + fine
 
 

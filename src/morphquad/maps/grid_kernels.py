@@ -172,3 +172,55 @@ def unpack(bits, nx, ny, nz):
         for k in range(nz):
             out[c * nz + k] = (bits[c * w + (k >> 6)] >> np.uint64(k & 63)) & np.uint64(1)
     return out
+
+
+@numba.njit(cache=True)
+def _spread_z(src, ncol, w, nz, out):
+    """``out`` = ``src`` with every set bit spread one cell up and one down its column."""
+    rem = nz & 63
+    top = ONES if rem == 0 else (np.uint64(1) << np.uint64(rem)) - np.uint64(1)
+    one, last = np.uint64(1), np.uint64(63)
+    for c in range(ncol):
+        base = c * w
+        for q in range(w):
+            x = src[base + q]
+            v = x | (x << one) | (x >> one)
+            if q > 0:
+                v |= src[base + q - 1] >> last
+            if q < w - 1:
+                v |= src[base + q + 1] << last
+            out[base + q] = v
+        out[base + w - 1] &= top
+
+
+@numba.njit(cache=True)
+def near_band(bits, nx, ny, nz, reach):
+    """The cells whose centre lies within ``reach`` cells of a blocked cell's centre (the blocked
+    ones included): the grid dilated by a ball of radius ``reach``, bit-packed alike.
+
+    Per column offset ``(di, dj)`` of the ball's disc, the source column spread along z by
+    ``floor(sqrt(reach^2 - di^2 - dj^2))`` cells is OR-ed in; the spreads are made one cell at a
+    time, so three grids' words are held at once."""
+    w = words_per_column(nz)
+    p = int(math.floor(reach + 1e-9))
+    ncol = nx * ny
+    level = bits.copy()
+    spare = np.empty_like(bits)
+    out = np.zeros_like(bits)
+    r2 = reach * reach + 1e-9
+    for h in range(p + 1):
+        if h > 0:
+            _spread_z(level, ncol, w, nz, spare)
+            level, spare = spare, level
+        for di in range(-p, p + 1):
+            for dj in range(-p, p + 1):
+                rest = r2 - di * di - dj * dj
+                if rest < 0.0 or int(math.floor(math.sqrt(rest))) != h:
+                    continue
+                for i in range(max(0, -di), min(nx, nx - di)):
+                    for j in range(max(0, -dj), min(ny, ny - dj)):
+                        a = (i * ny + j) * w
+                        b = ((i + di) * ny + j + dj) * w
+                        for q in range(w):
+                            out[a + q] |= level[b + q]
+    return out

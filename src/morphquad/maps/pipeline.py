@@ -18,6 +18,7 @@ import numpy as np
 from morphquad.maps.corridor import CorridorOptions, Polytope, cover, shortcut
 from morphquad.maps.grid import (
     ASTAR_BUDGET,
+    ROUTE_PAD_M,
     PointIndex,
     ball_radius_m,
     check_endpoint,
@@ -90,9 +91,12 @@ def build_corridor(
     options: CorridorOptions | None = None,
     source: str = "map",
     astar_budget: float = ASTAR_BUDGET,
+    route_pad_m: float = ROUTE_PAD_M,
 ) -> Corridor:
     """Index, grid, route and corridor for a frame of arm ``arm_length_m`` (the shortest one a
-    morphing vehicle reaches) from ``start_m`` to ``goal_m`` (3,).
+    morphing vehicle reaches) from ``start_m`` to ``goal_m`` (3,); the route keeps
+    ``route_pad_m`` more from the obstacles where the detour is worth it
+    (:func:`~morphquad.maps.grid.find_route`).
 
     Raises
     ------
@@ -111,7 +115,9 @@ def build_corridor(
     t1 = time.perf_counter()
     grid = clearance_grid(spec, radius, source)
     t2 = time.perf_counter()
-    route = find_route(grid, np.asarray(start_m, float), np.asarray(goal_m, float), astar_budget=astar_budget)
+    route = find_route(
+        grid, np.asarray(start_m, float), np.asarray(goal_m, float), astar_budget=astar_budget, pad_m=route_pad_m
+    )
     del grid
     t3 = time.perf_counter()
     # faces at least the frame's ball from the seed where the points allow (the route itself may

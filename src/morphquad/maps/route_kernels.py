@@ -6,9 +6,12 @@ Grids are bit-packed as in :mod:`morphquad.maps.grid_kernels`.  Moves are 26-con
 costs 1, sqrt 2 and sqrt 3 voxels, held as integers in 1/1024 voxel (:data:`STEP_COSTS`, rounded
 to within 2e-4): with the octile heuristic on the same integers (the grid distance without
 obstacles: consistent) the search pops cells in order of an integer key, so its open list is a
-ring of buckets with one doubly linked list each (push, pop and decrease-key in constant time)
-instead of a binary heap.  Work arrays are indexed by *slot*: the cell's index in the whole grid,
-or for a block search ``id * b^3 + (i % b, j % b, k % b)`` of the cell's block ``id``.
+ring of buckets with one linked list each (push and pop in constant time; an improved cell gets
+a new entry) instead of a binary heap.  A move into a cell of the *near* band (bit-packed alike)
+may cost more (``near_cost`` (26,), at least the plain costs, so the heuristic stays
+consistent): the search then keeps off obstacles where the detour is worth it.  Work arrays are
+indexed by *slot*: the cell's index in the whole grid, or for a block search
+``id * b^3 + (i % b, j % b, k % b)`` of the cell's block ``id``.
 """
 
 from __future__ import annotations
@@ -25,8 +28,6 @@ C1, C2, C3 = 1024, 1448, 1774
 STEP_COSTS = (C1, C2, C3)
 """Integer costs of a face, edge and corner move: 1, sqrt 2, sqrt 3 voxels in 1/1024 voxel."""
 UNIT = 1024
-N_BUCKETS = 4096
-"""Ring of key buckets: a move raises the key by at most 2 * C3 < N_BUCKETS (consistent heuristic)."""
 CLOSED = np.uint8(128)
 START_DIR = 26
 UNREACHED = 65535
@@ -76,11 +77,23 @@ def _slot(i, j, k, ny, nz, b, dv, md, blockid, by, bz):
 
 
 @numba.njit(cache=True)
-def astar(bits, nx, ny, nz, start, goal, b, blockid, blockcell, budget, g, parent, pool):
+def ring_size(near_cost):
+    """Buckets of the open list's ring: a power of two above the largest key rise of one move
+    (its cost plus C3, the heuristic's largest rise)."""
+    n = 1
+    while n <= near_cost.max() + C3 + C3:
+        n <<= 1
+    return n
+
+
+@numba.njit(cache=True)
+def astar(bits, near, near_cost, nx, ny, nz, start, goal, b, blockid, blockcell, budget, g, parent, pool):
     """A* from cell ``start`` to cell ``goal`` (3,) over the free cells (26-connected, integer
     costs, octile heuristic: the shortest grid path; ties go to the cell pushed last); the goal
-    counts as free.  With ``b > 0`` only the cells of the blocks ``blockid[block] >= 0`` (the
-    grid cut in b x b x b blocks, C order; ``blockcell[id]`` the block of each id) are searched.
+    counts as free.  A move into a cell set in ``near`` (bit-packed, or of size 0: none) costs
+    ``near_cost[d]`` instead of the plain cost.  With ``b > 0`` only the cells of the blocks
+    ``blockid[block] >= 0`` (the grid cut in b x b x b blocks, C order; ``blockcell[id]`` the
+    block of each id) are searched.
     Gives up after closing ``budget`` cells.
 
     g (slots,) int32 and parent (slots,) uint8 are work arrays; pool (2, m) int32 holds the open
@@ -101,7 +114,10 @@ def astar(bits, nx, ny, nz, start, goal, b, blockid, blockcell, budget, g, paren
     bz = (nz + b - 1) // b if b > 0 else 1
     g[:] = -1
     parent[:] = 0
-    head = np.full(N_BUCKETS, -1, dtype=np.int32)
+    soft = near.shape[0] > 0
+    nb = ring_size(near_cost)
+    mask = nb - 1
+    head = np.full(nb, -1, dtype=np.int32)
     gi, gj, gk = goal[0], goal[1], goal[2]
     s = _slot(start[0], start[1], start[2], ny, nz, b, dv, md, blockid, by, bz)
     t = _slot(gi, gj, gk, ny, nz, b, dv, md, blockid, by, bz)
@@ -113,12 +129,12 @@ def astar(bits, nx, ny, nz, start, goal, b, blockid, blockcell, budget, g, paren
     best_h = cur
     g[s], parent[s] = 0, START_DIR
     pool[0, 0], pool[1, 0] = s, -1
-    head[cur & (N_BUCKETS - 1)] = 0
+    head[cur & mask] = 0
     used, free, count = 1, -1, 1
     closed, status = 0, 0
     w = words_per_column(nz)
     while count > 0:
-        bk = cur & (N_BUCKETS - 1)
+        bk = cur & mask
         e = head[bk]
         if e < 0:
             cur += 1
@@ -144,7 +160,7 @@ def astar(bits, nx, ny, nz, start, goal, b, blockid, blockcell, budget, g, paren
         if c == t:
             status = 1
             break
-        if closed >= budget or cur > 2**31 - 2**13:
+        if closed >= budget or cur > 2**31 - 2 * nb:
             status = -1
             break
         for d in range(26):
@@ -162,7 +178,7 @@ def astar(bits, nx, ny, nz, start, goal, b, blockid, blockcell, budget, g, paren
                 m = (bid * b + md[i]) * b * b + md[j] * b + md[k]
             if parent[m] & CLOSED:
                 continue
-            gm = gc + cost[d]
+            gm = gc + (near_cost[d] if soft and is_blocked(near, ny, w, i, j, k) else cost[d])
             if g[m] >= 0 and gm >= g[m]:
                 continue
             if free < 0:
@@ -173,7 +189,7 @@ def astar(bits, nx, ny, nz, start, goal, b, blockid, blockcell, budget, g, paren
                 used += 1
             g[m] = gm
             parent[m] = d
-            fb = (gm + octile(i - gi, j - gj, k - gk)) & (N_BUCKETS - 1)
+            fb = (gm + octile(i - gi, j - gj, k - gk)) & mask
             e = free
             free = pool[1, e]
             pool[0, e], pool[1, e] = m, head[fb]
@@ -324,41 +340,57 @@ def descend(bits, nx, ny, nz, start, goal, steps):
 
 
 @numba.njit(cache=True)
-def visible(bits, nx, ny, nz, a, b, e0, e1):
-    """True when every cell the segment between cells ``a`` and ``b`` (3,) int crosses (sampled
-    every quarter voxel, nearest cell) is free; the cells of index ``e0`` and ``e1`` (C order)
+def visible(bits, near, nx, ny, nz, a, b, e0, e1):
+    """The length, in voxels, of the segment between cells ``a`` and ``b`` (3,) int that runs
+    through cells set in ``near`` (size 0: none), or -1 when a cell it crosses is blocked.
+    Sampled every quarter voxel (nearest cell); the cells of index ``e0`` and ``e1`` (C order)
     count as free."""
     w = words_per_column(nz)
+    soft = near.shape[0] > 0
     d = math.sqrt((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2 + (b[2] - a[2]) ** 2)
     steps = max(1, int(math.ceil(d * 4.0)))
+    inside = 0
     for s in range(steps + 1):
         t = s / steps
         i = int(math.floor(a[0] + t * (b[0] - a[0]) + 0.5))
         j = int(math.floor(a[1] + t * (b[1] - a[1]) + 0.5))
         k = int(math.floor(a[2] + t * (b[2] - a[2]) + 0.5))
         if i < 0 or j < 0 or k < 0 or i >= nx or j >= ny or k >= nz:
-            return False
+            return -1.0
         c = (i * ny + j) * nz + k
-        if c != e0 and c != e1 and is_blocked(bits, ny, w, i, j, k):
-            return False
-    return True
+        if c == e0 or c == e1:
+            continue
+        if is_blocked(bits, ny, w, i, j, k):
+            return -1.0
+        if soft and is_blocked(near, ny, w, i, j, k):
+            inside += 1
+    return inside * d / (steps + 1)
 
 
 @numba.njit(cache=True)
-def shortcut(bits, nx, ny, nz, path):
+def shortcut(bits, near, nx, ny, nz, path, slack):
     """Indices into ``path`` (k, 3) of a greedy line-of-sight shortcut: from each kept cell, the
-    farthest later cell still in sight (the path's first and last cells count as free)."""
+    farthest later cell in sight whose segment runs no longer through the ``near`` band
+    (:func:`visible`) than the stretch of path it replaces, plus ``slack`` voxels (the path's
+    first and last cells count as free)."""
     k = path.shape[0]
+    w = words_per_column(nz)
     e0 = (path[0, 0] * ny + path[0, 1]) * nz + path[0, 2]
     e1 = (path[k - 1, 0] * ny + path[k - 1, 1]) * nz + path[k - 1, 2]
+    run = np.zeros(k)  # length of path within the band, from its start to each cell, voxels
+    for q in range(1, k):
+        step = math.sqrt(float(((path[q] - path[q - 1]) ** 2).sum()))
+        inb = near.shape[0] > 0 and is_blocked(near, ny, w, path[q, 0], path[q, 1], path[q, 2])
+        run[q] = run[q - 1] + (step if inb else 0.0)
     keep = np.empty(k, dtype=np.int64)
     keep[0] = 0
     n = 1
     i = 0
     while i < k - 1:
         j = i + 1
-        for q in range(k - 1, i, -1):
-            if visible(bits, nx, ny, nz, path[i], path[q], e0, e1):
+        for q in range(k - 1, i + 1, -1):
+            inside = visible(bits, near, nx, ny, nz, path[i], path[q], e0, e1)
+            if inside >= 0.0 and inside <= run[q] - run[i] + slack:
                 j = q
                 break
         keep[n] = j
