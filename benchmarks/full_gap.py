@@ -19,9 +19,10 @@ from _results import Run, col
 
 from morphquad.model import get_preset
 from morphquad.planning import Planner, PlannerOptions
-from morphquad.planning.bound import BoundOptions, point_mass_bound
-from morphquad.planning.full_bound import FullBoundOptions, full_dynamics_optimum
+from morphquad.planning.reference import BoundOptions, FullBoundOptions, full_dynamics_optimum, point_mass_bound
 from morphquad.scenarios.random import scenario_or_random_track
+
+CPC_REPORTED_S = 17.56  # CPC's Split-S lap (Foehn et al., Science Robotics 2021)
 
 GROUPS = {
     "fig2": [(f"paper-fig2-{c}", "morphing", rigid) for c in "abc" for rigid in (False, True)],
@@ -36,6 +37,11 @@ def main() -> None:
     ap.add_argument("--cases", default="fig2,seven-stage,split-s", help=f"comma list of {sorted(GROUPS)}")
     ap.add_argument("--intervals", type=int, default=16, help="RK4 intervals per segment")
     ap.add_argument("--only", default=None, help="comma list of scenario names within the groups")
+    ap.add_argument(
+        "--barrier",
+        default=",".join(FullBoundOptions().barrier_updates),
+        help="IPOPT's barrier updates tried in turn (FullBoundOptions.barrier_updates)",
+    )
     a = ap.parse_args()
     run = Run("full_gap", "Gap of the refined plans to the full-dynamics optimum", __doc__)
     rows = []
@@ -48,7 +54,12 @@ def main() -> None:
             plan = Planner(PlannerOptions(rigid=rigid)).plan(sc, v)
             t_plan = time.perf_counter() - t0
             full = full_dynamics_optimum(
-                sc, v, plan, options=FullBoundOptions(rigid=rigid, intervals_per_segment=a.intervals)
+                sc,
+                v,
+                plan,
+                options=FullBoundOptions(
+                    rigid=rigid, intervals_per_segment=a.intervals, barrier_updates=tuple(a.barrier.split(","))
+                ),
             )
             pm = point_mass_bound(sc, v, options=BoundOptions(rigid=rigid))
             gap = 100.0 * (plan.lap_time_s - full.lap_time_s) / full.lap_time_s
@@ -63,6 +74,7 @@ def main() -> None:
                     "gap_percent": gap if full.success else None,
                     "ipopt_status": full.status,
                     "ipopt_wall_s": full.wall_time_s,
+                    "ipopt_iterations": full.iterations,
                     "point_mass_lap_s": pm.lap_time_s,
                 }
             )
@@ -78,11 +90,21 @@ def main() -> None:
             col("gap_percent", "gap (%)", ".1f"),
             col("ipopt_status", "IPOPT"),
             col("ipopt_wall_s", "IPOPT (s)", ".0f"),
+            col("ipopt_iterations", "iterations"),
             col("point_mass_lap_s", "point mass (s)", ".3f"),
         ],
         rows,
         note="`-` in the gap column: IPOPT did not converge, so its lap is not a reference.",
     )
+    split = [r for r in rows if r["scenario"] == "split-s" and r["full_success"]]
+    if split:
+        r = split[0]
+        run.headline(
+            f"Split-S full-dynamics optimum, {a.intervals} intervals/segment (`bound --full`; IPOPT time)",
+            f"{r['full_lap_s']:.3f} s ({r['ipopt_wall_s']:.0f} s)",
+            peer=f"CPC {CPC_REPORTED_S:.2f} s (reported)",
+            ratio=r["full_lap_s"] / CPC_REPORTED_S,
+        )
     run.print()
     run.write()
 

@@ -16,7 +16,7 @@ from _results import Run, col
 
 from morphquad.model import get_preset
 from morphquad.planning import Planner, PlannerOptions
-from morphquad.planning.bound import BoundOptions, point_mass_bound, reference_available
+from morphquad.planning.reference import BoundOptions, point_mass_bound, reference_available
 from morphquad.scenarios import load_scenario
 
 CASES = [

@@ -41,6 +41,8 @@ BENCHMARKS = {
     "maps": "python benchmarks/maps.py --seeds 20 --scale",
     "realtime": "python benchmarks/realtime.py --busy",
     "identify_arm": "python benchmarks/identify_arm.py --runs 3",
+    "full_solvers": "python benchmarks/full_solvers.py",
+    "full_cpc": "python benchmarks/full_cpc.py",
 }
 
 

@@ -28,6 +28,7 @@ LAYERS = (
     ("kernels", ("kernels",)),
     ("problem", ("problem",)),
     ("solve", ("solve",)),
+    ("reference", ("reference",)),
 )
 
 
@@ -156,9 +157,8 @@ def test_planning_layers_import_downward(graph):
 
 
 def test_every_planning_module_has_a_layer(graph):
-    skip = {"morphquad.planning", "morphquad.planning.bound", "morphquad.planning.full_bound"}
+    skip = {"morphquad.planning"}
     loose = [m for m in graph if m.startswith("morphquad.planning.") and m not in skip and _layer(m) is None]
-    loose = [m for m in loose if not m.startswith("morphquad.planning.reference")]
     assert not loose, loose
 
 

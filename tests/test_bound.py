@@ -8,7 +8,7 @@ from typer.testing import CliRunner
 from morphquad.cli.main import app
 from morphquad.model import get_preset
 from morphquad.planning import Planner
-from morphquad.planning.bound import BoundOptions, point_mass_bound, reference_available
+from morphquad.planning.reference import BoundOptions, point_mass_bound, reference_available
 from morphquad.scenarios import load_scenario
 
 pytestmark = pytest.mark.skipif(not reference_available(), reason="optional extra 'reference' (casadi) not installed")
@@ -52,7 +52,7 @@ def test_full_dynamics_optimum_between_bound_and_plan():
     """The point-mass problem relaxes the full-dynamics one, and our plan is one of its feasible
     points: bound <= full optimum <= plan, on a hop where rotation matters."""
     from morphquad.planning import PlannerOptions
-    from morphquad.planning.full_bound import FullBoundOptions, full_dynamics_optimum
+    from morphquad.planning.reference import FullBoundOptions, full_dynamics_optimum
 
     sc, v = load_scenario("paper-fig2-b"), get_preset("morphing")
     plan = Planner(PlannerOptions(rigid=True)).plan(sc, v)
@@ -76,7 +76,7 @@ def test_full_optimum_of_the_morphing_vehicle_uses_the_arm():
     """The morphing NLP (arm length, rate and servo angle as states, eq. 4): faster than the
     one-shot plan it starts from, the arm within its range and contracted for the 0.3 m hole."""
     from morphquad.planning import PlannerOptions
-    from morphquad.planning.full_bound import FullBoundOptions, full_dynamics_optimum
+    from morphquad.planning.reference import FullBoundOptions, full_dynamics_optimum
 
     sc, v = load_scenario("paper-fig2-a"), get_preset("morphing")
     plan = Planner(PlannerOptions(two_stage=False)).plan(sc, v)
@@ -92,7 +92,7 @@ def test_full_optimum_slower_than_its_warm_start_is_no_reference():
     import dataclasses
 
     from morphquad.planning import PlannerOptions
-    from morphquad.planning.full_bound import FullBoundOptions, full_dynamics_optimum
+    from morphquad.planning.reference import FullBoundOptions, full_dynamics_optimum
 
     sc, v = load_scenario("paper-fig2-c"), get_preset("morphing")
     plan = Planner(PlannerOptions(rigid=True, two_stage=False)).plan(sc, v)
@@ -103,7 +103,7 @@ def test_full_optimum_slower_than_its_warm_start_is_no_reference():
 
 def test_full_bound_refuses_planar_gates():
     from morphquad.errors import OptionsError
-    from morphquad.planning.full_bound import full_dynamics_optimum
+    from morphquad.planning.reference import full_dynamics_optimum
 
     with pytest.raises(OptionsError, match="ball waypoints"):
         full_dynamics_optimum(load_scenario("slot"), get_preset("morphing"))
@@ -111,18 +111,21 @@ def test_full_bound_refuses_planar_gates():
     assert res.exit_code == 2 and "planar gates" in res.output
 
 
-def test_full_optimum_retries_with_the_adaptive_barrier_update_when_ipopt_fails():
-    """A failed IPOPT solve is tried once more with ``mu_strategy="adaptive"`` from the same warm
-    start (both named in the status when both fail); ``retry_adaptive=False`` tries once."""
+def test_full_optimum_tries_the_next_barrier_update_when_ipopt_fails():
+    """A failed IPOPT solve is tried again from the same warm start with the next barrier update
+    (both named in the status when both fail); a single entry tries once; an unknown one raises."""
     pytest.importorskip("casadi")
+    from morphquad.errors import OptionsError
     from morphquad.planning import PlannerOptions
-    from morphquad.planning.full_bound import FullBoundOptions, full_dynamics_optimum
+    from morphquad.planning.reference import FullBoundOptions, full_dynamics_optimum
 
     sc, v = load_scenario("paper-fig2-c"), get_preset("morphing")
     plan = Planner(PlannerOptions(rigid=True, two_stage=False)).plan(sc, v)
     tight = dict(rigid=True, intervals_per_segment=6, max_iterations=3)
     both = full_dynamics_optimum(sc, v, plan, options=FullBoundOptions(**tight))
-    once = full_dynamics_optimum(sc, v, plan, options=FullBoundOptions(**tight, retry_adaptive=False))
+    once = full_dynamics_optimum(sc, v, plan, options=FullBoundOptions(**tight, barrier_updates=("monotone",)))
     assert not both.success and not once.success
-    assert both.status.startswith("monotone: ") and "; adaptive: " in both.status, both.status
+    assert both.status.startswith("adaptive: ") and "; monotone: " in both.status, both.status
     assert "adaptive" not in once.status, once.status
+    with pytest.raises(OptionsError, match="barrier_updates"):
+        FullBoundOptions(barrier_updates=("quality-function",))

@@ -98,7 +98,7 @@ def plan(
 
     sc = load_scenario(scenario, vehicle=vehicle)
     if bound or full_bound:
-        from morphquad.planning.bound import require_reference
+        from morphquad.planning.reference import require_reference
 
         require_reference()
     if full_bound and any(w.gate is not None for w in sc.waypoints):
@@ -173,7 +173,7 @@ def run_plan(
         mark_warm()
         summary = plan_summary(result, scenario=scenario, options=opts)
         if bound:
-            from morphquad.planning.bound import BoundOptions, point_mass_bound
+            from morphquad.planning.reference import BoundOptions, point_mass_bound
 
             prog("point-mass lower bound (IPOPT)")
             b = point_mass_bound(
@@ -312,7 +312,7 @@ def compare(
 
 FULL_HELP = (
     "the full-dynamics optimum instead (rigid body, single-rotor thrusts, arm states; CasADi/IPOPT "
-    "warm-started from our refined plan; minutes)"
+    "warm-started from our refined plan; a minute or more, with its progress on stderr)"
 )
 
 
@@ -323,23 +323,28 @@ def bound(
     rigid: bool = typer.Option(False, "--rigid", help="centre radius with the fixed (maximum) arm"),
     no_thrust_floor: bool = typer.Option(False, "--no-thrust-floor", help="ignore the rotors' minimum thrust"),
     full: bool = typer.Option(False, "--full", help=FULL_HELP),
+    intervals: int = typer.Option(
+        None, "--intervals", help="with --full: RK4 intervals per segment (2-200; default 16; more: finer, slower)"
+    ),
     json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object"),
 ) -> None:
     """Reference solutions through the same holes (the 'reference' extra): the point-mass lower
     bound, or with --full the full-dynamics optimum (minutes), with our plan's gap to it."""
     check(not (full and no_thrust_floor), "--no-thrust-floor applies to the point-mass bound, not to --full")
+    check(intervals is None or full, "--intervals applies to --full")
+    check(intervals is None or 2 <= intervals <= 200, f"--intervals must be in [2, 200], got {intervals}")
     from morphquad.scenarios import load_scenario
 
     sc = load_scenario(scenario, vehicle=vehicle)  # bad input answers before CasADi loads
-    from morphquad.planning.bound import require_reference
+    from morphquad.planning.reference import require_reference
 
     require_reference()
     from morphquad.model.vehicle_file import load_vehicle
-    from morphquad.planning.bound import BoundOptions, point_mass_bound
+    from morphquad.planning.reference import BoundOptions, point_mass_bound
 
     v = load_vehicle(sc.vehicle)
     if full:
-        data = full_reference(sc, v, rigid=rigid, progress=not json_out)
+        data = full_reference(sc, v, rigid=rigid, progress=not json_out, intervals=intervals)
         if json_out:
             print_json(data)
         else:
@@ -381,19 +386,50 @@ def bound(
         fail(f"IPOPT did not converge: {b.status}", EXIT_FAILED)
 
 
-def full_reference(scenario: Any, vehicle: Any, *, rigid: bool, progress: bool, plan: Any = None) -> dict:
-    """The full-dynamics optimum of ``scenario`` warm-started from ``plan`` (planned here if None)."""
+FULL_PROGRESS_EVERY = 10
+"""Off a terminal, ``bound --full`` logs every this many IPOPT iterations (and the first)."""
+FULL_PROGRESS_SECONDS = 5.0
+"""... and at least every this many seconds of solving."""
+
+
+def full_progress(prog: Progress) -> Any:
+    """An ``on_progress`` callback for the full-dynamics reference that feeds ``prog``: every
+    iteration on a terminal, otherwise a line every few iterations or seconds."""
+    last = {"t": -1e9}
+
+    def report(p: Any) -> None:
+        due = p.iteration % FULL_PROGRESS_EVERY == 0 or p.elapsed_s - last["t"] >= FULL_PROGRESS_SECONDS
+        if prog.tty or due:
+            last["t"] = p.elapsed_s
+            prog(
+                f"full-dynamics optimum (IPOPT, {p.phase}): iteration {p.iteration}, lap {p.lap_time_s:.3f} s, "
+                f"constraint violation {p.constraint_violation:.1e}, {p.elapsed_s:.0f} s"
+            )
+
+    return report
+
+
+def full_reference(
+    scenario: Any, vehicle: Any, *, rigid: bool, progress: bool, plan: Any = None, intervals: int | None = None
+) -> dict:
+    """The full-dynamics optimum of ``scenario`` warm-started from ``plan`` (planned here if None),
+    with ``intervals`` RK4 intervals per segment (None: the default)."""
+    import dataclasses
+
     from morphquad.planning import Planner, PlannerOptions
-    from morphquad.planning.full_bound import FullBoundOptions, full_dynamics_optimum
+    from morphquad.planning.reference import FullBoundOptions, full_dynamics_optimum
 
     with Progress(enabled=progress) as prog:
         if plan is None:
             prog("planning the warm start")
-            plan = Planner(PlannerOptions(rigid=rigid)).plan(scenario, vehicle)
-        prog("full-dynamics optimum (IPOPT, minutes)")
-        r = full_dynamics_optimum(
-            scenario, vehicle, plan, options=FullBoundOptions(rigid=rigid or plan.mode == "rigid")
-        )
+            first_run_notice(prog)
+            plan = Planner(PlannerOptions(rigid=rigid)).plan(scenario, vehicle, on_progress=prog)
+            mark_warm()
+        prog("full-dynamics optimum (IPOPT): building the NLP")
+        opts = FullBoundOptions(rigid=rigid or plan.mode == "rigid")
+        if intervals is not None:
+            opts = dataclasses.replace(opts, intervals_per_segment=intervals)
+        r = full_dynamics_optimum(scenario, vehicle, plan, options=opts, on_progress=full_progress(prog))
     return {
         "scenario": scenario.name,
         "vehicle": vehicle.name,

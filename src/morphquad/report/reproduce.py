@@ -20,7 +20,7 @@ from morphquad.flight import FlightOptions, fly_plan, plan_for_tracking
 from morphquad.io_utils import atomic_write_text
 from morphquad.model.presets import get_preset
 from morphquad.planning import Planner, PlannerOptions
-from morphquad.planning.bound import BoundOptions, point_mass_bound, reference_available
+from morphquad.planning.reference import BoundOptions, point_mass_bound, reference_available
 from morphquad.report.document import Document
 from morphquad.report.figures import new_figure, save_figure, styled
 from morphquad.report.flight_report import plot_flight

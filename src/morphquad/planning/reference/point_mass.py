@@ -89,6 +89,71 @@ class BoundResult:
     assumptions: tuple[str, ...]
 
 
+POSITION = slice(0, 3)
+"""The point mass's state ``(p, v)``: position, m (world, z up) ..."""
+VELOCITY = slice(3, 6)
+"""... and velocity, m/s."""
+
+
+def _centre_radii(scenario: Scenario, vehicle: VehicleParams, opts: BoundOptions) -> tuple[np.ndarray, float, int]:
+    """How far from each waypoint's centre the point may pass, m; the arm used; planar gates."""
+    holes = np.array([w.radius_m for w in scenario.waypoints], dtype=float)
+    if opts.rigid or vehicle.is_rigid:
+        arm = opts.arm_length_m if opts.arm_length_m is not None else vehicle.arm_length_max_m
+    else:
+        arm = vehicle.arm_length_min_m
+    # a planar gate relaxes to the ball around its opening (the centre anywhere within the
+    # circumradius): the bound stays a lower bound of the frame-in-gate problem
+    planar = np.array([w.gate is not None for w in scenario.waypoints], dtype=bool)
+    return np.where(planar, holes, np.maximum(holes - arm, 0.0)), float(arm), int(planar.sum())
+
+
+def _thrust_range(vehicle: VehicleParams, lim: Limits, opts: BoundOptions) -> tuple[float, float]:
+    """Mass-normalised thrust range ``[a_min, a_max]``, m/s^2."""
+    a_max = 4.0 * vehicle.rotor_thrust_max_n / vehicle.mass_kg
+    if lim.max_total_thrust_n is not None:
+        a_max = min(a_max, lim.max_total_thrust_n / vehicle.mass_kg)
+    a_min = 4.0 * vehicle.rotor_thrust_min_n / vehicle.mass_kg if opts.use_thrust_floor else 0.0
+    return a_min, a_max
+
+
+def _path_limits(ca, opti, X, U, lim: Limits, a_range: tuple[float, float], notes: list[str]) -> None:
+    """Thrust range, tilt, speed and height at every node / interval."""
+    a_min, a_max = a_range
+    un2 = ca.sum1(U**2)
+    opti.subject_to(un2 <= a_max**2)
+    if a_min > 0:
+        opti.subject_to(un2 >= a_min**2)
+    if lim.max_tilt_deg is not None:
+        tan2 = math.tan(math.radians(lim.max_tilt_deg)) ** 2
+        opti.subject_to(U[0, :] ** 2 + U[1, :] ** 2 <= tan2 * U[2, :] ** 2)
+        opti.subject_to(U[2, :] >= 0)
+        notes.append(f"tilt <= {lim.max_tilt_deg:g} deg")
+    if lim.max_speed_mps is not None:
+        opti.subject_to(ca.sum1(X[VELOCITY, :] ** 2) <= lim.max_speed_mps**2)
+        notes.append(f"speed <= {lim.max_speed_mps:g} m/s")
+    if lim.min_height_m is not None:
+        opti.subject_to(X[2, :] >= lim.min_height_m)
+        notes.append(f"height >= {lim.min_height_m:g} m")
+
+
+def _straight_guess(scenario: Scenario, k_int: int, a_max: float) -> tuple[np.ndarray, np.ndarray]:
+    """Straight lines through the centres at a nominal speed: states (6, K + 1), segment times."""
+    centers = np.array([w.center_m for w in scenario.waypoints], dtype=float).reshape(-1, 3)
+    pts = np.vstack([scenario.start.position_m, centers, scenario.end.position_m])
+    seg_len = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    t_guess = np.maximum(2.0 * np.sqrt(seg_len / (0.5 * a_max)), 0.2)
+    n_seg = len(pts) - 1
+    guess = np.zeros((6, n_seg * k_int + 1))
+    for j in range(n_seg):
+        for i in range(k_int + 1):
+            w = i / k_int
+            k = j * k_int + i
+            guess[POSITION, k] = (1 - w) * pts[j] + w * pts[j + 1]
+            guess[VELOCITY, k] = (pts[j + 1] - pts[j]) / t_guess[j]
+    return guess, t_guess
+
+
 def point_mass_bound(
     scenario: Scenario, vehicle: VehicleParams, limits: Limits | None = None, options: BoundOptions | None = None
 ) -> BoundResult:
@@ -107,72 +172,33 @@ def point_mass_bound(
     t0 = time.perf_counter()
     k_int = int(opts.intervals_per_segment)
     centers = np.array([w.center_m for w in scenario.waypoints], dtype=float).reshape(-1, 3)
-    holes = np.array([w.radius_m for w in scenario.waypoints], dtype=float)
-    if opts.rigid or vehicle.is_rigid:
-        arm = opts.arm_length_m if opts.arm_length_m is not None else vehicle.arm_length_max_m
-    else:
-        arm = vehicle.arm_length_min_m
-    # a planar gate relaxes to the ball around its opening (the centre anywhere within the
-    # circumradius): the bound stays a lower bound of the frame-in-gate problem
-    planar = np.array([w.gate is not None for w in scenario.waypoints], dtype=bool)
-    radius = np.where(planar, holes, np.maximum(holes - arm, 0.0))
+    radius, arm, n_planar = _centre_radii(scenario, vehicle, opts)
     n_seg = centers.shape[0] + 1
-    a_max = 4.0 * vehicle.rotor_thrust_max_n / vehicle.mass_kg
-    if lim.max_total_thrust_n is not None:
-        a_max = min(a_max, lim.max_total_thrust_n / vehicle.mass_kg)
-    a_min = 4.0 * vehicle.rotor_thrust_min_n / vehicle.mass_kg if opts.use_thrust_floor else 0.0
+    a_min, a_max = _thrust_range(vehicle, lim, opts)
     notes = [f"thrust/mass in [{a_min:.3f}, {a_max:.3f}] m/s^2", f"centre radius = hole - {arm:g} m"]
-    if planar.any():
-        notes.append(f"{int(planar.sum())} planar gates relaxed to the ball around their opening")
+    if n_planar:
+        notes.append(f"{n_planar} planar gates relaxed to the ball around their opening")
     opti = ca.Opti()
     nn = n_seg * k_int
-    X = opti.variable(6, nn + 1)
-    U = opti.variable(3, nn)
-    T = opti.variable(n_seg)
+    X, U, T = opti.variable(6, nn + 1), opti.variable(3, nn), opti.variable(n_seg)
     g = np.array([0.0, 0.0, GRAVITY_MPS2])
     opti.minimize(ca.sum1(T))
     opti.subject_to(T >= 1e-3)
-    for j in range(n_seg):
+    for j in range(n_seg):  # constant thrust per interval, integrated exactly
         dt = T[j] / k_int
         for i in range(k_int):
             k = j * k_int + i
             acc = U[:, k] - g
-            opti.subject_to(X[0:3, k + 1] == X[0:3, k] + X[3:6, k] * dt + 0.5 * acc * dt * dt)
-            opti.subject_to(X[3:6, k + 1] == X[3:6, k] + acc * dt)
+            opti.subject_to(X[POSITION, k + 1] == X[POSITION, k] + X[VELOCITY, k] * dt + 0.5 * acc * dt * dt)
+            opti.subject_to(X[VELOCITY, k + 1] == X[VELOCITY, k] + acc * dt)
         if j < n_seg - 1:
-            node = (j + 1) * k_int
-            d = X[0:3, node] - centers[j]
-            opti.subject_to(ca.sumsqr(d) <= radius[j] ** 2)
-    un2 = ca.sum1(U**2)
-    opti.subject_to(un2 <= a_max**2)
-    if a_min > 0:
-        opti.subject_to(un2 >= a_min**2)
-    if lim.max_tilt_deg is not None:
-        tan2 = math.tan(math.radians(lim.max_tilt_deg)) ** 2
-        opti.subject_to(U[0, :] ** 2 + U[1, :] ** 2 <= tan2 * U[2, :] ** 2)
-        opti.subject_to(U[2, :] >= 0)
-        notes.append(f"tilt <= {lim.max_tilt_deg:g} deg")
-    if lim.max_speed_mps is not None:
-        opti.subject_to(ca.sum1(X[3:6, :] ** 2) <= lim.max_speed_mps**2)
-        notes.append(f"speed <= {lim.max_speed_mps:g} m/s")
-    if lim.min_height_m is not None:
-        opti.subject_to(X[2, :] >= lim.min_height_m)
-        notes.append(f"height >= {lim.min_height_m:g} m")
-    opti.subject_to(X[0:3, 0] == scenario.start.position_m)
-    opti.subject_to(X[3:6, 0] == scenario.start.velocity_mps)
-    opti.subject_to(X[0:3, nn] == scenario.end.position_m)
-    opti.subject_to(X[3:6, nn] == scenario.end.velocity_mps)
-    # initial guess: straight lines through the centres at a nominal speed
-    pts = np.vstack([scenario.start.position_m, centers, scenario.end.position_m])
-    seg_len = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    t_guess = np.maximum(2.0 * np.sqrt(seg_len / (0.5 * a_max)), 0.2)
-    guess = np.zeros((6, nn + 1))
-    for j in range(n_seg):
-        for i in range(k_int + 1):
-            w = i / k_int
-            k = j * k_int + i
-            guess[0:3, k] = (1 - w) * pts[j] + w * pts[j + 1]
-            guess[3:6, k] = (pts[j + 1] - pts[j]) / t_guess[j]
+            opti.subject_to(ca.sumsqr(X[POSITION, (j + 1) * k_int] - centers[j]) <= radius[j] ** 2)
+    _path_limits(ca, opti, X, U, lim, (a_min, a_max), notes)
+    opti.subject_to(X[POSITION, 0] == scenario.start.position_m)
+    opti.subject_to(X[VELOCITY, 0] == scenario.start.velocity_mps)
+    opti.subject_to(X[POSITION, nn] == scenario.end.position_m)
+    opti.subject_to(X[VELOCITY, nn] == scenario.end.velocity_mps)
+    guess, t_guess = _straight_guess(scenario, k_int, a_max)
     opti.set_initial(X, guess)
     opti.set_initial(U, np.tile(g[:, None], (1, nn)))
     opti.set_initial(T, t_guess)
@@ -187,7 +213,7 @@ def point_mass_bound(
         status, ok = opti.stats()["return_status"], False
         xs, ts = opti.debug.value(X), opti.debug.value(T)
     ts_arr = np.atleast_1d(np.asarray(ts, dtype=float))
-    pos = np.asarray(xs, dtype=float)[0:3].T
+    pos = np.asarray(xs, dtype=float)[POSITION].T
     return BoundResult(
         float(ts_arr.sum()),
         ts_arr,
