@@ -1,20 +1,25 @@
 """Gap of our refined plans to the full-dynamics optimum (``morphquad bound --full``).
 
-Run: ``python benchmarks/full_gap.py [--cases fig2,seven-stage,split-s,random] [--only NAMES] [--intervals 16]``
-(needs the ``reference`` extra; minutes: IPOPT on the full rigid-body model).
+Run: ``python benchmarks/full_gap.py [--cases fig2,seven-stage,split-s,random] [--only NAMES] [--intervals 16]
+[--whole-process]`` (needs the ``reference`` extra; minutes: IPOPT on the full rigid-body model).
 
 Per case: our default (refined) plan's lap time and wall time, the full-dynamics optimum
 warm-started from it, the gap ``(plan - full) / full``, IPOPT's status and time, and the
-point-mass bound for comparison.  The full optimum lets the four rotor thrusts step from
+point-mass bound for comparison.  ``--whole-process`` also times the command a user runs,
+``morphquad bound --full split-s --json`` (a fresh process: imports, the plan from the kernel
+cache, the NLP and IPOPT), once, after the cases above.  The full optimum lets the four rotor thrusts step from
 RK4 interval to interval (no rotor dynamics, as CPC), which a smooth polynomial cannot.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import subprocess
 import sys
 import time
 
+from _cli import morphquad_command
 from _results import Run, col
 
 from morphquad.model import get_preset
@@ -32,6 +37,26 @@ GROUPS = {
 }
 
 
+def whole_process() -> dict:
+    """One wall time of ``morphquad bound --full split-s --json`` in a fresh process, and its answer."""
+    cmd = [*morphquad_command(), "bound", "split-s", "--full", "--json"]
+    t0 = time.perf_counter()
+    out = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    wall = time.perf_counter() - t0
+    data = json.loads(out.stdout) if out.returncode == 0 else {}
+    row = {
+        "command": "morphquad bound --full split-s --json",
+        "exit_code": out.returncode,
+        "wall_s": wall,
+        "full_lap_s": data.get("full_optimum_s"),
+        "iterations": data.get("iterations"),
+        "ipopt_wall_s": data.get("wall_time_s"),
+        "vs_cpc_percent": 100.0 * (data["full_optimum_s"] - CPC_REPORTED_S) / CPC_REPORTED_S if data else None,
+    }
+    print(f"whole process: {wall:.1f} s, exit {out.returncode}", file=sys.stderr, flush=True)
+    return row
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--cases", default="fig2,seven-stage,split-s", help=f"comma list of {sorted(GROUPS)}")
@@ -42,6 +67,7 @@ def main() -> None:
         default=",".join(FullBoundOptions().barrier_updates),
         help="IPOPT's barrier updates tried in turn (FullBoundOptions.barrier_updates)",
     )
+    ap.add_argument("--whole-process", action="store_true", help="also time `morphquad bound --full split-s --json`")
     a = ap.parse_args()
     run = Run("full_gap", "Gap of the refined plans to the full-dynamics optimum", __doc__)
     rows = []
@@ -96,14 +122,28 @@ def main() -> None:
         rows,
         note="`-` in the gap column: IPOPT did not converge, so its lap is not a reference.",
     )
-    split = [r for r in rows if r["scenario"] == "split-s" and r["full_success"]]
-    if split:
-        r = split[0]
+    whole = whole_process() if a.whole_process else None
+    if whole is not None:
+        run.table(
+            "The command, whole process (CLI defaults: 16 intervals/segment)",
+            [
+                col("command"),
+                col("exit_code", "exit"),
+                col("wall_s", "wall (s)", ".1f"),
+                col("ipopt_wall_s", "reference (s)", ".1f"),
+                col("iterations", "iterations"),
+                col("full_lap_s", "lap (s)", ".3f"),
+                col("vs_cpc_percent", "vs CPC 17.56 s (%)", "+.2f"),
+            ],
+            [whole],
+            note="reference (s): the plan's warm start excluded (NLP build + IPOPT), as the command reports it.",
+        )
+    if whole is not None and whole["full_lap_s"] is not None:
         run.headline(
-            f"Split-S full-dynamics optimum, {a.intervals} intervals/segment (`bound --full`; IPOPT time)",
-            f"{r['full_lap_s']:.3f} s ({r['ipopt_wall_s']:.0f} s)",
-            peer=f"CPC {CPC_REPORTED_S:.2f} s (reported)",
-            ratio=r["full_lap_s"] / CPC_REPORTED_S,
+            "Split-S `bound --full`, whole process (lap)",
+            f"{whole['wall_s']:.0f} s ({whole['full_lap_s']:.3f} s)",
+            peer=f"CPC {CPC_REPORTED_S:.2f} s (reported lap)",
+            ratio=whole["full_lap_s"] / CPC_REPORTED_S,
         )
     run.print()
     run.write()

@@ -312,7 +312,7 @@ def compare(
 
 FULL_HELP = (
     "the full-dynamics optimum instead (rigid body, single-rotor thrusts, arm states; CasADi/IPOPT "
-    "warm-started from our refined plan; a minute or more, with its progress on stderr)"
+    "warm-started from our refined plan; seconds to minutes, with its progress on stderr)"
 )
 
 
@@ -329,7 +329,7 @@ def bound(
     json_out: bool = typer.Option(False, "--json", help="print exactly one JSON object"),
 ) -> None:
     """Reference solutions through the same holes (the 'reference' extra): the point-mass lower
-    bound, or with --full the full-dynamics optimum (minutes), with our plan's gap to it."""
+    bound, or with --full the full-dynamics optimum, with our plan's gap to it."""
     check(not (full and no_thrust_floor), "--no-thrust-floor applies to the point-mass bound, not to --full")
     check(intervals is None or full, "--intervals applies to --full")
     check(intervals is None or 2 <= intervals <= 200, f"--intervals must be in [2, 200], got {intervals}")
