@@ -37,7 +37,7 @@ BENCHMARKS = {
     "busy_core": "python benchmarks/busy_core.py --runs 5",
     "track": "python benchmarks/track.py --runs 3",
     "robustness": "python benchmarks/robustness.py --seeds 3",
-    "full_gap": "python benchmarks/full_gap.py --cases fig2,seven-stage,split-s,random",
+    "full_gap": "python benchmarks/full_gap.py --cases fig2,seven-stage,split-s,random --whole-process",
     "maps": "python benchmarks/maps.py --seeds 20 --scale",
     "realtime": "python benchmarks/realtime.py --busy",
     "identify_arm": "python benchmarks/identify_arm.py --runs 3",
