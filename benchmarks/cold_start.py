@@ -146,13 +146,6 @@ def demo_table(run: Run, runs: int, baseline: str) -> None:
         [row],
         note="Warm: the same command again on the cache the cold run filled. CPU: the process and its children.",
     )
-    if baseline:
-        run.headline(
-            "Cold first `morphquad demo`",
-            f"{row['cold_s']:.1f} s",
-            peer=f"{row['baseline_cold_s']:.1f} s at {baseline}",
-            ratio=row["ratio"],
-        )
 
 
 FLOOR_SCRIPT = """import numba, numpy as np
@@ -212,12 +205,6 @@ def plan_table(run: Run, pairs: int) -> None:
         [row],
         note="Each round runs the three processes in turn. The last two columns: a Python process that only "
         "imports numba and calls one cached kernel (the floor of any process that runs a numba kernel).",
-    )
-    run.headline(
-        "Split-S one-shot plan, whole process (cold-start table)",
-        f"{row['ours_s']:.2f} s",
-        peer=f"TOGT driver {row['togt_s']:.2f} s",
-        ratio=row["ratio"],
     )
 
 
