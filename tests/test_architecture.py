@@ -162,10 +162,6 @@ def test_every_planning_module_has_a_layer(graph):
     assert not loose, loose
 
 
-# the references (issue 24 item 8) are measured with their own work
-SIZE_EXEMPT = ("planning/bound.py", "planning/full_bound.py", "planning/reference/")
-
-
 def _functions(path: Path):
     tree = ast.parse(path.read_text())
     for node in ast.walk(tree):
@@ -183,8 +179,6 @@ def test_files_functions_and_kernels_stay_small(folder):
     big, long, wide = [], [], []
     for path in sorted((PACKAGE / folder).rglob("*.py")):
         rel = path.relative_to(PACKAGE).as_posix()
-        if rel.startswith(SIZE_EXEMPT):
-            continue
         if path.read_text().count("\n") > 500:
             big.append(rel)
         for node, kernel, nargs in _functions(path):
