@@ -71,26 +71,12 @@ def test_interactive_page_is_self_contained(flight):
 
 
 @pytest.mark.slow
-def test_interactive_page_draws_offline_in_chromium(flight, tmp_path):
+def test_interactive_page_draws_offline_in_chromium(flight, offline_page):
     """Debian's chromium, driven by playwright: the page loads from a file with no network and
     plotly draws its WebGL scene with every trace."""
-    pw = pytest.importorskip("playwright.sync_api")
-    chromium = Path("/usr/bin/chromium")
-    if not chromium.exists():
-        pytest.skip("Debian's chromium is not installed (apt-get install chromium)")
-    page_file = tmp_path / "interactive_3d.html"
-    page_file.write_text(interactive_html(flight.plan, flight), encoding="utf-8")
-    with pw.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(chromium), args=["--no-sandbox"])
-        page = browser.new_page()
-        requests, errors = [], []
-        page.on("request", lambda r: requests.append(r.url))
-        page.on("pageerror", lambda e: errors.append(str(e)))
-        page.goto(page_file.as_uri())
-        page.wait_for_selector("#morphquad-3d canvas", timeout=60_000)
-        traces = page.evaluate("document.getElementById('morphquad-3d').data.length")
-        shot = page.screenshot()
-        browser.close()
+    (traces,), errors, requests, shot = offline_page(
+        interactive_html(flight.plan, flight), "document.getElementById('morphquad-3d').data.length"
+    )
     assert traces == 5 and not errors
     assert all(u.startswith("file:") for u in requests), requests
     assert len(shot) > 20_000  # a drawn scene, not a blank page

@@ -4,7 +4,6 @@ contracted frame fits, the verdict against the raw points held by FCL."""
 from __future__ import annotations
 
 import dataclasses
-import textwrap
 
 import fcl  # the test extra: FCL's distance, a separate code path
 import numpy as np
@@ -17,29 +16,10 @@ from morphquad.planning.problem.corridor import map_guess
 from morphquad.planning.problem.setup import PlanSetup
 from morphquad.scenarios import load_scenario
 
-HOLE = """
-name = "hole"
-[map]
-start = [0.6, 1.5, 1.5]
-goal = [5.4, 1.5, 1.5]
-bounds_m = [[0, 0, 0], [6, 3, 3]]
-voxel_m = 0.04
-spacing_m = 0.02
-[[map.obstacles]]
-kind = "wall"
-center = [3.0, 1.5, 1.5]
-size = [0.1, 3.0, 3.0]
-windows = [{ shape = "circle", center = [0.0, 0.0], radius = 0.17 }]
-[limits]
-max_tilt_deg = 36.0
-"""
-
 
 @pytest.fixture(scope="module")
-def hole(tmp_path_factory):
-    path = tmp_path_factory.mktemp("map") / "hole.toml"
-    path.write_text(textwrap.dedent(HOLE))
-    return load_scenario(str(path))
+def hole(hole_file):
+    return load_scenario(str(hole_file))
 
 
 def test_corridor_gradient_matches_finite_differences(hole):

@@ -115,6 +115,8 @@ def print_flight(result: Any) -> None:
         f"({m.flight_time_s / max(m.sim_wall_time_s, 1e-9):.1f}x real time)",
     )
     t.add_row("max tilt", f"{math.degrees(m.max_tilt_rad):.1f} deg")
+    if getattr(result, "map_clearance", None) is not None:  # a plan through a map
+        t.add_row("map clearance (flown)", result.map_clearance.describe())
     g = Table(title="flown gate clearance (the frame at the flown attitude and arm; > 0: passed)")
     for col in ("gate", "shape", "t (s)", "offset (mm)", "arm (m)", "bank (deg)", "clearance (mm)", "passed"):
         g.add_column(col, justify="right")
@@ -140,5 +142,7 @@ def why_failed(result: Any) -> str:
     m = result.metrics
     if m.aborted:
         return f"stopped when the position error passed {result.options.divergence_m:g} m"
+    if result.status.value == "collided":
+        return "the flown frame hit the map: " + result.map_clearance.describe()
     missed = [f"{g.waypoint + 1}" + (f".{g.section + 1}" if g.section else "") for g in m.gates if g.clearance_m <= 0]
     return f"missed gate(s) {', '.join(map(str, missed))}"

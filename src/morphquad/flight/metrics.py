@@ -128,6 +128,9 @@ class FlightMetrics:
                                           a consistent filter; NaN with ideal sensors)
     pose_updates_rejected : int
     aborted : bool                        the flight was stopped (divergence)
+    map_clearance_m : float or None       a plan through a map: the smallest distance from the
+                                          flown frame to the raw points, m (negative: a point
+                                          inside it; :mod:`morphquad.flight.map_check`)
     """
 
     position_rmse_m: float
@@ -151,6 +154,7 @@ class FlightMetrics:
     nis_mean: float = float("nan")
     pose_updates_rejected: int = 0
     aborted: bool = False
+    map_clearance_m: float | None = None
 
     @property
     def all_gates_passed(self) -> bool:

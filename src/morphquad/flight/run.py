@@ -13,6 +13,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import Any
 
 import numpy as np
 
@@ -38,6 +39,7 @@ class FlightStatus(str, Enum):
     PASSED = "passed"  # every gate passed with positive flown clearance
     MISSED_GATE = "missed_gate"
     DIVERGED = "diverged"  # stopped: the position error exceeded ``divergence_m``
+    COLLIDED = "collided"  # a plan through a map: a raw point inside the flown frame, or out of bounds
 
 
 def _vec3(name: str, raw) -> tuple[float, float, float]:
@@ -127,7 +129,9 @@ class FlightOptions:
 
 @dataclass(frozen=True)
 class FlightResult:
-    """A flown plan: the simulator log, what the controller did, its estimates, the metrics and the verdict."""
+    """A flown plan: the simulator log, what the controller did, its estimates, the metrics and the
+    verdict; ``map_clearance`` the flown frame's clearance from the map of a plan through one
+    (:mod:`morphquad.flight.map_check`), else None."""
 
     plan: PlanResult
     log: SimLog
@@ -137,6 +141,7 @@ class FlightResult:
     options: FlightOptions
     plant_vehicle: VehicleParams
     status: FlightStatus
+    map_clearance: Any = None
 
     @property
     def passed(self) -> bool:
@@ -167,7 +172,8 @@ def fly_plan(
     Returns
     -------
     FlightResult
-        Never raises for a failed flight: ``status`` says diverged or missed a gate.
+        Never raises for a failed flight: ``status`` says diverged, collided with the map or
+        missed a gate.
     """
     opts = options or FlightOptions()
     model = plan.vehicle
@@ -213,6 +219,11 @@ def fly_plan(
     wall = time.perf_counter() - t0
     est_log = autopilot.estimate_log()
     metrics = flight_metrics(log, plan, ctrl.trace, wall, est_log)
+    flown_map = None
+    if plan.map_check is not None:  # a plan through a map: the flown frame against its raw points
+        from morphquad.flight.map_check import with_map_clearance
+
+        metrics, flown_map = with_map_clearance(metrics, log, plan, plant)
     if metrics.qp_fallbacks:
         logging.getLogger(__name__).warning(
             "%s: %d QP fallbacks in flight (outer %d, inner %d, arm %d): the controller held its last safe "
@@ -225,8 +236,10 @@ def fly_plan(
         )
     if log.aborted:
         status = FlightStatus.DIVERGED
+    elif flown_map is not None and flown_map.collides:
+        status = FlightStatus.COLLIDED
     elif not metrics.all_gates_passed:
         status = FlightStatus.MISSED_GATE
     else:
         status = FlightStatus.PASSED
-    return FlightResult(plan, log, ctrl.trace, est_log, metrics, opts, plant, status)
+    return FlightResult(plan, log, ctrl.trace, est_log, metrics, opts, plant, status, flown_map)

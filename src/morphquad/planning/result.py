@@ -176,6 +176,9 @@ class PlanResult:
     map_clearance : MapClearance or None    a map plan: the frame's distance to the raw points
                                             (:mod:`morphquad.maps.verdict`)
     corridor : Corridor or None             a map plan: the route and the polytopes it was made in
+    map_check : MapCheck or None            a map plan: the raw points, the bounds and the margin
+                                            its verdict measured against (a flight is checked
+                                            against the same, :mod:`morphquad.planning.problem.corridor`)
     """
 
     scenario_name: str
@@ -199,6 +202,7 @@ class PlanResult:
     map_stages: MapStages | None = None
     map_clearance: Any = field(default=None, repr=False)
     corridor: Any = field(default=None, repr=False)
+    map_check: Any = field(default=None, repr=False)
 
     @property
     def feasible(self) -> bool:

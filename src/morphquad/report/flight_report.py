@@ -64,12 +64,26 @@ def flight_summary(result, *, scenario=None) -> dict:
         "initial_offset_m": list(opts.initial_offset_m),
         "plan_external_acceleration_mps2": list(result.plan.flatness.external_acceleration_mps2),
         "initial_disturbance_estimate_mps2": list(opts.initial_disturbance_mps2),
+        "map_clearance_m": m.map_clearance_m,
+        "map_clearance": None if result.map_clearance is None else _flown_map(result.map_clearance),
         "provenance": provenance(
             vehicle=result.plan.vehicle,
             scenario=scenario,
             flight_options=opts,
             plant_vehicle=vehicle_to_mapping(result.plant_vehicle),
         ),
+    }
+
+
+def _flown_map(c) -> dict:
+    """The flight's map check (:class:`~morphquad.flight.map_check.FlownMapClearance`) as JSON."""
+    from morphquad.report.plan_report import clearance_summary
+
+    return clearance_summary(c.at_steps) | {
+        "collides": c.collides,
+        "swept_distance_m": c.swept.distance_m,
+        "sweep_m": c.sweep_m,
+        "describe": c.describe(),
     }
 
 

@@ -1,8 +1,11 @@
 """A self-contained interactive 3-D view (plotly, its JavaScript embedded: opens offline, no
 server): gates and balls, the planned path coloured by arm length, the flown path, the frame
 disc at every planned crossing and the frame drawn along the flight (or the plan) at its arm
-length and attitude.  Written as ``interactive_3d.html`` by ``plan --out``, ``track --out``,
-``demo`` and ``reproduce``.
+length and attitude.  A plan through a map adds the raw points (at most :data:`MAP_POINTS_SHOWN`
+of them, a seeded random subset, so the page stays a few MB), the corridor's polytopes (their
+edges), the front end's route and the frame's disc at its closest approach to the points (the
+plan's, or the flight's) with the segment to the nearest point.  Written as
+``interactive_3d.html`` by ``plan --out``, ``track --out``, ``demo`` and ``reproduce``.
 """
 
 from __future__ import annotations
@@ -16,6 +19,8 @@ from morphquad.model.rotation import quat_to_rotmat
 
 FRAMES_ALONG = 40
 """At most this many frames are drawn along the path (at least 4 arm spans apart)."""
+MAP_POINTS_SHOWN = 20_000
+"""At most this many of a map's raw points are drawn (about 0.3 MB of the page)."""
 
 
 def _xyz(points: np.ndarray) -> dict:
@@ -94,6 +99,8 @@ def interactive_figure(plan, flight=None):
             hoverinfo="skip",
         )
     )
+    if plan.corridor is not None:
+        _map_traces(fig, plan, flight)
     span = 8.0 * v.arm_length_max_m
     n_frames = int(np.clip(plan.path_length_m / span, 4, FRAMES_ALONG))
     if flight is not None:
@@ -139,6 +146,71 @@ def interactive_figure(plan, flight=None):
         margin={"l": 0, "r": 0, "t": 40, "b": 0},
     )
     return fig
+
+
+def _map_traces(fig, plan, flight) -> None:
+    """The map's points, the corridor, the route and the closest approach (module docstring)."""
+    import plotly.graph_objects as go
+
+    from morphquad.report.shapes import decimated, frame_disc, polytope_edges
+
+    corridor = plan.corridor
+    pts = corridor.index.points_m
+    shown = decimated(pts, MAP_POINTS_SHOWN).astype(np.float32)
+    fig.add_trace(
+        go.Scatter3d(
+            **_xyz(shown),
+            mode="markers",
+            name=f"map points ({len(shown)} of {len(pts)})",
+            marker={"size": 1.5, "color": "dimgray", "opacity": 0.5},
+            hoverinfo="skip",
+        )
+    )
+    edges = [e for poly in corridor.polytopes for e in polytope_edges(poly.halfspaces)]
+    fig.add_trace(
+        go.Scatter3d(
+            **_xyz(_segments(edges)),
+            mode="lines",
+            name=f"corridor ({len(corridor.polytopes)} polytopes)",
+            line={"width": 1, "color": "seagreen"},
+            opacity=0.6,
+            hoverinfo="skip",
+            visible="legendonly" if len(corridor.polytopes) > 60 else True,
+        )
+    )
+    fig.add_trace(
+        go.Scatter3d(**_xyz(corridor.route_m), mode="lines", name="front-end route", line={"width": 2, "color": "gray"})
+    )
+    c = plan.map_clearance if flight is None or flight.map_clearance is None else flight.map_clearance.at_steps
+    if c is None:
+        return
+    if flight is None:
+        z, arm = _planned_frame(plan, c.time_s)
+    else:
+        k = int(np.argmin(np.abs(flight.log.time_s - c.time_s)))
+        z = quat_to_rotmat(flight.log.quaternion_wxyz[k : k + 1])[0, :, 2]
+        arm = float(flight.log.arm_length_m[k])
+    lines = [frame_disc(c.position_m, z, arm + plan.vehicle.frame_margin_m)]
+    if not np.isnan(c.nearest_point_m).any():
+        lines.append(np.vstack([c.position_m, c.nearest_point_m]))
+    fig.add_trace(
+        go.Scatter3d(
+            **_xyz(_segments(lines)),
+            mode="lines",
+            name=f"closest approach: {c.distance_m * 1e3:.1f} mm at t = {c.time_s:.2f} s",
+            line={"width": 5, "color": "red"},
+            hoverinfo="skip",
+        )
+    )
+
+
+def _planned_frame(plan, time_s: float) -> tuple[np.ndarray, float]:
+    """The planned body z axis (3,) and arm length (m) at ``time_s``."""
+    from morphquad.flatness.map import flat_state
+
+    flat = plan.trajectory.sample(np.array([time_s]))
+    q = flat_state(plan.vehicle, flat, plan.flatness).quaternion_wxyz
+    return quat_to_rotmat(q)[0, :, 2], float(flat.arm_length_m[0])
 
 
 def interactive_html(plan, flight=None) -> str:

@@ -17,6 +17,11 @@ topic               schema                  content
                                             speeds (flown and planned), 50 Hz
 ``/controller``     JSON                    (flight) saturation, QP fallbacks so far, estimation
                                             error, at the controller's outer rate
+``/map``            foxglove.PointCloud     (a plan through a map) at t = 0: every raw point the
+                                            verdict measured against, ``x y z`` float32 in
+                                            ``world``; ``/scene`` then also holds the corridor
+                                            (each polytope's edges, a line list), the front
+                                            end's route and the closest approach of the frame
 ==================  ======================  =====================================================
 
 The metadata record ``morphquad`` holds the provenance (version, vehicle, scenario, options,
@@ -86,8 +91,10 @@ class _Scene:
 ORANGE, BLUE, BLACK, RED = (1.0, 0.55, 0.1, 1.0), (0.2, 0.55, 0.9, 1.0), (0.1, 0.1, 0.1, 1.0), (0.85, 0.2, 0.2, 1.0)
 
 
-def _static_scene(sc: _Scene, plan, flown_position_m=None):
-    """The ``/scene`` entities: gates, paths, frame discs at the planned crossings."""
+def _static_scene(sc: _Scene, plan, flown_position_m=None, closest=None):
+    """The ``/scene`` entities: gates, paths, frame discs at the planned crossings; for a plan
+    through a map the corridor, the route and the ``closest`` approach (a
+    :class:`~morphquad.maps.verdict.MapClearance`: the plan's, or the flight's)."""
     from morphquad.report.shapes import circle, frame_disc, gate_outline
 
     traj, v = plan.trajectory, plan.vehicle
@@ -111,13 +118,65 @@ def _static_scene(sc: _Scene, plan, flown_position_m=None):
         gates.append(sc.line(ring, ORANGE, 0.04))
         discs.append(sc.line(frame_disc(w.position_m, zb[k], w.arm_length_m + v.frame_margin_m), RED, 0.01, loop=True))
     m = sc.m
-    return m.SceneUpdate(
-        entities=[
-            m.SceneEntity(timestamp=sc.ts(0.0), frame_id="world", id="gates", lines=gates),
-            m.SceneEntity(timestamp=sc.ts(0.0), frame_id="world", id="paths", lines=lines),
-            m.SceneEntity(timestamp=sc.ts(0.0), frame_id="world", id="planned_frame_at_crossings", lines=discs),
-        ]
+    entities = [
+        m.SceneEntity(timestamp=sc.ts(0.0), frame_id="world", id="gates", lines=gates),
+        m.SceneEntity(timestamp=sc.ts(0.0), frame_id="world", id="paths", lines=lines),
+        m.SceneEntity(timestamp=sc.ts(0.0), frame_id="world", id="planned_frame_at_crossings", lines=discs),
+    ]
+    if plan.corridor is not None:
+        entities.append(
+            m.SceneEntity(
+                timestamp=sc.ts(0.0), frame_id="world", id="corridor", lines=_corridor_lines(sc, plan, closest)
+            )
+        )
+    return m.SceneUpdate(entities=entities)
+
+
+GREEN, GREY = (0.2, 0.7, 0.3, 0.8), (0.4, 0.4, 0.4, 1.0)
+
+
+def _corridor_lines(sc: _Scene, plan, closest) -> list:
+    """The corridor's polytopes (their edges, one line list each), the front end's route and the
+    segment from the frame's centre to the nearest raw point at the closest approach."""
+    from morphquad.report.shapes import polytope_edges
+
+    m = sc.m
+    out = []
+    for poly in plan.corridor.polytopes:
+        edges = polytope_edges(poly.halfspaces)
+        pts = [m.Point3(x=float(a), y=float(b), z=float(c)) for e in edges for a, b, c in e]
+        out.append(
+            m.LinePrimitive(
+                type=m.LinePrimitiveLineType.LineList,
+                pose=sc.pose(),
+                thickness=0.01,
+                scale_invariant=False,
+                points=pts,
+                color=m.Color(r=GREEN[0], g=GREEN[1], b=GREEN[2], a=GREEN[3]),
+            )
+        )
+    out.append(sc.line(plan.corridor.route_m, GREY, 0.015))
+    c = closest if closest is not None else plan.map_clearance
+    if c is not None and not np.isnan(c.nearest_point_m).any():
+        out.append(sc.line(np.vstack([c.position_m, c.nearest_point_m]), RED, 0.02))
+    return out
+
+
+def _log_cloud(ctx, points_m: np.ndarray) -> None:
+    """The ``/map`` point cloud (``x y z`` float32, 12 bytes a point, ``world``) at t = 0."""
+    from foxglove import messages as m
+    from foxglove.channels import PointCloudChannel
+
+    f32 = m.PackedElementFieldNumericType.Float32
+    cloud = m.PointCloud(
+        timestamp=m.Timestamp(sec=0, nsec=0),
+        frame_id="world",
+        pose=_Scene().pose(),
+        point_stride=12,
+        fields=[m.PackedElementField(name=n, offset=4 * k, type=f32) for k, n in enumerate("xyz")],
+        data=np.ascontiguousarray(points_m, dtype="<f4").tobytes(),
     )
+    PointCloudChannel("/map", context=ctx).log(cloud, log_time=0)
 
 
 def _frame_entity(sc: _Scene, t: float, arm_m: float, disc: np.ndarray, frame_id: str = "base_link"):
@@ -157,7 +216,11 @@ def _write(path: Path, plan, provenance: dict | None, flight=None) -> Path:
         ref = traj.sample(np.minimum(t, traj.duration_s))
         st = flat_state(v, ref, plan.flatness)
         q_plan = st.quaternion_wxyz
-        scene.log(_static_scene(sc, plan, None if flight is None else flight.log.position_m), log_time=0)
+        flown = None if flight is None else flight.log.position_m
+        closest = None if flight is None or flight.map_clearance is None else flight.map_clearance.at_steps
+        scene.log(_static_scene(sc, plan, flown, closest), log_time=0)
+        if plan.corridor is not None:
+            _log_cloud(ctx, plan.corridor.index.points_m)
         names = [
             "t_s",
             "x_m",

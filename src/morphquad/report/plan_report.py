@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -76,7 +77,37 @@ def plan_summary(result: PlanResult, *, scenario=None, options=None) -> dict:
             }
             for s in result.stages
         ],
+        "map": None if result.map_clearance is None else map_summary(result),
         "provenance": provenance(vehicle=result.vehicle, scenario=scenario, planner_options=options),
+    }
+
+
+def clearance_summary(c) -> dict:
+    """A :class:`~morphquad.maps.verdict.MapClearance` as JSON fields (m, s)."""
+    return {
+        "distance_m": c.distance_m,
+        "margin_m": c.margin_m,
+        "bounds_m": c.bounds_m,
+        "time_s": c.time_s,
+        "position_m": c.position_m,
+        "nearest_point_m": c.nearest_point_m,
+        "ok": c.ok,
+    }
+
+
+def map_summary(result: PlanResult) -> dict:
+    """The ``map`` object of ``plan --json``: the frame's clearance from the raw points, the
+    wall time of each stage (s), the corridor's size."""
+    corridor, stages = result.corridor, result.map_stages
+    assert stages is not None  # a map plan
+    return {
+        "clearance": clearance_summary(result.map_clearance),
+        "stages_s": dataclasses.asdict(stages) | {"total_s": stages.total_s},
+        "points": int(len(corridor.index.points_m)),
+        "polytopes": len(corridor.polytopes),
+        "legs": list(corridor.legs),
+        "route_m": corridor.route_m,
+        "ball_radius_m": corridor.ball_radius_m,
     }
 
 

@@ -36,3 +36,46 @@ def gate_outline(c: Crossing, normal_hint=None) -> np.ndarray:
 def frame_disc(position, body_z, reach_m: float, n: int = 48) -> np.ndarray:
     """The frame's outline: a circle of radius ``reach_m`` in the body x-y plane, (n, 3)."""
     return circle(position, reach_m, body_z, n)
+
+
+def polytope_vertices(halfspaces: np.ndarray) -> np.ndarray:
+    """The vertices of the bounded polytope ``{x : u . x <= d}`` (rows ``(u, d)``, unit ``u``,
+    (m, 4)), (V, 3): scipy's half-space intersection from the centre of the largest inscribed
+    ball (a linear programme); none for an empty or flat polytope."""
+    from scipy.optimize import linprog
+    from scipy.spatial import HalfspaceIntersection
+
+    h = np.asarray(halfspaces, float)
+    # max r s.t. u . c + r <= d: the Chebyshev centre c, strictly inside when r > 0
+    lp = linprog(
+        [0.0, 0.0, 0.0, -1.0],
+        A_ub=np.column_stack([h[:, :3], np.ones(len(h))]),
+        b_ub=h[:, 3],
+        bounds=[(None, None)] * 3 + [(0.0, None)],
+    )
+    if not lp.success or lp.x[3] <= 1e-9:
+        return np.zeros((0, 3))
+    qhull = np.column_stack([h[:, :3], -h[:, 3]])  # scipy's rows: A x + b <= 0
+    v = HalfspaceIntersection(qhull, lp.x[:3]).intersections
+    return np.unique(np.round(v, 9), axis=0)
+
+
+def polytope_edges(halfspaces: np.ndarray, tol_m: float = 1e-6) -> list[np.ndarray]:
+    """The edges of the polytope (see :func:`polytope_vertices`) as 2-point segments, each (2, 3):
+    the vertex pairs that share two faces."""
+    h = np.asarray(halfspaces, float)
+    v = polytope_vertices(h)
+    active = np.abs(v @ h[:, :3].T - h[:, 3]) <= tol_m * max(1.0, float(np.abs(h[:, 3]).max()))
+    shared = active.astype(np.int64) @ active.T.astype(np.int64)
+    i, j = np.nonzero(np.triu(shared >= 2, 1))
+    return [np.vstack([v[a], v[b]]) for a, b in zip(i, j, strict=True)]
+
+
+def decimated(points_m: np.ndarray, cap: int, seed: int = 0) -> np.ndarray:
+    """At most ``cap`` of ``points_m`` (N, 3): all of them, or a seeded random subset in their
+    order (the same subset every time)."""
+    p = np.asarray(points_m)
+    if len(p) <= cap:
+        return p
+    keep = np.sort(np.random.default_rng(seed).choice(len(p), cap, replace=False))
+    return p[keep]

@@ -1,8 +1,9 @@
 """One sweep case, run anywhere (a Dask worker, or in process): parameters in, one flat row out.
 
 A row holds ``case_id``, ``vehicle_json`` (the full vehicle), ``scenario_source``, ``status``
-(``feasible`` / ``infeasible`` for a plan, ``passed`` /
-``missed_gate`` / ``diverged`` for a flight, ``refused`` when the input is impossible -- a gate no
+(``feasible`` / ``infeasible`` for a plan, ``no_passage`` for a ``plan-map`` case whose map has
+no passage for the smallest frame, ``passed`` /
+``missed_gate`` / ``diverged`` / ``collided`` for a flight, ``refused`` when the input is impossible -- a gate no
 arm can pass --, ``error`` for anything else, with ``error`` the message), ``wall_time_s``, the
 parameters as ``param.<field>`` and every number of ``plan --json`` (``plan.<key>``) and
 ``track --json`` (``flight.<key>``), nested keys joined with dots, lists as JSON text.
@@ -17,8 +18,8 @@ import math
 import time
 from typing import Any
 
-PLAN_STATUSES = ("feasible", "infeasible")
-FLIGHT_STATUSES = ("passed", "missed_gate", "diverged")
+PLAN_STATUSES = ("feasible", "infeasible", "no_passage")
+FLIGHT_STATUSES = ("passed", "missed_gate", "diverged", "collided")
 
 
 def flatten(obj: Any, prefix: str, out: dict[str, Any]) -> dict[str, Any]:
@@ -47,8 +48,15 @@ def _json(obj: Any) -> str:
     return to_json(obj)
 
 
-SCENARIO_KEYS = ("scenario", "vehicle")
+SCENARIO_KEYS = ("scenario", "vehicle", "map.kind", "map.seed")
 """The parameters the scenario (and the model vehicle's base) of a case depend on."""
+
+
+def scenario_name(params: dict[str, Any]) -> str:
+    """The scenario of a case: ``scenario``, or the generated map ``map-<map.kind>-<map.seed>``."""
+    if "map.kind" in params:
+        return f"map-{params['map.kind']}-{params.get('map.seed', 0)}"
+    return str(params["scenario"])
 
 
 def build_scenario(params: dict[str, Any]):
@@ -56,7 +64,7 @@ def build_scenario(params: dict[str, Any]):
     from morphquad.model.vehicle_file import load_vehicle
     from morphquad.scenarios.random import scenario_or_random_track
 
-    sc = scenario_or_random_track(str(params["scenario"]), params.get("vehicle"))
+    sc = scenario_or_random_track(scenario_name(params), params.get("vehicle"))
     return sc, load_vehicle(sc.vehicle)
 
 
@@ -137,15 +145,8 @@ def run_case(params: dict[str, Any]) -> dict[str, Any]:
         # enough to rerun the case: the full vehicle and where the scenario came from
         row["vehicle_json"] = json.dumps(json.loads(_json(vehicle_to_mapping(model))), sort_keys=True)
         row["scenario_source"] = sc.source or sc.name
-        if task == "plan":
-            from morphquad.planning import Planner
-            from morphquad.report.plan_report import plan_summary
-
-            res = Planner(popts).plan(sc, model)
-            s = plan_summary(res)
-            s.pop("provenance", None)
-            flatten(s, "plan", row)
-            row["status"] = res.status.value
+        if task in ("plan", "plan-map"):
+            _plan_case(sc, model, popts, task, row)
         else:
             from morphquad.flight.conditions import fly_condition
             from morphquad.report.flight_report import flight_summary
@@ -175,6 +176,28 @@ def run_case(params: dict[str, Any]) -> dict[str, Any]:
     return row
 
 
+def _plan_case(sc, model, popts, task: str, row: dict[str, Any]) -> None:
+    """Plan the case into ``row`` (``plan-map``: a map scenario only; no passage is a status)."""
+    from morphquad.errors import NoPassageError, OptionsError
+    from morphquad.planning import Planner
+    from morphquad.report.plan_report import plan_summary
+
+    if task == "plan-map" and sc.map is None:
+        raise OptionsError(f"task plan-map needs a map scenario; {sc.name!r} has no [map]")
+    try:
+        res = Planner(popts).plan(sc, model)
+    except NoPassageError as exc:
+        if task != "plan-map":
+            raise
+        row["status"], row["error"] = "no_passage", str(exc)
+        row["map.stopped_at_m"] = json.dumps(list(exc.stopped_at_m))
+        return
+    s = plan_summary(res)
+    s.pop("provenance", None)
+    flatten(s, "plan", row)
+    row["status"] = res.status.value
+
+
 def cost_estimate(params: dict[str, Any]) -> float:
     """A rough relative cost of a case, to start the longest first (a shorter sweep on several
     workers: longest-processing-time-first scheduling).  The straight-line length in m from the
@@ -186,7 +209,7 @@ def cost_estimate(params: dict[str, Any]) -> float:
 
         from morphquad.scenarios.random import scenario_or_random_track
 
-        sc = scenario_or_random_track(str(params["scenario"]), params.get("vehicle"))
+        sc = scenario_or_random_track(scenario_name(params), params.get("vehicle"))
         pts = np.array([sc.start.position_m, *(w.center_m for w in sc.waypoints), sc.end.position_m], dtype=float)
         cost = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
     except Exception:  # an estimate only

@@ -119,6 +119,8 @@ KEY_METRICS = (
     "flight.position_rmse_settled_m",
     "flight.min_clearance_m",
     "flight.rotor_saturation_fraction",
+    "plan.map.clearance.distance_m",
+    "plan.map.stages_s.total_s",
     "wall_time_s",
 )
 

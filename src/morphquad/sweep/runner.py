@@ -193,7 +193,7 @@ def validate_cases(spec: SweepSpec, on_progress: Callable[[int, int], None] | No
     named.  A case is built from its parts (scenario, vehicle, planner options, flight), each part
     once per distinct set of the parameters it depends on; ``on_progress(done, total)`` is called
     every few thousand cases."""
-    from morphquad.sweep.cases import build_flight, build_model, build_planner, build_scenario
+    from morphquad.sweep.cases import SCENARIO_KEYS, build_flight, build_model, build_planner, build_scenario
 
     cases = spec.cases()
     memo: dict[tuple, Any] = {}
@@ -206,10 +206,10 @@ def validate_cases(spec: SweepSpec, on_progress: Callable[[int, int], None] | No
     for i, c in enumerate(cases):
         m = c.mapping
         items = tuple(sorted((k, _hashable(v)) for k, v in m.items()))
-        scen = tuple(x for x in items if x[0] in ("scenario", "vehicle"))
+        scen = tuple(x for x in items if x[0] in SCENARIO_KEYS)
         veh = tuple(x for x in items if x[0].startswith("vehicle."))
         plan = tuple(x for x in items if x[0].startswith("planner."))
-        flight = tuple(x for x in items if not x[0].startswith(("vehicle", "planner.", "scenario", "task")))
+        flight = tuple(x for x in items if not x[0].startswith(("vehicle", "planner.", "scenario", "task", "map.")))
         try:
             _, base = part(("scenario", *scen), build_scenario, m)
             part(("model", *scen, *veh), build_model, base, m)

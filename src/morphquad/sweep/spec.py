@@ -4,7 +4,7 @@ File shape (TOML)::
 
     name = "arm-range"
     description = "lap time against the shortest arm"
-    task = "plan"                       # plan | track | plan+track
+    task = "plan"                       # plan | plan-map | track | plan+track
     seeds = [0]                         # flight seeds (default [0])
     [base]                              # fields of every case (below)
     scenario = "paper-fig3-seven-stage"
@@ -39,7 +39,14 @@ Fields:
 ``planner.<key>``                  a planner option by its flat key
                                    (:data:`~morphquad.planning.options.FLAT_KEYS`)
 ``seed``                           the flight seed (usually from ``seeds``)
+``map.kind`` / ``map.seed``        instead of ``scenario``: the generated map ``map-<kind>-<seed>``
+                                   (:mod:`morphquad.maps.kinds`; ``map.seed`` default 0)
 =================================  ===============================================================
+
+Task ``plan-map`` plans a map scenario (any other is an error row) and keeps the map's rows:
+``plan.map.stages_s.*`` (each stage's wall time), ``plan.map.clearance.*`` (the frame's distance
+to the raw points), the corridor's size; no passage for the smallest frame is status
+``no_passage`` with ``map.stopped_at_m``.
 
 Explicit ``sensors``/``plant``/``disturbance_mps2``/``plant.*`` override a ``condition``'s.
 
@@ -71,12 +78,14 @@ TOP_FIELDS = (
     "controller",
     "controller.tilt_max_deg",
     "seed",
+    "map.kind",
+    "map.seed",
 )
 MAX_CASES = 100_000
 """Most cases a sweep may have (counted before any is built)."""
 Scalar = StrictBool | StrictInt | StrictFloat | StrictStr | list[StrictInt | StrictFloat]
 """A value as written in the file (no coercion: :func:`value_problem` checks it against its field)."""
-_TEXT_FIELDS = ("scenario", "vehicle", "condition", "sensors", "plant", "controller")
+_TEXT_FIELDS = ("scenario", "vehicle", "condition", "sensors", "plant", "controller", "map.kind")
 
 
 def vehicle_fields() -> tuple[str, ...]:
@@ -173,7 +182,7 @@ def field_kind(name: str) -> str:
     """The type a sweep field's values must have (:func:`_kind`'s names; ``name`` a known field)."""
     if name in _TEXT_FIELDS:
         return "str"
-    if name == "seed":
+    if name in ("seed", "map.seed"):
         return "int"
     if name in ("disturbance_mps2", "controller.tilt_max_deg") or name.startswith("plant."):
         return "float"
@@ -268,7 +277,7 @@ class SweepFile(_Model):
 
     name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.+-]+$")
     description: str = Field(default="", max_length=500)
-    task: Literal["plan", "track", "plan+track"] = "plan+track"
+    task: Literal["plan", "plan-map", "track", "plan+track"] = "plan+track"
     seeds: list[Annotated[int, Field(strict=True, ge=0)]] = Field(default=[0], min_length=1, max_length=1000)
     base: dict[str, Scalar] = Field(default_factory=dict)
     axes: list[AxisFile] = Field(default_factory=list)
@@ -284,8 +293,11 @@ class SweepFile(_Model):
         dup = {n for n in names if names.count(n) > 1}
         if dup:
             raise ValueError(f"axes vary {', '.join(sorted(dup))} more than once")
-        if "scenario" not in self.base and "scenario" not in names:
-            raise ValueError("no scenario: set base.scenario or vary 'scenario'")
+        given = {n for n in (*self.base, *names) if n in ("scenario", "map.kind")}
+        if not given:
+            raise ValueError("no scenario: set base.scenario or vary 'scenario' (or 'map.kind')")
+        if len(given) > 1:
+            raise ValueError("give 'scenario' or 'map.kind', not both")
         n = self.count()
         if n > MAX_CASES:
             sizes = " x ".join(

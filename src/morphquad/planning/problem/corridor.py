@@ -110,15 +110,19 @@ def smooth_junctions(corridor: Corridor, rounds: int = 30) -> np.ndarray:
     """The junctions pulled straight (an elastic band): each moves toward the midpoint of its
     neighbours as far as it stays as deep in both its polytopes as the frame's ball (or as it
     was, if less), (P - 1, 3).  The route's kinks at a gap are grid steps a few centimetres long;
-    a plan through them at speed would start with lateral accelerations of tens of g."""
+    a plan through them at speed would start with lateral accelerations of tens of g.  The
+    junctions between legs (the gates' centres) stay where they are."""
     polys = corridor.polytopes
     pts = np.vstack([corridor.route_m[0], corridor.junctions_m, corridor.route_m[-1]])
     need = [
         min(corridor.ball_radius_m, float(min(polys[j].depth_m(pts[j + 1])[0], polys[j + 1].depth_m(pts[j + 1])[0])))
         for j in range(len(polys) - 1)
     ]
+    gates = set((np.cumsum(corridor.legs)[:-1]).tolist())  # pts index of each gate junction
     for _ in range(rounds):
         for j in range(1, len(pts) - 1):
+            if j in gates:
+                continue
             target = 0.5 * (pts[j - 1] + pts[j + 1])
             a, b = polys[j - 1], polys[j]
             step = 1.0
@@ -136,8 +140,12 @@ def map_guess(problem, corridor: Corridor, vehicle, opts, limits=None, slowdown:
     evenly on the straight line from its entry to its exit (the route points between
     consecutive polytopes), the arm at its shortest (the optimiser lengthens it where there is
     room), the junctions' times from a rest-to-rest bang-bang profile along the route (the
-    horizontal acceleration the tilt bound allows, if any) slowed by ``slowdown``.
+    horizontal acceleration the tilt bound allows, if any) slowed by ``slowdown``; each gate's
+    crossing variables at its centre (:func:`~morphquad.planning.problem.guess.gate_variables`),
+    its arm at mid-range.
     ``opts`` is the planner's :class:`~morphquad.planning.options.GuessOptions`."""
+    from morphquad.planning.problem.guess import gate_variables
+
     lay = problem.layout
     polys = corridor.polytopes
     k = int(problem.M // len(polys))
@@ -166,12 +174,17 @@ def map_guess(problem, corridor: Corridor, vehicle, opts, limits=None, slowdown:
     from morphquad.planning.kernels.maps import tau_from_time
 
     tau = tau_from_time(durations)
+    free = np.ones(len(pts_a), dtype=bool)
+    free[problem.waypoint_rows] = False  # the gates' rows: their own variables
     if lay.morphing:
-        xi = np.column_stack([pts_a, np.full(len(pts_a), vehicle.arm_length_min_m)])
+        xi = np.column_stack([pts_a[free], np.full(int(free.sum()), vehicle.arm_length_min_m)])
     else:
-        xi = pts_a
+        xi = pts_a[free]
+    gates = problem.gates
+    q, _ = gate_variables(gates, np.zeros((gates.size, 3)), 0.0)
+    s = np.zeros(gates.size if lay.morphing else 0)
     e = np.zeros(1 if lay.free_end_arm else 0)
-    return lay.join(tau, np.zeros(0), np.zeros(0), xi[:, : lay.free_dim], e, np.zeros(lay.sizes[5]))
+    return lay.join(tau, q, s, xi[:, : lay.free_dim], e, np.zeros(lay.sizes[5]))
 
 
 def first_guess(problem, corridor: Corridor, vehicle, opts, limits, check_set) -> np.ndarray:

@@ -66,21 +66,9 @@ def _initial_guess(
             bis = a / na + b / nb
             if np.linalg.norm(bis) > 1e-9:
                 u[i] = bis / np.linalg.norm(bis)
-    frac = opts.corner_cut_fraction
     ball = gates.kinds == BALL
     r0 = 0.5 * (gates.r_min + gates.r_max)
-    q_parts, passes = [], gates.centers.copy()
-    for i in range(n):
-        if ball[i]:  # pass points toward the inside of each corner
-            q_parts.append(ball_inverse(frac * u[i : i + 1])[0])
-            passes[i] = gates.centers[i] + frac * r0[i] * u[i]
-        else:  # a planar gate: near the vertices' centroid, the weights a little uneven so that a
-            # symmetric track does not start on a saddle (a level frame's roll gradient is 0)
-            m = int(gates.qsize[i])
-            xi = 1.0 + 0.05 * np.arange(m) / m
-            q_parts.append(xi)
-            passes[i] = polygon_map(xi, np.ascontiguousarray(gates.vertices[i, :m]))
-    q = np.concatenate(q_parts) if q_parts else np.zeros(0)
+    q, passes = gate_variables(gates, u, opts.corner_cut_fraction)
     s = np.zeros(n if lay.morphing else 0)
     # straight-line pass points (for the time allocation and free points)
     path = np.vstack([scenario.start.position_m, passes, scenario.end.position_m])
@@ -124,6 +112,25 @@ def _initial_guess(
     psi = -np.concatenate([[0.0], np.cumsum(0.5 * (w_z[1:] + w_z[:-1]) * np.diff(t))])
     knots = np.append(np.cumsum(ev.durations_s)[:-1], traj.duration_s)
     return lay.join(tau, q, s, xi, e, np.interp(knots, t, psi))
+
+
+def gate_variables(gates: GateSet, directions: np.ndarray, fraction: float) -> tuple[np.ndarray, np.ndarray]:
+    """The crossing variables ``q`` (packed) of a first guess and their pass points (n, 3): a
+    ball's point at ``fraction`` of its radius along the unit ``directions`` (n, 3) from its
+    centre; a planar gate's near its vertices' centroid, the weights a little uneven so that a
+    symmetric track does not start on a saddle (a level frame's roll gradient is 0)."""
+    r0 = 0.5 * (gates.r_min + gates.r_max)
+    q_parts, passes = [], gates.centers.copy()
+    for i in range(gates.size):
+        if gates.kinds[i] == BALL:
+            q_parts.append(ball_inverse(fraction * directions[i : i + 1])[0])
+            passes[i] = gates.centers[i] + fraction * r0[i] * directions[i]
+        else:
+            m = int(gates.qsize[i])
+            xi = 1.0 + 0.05 * np.arange(m) / m
+            q_parts.append(xi)
+            passes[i] = polygon_map(xi, np.ascontiguousarray(gates.vertices[i, :m]))
+    return (np.concatenate(q_parts) if q_parts else np.zeros(0)), passes
 
 
 def pieces_by_rotation(

@@ -104,7 +104,7 @@ class PlanSetup:
         frame_fit = gates.frame and gates.any_planar
         corridor = map_check = None
         if scenario.map is not None:  # the front end first: a bad map is refused before the rest
-            corridor, map_check = _corridor(scenario, vehicle, morphing, fixed_arm, clearance)
+            corridor, map_check = _corridor(scenario, vehicle, morphing, fixed_arm, clearance, gates)
         _validate(scenario, vehicle, limits, opts, gates, corridor)
         s = opts.minco_order
         start_arm = fixed_arm if not morphing else (scenario.start.arm_length_m or vehicle.arm_length_max_m)
@@ -145,7 +145,7 @@ class PlanSetup:
 
     def problem(self, pieces_per_segment: int | np.ndarray) -> TrajectoryProblem:
         """The problem of one piece structure (pieces per segment: one number, or one per segment;
-        a map scenario: pieces per corridor polytope, in one segment)."""
+        a map scenario: pieces per corridor polytope, a segment per leg of the route)."""
         opts = self.options
         solver = opts.solver
         pieces = None
@@ -154,7 +154,7 @@ class PlanSetup:
 
             k = int(np.max(pieces_per_segment))
             pieces = corridor_pieces(self.corridor, k, self.vehicle.frame_thickness_m)
-            pieces_per_segment = k * len(self.corridor.polytopes)
+            pieces_per_segment = k * np.asarray(self.corridor.legs, dtype=np.int64)
         return TrajectoryProblem(
             self.vehicle,
             self.constraints,
@@ -177,24 +177,25 @@ class PlanSetup:
         )
 
 
-def _corridor(scenario: Scenario, vehicle: VehicleParams, morphing: bool, fixed_arm: float, margin: float):
+def _corridor(
+    scenario: Scenario, vehicle: VehicleParams, morphing: bool, fixed_arm: float, margin: float, gates: GateSet
+):
     """The corridor of a map scenario for the smallest frame the plan may use (the shortest arm
-    of a morphing vehicle, the fixed one of a rigid plan), and the dense check of the frame's
-    distance to the raw points (kept at least the points' spacing, and the clearance margin).
+    of a morphing vehicle, the fixed one of a rigid plan), through every crossing's centre in
+    order (one leg of the route, and one segment of the plan, between consecutive crossings),
+    and the dense check of the frame's distance to the raw points (kept at least the points'
+    spacing, and the clearance margin).
 
     Raises
     ------
     MapInputError, NoPassageError
-        From :func:`~morphquad.maps.pipeline.build_corridor` (a bad map, or no passage)."""
+        From :func:`~morphquad.maps.pipeline.build_corridor` (a bad map, a crossing the frame
+        cannot be at, or no passage)."""
     from morphquad.maps.pipeline import build_corridor, map_clearance_m
     from morphquad.planning.problem.corridor import MapCheck
 
     spec = scenario.map
     assert spec is not None
-    if scenario.waypoints:
-        raise InfeasibleProblemError(
-            f"scenario {scenario.name!r}: waypoints inside a [map] are not planned (give the map alone)"
-        )
     clearance = map_clearance_m(spec, margin)
     corridor = build_corridor(
         spec,
@@ -205,9 +206,19 @@ def _corridor(scenario: Scenario, vehicle: VehicleParams, morphing: bool, fixed_
         thickness_m=vehicle.frame_thickness_m,
         clearance_m=clearance,
         source=scenario.source or scenario.name,
+        via_m=gates.centers,
+        via_names=tuple(_crossing_name(scenario, gates, k) for k in range(gates.size)),
     )
     check = MapCheck(corridor, spec.bounds_m, vehicle.frame_margin_m, vehicle.frame_thickness_m, clearance)
     return corridor, check
+
+
+def _crossing_name(scenario: Scenario, gates: GateSet, k: int) -> str:
+    """How a message names crossing ``k``: ``waypoints.<i>`` (its name), a tunnel's section."""
+    i = int(gates.waypoint[k])
+    name = scenario.waypoints[i].name
+    sec = int(gates.section[k])
+    return f"waypoints.{i}" + (f" ({name})" if name else "") + (f" section {sec}" if sec else "")
 
 
 def _in_range(label: str, arm_m: float, vehicle: VehicleParams, slack: float = 0.0) -> None:

@@ -128,6 +128,7 @@ def plan_result(setup: PlanSetup, runs: list[Run], t_start: float, t_solve: floa
         map_stages=stages,
         map_clearance=map_clearance,
         corridor=setup.corridor,
+        map_check=setup.map_check,
     )
 
 
