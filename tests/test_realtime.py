@@ -185,3 +185,14 @@ def test_moved_gates_announced_a_second_ahead_are_replanned_and_passed(seven):
         assert np.linalg.norm(a.position_m - b.position_m) < 1e-4
         assert np.linalg.norm(a.velocity_mps - b.velocity_mps) < 1e-2
     assert np.isfinite(rep.replan_latency_p95_s)
+
+
+def test_actuator_setpoints_fly_the_whole_dual_loop_on_the_companion(plan, in_process):
+    """``setpoint="actuator"`` (SET_ACTUATOR_CONTROL_TARGET, PX4 < 1.14): the companion's inner MPC
+    and allocation make the rotor speeds, and the flight is the in-process one behind float32 messages."""
+    rf = fly_realtime(plan, LINK, FlightOptions(seed=2), realtime=RealtimeOptions(setpoint="actuator"), lockstep=True)
+    assert rf.report.status == "completed" and rf.flight.passed, rf.report.events
+    m, m0 = rf.flight.metrics, in_process.metrics
+    assert abs(m.position_rmse_m - m0.position_rmse_m) < 0.05 * m0.position_rmse_m + 0.002
+    # no DO_SET_ACTUATOR commands: the acknowledgements are OFFBOARD's and ARM's (and their retries)
+    assert rf.vehicle.setpoints > 0 and 2 <= rf.report.packets.get("CommandAck", 0) < 10

@@ -5,6 +5,7 @@ and every flag are validated before anything heavy loads."""
 from __future__ import annotations
 
 import math
+from enum import Enum
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +27,13 @@ from morphquad.cli.common import (
 from morphquad.cli.flags import FLIGHT_FILES, PLAN_FILES, check_flight_flags, controller_options
 from morphquad.cli.tables import print_flight
 from morphquad.cli.track import warn_tilt
+
+
+class Setpoint(str, Enum):
+    """``--setpoint`` choices (:data:`morphquad.flight.realtime.SETPOINTS`)."""
+
+    attitude = "attitude"
+    actuator = "actuator"
 
 
 def _faults(drop: float, reorder: float, delay: float, jitter: float, silent: float | None, pose_silent: float | None):
@@ -177,6 +185,12 @@ def fly(
         help="run the loops under SCHED_FIFO at this priority, as flight stacks do (1-99, 0: the normal "
         "scheduler; without root or CAP_SYS_NICE the flight runs normally and says so)",
     ),
+    setpoint: Setpoint = typer.Option(
+        Setpoint.attitude,
+        "--setpoint",
+        help="attitude: SET_ATTITUDE_TARGET + the arm servo by MAV_CMD_DO_SET_ACTUATOR (PX4 >= 1.14); "
+        "actuator: SET_ACTUATOR_CONTROL_TARGET rotor speeds + servo (PX4 < 1.14)",
+    ),
     move_gate: list[str] = typer.Option(
         [],
         "--move-gate",
@@ -249,7 +263,7 @@ def fly(
             plan,
             address,
             fopts,
-            realtime=RealtimeOptions(rt_priority=rt_priority or None),
+            realtime=RealtimeOptions(rt_priority=rt_priority or None, setpoint=setpoint.value),
             sim_vehicle=sim_vehicle,
             lockstep=lockstep,
             endpoint=both,

@@ -297,7 +297,8 @@ class DualLoopController:
         self._drag1 = params.drag_coeff_per_s if opts.uses_drag_feed_forward else 0.0
         self._drag2 = params.drag_quadratic_per_m if opts.uses_drag_feed_forward else 0.0
         self._lift = params.translational_lift_n_per_mps2 if improved else 0.0
-        self._gates = np.asarray(gate_times_s, dtype=float) if improved and opts.gate_weight > 1 else np.zeros(0)
+        self._emphasis = improved and opts.gate_weight > 1  # the outer loop weighs its error at the gates
+        self._gates = np.asarray(gate_times_s, dtype=float) if self._emphasis else np.zeros(0)
         self._horizon = (np.arange(opts.outer_ny) + 1) * self.dt_out
         self._yaw_aware = improved  # read only with preview: the paper's formulation keeps yaw-0 angles
         self.trace = ControllerTrace()
@@ -418,11 +419,7 @@ class DualLoopController:
             est.torque_disturbance_nm if self._reject else None,
         )
         tau = st.u
-        if self.arm is not None:
-            arm_ref = r.window(r.arm_length_m, k, opts.arm_ny, 1)[:, None]
-            ast = self.arm.step(est.arm_length_m, est.arm_rate_mps, arm_ref)
-            self._servo = float(ast.u[0])
-            self.trace.fallbacks_arm += int(ast.fallback)
+        self._arm_step(k, est)
         alloc = allocate(self.params, thrust, tau, est.arm_length_m, self._priority)
         self._cmd = ActuatorCommand(alloc.rotor_speed_radps, self._servo)
         tr = self.trace
@@ -433,6 +430,14 @@ class DualLoopController:
         tr.servo_cmd_rad.append(self._servo)
         tr.saturated.append(bool(alloc.saturated))
         tr.fallbacks_inner += int(st.fallback)
+
+    def _arm_step(self, k: int, est: StateEstimate) -> None:
+        """The arm-length loop on the reference from sample ``k``: the servo command to hold."""
+        if self.arm is not None:
+            arm_ref = self.ref.window(self.ref.arm_length_m, k, self.options.arm_ny, 1)[:, None]
+            ast = self.arm.step(est.arm_length_m, est.arm_rate_mps, arm_ref)
+            self._servo = float(ast.u[0])
+            self.trace.fallbacks_arm += int(ast.fallback)
 
     # ------------------------------------------------------------------ the controller
     def due(self, time_s: float) -> bool:
@@ -454,6 +459,19 @@ class DualLoopController:
         self._next_inner += self.dt_in
         assert self._cmd is not None
         return self._cmd
+
+    def splice(self, reference: TrackingReference, gate_times_s=None) -> None:
+        """Fly ``reference`` (a replanned lap joined to the current one without a jump, on the
+        inner-loop grid) from the next step on; ``gate_times_s``: its gate pass times (s), where the
+        improved outer loop now weighs its error (None: keep).  Loop states and the held command
+        carry on.  Raises :class:`OptionsError` for a reference on another grid than ``dt_in``."""
+        if not np.isclose(reference.dt_s, self.dt_in, rtol=0.0, atol=1e-12):
+            raise OptionsError(
+                f"splice: the reference's step {reference.dt_s} s is not the inner loop's {self.dt_in} s"
+            )
+        self.ref = reference
+        if gate_times_s is not None and self._emphasis:
+            self._gates = np.asarray(gate_times_s, dtype=float)
 
     @staticmethod
     def _priority_torque(opts: ControllerOptions) -> bool:

@@ -8,6 +8,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from morphquad.control.attitude_setpoint import AttitudeSetpointController
 from morphquad.control.dual_loop import DualLoopController
 from morphquad.estimation.estimator import StateEstimate, StateEstimator
 from morphquad.flight.realtime import (
@@ -26,17 +27,20 @@ from morphquad.link.messages import (
     RESULT_ACCEPTED,
     ActuatorScaling,
     ActuatorSetpoint,
+    AttitudeSetpoint,
     CommandAck,
     GateUpdate,
     Heartbeat,
     ImuSample,
     MavlinkCodec,
+    ServoSetpoint,
     StatusText,
     VehicleTelemetry,
     arm_command,
     set_offboard_command,
 )
 from morphquad.link.transport import UdpTransport
+from morphquad.model.rotation import quat_multiply, rotvec_to_quat
 from morphquad.planning.result import PlanResult
 from morphquad.sim.sensors import PoseMeasurement
 
@@ -82,10 +86,13 @@ class Companion:
             raise LinkError(
                 "a flight over the link needs a sensor model for its estimator (mocap or onboard), not 'ideal'"
             )
-        self.codec = MavlinkCodec(ActuatorScaling.for_vehicle(plan.vehicle), vehicle_side=False)
+        self.scaling = ActuatorScaling.for_vehicle(plan.vehicle)
+        self.codec = MavlinkCodec(self.scaling, vehicle_side=False)
         self.on_gate_update = on_gate_update
         model = plan.vehicle
-        self.controller = DualLoopController(
+        self.attitude_mode = self.options.setpoint == "attitude"
+        kind = AttitudeSetpointController if self.attitude_mode else DualLoopController
+        self.controller = kind(
             model,
             plan.trajectory,
             self.flight.controller,
@@ -107,6 +114,7 @@ class Companion:
         self._last_rx = -np.inf
         self._last_pose = -np.inf
         self._t_imu: float | None = None  # newest IMU stamp, vehicle clock
+        self._clock_offset = np.inf  # companion wall - vehicle clock, smallest seen (the fastest transit)
         self._t_base = 0.0  # vehicle time of the filter's step 0
         self._imu_last: np.ndarray | None = None
         self._tele: VehicleTelemetry | None = None
@@ -140,6 +148,7 @@ class Companion:
                 name = type(ev).__name__
                 self.counts[name] = self.counts.get(name, 0) + 1
                 if isinstance(ev, ImuSample):
+                    self._clock_offset = min(self._clock_offset, self._last_rx - ev.time_s)
                     self._imu(ev)
                 elif isinstance(ev, PoseMeasurement):
                     self._last_pose = self._wall()
@@ -203,7 +212,7 @@ class Companion:
             elif now >= req.splice_s - self.period:
                 status, detail = "late", f"ready at lap time {now:.3f} s, splice was {req.splice_s:.3f} s"
             else:
-                self.controller.ref = ref
+                self.controller.splice(ref, [w.time_s for w in flown.waypoints])
                 self.flown_plan = flown
                 self._replanned.add(req.gate_index)
                 status = "spliced"
@@ -245,6 +254,29 @@ class Companion:
     def _send(self, *events) -> None:
         self.transport.send(b"".join(self.codec.encode(e) for e in events))
 
+    def _hold_setpoint(self) -> tuple:
+        """The setpoint streamed before the lap (PX4's proof of life): hover at the start attitude."""
+        t = self._t_imu or 0.0
+        if self.attitude_mode:
+            c = self.scaling.thrust_to_normalised(self.plan.vehicle.weight_n)
+            return (AttitudeSetpoint(t, self._s0.quaternion_wxyz, c), ServoSetpoint(self._servo0))
+        return (ActuatorSetpoint(t, self._hover, self._servo0),)
+
+    def _setpoint(self, tau: float, e: StateEstimate) -> tuple:
+        """One controller step on the estimate ``e`` at lap time ``tau``: the setpoint events."""
+        t = self._t_imu or 0.0
+        if not self.attitude_mode:
+            cmd = self.controller.step(tau, e)
+            return (ActuatorSetpoint(t, cmd.rotor_speed_radps, cmd.servo_angle_rad),)
+        o = self.options
+        ctrl = self.controller
+        assert isinstance(ctrl, AttitudeSetpointController)
+        a = ctrl.attitude_step(tau, e, o.attitude_lead_s)
+        w = a.body_rate_radps / o.autopilot_attitude_p_per_s  # the roll and pitch rates carried in the attitude
+        q = quat_multiply(a.quaternion_wxyz, rotvec_to_quat(np.array([w[0], w[1], 0.0])))
+        c = self.scaling.thrust_to_normalised(a.thrust_n)
+        return (AttitudeSetpoint(t, q, c, a.body_rate_radps), ServoSetpoint(a.servo_angle_rad))
+
     # ------------------------------------------------------------------ phases
     def _wait(self, until: Callable[[], bool], timeout_s: float, what: str, stream: bool = False) -> None:
         """Receive until ``until()`` (streaming hover setpoints at the inner rate when ``stream``)."""
@@ -260,7 +292,7 @@ class Companion:
                 self.transport.send(self.codec.heartbeat())
                 next_hb = now + 1.0
             if stream:
-                self._send(ActuatorSetpoint(self._t_imu or 0.0, self._hover, self._servo0))
+                self._send(*self._hold_setpoint())
 
     def _start_estimator(self) -> None:
         """The filter from the first pose, at rest, with the vehicle's telemetry."""
@@ -314,7 +346,7 @@ class Companion:
                 self._send(*todo)
                 last = now
             self._ingest(self.transport.receive(self.period))
-            self._send(ActuatorSetpoint(self._t_imu or 0.0, self._hover, self._servo0))
+            self._send(*self._hold_setpoint())
         self.lap_start_s = self._t_imu
         self._event(f"OFFBOARD and armed: lap starts at vehicle time {self.lap_start_s:.3f} s")
 
@@ -328,13 +360,9 @@ class Companion:
         o, ctrl, est = self.options, self.controller, self.estimator
         assert est is not None and self.lap_start_s is not None
         period, timing = self.period, self.timing
-        next_tick = self._wall()
-        next_hb = next_tick + 1.0
+        due = self.lap_start_s  # vehicle time of the next tick's IMU sample
+        next_hb = self._wall() + 1.0
         while True:
-            now = self._wall()
-            if now + 1e-9 < next_tick:  # (the tolerance: simulated time is a multiple of the IMU step)
-                self._ingest(self.transport.receive(next_tick - now))
-                continue
             self._ingest(self.transport.receive(0.0))  # what arrived during the last tick, before judging silence
             start = self._wall()
             quiet, no_pose = start - self._last_rx, start - self._last_pose
@@ -345,11 +373,16 @@ class Companion:
                     f"{what} for {max(quiet if what == 'link silent' else no_pose, 0):.3f} s",
                     (quiet if what == "link silent" else no_pose),
                 )
+            assert self._t_imu is not None
+            if self._t_imu + 1e-9 < due:  # this tick's IMU sample is not here yet: wait for packets
+                self._ingest(self.transport.receive(period))
+                continue
             tau = self._lap_time()
             if tau >= (lap_s if lap_s is not None else self.flown_plan.lap_time_s + self.flight.tail_s):
                 return "completed", "", None
+            scheduled = due + self._clock_offset  # when the sample was due here (companion wall time)
             t0 = time.perf_counter()  # step times are wall time in either mode
-            e = est.estimate(self._t_imu - self._t_base)  # type: ignore[operator]
+            e = est.estimate(self._t_imu - self._t_base)
             t1 = time.perf_counter()
             ref = ctrl.ref
             off = e.position_m - ref.position_m[min(ref.index(tau), ref.position_m.shape[0] - 1)]
@@ -359,22 +392,19 @@ class Companion:
                     f"diverged: the estimate is more than {self.flight.divergence_m:g} m off the plan",
                     None,
                 )
-            cmd = ctrl.step(tau, e)
-            self.transport.send(
-                self.codec.encode(ActuatorSetpoint(self._t_imu or 0.0, cmd.rotor_speed_radps, cmd.servo_angle_rad))
-            )
+            self._send(*self._setpoint(tau, e))
             end = self._wall()
             self.estimates.append(e)
             timing.estimator_us.append(1e6 * (t1 - t0))
-            timing.tick_us.append(1e6 * (end - next_tick))
-            timing.lateness_us.append(1e6 * (start - next_tick))
-            next_tick += period
-            if end > next_tick:
+            timing.tick_us.append(1e6 * (end - scheduled))
+            timing.lateness_us.append(1e6 * max(start - scheduled, 0.0))
+            due += period
+            if end > scheduled + period:
                 timing.misses += 1
-                behind = int((end - next_tick) // period)
-                if behind:
-                    timing.skipped += behind
-                    next_tick += behind * period
+            behind = int((self._t_imu + 1e-9 - due) // period)  # ticks whose samples have all gone by
+            if behind > 0:
+                timing.skipped += behind
+                due += behind * period
             if end >= next_hb:
                 self.transport.send(self.codec.heartbeat())
                 next_hb = end + 1.0
@@ -447,14 +477,15 @@ class Companion:
         plan, f = self.plan, self.flight
         dt = self.options.imu_period_s
         est = StateEstimator(plan.vehicle, f.sensor_suite, dt, self._s0, np.random.default_rng(0), f.estimator)
-        ctrl = DualLoopController(plan.vehicle, plan.trajectory, f.controller, plan.flatness)
+        ctrl = type(self.controller)(plan.vehicle, plan.trajectory, f.controller, plan.flatness)
         imu = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 9.81])
         p = self._s0
         pose = PoseMeasurement(0.0, p.position_m, p.quaternion_wxyz)
         for k in range(1, 4 * self.controller.ratio * 4 + 1):
             est.push(k * dt, imu, [pose] if k == 2 else [], p.arm_length_m, p.servo_angle_rad, self._hover)
             if k % 4 == 0:
-                ctrl.step(k * dt, est.estimate(k * dt))
+                e = est.estimate(k * dt)
+                ctrl.attitude_step(k * dt, e) if isinstance(ctrl, AttitudeSetpointController) else ctrl.step(k * dt, e)
 
     def _report(self, status: str, reason: str, delay: float | None) -> RealtimeReport:
         tr = self.controller.trace

@@ -10,10 +10,23 @@ offboard protocol:
 3. **warm up**: stream hover setpoints at the inner-loop rate for ``warmup_s`` (PX4 needs > 2 Hz
    for 1 s before OFFBOARD) while the estimator runs, then send OFFBOARD and ARM until both are
    acknowledged (``command_timeout_s``, else :class:`LinkError`);
-4. **lap**: from the vehicle time of the acknowledgement (``lap_start_s``), every inner-loop
-   period of wall time: the estimate at the newest IMU sample, one controller step on the plan at
-   lap time ``t_imu - lap_start_s``, one SET_ACTUATOR_CONTROL_TARGET.  Between ticks every
-   arriving packet is decoded and pushed into the estimator.
+4. **lap**: from the vehicle time of the acknowledgement (``lap_start_s``), one tick per
+   inner-loop period of the vehicle's clock, run when the IMU sample of that instant has arrived
+   (as an autopilot's controllers run on sensor updates: no drift between the two clocks, and the
+   controller sees the instants an in-process flight sees): the estimate at that sample, one
+   controller step on the plan at lap time ``t_imu - lap_start_s``, one setpoint.  Between ticks
+   every arriving packet is decoded and pushed into the estimator.
+
+**Setpoints** (``RealtimeOptions.setpoint``): ``attitude`` (default; what PX4 >= 1.14 accepts in
+offboard mode) sends SET_ATTITUDE_TARGET from the outer loop
+(:class:`~morphquad.control.attitude_setpoint.AttitudeSetpointController`) and the arm servo as
+MAV_CMD_DO_SET_ACTUATOR; the vehicle's own attitude and rate loops close the inner loop.  PX4
+ignores body rates beside an attitude, so the plan's roll and pitch rates ride in the attitude: it
+is turned on by ``rate / autopilot_attitude_p_per_s`` (the vehicle's ``MC_ROLL_P``), which gives
+exactly that rate feed-forward through a proportional attitude loop, and read ``attitude_lead_s``
+ahead on the plan for the rate loop's own lag.  ``actuator`` sends the rotor speeds and the servo
+(SET_ACTUATOR_CONTROL_TARGET: PX4 < 1.14, other autopilots), the full dual-loop MPC of paper
+Fig. 1a on the companion.
 
 IMU samples the link lost are filled by holding the previous one (the filter's clock counts IMU
 samples), reordered ones older than the newest are discarded, poses are applied at their stamp
@@ -28,8 +41,9 @@ The vehicle's offboard-loss timeout (PX4's ``COM_OF_LOSS_T``) is the backstop if
 lost too.  The report says what happened and when.
 
 Timing is measured per tick: the estimator update, the outer and inner loop steps (the
-controller's trace), the whole tick from its scheduled start to the setpoint's send (latency),
-its start's lateness (jitter), and a deadline miss whenever a tick ends after the next one was due.
+controller's trace), the whole tick from when its IMU sample was due here (its stamp on the
+vehicle's clock plus the smallest transit seen) to the setpoint's send (latency), its start's
+lateness (jitter), and a deadline miss whenever a tick ends after the next one was due.
 """
 
 from __future__ import annotations
@@ -47,6 +61,9 @@ from morphquad.flatness.map import flat_state
 from morphquad.flight.run import FlightOptions
 from morphquad.link.messages import CommandRequest
 from morphquad.planning.result import PlanResult
+
+SETPOINTS = ("attitude", "actuator")
+"""What the companion sends in the lap (:class:`RealtimeOptions`)."""
 
 PX4_HOLD_COMMAND = CommandRequest(176, (1.0, 4.0, 3.0))
 """MAV_CMD_DO_SET_MODE to PX4's AUTO.LOITER (custom main mode 4, sub mode 3): the vehicle's own hold."""
@@ -78,6 +95,12 @@ class RealtimeOptions:
     replan_budget_s : float         a replan is spliced in this long after the gate update that asked
                                     for it, or dropped (default 0.5 s: the one-shot local replan takes
                                     0.3-0.5 s warm on one core of a loaded 2-core machine)
+    setpoint : str                  ``attitude`` (default) or ``actuator`` (module docstring)
+    autopilot_attitude_p_per_s : float   the vehicle's attitude gain (PX4 ``MC_ROLL_P``,
+                                    ``MC_PITCH_P``; default 6.5, PX4's) the rate feed-forward is
+                                    expressed with (attitude setpoints)
+    attitude_lead_s : float         attitude setpoints are read this far ahead on the plan, for the
+                                    lag of the vehicle's rate loop (default 0.03 s; >= 0)
     """
 
     connect_timeout_s: float = 10.0
@@ -90,14 +113,22 @@ class RealtimeOptions:
     lap_s: float | None = None
     replan_budget_s: float = 0.5
     rt_priority: int | None = None
+    setpoint: str = "attitude"
+    autopilot_attitude_p_per_s: float = 6.5
+    attitude_lead_s: float = 0.03
 
     def __post_init__(self) -> None:
+        if self.setpoint not in SETPOINTS:
+            raise OptionsError(f"realtime.setpoint must be one of {', '.join(SETPOINTS)}, got {self.setpoint!r}")
+        lead = self.attitude_lead_s
+        if isinstance(lead, bool) or not isinstance(lead, (int, float)) or not 0 <= lead <= 0.5:
+            raise OptionsError(f"realtime.attitude_lead_s must be in [0, 0.5] s, got {lead!r}")
         p = self.rt_priority
         if p is not None and (isinstance(p, bool) or not isinstance(p, int) or not 1 <= p <= 99):
             raise OptionsError(f"realtime.rt_priority must be None or an integer in 1..99, got {p!r}")
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if f.name == "rt_priority" or (v is None and f.name == "lap_s"):
+            if f.name in ("rt_priority", "setpoint", "attitude_lead_s") or (v is None and f.name == "lap_s"):
                 continue
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise OptionsError(f"realtime.{f.name} must be finite and > 0, got {v!r}")

@@ -11,15 +11,23 @@ pose (``PoseMeasurement``)   ODOMETRY (331) or              NED position, FRD->N
                              ATT_POS_MOCAP (138)            ``time_usec`` = when it was taken
 :class:`VehicleTelemetry`    DEBUG_FLOAT_ARRAY (350)        name ``morph``: rotor speeds rad/s
                                                             (4), arm length m, servo angle rad
+:class:`AttitudeSetpoint`    SET_ATTITUDE_TARGET (82)       FRD->NED quaternion, collective
+                                                            thrust 0..1 over the rotors' thrust
+                                                            range, the body rates (FRD) with
+                                                            ``type_mask`` 7: PX4 >= 1.14 reads
+                                                            the attitude and the thrust only
+:class:`ServoSetpoint`       COMMAND_LONG (76)              the arm servo -1..1 over its angle
+                             MAV_CMD_DO_SET_ACTUATOR (187)  range as param 1 (PX4's output
+                                                            function "Peripheral via Actuator
+                                                            Set 1"), params 2-6 NaN, index 0
 :class:`ActuatorSetpoint`    SET_ACTUATOR_CONTROL_TARGET    group 0 through a pass-through
                              (139)                          mixer: controls 0-3 the rotors
                                                             (0..1 over the rotor-speed range),
-                                                            control 4 the arm servo (-1..1 over
-                                                            its angle range)
-:class:`AttitudeSetpoint`    SET_ATTITUDE_TARGET (82)       FRD->NED quaternion, thrust 0..1 of
-                                                            the four rotors' largest thrust
+                                                            control 4 the arm servo (-1..1);
+                                                            PX4 < 1.14 and other autopilots only
 :class:`GateUpdate`          DEBUG_FLOAT_ARRAY (350)        name ``gate``, ``array_id`` = gate
-                                                            index, NED centre
+                                                            index (0-based), data[0:3] the new
+                                                            NED centre (m; orientation kept)
 :class:`Heartbeat`           HEARTBEAT (0)                  armed flag, PX4 custom mode
 :class:`CommandRequest`      COMMAND_LONG (76)              DO_SET_MODE (offboard), ARM_DISARM
 :class:`CommandAck`          COMMAND_ACK (77)
@@ -28,13 +36,19 @@ pose (``PoseMeasurement``)   ODOMETRY (331) or              NED position, FRD->N
 
 Time stamps are the vehicle's clock in microseconds (``time_usec``; ``time_boot_ms`` for
 SET_ATTITUDE_TARGET), read as seconds here.
+
+PX4 removed SET_ACTUATOR_CONTROL_TARGET with its mixers in v1.14 (PX4-Autopilot PR 20837, the
+control allocator replaced them); its offboard mode takes SET_ATTITUDE_TARGET as attitude +
+thrust or as body rates + thrust (with an attitude it ignores the roll and pitch rates and reads
+the yaw rate as a feed-forward, ``mavlink_receiver.cpp``), and MAV_CMD_DO_SET_ACTUATOR drives the
+outputs given the functions "Peripheral via Actuator Set 1..6" (index 0 only).
 """
 
 from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -51,6 +65,13 @@ PX4_CUSTOM_MAIN_MODE_OFFBOARD = 6
 PX4_OFFBOARD_CUSTOM_MODE = PX4_CUSTOM_MAIN_MODE_OFFBOARD << 16
 CMD_SET_MODE = _mav.MAV_CMD_DO_SET_MODE
 CMD_ARM_DISARM = _mav.MAV_CMD_COMPONENT_ARM_DISARM
+CMD_SET_ACTUATOR = _mav.MAV_CMD_DO_SET_ACTUATOR
+ATTITUDE_TYPE_MASK = (
+    _mav.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+    | _mav.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+    | _mav.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
+)
+"""SET_ATTITUDE_TARGET's type mask: attitude and thrust (PX4's supported combination), rates ignored."""
 RESULT_ACCEPTED = _mav.MAV_RESULT_ACCEPTED
 RESULT_DENIED = _mav.MAV_RESULT_DENIED
 _NAN = float("nan")
@@ -88,12 +109,21 @@ class ActuatorSetpoint:
 
 @dataclass(frozen=True)
 class AttitudeSetpoint:
-    """Attitude (body FLU -> world, ``[w, x, y, z]``) and total thrust as a fraction (0..1) of the
-    four rotors' largest thrust."""
+    """Attitude (body FLU -> world, ``[w, x, y, z]``), collective thrust normalised over the
+    rotors' thrust range (:meth:`ActuatorScaling.thrust_to_normalised`) and the body rates there
+    (FLU, rad/s: carried for the record; the type mask tells the autopilot to ignore them)."""
 
     time_s: float
     quaternion_wxyz: np.ndarray
     thrust_normalised: float
+    body_rate_radps: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+@dataclass(frozen=True)
+class ServoSetpoint:
+    """The arm servo angle (rad) to hold, sent as MAV_CMD_DO_SET_ACTUATOR."""
+
+    servo_angle_rad: float
 
 
 @dataclass(frozen=True)
@@ -143,22 +173,40 @@ class StatusText:
 class ActuatorScaling:
     """How rotor speeds and the servo angle map to MAVLink's normalised actuator controls.
 
-    Rotors: ``(w - w_min) / (w_max - w_min)`` in 0..1 (linear in speed: PX4's ``THR_MDL_FAC = 0``).
+    Rotors: ``(w - w_min) / (w_max - w_min)`` in 0..1 (linear in speed: with zero idle speed
+    thrust is quadratic in the command, PX4's ``THR_MDL_FAC = 1``).
     Servo: ``2 (a - a_min) / (a_max - a_min) - 1`` in -1..1 (a rigid vehicle sends 0).
-    Thrust: total thrust over ``4 f_max``.
+    Collective thrust: ``(T / 4 - f_min) / (f_max - f_min)`` in 0..1, linear over the rotors'
+    thrust range (the autopilot's thrust curve, ``THR_MDL_FAC``, set so that it is linear).
     """
 
     rotor_speed_min_radps: float
     rotor_speed_max_radps: float
     servo_angle_min_rad: float
     servo_angle_max_rad: float
-    total_thrust_max_n: float
+    rotor_thrust_min_n: float
+    rotor_thrust_max_n: float
 
     @classmethod
     def for_vehicle(cls, vehicle: VehicleParams) -> ActuatorScaling:
         arm = vehicle.arm
         lo, hi = (0.0, 1.0) if arm is None else (arm.servo_angle_min_rad, arm.servo_angle_max_rad)
-        return cls(vehicle.rotor_speed_min_radps, vehicle.rotor_speed_max_radps, lo, hi, 4 * vehicle.rotor_thrust_max_n)
+        return cls(
+            vehicle.rotor_speed_min_radps,
+            vehicle.rotor_speed_max_radps,
+            lo,
+            hi,
+            vehicle.rotor_thrust_min_n,
+            vehicle.rotor_thrust_max_n,
+        )
+
+    def thrust_to_normalised(self, thrust_n: float) -> float:
+        span = self.rotor_thrust_max_n - self.rotor_thrust_min_n
+        return min(max((0.25 * thrust_n - self.rotor_thrust_min_n) / span, 0.0), 1.0)
+
+    def thrust_from_normalised(self, c: float) -> float:
+        span = self.rotor_thrust_max_n - self.rotor_thrust_min_n
+        return 4.0 * (self.rotor_thrust_min_n + min(max(c, 0.0), 1.0) * span)
 
     def rotor_to_control(self, w: float) -> float:
         return min(
@@ -185,6 +233,7 @@ Event = (
     | VehicleTelemetry
     | ActuatorSetpoint
     | AttitudeSetpoint
+    | ServoSetpoint
     | GateUpdate
     | Heartbeat
     | CommandRequest
@@ -283,11 +332,22 @@ class MavlinkCodec:
             controls += [s.servo_to_control(float(e.servo_angle_rad)), 0.0, 0.0, 0.0]
             return tx.set_actuator_control_target_encode(_usec(e.time_s), 0, 1, _mav.MAV_COMP_ID_AUTOPILOT1, controls)
         if isinstance(e, AttitudeSetpoint):
-            q = e.quaternion_wxyz
+            q, w = e.quaternion_wxyz, e.body_rate_radps
             qn = list(quat_tuple_to_ned_frd(float(q[0]), float(q[1]), float(q[2]), float(q[3])))
-            # type_mask 7: ignore the body rates (attitude + thrust setpoint)
+            r = vec_tuple_body_frd(float(w[0]), float(w[1]), float(w[2]))
             return tx.set_attitude_target_encode(
-                int(round(e.time_s * 1e3)), 1, _mav.MAV_COMP_ID_AUTOPILOT1, 7, qn, 0.0, 0.0, 0.0, e.thrust_normalised
+                int(round(e.time_s * 1e3)),
+                1,
+                _mav.MAV_COMP_ID_AUTOPILOT1,
+                ATTITUDE_TYPE_MASK,
+                qn,
+                *r,
+                e.thrust_normalised,
+            )
+        if isinstance(e, ServoSetpoint):
+            u = s.servo_to_control(float(e.servo_angle_rad))
+            return tx.command_long_encode(
+                1, _mav.MAV_COMP_ID_AUTOPILOT1, CMD_SET_ACTUATOR, 0, u, _NAN, _NAN, _NAN, _NAN, _NAN, 0.0
             )
         if isinstance(e, Heartbeat):
             if self.vehicle_side:
@@ -361,8 +421,9 @@ class MavlinkCodec:
             )
         elif mid == _mav.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET:
             q = m.q
+            rates = np.array(vec_tuple_body_frd(m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate))
             return AttitudeSetpoint(
-                m.time_boot_ms * 1e-3, _unit(quat_tuple_to_ned_frd(q[0], q[1], q[2], q[3])), m.thrust
+                m.time_boot_ms * 1e-3, _unit(quat_tuple_to_ned_frd(q[0], q[1], q[2], q[3])), m.thrust, rates
             )
         elif mid == _mav.MAVLINK_MSG_ID_HEARTBEAT:
             vehicle = m.type != _mav.MAV_TYPE_ONBOARD_CONTROLLER and m.autopilot != _mav.MAV_AUTOPILOT_INVALID
@@ -373,6 +434,8 @@ class MavlinkCodec:
                 (m.custom_mode >> 16) & 0xFF == PX4_CUSTOM_MAIN_MODE_OFFBOARD,
             )
         elif mid == _mav.MAVLINK_MSG_ID_COMMAND_LONG:
+            if m.command == CMD_SET_ACTUATOR and int(round(m.param7)) == 0 and math.isfinite(m.param1):
+                return ServoSetpoint(s.control_to_servo(m.param1))
             return CommandRequest(m.command, (m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7))
         elif mid == _mav.MAVLINK_MSG_ID_COMMAND_ACK:
             return CommandAck(m.command, m.result)

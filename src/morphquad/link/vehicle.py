@@ -12,14 +12,17 @@ link events (:mod:`morphquad.link.messages`), as an autopilot would:
   **arming** (MAV_CMD_COMPONENT_ARM_DISARM) at any time; each command is answered by a
   COMMAND_ACK.  The lap starts (``lap_start_s``) at the first step that is both armed and in
   OFFBOARD;
-* **in the lap** the plant integrates with the latest actuator setpoint (rotor speeds clipped
-  to their range, the servo within its rate and angle limits, exactly as
-  :class:`~morphquad.sim.simulator.Simulator`);
+* **in the lap** the plant integrates with the latest setpoint: an attitude setpoint
+  (SET_ATTITUDE_TARGET, what PX4 >= 1.14 takes) goes through the vehicle's own attitude and rate
+  loops (:mod:`morphquad.link.autopilot`, PX4's controllers) to rotor speeds, with the arm servo
+  from the latest MAV_CMD_DO_SET_ACTUATOR; an actuator setpoint (SET_ACTUATOR_CONTROL_TARGET)
+  sets the rotor speeds and the servo directly.  Rotor speeds are clipped to their range, the
+  servo moves within its rate and angle limits, exactly as :class:`~morphquad.sim.simulator.Simulator`;
 * **failsafe**: when no setpoint has arrived for ``setpoint_timeout_s`` (PX4's
   ``COM_OF_LOSS_T``), or the companion switches it to another mode (PX4's AUTO.LOITER, say),
-  the vehicle leaves OFFBOARD and holds itself level at hover thrust with
-  its own attitude loop (a PD on the tilt and the body rates through the allocation), says so in a
-  STATUSTEXT, and never returns to OFFBOARD in that flight.
+  the vehicle leaves OFFBOARD and holds itself level at its heading with its own attitude loop,
+  the thrust damping its climb rate, says so in a STATUSTEXT, and never returns to OFFBOARD in
+  that flight.
 
 Everything random (the disturbance, the sensor noise) comes from the generator it is given.
 """
@@ -33,18 +36,23 @@ import numpy as np
 
 from morphquad.constants import GRAVITY_MPS2
 from morphquad.errors import OptionsError
+from morphquad.link.autopilot import AttitudeRateController, AutopilotGains
 from morphquad.link.messages import (
     CMD_ARM_DISARM,
+    CMD_SET_ACTUATOR,
     CMD_SET_MODE,
     PX4_CUSTOM_MAIN_MODE_OFFBOARD,
     RESULT_ACCEPTED,
     RESULT_DENIED,
+    ActuatorScaling,
     ActuatorSetpoint,
+    AttitudeSetpoint,
     CommandAck,
     CommandRequest,
     Event,
     Heartbeat,
     ImuSample,
+    ServoSetpoint,
     StatusText,
     VehicleTelemetry,
 )
@@ -76,6 +84,8 @@ class SimVehicleOptions:
         The paper's uniform random acceleration disturbance (default 0.01, as ``FlightOptions``).
     duration_s : float
         Longest flight the sensor streams are drawn for (default 120 s, hold included).
+    autopilot : AutopilotGains
+        The vehicle's own attitude and rate loops (default: PX4's, :mod:`morphquad.link.autopilot`).
     """
 
     sensors: SensorSuite | str = "mocap"
@@ -85,6 +95,7 @@ class SimVehicleOptions:
     setpoint_timeout_s: float = 0.5
     disturbance_mps2: float = 0.01
     duration_s: float = 120.0
+    autopilot: AutopilotGains = field(default_factory=AutopilotGains)
 
     def __post_init__(self) -> None:
         if isinstance(self.sensors, str):
@@ -101,6 +112,8 @@ class SimVehicleOptions:
             "disturbance_mps2": (0.0, 50.0),
             "duration_s": (0.01, 3600.0),
         }
+        if not isinstance(self.autopilot, AutopilotGains):
+            raise OptionsError(f"sim vehicle: autopilot must be AutopilotGains, got {type(self.autopilot).__name__}")
         for name, (lo, hi) in checks.items():
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
@@ -164,7 +177,12 @@ class SimVehicle:
         self.failsafe = False
         self.lap_start_s: float | None = None
         self.failsafe_s: float | None = None
-        self._setpoint: ActuatorSetpoint | None = None
+        self._setpoint: ActuatorSetpoint | AttitudeSetpoint | None = None
+        self._servo_target = self.alpha
+        self._scaling = ActuatorScaling.for_vehicle(plant)
+        self._autopilot = AttitudeRateController(plant, o.dt_s, o.autopilot)
+        self._autopilot_on = False
+        self._gyro = np.zeros(3)  # the IMU's gyro of the current step (what the autopilot reads)
         self._last_setpoint_s = -math.inf
         self._stream_since_s: float | None = None
         self.setpoints_received = 0
@@ -173,11 +191,11 @@ class SimVehicle:
 
     def warm_up(self) -> None:
         """Load (or compile) the kernels a step uses, so that the first real-time steps are not late."""
-        from morphquad.model.allocation import allocate
-
         rk4_step(self.x, self._hold_cmd, self.alpha, np.zeros(3), self._consts, self.dt)
         imu_truth(self.x, self.x, self.dt, GRAVITY_MPS2)
-        allocate(self.plant, self.plant.weight_n, np.zeros(3), float(self.x[17]), "torque")
+        AttitudeRateController(self.plant, self.dt).step(
+            self.x[6:10], np.zeros(3), self.x[6:10], 1.0, float(self.x[17])
+        )
 
     # ------------------------------------------------------------------ input
     @property
@@ -187,7 +205,10 @@ class SimVehicle:
     def handle(self, event: Event) -> list[Event]:
         """Take one event from the link; returns the replies (COMMAND_ACK, STATUSTEXT)."""
         t = self.time_s
-        if isinstance(event, ActuatorSetpoint):
+        if isinstance(event, ServoSetpoint):
+            self._servo_target = float(event.servo_angle_rad)
+            return [CommandAck(CMD_SET_ACTUATOR, RESULT_ACCEPTED)]
+        if isinstance(event, (ActuatorSetpoint, AttitudeSetpoint)):
             if self._stream_since_s is None or t - self._last_setpoint_s > 0.5:  # > 2 Hz, else the stream restarts
                 self._stream_since_s = t
             self._setpoint = event
@@ -241,6 +262,7 @@ class SimVehicle:
         if self._imu is not None:
             gyro = self._imu[:3] + s.gyro_bias[k] + s.gyro_noise[k]
             acc = self._imu[3:] + s.accel_bias[k] + s.accel_noise[k]
+            self._gyro = gyro
             out.append((ImuSample(t, gyro, acc), False))
         if k % self._tele_every == 0:
             tele = VehicleTelemetry(t, x[13:17] + s.rotor_noise[k], float(x[17]) + float(s.arm_noise[k]), self.alpha)
@@ -283,8 +305,19 @@ class SimVehicle:
         if self.lap_start_s is None or self._setpoint is None:
             return self._hold_cmd, self.alpha
         sp = self._setpoint
+        if isinstance(sp, AttitudeSetpoint):
+            thrust = self._scaling.thrust_from_normalised(float(sp.thrust_normalised))
+            return self._attitude_loop(x, sp.quaternion_wxyz, thrust), self._servo_target
+        self._autopilot_on = False
         cmd = np.minimum(np.maximum(sp.rotor_speed_radps, p.rotor_speed_min_radps), p.rotor_speed_max_radps)
         return cmd, float(sp.servo_angle_rad)
+
+    def _attitude_loop(self, x: np.ndarray, q_d: np.ndarray, thrust_n: float) -> np.ndarray:
+        """The vehicle's own attitude and rate loops (started afresh when they take over)."""
+        if not self._autopilot_on:
+            self._autopilot.reset(self._gyro)
+            self._autopilot_on = True
+        return self._autopilot.step(x[6:10], self._gyro, q_d, thrust_n, float(x[17]))
 
     def _advance(self, x: np.ndarray, cmd: np.ndarray, servo_cmd: float) -> np.ndarray:
         p, rec, k = self.plant, self.record, self.k
@@ -304,22 +337,15 @@ class SimVehicle:
         return rk4_step(x, cmd, self.alpha, d, self._consts, self.dt)
 
     def _hold(self, x: np.ndarray) -> np.ndarray:
-        """The vehicle's own failsafe: level attitude, yaw rate and climb rate damped, hover thrust."""
-        from morphquad.model.allocation import allocate
-
+        """The vehicle's own failsafe: level at its heading through its attitude loop, the climb
+        rate damped, hover thrust."""
         p = self.plant
         w, qx, qy, qz = x[6], x[7], x[8], x[9]
-        # the world's up axis in the body frame, R^T e3 = (2(xz - wy), 2(yz + wx), .): roll ~ ex, pitch ~ -ey
-        ex = 2.0 * (qy * qz + w * qx)
-        ey = 2.0 * (qx * qz - w * qy)
-        rate = x[10:13]
-        ell = float(x[17])
-        j = np.asarray(p.inertia_base_kgm2) + np.asarray(p.inertia_arm_kg) * ell * ell
-        wn = 12.0
-        tau = j * (np.array([-wn * wn * ex, wn * wn * ey, 0.0]) - 2.0 * 0.7 * wn * rate)
+        yaw = math.atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        level = np.array([math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw)])
         z_b = 1.0 - 2.0 * (qx * qx + qy * qy)
         thrust = p.mass_kg * (GRAVITY_MPS2 - 2.0 * x[5]) / max(z_b, 0.5)
-        return allocate(p, thrust, tau, ell, "torque").rotor_speed_radps
+        return self._attitude_loop(x, level, thrust)
 
     # ------------------------------------------------------------------ output
     def log(self, from_lap_start: bool = True) -> SimLog:

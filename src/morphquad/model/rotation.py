@@ -92,6 +92,15 @@ def quat_multiply(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     )
 
 
+def rotvec_to_quat(v: np.ndarray) -> np.ndarray:
+    """Rotation vector (axis times angle, rad) ``(..., 3)`` -> unit quaternions ``(..., 4)``."""
+    v = np.asarray(v, float)
+    angle = np.linalg.norm(v, axis=-1, keepdims=True)
+    half = 0.5 * angle
+    scale = np.where(angle > 1e-12, np.sin(half) / np.maximum(angle, 1e-300), 0.5)
+    return np.concatenate([np.cos(half), scale * v], axis=-1)
+
+
 def euler_zyx_to_rotmat(roll_rad, pitch_rad, yaw_rad) -> np.ndarray:
     """``Rz(yaw) Ry(pitch) Rx(roll)``, shape ``(..., 3, 3)``."""
     cr, sr = np.cos(roll_rad), np.sin(roll_rad)
