@@ -39,6 +39,7 @@ BENCHMARKS = {
     "robustness": "python benchmarks/robustness.py --seeds 3",
     "full_gap": "python benchmarks/full_gap.py --cases fig2,seven-stage,split-s,random --whole-process",
     "maps": "python benchmarks/maps.py --seeds 20 --scale",
+    "map_flights": "python benchmarks/map_flights.py --seeds 1",
     "realtime": "python benchmarks/realtime.py --busy",
     "identify_arm": "python benchmarks/identify_arm.py --runs 3",
     "full_solvers": "python benchmarks/full_solvers.py",
