@@ -158,9 +158,10 @@ def test_moved_gates_announced_a_second_ahead_are_replanned_and_passed(seven):
     import numpy as np
 
     from morphquad.cli.fly import gate_schedule
+    from morphquad.scenarios.schema import GateMove
 
     sc, copts, plan = seven
-    moves = [(2, (0.0, 0.3, 0.2), None), (4, (0.3, -0.3, 0.0), None)]
+    moves = [GateMove(2, np.array([0.0, 0.3, 0.2])), GateMove(4, np.array([0.3, -0.3, 0.0]))]
     sched = gate_schedule(plan, sc, moves)
     rf = fly_realtime(
         plan,

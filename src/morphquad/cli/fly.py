@@ -49,8 +49,12 @@ def _faults(drop: float, reorder: float, delay: float, jitter: float, silent: fl
     )
 
 
-def parse_move(text: str) -> tuple[int, tuple[float, float, float], float | None]:
-    """``K:DX,DY,DZ[@T]`` -> (0-based gate, displacement m, announcement lap time s or None); exit 2 naming it."""
+def parse_move(text: str) -> Any:
+    """``K:DX,DY,DZ[@T]`` -> a :class:`~morphquad.scenarios.schema.GateMove` (0-based gate,
+    displacement m, announcement lap time s or None); exit 2 naming it."""
+    from morphquad.scenarios.file import MAX_GATE_MOVE_M
+    from morphquad.scenarios.schema import GateMove
+
     bad = f"--move-gate {text!r}: expected K:DX,DY,DZ[@T] (gate number from 1, metres, lap time s)"
     try:
         gate, rest = text.split(":", 1)
@@ -62,25 +66,19 @@ def parse_move(text: str) -> tuple[int, tuple[float, float, float], float | None
         d, k, t = (), 0, None
     check(len(d) == 3 and k >= 1 and all(math.isfinite(x) for x in d), bad)
     check(t is None or (math.isfinite(t) and t >= 0), bad)
-    check(math.hypot(*d) <= 2.0, f"--move-gate {text!r}: a move of more than 2 m is a different course")
-    return k - 1, d, t  # type: ignore[return-value]
+    check(math.hypot(*d) <= MAX_GATE_MOVE_M, f"--move-gate {text!r}: a move of more than 2 m is a different course")
+    return GateMove(k - 1, d, t)  # type: ignore[arg-type]
 
 
 def gate_schedule(plan: Any, scenario: Any, moves: list) -> tuple:
-    """The endpoint's gate updates: ``(announce lap time, GateUpdate)`` per move."""
-    import numpy as np
+    """The endpoint's gate updates: ``(announce lap time, GateUpdate)`` per move (exit 2 for a gate
+    the scenario does not have)."""
+    from morphquad.flight.replan import gate_updates
 
-    from morphquad.link.messages import GateUpdate
-
-    out = []
     n = len(scenario.waypoints)
-    for k, d, t in moves:
-        check(k < n, f"--move-gate: gate {k + 1} does not exist (the scenario has {n})")
-        pass_s = min(w.time_s for w in plan.waypoints if (w.waypoint if w.waypoint >= 0 else w.index) == k)
-        when = max(pass_s - 1.0, 0.0) if t is None else t
-        centre = np.asarray(scenario.waypoints[k].center_m, dtype=float) + np.asarray(d)
-        out.append((when, GateUpdate(when, k, centre)))
-    return tuple(out)
+    for m in moves:
+        check(m.gate_index < n, f"--move-gate: gate {m.gate_index + 1} does not exist (the scenario has {n})")
+    return gate_updates(plan, scenario, moves)
 
 
 def realtime_summary(rf: Any) -> dict:

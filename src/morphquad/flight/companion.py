@@ -132,6 +132,11 @@ class Companion:
         self._pending: dict[int, tuple] = {}
         self._gate_centres: dict[int, np.ndarray] = {}
         self._replanned: set[int] = set()  # gates whose latest move a splice took in
+        self._schedule: list = []  # the scenario's own gate moves: (announce lap time, GateUpdate)
+        if scenario is not None and scenario.gate_moves:
+            from morphquad.flight.replan import gate_updates
+
+            self._schedule = list(gate_updates(plan, scenario, scenario.gate_moves))
 
     # ------------------------------------------------------------------ packets in
     def _wall(self) -> float:
@@ -380,6 +385,8 @@ class Companion:
             tau = self._lap_time()
             if tau >= (lap_s if lap_s is not None else self.flown_plan.lap_time_s + self.flight.tail_s):
                 return "completed", "", None
+            while self._schedule and self._schedule[0][0] <= tau:  # the scenario's gate moves, on time
+                self._on_gate(self._schedule.pop(0)[1])
             scheduled = due + self._clock_offset  # when the sample was due here (companion wall time)
             t0 = time.perf_counter()  # step times are wall time in either mode
             e = est.estimate(self._t_imu - self._t_base)

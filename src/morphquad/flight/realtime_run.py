@@ -108,7 +108,8 @@ def fly_realtime(
     if lockstep:
         return _fly_lockstep(plan, address, fopts, rt, endpoint or EndpointOptions(), plant_vehicle, lap_s, scenario)
     replanner = None
-    if scenario is not None and (not sim_vehicle or (endpoint is not None and endpoint.gate_updates)):
+    announced = endpoint is not None and bool(endpoint.gate_updates)
+    if scenario is not None and (not sim_vehicle or announced or scenario.gate_moves):
         from morphquad.flight.replan import Replanner, warm_up_request
 
         prio = None if rt.rt_priority is None else max(rt.rt_priority - 10, 1)  # below the loops
@@ -166,7 +167,7 @@ def _fly_lockstep(plan, address, fopts, rt, endpoint, plant_vehicle, lap_s, scen
     link = LockstepLink(vehicle, endpoint)
     wall = time.perf_counter()
     replanner = SyncReplanner(plan.vehicle, fopts.controller, 1.0 / fopts.controller.inner_rate_hz)
-    if scenario is not None and endpoint.gate_updates:
+    if scenario is not None and (endpoint.gate_updates or scenario.gate_moves):
         from morphquad.flight.replan import warm_up_request
 
         replanner.start(warm_up=warm_up_request(plan, scenario))  # compile before, not inside, the lap

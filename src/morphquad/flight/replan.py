@@ -26,7 +26,7 @@ import numpy as np
 
 from morphquad.planning.polynomial import PolyTrajectory
 from morphquad.planning.result import PlanResult
-from morphquad.scenarios.schema import BoundaryState, Scenario
+from morphquad.scenarios.schema import BoundaryState, GateMove, Scenario
 
 REPLAN_PIECES_PER_SEGMENT = 4
 """Pieces per segment of the one-shot replan: from a mid-lap state at racing speed one piece per
@@ -268,6 +268,29 @@ class SyncReplanner:
 
     def close(self) -> None:
         """Nothing to stop."""
+
+
+ANNOUNCE_LEAD_S = 1.0
+"""A scheduled gate move without a time is announced this long before the plan reaches the gate (s)."""
+
+
+def gate_updates(plan: PlanResult, scenario: Scenario, moves: tuple[GateMove, ...] | list[GateMove]) -> tuple:
+    """The gate updates of ``moves`` on ``plan``'s lap: ``(announce lap time s, GateUpdate)`` each,
+    the new centre being the scenario's plus the displacement (world frame); a move without a time
+    is announced :data:`ANNOUNCE_LEAD_S` before the plan's first pass of that gate (at 0 if sooner).
+    Raises ``IndexError`` naming a gate the scenario does not have."""
+    from morphquad.link.messages import GateUpdate
+
+    passes = _pass_times(plan)
+    out = []
+    for m in moves:
+        k = int(m.gate_index)
+        if not 0 <= k < len(scenario.waypoints) or k not in passes:
+            raise IndexError(f"gate {k + 1} does not exist (the scenario has {len(scenario.waypoints)})")
+        when = max(passes[k] - ANNOUNCE_LEAD_S, 0.0) if m.announce_s is None else float(m.announce_s)
+        centre = np.asarray(scenario.waypoints[k].center_m, dtype=float) + np.asarray(m.displacement_m, dtype=float)
+        out.append((when, GateUpdate(when, k, centre)))
+    return tuple(sorted(out, key=lambda item: item[0]))
 
 
 def warm_up_request(plan: PlanResult, scenario: Scenario) -> ReplanRequest | None:

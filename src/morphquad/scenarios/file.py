@@ -123,6 +123,25 @@ class LimitsFile(_Model):
     clearance_margin_m: Finite | None = Field(default=None, ge=0, lt=1)
 
 
+MAX_GATE_MOVE_M = 2.0
+"""A gate moved further than this is a different course, not a moved gate."""
+
+
+class GateMoveFile(_Model):
+    """One ``[[gate_moves]]`` entry: gate ``gate`` (numbered from 1) moves by ``delta`` m (world
+    frame), announced at lap time ``at_s`` (default 1 s before the plan reaches it)."""
+
+    gate: int = Field(strict=True, ge=1, le=MAX_WAYPOINTS)
+    delta: Vec3
+    at_s: Finite | None = Field(default=None, ge=0, le=3600)
+
+    @model_validator(mode="after")
+    def _short(self) -> GateMoveFile:
+        if sum(x * x for x in self.delta) ** 0.5 > MAX_GATE_MOVE_M:
+            raise ValueError(f"delta: a move of more than {MAX_GATE_MOVE_M:g} m is a different course")
+        return self
+
+
 class ScenarioFile(_Model):
     """The whole scenario TOML file."""
 
@@ -135,6 +154,8 @@ class ScenarioFile(_Model):
     limits: LimitsFile = LimitsFile()
     map: MapFile | None = None
     """A map to plan through (:mod:`morphquad.scenarios.map_file`); waypoints are then optional."""
+    gate_moves: list[GateMoveFile] = Field(default_factory=list, max_length=MAX_WAYPOINTS)
+    """Gates that move during a flight (``fly`` replans when each is announced)."""
 
     @field_validator("waypoints")
     @classmethod
@@ -153,6 +174,11 @@ class ScenarioFile(_Model):
             raise ValueError("needs [start] and [end]" + (" (or map.start and map.goal)" if m is not None else ""))
         if m is None and not self.waypoints:
             raise ValueError("needs at least one [[waypoints]] entry (or a [map])")
+        for i, g in enumerate(self.gate_moves):
+            if g.gate > len(self.waypoints):
+                raise ValueError(
+                    f"gate_moves[{i}]: gate {g.gate} does not exist (the scenario has {len(self.waypoints)})"
+                )
         return self
 
     def to_scenario(self, vehicle: str | None = None, *, source: str = "", text: str = "", base_dir: str = "."):
@@ -166,7 +192,7 @@ class ScenarioFile(_Model):
             rotation_from_rpy_deg,
             shape_vertices,
         )
-        from morphquad.scenarios.schema import BoundaryState, Limits, PlanarGate, Scenario, Waypoint
+        from morphquad.scenarios.schema import BoundaryState, GateMove, Limits, PlanarGate, Scenario, Waypoint
 
         def boundary(b: BoundaryFile) -> BoundaryState:
             return BoundaryState(np.array(b.position), np.array(b.velocity), np.array(b.acceleration), b.arm_length)
@@ -222,4 +248,5 @@ class ScenarioFile(_Model):
             text=text,
             clearance_margin_m=self.limits.clearance_margin_m,
             map=spec,
+            gate_moves=tuple(GateMove(g.gate - 1, np.array(g.delta, dtype=float), g.at_s) for g in self.gate_moves),
         )

@@ -134,6 +134,18 @@ class Limits:
 
 
 @dataclass(frozen=True)
+class GateMove:
+    """A scheduled gate displacement (the scenario file's ``[[gate_moves]]``): waypoint
+    ``gate_index`` (0-based) moves by ``displacement_m`` (3,) m, world frame, keeping its
+    orientation; the move is announced at lap time ``announce_s`` (s; None: 1 s before the plan
+    reaches the gate).  Planning ignores it; ``fly`` replans when it is announced."""
+
+    gate_index: int
+    displacement_m: np.ndarray
+    announce_s: float | None = None
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A planning scenario: start, ordered waypoint balls, end, vehicle and limits.
 
@@ -154,3 +166,5 @@ class Scenario:
     """The file's ``[limits] clearance_margin_m`` (None: the planner's default)."""
     map: MapSpec | None = field(default=None, repr=False, compare=False)
     """The map to plan through (``[map]``), or None (holes and gates only)."""
+    gate_moves: tuple[GateMove, ...] = field(default=(), repr=False, compare=False)
+    """Gates that move during a flight (``[[gate_moves]]``), in the file's order."""
