@@ -149,6 +149,10 @@ def catalogue(fixtures: dict[str, Path]) -> list[Case]:
         ("a user's summary.md", {"o/summary.md": "my summary"}),
         ("another sweep's folder", {"o/sweep.toml": 'name = "other"\n[base]\nscenario = "slot"\n'}),
         ("a user's parts folder", {"o/parts/x.parquet": "not ours"}),
+        (
+            "a folder without a manifest holding a copy of the sweep and the user's results",
+            {"o/sweep.toml": SWEEP, "o/summary.md": "mine", "o/results.parquet": "x", "o/summary.json": "{}"},
+        ),
     ):
         add(
             Case(

@@ -134,9 +134,38 @@ def test_a_sweep_into_a_folder_that_is_not_a_sweeps_is_refused_before_any_work(t
     out.mkdir()
     (out / "summary.md").write_text("my own summary")
     r = CliRunner().invoke(app, ["sweep", str(f), "--out", str(out)])
-    assert r.exit_code == 2 and "not a sweep's" in r.output and str(out) in r.output
+    assert r.exit_code == 2 and "did not write" in r.output and str(out) in r.output
     assert sorted(p.name for p in out.iterdir()) == ["summary.md"]
     assert (out / "summary.md").read_text() == "my own summary"
+
+
+@pytest.mark.parametrize("extra", [{}, {"summary.md": "mine", "results.parquet": "x", "summary.json": "{}"}])
+def test_a_folder_without_a_manifest_is_refused_even_with_the_sweeps_own_toml(tmp_path, extra):
+    """The sweep file copied into the folder proves nothing: only a manifest says which files
+    morphquad wrote, so the user's results beside it are never overwritten (exit 2, named)."""
+    out = tmp_path / "F"
+    out.mkdir()
+    (out / "sweep.toml").write_text(TINY)
+    for name, text in extra.items():
+        (out / name).write_text(text)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    r = CliRunner().invoke(app, ["sweep", str(out / "sweep.toml"), "--out", str(out), "--workers", "1"])
+    assert r.exit_code == 2 and "did not write" in r.output and "no manifest" not in r.output
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_a_morphquad_folder_that_is_not_a_sweeps_is_refused(tmp_path):
+    from morphquad.outputs import record_files
+
+    out = tmp_path / "plan"
+    out.mkdir()
+    (out / "summary.md").write_text("a plan's summary")
+    record_files(out, [out / "summary.md"])
+    f = tmp_path / "s.toml"
+    f.write_text(TINY)
+    r = CliRunner().invoke(app, ["sweep", str(f), "--out", str(out)])
+    assert r.exit_code == 2 and "not a sweep's" in r.output and "no sweep.toml" in r.output
+    assert (out / "summary.md").read_text() == "a plan's summary"
 
 
 def test_cost_estimate_orders_long_flights_first():

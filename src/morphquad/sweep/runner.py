@@ -131,60 +131,48 @@ def prepare_folder(out: Path, spec: SweepSpec, option: str = "--out") -> Path:
     """Check a sweep's results folder before any work (the rule of :mod:`morphquad.outputs`);
     the folder to write (a symbolic link resolved).
 
-    Accepted: a new or empty folder, or this sweep's own folder (its ``sweep.toml`` the same file
-    as ``spec``: a rerun resumes).  In the sweep's folder, the files the sweep rewrites must be
-    the ones it wrote (its manifest; a folder from a version without one is this sweep's when its
-    ``sweep.toml`` matches); every other file is left alone.
+    Accepted: a new or empty folder, or this sweep's own folder: it holds morphquad's manifest
+    and a ``sweep.toml`` with the same text as ``spec`` (a rerun resumes).  There, the files the
+    sweep rewrites must be the ones it wrote (each in the manifest, unchanged; a ``sweep.toml``
+    of the same text loses nothing); every other file is left alone.  A non-empty folder without
+    a manifest is refused, whatever it holds: nothing in it can be proven to be morphquad's.
 
     Raises
     ------
     InputError
-        Naming the folder and the file: not a folder, a non-empty folder that is not a sweep's,
-        another sweep's folder, a rewritten file that is not morphquad's.
+        Naming the folder and the file: not a folder, a non-empty folder without a manifest, a
+        folder that is not a sweep's, another sweep's folder, a rewritten file that is not
+        morphquad's.
     """
-    from morphquad.outputs import is_verified, read_manifest, survey_output_dir
+    from morphquad.outputs import survey_output_dir
 
+    survey = survey_output_dir(out, option=option)  # refuses a non-empty folder without a manifest
+    target = survey.target
+    if not survey.exists or not (survey.ours or survey.foreign):
+        return target
+    marker = target / "sweep.toml"
     try:
-        if out.is_symlink() or not out.exists():
-            target = survey_output_dir(out, option=option).target
-            if not target.exists():
-                return target
-        else:
-            target = Path(os.path.abspath(out))
-        if not target.is_dir():
-            raise InputError(f"{option} {out}: exists and is not a folder")
-        with os.scandir(target) as it:
-            empty = next(iter(it), None) is None
-        if empty:
-            return survey_output_dir(target, option=option).target
-        marker = target / "sweep.toml"
-        if not marker.is_file():
+        if marker.is_symlink() or not marker.is_file():
+            why = "its sweep.toml is not a file" if os.path.lexists(marker) else "no sweep.toml"
             raise SweepFolderError(
-                f"{option} {out}: the folder holds files and is not a sweep's (no sweep.toml): choose a new or "
-                "empty folder"
+                f"{option} {out}: the folder holds morphquad's files but is not a sweep's ({why}): choose a new "
+                "or empty folder"
             )
         if marker.read_text(encoding="utf-8", errors="replace") != spec.text:
             raise SweepFolderError(
                 f"{out} holds a different sweep ({marker} differs from {spec.source}): choose another "
                 "--out, or delete the folder to start over"
             )
-        manifest = read_manifest(target)
-        if manifest is not None:
-            rewritten = [*SWEEP_FILES[1:], *(_figure_name(f) for f in spec.varied)]
-            theirs = [
-                n
-                for n in rewritten
-                if (target / n).exists() and (n not in manifest or not is_verified(target / n, manifest[n]))
-            ]
-            if theirs:
-                raise SweepFolderError(
-                    f"{option} {out}: would overwrite {', '.join(theirs)}, which morphquad did not write (or which "
-                    "was edited since); move it away or choose another folder"
-                )
-        if not os.access(target, os.W_OK | os.X_OK):
-            raise InputError(f"{option} {out}: cannot create files in it (permission denied or read-only)")
     except OSError as exc:
         raise InputError(f"{option} {out}: {exc.strerror or exc}") from None
+    rewritten = [*SWEEP_FILES[1:], *(_figure_name(f) for f in spec.varied)]
+    foreign = set(survey.foreign)
+    theirs = [n for n in rewritten if n in foreign or any(f.startswith(n + "/") for f in foreign)]
+    if theirs:
+        raise SweepFolderError(
+            f"{option} {out}: would overwrite {', '.join(theirs)}, which morphquad did not write (or which "
+            "was edited since); move it away or choose another folder"
+        )
     return target
 
 
