@@ -188,12 +188,20 @@ def test_moved_gates_announced_a_second_ahead_are_replanned_and_passed(seven):
     assert np.isfinite(rep.replan_latency_p95_s)
 
 
-def test_actuator_setpoints_fly_the_whole_dual_loop_on_the_companion(plan, in_process):
-    """``setpoint="actuator"`` (SET_ACTUATOR_CONTROL_TARGET, PX4 < 1.14): the companion's inner MPC
-    and allocation make the rotor speeds, and the flight is the in-process one behind float32 messages."""
-    rf = fly_realtime(plan, LINK, FlightOptions(seed=2), realtime=RealtimeOptions(setpoint="actuator"), lockstep=True)
+def test_attitude_setpoints_fly_through_the_vehicles_attitude_and_rate_loops(plan, in_process):
+    """``setpoint="attitude"`` (SET_ATTITUDE_TARGET + DO_SET_ACTUATOR, PX4 >= 1.14): the simulated
+    vehicle's P attitude / PID rate loops replace the inner MPC; every gate is passed, the position
+    error within twice the in-process flight's, the servo commands throttled (not one per setpoint)."""
+    rf = fly_realtime(plan, LINK, FlightOptions(seed=2), realtime=RealtimeOptions(setpoint="attitude"), lockstep=True)
     assert rf.report.status == "completed" and rf.flight.passed, rf.report.events
     m, m0 = rf.flight.metrics, in_process.metrics
-    assert abs(m.position_rmse_m - m0.position_rmse_m) < 0.05 * m0.position_rmse_m + 0.002
-    # no DO_SET_ACTUATOR commands: the acknowledgements are OFFBOARD's and ARM's (and their retries)
-    assert rf.vehicle.setpoints > 0 and 2 <= rf.report.packets.get("CommandAck", 0) < 10
+    assert m.position_rmse_m < 2.0 * m0.position_rmse_m
+    acks = rf.report.packets.get("CommandAck", 0)
+    assert rf.vehicle.setpoints > 0 and acks < 0.8 * rf.vehicle.setpoints  # a still servo is not re-sent
+
+
+def test_the_default_actuator_setpoints_send_no_servo_commands(plan):
+    """The default (SET_ACTUATOR_CONTROL_TARGET, PX4 < 1.14): the servo rides in the actuator
+    message, so the acknowledgements are OFFBOARD's and ARM's (and their retries) only."""
+    rf = _fly(plan)
+    assert 2 <= rf.report.packets.get("CommandAck", 0) < 10

@@ -184,7 +184,7 @@ def fly(
         "scheduler; without root or CAP_SYS_NICE the flight runs normally and says so)",
     ),
     setpoint: Setpoint = typer.Option(
-        Setpoint.attitude,
+        Setpoint.actuator,
         "--setpoint",
         help="attitude: SET_ATTITUDE_TARGET + the arm servo by MAV_CMD_DO_SET_ACTUATOR (PX4 >= 1.14); "
         "actuator: SET_ACTUATOR_CONTROL_TARGET rotor speeds + servo (PX4 < 1.14)",

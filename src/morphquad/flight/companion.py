@@ -44,6 +44,9 @@ from morphquad.model.rotation import quat_multiply, rotvec_to_quat
 from morphquad.planning.result import PlanResult
 from morphquad.sim.sensors import PoseMeasurement
 
+SERVO_RESEND_RAD = 1e-4  # rad: a servo command that moved less than this is not re-sent ...
+SERVO_RESEND_S = 0.02  # s: ... until this long after the last one (the outer loop's period)
+
 
 class Companion:
     """Estimator + dual-loop MPC flying ``plan`` over the link at ``address`` in real time.
@@ -107,6 +110,7 @@ class Companion:
         s0 = initial_state_for(plan, self.flight)
         self._hover = np.full(4, model.hover_rotor_speed_radps)
         self._servo0 = float(s0.servo_angle_rad)
+        self._servo_sent: tuple[float, float] | None = None  # (rad, vehicle time s) of the last servo command
         self._s0 = s0
         self._link = link
         self._clock: Callable[[], float] = time.perf_counter if link is None else link.clock
@@ -257,7 +261,22 @@ class Companion:
         return out
 
     def _send(self, *events) -> None:
-        self.transport.send(b"".join(self.codec.encode(e) for e in events))
+        """Encode and send ``events``; a servo command (a COMMAND_LONG, acknowledged) goes out only
+        when it changed by more than ``SERVO_RESEND_RAD`` or ``SERVO_RESEND_S`` after the last one."""
+        t = self._t_imu or 0.0
+        keep = []
+        for e in events:
+            if isinstance(e, ServoSetpoint):
+                last = self._servo_sent
+                if (
+                    last is not None
+                    and abs(e.servo_angle_rad - last[0]) <= SERVO_RESEND_RAD
+                    and t - last[1] < SERVO_RESEND_S
+                ):
+                    continue
+                self._servo_sent = (float(e.servo_angle_rad), t)
+            keep.append(e)
+        self.transport.send(b"".join(self.codec.encode(e) for e in keep))
 
     def _hold_setpoint(self) -> tuple:
         """The setpoint streamed before the lap (PX4's proof of life): hover at the start attitude."""
@@ -284,9 +303,10 @@ class Companion:
 
     # ------------------------------------------------------------------ phases
     def _wait(self, until: Callable[[], bool], timeout_s: float, what: str, stream: bool = False) -> None:
-        """Receive until ``until()`` (streaming hover setpoints at the inner rate when ``stream``)."""
+        """Receive until ``until()`` (streaming hover setpoints at the inner rate when ``stream``:
+        one per period of the clock, however many replies arrive in between)."""
         end = self._wall() + timeout_s
-        next_hb = 0.0
+        next_hb = next_sp = 0.0
         while not until():
             now = self._wall()
             if now > end:
@@ -296,8 +316,9 @@ class Companion:
             if now >= next_hb:
                 self.transport.send(self.codec.heartbeat())
                 next_hb = now + 1.0
-            if stream:
+            if stream and now >= next_sp:
                 self._send(*self._hold_setpoint())
+                next_sp = now + self.period
 
     def _start_estimator(self) -> None:
         """The filter from the first pose, at rest, with the vehicle's telemetry."""

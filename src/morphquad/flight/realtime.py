@@ -17,16 +17,18 @@ offboard protocol:
    controller step on the plan at lap time ``t_imu - lap_start_s``, one setpoint.  Between ticks
    every arriving packet is decoded and pushed into the estimator.
 
-**Setpoints** (``RealtimeOptions.setpoint``): ``attitude`` (default; what PX4 >= 1.14 accepts in
+**Setpoints** (``RealtimeOptions.setpoint``): ``attitude`` (what PX4 >= 1.14 accepts in
 offboard mode) sends SET_ATTITUDE_TARGET from the outer loop
 (:class:`~morphquad.control.attitude_setpoint.AttitudeSetpointController`) and the arm servo as
 MAV_CMD_DO_SET_ACTUATOR; the vehicle's own attitude and rate loops close the inner loop.  PX4
 ignores body rates beside an attitude, so the plan's roll and pitch rates ride in the attitude: it
 is turned on by ``rate / autopilot_attitude_p_per_s`` (the vehicle's ``MC_ROLL_P``), which gives
 exactly that rate feed-forward through a proportional attitude loop, and read ``attitude_lead_s``
-ahead on the plan for the rate loop's own lag.  ``actuator`` sends the rotor speeds and the servo
-(SET_ACTUATOR_CONTROL_TARGET: PX4 < 1.14, other autopilots), the full dual-loop MPC of paper
-Fig. 1a on the companion.
+ahead on the plan for the rate loop's own lag.  ``actuator`` (default) sends the rotor speeds and the
+servo (SET_ACTUATOR_CONTROL_TARGET: PX4 < 1.14, other autopilots), the full dual-loop MPC of paper
+Fig. 1a on the companion: the flight an in-process run flies.  With ``attitude`` the vehicle's
+P attitude / PID rate loops replace the inner MPC and track less tightly (the simulated vehicle's
+lockstep flight of ``paper-fig2-a``: about 1.8x the in-process position RMSE).
 
 IMU samples the link lost are filled by holding the previous one (the filter's clock counts IMU
 samples), reordered ones older than the newest are discarded, poses are applied at their stamp
@@ -95,7 +97,7 @@ class RealtimeOptions:
     replan_budget_s : float         a replan is spliced in this long after the gate update that asked
                                     for it, or dropped (default 0.5 s: the one-shot local replan takes
                                     0.3-0.5 s warm on one core of a loaded 2-core machine)
-    setpoint : str                  ``attitude`` (default) or ``actuator`` (module docstring)
+    setpoint : str                  ``actuator`` (default) or ``attitude`` (module docstring)
     autopilot_attitude_p_per_s : float   the vehicle's attitude gain (PX4 ``MC_ROLL_P``,
                                     ``MC_PITCH_P``; default 6.5, PX4's) the rate feed-forward is
                                     expressed with (attitude setpoints)
@@ -113,7 +115,7 @@ class RealtimeOptions:
     lap_s: float | None = None
     replan_budget_s: float = 0.5
     rt_priority: int | None = None
-    setpoint: str = "attitude"
+    setpoint: str = "actuator"
     autopilot_attitude_p_per_s: float = 6.5
     attitude_lead_s: float = 0.03
 
