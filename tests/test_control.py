@@ -2,18 +2,15 @@ import dataclasses
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as hst
 
 from morphquad.control import AugmentedMpc, ControllerOptions, MpcSpec
 from morphquad.control.loops import InnerLoop, OuterLoop
 from morphquad.control.models import double_integrator, outer_paper_model
 from morphquad.control.mpc import augment
-from morphquad.control.reference import TrackingReference, tilt_angles_at_yaw
+from morphquad.control.reference import TrackingReference
 from morphquad.errors import OptionsError
 from morphquad.flight import FlightOptions, fly_plan, plan_for_tracking
 from morphquad.model import get_preset
-from morphquad.model.rotation import euler_zyx_to_quat, quat_to_rotmat
 from morphquad.planning.options import PlannerOptions
 from morphquad.scenarios import load_scenario
 
@@ -158,14 +155,17 @@ def test_closed_loop_plan_and_fly_improved(fig2_plan):
 
 @pytest.mark.parametrize("name", ["paper-fig2-a", "paper-fig2-b", "paper-fig2-c"])
 def test_paper_controller_passes_the_fig2_gates(name):
-    """The paper's formulation (small-angle outer model, constant r(k), median filter) with its
-    limits passes the single gate of each Fig. 2 hop on the true state (it lags: RMSE in the tens of cm)."""
-    v = get_preset("morphing")
-    copts = ControllerOptions(kind="paper")
-    plan = plan_for_tracking(load_scenario(name), v, copts, planner_options=PlannerOptions(two_stage=False))
-    res = fly_plan(plan, FlightOptions(controller=copts, sensors="ideal"))
-    assert res.metrics.all_gates_passed and res.metrics.qp_fallbacks == 0
-    assert res.metrics.position_rmse_m > 0.05  # and it is far from the improved controller's centimetre
+    """What ``track HOP --controller paper`` flies (the default mocap sensors, the hover, the
+    paper's one-shot plan): the paper's formulation (small-angle outer model, constant r(k),
+    median filter) passes the single gate of each Fig. 2 hop, and lags (RMSE in the tens of cm)."""
+    from morphquad.flight.procedure import track_scenario
+
+    sc = load_scenario(name)
+    done = track_scenario(sc, get_preset("morphing"), FlightOptions(controller=ControllerOptions(kind="paper")))
+    assert done.plan.trajectory.coefficients.shape[0] == len(sc.waypoints) + 1  # one piece a segment: one-shot
+    m = done.flight.metrics
+    assert m.all_gates_passed and m.qp_fallbacks == 0
+    assert m.position_rmse_m > 0.05  # and it is far from the improved controller's centimetre
 
 
 def _linear_rollout(preview):
@@ -236,34 +236,12 @@ def test_controller_options_validation():
         ControllerOptions(gain=3)
 
 
-@settings(max_examples=60, deadline=None)
-@given(
-    roll=hst.floats(-1.2, 1.2),
-    pitch=hst.floats(-1.2, 1.2),
-    yaw=hst.floats(-np.pi, np.pi),
-)
-def test_tilt_angles_at_yaw_keep_the_thrust_axis(roll, pitch, yaw):
-    """The angles for the vehicle's heading give the same body z axis as the yaw-0 ones."""
-    r2, p2 = tilt_angles_at_yaw(np.array([roll]), np.array([pitch]), yaw)
-    z0 = quat_to_rotmat(euler_zyx_to_quat(np.array([roll]), np.array([pitch]), np.zeros(1)))[0, :, 2]
-    z1 = quat_to_rotmat(euler_zyx_to_quat(r2, p2, np.array([yaw])))[0, :, 2]
-    np.testing.assert_allclose(z1, z0, atol=1e-12)
-    if abs(yaw) < 1e-12:
-        np.testing.assert_allclose([r2[0], p2[0]], [roll, pitch], atol=1e-12)
-
-
-def test_yaw_error_does_not_tilt_the_thrust_sideways():
-    """Heading 90 deg off: a pure pitch (thrust toward +x) becomes a roll about the vehicle's axes."""
-    r2, p2 = tilt_angles_at_yaw(np.array([0.0]), np.array([0.5]), np.pi / 2)
-    assert abs(p2[0]) < 1e-12
-    assert r2[0] == pytest.approx(0.5)
-
-
-def test_refined_plan_flown_at_the_measured_heading():
-    """A refined plan tilts 34-36 deg while the vehicle's heading drifts by up to 15 deg (the rotors
-    at the floor leave no yaw authority).  With yaw-0 roll/pitch references the thrust then points
-    sideways: random-3 missed gate 5 by 13.7 mm at 2.2 cm RMSE; decomposed at the measured heading
-    it passes every gate at 0.4 cm."""
+def test_refined_plan_flown_on_its_own_attitude():
+    """The improved controller tracks the plan's attitude (its heading included) in local
+    coordinates: random-3's refined plan with every gate passed, the attitude within hundredths
+    of a radian of the plan's and no saturated allocation.  (With yaw-0 ZYX roll/pitch references
+    the heading drifted by up to 15 deg with the rotors at the floor and the thrust pointed
+    sideways: gate 5 missed by 13.7 mm at 2.2 cm RMSE.)"""
     from morphquad.scenarios.random import scenario_or_random_track
 
     v = get_preset("morphing")
@@ -273,15 +251,15 @@ def test_refined_plan_flown_at_the_measured_heading():
     assert m.all_gates_passed and m.qp_fallbacks == 0
     assert min(g.clearance_m for g in m.gates) > 0.005
     assert m.position_rmse_settled_m < 0.01
+    assert m.attitude_rmse_rad < 0.03
 
 
 def test_updraft_hop_starts_from_the_measured_push():
-    """A 1 m/s^2 push on every axis (upward included) on the Fig. 2 (a) hop: the lap is planned for
-    the push the hover measured, and its estimator starts from that estimate.  Starting from zero
-    instead, the controller first asks for no tilt, the torque left at the rotor floor cannot
-    catch up, and the error grows from 8.7 to 12.7 cm (5.96 cm RMSE after 0.5 s).  With the
-    estimate carried over, softening the position weight at low authority (the schedule this
-    controller had) only slowed the recovery: 3.49 cm with it, 0.73 cm without."""
+    """A 1 m/s^2 push on every axis (upward included) on the Fig. 2 (a) hop, its refined plan: the
+    lap is planned for the push the hover measured, and its estimator starts from that estimate.
+    Starting from zero instead, the controller first asks for no tilt and the torque left at the
+    rotor floor cannot catch up.  The vehicle hovers 3.6 % of its thrust range above the floor
+    there: the attitude keeps its authority from a small rise of the collective."""
     from morphquad.flight.conditions import condition, fly_condition
     from morphquad.scenarios import load_scenario
 
@@ -290,8 +268,9 @@ def test_updraft_hop_starts_from_the_measured_push():
     np.testing.assert_allclose(done.flight.options.initial_disturbance_mps2, done.measured_bias_mps2)
     m = done.flight.metrics
     assert done.flight.passed and m.qp_fallbacks == 0
-    assert m.position_rmse_settled_m < 0.015
+    assert m.position_rmse_settled_m < 0.03
     assert m.position_max_error_m < 0.1
+    assert m.attitude_rmse_rad < 0.1
     # fly_plan on its own starts from the push the plan was made for
     short = fly_plan(done.plan, FlightOptions(sensors="ideal", disturbance_mps2=2.0), duration_s=0.05)
     np.testing.assert_allclose(

@@ -75,7 +75,7 @@ def test_bad_values_are_refused_before_any_work(tmp_path):
 def test_builtin_sweeps_are_valid():
     names = [n for n, _ in builtin_sweeps()]
     assert {"robustness", "arm-range"} <= set(names)
-    assert len(load_sweep("robustness").cases()) == 7 * 12 * 3
+    assert len(load_sweep("robustness").cases()) == 10 * 11 * 3
     r = CliRunner().invoke(app, ["sweep", "arm-range", "--dry-run", "--json"])
     assert r.exit_code == 0 and json.loads(r.output)["cases"] == 14
 

@@ -19,7 +19,7 @@ def test_no_push_keeps_the_full_floor_margin():
     v = get_preset("morphing")
     opts = trackable_planner_options(PlannerOptions(), TrackingMargins(), v, ControllerOptions())
     assert opts.margins.rotor_floor_margin == pytest.approx(0.05)
-    assert opts.margins.rotor_ceiling_margin == pytest.approx(0.05)
+    assert opts.margins.rotor_ceiling_margin == pytest.approx(0.15)
 
 
 @pytest.mark.parametrize("reserve", [0.0, 0.02, 0.03])

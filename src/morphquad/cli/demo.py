@@ -33,8 +33,7 @@ def demo(
 
     t0 = time.perf_counter()
     out_dir = OutputDir(out, expected=DEMO_FILES)
-    from morphquad.control import ControllerOptions
-    from morphquad.flight.procedure import fly_scenario
+    from morphquad.flight.procedure import track_scenario
     from morphquad.flight.run import FlightOptions
     from morphquad.model.vehicle_file import load_vehicle
     from morphquad.report.demo import write_demo_outputs
@@ -42,13 +41,13 @@ def demo(
 
     scenario = load_scenario("paper-fig3-seven-stage")
     vehicle = load_vehicle(scenario.vehicle)
-    fopts = FlightOptions(controller=ControllerOptions(kind="improved"), sensors=sensors.value)
+    fopts = FlightOptions(sensors=sensors.value)
     with Progress() as progress:
         from morphquad.precompile import compile_ahead
 
         cold = first_run_notice(progress)
         with compile_ahead(cold, flight=True, sensors=sensors.value, on_progress=progress) as ahead:
-            done = fly_scenario(scenario, vehicle, fopts, on_progress=progress, before_flight=ahead.wait)
+            done = track_scenario(scenario, vehicle, fopts, on_progress=progress, before_flight=ahead.wait)
         mark_warm()
         progress("writing outputs (figures)")
         with out_dir as staging:

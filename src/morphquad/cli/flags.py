@@ -59,8 +59,8 @@ measure the divergence detector."""
 
 
 MAX_TILT_HELP = (
-    "the controller's tilt bound, deg (default 36, the paper's pi/5; at most 80); a plan made for "
-    "tracking stays below it"
+    "the controller's tilt bound, deg (default: improved the vehicle's capability, at most 80; paper "
+    "the paper's pi/5 = 36); a plan made for tracking stays below it"
 )
 
 

@@ -162,7 +162,9 @@ def fly(
     vehicle: str = typer.Option(None, "--vehicle", help="the controller's vehicle: preset name or vehicle file"),
     sensors: Sensors = typer.Option(Sensors.mocap, "--sensors", help="the estimator's sensor model: mocap or onboard"),
     controller: Controller = typer.Option(Controller.improved, "--controller", help="improved or paper"),
-    max_tilt: float = typer.Option(None, "--max-tilt", help="the controller's tilt bound, deg (default 36)"),
+    max_tilt: float = typer.Option(
+        None, "--max-tilt", help="the controller's tilt bound, deg (default: the vehicle's capability)"
+    ),
     seed: int = typer.Option(0, "--seed", help="flight seed (sensor noise, disturbance, link faults), >= 0"),
     disturbance: float = typer.Option(
         0.01, "--disturbance", help="simulated vehicle: uniform disturbance U[0, X], m/s^2"

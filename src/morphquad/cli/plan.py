@@ -67,7 +67,9 @@ def plan(
         help="plan with the controller's limits and the tracking margins (a plan 'track PLAN_DIR' can fly)",
     ),
     max_tilt: float = typer.Option(
-        None, "--max-tilt", help="with --for-tracking: the controller's tilt bound, deg (default 36, the paper's pi/5)"
+        None,
+        "--max-tilt",
+        help="with --for-tracking: the controller's tilt bound, deg (default: the vehicle's capability)",
     ),
     out: Path = typer.Option(None, "--out", help="write plan.json, trajectory.csv, plan.npz and figures here"),
     rate: float = typer.Option(200.0, "--rate", help=f"trajectory.csv sample rate, Hz (at most {MAX_RATE_HZ:g})"),

@@ -117,6 +117,10 @@ def print_flight(result: Any) -> None:
     t.add_row("max tilt", f"{math.degrees(m.max_tilt_rad):.1f} deg")
     if getattr(result, "map_clearance", None) is not None:  # a plan through a map
         t.add_row("map clearance (flown)", result.map_clearance.describe())
+    t.add_row(
+        "lap flown / planned",
+        f"{m.lap_flown_s:.2f} / {result.plan.lap_time_s:.2f} s (slowest pace {100 * m.time_scale_min:.0f} %)",
+    )
     g = Table(title="flown gate clearance (the frame at the flown attitude and arm; > 0: passed)")
     for col in ("gate", "shape", "t (s)", "offset (mm)", "arm (m)", "bank (deg)", "clearance (mm)", "passed"):
         g.add_column(col, justify="right")

@@ -45,7 +45,7 @@ def warn_tilt(plan: Any, copts: Any) -> None:
 
     t = np.linspace(0.0, plan.lap_time_s, 2000)
     tilt = float(np.degrees(flat_state(plan.vehicle, plan.trajectory.sample(t), plan.flatness).tilt_rad.max()))
-    bound = math.degrees(copts.tilt_max_rad)
+    bound = math.degrees(copts.tilt_bound_rad(plan.vehicle))
     if tilt > bound + 0.5:
         logging.getLogger("morphquad").warning(
             "the plan tilts to %.0f deg, beyond the controller's %.0f deg bound: "
@@ -150,18 +150,7 @@ def track(
             )
             scenario = None
         else:
-            from morphquad.flight.procedure import CalibrationOptions, fly_scenario
-            from morphquad.planning.options import PlannerOptions
-
-            model = load_vehicle(scenario.vehicle)
-            popts = PlannerOptions(two_stage=not fast, rigid=rigid)
-            if clearance_margin is not None:
-                from morphquad.flight.trackable import TrackingMargins
-
-                margins = TrackingMargins(clearance_m=clearance_margin)
-                popts = popts.updated(clearance_margin_m=clearance_margin)
-            else:
-                margins = None
+            from morphquad.flight.procedure import track_scenario
             from morphquad.precompile import compile_ahead
 
             # (a calibration hover flies before the plan: its kernels compile on first use)
@@ -173,14 +162,15 @@ def track(
                 on_progress=progress,
             )
             with ahead as background:
-                done = fly_scenario(
+                done = track_scenario(
                     scenario,
-                    model,
+                    load_vehicle(scenario.vehicle),
                     fopts,
-                    planner_options=popts,
-                    margins=margins,
+                    fast=True if fast else None,
+                    rigid=rigid,
+                    clearance_margin_m=clearance_margin,
+                    calibrate=calibrate,
                     plant_vehicle=plant_v,
-                    calibration=CalibrationOptions() if calibrate else None,
                     on_progress=progress,
                     before_flight=background.wait,
                 )

@@ -63,9 +63,9 @@ class AttitudeSetpointController(DualLoopController):
 
     def _target(self, t: float, est: StateEstimate, lead_s: float) -> AttitudeCommand:
         r = self.ref
-        k = r.index(t)
+        k = r.index(self.clock.tau if self.settings.improved else t)
         j = min(k + int(round(lead_s / self.dt_in)), r.time_s.size - 1)
-        if self.options.uses_preview:  # the plan's attitude and thrust with the outer loop's offsets
+        if self.settings.preview:  # the plan's attitude and thrust with the outer loop's offsets
             att = r.attitude_rad[j] + self._att_offset
             thrust = float(r.thrust_n[min(j + self._lead, r.thrust_n.size - 1)]) + self._thrust_offset
         else:

@@ -22,9 +22,13 @@ class OuterCommand:
 
     Attributes
     ----------
-    roll_rad, pitch_rad, thrust_n : float   after the optional median filter (sent inward)
+    roll_rad, pitch_rad, thrust_n : float   after the optional median filter (sent inward; the
+                                            improved loop's roll and pitch are the yaw-0 angles
+                                            of its thrust vector)
     raw : (3,)                              roll, pitch, thrust before the filter
     step : MpcStep
+    thrust_vector_mps2 : (3,) or None       improved loop: the thrust per unit mass asked for
+                                            (world frame), within the tilt and thrust bounds
     """
 
     roll_rad: float
@@ -32,6 +36,7 @@ class OuterCommand:
     thrust_n: float
     raw: np.ndarray
     step: MpcStep
+    thrust_vector_mps2: np.ndarray | None = None
 
 
 class OuterLoop:
@@ -109,26 +114,42 @@ class OuterLoop:
     def reset(self, position, velocity, u0: np.ndarray, plan_accel=None) -> None:
         """Initial state (the error to the plan for ``improved``) and previous input."""
         self.mpc.reset(np.r_[position, velocity], u0)
-        full = u0 if plan_accel is None else plan_accel + u0
-        self._history = [self._to_attitude(full)] * self.median_window
+        self._history = [self._to_attitude(u0)] * self.median_window if self.kind == "paper" else []
 
     def _to_attitude(self, u: np.ndarray) -> np.ndarray:
-        """Paper: ``u`` is already (phi, theta, T).  Improved: exact inversion of the acceleration
-        ``u``: ``T = m |u + g e3|`` and the yaw-0 ZYX angles of the body z axis
-        (:func:`~morphquad.control.reference.tilt_angles_from_z`), clipped to the bounds."""
-        if self.kind == "paper":
-            return u.copy()
-        tx, ty, tz = float(u[0]), float(u[1]), max(float(u[2]) + GRAVITY_MPS2, 1e-3)
-        n = math.sqrt(tx * tx + ty * ty + tz * tz)
-        roll, pitch = tilt_angles_from_z(np.array([tx / n, ty / n, tz / n]))
+        """Paper: ``u`` is already (phi, theta, T), clipped to the bounds."""
         lim = self.tilt_max
         return np.array(
             [
-                min(max(float(roll), -lim), lim),
-                min(max(float(pitch), -lim), lim),
-                min(max(self.params.mass_kg * n, self.thrust_min), self.thrust_max),
+                min(max(float(u[0]), -lim), lim),
+                min(max(float(u[1]), -lim), lim),
+                min(max(float(u[2]), 0.0), self.thrust_max),
             ]
         )
+
+    def thrust_vector(self, accel: np.ndarray) -> np.ndarray:
+        """Improved: the thrust per unit mass ``a + g e3`` for the acceleration ``accel``, within
+        the bounds: the tilt (angle to vertical) at most ``tilt_max`` with the vertical part kept,
+        then the magnitude in ``[T_min, T_max] / m``: at the top the vertical part is kept and the
+        horizontal one shortened, at the floor the horizontal part is kept and the vertical one
+        raised (what the rotors cannot take away)."""
+        m = self.params.mass_kg
+        t = np.array([float(accel[0]), float(accel[1]), max(float(accel[2]) + GRAVITY_MPS2, 1e-3)])
+        h = math.hypot(t[0], t[1])
+        h_max = math.tan(self.tilt_max) * t[2]
+        if h > h_max:
+            t[:2] *= h_max / h
+            h = h_max
+        n = math.sqrt(h * h + t[2] * t[2])
+        hi, lo = self.thrust_max / m, self.thrust_min / m
+        if n > hi:
+            if t[2] >= hi:
+                t = np.array([0.0, 0.0, hi])
+            else:
+                t[:2] *= math.sqrt(hi * hi - t[2] * t[2]) / h
+        elif n < lo:  # the rotors' floor: the vertical part is what cannot be less
+            t[2] = math.sqrt(lo * lo - h * h) if h < lo else t[2] * lo / n
+        return t
 
     def step(self, position, velocity, reference: np.ndarray, feed_forward=None) -> OuterCommand:
         """One outer step.
@@ -154,7 +175,13 @@ class OuterLoop:
                 lo[2] = math.sqrt(max(f_min * f_min - a_h2, 0.0)) - GRAVITY_MPS2
             self.mpc.set_bounds(lo - feed_forward, hi - feed_forward, self.mpc.du_min, self.mpc.du_max)
         st = self.mpc.step(np.r_[position, velocity], reference)
-        raw = self._to_attitude(st.u if feed_forward is None else feed_forward + st.u)
+        if self.kind == "improved":
+            t = self.thrust_vector(st.u if feed_forward is None else feed_forward + st.u)
+            n = float(np.linalg.norm(t))
+            roll, pitch = tilt_angles_from_z(t / n)
+            raw = np.array([float(roll), float(pitch), self.params.mass_kg * n])
+            return OuterCommand(raw[0], raw[1], raw[2], raw, st, t)
+        raw = self._to_attitude(st.u)
         self._history.append(raw)
         self._history = self._history[-self.median_window :]
         filt = np.median(np.array(self._history), axis=0) if self.median_window > 1 else raw
@@ -186,7 +213,7 @@ class InnerLoop:
         change_fraction: float,
         motor_lag_s: float = 0.0,
         incremental: bool = True,
-        collective_shift_n: float = 0.0,
+        collective_shift_n: tuple[float, float] = (0.0, 0.0),
     ):
         self.params = params
         self.collective_shift_n = collective_shift_n
@@ -246,7 +273,7 @@ class InnerLoop:
         if abs(arm_length_m - self._gain_arm) > 1e-4:  # re-scale the model when the arm moved 0.1 mm
             self.mpc.set_input_gain(1.0 / j)
             self._gain_arm = arm_length_m
-        bound = np.maximum(torque_bounds_nm(p, thrust_n, arm_length_m, self.collective_shift_n), 1e-6)
+        bound = np.maximum(torque_bounds_nm(p, thrust_n, arm_length_m, *self.collective_shift_n), 1e-6)
         self.torque_bound = bound
         d = np.zeros(3) if torque_disturbance is None else np.asarray(torque_disturbance, float)
         # the MPC's input is the torque acting on its model, rotor torque + disturbance

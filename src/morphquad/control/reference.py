@@ -6,10 +6,11 @@ by index: no polynomial evaluation inside the controller's step.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from morphquad.constants import GRAVITY_MPS2
 from morphquad.flatness.map import FlatnessOptions, flat_state
 from morphquad.flatness.outputs import FlatOutputs
 from morphquad.model.params import VehicleParams
@@ -23,21 +24,6 @@ def tilt_angles_from_z(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return -np.arcsin(np.clip(z[..., 1], -1.0, 1.0)), np.arctan2(z[..., 0], z[..., 2])
 
 
-def tilt_angles_at_yaw(roll: np.ndarray, pitch: np.ndarray, yaw: float) -> tuple[np.ndarray, np.ndarray]:
-    """Roll and pitch (ZYX) that, at heading ``yaw`` (rad), give the body z axis that ``roll``,
-    ``pitch`` (...,) give at heading 0: the axis ``z = (sin t cos f, -sin f, cos t cos f)`` is
-    rotated by ``-yaw`` about world z and decomposed again (:func:`tilt_angles_from_z`).  A
-    controller that holds the yaw-0 angles while its vehicle has turned by ``yaw`` tilts its
-    thrust the wrong way by that angle (at 35 deg of tilt in level flight, 14 deg of yaw error
-    is 2 g tan(35 deg) sin(7 deg) = 1.7 m/s^2 sideways)."""
-    roll = np.asarray(roll, dtype=float)
-    pitch = np.asarray(pitch, dtype=float)
-    cf = np.cos(roll)
-    zx, zy, zz = np.sin(pitch) * cf, -np.sin(roll), np.cos(pitch) * cf
-    c, s = np.cos(yaw), np.sin(yaw)
-    return tilt_angles_from_z(np.stack([c * zx + s * zy, -s * zx + c * zy, zz], axis=-1))
-
-
 @dataclass(frozen=True)
 class TrackingReference:
     """Reference samples at ``time_s = k * dt_s`` (K samples, time-major).
@@ -48,6 +34,13 @@ class TrackingReference:
     time_s : (K,)
     position_m, velocity_mps, acceleration_mps2 : (K, 3)
     attitude_rad : (K, 3)       roll, pitch (yaw-0 ZYX angles of the planned thrust axis), yaw 0
+                                (the paper controller's attitude reference)
+    quaternion_wxyz : (K, 4)    the planned attitude, body -> world (heading included)
+    yaw_rad : (K,)              the planned heading psi of the flatness map
+    specific_thrust_mps2 : (K, 3)   the planned thrust vector per unit mass,
+                                ``a + g e3 + c_d v - a_ext`` (world frame, along the body z axis)
+    drag_coeff_per_s : float    ``c_d`` of the plan's vehicle
+    external_acceleration_mps2 : (3,)   ``a_ext`` of the plan's flatness map
     body_rate_radps : (K, 3)
     torque_nm : (K, 3)          flatness torque
     thrust_n : (K,)
@@ -67,6 +60,11 @@ class TrackingReference:
     arm_length_m: np.ndarray
     arm_rate_mps: np.ndarray
     servo_angle_rad: np.ndarray
+    quaternion_wxyz: np.ndarray
+    yaw_rad: np.ndarray
+    specific_thrust_mps2: np.ndarray
+    drag_coeff_per_s: float = 0.0
+    external_acceleration_mps2: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     @classmethod
     def from_trajectory(
@@ -93,6 +91,9 @@ class TrackingReference:
         roll, pitch = tilt_angles_from_z(z)
         att = np.stack([roll, pitch, np.zeros(n)], axis=1)
         servo = st.servo_angle_rad if st.servo_angle_rad is not None else np.zeros(n)
+        ext = np.asarray((flatness or FlatnessOptions()).external_acceleration_mps2, dtype=float)
+        thrust_vec = flat.acceleration_mps2 + params.drag_coeff_per_s * flat.velocity_mps - ext
+        thrust_vec[:, 2] += GRAVITY_MPS2
         return cls(
             dt_s,
             t,
@@ -106,7 +107,24 @@ class TrackingReference:
             flat.arm_length_m,
             flat.arm_rate_mps,
             servo,
+            st.quaternion_wxyz,
+            np.asarray(flat.yaw_rad, dtype=float) * np.ones(n),
+            thrust_vec,
+            float(params.drag_coeff_per_s),
+            ext,
         )
+
+    def thrust_vector(self, idx, sigma: float = 1.0, sigma_dot: float = 0.0) -> np.ndarray:
+        """The thrust per unit mass at samples ``idx`` of the plan flown at the rate ``sigma``
+        (changing at ``sigma_dot`` per second): ``sigma^2 a + sigma' v + g e3 + c_d sigma v - a_ext``
+        (world frame, shape of ``idx`` + (3,))."""
+        if sigma == 1.0 and sigma_dot == 0.0:
+            return self.specific_thrust_mps2[idx]
+        v = self.velocity_mps[idx]
+        out = sigma * sigma * self.acceleration_mps2[idx] + (sigma_dot + self.drag_coeff_per_s * sigma) * v
+        out = out - self.external_acceleration_mps2
+        out[..., 2] += GRAVITY_MPS2
+        return out
 
     def index(self, time_s: float) -> int:
         """Sample index at (or just before) ``time_s``, clamped."""

@@ -8,13 +8,17 @@ Three parts, fed every simulator step and read at every controller tick:
 2. **Arm filter**: a two-state Kalman filter on eq. (4) driven by the servo-angle feedback and
    corrected by the arm encoder: arm length and rate.
 3. **Disturbance observers** (what the controller's models miss, so it can reject it):
-   the translational one compares the measured acceleration ``R (f_m - b_a) - g e3`` with the
-   model's ``(T / m) R e3 - drag(v) - g e3`` (``T`` from the rotor telemetry) and low-passes the
-   difference: the world-frame acceleration disturbance (drag beyond the model, mass and thrust
-   errors, wind).  The rotational one compares ``J(l) w'`` (w' from a second-order filter on the
-   bias-corrected gyro) with the rotor torque of eq. (2) from the telemetry, both through the
-   same filter (INDI-style synchronisation): the body torque the attitude model ``J w' = tau``
-   misses (inertia error, gyroscopic and drag moments).
+   the translational one takes the measured specific force ``f_m - b_a`` less the thrust per unit
+   mass the rotor telemetry gives, ``(T / m) e3``: what the thrust does not explain.  By default a
+   Kalman filter fits an aerodynamic model to it in flight (rotor drag across and along the thrust
+   axis, translational lift, a thrust-scale error and a steady push,
+   :mod:`morphquad.estimation.aero`), and the disturbance is that model's value at the current
+   velocity and attitude; with ``adapt_aero=False`` it is the vehicle's own aerodynamic model at the
+   current velocity plus the low-passed rest (the world-frame acceleration disturbance: drag
+   beyond the model, mass and thrust errors, wind).  The rotational one compares ``J(l) w'``
+   (w' from a second-order filter on the bias-corrected gyro) with the rotor torque of eq. (2) from
+   the telemetry, both through the same filter (INDI-style synchronisation): the body torque the
+   attitude model ``J w' = tau`` misses (inertia error, gyroscopic and drag moments).
 
 With the ``ideal`` sensor preset, :class:`TruthEstimator` passes the true state through and
 runs the same disturbance observers on perfect measurements.
@@ -29,7 +33,7 @@ import numpy as np
 
 from morphquad.constants import GRAVITY_MPS2
 from morphquad.errors import OptionsError
-from morphquad.estimation import eskf
+from morphquad.estimation import aero, eskf
 from morphquad.model.dynamics import PlantState
 from morphquad.model.packing import pack_vehicle
 from morphquad.model.params import VehicleParams
@@ -61,6 +65,23 @@ class EstimatorOptions:
         Apply a pose at the step it was taken and re-propagate (default True); False applies it
         as if it had been taken when it arrived (what a filter unaware of the delay does; kept
         to measure what the compensation buys).
+    adapt_aero : bool
+        Fit the aerodynamic model in flight (default True; module docstring, part 3).
+    aero_drag_std_per_s, aero_drag_walk_per_s : float
+        Prior standard deviation of the two drag coefficients around the vehicle's linear drag
+        (default 0.3 1/s) and their random walk (default 0.05 1/s per sqrt(s)).
+    aero_lift_std_per_m : float
+        Prior standard deviation of the lift per unit mass (default 0.02 1/m; random walk a tenth
+        of it per sqrt(s)).
+    aero_thrust_scale_std : float
+        Prior standard deviation of the thrust-scale error (default 0.1; random walk a tenth of it
+        per sqrt(s)).
+    aero_push_std_mps2, aero_push_walk_mps2 : float
+        Prior standard deviation of the steady push around the initial disturbance (default
+        1 m/s^2) and its random walk (default 0.4 m/s^2 per sqrt(s): with the residual noise below,
+        a bandwidth of about 2 Hz).
+    aero_residual_std_mps2 : float
+        Standard deviation of what the model leaves per axis and controller tick (default 0.5 m/s^2).
     """
 
     gate_nis: float = 40.0
@@ -71,9 +92,24 @@ class EstimatorOptions:
     arm_accel_std_mps2: float = 0.05
     history: int = 16
     compensate_latency: bool = True
+    adapt_aero: bool = True
+    aero_drag_std_per_s: float = 0.3
+    aero_drag_walk_per_s: float = 0.05
+    aero_lift_std_per_m: float = 0.02
+    aero_thrust_scale_std: float = 0.1
+    aero_push_std_mps2: float = 1.0
+    aero_push_walk_mps2: float = 0.4
+    aero_residual_std_mps2: float = 0.5
 
     def __post_init__(self) -> None:
         for name in (
+            "aero_drag_std_per_s",
+            "aero_drag_walk_per_s",
+            "aero_lift_std_per_m",
+            "aero_thrust_scale_std",
+            "aero_push_std_mps2",
+            "aero_push_walk_mps2",
+            "aero_residual_std_mps2",
             "gate_nis",
             "accel_disturbance_tau_s",
             "torque_filter_hz",
@@ -99,9 +135,14 @@ class StateEstimate:
     arm_length_m, arm_rate_mps : float
     servo_angle_rad : float
     rotor_speed_radps : (4,)          telemetry
-    accel_disturbance_mps2 : (3,)     world frame, acceleration the outer model misses
+    accel_disturbance_mps2 : (3,)     world frame, the acceleration the rotors' thrust does not
+                                      explain (aerodynamics, mass and thrust errors, pushes)
     torque_disturbance_nm : (3,)      body frame, torque the attitude model misses
     error_std : (15,) or None         sqrt of the filter covariance diagonal (dp, dv, dtheta, b_a, b_g)
+    aero_accel_mps2 : (3,) or None    world frame, the velocity-dependent part of the disturbance
+    thrust_scale : float              the rotors give ``1 + thrust_scale`` times the model's thrust
+    aero_parameters : (7,) or None    the fitted aerodynamic parameters
+                                      (:func:`~morphquad.estimation.aero.parameter_names`)
     """
 
     time_s: float
@@ -116,6 +157,9 @@ class StateEstimate:
     accel_disturbance_mps2: np.ndarray
     torque_disturbance_nm: np.ndarray
     error_std: np.ndarray | None = None
+    aero_accel_mps2: np.ndarray | None = None
+    aero_parameters: np.ndarray | None = None
+    thrust_scale: float = 0.0
 
     @classmethod
     def from_state(cls, time_s: float, state: PlantState) -> StateEstimate:
@@ -139,21 +183,46 @@ class _Observers:
     """The disturbance observers, run at every controller tick (module docstring, part 3)."""
 
     def __init__(self, vehicle: VehicleParams, options: EstimatorOptions, d_acc0=None):
-        self.o = options
+        self.o = o = options
+        self.v = vehicle
         self.c = pack_vehicle(vehicle)
         self.state = np.zeros(18)
-        if d_acc0 is not None:
-            self.state[0:3] = np.asarray(d_acc0, dtype=float).reshape(3)
+        push = np.zeros(3) if d_acc0 is None else np.asarray(d_acc0, dtype=float).reshape(3)
+        self.state[0:3] = push
         self._started = False
         self._wn = 2.0 * math.pi * options.torque_filter_hz
+        drag = vehicle.drag_coeff_per_s
+        self.theta = np.array([drag, drag, vehicle.translational_lift_n_per_mps2 / vehicle.mass_kg, 0.0, *push])
+        std = np.array(
+            [o.aero_drag_std_per_s] * 2 + [o.aero_lift_std_per_m, o.aero_thrust_scale_std] + [o.aero_push_std_mps2] * 3
+        )
+        self.cov = np.diag(std**2)
+        walk = np.array(
+            [o.aero_drag_walk_per_s] * 2
+            + [0.1 * o.aero_lift_std_per_m, 0.1 * o.aero_thrust_scale_std]
+            + [o.aero_push_walk_mps2] * 3
+        )
+        self.q_rate = walk**2
+        self.out = np.r_[push, np.zeros(3)]
 
     @property
     def d_acc(self) -> np.ndarray:
-        return self.state[0:3]
+        """World-frame acceleration the thrust does not explain, m/s^2."""
+        return self.out[0:3]
+
+    @property
+    def d_aero(self) -> np.ndarray:
+        """Its velocity-dependent (aerodynamic) part, m/s^2."""
+        return self.out[3:6]
 
     @property
     def d_tau(self) -> np.ndarray:
         return self.state[3:6]
+
+    @property
+    def thrust_scale(self) -> float:
+        """The thrust-scale error (0 without adaptation)."""
+        return float(self.theta[3]) if self.o.adapt_aero else 0.0
 
     def update(
         self,
@@ -183,6 +252,29 @@ class _Observers:
             self._wn,
             o.torque_disturbance_tau_s,
         )
+        v = self.v
+        if o.adapt_aero:
+            thrust = v.thrust_coeff_n_per_radps2 * float(rotors @ rotors)
+            aero.aero_update(
+                self.theta,
+                self.cov,
+                self.out,
+                dt,
+                q,
+                vel,
+                accel_b,
+                thrust,
+                float(rotors.mean()) / v.hover_rotor_speed_radps,
+                v.mass_kg,
+                v.drag_quadratic_per_m,
+                self.q_rate,
+                o.aero_residual_std_mps2**2,
+            )
+        else:  # the vehicle's model now plus the low-passed rest
+            lift = v.translational_lift_n_per_mps2 / v.mass_kg
+            model = aero.model_acceleration(q, vel, v.drag_coeff_per_s, v.drag_quadratic_per_m, lift)
+            self.out[3:6] = model
+            self.out[0:3] = model + self.state[0:3]
 
 
 class TruthEstimator:
@@ -199,6 +291,7 @@ class TruthEstimator:
         self._obs = _Observers(vehicle, self.options, initial_disturbance_mps2)
         self._acc = np.zeros(3)
         self._rate = np.zeros(3)
+        self._rot = np.zeros(4)
         self._n = 0
         self._state: PlantState | None = None
         self._last_t: float | None = None
@@ -219,6 +312,7 @@ class TruthEstimator:
         if imu is not None:
             self._rate += imu[:3]
             self._acc += imu[3:]
+            self._rot += rotor_speed_radps
             self._n += 1
 
     def estimate(self, time_s: float) -> StateEstimate:
@@ -233,11 +327,12 @@ class TruthEstimator:
                 s.velocity_mps,
                 self._acc / self._n,
                 self._rate / self._n,
-                s.rotor_speed_radps,
+                self._rot / self._n,  # over the same samples as the IMU's
                 s.arm_length_m,
             )
             self._acc[:] = 0.0
             self._rate[:] = 0.0
+            self._rot[:] = 0.0
             self._n = 0
         self._last_t = time_s
         return StateEstimate(
@@ -252,6 +347,10 @@ class TruthEstimator:
             s.rotor_speed_radps,
             self._obs.d_acc.copy(),
             self._obs.d_tau.copy(),
+            None,
+            self._obs.d_aero.copy(),
+            self._obs.theta.copy(),
+            self._obs.thrust_scale,
         )
 
 
@@ -467,6 +566,9 @@ class StateEstimator:
             self._obs.d_acc.copy(),
             self._obs.d_tau.copy(),
             np.sqrt(np.maximum(np.diag(self.hp[self.head]), 0.0)),
+            self._obs.d_aero.copy(),
+            self._obs.theta.copy(),
+            self._obs.thrust_scale,
         )
 
     def covariance(self) -> np.ndarray:

@@ -30,6 +30,10 @@ class EstimateLog:
     accel_disturbance_mps2 : (K, 3)   world frame
     torque_disturbance_nm : (K, 3)    body frame
     error_std : (K, 15) or None       filter standard deviations (None with ideal sensors)
+    aero_accel_mps2 : (K, 3)          world frame, the aerodynamic part of the disturbance
+    aero_parameters : (K, 7)          the fitted aerodynamic parameters
+                                      (:func:`~morphquad.estimation.aero.parameter_names`)
+    thrust_scale : (K,)               the fitted thrust-scale error
     nis : (J,)                        normalised innovation squared of each pose update
     rejected : int                    pose updates rejected by the gate
     """
@@ -44,6 +48,9 @@ class EstimateLog:
     error_std: np.ndarray | None
     nis: np.ndarray
     rejected: int
+    aero_accel_mps2: np.ndarray | None = None
+    aero_parameters: np.ndarray | None = None
+    thrust_scale: np.ndarray | None = None
 
 
 class Autopilot:
@@ -99,4 +106,11 @@ def estimate_log(estimates: list[StateEstimate], estimator, time_offset_s: float
         error_std=std,
         nis=np.asarray(getattr(estimator, "nis", []), dtype=float),
         rejected=int(getattr(estimator, "rejected", 0)),
+        aero_accel_mps2=np.array([_or_zeros(e.aero_accel_mps2, 3) for e in log]).reshape(-1, 3),
+        aero_parameters=np.array([_or_zeros(e.aero_parameters, 7) for e in log]).reshape(-1, 7),
+        thrust_scale=np.array([e.thrust_scale for e in log]),
     )
+
+
+def _or_zeros(x: np.ndarray | None, n: int) -> np.ndarray:
+    return np.zeros(n) if x is None else x

@@ -1,9 +1,12 @@
 """Named flight conditions of the robustness study: sensors, plant mismatch, aerodynamics,
-disturbances and plans, each one change from the nominal flight (and one of all at once).
+disturbances, each one change from the nominal flight (and one of several at once), plus the
+variants of the procedure (one-shot plan, an identification flight first, the paper's controller).
 
-Used by ``benchmarks/robustness.py`` and the built-in ``robustness`` sweep.  A condition changes
-the *plant* (the simulated vehicle) and the flight, never the controller's model: the controller
-always flies on the nominal vehicle and the plan made for it.
+Used by ``benchmarks/robustness.py`` and the built-in ``robustness`` sweep.  Every condition flies
+what ``morphquad track SCENARIO`` flies (:func:`~morphquad.flight.procedure.track_scenario`: the
+hover calibration, the refined trackable plan, the lap), with the condition's flags.  A condition
+changes the *plant* (the simulated vehicle) and the flight, never the controller's model: the
+controller always flies on the nominal vehicle and the plan made for it.
 """
 
 from __future__ import annotations
@@ -21,17 +24,23 @@ def _scaled3(v: tuple[float, float, float], k: float) -> tuple[float, float, flo
 
 @dataclass(frozen=True, kw_only=True)
 class Condition:
-    """One flight condition.
+    """One flight condition (the ``track`` flags it stands for in brackets).
 
     Parameters
     ----------
     name, description : str
-    sensors : str                 sensor preset (``ideal``, ``mocap``, ``onboard``)
-    plant : str                   ``morphquad``, ``rotorpy`` or ``rotorpy-aero``
+    sensors : str                 sensor preset (``ideal``, ``mocap``, ``onboard``) [--sensors]
+    plant : str                   ``morphquad``, ``rotorpy`` or ``rotorpy-aero`` [--plant]
     mass_scale, inertia_scale, motor_time_constant_scale, thrust_coeff_scale : float
-        The plant's parameters over the model's.
+        The plant's parameters over the model's [--plant-vehicle].
     disturbance_mps2 : float      uniform disturbance amplitude per axis (the paper's: 0.01)
-    refined_plan : bool or None   fly the refined (two-stage) trackable plan; None: the study's default
+                                  [--disturbance]
+    one_shot : bool or None       the one-shot trackable plan [--fast] (None: the command's
+                                  default, refined for the improved controller, one-shot for
+                                  the paper's; False: the refined plan whatever the controller)
+    identify_first : bool         fly one identification lap first and fly the lap on the model
+                                  it fits (the ``identify drag`` workflow; aerodynamic plants)
+    controller : str              controller kind [--controller]
     """
 
     name: str
@@ -43,16 +52,14 @@ class Condition:
     motor_time_constant_scale: float = 1.0
     thrust_coeff_scale: float = 1.0
     disturbance_mps2: float = 0.01
-    refined_plan: bool | None = None
+    one_shot: bool | None = None
+    identify_first: bool = False
+    controller: str = "improved"
 
     def plant_vehicle(self, model: VehicleParams) -> VehicleParams:
         """The simulated vehicle under this condition."""
-        if (self.mass_scale, self.inertia_scale, self.motor_time_constant_scale, self.thrust_coeff_scale) == (
-            1,
-            1,
-            1,
-            1,
-        ):
+        scales = (self.mass_scale, self.inertia_scale, self.motor_time_constant_scale, self.thrust_coeff_scale)
+        if scales == (1, 1, 1, 1):
             return model
         return dataclasses.replace(
             model,
@@ -67,9 +74,11 @@ class Condition:
 
 CONDITIONS: tuple[Condition, ...] = (
     Condition(name="nominal", description="ideal sensors, the paper's disturbance"),
-    Condition(name="mocap", description="motion capture + IMU + estimator", sensors="mocap"),
+    Condition(name="mocap", description="motion capture + IMU + estimator (the track default)", sensors="mocap"),
     Condition(name="onboard", description="onboard VIO-grade pose + IMU + estimator", sensors="onboard"),
-    Condition(name="rotorpy-aero", description="RotorPy with its aerodynamics (drag, lift)", plant="rotorpy-aero"),
+    Condition(
+        name="rotorpy-aero", description="RotorPy with its aerodynamics, no identification flight", plant="rotorpy-aero"
+    ),
     Condition(name="mass+10%", description="plant 10 % heavier than the model", mass_scale=1.1),
     Condition(name="mass-10%", description="plant 10 % lighter than the model", mass_scale=0.9),
     Condition(name="inertia x1.3", description="plant inertia 1.3x the model's", inertia_scale=1.3),
@@ -78,7 +87,6 @@ CONDITIONS: tuple[Condition, ...] = (
     Condition(
         name="updraft", description="disturbance U[0, 2] m/s^2 per axis: mean 1 m/s^2 upward", disturbance_mps2=2.0
     ),
-    Condition(name="two-stage plan", description="the refined (two-stage) trackable plan", refined_plan=True),
     Condition(
         name="all at once",
         description="mocap + RotorPy aerodynamics + plant 10 % lighter",
@@ -87,9 +95,39 @@ CONDITIONS: tuple[Condition, ...] = (
         mass_scale=0.9,
     ),
 )
-"""The conditions of ``benchmarks/robustness.py`` (single changes use ideal sensors so each shows its own effect)."""
+"""The conditions of the matrix (single changes use ideal sensors so each shows its own effect)."""
 
-CONDITION_NAMES = tuple(c.name for c in CONDITIONS)
+EXTRA_CONDITIONS: tuple[Condition, ...] = (
+    Condition(
+        name="mocap+aero", description="motion capture in RotorPy's aerodynamics", sensors="mocap", plant="rotorpy-aero"
+    ),
+    Condition(
+        name="one-shot", description="mocap, the one-shot trackable plan (track --fast)", sensors="mocap", one_shot=True
+    ),
+    Condition(
+        name="aero, identified",
+        description="mocap in RotorPy's aerodynamics, after an identification lap (identify drag)",
+        sensors="mocap",
+        plant="rotorpy-aero",
+        identify_first=True,
+    ),
+    Condition(
+        name="paper",
+        description="mocap, the paper's controller on its one-shot plan (track --controller paper)",
+        sensors="mocap",
+        controller="paper",
+    ),
+    Condition(
+        name="paper, refined",
+        description="mocap, the paper's controller on the refined plan (not a track default)",
+        sensors="mocap",
+        controller="paper",
+        one_shot=False,
+    ),
+)
+"""Variants of the procedure, flown on some scenarios (``benchmarks/robustness.py``)."""
+
+CONDITION_NAMES = tuple(c.name for c in CONDITIONS + EXTRA_CONDITIONS)
 
 
 def condition(name: str) -> Condition:
@@ -99,7 +137,7 @@ def condition(name: str) -> Condition:
     ------
     UnknownNameError
     """
-    for c in CONDITIONS:
+    for c in CONDITIONS + EXTRA_CONDITIONS:
         if c.name == name:
             return c
     raise UnknownNameError(f"unknown flight condition {name!r}; known: {', '.join(CONDITION_NAMES)}")
@@ -123,30 +161,29 @@ def identified_model(scenario, model: VehicleParams, plant_vehicle: VehicleParam
 
 
 def fly_condition(
-    scenario,
-    model: VehicleParams,
-    cond: Condition,
-    *,
-    seed: int = 0,
-    refined: bool = False,
-    controller=None,
-    identify_aero: bool = True,
-    planner_options=None,
+    scenario, model: VehicleParams, cond: Condition, *, seed: int = 0, controller=None, planner_options=None
 ):
-    """Fly ``scenario`` under ``cond`` the way the robustness study does: (for an aerodynamic plant)
-    one identification flight first, then the hover calibration, the trackable plan and the lap.
-    ``planner_options`` sets the planner (its ``two_stage`` is replaced by the condition's choice).
+    """Fly ``scenario`` under ``cond`` the way ``morphquad track SCENARIO`` with the condition's
+    flags does (:func:`~morphquad.flight.procedure.track_scenario`), after an identification
+    flight when the condition asks for one.
+
+    Parameters
+    ----------
+    controller : ControllerOptions, optional
+        Overrides the condition's controller kind (an A/B study of controller options).
+    planner_options : PlannerOptions, optional
+        The planner's settings (a sweep's ``planner.*`` keys); the condition's ``one_shot`` applies
+        on top.
 
     Returns :class:`~morphquad.flight.procedure.ScenarioFlight`.
     """
     from morphquad.control import ControllerOptions
-    from morphquad.flight.procedure import CalibrationOptions, fly_scenario
+    from morphquad.flight.procedure import track_scenario
     from morphquad.flight.run import FlightOptions
-    from morphquad.planning.options import PlannerOptions
 
     plant_v = cond.plant_vehicle(model)
     flying_model = model
-    if identify_aero and cond.plant == "rotorpy-aero":
+    if cond.identify_first:
         from morphquad.errors import InputError
 
         try:
@@ -156,19 +193,12 @@ def fly_condition(
 
             logging.getLogger(__name__).info("no aerodynamic identification for %s: %s", scenario.name, exc)
     opts = FlightOptions(
-        controller=controller or ControllerOptions(),
+        controller=controller or ControllerOptions(kind=cond.controller),
         sensors=cond.sensors,
         plant=cond.plant,
         disturbance_mps2=cond.disturbance_mps2,
         seed=seed,
     )
-    use_refined = refined if cond.refined_plan is None else cond.refined_plan
-    base = planner_options if planner_options is not None else PlannerOptions()
-    return fly_scenario(
-        scenario,
-        flying_model,
-        opts,
-        planner_options=dataclasses.replace(base, two_stage=use_refined),
-        plant_vehicle=plant_v,
-        calibration=CalibrationOptions(),
+    return track_scenario(
+        scenario, flying_model, opts, fast=cond.one_shot, planner_options=planner_options, plant_vehicle=plant_v
     )

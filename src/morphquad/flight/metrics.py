@@ -7,10 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from morphquad.control.dual_loop import ControllerTrace
-from morphquad.control.reference import tilt_angles_from_z
 from morphquad.flatness.map import flat_state
 from morphquad.flight.autopilot import EstimateLog
-from morphquad.model.rotation import attitude_error_rad, euler_zyx_to_quat, quat_to_euler_zyx, quat_to_rotmat
+from morphquad.model.rotation import attitude_error_rad, quat_to_rotmat
 from morphquad.planning.result import PlanResult
 from morphquad.sim.log import SimLog
 
@@ -23,7 +22,8 @@ class GateFlyby:
     ----------
     index : int              the crossing (as in the plan's ``waypoints``)
     time_s : float           ball: time of closest approach; gate: time the centre crossed the
-                             gate's plane (both within the plan's pass time +- 0.5 s)
+                             gate's plane (flight time, within the plan's pass time +- 0.5 s on
+                             the controller's reference clock)
     distance_m : float       |p - o| then
     arm_length_m : float     flown arm length then
     clearance_m : float      how far the flown frame stayed inside (> 0: it passed), measured
@@ -49,17 +49,20 @@ class GateFlyby:
     bank_in_plane_deg: float = float("nan")
 
 
-def gate_flybys(log: SimLog, plan: PlanResult) -> tuple[GateFlyby, ...]:
-    """The flown frame at every crossing of ``plan`` (:class:`GateFlyby`)."""
+def gate_flybys(log: SimLog, plan: PlanResult, reference_time_s: np.ndarray | None = None) -> tuple[GateFlyby, ...]:
+    """The flown frame at every crossing of ``plan`` (:class:`GateFlyby`); ``reference_time_s``
+    (the log's samples on the controller's reference clock, default the log's time) places the
+    windows around the pass times."""
     from morphquad.scenarios.crossings import Crossing
 
     t = log.time_s
+    tau = t if reference_time_s is None else reference_time_s
     z_all = quat_to_rotmat(log.quaternion_wxyz)[:, :, 2]
     fm = float(plan.vehicle.frame_margin_m)
     out = []
     for w in plan.waypoints:
         c = w.crossing if w.crossing is not None else Crossing(w.index, 0, "ball", w.center_m, w.radius_m)
-        win = np.flatnonzero(np.abs(t - w.time_s) <= 0.5)
+        win = np.flatnonzero(np.abs(tau - w.time_s) <= 0.5)
         if win.size == 0:  # the flight ended before this gate: judge it on the samples flown
             win = np.arange(t.size)
         if c.is_ball:
@@ -110,9 +113,12 @@ class FlightMetrics:
     Attributes
     ----------
     position_rmse_m, position_max_error_m : float
+                                          position error to the reference the controller flew:
+                                          the plan at the controller's reference clock
     position_rmse_settled_m : float       position RMSE after the first ``SETTLE_S`` (0.5 s: the
                                           initial offset has been taken out)
-    attitude_rmse_rad : float             geodesic angle to the planned attitude (yaw-0 tilt)
+    attitude_rmse_rad : float             geodesic angle to the planned attitude (the flatness
+                                          map's, heading included)
     arm_length_rmse_m : float
     rotor_saturation_fraction : float     inner steps whose wrench request was saturated
     qp_fallbacks : int
@@ -131,6 +137,11 @@ class FlightMetrics:
     map_clearance_m : float or None       a plan through a map: the smallest distance from the
                                           flown frame to the raw points, m (negative: a point
                                           inside it; :mod:`morphquad.flight.map_check`)
+    lap_flown_s : float                   flight time at which the controller's reference reached
+                                          the end of the lap (the plan's lap time when the flight
+                                          kept the plan's pace; NaN when it never did)
+    time_scale_min : float                the slowest rate of the reference's clock
+                                          (:mod:`morphquad.control.progress`; 1: the plan's pace)
     """
 
     position_rmse_m: float
@@ -155,6 +166,8 @@ class FlightMetrics:
     pose_updates_rejected: int = 0
     aborted: bool = False
     map_clearance_m: float | None = None
+    lap_flown_s: float = float("nan")
+    time_scale_min: float = 1.0
 
     @property
     def all_gates_passed(self) -> bool:
@@ -183,16 +196,15 @@ def flight_metrics(
     """Compare a flight with its plan (the reference is held at the end point after the lap)."""
     traj = plan.trajectory
     t = log.time_s
-    ref = traj.sample(np.minimum(t, traj.duration_s))
+    arr = trace.arrays()
+    tau = t
+    if arr["reference_time_s"].size:  # the reference the controller flew: the plan at its clock
+        tau = np.interp(t, arr["inner_time_s"], arr["reference_time_s"])
+    ref = traj.sample(np.minimum(tau, traj.duration_s))
     err = np.linalg.norm(log.position_m - ref.position_m, axis=1)
     st = flat_state(plan.vehicle, ref, plan.flatness)
-    roll, pitch = tilt_angles_from_z(quat_to_rotmat(st.quaternion_wxyz)[:, :, 2])
-    q_ref = euler_zyx_to_quat(roll, pitch, np.zeros_like(roll))
-    euler = quat_to_euler_zyx(log.quaternion_wxyz)
-    q_fly = euler_zyx_to_quat(euler[:, 0], euler[:, 1], np.zeros_like(roll))
-    att_err = attitude_error_rad(q_fly, q_ref)
-    gates = gate_flybys(log, plan)
-    arr = trace.arrays()
+    att_err = attitude_error_rad(log.quaternion_wxyz, st.quaternion_wxyz)
+    gates = gate_flybys(log, plan, tau)
     outer_us, inner_us = arr["outer_us"], arr["inner_us"]
     ratio = max(1, int(round(len(inner_us) / max(len(outer_us), 1))))
     combined = outer_us + inner_us[::ratio][: len(outer_us)]
@@ -231,4 +243,20 @@ def flight_metrics(
         nis_mean=float(np.mean(nis)) if nis.size else float("nan"),
         pose_updates_rejected=int(estimates.rejected) if estimates is not None else 0,
         aborted=bool(log.aborted),
+        lap_flown_s=_lap_flown(t, tau, traj.duration_s),
+        time_scale_min=_slowest(arr["inner_time_s"], arr["reference_time_s"]),
     )
+
+
+def _lap_flown(t: np.ndarray, tau: np.ndarray, lap_s: float) -> float:
+    """Flight time at which the reference's clock reached the end of the lap (NaN: never)."""
+    j = np.flatnonzero(tau >= lap_s - 1e-9)
+    return float(t[j[0]]) if j.size else float("nan")
+
+
+def _slowest(t: np.ndarray, tau: np.ndarray) -> float:
+    """The slowest rate of the reference's clock (1: the plan's pace throughout)."""
+    if t.size < 2:
+        return 1.0
+    rate = np.diff(tau) / np.maximum(np.diff(t), 1e-12)
+    return float(min(rate.min(), 1.0))

@@ -167,7 +167,8 @@ def fly_plan(
         The simulated vehicle if it differs from the model (model error).
     on_progress : callable(fraction), optional
     duration_s : float, optional
-        Stop earlier (default: the lap time plus ``tail_s``).
+        Fly this long (default: until the controller's reference has run the lap plus
+        ``tail_s``; a flight whose reference slowed takes longer than the lap).
 
     Returns
     -------
@@ -187,7 +188,10 @@ def fly_plan(
     s0 = flat_state(model, plan.trajectory.sample([0.0]), plan.flatness).plant_state(0)
     s0 = dataclasses.replace(s0, position_m=s0.position_m + np.asarray(opts.initial_offset_m, dtype=float))
     dt = opts.sim.dt_s
-    duration = plan.lap_time_s + opts.tail_s if duration_s is None else duration_s
+    done_at = plan.lap_time_s + opts.tail_s  # on the reference's clock
+    cs = ctrl.settings
+    slowest = cs.time_scale_min if cs.time_scaling else 1.0
+    duration = done_at / slowest if duration_s is None else duration_s
     steps = int(round(duration / dt))
     if opts.initial_disturbance_mps2 is None:  # resolved here, so the result records what was used
         opts = dataclasses.replace(opts, initial_disturbance_mps2=plan.flatness.external_acceleration_mps2)
@@ -200,11 +204,12 @@ def fly_plan(
         stream = SensorStream(suite, steps, dt, rng_sens)
     autopilot = Autopilot(ctrl, estimator)
     dist = UniformDisturbance(amplitude_mps2=opts.disturbance_mps2) if opts.disturbance_mps2 > 0 else None
-    check_t = np.minimum(np.arange(steps // 10 + 2) * 10 * dt, plan.trajectory.duration_s)
+    check_t = np.minimum(np.arange(int(round(done_at / dt)) // 10 + 2) * 10 * dt, plan.trajectory.duration_s)
     check_ref = plan.trajectory.position_at(check_t)  # the stop test runs every 10 steps
 
     def diverged(t: float, pos: np.ndarray) -> bool:
-        ref = check_ref[min(int(round(t / (10 * dt))), check_ref.shape[0] - 1)]
+        tau = ctrl.reference_time_s
+        ref = check_ref[min(int(round(tau / (10 * dt))), check_ref.shape[0] - 1)]
         d = pos - ref
         return bool(d @ d > opts.divergence_m**2)
 
@@ -215,7 +220,14 @@ def fly_plan(
         from morphquad.sim.rotorpy_plant import RotorPySimulator
 
         sim = RotorPySimulator(plant, aero=opts.plant == "rotorpy-aero", options=opts.sim)
-    log = sim.run(autopilot, duration, s0, dist, rng_dist, sensors=stream, on_progress=on_progress, stop=diverged)
+
+    def finished(t: float) -> bool:  # the reference's clock has run the lap and the tail
+        return duration_s is None and ctrl.reference_time_s >= done_at
+
+    progress = None if on_progress is None else (lambda f: on_progress(min(ctrl.reference_time_s / done_at, f, 1.0)))
+    log = sim.run(
+        autopilot, duration, s0, dist, rng_dist, sensors=stream, on_progress=progress, stop=diverged, finish=finished
+    )
     wall = time.perf_counter() - t0
     est_log = autopilot.estimate_log()
     metrics = flight_metrics(log, plan, ctrl.trace, wall, est_log)

@@ -1,12 +1,17 @@
 """Plans a controller can track: the scenario's limits tightened to what the controller honours,
-with explicit margins left to the feedback at both rotor limits, in tilt and thrust, and at every
-hole.
+with explicit margins left to the feedback at both rotor limits, in tilt and thrust, in turning,
+and at every hole.
 
-Why these margins (the ``morphing`` preset): hover needs only 7.9 % more rotor speed than the
-rotors' minimum (four rotors at minimum give 0.86 m g), so a plant 10 % lighter than the model,
-or an updraft of 1 m/s^2, needs ~0.9 m g of thrust and the plan's descents must leave that much
-room above the floor; the tilt and thrust limits of the controller (pi/5, 2 m g) would leave the
-feedback nothing if the plan used them fully.
+Why these margins (the ``morphing`` preset, measured with ``benchmarks/robustness.py``): a
+time-optimal plan rides the rotors' ceiling while it accelerates and spends their range on turning,
+so that whatever the plant does differently (slower motors, a heavier frame, a harder frame to
+turn) leaves the feedback nothing to catch up with.  The ceiling keeps 15 % of the rotor-thrust
+range (motor lag x2 on the seven-stage corridor: diverged with 5 %, 1 cm RMSE with 15 %), and the
+plan is made for a frame 30 % harder to turn than the model (inertia x1.3: diverged, 0.4 cm), so
+that its turns leave a quarter of their torque to the feedback; the lap costs 2-3 % for both.
+Hover needs only 7.9 % more rotor speed than the rotors' minimum (four rotors at minimum give
+0.86 m g), so a plant 10 % lighter than the model, or an updraft of 1 m/s^2, needs ~0.9 m g of
+thrust and the plan's descents must leave that much room above the floor.
 """
 
 from __future__ import annotations
@@ -35,7 +40,7 @@ class TrackingMargins:
         most half the room hover leaves there (a plan made for a steady updraft hovers close to
         the floor).
     rotor_ceiling : float
-        Fraction kept below the maximum (default 0.05).
+        Fraction kept below the maximum (default 0.15).
     other : float
         Fraction of every other limit's scale (servo rate, speed, ...; default 0.05).
     tilt_deg : float
@@ -45,14 +50,18 @@ class TrackingMargins:
     clearance_m : float
         Clearance kept at every hole, beyond the planner's; holes that cannot keep it get what
         they allow (default 1 cm, the tracking error of a refined plan with motion capture).
+    inertia_scale : float
+        The plan is made for the model's inertia times this (default 1.3) and flown on the model:
+        its turns need that much more torque than the model's, which is left to the feedback.
     """
 
     rotor_floor: float = 0.05
-    rotor_ceiling: float = 0.05
+    rotor_ceiling: float = 0.15
     other: float = 0.05
     tilt_deg: float = 0.0
     thrust_fraction: float = 1.0
     clearance_m: float = 0.01
+    inertia_scale: float = 1.3
 
     @classmethod
     def for_sensors(cls, suite) -> TrackingMargins:
@@ -66,6 +75,18 @@ class TrackingMargins:
         )
         return cls(clearance_m=clearance)
 
+    def planning_vehicle(self, vehicle: VehicleParams) -> VehicleParams:
+        """The vehicle the plan is made for: the model with its inertia scaled by ``inertia_scale``."""
+        if self.inertia_scale == 1:
+            return vehicle
+        k = self.inertia_scale
+        jb, ja = vehicle.inertia_base_kgm2, vehicle.inertia_arm_kg
+        return dataclasses.replace(
+            vehicle,
+            inertia_base_kgm2=(k * jb[0], k * jb[1], k * jb[2]),
+            inertia_arm_kg=(k * ja[0], k * ja[1], k * ja[2]),
+        )
+
     def __post_init__(self) -> None:
         for name in ("rotor_floor", "rotor_ceiling", "other"):
             v = getattr(self, name)
@@ -75,6 +96,8 @@ class TrackingMargins:
             raise OptionsError(
                 "tracking margins: need 0 <= tilt_deg < 30, 0.5 < thrust_fraction <= 1, 0 <= clearance_m < 0.5"
             )
+        if not 1 <= self.inertia_scale <= 3:
+            raise OptionsError(f"tracking margin inertia_scale must be in [1, 3], got {self.inertia_scale!r}")
 
 
 TRACKING_ROTOR_MARGIN = TrackingMargins().other
@@ -88,11 +111,12 @@ def tracking_limits(
     margins: TrackingMargins | None = None,
 ) -> Limits:
     """The scenario's limits tightened to what the controller honours, less the margins: tilt
-    below its bound (pi/5), total thrust below its bound (2 m g)."""
+    below its bound, total thrust below its bound (:meth:`ControllerOptions.resolve`)."""
     m = margins or TrackingMargins()
     base = scenario_limits or Limits()
-    tilt = math.degrees(controller.tilt_max_rad) - m.tilt_deg
-    thrust = m.thrust_fraction * controller.thrust_max_factor * vehicle.weight_n
+    cs = controller.resolve(vehicle)
+    tilt = math.degrees(cs.tilt_max_rad) - m.tilt_deg
+    thrust = m.thrust_fraction * cs.thrust_max_n
     return dataclasses.replace(
         base,
         max_tilt_deg=min(tilt, base.max_tilt_deg or tilt),
@@ -160,16 +184,21 @@ def plan_for_tracking(
     *,
     margins: TrackingMargins | None = None,
 ) -> PlanResult:
-    """Plan with the controller's limits and the tracking margins (module docstring).
+    """Plan with the controller's limits and the tracking margins (module docstring): for the
+    model with the margins' inertia (:meth:`TrackingMargins.planning_vehicle`); the result carries
+    the model as its vehicle (the controller flies on it; the plan's constraint checks are those of
+    the planning vehicle, which turns with more torque).
 
     ``planner_options`` sets everything else (refinement, penalty, ...); its margins are raised
     to the tracking margins, never dropped.
     """
     controller = controller or ControllerOptions()
-    opts = trackable_planner_options(planner_options, margins, vehicle, controller)
-    return Planner(opts).plan(
+    m = margins or TrackingMargins()
+    opts = trackable_planner_options(planner_options, m, vehicle, controller)
+    plan = Planner(opts).plan(
         scenario,
-        vehicle,
-        limits=tracking_limits(vehicle, controller, scenario.limits, margins),
+        m.planning_vehicle(vehicle),
+        limits=tracking_limits(vehicle, controller, scenario.limits, m),
         on_progress=on_progress,
     )
+    return plan if plan.vehicle is vehicle else dataclasses.replace(plan, vehicle=vehicle)

@@ -278,14 +278,17 @@ def _allocate_one(params: VehicleParams, thrust: float, torque, ell: float, firs
     return AllocationResult(speed[0], thr[0], torque_out[0], sat[0], s_rp[0], s_y[0])
 
 
-def torque_bounds_nm(params: VehicleParams, thrust_n, arm_length_m, collective_shift_n: float = 0.0) -> np.ndarray:
+def torque_bounds_nm(
+    params: VehicleParams, thrust_n, arm_length_m, shift_up_n: float = 0.0, shift_down_n: float = 0.0
+) -> np.ndarray:
     """Symmetric torque magnitudes available about each body axis at a given thrust and arm.
 
     Each axis is taken alone (the others zero), with the rotors inside their range:
-    ``|tau1|, |tau2| <= 2 l margin`` and ``|tau3| <= 4 kappa margin``, ``margin`` the distance of
-    the per-rotor collective ``T/4`` to the nearer rotor limit.  ``collective_shift_n`` lets the
-    roll/pitch pair move the collective by up to that much per rotor (the torque-priority
-    allocation does), so the roll/pitch bound does not vanish at the rotor floor or ceiling.
+    ``|tau1|, |tau2| <= 2 l d`` and ``|tau3| <= 4 kappa margin``, ``margin`` the distance of the
+    per-rotor collective ``T/4`` to the nearer rotor limit.  The torque-priority allocation moves
+    the collective to carry a roll/pitch torque; the bound assumes it may move up from the floor by
+    ``shift_up_n`` and down from the ceiling by ``shift_down_n`` (per rotor, N):
+    ``d = min(q - f_min + shift_up, f_max - q + shift_down, (f_max - f_min) / 2)``.
 
     Returns
     -------
@@ -294,7 +297,7 @@ def torque_bounds_nm(params: VehicleParams, thrust_n, arm_length_m, collective_s
     lo, hi = params.rotor_thrust_min_n, params.rotor_thrust_max_n
     q = np.clip(0.25 * np.asarray(thrust_n, dtype=float), lo, hi)
     margin = np.minimum(q - lo, hi - q)
-    rp = np.minimum(margin + collective_shift_n, 0.5 * (hi - lo))
+    rp = np.minimum(np.minimum(q - lo + shift_up_n, hi - q + shift_down_n), 0.5 * (hi - lo))
     ell = np.asarray(arm_length_m, dtype=float)
     return np.stack([2.0 * ell * rp, 2.0 * ell * rp, 4.0 * params.moment_to_thrust_m * margin], axis=-1)
 

@@ -14,6 +14,16 @@ from morphquad.report.figures import new_figure, save_figure, styled
 from morphquad.report.trajectory_csv import trajectory_table, write_trajectory_csv
 
 
+def _aero_fit(result) -> dict | None:
+    """The estimator's aerodynamic parameters at the end of the flight (None: not fitted)."""
+    from morphquad.estimation.aero import parameter_names
+
+    p = result.estimates.aero_parameters
+    if p is None or not len(p):
+        return None
+    return dict(zip(parameter_names(), (float(x) for x in p[-1]), strict=True))
+
+
 def flight_summary(result, *, scenario=None) -> dict:
     """The ``track --json`` object, with its provenance."""
     from morphquad.model.vehicle_file import vehicle_to_mapping
@@ -58,6 +68,9 @@ def flight_summary(result, *, scenario=None) -> dict:
         "gates": [dataclasses.asdict(g) for g in m.gates],
         "all_gates_passed": m.all_gates_passed,
         "plan_lap_time_s": result.plan.lap_time_s,
+        "lap_flown_s": m.lap_flown_s,
+        "time_scale_min": m.time_scale_min,
+        "aero_fit": _aero_fit(result),
         "plan_limits": result.plan.limits.describe(),
         "disturbance_mps2": opts.disturbance_mps2,
         "seed": opts.seed,
@@ -138,13 +151,13 @@ def plot_flight(result, out_dir: str | Path, prefix: str = "") -> list[Path]:
     # Fig. 4b: outer outputs raw and filtered with bounds
     to = tr["outer_time_s"]
     raw, filt = tr["outer_raw"], tr["outer_filtered"]
-    opts = result.options.controller
+    cs = result.options.controller.resolve(v)
     fig, ax = new_figure(3, 1, width_in=8, height_in=7, sharex=True)
     labels = ("phi [rad]", "theta [rad]", "T [N]")
     bounds = (
-        (-opts.tilt_max_rad, opts.tilt_max_rad),
-        (-opts.tilt_max_rad, opts.tilt_max_rad),
-        (0.0, opts.thrust_max_factor * v.weight_n),
+        (-cs.tilt_max_rad, cs.tilt_max_rad),
+        (-cs.tilt_max_rad, cs.tilt_max_rad),
+        (0.0, cs.thrust_max_n),
     )
     for i in range(3):
         ax[i, 0].plot(to, raw[:, i], color="#8ecae6", lw=1, label="B-f (unfiltered)")

@@ -120,6 +120,7 @@ class Simulator:
         sensors: SensorStream | None = None,
         on_progress=None,
         stop=None,
+        finish=None,
     ) -> SimLog:
         """Simulate ``duration_s`` seconds from ``initial_state``.
 
@@ -139,7 +140,10 @@ class Simulator:
         on_progress : callable(fraction), optional
             Called about 100 times during the run.
         stop : callable(time_s, position_m) -> bool, optional
-            Checked every 10 steps; True ends the run there (the log is truncated).
+            Checked every 10 steps; True ends the run there, aborted (the log is truncated).
+        finish : callable(time_s) -> bool, optional
+            Checked every 10 steps; True ends the run there, complete (a flight whose reference
+            ran slower than the clock ends when it is done, before ``duration_s``).
 
         Returns
         -------
@@ -168,6 +172,7 @@ class Simulator:
         no_poses: list[PoseMeasurement] = []
         dist_all = None if disturbance is None else draw_disturbance(disturbance, np.arange(steps) * dt, rng)
         last = steps
+        finished = False
         for k in range(steps):
             t = k * dt
             xs[k] = x
@@ -209,6 +214,10 @@ class Simulator:
             if stop is not None and k % 10 == 9 and (not np.all(np.isfinite(x)) or stop((k + 1) * dt, x[0:3])):
                 last = k + 1
                 break
+            if finish is not None and k % 10 == 9 and finish((k + 1) * dt):
+                last = k + 1
+                finished = True
+                break
         n = last + 1
         xs[last] = x
         servo[last] = alpha
@@ -232,5 +241,5 @@ class Simulator:
             servo_angle_cmd_rad=servo_cmd,
             disturbance_mps2=dist_log,
             vehicle_name=p.name,
-            aborted=last < steps,
+            aborted=last < steps and not finished,
         )

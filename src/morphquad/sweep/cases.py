@@ -105,7 +105,7 @@ def build_flight(params: dict[str, Any]):
         cov["disturbance_mps2"] = float(params["disturbance_mps2"])
     if cov:
         cond = dataclasses.replace(cond, **cov)
-    ck: dict[str, Any] = {"kind": str(params.get("controller", "improved"))}
+    ck: dict[str, Any] = {"kind": str(params.get("controller", cond.controller))}
     if "controller.tilt_max_deg" in params:
         ck["tilt_max_rad"] = math.radians(float(params["controller.tilt_max_deg"]))
     copts = ControllerOptions(**ck)
@@ -152,9 +152,7 @@ def run_case(params: dict[str, Any]) -> dict[str, Any]:
             from morphquad.report.flight_report import flight_summary
             from morphquad.report.plan_report import plan_summary
 
-            done = fly_condition(
-                sc, model, cond, seed=seed, refined=popts.two_stage, controller=copts, planner_options=popts
-            )
+            done = fly_condition(sc, model, cond, seed=seed, controller=copts, planner_options=popts)
             if task == "plan+track":
                 s = plan_summary(done.plan)
                 s.pop("provenance", None)
