@@ -176,8 +176,7 @@ def summarize(rows: list[dict], laps: dict[str, float]) -> dict:
             "lap_flown_s": statistics.median(r.get("lap_flown_s", float("nan")) for r in ok) if ok else None,
             "rmse_limit_m": limit,
         }
-        if s in laps and entry["lap_s"] is not None:
-            entry["lap_over_time_optimal"] = entry["lap_s"] / laps[s]
+        entry["lap_over_time_optimal"] = entry["lap_s"] / laps[s] if s in laps and entry["lap_s"] is not None else None
         entry["meets_targets"] = bool(
             ok
             and entry["passed"] == entry["flights"]
