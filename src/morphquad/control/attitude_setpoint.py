@@ -59,6 +59,7 @@ class AttitudeSetpointController(DualLoopController):
         self.trace.inner_us.append(1e6 * (time.perf_counter() - t1))
         self._inner_count += 1
         self._next_inner += self.dt_in
+        self.clock.advance(self.dt_in)
         return cmd
 
     def _target(self, t: float, est: StateEstimate, lead_s: float) -> AttitudeCommand:
