@@ -75,9 +75,9 @@ def test_splice_moves_the_gate_emphasis_and_refuses_another_grid(plan):
     c = _controller(plan)
     gates = [w.time_s for w in plan.waypoints]
     t = gates[0] - 0.1
-    before = c._weights(t)
+    before = c._weights(t, 1.0)
     c.splice(c.ref, [g + 1.0 for g in gates])  # the gates a second later: none near t any more
-    assert before is not None and c._weights(t) is None
+    assert before is not None and c._weights(t, 1.0) is None
     coarse = TrackingReference.from_trajectory(plan.vehicle, plan.trajectory, 0.01, flatness=plan.flatness)
     with pytest.raises(OptionsError, match="step"):
         c.splice(coarse)
@@ -108,8 +108,11 @@ def test_attitude_step_gives_the_plans_attitude_and_thrust_on_the_plan(plan):
 def test_attitude_step_leads_the_reference_when_asked(plan):
     """``lead_s`` reads the reference that much later (the autopilot's attitude loop lags)."""
     a, b = (_controller(plan, kind=AttitudeSetpointController) for _ in range(2))
-    e = _estimates(plan, [0.5])[0]
-    ca, cb = a.attitude_step(0.5, e), b.attitude_step(0.5, e, lead_s=0.1)
-    k = a.ref.index(0.5)
+    est = _estimates(plan, np.arange(126) * a.dt_in)  # from the start (the reference clock's 0) to 0.5 s
+    for e in est[:-1]:
+        a.attitude_step(e.time_s, e)
+        b.attitude_step(e.time_s, e, lead_s=0.1)
+    k = a.ref.index(a.clock.tau)
+    ca, cb = a.attitude_step(est[-1].time_s, est[-1]), b.attitude_step(est[-1].time_s, est[-1], lead_s=0.1)
     np.testing.assert_allclose(cb.body_rate_radps, b.ref.body_rate_radps[k + 25])
     assert not np.allclose(ca.quaternion_wxyz, cb.quaternion_wxyz)
