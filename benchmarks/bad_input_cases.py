@@ -266,6 +266,22 @@ def catalogue(fixtures: dict[str, Path]) -> list[Case]:
                 fsize=300_000,
             )
         )
+    for cmd, setup in (
+        (["plan", "paper-fig2-a", "--fast", "--rate", "20"], None),
+        (["track", "p", "--sensors", "ideal"], _copy_fixture(plan_dir, "p")),
+    ):
+        add(
+            Case(
+                k,
+                f"a full disk inside the MCAP writer ({cmd[0]})",
+                [*cmd, "--out", "fm"],
+                setup=setup,
+                protect=("p/plan.npz",) if setup else (),
+                check=_no_file("fm"),
+                fsize=30 * 1024,
+                timeout=400,
+            )
+        )
     add(
         Case(
             k,

@@ -1,11 +1,14 @@
 """MCAP recordings (read back with the mcap reader) and the interactive 3-D page."""
 
+import contextlib
 import json
+import resource
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from morphquad.errors import OutputError
 from morphquad.flight import FlightOptions, fly_plan, plan_for_tracking
 from morphquad.model import get_preset
 from morphquad.planning import Planner, PlannerOptions
@@ -98,3 +101,41 @@ def test_trajectory_csv_writes_every_value_at_9_digits_and_non_finite_cells_empt
     back = read_trajectory_csv(path)
     np.testing.assert_allclose(back["p_x"], a[:, 1], rtol=1e-8)
     assert np.isnan(np.delete(back["servo_angle"], 11)).all()  # (row 11 is all zeros)
+
+
+@contextlib.contextmanager
+def _file_size_limit(n_bytes: int):
+    """A full disk for this process: writes past ``n_bytes`` fail with EFBIG (Python ignores SIGXFSZ)."""
+    soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (n_bytes, hard))
+    try:
+        yield
+    finally:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))
+
+
+def test_a_full_disk_in_the_mcap_writer_is_an_output_error_naming_the_file(flight, tmp_path):
+    """The writer's failed write and its failing close are one OutputError naming the file."""
+    plan = Planner(PlannerOptions(two_stage=False)).plan(load_scenario("paper-fig2-a"), get_preset("morphing"))
+    for name, write in (
+        ("plan.mcap", lambda p: write_plan_mcap(plan, p)),
+        ("flight.mcap", lambda p: write_flight_mcap(flight, p)),
+    ):
+        with _file_size_limit(20_000), pytest.raises(OutputError, match=f"cannot write .*{name}.*disk full"):
+            write(tmp_path / name)
+
+
+def test_plan_onto_a_full_disk_exits_2_and_leaves_nothing(tmp_path, monkeypatch):
+    from typer.testing import CliRunner
+
+    from morphquad.cli.main import app
+    from morphquad.report import mcap_export
+
+    def full(*args, **kwargs):
+        raise RuntimeError("FoxgloveError: MCAP error: I/O error from writing, or reading a compression stream")
+
+    monkeypatch.setattr(mcap_export, "_record", full)
+    out = tmp_path / "FM"
+    r = CliRunner().invoke(app, ["-q", "plan", "paper-fig2-a", "--fast", "--out", str(out)])
+    assert r.exit_code == 2 and "plan.mcap" in r.output and "Traceback" not in r.output
+    assert not out.exists()

@@ -30,11 +30,13 @@ seeds) as JSON strings.  Coordinates: world z up, quaternions body -> world.
 
 from __future__ import annotations
 
+import contextlib
 import json
 from pathlib import Path
 
 import numpy as np
 
+from morphquad.errors import OutputError
 from morphquad.io_utils import to_json
 from morphquad.model.rotation import quat_to_euler_zyx, quat_to_rotmat
 
@@ -195,6 +197,45 @@ def _state_schema(names: list[str]) -> dict:
 
 
 def _write(path: Path, plan, provenance: dict | None, flight=None) -> Path:
+    """Write one recording; a failed write (a full disk, a file size limit) raises
+    :class:`~morphquad.errors.OutputError` naming ``path`` after the writer is closed (a failure
+    while closing too is reported, never raised again)."""
+    import foxglove
+
+    ctx = foxglove.Context()
+    path = Path(path)
+    try:
+        writer = foxglove.open_mcap(path, allow_overwrite=True, context=ctx)
+    except (OSError, RuntimeError) as exc:
+        raise _write_error(path, exc) from None
+    try:
+        _record(ctx, writer, plan, provenance, flight)
+    except BaseException as exc:
+        with contextlib.suppress(OSError, RuntimeError):  # the writer refuses every write after a failed one
+            writer.close()
+        if _is_write_failure(exc):
+            raise _write_error(path, exc) from None
+        raise
+    try:
+        writer.close()  # writes the summary and footer: a full disk may show only here
+    except (OSError, RuntimeError) as exc:
+        raise _write_error(path, exc) from None
+    return path
+
+
+def _is_write_failure(exc: BaseException) -> bool:
+    return isinstance(exc, OSError) or (isinstance(exc, RuntimeError) and str(exc).startswith("FoxgloveError"))
+
+
+def _write_error(path: Path, exc: BaseException) -> OutputError:
+    why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc).removeprefix("FoxgloveError: ")
+    if "I/O error" in why:
+        why += " (is the disk full, or the file larger than allowed?)"
+    return OutputError(f"cannot write {path}: {why}")
+
+
+def _record(ctx, writer, plan, provenance: dict | None, flight) -> None:
+    """Log every topic of the recording into ``writer`` (module docstring)."""
     import foxglove
     from foxglove.channels import FrameTransformChannel, SceneUpdateChannel
 
@@ -202,99 +243,92 @@ def _write(path: Path, plan, provenance: dict | None, flight=None) -> Path:
     from morphquad.report.shapes import circle
 
     sc = _Scene()
-    ctx = foxglove.Context()
-    path = Path(path)
-    writer = foxglove.open_mcap(path, allow_overwrite=True, context=ctx)
-    try:
-        scene = SceneUpdateChannel("/scene", context=ctx)
-        frame = SceneUpdateChannel("/frame", context=ctx)
-        tf = FrameTransformChannel("/tf", context=ctx)
-        tf_plan = FrameTransformChannel("/tf_plan", context=ctx)
-        traj, v = plan.trajectory, plan.vehicle
-        end = traj.duration_s if flight is None else float(flight.log.time_s[-1])
-        t = np.arange(0.0, end + 1e-9, 1.0 / RATE_HZ)
-        ref = traj.sample(np.minimum(t, traj.duration_s))
-        st = flat_state(v, ref, plan.flatness)
-        q_plan = st.quaternion_wxyz
-        flown = None if flight is None else flight.log.position_m
-        closest = None if flight is None or flight.map_clearance is None else flight.map_clearance.at_steps
-        scene.log(_static_scene(sc, plan, flown, closest), log_time=0)
-        if plan.corridor is not None:
-            _log_cloud(ctx, plan.corridor.index.points_m)
-        names = [
-            "t_s",
-            "x_m",
-            "y_m",
-            "z_m",
-            "vx_mps",
-            "vy_mps",
-            "vz_mps",
-            "roll_deg",
-            "pitch_deg",
-            "yaw_deg",
-            "arm_length_m",
-            "rotor_1_radps",
-            "rotor_2_radps",
-            "rotor_3_radps",
-            "rotor_4_radps",
-        ]
-        if flight is not None:
-            names += ["plan_x_m", "plan_y_m", "plan_z_m", "plan_arm_length_m", "position_error_m"]
-        state = foxglove.Channel("/state", schema=_state_schema(names), context=ctx)
-        if flight is None:
-            pos, vel, quat = ref.position_m, ref.velocity_mps, q_plan
-            arm, rotor = ref.arm_length_m, st.rotor_speed_radps
-        else:
-            log = flight.log
-            idx = np.clip(np.searchsorted(log.time_s, t), 0, log.time_s.size - 1)
-            pos, vel, quat = log.position_m[idx], log.velocity_mps[idx], log.quaternion_wxyz[idx]
-            arm, rotor = log.arm_length_m[idx], log.rotor_speed_radps[idx]
-        euler = np.degrees(quat_to_euler_zyx(quat))
-        rotor_r = 0.4 * float(np.min(arm)) if arm.size else 0.05
-        disc = circle(np.zeros(3), rotor_r, [0.0, 0.0, 1.0], 24)  # the same at every frame
-        for k, tk in enumerate(t):
-            ns = _ns(tk)
-            tf.log(sc.transform(tk, "world", "base_link", pos[k], quat[k]), log_time=ns)
-            tf_plan.log(sc.transform(tk, "world", "plan_link", ref.position_m[k], q_plan[k]), log_time=ns)
-            frame.log(_frame_entity(sc, tk, float(arm[k]), disc), log_time=ns)
-            row = {
-                "t_s": float(tk),
-                "x_m": pos[k, 0],
-                "y_m": pos[k, 1],
-                "z_m": pos[k, 2],
-                "vx_mps": vel[k, 0],
-                "vy_mps": vel[k, 1],
-                "vz_mps": vel[k, 2],
-                "roll_deg": euler[k, 0],
-                "pitch_deg": euler[k, 1],
-                "yaw_deg": euler[k, 2],
-                "arm_length_m": arm[k],
-                "rotor_1_radps": rotor[k, 0],
-                "rotor_2_radps": rotor[k, 1],
-                "rotor_3_radps": rotor[k, 2],
-                "rotor_4_radps": rotor[k, 3],
-            }
-            if flight is not None:
-                row.update(
-                    {
-                        "plan_x_m": ref.position_m[k, 0],
-                        "plan_y_m": ref.position_m[k, 1],
-                        "plan_z_m": ref.position_m[k, 2],
-                        "plan_arm_length_m": ref.arm_length_m[k],
-                        "position_error_m": float(np.linalg.norm(pos[k] - ref.position_m[k])),
-                    }
-                )
-            state.log({key: float(val) for key, val in row.items()}, log_time=ns)
-        if flight is not None:
-            _controller_channel(ctx, flight)
-        meta = {
-            k: (val if isinstance(val, str) else json.dumps(json.loads(to_json(val))))
-            for k, val in (provenance or {}).items()
+    scene = SceneUpdateChannel("/scene", context=ctx)
+    frame = SceneUpdateChannel("/frame", context=ctx)
+    tf = FrameTransformChannel("/tf", context=ctx)
+    tf_plan = FrameTransformChannel("/tf_plan", context=ctx)
+    traj, v = plan.trajectory, plan.vehicle
+    end = traj.duration_s if flight is None else float(flight.log.time_s[-1])
+    t = np.arange(0.0, end + 1e-9, 1.0 / RATE_HZ)
+    ref = traj.sample(np.minimum(t, traj.duration_s))
+    st = flat_state(v, ref, plan.flatness)
+    q_plan = st.quaternion_wxyz
+    flown = None if flight is None else flight.log.position_m
+    closest = None if flight is None or flight.map_clearance is None else flight.map_clearance.at_steps
+    scene.log(_static_scene(sc, plan, flown, closest), log_time=0)
+    if plan.corridor is not None:
+        _log_cloud(ctx, plan.corridor.index.points_m)
+    names = [
+        "t_s",
+        "x_m",
+        "y_m",
+        "z_m",
+        "vx_mps",
+        "vy_mps",
+        "vz_mps",
+        "roll_deg",
+        "pitch_deg",
+        "yaw_deg",
+        "arm_length_m",
+        "rotor_1_radps",
+        "rotor_2_radps",
+        "rotor_3_radps",
+        "rotor_4_radps",
+    ]
+    if flight is not None:
+        names += ["plan_x_m", "plan_y_m", "plan_z_m", "plan_arm_length_m", "position_error_m"]
+    state = foxglove.Channel("/state", schema=_state_schema(names), context=ctx)
+    if flight is None:
+        pos, vel, quat = ref.position_m, ref.velocity_mps, q_plan
+        arm, rotor = ref.arm_length_m, st.rotor_speed_radps
+    else:
+        log = flight.log
+        idx = np.clip(np.searchsorted(log.time_s, t), 0, log.time_s.size - 1)
+        pos, vel, quat = log.position_m[idx], log.velocity_mps[idx], log.quaternion_wxyz[idx]
+        arm, rotor = log.arm_length_m[idx], log.rotor_speed_radps[idx]
+    euler = np.degrees(quat_to_euler_zyx(quat))
+    rotor_r = 0.4 * float(np.min(arm)) if arm.size else 0.05
+    disc = circle(np.zeros(3), rotor_r, [0.0, 0.0, 1.0], 24)  # the same at every frame
+    for k, tk in enumerate(t):
+        ns = _ns(tk)
+        tf.log(sc.transform(tk, "world", "base_link", pos[k], quat[k]), log_time=ns)
+        tf_plan.log(sc.transform(tk, "world", "plan_link", ref.position_m[k], q_plan[k]), log_time=ns)
+        frame.log(_frame_entity(sc, tk, float(arm[k]), disc), log_time=ns)
+        row = {
+            "t_s": float(tk),
+            "x_m": pos[k, 0],
+            "y_m": pos[k, 1],
+            "z_m": pos[k, 2],
+            "vx_mps": vel[k, 0],
+            "vy_mps": vel[k, 1],
+            "vz_mps": vel[k, 2],
+            "roll_deg": euler[k, 0],
+            "pitch_deg": euler[k, 1],
+            "yaw_deg": euler[k, 2],
+            "arm_length_m": arm[k],
+            "rotor_1_radps": rotor[k, 0],
+            "rotor_2_radps": rotor[k, 1],
+            "rotor_3_radps": rotor[k, 2],
+            "rotor_4_radps": rotor[k, 3],
         }
-        writer.write_metadata("morphquad", meta)
-    finally:
-        writer.close()
-    return path
+        if flight is not None:
+            row.update(
+                {
+                    "plan_x_m": ref.position_m[k, 0],
+                    "plan_y_m": ref.position_m[k, 1],
+                    "plan_z_m": ref.position_m[k, 2],
+                    "plan_arm_length_m": ref.arm_length_m[k],
+                    "position_error_m": float(np.linalg.norm(pos[k] - ref.position_m[k])),
+                }
+            )
+        state.log({key: float(val) for key, val in row.items()}, log_time=ns)
+    if flight is not None:
+        _controller_channel(ctx, flight)
+    meta = {
+        k: (val if isinstance(val, str) else json.dumps(json.loads(to_json(val))))
+        for k, val in (provenance or {}).items()
+    }
+    writer.write_metadata("morphquad", meta)
 
 
 def _controller_channel(ctx, flight) -> None:
