@@ -53,6 +53,17 @@ def _no_file(name: str) -> Callable[[Path, subprocess.CompletedProcess], str | N
     return check
 
 
+def _rigid_plant_arm(work: Path, res: subprocess.CompletedProcess) -> str | None:
+    if "is rigid" not in res.stderr:
+        return "no warning that the rigid plant ignores the plan's arm"
+    data = np.genfromtxt(work / "f" / "flight.csv", delimiter=",", names=True, dtype=float)
+    if not np.allclose(data["arm_length"], 0.15):
+        return (
+            f"flight.csv records arm {data['arm_length'].min():.3f}..{data['arm_length'].max():.3f} m, not cpc's 0.15 m"
+        )
+    return None
+
+
 def _copy_fixture(src: Path, dst_name: str) -> Callable[[Path], None]:
     def setup(work: Path) -> None:
         shutil.copytree(src, work / dst_name, symlinks=True)
@@ -818,6 +829,17 @@ def catalogue(fixtures: dict[str, Path]) -> list[Case]:
             "a morphing plan flown with a rigid vehicle",
             ["track", "p", "--vehicle", "cpc", "--sensors", "ideal"],
             setup=_copy_fixture(plan_dir, "p"),
+        )
+    )
+    add(
+        Case(
+            k,
+            "a morphing plan flown on a rigid simulated vehicle (--plant-vehicle): warned, the plant's arm recorded",
+            ["track", "p", "--plant-vehicle", "cpc", "--sensors", "ideal", "--out", "f"],
+            "ok|3",
+            setup=_copy_fixture(plan_dir, "p"),
+            check=_rigid_plant_arm,
+            timeout=400,
         )
     )
 

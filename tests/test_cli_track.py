@@ -100,3 +100,35 @@ def test_demo_writes_everything(tmp_path):
     assert (out / "summary.md").read_text().startswith("# morphquad demo")
     assert len(list(out.glob("*.png"))) >= 10
     assert str(out.resolve()) in res.stdout.replace("\n", "")
+
+
+def test_a_rigid_plant_flies_its_own_arm_and_the_mismatch_is_warned(tmp_path, caplog):
+    """A morphing plan flown on a rigid simulated vehicle: the recorded arm is the plant's (not
+    the controller's model's), and the user is told the arm commands are ignored."""
+    plan = tmp_path / "P"
+    assert CliRunner().invoke(app, ["-q", "plan", "paper-fig2-a", "--fast", "--out", str(plan)]).exit_code == 0
+    out = tmp_path / "F"
+    r = CliRunner().invoke(
+        app, ["track", str(plan), "--plant-vehicle", "cpc", "--sensors", "ideal", "--json", "--out", str(out)]
+    )
+    assert r.exit_code in (0, 3), r.output
+    assert "'cpc' is rigid" in caplog.text and "ignored" in caplog.text
+    traj = read_trajectory_csv(out / "flight.csv")
+    assert np.allclose(traj["arm_length"], 0.15) and np.allclose(traj["arm_rate"], 0.0)
+
+
+def test_a_morphing_plant_with_a_shorter_range_starts_inside_it(caplog):
+    import dataclasses
+
+    from morphquad.flight.run import FlightOptions, fly_plan
+    from morphquad.model import get_preset
+    from morphquad.planning import Planner, PlannerOptions
+    from morphquad.scenarios import load_scenario
+
+    v = get_preset("morphing")
+    plan = Planner(PlannerOptions(two_stage=False)).plan(load_scenario("paper-fig2-a"), v)
+    short = dataclasses.replace(v, name="short", arm_length_max_m=0.16)
+    res = fly_plan(plan, FlightOptions(sensors="ideal"), plant_vehicle=short, duration_s=0.2)
+    assert plan.trajectory.sample([0.0]).arm_length_m[0] > 0.19
+    assert res.log.arm_length_m[0] == pytest.approx(0.16)
+    assert "'short' is morphing" in caplog.text

@@ -149,6 +149,37 @@ class FlightResult:
         return self.status is FlightStatus.PASSED
 
 
+def plant_start(plan: PlanResult, plant: VehicleParams, s0):
+    """The plant's initial state: ``s0`` (the plan's first state, from the controller's model)
+    with the arm the plant really has.  A rigid plant keeps its own arm; a morphing plant starting
+    outside its arm range starts at the nearest end, held there by its own servo angle.  Logs a
+    warning when the plan moves the arm outside what the plant can do (the arm commands the
+    plant cannot follow are ignored)."""
+    if plant is plan.vehicle:
+        return s0
+    arm = plan.trajectory.sample(np.linspace(0.0, plan.trajectory.duration_s, 201)).arm_length_m
+    lo, hi = float(np.min(arm)), float(np.max(arm))
+    tol = 1e-3
+    if lo < plant.arm_length_min_m - tol or hi > plant.arm_length_max_m + tol:
+        logging.getLogger(__name__).warning(
+            "the plan moves the arm over %.3f..%.3f m; the simulated vehicle '%s' is %s (arm %.3f..%.3f m): "
+            "it flies with its own arm, the arm commands it cannot follow are ignored",
+            lo,
+            hi,
+            plant.name,
+            "rigid" if plant.is_rigid else "morphing",
+            plant.arm_length_min_m,
+            plant.arm_length_max_m,
+        )
+    if plant.is_rigid or plant.arm is None:
+        return dataclasses.replace(s0, arm_length_m=plant.arm_length_max_m, arm_rate_mps=0.0, servo_angle_rad=0.0)
+    ell = float(np.clip(s0.arm_length_m, plant.arm_length_min_m, plant.arm_length_max_m))
+    if ell == s0.arm_length_m:
+        return s0
+    servo = float(plant.arm.dynamics.servo_angle_for(ell, 0.0, 0.0))
+    return dataclasses.replace(s0, arm_length_m=ell, arm_rate_mps=0.0, servo_angle_rad=servo)
+
+
 def fly_plan(
     plan: PlanResult,
     options: FlightOptions | None = None,
@@ -185,7 +216,7 @@ def fly_plan(
     ctrl = DualLoopController(
         model, plan.trajectory, opts.controller, plan.flatness, gate_times_s=[w.time_s for w in plan.waypoints]
     )
-    s0 = flat_state(model, plan.trajectory.sample([0.0]), plan.flatness).plant_state(0)
+    s0 = plant_start(plan, plant, flat_state(model, plan.trajectory.sample([0.0]), plan.flatness).plant_state(0))
     s0 = dataclasses.replace(s0, position_m=s0.position_m + np.asarray(opts.initial_offset_m, dtype=float))
     dt = opts.sim.dt_s
     done_at = plan.lap_time_s + opts.tail_s  # on the reference's clock
