@@ -81,6 +81,16 @@ def test_stdout_on_a_full_device_is_exit_2_with_a_message():
             assert "Traceback" not in res.stderr
 
 
+def test_stdout_into_a_closed_pipe_exits_0_quietly():
+    """``morphquad vehicle show morphing | head -1``: the reader left, nothing failed (exit 0, no message)."""
+    for args in (["vehicle", "show", "morphing"], ["scenarios"], ["vehicle", "show", "morphing", "--json"]):
+        r, w = os.pipe()
+        os.close(r)  # the reader is gone before the first write
+        with os.fdopen(w, "w") as closed:
+            res = _run(args, stdout=closed)
+        assert res.returncode == 0 and res.stderr == "", (args, res.returncode, res.stderr)
+
+
 def test_numba_thread_counts_are_validated_before_numba_loads():
     for value in ("0", "100000", "-3", "two"):
         res = _run(["scenarios"], env={"NUMBA_NUM_THREADS": value})

@@ -114,7 +114,9 @@ def handle_errors(fn: F) -> F:
         from morphquad.errors import MorphquadError
 
         try:
-            return fn(*args, **kwargs)
+            result = fn(*args, **kwargs)
+            sys.stdout.flush()  # a closed pipe shows here, not in click's last flush (which exits 1)
+            return result
         except MorphquadError as exc:
             if Settings.verbose >= 2:
                 import traceback
@@ -240,7 +242,12 @@ def console() -> Iterator[Any]:
     messages print as written (a name such as ``[/]`` or ``:a:`` is text); style with :func:`styled`."""
     from rich.console import Console
 
-    yield Console(highlight=False, markup=False, emoji=False)
+    class _Console(Console):
+        def on_broken_pipe(self) -> None:  # rich exits 1 here; a closed pipe is not a failure (exit 0)
+            silence_stdout()
+            raise BrokenPipeError
+
+    yield _Console(highlight=False, markup=False, emoji=False)
 
 
 def styled(text: str, style: str) -> Any:
