@@ -77,6 +77,7 @@ class AttitudeSetpointController(DualLoopController):
         nan3 = np.full(3, np.nan)  # the autopilot's rate loop makes the torque, and allocates
         tr = self.trace
         tr.inner_time_s.append(t)
+        tr.reference_time_s.append(self.clock.tau if self.settings.improved else t)
         tr.torque_nm.append(nan3)
         tr.torque_bound_nm.append(nan3)
         tr.desired_attitude_rad.append(np.array([att[0], att[1], 0.0]))

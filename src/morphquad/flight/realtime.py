@@ -28,7 +28,7 @@ ahead on the plan for the rate loop's own lag.  ``actuator`` (default) sends the
 servo (SET_ACTUATOR_CONTROL_TARGET: PX4 < 1.14, other autopilots), the full dual-loop MPC of paper
 Fig. 1a on the companion: the flight an in-process run flies.  With ``attitude`` the vehicle's
 P attitude / PID rate loops replace the inner MPC and track less tightly (the simulated vehicle's
-lockstep flight of ``paper-fig2-a``: about 1.8x the in-process position RMSE).
+lockstep flight of ``paper-fig2-a``: about 2x the in-process position RMSE).
 
 IMU samples the link lost are filled by holding the previous one (the filter's clock counts IMU
 samples), reordered ones older than the newest are discarded, poses are applied at their stamp
