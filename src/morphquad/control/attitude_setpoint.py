@@ -10,7 +10,6 @@ trace are the same.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,19 +47,8 @@ class AttitudeSetpointController(DualLoopController):
         constant ahead, as the inner loop has it), read ``lead_s`` (s, >= 0) later on the reference
         so that a lagging attitude loop can be led; the servo command is for now.  Call it every
         inner-loop period (``dt_in``), instead of :meth:`step`."""
-        if not self._started:
-            self._start(estimate)
-        t0 = time.perf_counter()
-        if self._inner_count % self.ratio == 0:
-            self._outer_step(time_s, estimate)
-            self.trace.outer_us.append(1e6 * (time.perf_counter() - t0))
-        t1 = time.perf_counter()
-        cmd = self._target(time_s, estimate, max(float(lead_s), 0.0))
-        self.trace.inner_us.append(1e6 * (time.perf_counter() - t1))
-        self._inner_count += 1
-        self._next_inner += self.dt_in
-        self.clock.advance(self.dt_in)
-        return cmd
+        lead = max(float(lead_s), 0.0)
+        return self._period(time_s, estimate, lambda: self._target(time_s, estimate, lead))
 
     def _target(self, t: float, est: StateEstimate, lead_s: float) -> AttitudeCommand:
         r = self.ref

@@ -11,8 +11,9 @@ projected unconstrained move and is counted.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -28,6 +29,8 @@ from morphquad.model.allocation import allocate, wrench_from_rotor_speeds
 from morphquad.model.params import VehicleParams
 from morphquad.model.rotation import quat_to_euler_zyx
 from morphquad.sim.simulator import ActuatorCommand
+
+T = TypeVar("T")
 
 __all__ = ["ControllerOptions", "ControllerSettings", "ControllerTrace", "DualLoopController"]
 
@@ -351,6 +354,13 @@ class DualLoopController:
     def step(self, time_s: float, estimate: StateEstimate) -> ActuatorCommand:
         """Run the loops on ``estimate`` (the outer one every ``ratio`` inner steps): the
         estimate and the time in, the actuator command out."""
+        self._period(time_s, estimate, lambda: self._inner_step(time_s, estimate))
+        assert self._cmd is not None
+        return self._cmd
+
+    def _period(self, time_s: float, estimate: StateEstimate, inner: Callable[[], T]) -> T:
+        """One inner-loop period: the outer step when due, then ``inner()`` (timed), then the
+        counters and the reference clock move on; returns what ``inner`` returns."""
         if not self._started:
             self._start(estimate)
         t0 = time.perf_counter()
@@ -358,13 +368,12 @@ class DualLoopController:
             self._outer_step(time_s, estimate)
             self.trace.outer_us.append(1e6 * (time.perf_counter() - t0))
         t1 = time.perf_counter()
-        self._inner_step(time_s, estimate)
+        out = inner()
         self.trace.inner_us.append(1e6 * (time.perf_counter() - t1))
         self._inner_count += 1
         self._next_inner += self.dt_in
         self.clock.advance(self.dt_in)
-        assert self._cmd is not None
-        return self._cmd
+        return out
 
     @property
     def ref(self) -> TrackingReference:
