@@ -17,6 +17,9 @@ compile for exactly the types those use):
 * ``plan-pieces``: the per-piece pass (the flatness map and its VJP, the penalty, the piece
   sampler and its transpose);
 * ``plan-cost``: the cost kernel that runs the pieces over the threads (after the two above);
+* ``flight-plant``: the plant's integrator and IMU, the rotor allocation and the Euler angles (a
+  flight's kernels outside the estimator), compiled by this process before the planner's so that
+  the child's ``flight`` finds them in the cache;
 * ``flight``: a short hover flown with the command's flight options (estimator, controller, plant).
 """
 
@@ -36,7 +39,7 @@ from typing import Any
 
 log = logging.getLogger(__name__)
 
-GROUPS = ("plan-serial", "plan-pieces", "plan-cost", "flight")
+GROUPS = ("plan-serial", "plan-pieces", "plan-cost", "flight-plant", "flight")
 HOVER_S = 0.5
 """Length of the hover the ``flight`` group flies (long enough for every sensor to update)."""
 
@@ -105,6 +108,23 @@ def _plan_cost() -> None:
         pass
 
 
+def _flight_plant() -> None:
+    import numpy as np
+
+    from morphquad.model.allocation import allocate
+    from morphquad.model.dynamics import PlantState
+    from morphquad.model.presets import get_preset
+    from morphquad.model.rotation import quat_to_euler_zyx
+    from morphquad.sim.simulator import ActuatorCommand, Simulator
+
+    vehicle = get_preset("morphing")
+    start = PlantState.hover(vehicle)
+    hold = ActuatorCommand(np.full(4, vehicle.hover_rotor_speed_radps), start.servo_angle_rad)
+    Simulator(vehicle).run(lambda t, frame: hold, 0.01, start)
+    allocate(vehicle, vehicle.mass_kg * 9.81, np.zeros(3), vehicle.arm_length_max_m)
+    quat_to_euler_zyx(np.array([[1.0, 0.0, 0.0, 0.0]]))
+
+
 def _flight(sensors: str, controller: str) -> None:
     from morphquad.control import ControllerOptions
     from morphquad.flight.procedure import hover_plan
@@ -123,7 +143,8 @@ def compile_group(name: str, *, sensors: str = "mocap", controller: str = "impro
     if name == "flight":
         _flight(sensors, controller)
         return
-    {"plan-serial": _plan_serial, "plan-pieces": _plan_pieces, "plan-cost": _plan_cost}[name]()
+    groups = {"plan-serial": _plan_serial, "plan-pieces": _plan_pieces, "plan-cost": _plan_cost}
+    {**groups, "flight-plant": _flight_plant}[name]()
 
 
 def cores() -> int:
@@ -180,11 +201,12 @@ def compile_ahead(
     on_progress: Callable[[str], Any] | None = None,
 ) -> Iterator[Ahead]:
     """On a ``cold`` cache, compile a plan's kernels (and a flight's, with ``flight``) on two cores
-    before the command uses them (module docstring): this process compiles ``plan-serial`` while a
-    child process compiles ``plan-pieces`` and then ``flight``; once the pieces are in the cache
-    this process compiles ``plan-cost``, and the block runs.  Call the yielded :meth:`Ahead.wait`
-    before the flight (the plan needs only the planner's kernels); leaving the block ends the
-    child.  Warm, or with one core, it does nothing (the kernels load or compile on first use)."""
+    before the command uses them (module docstring): this process compiles ``flight-plant`` (with
+    ``flight``) and ``plan-serial`` while a child process compiles ``plan-pieces`` and then
+    ``flight``; once the pieces are in the cache this process compiles ``plan-cost``, and the block
+    runs.  Call the yielded :meth:`Ahead.wait` before the first flight (a calibration hover or the
+    lap; the plan needs only the planner's kernels); leaving the block ends the child.  Warm, or
+    with one core, it does nothing (the kernels load or compile on first use)."""
     if not cold or cores() < 2:
         yield Ahead(None, None)
         return
@@ -198,6 +220,8 @@ def compile_ahead(
     try:
         if on_progress is not None:
             on_progress("compiling the kernels on two cores")
+        if flight:
+            compile_group("flight-plant")
         compile_group("plan-serial", sensors=sensors, controller=controller)
         ahead.reached("plan-pieces")
         compile_group("plan-cost", sensors=sensors, controller=controller)

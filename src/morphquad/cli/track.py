@@ -153,9 +153,8 @@ def track(
             from morphquad.flight.procedure import track_scenario
             from morphquad.precompile import compile_ahead
 
-            # (a calibration hover flies before the plan: its kernels compile on first use)
             ahead = compile_ahead(
-                cold and not calibrate,
+                cold,
                 flight=plant.value == "morphquad",
                 sensors=sensors.value,
                 controller=controller.value,

@@ -165,8 +165,9 @@ def fly_scenario(
     on_progress : callable(message, fraction=None), optional
         Called at each stage (calibration, planner stages, the flight with its fraction flown).
     before_flight : callable(), optional
-        Called between the plan and the flight (the CLI waits there for the flight's kernels,
-        compiling in the background on a cold cache: :mod:`morphquad.precompile`).
+        Called once, before the first flight: the calibration hover (with ``calibration``) or
+        else the lap (the CLI waits there for the flight's kernels, compiling in the background
+        on a cold cache: :mod:`morphquad.precompile`).
     """
     opts = options or FlightOptions()
     base = planner_options or PlannerOptions()
@@ -174,6 +175,9 @@ def fly_scenario(
     bias = None
     replanned = False
     if calibration is not None:
+        if before_flight is not None:
+            before_flight()
+            before_flight = None
         if on_progress is not None:
             on_progress("hover calibration")
         bias = measure_bias(scenario, vehicle, opts, plant_vehicle, calibration)
