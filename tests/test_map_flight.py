@@ -110,8 +110,7 @@ def test_a_thin_disc_passing_a_point_between_two_steps_collides():
 
     def flown(point):
         pts = np.array([point])
-        corridor = SimpleNamespace(index=PointIndex.build(pts, bounds))
-        plan = SimpleNamespace(map_check=MapCheck(corridor, bounds, 0.0, 0.0, 0.02))
+        plan = SimpleNamespace(map_check=MapCheck(PointIndex.build(pts, bounds), bounds, 0.0, 0.0, 0.02))
         return flown_map_clearance(log, plan, get_preset("morphing"))
 
     hit = flown([1.3053, 1.05, 1.0])  # 5.3 mm past the step at x = 1.300 m, 50 mm off the axis
@@ -120,3 +119,60 @@ def test_a_thin_disc_passing_a_point_between_two_steps_collides():
     assert "inside the frame at t = 0.03" in hit.describe()
     miss = flown([1.3053, 1.2, 1.0])  # 200 mm off the axis: beyond the 150 mm disc
     assert not miss.collides and miss.distance_m == pytest.approx(0.05, abs=1e-3)
+
+
+@pytest.fixture(scope="module")
+def stored_hole_plan(hole_file, tmp_path_factory):
+    """``plan hole.toml --out DIR``: the folder of a stored plan through the hole map."""
+    out = tmp_path_factory.mktemp("hole-plan") / "plan"
+    res = CliRunner().invoke(app, ["plan", str(hole_file), "--out", str(out), "--json"])
+    assert res.exit_code == 0, res.output
+    return out
+
+
+def test_a_stored_map_plan_keeps_its_map_and_track_plan_dir_checks_the_flight_against_it(
+    stored_hole_plan, hole_file, tmp_path
+):
+    import tomli_w
+
+    from morphquad.model.vehicle_file import vehicle_to_mapping
+    from morphquad.report.plan_report import load_plan
+
+    plan = load_plan(stored_hole_plan)
+    spec = load_scenario(str(hole_file)).map
+    check = plan.map_check
+    assert check is not None and np.array_equal(check.bounds_m, spec.bounds_m)
+    # the same raw points (the index sorts them into buckets)
+    assert np.array_equal(np.unique(check.index.points_m, axis=0), np.unique(spec.points_m, axis=0))
+    assert check.margin_m >= spec.spacing_m
+    big = dataclasses.replace(get_preset("morphing"), name="morphing-guards", frame_margin_m=0.08)
+    vf = tmp_path / "big.toml"
+    vf.write_text(tomli_w.dumps(vehicle_to_mapping(big)))
+    args = ["track", str(stored_hole_plan), "--plant-vehicle", str(vf), "--sensors", "ideal", "--json"]
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 3, res.output  # the flown frame (0.08 m margin) is too large for the hole
+    d = json.loads(res.stdout)
+    assert d["status"] == "collided" and d["map_clearance"]["collides"]
+    assert abs(d["map_clearance"]["position_m"][0] - 3.0) < 0.3  # at the wall
+
+
+@pytest.mark.parametrize(
+    ("change", "named"),
+    [
+        (lambda a: a.pop("map_bounds_m"), "without map_bounds_m"),
+        (lambda a: a["map_points_m"].__setitem__((0, 1), np.nan), "map_points_m"),
+        (lambda a: a.__setitem__("map_points_m", np.zeros((0, 3))), "holds no point"),
+        (lambda a: a.__setitem__("map_bounds_m", a["map_bounds_m"][::-1].copy()), "low < high"),
+        (lambda a: a.__setitem__("map_clearance_m", np.array(-0.1)), "map_clearance_m"),
+    ],
+)
+def test_a_stored_map_that_is_not_what_plan_wrote_is_refused_by_name(stored_hole_plan, tmp_path, change, named):
+    from morphquad.planning.plan_file import read_npz
+
+    arrays = read_npz(stored_hole_plan / "plan.npz")
+    change(arrays)
+    bad = tmp_path / "plan.npz"
+    np.savez(bad, **arrays)
+    res = CliRunner().invoke(app, ["track", str(bad), "--sensors", "ideal"])
+    assert res.exit_code == 2, res.output
+    assert named in res.output and "plan.npz" in res.output

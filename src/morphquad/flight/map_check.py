@@ -87,7 +87,7 @@ def flown_map_clearance(log: SimLog, plan: PlanResult, plant_vehicle: VehiclePar
 
     def at(thickness: float) -> MapClearance:
         return map_clearance(
-            check.corridor.index,
+            check.index,
             check.bounds_m,
             log.time_s,
             log.position_m,

@@ -12,7 +12,9 @@ and the arm length l in m; D = 5 adds the yaw in rad) and ``durations_s`` (M,) t
 ``vehicle_json``, ``limits``, ``provenance_json`` (0-d JSON strings), ``waypoint_centers_m`` (W, 3),
 ``waypoint_radii_m`` (W,), ``waypoint_times_s`` (W,), ``external_acceleration_mps2`` (3,),
 ``point_gates`` (0-d bool) and the ``crossing_*`` arrays of
-:func:`morphquad.scenarios.crossings.crossing_arrays`.
+:func:`morphquad.scenarios.crossings.crossing_arrays`; a plan through a map also stores the map
+its flight is checked against: ``map_points_m`` (N, 3) the raw points, ``map_bounds_m`` (2, 3)
+and ``map_clearance_m`` (0-d, the clearance the plan kept from the points), all in m.
 
 A file is a user's input like any other: before anything is allocated from it, every array's
 header is read and checked against :data:`LIMITS` (count, dtype, shape, size), and every array a
@@ -160,6 +162,11 @@ def save_plan_npz(result: Any, path: str | Path, provenance: dict | None = None)
     w = result.waypoints
     items = tuple(x.crossing for x in w if x.crossing is not None)
     extra = crossing_arrays(items) if len(items) == len(w) else {}
+    check = getattr(result, "map_check", None)
+    if check is not None:  # the map a flight of this plan is checked against (read_plan validates it)
+        extra["map_points_m"] = np.ascontiguousarray(check.index.points_m, dtype=np.float64)
+        extra["map_bounds_m"] = np.asarray(check.bounds_m, dtype=np.float64)
+        extra["map_clearance_m"] = np.array(float(check.margin_m))
     return save_trajectory(
         path,
         result.trajectory,
@@ -241,6 +248,8 @@ def _crossings(arr: _Arrays, n_waypoints: int, centers: np.ndarray, radii: np.nd
     if n and nvert.max() > opening.shape[1]:
         raise arr.fail("crossing_nvert", "names more vertices than crossing_opening_m holds")
     shapes = arr.get("crossing_shape")
+    if n == 0 and shapes.shape == (0,):  # (older files store no crossings as an empty float array)
+        shapes = shapes.astype(np.str_)
     if shapes.dtype.kind != "U" or shapes.shape != (n,):
         raise arr.fail("crossing_shape", f"must be {n} texts, got {shapes.dtype} {shapes.shape}")
     known = {"ball", "triangle", "rectangle", "pentagon", "hexagon", "polygon"}
@@ -324,6 +333,7 @@ class StoredPlan:
     point_gates : bool
     crossings : tuple of Crossing     every ball and gate section, in flight order
     waypoint_times_s : ndarray (W,)   planned crossing times
+    map : StoredMap or None           a plan through a map: the map its flight is checked against
     """
 
     path: Path
@@ -337,6 +347,48 @@ class StoredPlan:
     point_gates: bool
     crossings: tuple
     waypoint_times_s: np.ndarray
+    map: StoredMap | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class StoredMap:
+    """The map a plan file stores (validated by :func:`read_plan`).
+
+    Attributes
+    ----------
+    points_m : ndarray (N, 3)   the raw points, m (finite, N >= 1, within 10 km of each other)
+    bounds_m : ndarray (2, 3)   the box the frame must stay in, [low; high], m
+    clearance_m : float         the clearance the plan kept from the points, m
+    """
+
+    points_m: np.ndarray
+    bounds_m: np.ndarray
+    clearance_m: float
+
+
+MAP_ARRAYS = ("map_points_m", "map_bounds_m", "map_clearance_m")
+"""The arrays of a plan through a map (all or none)."""
+
+
+def _stored_map(arr: _Arrays) -> StoredMap | None:
+    present = [k for k in MAP_ARRAYS if k in arr.data]
+    if not present:
+        return None
+    if len(present) < len(MAP_ARRAYS):
+        missing = ", ".join(k for k in MAP_ARRAYS if k not in arr.data)
+        raise arr.fail(present[0], f"comes without {missing} (a plan through a map stores all three)")
+    from morphquad.maps.cloud import MAX_EXTENT_M
+
+    pts = arr.floats("map_points_m", (None, 3))
+    if len(pts) == 0:
+        raise arr.fail("map_points_m", "holds no point")
+    if float((pts.max(axis=0) - pts.min(axis=0)).max()) > MAX_EXTENT_M:
+        raise arr.fail("map_points_m", f"spans more than {MAX_EXTENT_M:g} m")
+    bounds = arr.floats("map_bounds_m", (2, 3))
+    if not np.all(bounds[1] > bounds[0]) or float((bounds[1] - bounds[0]).max()) > MAX_EXTENT_M:
+        raise arr.fail("map_bounds_m", f"must be [low; high] with low < high, at most {MAX_EXTENT_M:g} m apart")
+    clearance = arr.floats("map_clearance_m", (), low=0.0, high=1.0)
+    return StoredMap(np.ascontiguousarray(pts), bounds, float(clearance))
 
 
 def read_plan(path: str | Path) -> StoredPlan:
@@ -382,6 +434,7 @@ def read_plan(path: str | Path) -> StoredPlan:
         point_gates=arr.flag("point_gates") if "point_gates" in data else False,
         crossings=_crossings(arr, n, centers, radii),
         waypoint_times_s=times,
+        map=_stored_map(arr),
     )
 
 

@@ -256,8 +256,8 @@ def _record(ctx, writer, plan, provenance: dict | None, flight) -> None:
     flown = None if flight is None else flight.log.position_m
     closest = None if flight is None or flight.map_clearance is None else flight.map_clearance.at_steps
     scene.log(_static_scene(sc, plan, flown, closest), log_time=0)
-    if plan.corridor is not None:
-        _log_cloud(ctx, plan.corridor.index.points_m)
+    if plan.map_check is not None:  # (a stored plan has its map, not its corridor)
+        _log_cloud(ctx, plan.map_check.index.points_m)
     names = [
         "t_s",
         "x_m",

@@ -11,7 +11,7 @@ from morphquad.flatness.map import flat_state
 from morphquad.io_utils import atomic_write_text, to_json
 from morphquad.model.params import VehicleParams
 from morphquad.model.presets import RPM_TO_RADPS
-from morphquad.planning.plan_file import load_trajectory, save_plan_npz
+from morphquad.planning.plan_file import StoredMap, load_trajectory, save_plan_npz
 from morphquad.planning.polynomial import PolyTrajectory
 from morphquad.planning.result import PlanResult, PlanStatus
 from morphquad.report.figures import new_3d_figure, new_figure, save_figure, styled
@@ -148,7 +148,9 @@ def load_plan(path: str | Path, vehicle: VehicleParams | None = None) -> PlanRes
     is the one stored in it (every parameter; a plan made from a vehicle file needs no
     ``--vehicle`` again) unless ``vehicle`` is given, which must be able to have the plan's arm
     lengths (:func:`~morphquad.planning.plan_file.check_vehicle_fits`).  The dense checks are not
-    stored (``checks`` is empty) but the verdict is.
+    stored (``checks`` is empty) but the verdict is.  A plan through a map gets its stored map
+    back as ``map_check`` (the raw points, bounds and clearance), so its flight is checked
+    against the map as a flight of the scenario is.
 
     Raises
     ------
@@ -187,6 +189,18 @@ def load_plan(path: str | Path, vehicle: VehicleParams | None = None) -> PlanRes
         limits=stored.limits,
         flatness=stored.flatness,
         point_gates=stored.point_gates,
+        map_check=None if stored.map is None else _map_check(stored.map, v),
+    )
+
+
+def _map_check(stored_map: StoredMap, vehicle: VehicleParams):
+    """The :class:`~morphquad.planning.problem.corridor.MapCheck` of a plan file's map."""
+    from morphquad.maps.grid import PointIndex
+    from morphquad.planning.problem.corridor import MapCheck
+
+    index = PointIndex.build(stored_map.points_m, stored_map.bounds_m)
+    return MapCheck(
+        index, stored_map.bounds_m, vehicle.frame_margin_m, vehicle.frame_thickness_m, stored_map.clearance_m
     )
 
 

@@ -204,7 +204,7 @@ def crossing_arrays(items: tuple[Crossing, ...]) -> dict[str, np.ndarray]:
     return {
         "crossing_waypoint": np.array([c.waypoint for c in items], dtype=np.int64),
         "crossing_section": np.array([c.section for c in items], dtype=np.int64),
-        "crossing_shape": np.array([c.shape for c in items]),
+        "crossing_shape": np.array([c.shape for c in items], dtype=np.str_),  # (text even when empty)
         "crossing_center_m": np.array([c.center_m for c in items], dtype=float).reshape(-1, 3),
         "crossing_radius_m": np.array([c.radius_m for c in items], dtype=float),
         "crossing_rotation": rot,

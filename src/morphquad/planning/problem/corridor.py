@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from morphquad.constants import GRAVITY_MPS2
+from morphquad.maps.grid import PointIndex
 from morphquad.maps.pipeline import Corridor
 from morphquad.maps.verdict import MapClearance, map_clearance
 
@@ -65,12 +66,21 @@ def corridor_pieces(corridor: Corridor, pieces_per_polytope: int, thickness_m: f
 
 @dataclass(frozen=True)
 class MapCheck:
-    """The frame's clearance from the raw points and the bounds, for the dense verdict.
+    """The frame's clearance from the raw points and the bounds, for the dense verdict (and a
+    flight's check against the map).
 
     ``distance_m`` of each sample is the smaller of the distance to the points and (the room
-    inside the bounds + the margin), so one check ``>= margin_m`` covers both."""
+    inside the bounds + the margin), so one check ``>= margin_m`` covers both.
 
-    corridor: Corridor
+    Attributes
+    ----------
+    index : PointIndex       the raw points (the corridor's index)
+    bounds_m : (2, 3)        the map's bounds [low; high], m
+    frame_margin_m, thickness_m : float   the vehicle's frame margin and rotor-plane thickness, m
+    margin_m : float         the clearance kept from the points, m
+    """
+
+    index: PointIndex
     bounds_m: np.ndarray
     frame_margin_m: float
     thickness_m: float
@@ -81,7 +91,7 @@ class MapCheck:
     ) -> MapClearance:
         """:func:`~morphquad.maps.verdict.map_clearance` at these samples."""
         return map_clearance(
-            self.corridor.index,
+            self.index,
             self.bounds_m,
             times_s,
             position_m,

@@ -209,7 +209,7 @@ def _corridor(
         via_m=gates.centers,
         via_names=tuple(_crossing_name(scenario, gates, k) for k in range(gates.size)),
     )
-    check = MapCheck(corridor, spec.bounds_m, vehicle.frame_margin_m, vehicle.frame_thickness_m, clearance)
+    check = MapCheck(corridor.index, spec.bounds_m, vehicle.frame_margin_m, vehicle.frame_thickness_m, clearance)
     return corridor, check
 
 
