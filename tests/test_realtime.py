@@ -36,7 +36,8 @@ def test_lockstep_flight_over_mavlink_matches_the_in_process_flight(plan, in_pro
     rf = _fly(plan)
     rep, f = rf.report, rf.flight
     assert rep.status == "completed" and f is not None and f.passed, rep.events
-    assert rep.lap_flown_s >= plan.lap_time_s
+    assert rep.flown_s >= plan.lap_time_s
+    assert rep.lap_flown_s == f.metrics.lap_flown_s  # one meaning: when the reference finished the lap
     m, m0 = f.metrics, in_process.metrics
     # the same plan, controller and plant behind float32 messages, from an estimator started on the
     # first pose: the tracking error is that of the in-process flight
@@ -44,7 +45,7 @@ def test_lockstep_flight_over_mavlink_matches_the_in_process_flight(plan, in_pro
     assert m.estimation_position_rmse_m < 0.005
     assert rep.packets["bad"] == 0 and rep.packets["imu_filled"] == 0
     assert rf.vehicle.failsafe_s is None
-    assert rep.loop("inner").steps == pytest.approx(rep.lap_flown_s / 0.004, abs=2)
+    assert rep.loop("inner").steps == pytest.approx(rep.flown_s / 0.004, abs=2)
 
 
 def test_ten_percent_loss_reordering_and_delay_still_pass_every_gate(plan):
@@ -61,7 +62,7 @@ def test_a_silent_link_fails_safe_within_half_a_second(plan):
     rep = rf.report
     assert rep.status == "failsafe" and "link silent" in rep.reason
     # the companion stops the lap within its link timeout, and the vehicle holds itself
-    assert 0.45 <= rep.lap_flown_s <= 0.5 + 0.25
+    assert 0.45 <= rep.flown_s <= 0.5 + 0.25
     assert rep.failsafe_delay_s <= 0.5
     v = rf.vehicle
     assert v.failsafe_s is not None and v.failsafe_s - v.lap_start_s <= 0.5 + 0.5
@@ -72,9 +73,32 @@ def test_a_vehicle_that_stops_sending_pose_fails_safe(plan):
     rf = _fly(plan, downlink=LinkFaults(pose_silent_after_s=0.4))
     rep = rf.report
     assert rep.status == "failsafe" and "no pose" in rep.reason
-    assert 0.35 <= rep.lap_flown_s <= 0.4 + 0.3
+    assert 0.35 <= rep.flown_s <= 0.4 + 0.3
+    assert rep.lap_flown_s != rep.lap_flown_s  # NaN: the reference never finished the lap
     assert rf.vehicle.failsafe_s is not None
     assert any("hold" in text for _, text in rf.vehicle.events)  # the companion's command, not the timeout
+
+
+def test_fly_json_reports_the_lap_flown_as_track_does():
+    """``fly --json`` has one lap flown, at the top and in ``realtime``: the flight time at which the
+    reference finished the lap (``FlightMetrics.lap_flown_s``, what ``track --json`` reports), not
+    the time flown with the tail."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from morphquad.cli.main import app
+
+    runner = CliRunner()
+    common = ["paper-fig2-a", "--seed", "2", "--json"]
+    flown = runner.invoke(app, ["fly", *common, "--sim-vehicle", "--lockstep"])
+    assert flown.exit_code == 0, flown.output
+    tracked = runner.invoke(app, ["track", *common])
+    assert tracked.exit_code == 0, tracked.output
+    f, t = json.loads(flown.stdout), json.loads(tracked.stdout)
+    assert f["lap_flown_s"] == f["realtime"]["lap_flown_s"]
+    assert f["realtime"]["flown_s"] > f["lap_flown_s"] + 0.5 * FlightOptions().tail_s
+    assert f["lap_flown_s"] == pytest.approx(t["lap_flown_s"], abs=0.02)
 
 
 def test_a_vehicle_refusing_commands_is_a_link_error(plan):
@@ -205,3 +229,45 @@ def test_the_default_actuator_setpoints_send_no_servo_commands(plan):
     message, so the acknowledgements are OFFBOARD's and ARM's (and their retries) only."""
     rf = _fly(plan)
     assert 2 <= rf.report.packets.get("CommandAck", 0) < 10
+
+
+def test_the_collector_is_off_in_the_lap_and_back_after(plan):
+    """No cyclic-GC pause in a tick: the lap (companion and vehicle) runs with the collector off,
+    everything alive before it frozen; afterwards the collector is as it was."""
+    import gc
+
+    from morphquad.flight.realtime import RealtimeOptions
+    from morphquad.link import lockstep
+
+    seen = []
+
+    class Watched(lockstep.LockstepLink):
+        def send(self, datagram):
+            if self.vehicle.lap_start_s is not None:
+                seen.append((gc.isenabled(), gc.get_freeze_count() > 0))
+            return super().send(datagram)
+
+    original = lockstep.LockstepLink
+    lockstep.LockstepLink = Watched
+    try:
+        assert gc.isenabled()
+        rf = fly_realtime(plan, LINK, FlightOptions(seed=2), realtime=RealtimeOptions(lap_s=0.3), lockstep=True)
+    finally:
+        lockstep.LockstepLink = original
+    assert rf.report.status == "completed"
+    assert len(seen) > 50 and not any(enabled for enabled, _ in seen) and all(frozen for _, frozen in seen)
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+
+
+def test_no_collector_pauses_restores_a_disabled_collector():
+    import gc
+
+    from morphquad.link.pauses import no_collector_pauses
+
+    gc.disable()
+    try:
+        with no_collector_pauses():
+            assert not gc.isenabled()
+        assert not gc.isenabled()
+    finally:
+        gc.enable()

@@ -130,8 +130,9 @@ def print_realtime(rf: Any) -> None:
     with console() as c:
         c.print(t)
         c.print(
-            f"lap flown {rep.lap_flown_s:.2f} s; deadline misses {rep.deadline_misses} (skipped ticks "
-            f"{rep.skipped_ticks}); tick start jitter p50 {j['p50'] / 1e3:.2f} ms, p99 {j['p99'] / 1e3:.2f} ms; "
+            f"flown {rep.flown_s:.2f} s (lap {rep.lap_flown_s:.2f} s); deadline misses {rep.deadline_misses} "
+            f"(skipped ticks {rep.skipped_ticks}); tick start jitter p50 {j['p50'] / 1e3:.2f} ms, "
+            f"p99 {j['p99'] / 1e3:.2f} ms; "
             f"IMU samples {p.get('ImuSample', 0)} (filled {p['imu_filled']}, out of order {p['imu_discarded']}), "
             f"poses {p.get('PoseMeasurement', 0)}, bad packets {p['bad']}"
         )

@@ -11,11 +11,11 @@ import numpy as np
 from morphquad.control.attitude_setpoint import AttitudeSetpointController
 from morphquad.control.dual_loop import DualLoopController
 from morphquad.estimation.estimator import StateEstimate, StateEstimator
+from morphquad.flight.gate_replans import GateReplans
 from morphquad.flight.realtime import (
     PX4_HOLD_COMMAND,
     CompanionResult,
     LinkError,
-    LoopTiming,
     RealtimeOptions,
     RealtimeReport,
     _Timing,
@@ -39,6 +39,7 @@ from morphquad.link.messages import (
     arm_command,
     set_offboard_command,
 )
+from morphquad.link.pauses import no_collector_pauses
 from morphquad.link.transport import UdpTransport
 from morphquad.model.rotation import quat_multiply, rotvec_to_quat
 from morphquad.planning.result import PlanResult
@@ -113,6 +114,7 @@ class Companion:
         self._servo_sent: tuple[float, float] | None = None  # (rad, vehicle time s) of the last servo command
         self._s0 = s0
         self._link = link
+        self._warm = False
         self._clock: Callable[[], float] = time.perf_counter if link is None else link.clock
         self._wall0 = self._clock()
         self._last_rx = -np.inf
@@ -128,19 +130,7 @@ class Companion:
         self.filled = 0
         self.discarded = 0
         self.lap_start_s: float | None = None
-        self.scenario = scenario
-        self._original_scenario = scenario
-        self.replanner = replanner
-        self.flown_plan = plan
-        self.replans: list = []
-        self._pending: dict[int, tuple] = {}
-        self._gate_centres: dict[int, np.ndarray] = {}
-        self._replanned: set[int] = set()  # gates whose latest move a splice took in
-        self._schedule: list = []  # the scenario's own gate moves: (announce lap time, GateUpdate)
-        if scenario is not None and scenario.gate_moves:
-            from morphquad.flight.replan import gate_updates
-
-            self._schedule = list(gate_updates(plan, scenario, scenario.gate_moves))
+        self.gates = GateReplans(plan, scenario, replanner, self.options.replan_budget_s, self._event, self._wall)
 
     # ------------------------------------------------------------------ packets in
     def _wall(self) -> float:
@@ -178,58 +168,11 @@ class Companion:
 
     def _on_gate(self, ev: GateUpdate) -> None:
         """A gate moved: ask for a replan of the rest of the lap (repeats of an update are ignored)."""
-        from morphquad.flight.replan import ReplanOutcome, moved, replan_request
-
-        last = self._gate_centres.get(ev.gate_index)
-        if last is not None and np.allclose(last, ev.center_m, atol=1e-4):
+        if not self.gates.is_new(ev):
             return
-        self._gate_centres[ev.gate_index] = np.asarray(ev.center_m, dtype=float)
-        self._replanned.discard(ev.gate_index)
         if self.on_gate_update is not None and self.estimates:
             self.on_gate_update(ev, self.estimates[-1], self._lap_time())
-        now = self._lap_time()
-        if self.scenario is None or self.replanner is None or not 0 <= ev.gate_index < len(self.scenario.waypoints):
-            self._event(f"gate {ev.gate_index + 1} update ignored (no scenario or replanner, or no such gate)")
-            return
-        self.scenario = moved(self.scenario, ev.gate_index, ev.center_m)
-        seq = len(self.replans) + len(self._pending)
-        assert self.replanner is not None
-        req = replan_request(seq, self.flown_plan, self.scenario, ev.gate_index, now, self.options.replan_budget_s)
-        if req is None:
-            self.replans.append(
-                ReplanOutcome(seq, ev.gate_index, "too_late_to_try", now, now, 0.0, "no gate left ahead")
-            )
-            self._event(f"gate {ev.gate_index + 1} moved too late to replan: current plan kept")
-            return
-        self._pending[seq] = (req, self._wall())
-        self.replanner.submit(req)
-        self._event(f"gate {ev.gate_index + 1} moved: replan {seq} requested, splice at lap time {req.splice_s:.3f} s")
-
-    def _poll_replans(self) -> None:
-        """Splice finished replans that are in time; keep the current plan otherwise (reported)."""
-        from morphquad.flight.replan import ReplanOutcome
-
-        assert self.replanner is not None
-        for seq, flown, ref, planner_s, detail in self.replanner.poll():
-            if seq not in self._pending:
-                continue
-            req, asked = self._pending.pop(seq)
-            latency = self._wall() - asked
-            now = self._lap_time()
-            if flown is None:
-                status = "failed"
-            elif now >= req.splice_s - self.period:
-                status, detail = "late", f"ready at lap time {now:.3f} s, splice was {req.splice_s:.3f} s"
-            else:
-                self.controller.splice(ref, [w.time_s for w in flown.waypoints])
-                self.flown_plan = flown
-                self._replanned.add(req.gate_index)
-                status = "spliced"
-            self.replans.append(
-                ReplanOutcome(seq, req.gate_index, status, req.requested_s, req.splice_s, latency, detail)
-            )
-            kept = "" if status == "spliced" else ": current plan kept"
-            self._event(f"replan {seq} {status} after {1e3 * latency:.0f} ms (planner {1e3 * planner_s:.0f} ms){kept}")
+        self.gates.request(ev, self._lap_time())
 
     def _imu(self, ev: ImuSample) -> None:
         """Push one IMU sample (filling lost ones by holding the previous, dropping late ones)."""
@@ -381,15 +324,24 @@ class Companion:
             return 0.0
         return self._t_imu - self.lap_start_s
 
+    def _receive(self, timeout_s: float, due: float, arrived: float) -> float:
+        """Receive and ingest what comes within ``timeout_s``; returns when it was received while
+        the sample due at vehicle time ``due`` was not here yet (else ``arrived``, unchanged)."""
+        waiting = self._t_imu is None or self._t_imu + 1e-9 < due
+        packets = self.transport.receive(timeout_s)
+        now = self._wall()
+        self._ingest(packets)
+        return now if waiting and packets else arrived
+
     def _lap(self, lap_s: float | None) -> tuple[str, str, float | None]:
         """The real-time loop (module docstring of :mod:`morphquad.flight.realtime`)."""
         o, ctrl, est = self.options, self.controller, self.estimator
         assert est is not None and self.lap_start_s is not None
         period, timing = self.period, self.timing
         due = self.lap_start_s  # vehicle time of the next tick's IMU sample
-        next_hb = self._wall() + 1.0
+        next_hb = arrived = self._wall() + 1.0
         while True:
-            self._ingest(self.transport.receive(0.0))  # what arrived during the last tick, before judging silence
+            arrived = self._receive(0.0, due, arrived)  # what arrived during the last tick, before judging silence
             start = self._wall()
             quiet, no_pose = start - self._last_rx, start - self._last_pose
             if quiet > o.link_timeout_s or no_pose > o.pose_timeout_s:
@@ -400,14 +352,15 @@ class Companion:
                     (quiet if what == "link silent" else no_pose),
                 )
             assert self._t_imu is not None
-            if self._t_imu + 1e-9 < due:  # this tick's IMU sample is not here yet: wait for packets
-                self._ingest(self.transport.receive(period))
+            wait = due + self._clock_offset + o.sample_grace_s - start  # until the tick runs without it
+            if self._t_imu + 1e-9 < due and wait > 0.0:  # this tick's IMU sample is not here yet: wait for it
+                arrived = self._receive(min(period, wait), due, arrived)
                 continue
-            tau = self._lap_time()
-            if tau >= (lap_s if lap_s is not None else self.flown_plan.lap_time_s + self.flight.tail_s):
+            tau = max(self._t_imu, due) - self.lap_start_s  # a sample lost or late: on the newest one
+            if tau >= (lap_s if lap_s is not None else self.gates.flown_plan.lap_time_s + self.flight.tail_s):
                 return "completed", "", None
-            while self._schedule and self._schedule[0][0] <= tau:  # the scenario's gate moves, on time
-                self._on_gate(self._schedule.pop(0)[1])
+            while self.gates.schedule and self.gates.schedule[0][0] <= tau:  # the scenario's gate moves, on time
+                self._on_gate(self.gates.schedule.pop(0)[1])
             scheduled = due + self._clock_offset  # when the sample was due here (companion wall time)
             t0 = time.perf_counter()  # step times are wall time in either mode
             e = est.estimate(self._t_imu - self._t_base)
@@ -420,12 +373,17 @@ class Companion:
                     f"diverged: the estimate is more than {self.flight.divergence_m:g} m off the plan",
                     None,
                 )
-            self._send(*self._setpoint(tau, e))
+            setpoint = self._setpoint(tau, e)
+            t2 = time.perf_counter()
+            self._send(*setpoint)
             end = self._wall()
             self.estimates.append(e)
             timing.estimator_us.append(1e6 * (t1 - t0))
+            timing.send_us.append(1e6 * (time.perf_counter() - t2))
             timing.tick_us.append(1e6 * (end - scheduled))
             timing.lateness_us.append(1e6 * max(start - scheduled, 0.0))
+            timing.arrival_us.append(1e6 * (min(arrived, start) - scheduled))
+            timing.ingest_us.append(1e6 * (start - min(arrived, start)))
             due += period
             if end > scheduled + period:
                 timing.misses += 1
@@ -436,8 +394,8 @@ class Companion:
             if end >= next_hb:
                 self.transport.send(self.codec.heartbeat())
                 next_hb = end + 1.0
-            if self._pending:
-                self._poll_replans()
+            if self.gates.pending:
+                self.gates.poll(ctrl, self._lap_time(), period)
 
     def run(self, lap_s: float | None = None) -> CompanionResult:
         """Connect, engage and fly; never raises for a failed lap (the report says so).
@@ -451,7 +409,8 @@ class Companion:
         if lap_s is None:  # None: the plan flown (replans lengthen it) plus the tail
             lap_s = o.lap_s
         self.timing = _Timing()
-        self._warm_up()
+        if not self._warm:
+            self.warm_up()
         from morphquad.flight.realtime import restore_scheduler, use_realtime_scheduler
 
         said, before = use_realtime_scheduler(o.rt_priority if self._link is None else None)
@@ -471,17 +430,18 @@ class Companion:
                 "no pose and IMU from the vehicle",
             )
             self._start_estimator()
-            warm_end = self._wall() + o.warmup_s
-            self._wait(lambda: self._wall() >= warm_end, o.warmup_s + 1.0, "warm-up", stream=True)
-            self._engage()
-            try:
-                status, reason, delay = self._lap(lap_s)
-            except (np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:  # never a traceback mid-flight
-                status, reason, delay = (
-                    "failsafe",
-                    f"estimator or controller failed ({type(exc).__name__}: {exc})",
-                    None,
-                )
+            with no_collector_pauses():  # collected before the warm-up, then off until the lap ends
+                warm_end = self._wall() + o.warmup_s
+                self._wait(lambda: self._wall() >= warm_end, o.warmup_s + 1.0, "warm-up", stream=True)
+                self._engage()
+                try:
+                    status, reason, delay = self._lap(lap_s)
+                except (np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:  # never a traceback
+                    status, reason, delay = (
+                        "failsafe",
+                        f"estimator or controller failed ({type(exc).__name__}: {exc})",
+                        None,
+                    )
             if status == "failsafe":
                 self._event(f"failsafe: {reason}; commanding the vehicle's hold")
                 for _ in range(3):
@@ -491,17 +451,13 @@ class Companion:
             restore_scheduler(before)
         lap0 = 0.0 if self.lap_start_s is None else self.lap_start_s - self._t_base
         report = self._report(status, reason, delay)
-        flown = self.flown_plan
-        stale = {k: c for k, c in self._gate_centres.items() if k not in self._replanned}
-        if stale and self._original_scenario is not None:
-            from morphquad.flight.replan import with_gates_at
+        return CompanionResult(report, self.controller, self.estimates, self.estimator, lap0, self.gates.judged_plan())
 
-            flown = with_gates_at(flown, stale, self._original_scenario)
-        return CompanionResult(report, self.controller, self.estimates, self.estimator, lap0, flown)
-
-    def _warm_up(self) -> None:
+    def warm_up(self) -> None:
         """Run a throw-away estimator and controller a few steps, so that loading (or compiling)
-        their kernels and the QP solver's first calls happen before the lap, not in its first tick."""
+        their kernels and the QP solver's first calls happen before the lap, not in its first tick
+        (:meth:`run` does it unless it was done)."""
+        self._warm = True
         plan, f = self.plan, self.flight
         dt = self.options.imu_period_s
         est = StateEstimator(plan.vehicle, f.sensor_suite, dt, self._s0, np.random.default_rng(0), f.estimator)
@@ -515,12 +471,14 @@ class Companion:
                 e = est.estimate(k * dt)
                 ctrl.attitude_step(k * dt, e) if isinstance(ctrl, AttitudeSetpointController) else ctrl.step(k * dt, e)
 
+    def _reference_lap_s(self) -> float:
+        """Lap time of the first tick whose reference reached the end of the flown plan (NaN: none)."""
+        from morphquad.flight.metrics import lap_flown
+
+        arr = self.controller.trace.arrays()
+        return lap_flown(arr["inner_time_s"], arr["reference_time_s"], self.gates.flown_plan.trajectory.duration_s)
+
     def _report(self, status: str, reason: str, delay: float | None) -> RealtimeReport:
-        tr = self.controller.trace
-        c = self.controller
-        t = self.timing
-        late = np.asarray(t.lateness_us, dtype=float)
-        lat = np.percentile(late, [50, 99]) if late.size else np.full(2, np.nan)
         packets = dict(self.counts)
         packets.update(
             datagrams=self.transport.received,
@@ -528,27 +486,20 @@ class Companion:
             imu_filled=self.filled,
             imu_discarded=self.discarded,
         )
+        t = self.timing
         return RealtimeReport(
             mode="realtime" if self._link is None else "lockstep",
             status=status,
             reason=reason,
             lap_start_s=self.lap_start_s,
-            lap_flown_s=self._lap_time(),
+            flown_s=self._lap_time(),
+            lap_flown_s=self._reference_lap_s(),
             failsafe_delay_s=delay,
-            loops=(
-                LoopTiming.of("outer", c.dt_out, tr.outer_us),
-                LoopTiming.of("inner", c.dt_in, tr.inner_us),
-                LoopTiming.of("estimator", c.dt_in, t.estimator_us),
-                LoopTiming.of("tick", c.dt_in, t.tick_us),
-            ),
+            loops=t.loops(self.controller),
             deadline_misses=t.misses,
             skipped_ticks=t.skipped,
-            jitter_us={
-                "p50": float(lat[0]),
-                "p99": float(lat[1]),
-                "max": float(late.max()) if late.size else float("nan"),
-            },
+            jitter_us=t.jitter_us(),
             packets=packets,
             events=tuple(self.events),
-            replans=tuple(self.replans),
+            replans=tuple(self.gates.replans),
         )

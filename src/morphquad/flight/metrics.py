@@ -243,12 +243,12 @@ def flight_metrics(
         nis_mean=float(np.mean(nis)) if nis.size else float("nan"),
         pose_updates_rejected=int(estimates.rejected) if estimates is not None else 0,
         aborted=bool(log.aborted),
-        lap_flown_s=_lap_flown(t, tau, traj.duration_s),
+        lap_flown_s=lap_flown(t, tau, traj.duration_s),
         time_scale_min=_slowest(arr["inner_time_s"], arr["reference_time_s"]),
     )
 
 
-def _lap_flown(t: np.ndarray, tau: np.ndarray, lap_s: float) -> float:
+def lap_flown(t: np.ndarray, tau: np.ndarray, lap_s: float) -> float:
     """Flight time at which the reference's clock reached the end of the lap (NaN: never)."""
     j = np.flatnonzero(tau >= lap_s - 1e-9)
     return float(t[j[0]]) if j.size else float("nan")

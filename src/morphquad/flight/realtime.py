@@ -13,8 +13,10 @@ offboard protocol:
 4. **lap**: from the vehicle time of the acknowledgement (``lap_start_s``), one tick per
    inner-loop period of the vehicle's clock, run when the IMU sample of that instant has arrived
    (as an autopilot's controllers run on sensor updates: no drift between the two clocks, and the
-   controller sees the instants an in-process flight sees): the estimate at that sample, one
-   controller step on the plan at lap time ``t_imu - lap_start_s``, one setpoint.  Between ticks
+   controller sees the instants an in-process flight sees; a sample not here ``sample_grace_s``
+   after it was due, lost or late, is not waited for: the tick runs on the newest one): the
+   estimate at that sample, one controller step on the plan at lap time ``t_imu - lap_start_s``
+   (the tick's own without its sample), one setpoint.  Between ticks
    every arriving packet is decoded and pushed into the estimator.
 
 **Setpoints** (``RealtimeOptions.setpoint``): ``attitude`` (what PX4 >= 1.14 accepts in
@@ -45,7 +47,11 @@ lost too.  The report says what happened and when.
 Timing is measured per tick: the estimator update, the outer and inner loop steps (the
 controller's trace), the whole tick from when its IMU sample was due here (its stamp on the
 vehicle's clock plus the smallest transit seen) to the setpoint's send (latency), its start's
-lateness (jitter), and a deadline miss whenever a tick ends after the next one was due.
+lateness (jitter), and a deadline miss whenever a tick ends after the next one was due.  The
+tick's parts are reported beside it: the due sample's arrival, its decoding and push into the
+filter, the estimator, the two loops and the setpoint's encoding and send.  From the warm-up to the
+lap's end the cyclic garbage collector is off (:mod:`morphquad.link.pauses`), in the simulated
+vehicle too: no collection pauses a tick.
 """
 
 from __future__ import annotations
@@ -88,6 +94,10 @@ class RealtimeOptions:
     link_timeout_s : float          nothing from the vehicle this long in the lap: failsafe (default 0.2 s)
     pose_timeout_s : float          no pose this long in the lap: failsafe (default 0.25 s)
     imu_period_s : float            the vehicle's IMU sample period, the filter's step (default 0.001 s)
+    sample_grace_s : float          a tick whose IMU sample has not arrived this long after it was due
+                                    (its stamp plus the fastest transit seen) runs on the newest
+                                    sample: a lost sample delays the tick this much, not until the
+                                    next sample fills it (default 0.00025 s)
     lap_s : float or None           fly this long (default None: the plan's lap plus ``FlightOptions.tail_s``)
     rt_priority : int or None       run the loop under the kernel's real-time scheduler (``SCHED_FIFO``)
                                     at this priority (1-99), as flight software does; the simulated
@@ -112,6 +122,7 @@ class RealtimeOptions:
     link_timeout_s: float = 0.2
     pose_timeout_s: float = 0.25
     imu_period_s: float = 0.001
+    sample_grace_s: float = 0.00025
     lap_s: float | None = None
     replan_budget_s: float = 0.5
     rt_priority: int | None = None
@@ -142,9 +153,33 @@ class _Timing:
 
     tick_us: list = field(default_factory=list)  # scheduled start -> setpoint sent
     estimator_us: list = field(default_factory=list)
+    send_us: list = field(default_factory=list)  # the setpoint's encoding and send
+    arrival_us: list = field(default_factory=list)  # scheduled start -> the due sample's packets received
+    ingest_us: list = field(default_factory=list)  # those received -> decoded and pushed (the tick's start)
     lateness_us: list = field(default_factory=list)  # actual start - scheduled start
     misses: int = 0
     skipped: int = 0
+
+    def loops(self, controller: DualLoopController) -> tuple[LoopTiming, ...]:
+        """The per-loop step times: the controller's two loops (its trace), then the tick's parts."""
+        tr, dt = controller.trace, controller.dt_in
+        return (
+            LoopTiming.of("outer", controller.dt_out, tr.outer_us),
+            LoopTiming.of("inner", dt, tr.inner_us),
+            LoopTiming.of("estimator", dt, self.estimator_us),
+            LoopTiming.of("send", dt, self.send_us),
+            LoopTiming.of("arrival", dt, self.arrival_us),
+            LoopTiming.of("ingest", dt, self.ingest_us),
+            LoopTiming.of("tick", dt, self.tick_us),
+        )
+
+    def jitter_us(self) -> dict:
+        """Lateness of the ticks' starts: ``p50``, ``p99``, ``max`` (NaN: no tick)."""
+        late = np.asarray(self.lateness_us, dtype=float)
+        if not late.size:
+            return dict.fromkeys(("p50", "p99", "max"), float("nan"))
+        p50, p99 = np.percentile(late, [50, 99])
+        return {"p50": float(p50), "p99": float(p99), "max": float(late.max())}
 
 
 @dataclass(frozen=True)
@@ -185,9 +220,17 @@ class RealtimeReport:
     status : str                 ``completed`` or ``failsafe``
     reason : str                 why a failsafe engaged ("" when completed)
     lap_start_s : float or None  vehicle clock
-    lap_flown_s : float          lap time flown before the end or the failsafe
+    flown_s : float              lap time flown before the end or the failsafe (the plan's lap
+                                 plus ``FlightOptions.tail_s`` when completed)
+    lap_flown_s : float          flight time at which the controller's reference reached the end
+                                 of the lap (:attr:`FlightMetrics.lap_flown_s
+                                 <morphquad.flight.metrics.FlightMetrics>`'s meaning, and with the
+                                 simulated vehicle its value; NaN when it never did)
     failsafe_delay_s : float or None   wall time from the last packet (or pose) to the failsafe
-    loops : tuple of LoopTiming  outer, inner, estimator, tick (scheduled start -> setpoint sent)
+    loops : tuple of LoopTiming  outer, inner, estimator, send (encoding and sending the
+                                 setpoint), arrival (scheduled start -> the due IMU sample's
+                                 packets received), ingest (-> decoded and pushed: the tick's
+                                 start), tick (scheduled start -> setpoint sent)
     deadline_misses : int        ticks that ended after the next tick was due
     skipped_ticks : int          ticks not run at all because the previous one overran
     jitter_us : dict             lateness of the ticks' starts: ``p50``, ``p99``, ``max``
@@ -201,6 +244,7 @@ class RealtimeReport:
     status: str
     reason: str
     lap_start_s: float | None
+    flown_s: float
     lap_flown_s: float
     failsafe_delay_s: float | None
     loops: tuple[LoopTiming, ...]

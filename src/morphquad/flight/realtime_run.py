@@ -129,6 +129,8 @@ def fly_realtime(
             daemon=True,
         )
         proc.start()
+        # both sides load (or compile) their kernels at once: the vehicle's clock starts when it is ready
+        companion.warm_up()
         _wait_ready(proc, queue)
     wall = time.perf_counter()
     try:
@@ -209,7 +211,7 @@ def _combine(plan, fopts, plant_vehicle, result: CompanionResult, vehicle: Endpo
     full = vehicle.log
     dt = float(full.time_s[1] - full.time_s[0]) if full.time_s.size > 1 else 1e-3
     k0 = max(int(round((rep.lap_start_s - vehicle.lap_start_s) / dt)), 0)
-    n = int(round(rep.lap_flown_s / dt)) + 1
+    n = int(round(rep.flown_s / dt)) + 1
     log = _slice_log(full, k0, max(min(n, full.time_s.size - k0), 2))
     plan = result.plan  # with any replans spliced in: the gates where they were when flown
     metrics = flight_metrics(log, plan, result.controller.trace, wall, elog)
@@ -222,4 +224,5 @@ def _combine(plan, fopts, plant_vehicle, result: CompanionResult, vehicle: Endpo
     flight = FlightResult(
         plan, log, result.controller.trace, elog, metrics, fopts, plant_vehicle or plan.vehicle, status
     )
+    rep = dataclasses.replace(rep, lap_flown_s=metrics.lap_flown_s)  # one lap, measured as track measures it
     return RealtimeFlight(rep, flight, vehicle, elog)

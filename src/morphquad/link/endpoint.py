@@ -18,6 +18,7 @@ import numpy as np
 
 from morphquad.link.address import LinkAddress
 from morphquad.link.messages import ActuatorScaling, GateUpdate, MavlinkCodec
+from morphquad.link.pauses import no_collector_pauses
 from morphquad.link.transport import FaultyChannel, LinkFaults, UdpTransport
 from morphquad.link.vehicle import SimVehicle
 from morphquad.sim.log import SimLog
@@ -99,43 +100,44 @@ def serve_vehicle(
     dt = vehicle.dt
     late = 0
     down.origin_s = up.origin_s = float("inf")  # no silence before the lap
-    wall0 = time.perf_counter()
-    try:
-        while True:
-            now = time.perf_counter() - wall0
-            if now > o.timeout_s or (should_stop is not None and should_stop()):
-                break
-            if (
-                vehicle.lap_start_s is not None
-                and o.lap_s is not None
-                and vehicle.time_s >= vehicle.lap_start_s + o.lap_s
-            ):
-                break
-            for data in transport.receive(0.0):
-                up.submit(now, data)
-            for data in up.due(now):
-                for ev in codec.decode(data):
-                    for reply in vehicle.handle(ev):
-                        down.submit(now, codec.encode(reply))
-            while vehicle.time_s <= now:  # catch up with the wall clock
-                if now - vehicle.time_s > 0.005:
-                    late += 1
-                for ev, is_pose in vehicle.step():
-                    down.submit(vehicle.time_s, codec.encode(ev), is_pose=is_pose)
-                if vehicle.lap_start_s is not None and down.origin_s == float("inf"):
-                    down.origin_s = up.origin_s = vehicle.lap_start_s
-                lap = None if vehicle.lap_start_s is None else vehicle.time_s - vehicle.lap_start_s
-                while gates and lap is not None and lap >= gates[0][0]:
-                    g = gates.pop(0)[1]
-                    down.submit(vehicle.time_s, codec.encode(GateUpdate(vehicle.time_s, g.gate_index, g.center_m)))
-            packets = down.due(vehicle.time_s)
-            if packets:
-                transport.send(b"".join(packets))
-            pause = vehicle.time_s - (time.perf_counter() - wall0)
-            if pause > 0:
-                time.sleep(min(pause, dt))
-    finally:
-        transport.close()
+    with no_collector_pauses():
+        wall0 = time.perf_counter()
+        try:
+            while True:
+                now = time.perf_counter() - wall0
+                if now > o.timeout_s or (should_stop is not None and should_stop()):
+                    break
+                if (
+                    vehicle.lap_start_s is not None
+                    and o.lap_s is not None
+                    and vehicle.time_s >= vehicle.lap_start_s + o.lap_s
+                ):
+                    break
+                for data in transport.receive(0.0):
+                    up.submit(now, data)
+                for data in up.due(now):
+                    for ev in codec.decode(data):
+                        for reply in vehicle.handle(ev):
+                            down.submit(now, codec.encode(reply))
+                while vehicle.time_s <= now:  # catch up with the wall clock
+                    if now - vehicle.time_s > 0.005:
+                        late += 1
+                    for ev, is_pose in vehicle.step():
+                        down.submit(vehicle.time_s, codec.encode(ev), is_pose=is_pose)
+                    if vehicle.lap_start_s is not None and down.origin_s == float("inf"):
+                        down.origin_s = up.origin_s = vehicle.lap_start_s
+                    lap = None if vehicle.lap_start_s is None else vehicle.time_s - vehicle.lap_start_s
+                    while gates and lap is not None and lap >= gates[0][0]:
+                        g = gates.pop(0)[1]
+                        down.submit(vehicle.time_s, codec.encode(GateUpdate(vehicle.time_s, g.gate_index, g.center_m)))
+                packets = down.due(vehicle.time_s)
+                if packets:
+                    transport.send(b"".join(packets))
+                pause = vehicle.time_s - (time.perf_counter() - wall0)
+                if pause > 0:
+                    time.sleep(min(pause, dt))
+        finally:
+            transport.close()
     rec = vehicle.record
     return EndpointReport(
         vehicle.log(),
