@@ -356,7 +356,9 @@ class Companion:
             if self._t_imu + 1e-9 < due and wait > 0.0:  # this tick's IMU sample is not here yet: wait for it
                 arrived = self._receive(min(period, wait), due, arrived)
                 continue
-            tau = max(self._t_imu, due) - self.lap_start_s  # a sample lost or late: on the newest one
+            if self._t_imu + 1e-9 < due:  # its sample lost or late: on the newest one, the wait as its arrival
+                arrived = start
+            tau = max(self._t_imu, due) - self.lap_start_s
             if tau >= (lap_s if lap_s is not None else self.gates.flown_plan.lap_time_s + self.flight.tail_s):
                 return "completed", "", None
             while self.gates.schedule and self.gates.schedule[0][0] <= tau:  # the scenario's gate moves, on time
