@@ -117,18 +117,60 @@ def test_a_rigid_plant_flies_its_own_arm_and_the_mismatch_is_warned(tmp_path, ca
     assert np.allclose(traj["arm_length"], 0.15) and np.allclose(traj["arm_rate"], 0.0)
 
 
-def test_a_morphing_plant_with_a_shorter_range_starts_inside_it(caplog):
-    import dataclasses
-
-    from morphquad.flight.run import FlightOptions, fly_plan
+@pytest.fixture(scope="module")
+def fig2a_one_shot():
     from morphquad.model import get_preset
     from morphquad.planning import Planner, PlannerOptions
     from morphquad.scenarios import load_scenario
 
-    v = get_preset("morphing")
-    plan = Planner(PlannerOptions(two_stage=False)).plan(load_scenario("paper-fig2-a"), v)
-    short = dataclasses.replace(v, name="short", arm_length_max_m=0.16)
-    res = fly_plan(plan, FlightOptions(sensors="ideal"), plant_vehicle=short, duration_s=0.2)
+    return Planner(PlannerOptions(two_stage=False)).plan(load_scenario("paper-fig2-a"), get_preset("morphing"))
+
+
+def _short(plan):
+    import dataclasses
+
+    return dataclasses.replace(plan.vehicle, name="short", arm_length_max_m=0.16)
+
+
+def test_a_morphing_plant_with_a_shorter_range_starts_inside_it(caplog, fig2a_one_shot):
+    from morphquad.flight.run import FlightOptions, fly_plan
+
+    plan = fig2a_one_shot
+    res = fly_plan(plan, FlightOptions(sensors="ideal"), plant_vehicle=_short(plan), duration_s=0.2)
     assert plan.trajectory.sample([0.0]).arm_length_m[0] > 0.19
     assert res.log.arm_length_m[0] == pytest.approx(0.16)
     assert "'short' is morphing" in caplog.text
+
+
+def test_a_morphing_plant_never_flies_an_arm_beyond_its_range_and_says_so(caplog, fig2a_one_shot):
+    """The plan holds the arm near 0.20 m; a plant whose arm ends at 0.16 m saturates its servo
+    there (the controller keeps commanding 0.20 m) and the flight reports how long."""
+    from morphquad.flight.run import FlightOptions, fly_plan
+    from morphquad.sim.simulator import arm_saturation_s
+
+    plan = fig2a_one_shot
+    short = _short(plan)
+    res = fly_plan(plan, FlightOptions(sensors="ideal"), plant_vehicle=short, duration_s=0.6)
+    assert res.log.arm_length_m.max() <= 0.16 + 1e-4
+    assert arm_saturation_s(res.log, short) > 0.3
+    assert "held its arm at the end of its range" in caplog.text
+    caplog.clear()
+    own = fly_plan(plan, FlightOptions(sensors="ideal"), duration_s=0.2)  # the plan's own vehicle
+    assert arm_saturation_s(own.log, plan.vehicle) == 0.0 and "held its arm" not in caplog.text
+
+
+def test_a_real_time_flight_starts_from_the_plant_vehicles_arm(fig2a_one_shot):
+    """``fly``'s simulated vehicle starts where an in-process flight starts (``plant_start``)."""
+    from morphquad.flight.realtime import initial_state_for
+    from morphquad.flight.realtime_run import _vehicle
+    from morphquad.flight.run import FlightOptions
+    from morphquad.model import get_preset
+
+    plan, fopts = fig2a_one_shot, FlightOptions(sensors="ideal")
+    for plant, arm in ((get_preset("cpc"), 0.15), (_short(plan), 0.16)):
+        s0 = initial_state_for(plan, fopts, plant)
+        assert s0.arm_length_m == pytest.approx(arm)
+        servo = 0.0 if plant.arm is None else plant.arm.dynamics.servo_angle_for(arm, 0.0, 0.0)
+        assert s0.servo_angle_rad == pytest.approx(servo)  # held there by its own servo
+        assert _vehicle(plan, FlightOptions(), plant, 1.0).x[17] == pytest.approx(arm)
+    assert initial_state_for(plan, fopts).arm_length_m > 0.19  # the plan's own vehicle: the plan's arm

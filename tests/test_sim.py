@@ -120,3 +120,24 @@ def test_log_round_trip(tmp_path, morphing):
     assert back.vehicle_name == "morphing"
     assert back.euler_zyx_rad.shape == (51, 3)
     assert not list(path.parent.glob("*.tmp"))
+
+
+def test_the_servo_saturates_where_the_arm_range_ends(morphing):
+    """A plant whose arm ends at 0.16 m, its servo commanded to the 0.20 m end: the servo stops
+    at the angle that holds 0.16 m (servo saturation), the arm never passes it, and the log says
+    how long it was held there.  The full-range preset is not narrowed."""
+    from morphquad.sim.simulator import arm_saturation_s
+
+    assert morphing.servo_range_rad == (morphing.arm.servo_angle_min_rad, morphing.arm.servo_angle_max_rad)
+    short = dataclasses.replace(morphing, name="short", arm_length_max_m=0.16, arm_length_min_m=0.12)
+    lo, hi = short.servo_range_rad
+    dyn = short.arm.dynamics
+    assert dyn.static_arm_length_m(lo) == pytest.approx(0.16) and dyn.static_arm_length_m(hi) == pytest.approx(0.12)
+    s = PlantState.hover(short, arm_length_m=0.14)
+    for servo, end in ((0.0, 0.16), (np.pi, 0.12)):
+        log = Simulator(short).run(Hold(short.hover_rotor_speed_radps, servo), 1.5, s)
+        assert log.arm_length_m.min() >= 0.12 - 1e-4 and log.arm_length_m.max() <= 0.16 + 1e-4
+        assert log.arm_length_m[-1] == pytest.approx(end, abs=1e-4)
+        assert 1.0 < arm_saturation_s(log, short) < 1.5
+    log = Simulator(morphing).run(Hold(morphing.hover_rotor_speed_radps, 0.0), 0.5, PlantState.hover(morphing))
+    assert arm_saturation_s(log, morphing) == 0.0  # its own servo end, not an arm-range one

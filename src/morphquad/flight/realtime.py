@@ -66,8 +66,9 @@ from morphquad.control.dual_loop import DualLoopController
 from morphquad.errors import OptionsError, SolveError
 from morphquad.estimation.estimator import StateEstimate, StateEstimator
 from morphquad.flatness.map import flat_state
-from morphquad.flight.run import FlightOptions
+from morphquad.flight.run import FlightOptions, plant_start
 from morphquad.link.messages import CommandRequest
+from morphquad.model.params import VehicleParams
 from morphquad.planning.result import PlanResult
 
 SETPOINTS = ("attitude", "actuator")
@@ -306,7 +307,10 @@ def restore_scheduler(before: object) -> None:
             pass
 
 
-def initial_state_for(plan: PlanResult, options: FlightOptions):
-    """The plant state a flight of ``plan`` starts from (``FlightOptions.initial_offset_m`` added)."""
+def initial_state_for(plan: PlanResult, options: FlightOptions, plant: VehicleParams | None = None):
+    """The state a flight of ``plan`` starts from (``FlightOptions.initial_offset_m`` added): the
+    plan's first state with the arm ``plant`` (the simulated vehicle; default the plan's) really
+    has, by the rule of :func:`~morphquad.flight.run.plant_start` that in-process flights use."""
     s0 = flat_state(plan.vehicle, plan.trajectory.sample([0.0]), plan.flatness).plant_state(0)
+    s0 = plant_start(plan, plant or plan.vehicle, s0)
     return dataclasses.replace(s0, position_m=s0.position_m + np.asarray(options.initial_offset_m, dtype=float))

@@ -24,7 +24,7 @@ from morphquad.flight.autopilot import EstimateLog, estimate_log
 from morphquad.flight.companion import Companion
 from morphquad.flight.metrics import flight_metrics
 from morphquad.flight.realtime import CompanionResult, LinkError, RealtimeOptions, RealtimeReport, initial_state_for
-from morphquad.flight.run import FlightOptions, FlightResult, FlightStatus
+from morphquad.flight.run import FlightOptions, FlightResult, FlightStatus, warn_arm_saturation
 from morphquad.link.address import LinkAddress
 from morphquad.link.endpoint import EndpointOptions, EndpointReport
 from morphquad.model.params import VehicleParams
@@ -156,7 +156,7 @@ def _vehicle(plan, fopts, plant, duration_s: float):
     from morphquad.link.vehicle import SimVehicle, SimVehicleOptions
 
     opts = SimVehicleOptions(sensors=fopts.sensor_suite, disturbance_mps2=fopts.disturbance_mps2, duration_s=duration_s)
-    return SimVehicle(plant, initial_state_for(plan, fopts), opts, seed=fopts.seed)
+    return SimVehicle(plant, initial_state_for(plan, fopts, plant), opts, seed=fopts.seed)
 
 
 def _fly_lockstep(plan, address, fopts, rt, endpoint, plant_vehicle, lap_s, scenario) -> RealtimeFlight:
@@ -214,6 +214,7 @@ def _combine(plan, fopts, plant_vehicle, result: CompanionResult, vehicle: Endpo
     n = int(round(rep.flown_s / dt)) + 1
     log = _slice_log(full, k0, max(min(n, full.time_s.size - k0), 2))
     plan = result.plan  # with any replans spliced in: the gates where they were when flown
+    warn_arm_saturation(log, plant_vehicle or plan.vehicle)
     metrics = flight_metrics(log, plan, result.controller.trace, wall, elog)
     if rep.status != "completed" or log.aborted:
         status = FlightStatus.DIVERGED

@@ -28,7 +28,7 @@ from morphquad.planning.result import PlanResult
 from morphquad.sim.disturbance import UniformDisturbance
 from morphquad.sim.log import SimLog
 from morphquad.sim.sensors import SensorStream, SensorSuite, sensor_preset
-from morphquad.sim.simulator import SimOptions, Simulator
+from morphquad.sim.simulator import SimOptions, Simulator, arm_saturation_s
 
 PLANTS = ("morphquad", "rotorpy", "rotorpy-aero")
 
@@ -163,13 +163,14 @@ def plant_start(plan: PlanResult, plant: VehicleParams, s0):
     if lo < plant.arm_length_min_m - tol or hi > plant.arm_length_max_m + tol:
         logging.getLogger(__name__).warning(
             "the plan moves the arm over %.3f..%.3f m; the simulated vehicle '%s' is %s (arm %.3f..%.3f m): "
-            "it flies with its own arm, the arm commands it cannot follow are ignored",
+            "it flies with its own arm, the arm commands it cannot follow are ignored%s",
             lo,
             hi,
             plant.name,
             "rigid" if plant.is_rigid else "morphing",
             plant.arm_length_min_m,
             plant.arm_length_max_m,
+            "" if plant.is_rigid else " (its servo saturates at the ends of the range)",
         )
     if plant.is_rigid or plant.arm is None:
         return dataclasses.replace(s0, arm_length_m=plant.arm_length_max_m, arm_rate_mps=0.0, servo_angle_rad=0.0)
@@ -178,6 +179,22 @@ def plant_start(plan: PlanResult, plant: VehicleParams, s0):
         return s0
     servo = float(plant.arm.dynamics.servo_angle_for(ell, 0.0, 0.0))
     return dataclasses.replace(s0, arm_length_m=ell, arm_rate_mps=0.0, servo_angle_rad=servo)
+
+
+def warn_arm_saturation(log: SimLog, plant: VehicleParams) -> float:
+    """Log a warning when the simulated vehicle's servo was held at the end of its arm range
+    (:func:`~morphquad.sim.simulator.arm_saturation_s`) and return that time in s."""
+    held = arm_saturation_s(log, plant)
+    if held > 0:
+        logging.getLogger(__name__).warning(
+            "the simulated vehicle '%s' held its arm at the end of its range (%.3f..%.3f m) for %.2f s of the "
+            "flight: its servo saturated, the arm did not follow the commands beyond it",
+            plant.name,
+            plant.arm_length_min_m,
+            plant.arm_length_max_m,
+            held,
+        )
+    return held
 
 
 def fly_plan(
@@ -260,6 +277,7 @@ def fly_plan(
         autopilot, duration, s0, dist, rng_dist, sensors=stream, on_progress=progress, stop=diverged, finish=finished
     )
     wall = time.perf_counter() - t0
+    warn_arm_saturation(log, plant)
     est_log = autopilot.estimate_log()
     metrics = flight_metrics(log, plan, ctrl.trace, wall, est_log)
     flown_map = None

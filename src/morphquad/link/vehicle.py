@@ -168,6 +168,7 @@ class SimVehicle:
         self._consts = pack_vehicle(plant)
         self.x = initial_state.to_vector()
         self.alpha = float(initial_state.servo_angle_rad)
+        self._servo_lo, self._servo_hi = plant.servo_range_rad  # servo saturation, as the Simulator
         self.k = 0
         self._imu: np.ndarray | None = None
         self._tele_every = max(1, int(round(1.0 / (o.telemetry_rate_hz * o.dt_s))))
@@ -333,7 +334,7 @@ class SimVehicle:
         if arm is not None:
             step = arm.servo_rate_max_radps * self.dt
             self.alpha += min(max(servo_cmd - self.alpha, -step), step)
-            self.alpha = min(max(self.alpha, arm.servo_angle_min_rad), arm.servo_angle_max_rad)
+            self.alpha = min(max(self.alpha, self._servo_lo), self._servo_hi)
         return rk4_step(x, cmd, self.alpha, d, self._consts, self.dt)
 
     def _hold(self, x: np.ndarray) -> np.ndarray:

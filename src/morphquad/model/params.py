@@ -194,6 +194,26 @@ class VehicleParams:
         return self.arm_length_min_m == self.arm_length_max_m
 
     @property
+    def servo_range_rad(self) -> tuple[float, float]:
+        """The servo angles the plant's servo can hold, rad: its own range narrowed to the angles
+        whose static arm length (eq. 4 at rest, ``-(c alpha + d) / b``) lies in
+        ``[arm_length_min_m, arm_length_max_m]``, so a servo saturated there cannot drive the arm
+        past its range.  A side is narrowed only where the static line passes the arm range by
+        more than 1e-9 m.  ``(0, 0)`` for a rigid vehicle."""
+        if self.arm is None:
+            return (0.0, 0.0)
+        arm = self.arm
+        lo, hi = arm.servo_angle_min_rad, arm.servo_angle_max_rad
+        dyn = arm.dynamics
+        at = sorted(float(dyn.servo_angle_for(ell, 0.0, 0.0)) for ell in (self.arm_length_min_m, self.arm_length_max_m))
+        tol = 1e-9 * abs(dyn.b_per_s2 / dyn.c_m_per_rad_s2)  # 1e-9 m of static arm length, in rad
+        if at[0] > lo + tol:
+            lo = min(at[0], hi)
+        if at[1] < hi - tol:
+            hi = max(at[1], lo)
+        return (lo, hi)
+
+    @property
     def weight_n(self) -> float:
         """Weight ``m g`` in N."""
         return self.mass_kg * GRAVITY_MPS2

@@ -3,8 +3,11 @@
 Each step: the sensors deliver a :class:`SensorFrame` (what the vehicle measures, never more);
 the autopilot answers with an :class:`ActuatorCommand`; rotor commands are clipped to the rotor
 range; the servo moves toward its command within its rate limit and angle range (exactly, per
-step); the disturbance is drawn; then one RK4 step of :mod:`morphquad.model.dynamics` integrates
-the plant with the inputs held.  A flight can be stopped early by a ``stop`` test (divergence).
+step), the range narrowed to the angles that hold the arm inside its length range
+(:attr:`~morphquad.model.params.VehicleParams.servo_range_rad`, servo saturation; a flight's
+:func:`arm_saturation_s` reports how long the arm was held there); the disturbance is drawn;
+then one RK4 step of :mod:`morphquad.model.dynamics` integrates the plant with the inputs held.
+A flight can be stopped early by a ``stop`` test (divergence).
 """
 
 from __future__ import annotations
@@ -166,6 +169,7 @@ class Simulator:
         lo, hi = p.rotor_speed_min_radps, p.rotor_speed_max_radps
         arm = p.arm
         max_step = 0.0 if arm is None else arm.servo_rate_max_radps * dt
+        servo_lo, servo_hi = p.servo_range_rad  # servo saturation: the arm stays in its range
         report_every = max(1, steps // 100)
         zero = np.zeros(3)
         imu = None
@@ -203,7 +207,7 @@ class Simulator:
             servo_cmd[k] = cmd.servo_angle_rad
             if arm is not None:
                 alpha += min(max(cmd.servo_angle_rad - alpha, -max_step), max_step)
-                alpha = min(max(alpha, arm.servo_angle_min_rad), arm.servo_angle_max_rad)
+                alpha = min(max(alpha, servo_lo), servo_hi)
             d = zero if dist_all is None else dist_all[k]
             dist_log[k] = d
             x_new = self._advance(x, w_cmd, alpha, d, dt)
@@ -243,3 +247,21 @@ class Simulator:
             vehicle_name=p.name,
             aborted=last < steps and not finished,
         )
+
+
+def arm_saturation_s(log: SimLog, params: VehicleParams) -> float:
+    """Time (s) the servo of ``params`` (the simulated vehicle that flew ``log``) was held at a
+    side of :attr:`~morphquad.model.params.VehicleParams.servo_range_rad` narrowed by its arm
+    range while commanded beyond it: how long the arm could not follow its commands."""
+    if params.arm is None or log.num_samples < 2:
+        return 0.0
+    lo, hi = params.servo_range_rad
+    own_lo, own_hi = params.arm.servo_angle_min_rad, params.arm.servo_angle_max_rad
+    alpha, cmd = log.servo_angle_rad[:-1], log.servo_angle_cmd_rad[:-1]
+    eps = 1e-9
+    held = np.zeros(alpha.shape, dtype=bool)
+    if lo > own_lo:
+        held |= (alpha <= lo + eps) & (cmd < lo - eps)
+    if hi < own_hi:
+        held |= (alpha >= hi - eps) & (cmd > hi + eps)
+    return float(np.count_nonzero(held) * (log.time_s[1] - log.time_s[0]))
