@@ -157,6 +157,42 @@ def test_yaml_alias_bombs_duplicate_keys_and_fractional_midpoints_are_refused(tm
     assert runner.invoke(app, ["import-togt", str(tmp_path / "ok.yaml")]).exit_code == 0
 
 
+RECT = "g1: {type: RectanglePrisma, position: [2.0, 0.0, 1.0], rpy: [0, 0, 0], width: 1, height: 1"
+
+
+def test_no_togt_field_is_dropped_or_cut_silently(tmp_path):
+    """Every TOGT value the import would drop or change is refused, naming the field and value."""
+    ball = "g1: {type: SingleBall, position: [2.0, 0.0, 1.0], radius: 0.5}"
+    cases = {
+        "midpoints 2.7 on a flat gate": (RECT + ", midpoints: 2.7}", "midpoints: expected a whole number", "2.7"),
+        "midpoints 2 on a flat gate": (RECT + ", midpoints: 2}", "has none", "midpoints = 2"),
+        "midpoints on a 1 mm gate": (RECT + ", length: 0.001, midpoints: 1}", "length = 0.001 m", "midpoints"),
+        "a ball's length": (ball[:-1] + ", length: 2.0}", "length is not a SingleBall field", "radius"),
+        "a ball's rpy": (ball[:-1] + ", rpy: [0, 90, 0]}", "rpy is not a SingleBall field", "margin"),
+        "a triangle's marginW": (RECT.replace("Rectangle", "Triangle") + ", marginW: 0.2}", "marginW", "Triangle"),
+        "a negative margin": (ball[:-1] + ", margin: -0.4}", "margin = -0.4", ">= 0"),
+        "a margin past the size": (RECT + ", marginW: 1.5}", "width - marginW = -0.5 m", "no opening"),
+        "a list as name": (ball[:-1] + ", name: [a, b]}", ".name", "['a', 'b']"),
+        "a long name": (ball[:-1] + ", name: " + "n" * 61 + "}", "at most 60 characters", "nnnn"),
+        "stationary as text": (ball[:-1] + ", stationary: maybe}", "stationary", "'maybe'"),
+        "a start's jerk": (ball, "initState.jer", "zero jerk"),
+    }
+    for what, (gate, *messages) in cases.items():
+        text = TOGT.replace(ball, gate)
+        if what == "a start's jerk":
+            text = text.replace(
+                "initState: {pos: [0.0, 0.0, 1.0]}", "initState: {pos: [0.0, 0.0, 1.0], jer: [0, 1, 0]}"
+            )
+        f = tmp_path / "race.yaml"
+        f.write_text(text)
+        res = runner.invoke(app, ["import-togt", str(f)])
+        assert res.exit_code == 2 and all(m in res.output for m in messages), (what, res.output)
+        assert "Traceback" not in res.output
+    ok = TOGT.replace(ball, RECT + ", length: 0.0, midpoints: 0, stationary: true}")  # TOGT's own flat gates
+    (tmp_path / "ok.yaml").write_text(ok.replace("{pos: [0.0, 0.0, 1.0]}", "{pos: [0.0, 0.0, 1.0], jer: [0, 0, 0]}"))
+    assert runner.invoke(app, ["import-togt", str(tmp_path / "ok.yaml")]).exit_code == 0
+
+
 def test_encodings_are_named_and_a_utf8_bom_is_accepted(tmp_path):
     text = 'base = "morphing"\nname = "caf\u00e9"\n'
     cases = {

@@ -1,7 +1,7 @@
 """TOGT-Planner race files (YAML) to morphquad scenarios.
 
-A TOGT race file holds ``initState`` / ``endState`` (``pos``, ``vel``, ``acc``; the rest is
-ignored), ``orders`` (the gate names in flight order) and one table per gate with a ``type``:
+A TOGT race file holds ``initState`` / ``endState`` (``pos``, ``vel``, ``acc`` are imported),
+``orders`` (the gate names in flight order) and one table per gate with a ``type``:
 
 =================  ==============================================  ===================================
 TOGT type          TOGT fields                                     morphquad waypoint
@@ -16,8 +16,14 @@ HexagonPrisma      position, rpy, side, margin                     hexagon, side
 TOGT subtracts its margins from the sizes (that is how its shapes compute their vertices), so the
 import bakes them in and writes ``margin_m = 0``: the opening is exactly the one TOGT plans
 through.  ``length`` and ``midpoints`` become ``length_m`` / ``midpoints`` (a tunnel; TOGT enters at
-``+length/2`` along the normal, as morphquad does when the track comes from that side).  ``rpy``
-uses the same convention (:mod:`morphquad.scenarios.geometry`).
+``+length/2`` along the normal, as morphquad does when the track comes from that side); a
+``length`` of at most 1 mm is a flat gate, as in TOGT, and ``midpoints`` on a flat gate are refused.
+``rpy`` uses the same convention (:mod:`morphquad.scenarios.geometry`).
+
+Nothing is dropped or cut silently: a field the gate's type does not use, a negative size or
+margin, a margin that leaves no opening, a name that is not a text of at most 60 characters, or a
+non-zero ``jer`` / ``omg`` / ``bodyrate`` in a state (morphquad imports ``pos``, ``vel``, ``acc``;
+``rot``, ``euler``, ``cthrustmass`` and ``thrust`` follow from them) is refused, naming it.
 
 TOGT treats the vehicle as a point: a ball bounds its centre and a gate is passed by the centre.
 morphquad reads a ball as the hole the whole frame passes and checks the frame in every gate;
@@ -56,6 +62,18 @@ _GATE_KEYS = {
     "midpoints",
     "stationary",
 }
+_COMMON_KEYS = {"type", "name", "position", "stationary"}
+_PRISM = {"rpy", "length", "midpoints"}
+_TYPE_KEYS = {
+    "ball": {"radius", "margin"},
+    "triangle": {"width", "height", "margin"} | _PRISM,
+    "rectangle": {"width", "height", "marginW", "marginH"} | _PRISM,
+    "pentagon": {"radius", "margin"} | _PRISM,
+    "hexagon": {"side", "margin"} | _PRISM,
+}
+_AT_REST_KEYS = {"jer", "omg", "bodyrate"}
+_TUNNEL_M = 1e-3  # TOGT's own threshold: a shorter length is a flat gate
+_NAME_MAX = 60  # the waypoint's name is "ORDER (NAME)", at most 100 characters
 
 
 def _num(where: str, v: Any) -> float:
@@ -81,7 +99,26 @@ def _state(src: str, name: str, d: Any) -> dict:
         out["velocity"] = _vec(f"{src}: {name}.vel", d["vel"])
     if "acc" in d:
         out["acceleration"] = _vec(f"{src}: {name}.acc", d["acc"])
+    for key in _AT_REST_KEYS.intersection(d):  # not imported: refused unless they say "at rest"
+        if any(x != 0.0 for x in _vec(f"{src}: {name}.{key}", d[key])):
+            raise InputFileError(
+                f"{src}: {name}.{key} = {d[key]!r}: morphquad starts and ends with zero jerk and body rate "
+                "(only pos, vel and acc are imported); set it to [0, 0, 0]"
+            )
     return out
+
+
+def _midpoints(where: str, g: dict, length: float) -> int:
+    """The gate's ``midpoints``: a whole number in [0, 20], non-zero only in a tunnel."""
+    mid = g.get("midpoints", 0)
+    if isinstance(mid, bool) or not isinstance(mid, int) or not 0 <= mid <= 20:
+        raise InputFileError(f"{where}.midpoints: expected a whole number in [0, 20], got {mid!r}")
+    if mid and length <= _TUNNEL_M:
+        raise InputFileError(
+            f"{where}.midpoints = {mid}: midpoints belong to a tunnel, and this gate has none "
+            f"(length = {length:g} m; a tunnel needs length > {_TUNNEL_M:g} m)"
+        )
+    return mid
 
 
 def _gate(src: str, order: str, g: Any) -> dict:
@@ -95,34 +132,54 @@ def _gate(src: str, order: str, g: Any) -> dict:
     if kind not in TOGT_TYPES:
         raise InputFileError(f"{where}: type {kind!r} is not one of {', '.join(TOGT_TYPES)}")
     shape = TOGT_TYPES[kind]
+    unused = set(g) - _COMMON_KEYS - _TYPE_KEYS[shape]
+    if unused:  # TOGT itself ignores them: a value that would be dropped is refused, not lost
+        raise InputFileError(
+            f"{where}: {', '.join(sorted(unused))} {'is' if len(unused) == 1 else 'are'} not a {kind} field "
+            f"(a {kind} has {', '.join(sorted(_TYPE_KEYS[shape]))})"
+        )
+    if not isinstance(g.get("stationary", True), bool):
+        raise InputFileError(f"{where}.stationary: expected true or false, got {g['stationary']!r}")
 
     def f(key: str, default: float | None = None) -> float:
         if key not in g:
             if default is None:
                 raise InputFileError(f"{where}: a {kind} needs '{key}'")
             return default
-        return _num(f"{where}.{key}", g[key])
+        v = _num(f"{where}.{key}", g[key])
+        if v < 0:
+            raise InputFileError(f"{where}.{key} = {v:g}: must be >= 0")
+        return v
+
+    def opening(key: str, margin: str) -> float:
+        size = f(key) - f(margin, 0.0)
+        if size <= 0:
+            raise InputFileError(f"{where}: {key} - {margin} = {size:g} m leaves no opening")
+        return size
 
     pos = _vec(f"{where}.position", g.get("position"))
-    name = str(g.get("name", ""))[:60]
+    name = g.get("name", "")
+    if not isinstance(name, str) or len(name) > _NAME_MAX:
+        raise InputFileError(f"{where}.name: expected a text of at most {_NAME_MAX} characters, got {name!r:.80}")
     label = f"{order} ({name})" if name else order
     if shape == "ball":
-        return {"name": label, "center": pos, "radius": f("radius") - 0.5 * f("margin", 0.0)}
+        radius = f("radius") - 0.5 * f("margin", 0.0)
+        if radius <= 0:
+            raise InputFileError(f"{where}: radius - margin / 2 = {radius:g} m leaves no opening")
+        return {"name": label, "center": pos, "radius": radius}
     w: dict[str, Any] = {"name": label, "shape": shape, "position": pos, "rpy_deg": _vec(f"{where}.rpy", g.get("rpy"))}
     if shape == "rectangle":
-        w["width_m"], w["height_m"] = f("width") - f("marginW", 0.0), f("height") - f("marginH", 0.0)
+        w["width_m"], w["height_m"] = opening("width", "marginW"), opening("height", "marginH")
     elif shape == "triangle":
-        w["width_m"], w["height_m"] = f("width") - f("margin", 0.0), f("height") - f("margin", 0.0)
+        w["width_m"], w["height_m"] = opening("width", "margin"), opening("height", "margin")
     elif shape == "pentagon":
-        w["radius_m"] = f("radius") - f("margin", 0.0)
+        w["radius_m"] = opening("radius", "margin")
     else:
-        w["side_m"] = f("side") - f("margin", 0.0)
+        w["side_m"] = opening("side", "margin")
     length = f("length", 0.0)
-    if length > 1e-3:  # TOGT's own threshold for a tunnel
+    mid = _midpoints(where, g, length)
+    if length > _TUNNEL_M:
         w["length_m"] = length
-        mid = g.get("midpoints", 0)
-        if isinstance(mid, bool) or not isinstance(mid, int) or not 0 <= mid <= 20:
-            raise InputFileError(f"{where}.midpoints: expected a whole number in [0, 20], got {mid!r}")
         w["midpoints"] = mid
     return w
 
