@@ -124,6 +124,12 @@ def test_full_vehicle_file_without_base(cpc):
         ("mass_kg = 1e300", "mass_kg", "less than or equal to 10000"),
         ("mass_kg = 5.0", "rotor_speed_max_radps", "cannot hover: the four rotors give"),
         ("thrust_coeff_n_per_radps2 = 1e-2", "rotor_speed_min_radps", "more than the weight"),
+        ("drag_coeff_per_s = 1e300", "drag_coeff_per_s", "less than or equal to 10 (got 1e+300)"),
+        ("drag_quadratic_per_m = 10.5", "drag_quadratic_per_m", "less than or equal to 10 (got 10.5)"),
+        ("rotor_inertia_kgm2 = 1e300", "rotor_inertia_kgm2", "less than or equal to 1 (got 1e+300)"),
+        ("motor_time_constant_s = 3.0", "motor_time_constant_s", "less than or equal to 0.5 (got 3.0)"),
+        ("translational_lift_n_per_mps2 = 1e300", "translational_lift_n_per_mps2", "at most 8.338 N/(m/s)^2"),
+        ("translational_lift_n_per_mps2 = 9.0", "translational_lift_n_per_mps2", "exceed the weight"),
     ],
 )
 def test_overflowing_or_degenerate_parameters_name_the_cause(tmp_path, line, field, words):
@@ -135,3 +141,14 @@ def test_overflowing_or_degenerate_parameters_name_the_cause(tmp_path, line, fie
     with pytest.raises(InputFileError) as err:
         load_vehicle(f)
     assert field in str(err.value) and words in str(err.value)
+
+
+def test_aero_and_motor_parameters_at_their_limits_load(tmp_path):
+    """The bounds are physical and generous: a vehicle at every one of them is still a vehicle."""
+    from morphquad.model.vehicle_file import load_vehicle
+
+    f = tmp_path / "v.toml"
+    limits = "drag_coeff_per_s = 10.0\ndrag_quadratic_per_m = 10.0\nrotor_inertia_kgm2 = 1.0\n"
+    f.write_text(f'base = "morphing"\n{limits}motor_time_constant_s = 0.5\ntranslational_lift_n_per_mps2 = 8.3\n')
+    v = load_vehicle(f)
+    assert v.drag_coeff_per_s == 10.0 and v.translational_lift_n_per_mps2 == 8.3

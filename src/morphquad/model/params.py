@@ -131,12 +131,21 @@ class VehicleParams:
     # le: no motor comes near 1e5 rad/s (~1e6 rpm); beyond it k_T w^2 can overflow
     rotor_speed_min_radps: float = param("rad/s", "smallest rotor speed", ge=0, le=1e5)
     rotor_speed_max_radps: float = param("rad/s", "largest rotor speed", gt=0, le=1e5)
-    motor_time_constant_s: float = param("s", "first-order motor lag (0: instantaneous)", default=0.02, ge=0)
-    rotor_inertia_kgm2: float = param("kg m^2", "rotor + propeller inertia (gyroscopic term)", default=0.0, ge=0)
-    drag_coeff_per_s: float = param("1/s", "isotropic linear drag -c v", default=0.0, ge=0)
-    drag_quadratic_per_m: float = param("1/m", "isotropic quadratic drag -c |v| v", default=0.0, ge=0)
+    # physical upper bounds, generous: a multirotor's motor lag is 10-100 ms, its rotor inertia
+    # 1e-6..1e-2 kg m^2, its linear drag 0.05-1 1/s, its quadratic drag 0.01-0.5 1/m; translational
+    # lift is bounded by the weight in validate()
+    motor_time_constant_s: float = param(
+        "s", "first-order motor lag (0: instantaneous; at most 0.5)", default=0.02, ge=0, le=0.5
+    )
+    rotor_inertia_kgm2: float = param(
+        "kg m^2", "rotor + propeller inertia (gyroscopic term; at most 1)", default=0.0, ge=0, le=1.0
+    )
+    drag_coeff_per_s: float = param("1/s", "isotropic linear drag -c v (at most 10)", default=0.0, ge=0, le=10.0)
+    drag_quadratic_per_m: float = param(
+        "1/m", "isotropic quadratic drag -c |v| v (at most 10)", default=0.0, ge=0, le=10.0
+    )
     translational_lift_n_per_mps2: float = param(
-        "N/(m/s)^2", "translational lift k |v_perp|^2 along body z", default=0.0, ge=0
+        "N/(m/s)^2", "translational lift k |v_perp|^2 along body z (at 1 m/s at most the weight)", default=0.0, ge=0
     )
     frame_margin_m: float = param("m", "frame radius beyond the arm length (propellers, guards)", default=0.0, ge=0)
     frame_thickness_m: float = param("m", "rotor-plane thickness of the frame (maps)", default=0.0, ge=0, le=1)
@@ -175,6 +184,14 @@ class VehicleParams:
                 f"{self.weight_n:.4g} N (hover needs {hover:.4g} rad/s, the range is "
                 f"[{self.rotor_speed_min_radps:.4g}, {self.rotor_speed_max_radps:.4g}] rad/s); check mass_kg, "
                 "thrust_coeff_n_per_radps2 and the rotor speeds",
+            )
+        lift_max = self.weight_n  # N/(m/s)^2: the lift at 1 m/s may not exceed the weight
+        if self.translational_lift_n_per_mps2 > lift_max:
+            raise VehicleParamsError(
+                "translational_lift_n_per_mps2",
+                f"must be at most {lift_max:.4g} N/(m/s)^2 (the weight over 1 (m/s)^2: at 1 m/s the lift would "
+                f"exceed the weight; RotorPy's 0.5 kg Hummingbird has 0.0136), "
+                f"got {self.translational_lift_n_per_mps2:.4g}",
             )
         if self.arm is not None:
             self.arm.validate("arm")
