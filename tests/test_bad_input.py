@@ -214,6 +214,26 @@ def test_encodings_are_named_and_a_utf8_bom_is_accepted(tmp_path):
             assert message in res.output, (what, res.output)
 
 
+def test_a_doubled_or_stray_byte_order_mark_is_named_with_its_file(tmp_path):
+    """A doubled UTF-8 BOM (a parser's "invalid statement at line 1, column 1") and a BOM inside
+    the text (two files joined) are named, with the file, in every kind of file users give."""
+    bom = b"\xef\xbb\xbf"
+    vehicle = b'base = "morphing"\nmass_kg = 1.0\n'
+    cases = [
+        ("v.toml", bom + bom + vehicle, ["vehicle", "show"], "starts with two UTF-8 byte-order marks"),
+        ("v2.toml", bom + b'base = "morphing"\n' + bom + b"mass_kg = 1.0\n", ["vehicle", "show"], "line 2, column 1"),
+        ("race.yaml", bom + bom + TOGT.encode(), ["import-togt"], "two UTF-8 byte-order marks"),
+        ("s.toml", bom + bom + SCENARIO.format(name="a", vehicle="morphing", gate="g").encode(), ["plan"], "two"),
+        ("log.csv", bom + bom + b"t,servo_angle,arm_length\n0,0,0.2\n", ["identify", "arm"], "byte-order marks"),
+    ]
+    for name, raw, argv, message in cases:
+        f = tmp_path / name
+        f.write_bytes(raw)
+        res = runner.invoke(app, [*argv, str(f)])
+        assert res.exit_code == 2 and message in res.output and name in res.output, (name, res.output)
+        assert "Invalid statement" not in res.output and f.read_bytes() == raw
+
+
 def test_a_path_too_long_is_named(tmp_path):
     long = str(tmp_path / ("n" * 300) / "s.toml")
     for args in (["plan", long], ["vehicle", "show", long], ["track", str(tmp_path / ("n" * 300))], ["sweep", long]):

@@ -3,7 +3,9 @@ what every reader must refuse before a parser or a schema sees the content.
 
 * Text: UTF-8, with or without a UTF-8 byte-order mark (accepted and dropped).  A UTF-16/32 file
   (its byte-order mark), a binary file (NUL bytes) or another encoding (Latin-1, say) is refused,
-  naming the encoding problem and the byte offset.  At most :data:`MAX_TEXT_BYTES` are read.
+  naming the encoding problem and the byte offset; so is a second byte-order mark (doubled at the
+  start, or inside the text, with its line and column), which a parser would report as a bad
+  first statement.  At most :data:`MAX_TEXT_BYTES` are read.
 * Structure: TOML, JSON and YAML are parsed with nesting capped at :data:`MAX_DEPTH` levels (a
   file nested a few hundred deep is refused, named, instead of exhausting the stack); duplicate
   keys are refused in all three; YAML anchors and aliases are refused (an alias bomb expands
@@ -65,7 +67,8 @@ def is_dir(path: str | Path) -> bool:
 
 
 def decode_text(raw: bytes, source: str) -> str:
-    """UTF-8 text of ``raw`` (a UTF-8 byte-order mark dropped), or a named refusal."""
+    """UTF-8 text of ``raw`` (a UTF-8 byte-order mark dropped), or a named refusal (another
+    encoding, binary, or a second byte-order mark: doubled at the start, or inside the text)."""
     for bom, name in _BOMS:
         if raw.startswith(bom):
             raise InputFileError(
@@ -79,12 +82,26 @@ def decode_text(raw: bytes, source: str) -> str:
             f"{source}: is not a text file (a NUL byte at offset {nul}: binary, or UTF-16 without a byte-order mark)"
         )
     try:
-        return raw.decode("utf-8")
+        text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise InputFileError(
             f"{source}: is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start} cannot be decoded; "
             "Latin-1 or another encoding?): save it as UTF-8"
         ) from None
+    stray = text.find("\ufeff")
+    if stray == 0:
+        raise InputFileError(
+            f"{source}: starts with two UTF-8 byte-order marks (bytes EF BB BF EF BB BF; an editor or tool added "
+            "one twice): save it as UTF-8 with at most one"
+        )
+    if stray > 0:
+        line = text.count("\n", 0, stray) + 1
+        column = stray - (text.rfind("\n", 0, stray) + 1) + 1
+        raise InputFileError(
+            f"{source}: line {line}, column {column}: a byte-order mark (U+FEFF, bytes EF BB BF) inside the text "
+            "(files joined together?): remove it"
+        )
+    return text
 
 
 def read_text(path: str | Path, *, max_bytes: int = MAX_TEXT_BYTES) -> str:
