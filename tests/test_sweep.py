@@ -109,13 +109,30 @@ def test_sweep_runs_on_dask_resumes_and_keeps_failures_as_rows(tmp_path):
     # a rerun resumes: nothing runs again, the results are the same rows
     r = CliRunner().invoke(app, ["sweep", str(f), "--out", str(out), "--json"])
     assert r.exit_code == 0 and json.loads(r.output)["ran"] == 0 and json.loads(r.output)["skipped"] == 4
-    # a torn part (a crash mid-write of an older version) is run again, nothing duplicated
+    # every part is in the folder's manifest: the sweep can prove it wrote them
+    from morphquad.outputs import read_manifest
+
+    manifest = read_manifest(out)
+    assert manifest is not None
+    assert sorted(p.name for p in (out / "parts").glob("*.parquet")) == sorted(
+        rel.split("/")[1] for rel in manifest if rel.startswith("parts/")
+    )
+    # a part changed since (torn, edited, replaced) is not morphquad's any more: refused before
+    # any work, named, kept; moved away, its case runs again, nothing duplicated
     part = next((out / "parts").glob("*.parquet"))
     part.write_bytes(b"PAR1 torn")
     assert part.stem not in finished_ids(out / "parts")
     r = CliRunner().invoke(app, ["sweep", str(f), "--out", str(out), "--workers", "1", "--json"])
+    assert r.exit_code == 2 and f"parts/{part.name}" in r.output and "did not write" in r.output, r.output
+    assert part.read_bytes() == b"PAR1 torn"
+    part.rename(tmp_path / "torn.parquet")
+    # a file of the user's in parts/ (even a Parquet one) is neither read as a result nor touched
+    mine = out / "parts" / "mine.parquet"
+    mine.write_bytes((tmp_path / "torn.parquet").read_bytes())
+    r = CliRunner().invoke(app, ["sweep", str(f), "--out", str(out), "--workers", "1", "--json"])
     assert r.exit_code == 0 and json.loads(r.output)["ran"] == 1
-    assert len(read_results(out / "results.parquet")[0]) == 4
+    assert len(read_results(out / "results.parquet")[0]) == 4 and mine.read_bytes() == b"PAR1 torn"
+    assert "parts/mine.parquet" not in (read_manifest(out) or {}) and f"parts/{part.name}" in (read_manifest(out) or {})
     # another sweep into the same folder is refused
     f2 = tmp_path / "s2.toml"
     f2.write_text(TINY.replace("tiny", "other"))
@@ -310,3 +327,24 @@ def test_property_the_count_is_the_number_of_cases_and_caps_before_building(size
     elif n <= 20_000:
         spec = parse_sweep(text, "s.toml")
         assert spec.file.count() == n == len(spec.cases())
+
+
+def test_parts_without_a_manifest_entry_are_the_users(tmp_path):
+    """A part a user copied in (or one from a sweep that did not record it) is not taken as a
+    finished case and not overwritten: the sweep refuses before any work, naming it."""
+    from morphquad.outputs import record_files
+    from morphquad.sweep.runner import validate_cases
+
+    f = tmp_path / "s.toml"
+    f.write_text(TINY)
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "sweep.toml").write_text(TINY)
+    record_files(out, [out / "sweep.toml"])  # this sweep's folder, as a run that stopped early leaves it
+    case = validate_cases(load_sweep(str(f)))[0]
+    theirs = out / "parts" / f"{case.case_id}.parquet"
+    theirs.parent.mkdir()
+    theirs.write_bytes(b"the user's own results")
+    r = CliRunner().invoke(app, ["sweep", str(f), "--out", str(out), "--workers", "1"])
+    assert r.exit_code == 2 and f"parts/{theirs.name}" in r.output, r.output
+    assert theirs.read_bytes() == b"the user's own results" and not (out / "results.parquet").exists()

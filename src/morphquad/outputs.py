@@ -32,6 +32,7 @@ import shutil
 import signal
 import stat
 import threading
+import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -447,16 +448,55 @@ class OutputDir:
         _fsync_dir(target)
 
 
+class Ledger:
+    """The manifest of a folder written file by file (a sweep's: one part per finished case, each
+    written atomically): its entries that still verify, the files written since added as they
+    are written, the manifest rewritten at most every ``every_s`` seconds and at :meth:`flush`
+    (with SIGINT, SIGTERM and SIGHUP deferred, so it is never torn).
+
+    Raises
+    ------
+    OutputError
+        The folder's manifest is damaged (:func:`read_manifest`).
+    """
+
+    def __init__(self, folder: Path, every_s: float = 1.0):
+        self.folder = Path(folder)
+        self.every_s = every_s
+        old = read_manifest(self.folder) or {}
+        self.files = {rel: rec for rel, rec in old.items() if is_verified(self.folder / rel, rec)}
+        self._dirty = False
+        self._last = time.monotonic()
+
+    def ours(self, rel: str) -> bool:
+        """True when ``rel`` (relative, ``/``-joined) is a file morphquad wrote here, unchanged."""
+        return rel in self.files
+
+    def add(self, paths: Iterable[Path]) -> None:
+        """Record the files ``paths`` (inside the folder, just written by morphquad)."""
+        root = self.folder.resolve()
+        for p in paths:
+            rel = Path(p).resolve().relative_to(root).as_posix()
+            self.files[rel] = _record(self.folder / rel)
+            self._dirty = True
+        if self._dirty and time.monotonic() - self._last >= self.every_s:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the manifest now (if anything was added since the last write)."""
+        if self._dirty:
+            with deferred_signals():
+                _write_manifest(self.folder, self.files)
+            self._dirty = False
+        self._last = time.monotonic()
+
+
 def record_files(folder: Path, paths: Iterable[Path]) -> None:
     """Add the files ``paths`` (inside ``folder``, just written by morphquad) to the folder's
-    manifest, keeping its other entries that still verify (for folders written file by file, such
-    as a sweep's)."""
-    old = read_manifest(folder) or {}
-    files = {rel: rec for rel, rec in old.items() if is_verified(folder / rel, rec)}
-    for p in paths:
-        rel = Path(p).resolve().relative_to(folder.resolve()).as_posix()
-        files[rel] = _record(folder / rel)
-    _write_manifest(folder, files)
+    manifest, keeping its other entries that still verify."""
+    ledger = Ledger(folder)
+    ledger.add(paths)
+    ledger.flush()
 
 
 def _remove_empty_parents(root: Path, rel: str) -> None:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -71,12 +71,16 @@ def write_part(parts_dir: Path, row: dict[str, Any]) -> Path:
     return write_table(parts_dir / f"{row['case_id']}.parquet", [row])
 
 
-def finished_ids(parts_dir: Path) -> set[str]:
-    """Case ids with a readable part (a damaged part is ignored, so its case runs again)."""
+def finished_ids(parts_dir: Path, recorded: Callable[[str], bool] | None = None) -> set[str]:
+    """Case ids with a readable part (a damaged part is ignored, so its case runs again); with
+    ``recorded`` (``parts/NAME`` -> bool: in the folder's manifest, unchanged), only the parts
+    morphquad wrote count."""
     import pyarrow.parquet as pq
 
     out = set()
     for p in parts_dir.glob("*.parquet"):
+        if recorded is not None and not recorded(f"{parts_dir.name}/{p.name}"):
+            continue
         try:
             pq.read_metadata(p)
         except Exception:

@@ -176,6 +176,22 @@ def prepare_folder(out: Path, spec: SweepSpec, option: str = "--out") -> Path:
     return target
 
 
+def _refuse_foreign_parts(shown: Path, parts: Path, cases: list, ledger) -> None:
+    """Refuse (before any work) a sweep whose case would overwrite a part morphquad cannot
+    prove it wrote: not in the folder's manifest, or changed since."""
+    theirs = []
+    for c in cases:
+        rel = f"{parts.name}/{c.case_id}.parquet"
+        if os.path.lexists(parts / f"{c.case_id}.parquet") and not ledger.ours(rel):
+            theirs.append(rel)
+    if theirs:
+        raise SweepFolderError(
+            f"--out {shown}: would overwrite {', '.join(theirs[:3])}{', ...' if len(theirs) > 3 else ''}, which "
+            "morphquad did not write (a sweep's parts are in the folder's manifest; this one is not, or it was "
+            "edited since): move it away or choose another folder"
+        )
+
+
 def validate_cases(spec: SweepSpec, on_progress: Callable[[int, int], None] | None = None) -> list:
     """Every case of ``spec``, each checked before any work starts so that a bad value is refused,
     named.  A case is built from its parts (scenario, vehicle, planner options, flight), each part
@@ -245,7 +261,7 @@ def run_sweep(
         A bad case (before any work), or ``out_dir`` holds another sweep.
     """
     from morphquad.io_utils import atomic_write_text
-    from morphquad.outputs import record_files
+    from morphquad.outputs import Ledger
     from morphquad.provenance import provenance
     from morphquad.sweep.results import finished_ids, read_parts, write_part, write_summary, write_table
 
@@ -254,16 +270,23 @@ def run_sweep(
         probe_scheduler(scheduler)
     out = prepare_folder(Path(out_dir), spec)
     cases = validate_cases(spec, on_validate)
+    ledger = Ledger(out)  # every part goes into the manifest as it is written
     parts = out / "parts"
+    _refuse_foreign_parts(Path(out_dir), parts, cases, ledger)
     parts.mkdir(parents=True, exist_ok=True)
-    record_files(out, [atomic_write_text(out / "sweep.toml", spec.text)])
-    done = finished_ids(parts)
+    ledger.add([atomic_write_text(out / "sweep.toml", spec.text)])
+    done = finished_ids(parts, ledger.ours)
     todo = [c for c in cases if c.case_id not in done]
     if on_start is not None:
         on_start(len(cases), len(todo))
     n_workers = 0
-    if todo:
-        n_workers = _run_on_dask(todo, parts, workers, scheduler, on_case, write_part)
+    try:
+        if todo:
+            n_workers = _run_on_dask(
+                todo, parts, workers, scheduler, on_case, lambda d, row: ledger.add([write_part(d, row)])
+            )
+    finally:  # interrupted too: the parts written so far are recorded, so a rerun resumes from them
+        ledger.flush()
     rows = read_parts(parts, [c.case_id for c in cases])
     statuses: dict[str, int] = {}
     for r in rows:
@@ -277,7 +300,8 @@ def run_sweep(
     }
     results = write_table(out / "results.parquet", rows, meta)
     paths = write_summary(out, spec.name, rows, spec.varied)
-    record_files(out, [results, *paths])
+    ledger.add([results, *paths])
+    ledger.flush()
     return SweepRun(
         cases=len(cases),
         skipped=len(cases) - len(todo),
