@@ -198,7 +198,7 @@ def main() -> None:
     root.mkdir(parents=True, exist_ok=True)
     cache = os.environ.get("NUMBA_CACHE_DIR") or str(Path.home() / ".cache" / "morphquad-bad-input")
     fixture = root / "fixture"
-    if not (fixture / "plan.npz").is_file():
+    if not args.list and not (fixture / "plan.npz").is_file():
         subprocess.run(
             [
                 sys.executable,
@@ -226,6 +226,8 @@ def main() -> None:
         for c in cases:
             print(f"{c.kind:16s} {c.name}")
         print(f"{len(cases)} cases")
+        if not args.keep:
+            shutil.rmtree(root, ignore_errors=True)
         return
     port, close = _silent_listener()
     rows = []

@@ -990,7 +990,9 @@ def catalogue(fixtures: dict[str, Path]) -> list[Case]:
     for flags in (["--seed", "-1"], ["--disturbance", "nan"], ["--max-tilt", "1000"], ["--disturbance", "1e9"]):
         add(Case(k, f"track {' '.join(flags)}", ["track", "paper-fig2-a", *flags]))
     add(Case(k, "sweep --workers 0", ["sweep", "arm-range", "--out", "o", "--workers", "0"]))
-    return cases
+    from bad_input_more import more_cases
+
+    return cases + more_cases(fixtures)
 
 
 def _npz(src: Path, **arrays) -> Callable[[Path], None]:

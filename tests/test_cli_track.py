@@ -174,3 +174,8 @@ def test_a_real_time_flight_starts_from_the_plant_vehicles_arm(fig2a_one_shot):
         assert s0.servo_angle_rad == pytest.approx(servo)  # held there by its own servo
         assert _vehicle(plan, FlightOptions(), plant, 1.0).x[17] == pytest.approx(arm)
     assert initial_state_for(plan, fopts).arm_length_m > 0.19  # the plan's own vehicle: the plan's arm
+
+
+def test_fly_plant_vehicle_needs_the_simulated_vehicle():
+    r = CliRunner().invoke(app, ["fly", "paper-fig2-a", "--plant-vehicle", "cpc"])
+    assert r.exit_code == 2 and "--plant-vehicle is the simulated vehicle: it needs --sim-vehicle" in r.output

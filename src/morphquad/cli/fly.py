@@ -161,6 +161,9 @@ def fly(
         False, "--lockstep", help="with --sim-vehicle: the same messages on simulated time, in one process (repeatable)"
     ),
     vehicle: str = typer.Option(None, "--vehicle", help="the controller's vehicle: preset name or vehicle file"),
+    plant_vehicle: str = typer.Option(
+        None, "--plant-vehicle", help="--sim-vehicle: the simulated vehicle if it differs from the controller's"
+    ),
     sensors: Sensors = typer.Option(Sensors.mocap, "--sensors", help="the estimator's sensor model: mocap or onboard"),
     controller: Controller = typer.Option(Controller.improved, "--controller", help="improved or paper"),
     max_tilt: float = typer.Option(
@@ -218,6 +221,7 @@ def fly(
     )
     check(sim_vehicle or not faulty, "--drop/--reorder/--delay/--jitter/--silent-after are injected by --sim-vehicle")
     check(sim_vehicle or not move_gate, "--move-gate is announced by --sim-vehicle")
+    check(sim_vehicle or plant_vehicle is None, "--plant-vehicle is the simulated vehicle: it needs --sim-vehicle")
     moves = [parse_move(text) for text in move_gate]
     faults = _faults(drop, reorder, delay, jitter, silent_after, pose_silent_after)
     copts = controller_options(controller.value, max_tilt)
@@ -235,6 +239,7 @@ def fly(
     from morphquad.flight.run import FlightOptions
     from morphquad.model.vehicle_file import load_vehicle
 
+    plant_v = load_vehicle(plant_vehicle) if plant_vehicle else None
     fopts = FlightOptions(controller=copts, sensors=sensors.value, seed=seed, disturbance_mps2=disturbance)
     with Progress(enabled=not json_out) as progress:
         first_run_notice(progress)
@@ -269,6 +274,7 @@ def fly(
             lockstep=lockstep,
             endpoint=both,
             scenario=scenario,
+            plant_vehicle=plant_v,
         )
         mark_warm()
         summary = _summary(rf, scenario)
