@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -141,6 +141,8 @@ class GcopterRun:
     position_m: np.ndarray
     quaternion_wxyz: np.ndarray
     raw: dict
+    thrust_n: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    body_rate_radps: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
     @classmethod
     def from_line(cls, line: str) -> GcopterRun:
@@ -156,7 +158,20 @@ class GcopterRun:
             position_m=np.asarray(d.get("pos_m", []), float).reshape(-1, 3),
             quaternion_wxyz=np.asarray(d.get("quat_wxyz", []), float).reshape(-1, 4),
             raw={k: v for k, v in d.items() if k not in SAMPLE_KEYS},
+            thrust_n=np.asarray(d.get("thrust_n", []), float),
+            body_rate_radps=np.asarray(d.get("body_rate_radps", []), float).reshape(-1, 3),
         )
+
+    def rotor_thrusts_n(self, vehicle, arm_length_m: float) -> np.ndarray:
+        """Per-rotor thrusts our vehicle needs to fly these samples, (T, 4), N: GCOPTER's collective
+        thrust and the body torque ``J w' + w x J w`` of its body rates (``w'`` by finite
+        differences; rotor gyroscopics left out), allocated at ``arm_length_m`` (eq. 2)."""
+        from morphquad.model.allocation import rotor_thrusts_from_wrench
+
+        w = self.body_rate_radps
+        inertia = np.asarray(vehicle.inertia_base_kgm2) + np.asarray(vehicle.inertia_arm_kg) * arm_length_m**2
+        torque = np.gradient(w, self.time_s, axis=0) * inertia + np.cross(w, w * inertia)
+        return rotor_thrusts_from_wrench(vehicle, self.thrust_n, torque, np.full(self.thrust_n.shape, arm_length_m))
 
     @property
     def body_z(self) -> np.ndarray:

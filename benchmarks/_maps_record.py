@@ -97,6 +97,15 @@ def kind_summary(rows: list[dict], kind: str, mode: str = "plan") -> dict:
         if _ok(r, "gcopter") and "max_tilt_rad" in r["gcopter"]
     ]
     out["gcopter_tilt_over_deg"] = max(over) if over else None
+    # GCOPTER's limits are soft: its trajectory against our vehicle's hard ones (rotor range, tilt)
+    outside = [r for r in rs if _ok(r, "gcopter") and r["gcopter"].get("outside_limits_s", 0.0) > 0.0]
+    measured = any("outside_limits_s" in r.get("gcopter", {}) for r in rs)
+    out["gcopter_outside_limits"] = len(outside) if measured else None
+    out["gcopter_faster_outside_limits"] = (
+        sum(1 for r in outside if _ok(r, "rigid") and r["gcopter"]["lap_s"] < r["rigid"]["lap_s"])
+        if out["gcopter_outside_limits"] is not None
+        else None
+    )
     out["ours_collide_where_gcopter_fails_check"] = sum(
         1
         for r in rs
@@ -202,10 +211,15 @@ def _kind_tables(run: Run, summ: list[dict], note: str, gcopter: bool) -> None:
             col("gcopter_inside_radius", "GCOPTER closer than its radius"),
             col("gcopter_frame_collisions", "GCOPTER frame collisions"),
             col("gcopter_tilt_over_deg", "GCOPTER's worst tilt over the limit (deg)", "+.2f"),
+            col("gcopter_outside_limits", "GCOPTER outside our rotor/tilt limits (maps)"),
+            col("gcopter_faster_outside_limits", "of them faster than ours rigid"),
             col("ours_collide_where_gcopter_fails_check", "ours collide where GCOPTER does"),
         ],
         summ,
-        note="Below 0: a collision (a point inside the body, by its depth). Samples at most 1 cm apart.",
+        note="Below 0: a collision (a point inside the body, by its depth). Samples at most 1 cm apart. "
+        "GCOPTER's tilt and thrust limits are soft and collective; 'outside our limits': its trajectory needs a rotor "
+        "thrust outside our rotor range (collective thrust + the torque of its body rates, at our rigid arm) or "
+        "tilts beyond our bound, somewhere on the lap (ours are hard limits).",
     )
     stage_rows = [{"kind": s["kind"], "ours": s["rigid_stages_s"], "gcopter": s["gcopter_stages_s"]} for s in summ]
     ours_keys = sorted({k for s in stage_rows for k in s["ours"]})

@@ -25,6 +25,10 @@ The check (benchmarks/_clearance.py: k-d tree candidates, python-fcl distances) 
 at most 1 cm apart, the smallest distance to the raw points of ours' frame disc (the arm length and
 rotor-plane thickness at the planned attitude), of GCOPTER's ball (its own vehicle model; < 0:
 closer than its radius) and of our rigid disc at GCOPTER's attitude (< 0: GCOPTER's frame collides).
+GCOPTER's tilt and thrust limits are soft (penalties) and its thrust limit collective; ours are hard
+and per rotor.  So its trajectory is also held against ours: the per-rotor thrusts our rigid vehicle
+needs for it (its collective thrust and the torque of its body rates), its tilt, and the time on the
+lap outside our rotor range or beyond our tilt bound (``rotor_outside_s``, ``outside_limits_s``).
 
 ``--scale`` adds the 100 x 100 x 10 m map of 10^6 points (trunks and a ground plane, seed 0; written
 as an .npy cloud and a scenario file), both planners, with each one's peak memory (the driver's
@@ -161,13 +165,32 @@ def check_ours(chk: PointCloudClearance, run: OursRun, thickness_m: float) -> di
     return {"disc_m": c.distance_m, "disc_at_s": c.time_s, "step_m": c.max_step_m}
 
 
-def check_gcopter(chk: PointCloudClearance, run: GcopterRun, radius_m: float, arm_m: float, thick_m: float) -> dict:
-    """GCOPTER's ball of its radius and our rigid disc at its attitude against the points."""
+def check_gcopter(
+    chk: PointCloudClearance, run: GcopterRun, radius_m: float, vehicle, tilt_rad: float, thick_m: float
+) -> dict:
+    """GCOPTER's ball of its radius and our rigid disc at its attitude against the points; its
+    trajectory against our vehicle's hard limits (its own are soft): the per-rotor thrusts our
+    rigid vehicle would need (:meth:`GcopterRun.rotor_thrusts_n`), its tilt, and the time it
+    spends outside our rotor range or beyond our tilt bound."""
     if not run.ok or len(run.time_s) < 2:
         return {}
+    arm_m = vehicle.arm_length_max_m
     ball = chk.ball(run.time_s, run.position_m, radius_m)
     disc = chk.disc(run.time_s, run.position_m, run.body_z, arm_m, thick_m)
-    return {"ball_m": ball.distance_m, "ball_at_s": ball.time_s, "disc_m": disc.distance_m, "step_m": ball.max_step_m}
+    out = {"ball_m": ball.distance_m, "ball_at_s": ball.time_s, "disc_m": disc.distance_m, "step_m": ball.max_step_m}
+    if len(run.thrust_n) == len(run.time_s) and len(run.body_rate_radps) == len(run.time_s):
+        f = run.rotor_thrusts_n(vehicle, arm_m)
+        tilt = np.arccos(np.clip(run.body_z[:, 2], -1.0, 1.0))
+        rotor = (f.min(axis=1) < vehicle.rotor_thrust_min_n) | (f.max(axis=1) > vehicle.rotor_thrust_max_n)
+        outside = rotor | (tilt > tilt_rad + 1e-4)
+        dt = np.diff(run.time_s)
+        out |= {
+            "rotor_min_n": float(f.min()),
+            "rotor_max_n": float(f.max()),
+            "rotor_outside_s": float(dt[rotor[:-1]].sum()),
+            "outside_limits_s": float(dt[outside[:-1]].sum()),
+        }
+    return out
 
 
 def median_stages(runs) -> dict[str, float]:
@@ -247,7 +270,7 @@ def run_map(name: str, scenario, args, gcopter: bool) -> dict:
             if driver is not None:
                 driver.close()
     if g_runs:
-        row["gcopter"] = summary(g_runs, check_gcopter(chk, g_runs[-1], cfg.dilate, v.arm_length_max_m, thick))
+        row["gcopter"] = summary(g_runs, check_gcopter(chk, g_runs[-1], cfg.dilate, v, cfg.tilt, thick))
     if r_runs:
         row["rigid"] = summary(r_runs, check_ours(chk, r_runs[-1], thick))
         row["morphing"] = summary(m_runs, check_ours(chk, m_runs[-1], thick))

@@ -77,3 +77,37 @@ def test_front_half_sums_the_four_stages_and_needs_a_corridor():
     s = kind_summary([r], "c", mode="front")
     assert s["front_ratio"] == pytest.approx(1.0) and s["time_ratio"] is None
     assert s["rigid_s"] is None and s["lap_le_share"] is None  # no trajectory: no time, lap or share
+
+
+def test_gcopter_faster_but_outside_our_limits_is_counted():
+    g_in = {**gcopter(lap=4.0), "outside_limits_s": 0.0}
+    g_out = {**gcopter(lap=4.0), "outside_limits_s": 0.3}
+    rows = [
+        row("d", gcopter=g_out, rigid=ours(lap=5.0), morphing=ours()),  # faster, outside our limits
+        row("d", gcopter={**g_out, "lap_s": 6.0}, rigid=ours(lap=5.0), morphing=ours()),  # outside, slower
+        row("d", gcopter=g_in, rigid=ours(lap=5.0), morphing=ours()),  # faster within them
+    ]
+    s = kind_summary(rows, "d")
+    assert s["gcopter_outside_limits"] == 2 and s["gcopter_faster_outside_limits"] == 1
+    assert kind_summary([row("d", gcopter=gcopter(), rigid=ours())], "d")["gcopter_outside_limits"] is None
+
+
+def test_gcopter_rotor_thrusts_from_its_thrust_and_body_rates():
+    """Hover thrust and a steady roll acceleration: the four rotors share the thrust, the roll pair
+    differs by the torque / l (eq. 2: each takes torque / (2 l)), with our inertia at the arm."""
+    import numpy as np
+    from _gcopter import GcopterRun
+
+    from morphquad.model import get_preset
+
+    v = get_preset("morphing")
+    t = np.linspace(0.0, 1.0, 101)
+    rate = np.column_stack([2.0 * t, np.zeros_like(t), np.zeros_like(t)])  # w_x' = 2 rad/s^2
+    run = GcopterRun(True, "", 0.0, {}, 1.0, t, np.zeros((101, 3)), np.tile([1.0, 0, 0, 0], (101, 1)), {},
+                     thrust_n=np.full(101, 10.0), body_rate_radps=rate)  # fmt: skip
+    ell = v.arm_length_max_m
+    f = run.rotor_thrusts_n(v, ell)
+    jx = v.inertia_base_kgm2[0] + v.inertia_arm_kg[0] * ell**2
+    assert f.sum(axis=1) == pytest.approx(np.full(101, 10.0))
+    spread = f.max(axis=1) - f.min(axis=1)
+    assert spread == pytest.approx(np.full(101, 2.0 * jx / ell), rel=1e-9)
