@@ -145,7 +145,15 @@ def smooth_junctions(corridor: Corridor, rounds: int = 30) -> np.ndarray:
     return pts[1:-1]
 
 
-def map_guess(problem, corridor: Corridor, vehicle, opts, limits=None, slowdown: float = 1.3) -> np.ndarray:
+def map_guess(
+    problem,
+    corridor: Corridor,
+    vehicle,
+    opts,
+    limits=None,
+    slowdown: float = 1.3,
+    junctions_m: np.ndarray | None = None,
+) -> np.ndarray:
     """The first decision vector of a map plan: within each polytope the pieces' junctions
     evenly on the straight line from its entry to its exit (the route points between
     consecutive polytopes), the arm at its shortest (the optimiser lengthens it where there is
@@ -153,13 +161,15 @@ def map_guess(problem, corridor: Corridor, vehicle, opts, limits=None, slowdown:
     horizontal acceleration the tilt bound allows, if any) slowed by ``slowdown``; each gate's
     crossing variables at its centre (:func:`~morphquad.planning.problem.guess.gate_variables`),
     its arm at mid-range.
-    ``opts`` is the planner's :class:`~morphquad.planning.options.GuessOptions`."""
+    ``opts`` is the planner's :class:`~morphquad.planning.options.GuessOptions`; ``junctions_m``
+    the :func:`smooth_junctions` of ``corridor`` if already computed (P - 1, 3)."""
     from morphquad.planning.problem.guess import gate_variables
 
     lay = problem.layout
     polys = corridor.polytopes
     k = int(problem.M // len(polys))
-    ends = np.vstack([corridor.route_m[0], smooth_junctions(corridor), corridor.route_m[-1]])
+    joints = smooth_junctions(corridor) if junctions_m is None else junctions_m
+    ends = np.vstack([corridor.route_m[0], joints, corridor.route_m[-1]])
     pts = []
     for i in range(len(polys)):
         a, b = ends[i], ends[i + 1]
@@ -205,8 +215,9 @@ def first_guess(problem, corridor: Corridor, vehicle, opts, limits, check_set) -
     from morphquad.planning.problem.check import dense_check
 
     x = None
+    joints = smooth_junctions(corridor)  # the same path at every slowdown
     for slow in GUESS_SLOWDOWNS:
-        x = map_guess(problem, corridor, vehicle, opts, limits, slow)
+        x = map_guess(problem, corridor, vehicle, opts, limits, slow, joints)
         try:
             checks = dense_check(problem.trajectory(x), check_set, problem, 32)
         except MorphquadError:
