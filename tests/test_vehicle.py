@@ -130,6 +130,13 @@ def test_full_vehicle_file_without_base(cpc):
         ("motor_time_constant_s = 3.0", "motor_time_constant_s", "less than or equal to 0.5 (got 3.0)"),
         ("translational_lift_n_per_mps2 = 1e300", "translational_lift_n_per_mps2", "at most 8.338 N/(m/s)^2"),
         ("translational_lift_n_per_mps2 = 9.0", "translational_lift_n_per_mps2", "exceed the weight"),
+        ("frame_margin_m = 1e300", "frame_margin_m", "less than or equal to 10 (got 1e+300)"),
+        ("max_body_rate_radps = [1e300, 5.0, 5.0]", "max_body_rate_radps.0", "less than or equal to 1000"),
+        ("[arm]\nservo_rate_max_radps = 1e300", "arm.servo_rate_max_radps", "less than or equal to 1000"),
+        ("[arm]\nservo_angle_max_rad = 1e300", "arm.servo_angle_max_rad", "less than or equal to 6.28"),
+        ("[arm.dynamics]\nb_per_s2 = -1e300", "arm.dynamics.b_per_s2", "greater than or equal to -1000000"),
+        ("[arm.dynamics]\nc_m_per_rad_s2 = 1e300", "arm.dynamics.c_m_per_rad_s2", "less than or equal to 1000000"),
+        ("[arm.geometry]\nlx_m = 1e300", "arm.geometry.lx_m", "less than or equal to 100"),
     ],
 )
 def test_overflowing_or_degenerate_parameters_name_the_cause(tmp_path, line, field, words):

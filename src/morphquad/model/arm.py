@@ -31,10 +31,11 @@ class ArmGeometry:
         The paper's ``l_x``, ``l_f``, ``l_d`` and (constant) ``l_p``.
     """
 
-    lx_m: float = param("m", "crank length l_x (Fig. 1c)", gt=0)
-    lf_m: float = param("m", "fixed link length l_f", gt=0)
-    ld_m: float = param("m", "offset l_d", gt=0)
-    lp_m: float = param("m", "constant l_p (SPEC-NOTES: the paper's l_p = l1 + l2 is a misprint)", gt=0)
+    # le 100 m: the arm's own bound (VehicleParams.arm_length_max_m)
+    lx_m: float = param("m", "crank length l_x (Fig. 1c)", gt=0, le=100)
+    lf_m: float = param("m", "fixed link length l_f", gt=0, le=100)
+    ld_m: float = param("m", "offset l_d", gt=0, le=100)
+    lp_m: float = param("m", "constant l_p (SPEC-NOTES: the paper's l_p = l1 + l2 is a misprint)", gt=0, le=100)
 
     def __post_init__(self) -> None:
         normalise(self)
@@ -87,10 +88,14 @@ class ArmDynamics:
         Offset ``d`` (m/s^2); 0 reproduces the paper's form.
     """
 
-    a_per_s: float = param("1/s", "damping term a of eq. (4) (< 0: stable)", lt=0)
-    b_per_s2: float = param("1/s^2", "stiffness term b of eq. (4) (< 0: stable)", lt=0)
-    c_m_per_rad_s2: float = param("m/(rad s^2)", "servo gain c of eq. (4) (non-zero)")
-    d_m_per_s2: float = param("m/s^2", "offset d (SPEC-NOTES; 0 is the paper's form)", default=0.0)
+    # physical bounds, generous: an arm's natural frequency sqrt(-b) of at most 1000 rad/s (the
+    # paper's is 15), a damping ratio of at most 5 there, a static gain of at most 1 m/rad
+    a_per_s: float = param("1/s", "damping term a of eq. (4) (< 0: stable; at least -1e4)", lt=0, ge=-1e4)
+    b_per_s2: float = param("1/s^2", "stiffness term b of eq. (4) (< 0: stable; at least -1e6)", lt=0, ge=-1e6)
+    c_m_per_rad_s2: float = param("m/(rad s^2)", "servo gain c of eq. (4) (non-zero; |c| <= 1e6)", ge=-1e6, le=1e6)
+    d_m_per_s2: float = param(
+        "m/s^2", "offset d (SPEC-NOTES; 0 is the paper's form; |d| <= 1e6)", default=0.0, ge=-1e6, le=1e6
+    )
 
     def __post_init__(self) -> None:
         normalise(self)

@@ -37,9 +37,10 @@ class ArmMechanism:
 
     geometry: ArmGeometry = param("", "linkage lengths of the arm (Fig. 1c)")
     dynamics: ArmDynamics = param("", "arm-length dynamics of eq. (4)")
-    servo_angle_min_rad: float = param("rad", "smallest servo angle", default=0.0)
-    servo_angle_max_rad: float = param("rad", "largest servo angle", default=math.pi)
-    servo_rate_max_radps: float = param("rad/s", "servo slew-rate limit", default=6.0, gt=0)
+    # physical bounds, generous: one turn either way; a hobby servo slews at 5-10 rad/s
+    servo_angle_min_rad: float = param("rad", "smallest servo angle", default=0.0, ge=-2 * math.pi, le=2 * math.pi)
+    servo_angle_max_rad: float = param("rad", "largest servo angle", default=math.pi, ge=-2 * math.pi, le=2 * math.pi)
+    servo_rate_max_radps: float = param("rad/s", "servo slew-rate limit (at most 1000)", default=6.0, gt=0, le=1e3)
 
     def __post_init__(self) -> None:
         normalise(self)
@@ -147,10 +148,12 @@ class VehicleParams:
     translational_lift_n_per_mps2: float = param(
         "N/(m/s)^2", "translational lift k |v_perp|^2 along body z (at 1 m/s at most the weight)", default=0.0, ge=0
     )
-    frame_margin_m: float = param("m", "frame radius beyond the arm length (propellers, guards)", default=0.0, ge=0)
+    frame_margin_m: float = param(
+        "m", "frame radius beyond the arm length (propellers, guards; at most 10)", default=0.0, ge=0, le=10
+    )
     frame_thickness_m: float = param("m", "rotor-plane thickness of the frame (maps)", default=0.0, ge=0, le=1)
     max_body_rate_radps: tuple[float, float, float] | None = param(
-        "rad/s", "body-rate limits for the planner (none: unlimited)", default=None, gt=0
+        "rad/s", "body-rate limits for the planner (none: unlimited; at most 1000)", default=None, gt=0, le=1e3
     )
     arm: ArmMechanism | None = param("", "arm mechanism (none: rigid)", default=None)
     assumptions: tuple[str, ...] = param("", "statements of every assumed value", default=(), compare=False)
