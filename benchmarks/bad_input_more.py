@@ -114,15 +114,18 @@ def more_cases(fixtures: dict[str, Path]) -> list[Case]:
         ("drag_quadratic_per_m = 1e300", "10"),
         ("rotor_inertia_kgm2 = 1e300", "1"),
         ("motor_time_constant_s = 1e300", "0.5"),
+        ("frame_margin_m = 1e300", "10"),
+        ("[arm]\nservo_rate_max_radps = 1e300", "1000"),
+        ("[arm.dynamics]\nb_per_s2 = -1e300", "-1000000"),
     ):
-        field = line.split()[0]
+        field = line.split()[-3]
         add(
             Case(
                 k,
-                f"plan with {line}",
+                f"plan with {line.replace(chr(10), ' ')}",
                 ["plan", "paper-fig2-a", "--vehicle", "v.toml", "--fast", "--json"],
                 files={"v.toml": f'base = "morphing"\n{line}\n'},
-                check=_says(field, "1e+300", limit, "v.toml"),
+                check=_says(field, "e+300", limit, "v.toml"),
             )
         )
 
