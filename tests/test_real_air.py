@@ -192,6 +192,37 @@ def test_clock_waits_for_a_vehicle_behind():
     assert clk.sigma < 0.95
 
 
+def test_clock_slows_ahead_of_a_turn_the_rotors_cannot_torque():
+    """A turn 1 s ahead asks a roll torque the rotors cannot add to the collective at the plan's
+    pace (but can at 0.8 of it, the torque scaling with sigma^2): the clock has shed most of the
+    difference before the turn (no lower than needed), and flies the plan's pace without the turn."""
+    import dataclasses
+
+    v = get_preset("morphing")
+    ref = _straight_ref(v, accel=4.0)
+    turn = (ref.time_s >= 1.0) & (ref.time_s <= 1.2)
+    share = 0.25 * v.mass_kg * np.linalg.norm(ref.specific_thrust_mps2[turn], axis=1).max()
+    rotor_max = v.rotor_thrust_max_n
+    torque = ref.torque_nm.copy()
+    # roll torque whose per-rotor share reaches the ceiling at sigma = 0.85
+    torque[turn, 0] = (rotor_max - share) / 0.85**2 * 2.0 * ref.arm_length_m[turn]
+    lim = dataclasses.replace(_limits(v, 4 * rotor_max), rotor_max_n=rotor_max)
+    clk = ProgressClock(dataclasses.replace(ref, torque_nm=torque), v, lim)
+    plain = ProgressClock(ref, v, lim)
+    at_turn, lowest = None, 1.0
+    for _ in range(100):
+        for c in (clk, plain):
+            c.update(_estimate(np.zeros(7), ref.position_m[ref.index(c.tau)]), 0.02)
+            for _ in range(5):
+                c.advance(0.004)
+        if at_turn is None and clk.tau >= 1.0:
+            at_turn = clk.sigma
+        lowest = min(lowest, clk.sigma)
+    assert plain.sigma == 1.0 and plain.tau == pytest.approx(2.0)
+    assert at_turn is not None and at_turn <= 0.92  # most of the way from 1 to 0.85 before the turn
+    assert lowest >= 0.8
+
+
 @pytest.mark.parametrize("q_frac", [0.02, 0.5, 0.97])
 def test_torque_bounds_let_the_collective_move(q_frac):
     """The roll/pitch bound with the collective free to move down from the ceiling and a little up

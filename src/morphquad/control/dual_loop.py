@@ -173,6 +173,8 @@ class DualLoopController:
                 thrust_min_n=self._thrust_lo,
                 thrust_max_n=min(s.thrust_max_n, self._thrust_hi - 4.0 * s.time_scale_reserve * span),
                 tilt_max_rad=s.tilt_max_rad,
+                rotor_min_n=0.25 * self._thrust_lo,
+                rotor_max_n=0.25 * self._thrust_hi - s.time_scale_reserve * span,
             ),
         )
         self.trace = ControllerTrace()

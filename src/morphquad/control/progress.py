@@ -8,12 +8,16 @@ Every outer step sets the rate from two tests, and moves it there with a bounded
 (``|sigma'| |v|`` held below ``rate_accel_mps2``) that itself changes smoothly (the reference's
 acceleration ``sigma' v`` does not jump):
 
-* **the thrust envelope ahead**: at a few reference points ahead (``LOOK_AHEAD_S``), the largest
-  ``sigma`` whose thrust vector, with the estimator's aerodynamic model at the slowed velocity
-  and its push, lies within the rotors' range (less a reserve for the feedback) and the tilt
-  bound.  A plan made for still air asks for thrust the rotors cannot give once drag, inflow and
-  lift are there; slowed, the same path needs less (its accelerations scale with ``sigma^2``,
-  the aerodynamic forces with ``sigma`` and ``sigma^2``);
+* **the thrust envelope ahead**: at reference points up to 2 s ahead (``LOOK_AHEAD_S``), the
+  largest ``sigma`` whose thrust vector, with the estimator's aerodynamic model at the slowed
+  velocity and its push, lies within the rotors' range (less a reserve for the feedback) and the
+  tilt bound, and whose rotor thrusts (the collective's share plus the plan's roll/pitch torque,
+  which scales with ``sigma^2``) stay within each rotor's range; where no rate passes, the one
+  that misses least.  A point ahead lowers the rate now by what the clock cannot shed on the
+  way there (its rate of change is bounded), so the clock has slowed when the vehicle arrives.
+  A plan made for still air asks for thrust the rotors cannot give once drag, inflow and lift
+  are there; slowed, the same path needs less (its accelerations scale with ``sigma^2``, the
+  aerodynamic forces with ``sigma`` and ``sigma^2``);
 * **the lag**: the vehicle's position behind the reference along the path beyond
   ``lag_tolerance_m`` lowers the rate by ``lag_gain_per_m`` per metre (a plant that cannot keep
   up for a reason the envelope does not see: a heavier frame, slower motors).
@@ -34,7 +38,7 @@ from morphquad.estimation.estimator import StateEstimate
 from morphquad.model.params import VehicleParams
 from morphquad.model.rotation import quat_to_rotmat
 
-LOOK_AHEAD_S = (0.0, 0.1, 0.2, 0.35, 0.5)
+LOOK_AHEAD_S = (0.0, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0, 1.5, 2.0)
 """Reference time ahead (s, at the plan's pace) at which the thrust envelope is tested."""
 CANDIDATES = np.linspace(1.0, 0.5, 11)
 """Rates tried, fastest first (below ``sigma_min`` they are clipped)."""
@@ -52,6 +56,8 @@ class ProgressLimits:
     rate_accel_mps2 : float        largest ``|sigma'| |v|``
     thrust_min_n, thrust_max_n : float   the thrust the envelope test allows, N
     tilt_max_rad : float
+    rotor_min_n, rotor_max_n : float     the per-rotor thrust the envelope test allows, N
+                                   (collective share plus the plan's roll/pitch torque)
     """
 
     sigma_min: float
@@ -62,6 +68,8 @@ class ProgressLimits:
     thrust_min_n: float
     thrust_max_n: float
     tilt_max_rad: float
+    rotor_min_n: float = 0.0
+    rotor_max_n: float = math.inf
 
 
 class ProgressClock:
@@ -89,9 +97,10 @@ class ProgressClock:
         """Set the rate for the next ``dt_s`` (one outer step) from the estimate."""
         r, lim = self.ref, self.limits
         k = r.index(self.tau)
-        target = min(max(min(self._envelope_rate(k, est), self._lag_rate(k, est)), lim.sigma_min), 1.0)
         speed = float(np.linalg.norm(r.velocity_mps[k]))
         fastest = min(lim.rate_per_s, lim.rate_accel_mps2 / max(speed, 1e-3))
+        envelope = self._envelope_rate(k, est, fastest)
+        target = min(max(min(envelope, self._lag_rate(k, est)), lim.sigma_min), 1.0)
         # the rate's change follows the target within a bounded second derivative, so that the
         # reference's acceleration sigma' v changes smoothly
         wanted = min(max(4.0 * (target - self.sigma), -fastest), 0.5 * fastest)
@@ -110,8 +119,11 @@ class ProgressClock:
         lag = -float((est.position_m - r.position_m[k]) @ v) / speed
         return 1.0 - lim.lag_gain_per_m * max(lag - lim.lag_tolerance_m, 0.0)
 
-    def _envelope_rate(self, k: int, est: StateEstimate) -> float:
-        """The fastest candidate rate whose thrust vector is within the envelope at every point ahead."""
+    def _envelope_rate(self, k: int, est: StateEstimate, fastest: float) -> float:
+        """The rate to slow to now: at every point ahead the fastest candidate rate whose thrust
+        vector and rotor thrusts are within the envelope (the least violating one where none is),
+        raised by what the clock can still shed before it gets there (``fastest`` per second,
+        after the quarter second its rate of change takes to build up)."""
         r, lim, p = self.ref, self.limits, self.params
         last = r.time_s.size - 1
         idx = np.minimum(k + self._ahead, last)
@@ -142,6 +154,22 @@ class ProgressClock:
         n = np.linalg.norm(thrust, axis=-1)
         need = p.mass_kg * n / (1.0 + scale)
         cos_tilt = thrust[..., 2] / np.maximum(n, 1e-9)
-        ok = (need <= lim.thrust_max_n) & (need >= lim.thrust_min_n) & (cos_tilt >= math.cos(lim.tilt_max_rad))
-        good = np.flatnonzero(ok.all(axis=1))
-        return float(self._cand[good[0]]) if good.size else float(self._cand[-1])
+        # the plan's roll/pitch torque at the slowed pace (angular accelerations scale with
+        # sigma^2), shared by the two rotors of its axis
+        tq = np.max(np.abs(r.torque_nm[idx, :2]), axis=1) / (2.0 * r.arm_length_m[idx])
+        share = s[..., 0] * s[..., 0] * tq[None]
+        over = np.stack(
+            [
+                need - lim.thrust_max_n,
+                lim.thrust_min_n - need,
+                0.25 * need + share - lim.rotor_max_n,
+                lim.rotor_min_n - (0.25 * need - share),
+            ]
+        ).max(axis=0)
+        tilt_over = math.cos(lim.tilt_max_rad) - cos_tilt
+        bad = np.maximum(over, 0.0) + 10.0 * np.maximum(tilt_over, 0.0)  # N, and ~N per 0.1 of cos
+        ok = bad <= 0.0  # (C, J), candidates fastest first
+        pick = np.where(ok.any(axis=0), np.argmax(ok, axis=0), np.argmin(bad, axis=0))
+        rates = self._cand[pick]
+        ahead_s = np.maximum(np.asarray(LOOK_AHEAD_S) / max(self.sigma, 1e-3) - 0.25, 0.0)
+        return float(np.min(rates + fastest * ahead_s))

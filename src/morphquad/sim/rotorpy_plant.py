@@ -143,6 +143,34 @@ class RotorPySimulator(Simulator):
         )
         self._arm_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
+    def aero_wrench(self, log) -> tuple[np.ndarray, np.ndarray]:
+        """RotorPy's aerodynamic wrench along a flown :class:`~morphquad.sim.log.SimLog` (what its
+        aerodynamics add to the rotors' thrust and drag torque: parasitic drag, rotor drag,
+        induced inflow, translational lift and, with ``k_flap``, flapping), in still air.
+
+        Returns ``(force_world_n, moment_body_nm)``, each ``(N, 3)``: the force in the world
+        frame, the moment about the centre of mass in the body frame.  Zero when aero is off.
+        """
+        from scipy.spatial.transform import Rotation
+
+        n = log.num_samples
+        force, moment = np.zeros((n, 3)), np.zeros((n, 3))
+        if not self.aero:
+            return force, moment
+        veh = self.vehicle
+        q = log.quaternion_wxyz
+        rot = Rotation.from_quat(np.column_stack([q[:, 1], q[:, 2], q[:, 3], q[:, 0]])).as_matrix()
+        for k in range(n):
+            veh.set_arm_length(self.params, float(log.arm_length_m[k]))
+            airspeed_b = rot[k].T @ log.velocity_mps[k]
+            w, om = log.body_rate_radps[k], log.rotor_speed_radps[k]
+            f_on, m_on = veh.compute_body_wrench(w, om, airspeed_b)
+            veh.aero = False
+            f_off, m_off = veh.compute_body_wrench(w, om, airspeed_b)
+            veh.aero = True
+            force[k], moment[k] = rot[k] @ (f_on - f_off), m_on - m_off
+        return force, moment
+
     def _arm_step(self, ell: float, rate: float, alpha: float, dt: float) -> tuple[float, float]:
         arm = self.params.arm
         if arm is None:
