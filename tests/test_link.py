@@ -172,6 +172,49 @@ def test_corrupt_packets_are_counted_not_raised(morphing):
     assert len(comp.decode(good + good)) == 2
 
 
+def test_direct_frames_are_pymavlinks_bytes_and_decode_as_pymavlink_does(morphing):
+    """The IMU sample and the actuator setpoint are packed without pymavlink's message objects
+    (:mod:`morphquad.link.framing`): byte for byte pymavlink's frames, and a datagram of good
+    frames decodes to the events pymavlink's parser gives; anything else goes to that parser."""
+    from pymavlink.dialects.v20 import common as mav
+
+    from morphquad.link import framing
+
+    veh, comp = _pair(morphing)
+    sc, rng = comp.scaling, np.random.default_rng(4)
+    ref_rx = mav.MAVLink(None)
+    for _ in range(200):
+        t = float(rng.uniform(0.0, 1e4))
+        imu = ImuSample(t, rng.normal(size=3), rng.normal(size=3) + [0.0, 0.0, 9.8])
+        g, a = (frames.vec_tuple_body_frd(*map(float, v)) for v in (imu.gyro_radps, imu.accel_mps2))
+        want = veh._tx.highres_imu_encode(round(t * 1e6), *a, *g, 0, 0, 0, 0, 0, 0, 0, 0b111111).pack(veh._tx)
+        assert veh.encode(imu) == want
+        w = rng.uniform(morphing.rotor_speed_min_radps, morphing.rotor_speed_max_radps, 4)
+        sp = ActuatorSetpoint(t, w, float(rng.uniform(-1.0, 1.0)))
+        controls = [sc.rotor_to_control(float(x)) for x in w] + [sc.servo_to_control(sp.servo_angle_rad), 0, 0, 0]
+        want_sp = comp._tx.set_actuator_control_target_encode(round(t * 1e6), 0, 1, 1, controls).pack(comp._tx)
+        assert comp.encode(sp) == want_sp
+        tele = veh.encode(VehicleTelemetry(t, w, 0.2, 0.1))
+        data = want + tele + want
+        got = comp.decode(data)
+        ref = [comp._event(m) for m in ref_rx.parse_buffer(data)]
+        assert [type(e) for e in got] == [ImuSample, VehicleTelemetry, ImuSample] == [type(e) for e in ref]
+        for e, r in zip(got, ref, strict=True):
+            for name in ("time_s", "gyro_radps", "accel_mps2", "rotor_speed_radps"):
+                if hasattr(e, name):
+                    np.testing.assert_array_equal(getattr(e, name), getattr(r, name))
+    assert framing.split(want + want) is not None and len(framing.split(want + want)) == 2
+    for broken in (
+        want[:-1],
+        want[1:],
+        bytes([want[0], want[1] + 1]) + want[2:],
+        want[:12] + bytes([want[12] ^ 0x5A]) + want[13:],
+    ):
+        assert framing.split(broken) is None  # cut, shifted, a wrong length, a byte changed
+    before = comp.bad_packets
+    assert comp.decode(want[:12] + bytes([want[12] ^ 0xFF]) + want[13:]) == [] and comp.bad_packets > before
+
+
 # ---------------------------------------------------------------------- addresses
 @pytest.mark.parametrize(
     "text, scheme, host, port",

@@ -53,6 +53,7 @@ from typing import Any
 
 import numpy as np
 
+from morphquad.link import framing
 from morphquad.link.frames import quat_tuple_to_ned_frd, vec_tuple_body_frd, vec_tuple_world_ned
 from morphquad.model.params import VehicleParams
 from morphquad.sim.sensors import PoseMeasurement
@@ -244,6 +245,11 @@ Event = (
 )
 
 
+_IMU = _mav.MAVLink_highres_imu_message
+_ACT = _mav.MAVLink_set_actuator_control_target_message
+_IMU_REST = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # mag, pressures, altitude, temperature: not sent
+
+
 def _usec(t: float) -> int:
     return max(int(round(t * 1e6)), 0)
 
@@ -283,17 +289,24 @@ class MavlinkCodec:
 
     # ------------------------------------------------------------------ encoding
     def encode(self, event: Event) -> bytes:
-        """One MAVLink 2 packet for ``event``."""
+        """One MAVLink 2 packet for ``event`` (the IMU sample and the actuator setpoint of every
+        tick packed directly, :mod:`morphquad.link.framing`: the same bytes)."""
+        if isinstance(event, ImuSample):
+            g, a = event.gyro_radps, event.accel_mps2
+            acc = vec_tuple_body_frd(float(a[0]), float(a[1]), float(a[2]))
+            gyro = vec_tuple_body_frd(float(g[0]), float(g[1]), float(g[2]))
+            return framing.pack(self._tx, _IMU, _usec(event.time_s), *acc, *gyro, *_IMU_REST, _IMU_FIELDS, 0)
+        if isinstance(event, ActuatorSetpoint):
+            s, w = self.scaling, event.rotor_speed_radps
+            controls = [s.rotor_to_control(float(w[j])) for j in range(4)]
+            servo = s.servo_to_control(float(event.servo_angle_rad))
+            rest = (0.0, 0.0, 0.0, 0, 1, _mav.MAV_COMP_ID_AUTOPILOT1)  # unused controls, group 0, the autopilot
+            return framing.pack(self._tx, _ACT, _usec(event.time_s), *controls, servo, *rest)
         return self._message(event).pack(self._tx)
 
     def _message(self, e: Event) -> Any:
         tx = self._tx
         s = self.scaling
-        if isinstance(e, ImuSample):
-            g, a = e.gyro_radps, e.accel_mps2
-            ax, ay, az = vec_tuple_body_frd(float(a[0]), float(a[1]), float(a[2]))
-            gx, gy, gz = vec_tuple_body_frd(float(g[0]), float(g[1]), float(g[2]))
-            return tx.highres_imu_encode(_usec(e.time_s), ax, ay, az, gx, gy, gz, 0, 0, 0, 0, 0, 0, 0, _IMU_FIELDS)
         if isinstance(e, PoseMeasurement):
             p, q = e.position_m, e.quaternion_wxyz
             x, y, z = vec_tuple_world_ned(float(p[0]), float(p[1]), float(p[2]))
@@ -328,11 +341,6 @@ class MavlinkCodec:
             c = e.center_m
             x, y, z = vec_tuple_world_ned(float(c[0]), float(c[1]), float(c[2]))
             return tx.debug_float_array_encode(_usec(e.time_s), b"gate", int(e.gate_index), [x, y, z] + [0.0] * 55)
-        if isinstance(e, ActuatorSetpoint):
-            w = e.rotor_speed_radps
-            controls = [s.rotor_to_control(float(w[j])) for j in range(4)]
-            controls += [s.servo_to_control(float(e.servo_angle_rad)), 0.0, 0.0, 0.0]
-            return tx.set_actuator_control_target_encode(_usec(e.time_s), 0, 1, _mav.MAV_COMP_ID_AUTOPILOT1, controls)
         if isinstance(e, AttitudeSetpoint):
             q, w = e.quaternion_wxyz, e.body_rate_radps
             qn = list(quat_tuple_to_ned_frd(float(q[0]), float(q[1]), float(q[2]), float(q[3])))
@@ -378,17 +386,28 @@ class MavlinkCodec:
     def decode(self, data: bytes) -> list[Event]:
         """The events in ``data`` (one datagram, any number of packets).  Packets that fail the
         CRC are counted in ``bad_packets``; messages outside the set above in ``ignored_packets``."""
+        frames = framing.split(data)
+        if frames is not None:  # whole, good frames: each decoded on its own, IMU samples directly
+            out: list[Event] = []
+            for mid, frame in frames:
+                ev = self._imu(frame) if mid == _IMU.id else self._event(self._rx.decode(bytearray(frame)))
+                if ev is not None:
+                    out.append(ev)
+            return out
         try:
             msgs = self._rx.parse_buffer(data) or []
         except Exception:  # pymavlink raises its own MAVError on malformed input
             self.bad_packets += 1
             return []
-        out: list[Event] = []
-        for m in msgs:
-            ev = self._event(m)
-            if ev is not None:
-                out.append(ev)
-        return out
+        return [ev for ev in map(self._event, msgs) if ev is not None]
+
+    @staticmethod
+    def _imu(frame: bytes) -> ImuSample:
+        """HIGHRES_IMU's sample, as :meth:`_event` reads it from pymavlink's message."""
+        f = framing.fields(_IMU, frame)
+        return ImuSample(
+            f[0] * 1e-6, np.array(vec_tuple_body_frd(f[4], f[5], f[6])), np.array(vec_tuple_body_frd(f[1], f[2], f[3]))
+        )
 
     def _event(self, m: Any) -> Event | None:
         mid = m.get_msgId()
