@@ -31,6 +31,9 @@ from morphquad.model.params import VehicleParams
 from morphquad.planning.result import PlanResult
 from morphquad.sim.log import SimLog
 
+GO_TIMEOUT_S = 600.0
+"""The simulated vehicle waits this long for the companion to be ready, then serves anyway."""
+
 
 @dataclass(frozen=True)
 class RealtimeFlight:
@@ -48,8 +51,9 @@ class RealtimeFlight:
         return self.report.status == "completed" and (self.flight is None or self.flight.passed)
 
 
-def _vehicle_main(plan, fopts, plant, address, endpoint, queue, stop, rt_priority=None) -> None:
-    """The vehicle process: serve until the lap is over, ``stop`` is set, or the timeout."""
+def _vehicle_main(plan, fopts, plant, address, endpoint, queue, stop, rt_priority=None, go=None) -> None:
+    """The vehicle process: when ready, wait for ``go`` (the companion ready too: the vehicle's
+    clock and timeout start then), then serve until the lap is over, ``stop`` is set, or the timeout."""
     from morphquad.link.endpoint import serve_vehicle
 
     try:
@@ -58,6 +62,8 @@ def _vehicle_main(plan, fopts, plant, address, endpoint, queue, stop, rt_priorit
         from morphquad.flight.realtime import use_realtime_scheduler
 
         queue.put(("ready", use_realtime_scheduler(rt_priority)[0]))
+        if go is not None:
+            go.wait(timeout=GO_TIMEOUT_S)
         queue.put(("ok", serve_vehicle(vehicle, address, endpoint, should_stop=stop.is_set)))
     except Exception as exc:  # reported to the parent, which raises it as a LinkError
         queue.put(("error", f"{type(exc).__name__}: {exc}"))
@@ -122,16 +128,16 @@ def fly_realtime(
         # the vehicle serves until the companion is done (``stop``); replans may lengthen the lap
         ep = dataclasses.replace(ep, timeout_s=min(ep.timeout_s, rt.connect_timeout_s + rt.warmup_s + 2 * lap_s + 15.0))
         ctx = mp.get_context("spawn")
-        queue, stop = ctx.Queue(), ctx.Event()
+        queue, stop, go = ctx.Queue(), ctx.Event(), ctx.Event()
         proc = ctx.Process(
             target=_vehicle_main,
-            args=(plan, fopts, plant_vehicle or plan.vehicle, address, ep, queue, stop, rt.rt_priority),
+            args=(plan, fopts, plant_vehicle or plan.vehicle, address, ep, queue, stop, rt.rt_priority, go),
             daemon=True,
         )
         proc.start()
-        # both sides load (or compile) their kernels at once: the vehicle's clock starts when it is ready
-        companion.warm_up()
+        companion.warm_up()  # both sides load (or compile) their kernels at once ...
         _wait_ready(proc, queue)
+        go.set()  # ... and the vehicle serves when both are ready
     wall = time.perf_counter()
     try:
         result: CompanionResult = companion.run(rt.lap_s)
