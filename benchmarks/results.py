@@ -41,6 +41,7 @@ BENCHMARKS = {
     "maps": "python benchmarks/maps.py --seeds 20 --scale",
     "map_flights": "python benchmarks/map_flights.py --seeds 1",
     "realtime": "python benchmarks/realtime.py --busy",
+    "realtime_attitude": "python benchmarks/realtime.py --busy --setpoint attitude",
     "identify_arm": "python benchmarks/identify_arm.py --runs 3",
     "full_solvers": "python benchmarks/full_solvers.py",
     "full_cpc": "python benchmarks/full_cpc.py",
