@@ -69,6 +69,21 @@ def test_a_silent_link_fails_safe_within_half_a_second(plan):
     assert not rf.passed
 
 
+def test_a_silent_link_is_named_as_such_where_the_plan_moves_fast(plan):
+    """Silence mid-lap freezes the estimate while the ticks run on: the estimate is judged against
+    the plan at its own sample's time, so the link's timeout (not a divergence) names the cause."""
+    rf = fly_realtime(
+        plan,
+        LINK,
+        FlightOptions(seed=2, divergence_m=0.1),
+        lockstep=True,
+        endpoint=EndpointOptions(downlink=LinkFaults(silent_after_s=0.6)),
+    )
+    rep = rf.report
+    assert rep.status == "failsafe" and "link silent" in rep.reason, rep.reason
+    assert rep.failsafe_delay_s is not None and rep.failsafe_delay_s <= 0.5
+
+
 def test_a_vehicle_that_stops_sending_pose_fails_safe(plan):
     rf = _fly(plan, downlink=LinkFaults(pose_silent_after_s=0.4))
     rep = rf.report

@@ -367,8 +367,9 @@ class Companion:
             t0 = time.perf_counter()  # step times are wall time in either mode
             e = est.estimate(self._t_imu - self._t_base)
             t1 = time.perf_counter()
-            ref = ctrl.ref
-            off = e.position_m - ref.position_m[min(ref.index(tau), ref.position_m.shape[0] - 1)]
+            ref = ctrl.ref  # the estimate is of the newest sample's time: judged against the plan there
+            at = ref.index(self._t_imu - self.lap_start_s)  # (a silent link freezes both; its timeout decides)
+            off = e.position_m - ref.position_m[min(at, ref.position_m.shape[0] - 1)]
             if not np.all(np.isfinite(off)) or float(off @ off) > self.flight.divergence_m**2:
                 return (
                     "failsafe",
