@@ -19,6 +19,15 @@ def morphing():
 
 
 @pytest.fixture
+def codecs(morphing):
+    """The vehicle-side and the companion-side MAVLink codecs of the morphing preset."""
+    from morphquad.link.messages import ActuatorScaling, MavlinkCodec
+
+    sc = ActuatorScaling.for_vehicle(morphing)
+    return MavlinkCodec(sc, vehicle_side=True), MavlinkCodec(sc, vehicle_side=False)
+
+
+@pytest.fixture
 def cpc():
     return get_preset("cpc")
 

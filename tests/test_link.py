@@ -92,24 +92,14 @@ def test_frames_analytic_cases():
 
 
 # ---------------------------------------------------------------------- messages
-@pytest.fixture(scope="module")
-def morphing():
-    return get_preset("morphing")
-
-
-def _pair(vehicle):
-    sc = ActuatorScaling.for_vehicle(vehicle)
-    return MavlinkCodec(sc, vehicle_side=True), MavlinkCodec(sc, vehicle_side=False)
-
-
 def _one(codec, data):
     evs = codec.decode(data)
     assert len(evs) == 1, evs
     return evs[0]
 
 
-def test_sensor_messages_round_trip(morphing):
-    veh, comp = _pair(morphing)
+def test_sensor_messages_round_trip(codecs):
+    veh, comp = codecs
     imu = ImuSample(1.234, np.array([0.1, -0.2, 0.3]), np.array([0.5, -0.6, 9.7]))
     got = _one(comp, veh.encode(imu))
     assert isinstance(got, ImuSample) and abs(got.time_s - 1.234) < 1e-9
@@ -133,8 +123,8 @@ def test_sensor_messages_round_trip(morphing):
     np.testing.assert_allclose(got.center_m, gate.center_m, rtol=1e-6)
 
 
-def test_setpoint_messages_round_trip(morphing):
-    veh, comp = _pair(morphing)
+def test_setpoint_messages_round_trip(morphing, codecs):
+    veh, comp = codecs
     lo, hi = morphing.rotor_speed_min_radps, morphing.rotor_speed_max_radps
     w = np.array([lo + 1.0, 0.5 * (lo + hi), hi - 1.0, 0.3 * lo + 0.7 * hi])
     arm = morphing.arm
@@ -160,8 +150,8 @@ def test_setpoint_messages_round_trip(morphing):
     assert _one(comp, veh.encode(StatusText(2, "failsafe"))).text == "failsafe"
 
 
-def test_corrupt_packets_are_counted_not_raised(morphing):
-    veh, comp = _pair(morphing)
+def test_corrupt_packets_are_counted_not_raised(codecs):
+    veh, comp = codecs
     good = veh.encode(ImuSample(0.0, np.zeros(3), np.array([0, 0, 9.8])))
     bad = bytearray(good)
     bad[12] ^= 0xFF  # payload byte: the CRC fails
@@ -172,7 +162,7 @@ def test_corrupt_packets_are_counted_not_raised(morphing):
     assert len(comp.decode(good + good)) == 2
 
 
-def test_direct_frames_are_pymavlinks_bytes_and_decode_as_pymavlink_does(morphing):
+def test_direct_frames_are_pymavlinks_bytes_and_decode_as_pymavlink_does(morphing, codecs):
     """The IMU sample and the actuator setpoint are packed without pymavlink's message objects
     (:mod:`morphquad.link.framing`): byte for byte pymavlink's frames, and a datagram of good
     frames decodes to the events pymavlink's parser gives; anything else goes to that parser."""
@@ -180,7 +170,7 @@ def test_direct_frames_are_pymavlinks_bytes_and_decode_as_pymavlink_does(morphin
 
     from morphquad.link import framing
 
-    veh, comp = _pair(morphing)
+    veh, comp = codecs
     sc, rng = comp.scaling, np.random.default_rng(4)
     ref_rx = mav.MAVLink(None)
     for _ in range(200):

@@ -20,7 +20,6 @@ from morphquad.link.messages import (
     ActuatorScaling,
     AttitudeSetpoint,
     CommandAck,
-    MavlinkCodec,
     ServoSetpoint,
     arm_command,
     set_offboard_command,
@@ -31,16 +30,6 @@ from morphquad.model.presets import get_preset
 from morphquad.model.rotation import euler_zyx_to_quat, quat_to_euler_zyx
 
 
-@pytest.fixture(scope="module")
-def morphing():
-    return get_preset("morphing")
-
-
-def _codecs(vehicle):
-    sc = ActuatorScaling.for_vehicle(vehicle)
-    return MavlinkCodec(sc, vehicle_side=True), MavlinkCodec(sc, vehicle_side=False)
-
-
 def _raw(data: bytes):
     """The MAVLink message as pymavlink parses it (what an autopilot reads)."""
     msgs = mav.MAVLink(None).parse_buffer(data)
@@ -48,8 +37,8 @@ def _raw(data: bytes):
     return msgs[0]
 
 
-def test_attitude_setpoint_on_the_wire_is_px4s_attitude_and_thrust(morphing):
-    veh, comp = _codecs(morphing)
+def test_attitude_setpoint_on_the_wire_is_px4s_attitude_and_thrust(codecs):
+    veh, comp = codecs
     q = euler_zyx_to_quat(0.3, -0.2, 0.0)
     rates = np.array([1.0, -2.0, 0.5])
     data = comp.encode(AttitudeSetpoint(2.5, q, 0.4, rates))
@@ -65,8 +54,8 @@ def test_attitude_setpoint_on_the_wire_is_px4s_attitude_and_thrust(morphing):
     np.testing.assert_allclose(got.body_rate_radps, rates, rtol=1e-6)
 
 
-def test_servo_setpoint_is_do_set_actuator_and_acknowledged(morphing):
-    veh, comp = _codecs(morphing)
+def test_servo_setpoint_is_do_set_actuator_and_acknowledged(morphing, codecs):
+    veh, comp = codecs
     arm = morphing.arm
     angle = 0.75 * arm.servo_angle_min_rad + 0.25 * arm.servo_angle_max_rad
     m = _raw(comp.encode(ServoSetpoint(angle)))

@@ -111,6 +111,7 @@ def _plan_cost() -> None:
 def _flight_plant() -> None:
     import numpy as np
 
+    from morphquad.constants import GRAVITY_MPS2
     from morphquad.model.allocation import allocate
     from morphquad.model.dynamics import PlantState
     from morphquad.model.presets import get_preset
@@ -121,7 +122,7 @@ def _flight_plant() -> None:
     start = PlantState.hover(vehicle)
     hold = ActuatorCommand(np.full(4, vehicle.hover_rotor_speed_radps), start.servo_angle_rad)
     Simulator(vehicle).run(lambda t, frame: hold, 0.01, start)
-    allocate(vehicle, vehicle.mass_kg * 9.81, np.zeros(3), vehicle.arm_length_max_m)
+    allocate(vehicle, vehicle.mass_kg * GRAVITY_MPS2, np.zeros(3), vehicle.arm_length_max_m)
     quat_to_euler_zyx(np.array([[1.0, 0.0, 0.0, 0.0]]))
 
 
